@@ -1,0 +1,433 @@
+"""The batched MPPI controller; LP-MPPI and the baselines are the same class with another sampler."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils import _pytree as pytree
+
+from ._validation import check_int_at_least, check_positive
+from .rollout import StepRollout
+from .samplers import Colored, LowPass, Sampler, Spline, White, draw
+
+__all__ = ["MPPI", "SMPPI", "PlanResult", "LPMPPI", "ColoredMPPI", "SCPMPPI"]
+
+
+@dataclass
+class PlanResult:
+    """What one call of :meth:`MPPI.plan` produced (all tensors detached).
+
+    Attributes
+    ----------
+    controls : (B, H, nu)
+        The updated nominal sequence (before the receding-horizon shift).
+    costs : (B, N)
+        Sample costs of the last iteration; NaN/inf costs are reported as +inf.
+    weights : (B, N)
+        Importance weights of the last iteration (rows sum to 1; zeros where all invalid).
+    ess : (B,)
+        Effective sample size ``1 / sum w**2`` (0 where every sample was invalid).
+    all_invalid : (B,) bool
+        True where every sample's cost was NaN/inf, so the nominal was kept unchanged.
+    """
+
+    controls: torch.Tensor
+    costs: torch.Tensor
+    weights: torch.Tensor
+    ess: torch.Tensor
+    all_invalid: torch.Tensor
+
+    @property
+    def action(self) -> torch.Tensor:
+        """First control of the plan, ``(B, nu)``."""
+        return self.controls[:, 0]
+
+
+class MPPI(nn.Module):
+    """Model Predictive Path Integral control for B independent problems at once.
+
+    Each optimisation iteration draws N perturbations per problem from ``sampler``, clips the
+    perturbed controls to ``[u_min, u_max]``, evaluates their costs ``J: (B, N)``, and moves
+    the nominal sequence to the weighted mean of the (clipped) samples with weights
+    ``softmax(-(J - min J) / temperature)`` (Algorithm 1 of the paper; with
+    ``sampler=LowPass(...)`` it is Algorithm 2, LP-MPPI).
+
+    Parameters
+    ----------
+    dynamics, running_cost : callable, optional
+        Step form: ``f(x: (M, ...), u: (M, nu)) -> x_next`` and ``c(x, u) -> (M,)``,
+        ``M = B * N``; see :class:`~torch_lpmppi.rollout.StepRollout`.
+    nu : int
+        Control dimension.
+    horizon : int
+        Planning horizon H (>= 2).
+    num_samples : int
+        Perturbed sequences N per problem (>= 1).
+    sampler : Sampler
+        Perturbation family; default ``White(1.0)`` (plain MPPI).
+    temperature : float
+        Softmax temperature lambda (> 0), in cost units.
+    terminal_cost : callable, optional
+        ``phi(x_H) -> (M,)`` (step form only).
+    model : callable or object with ``rollout``, optional
+        Trajectory form instead of ``dynamics``: ``rollout(state, U: (B, N, H, nu)) -> J (B, N)``.
+    u_min, u_max : float or (nu,) sequence, optional
+        Control bounds; perturbed controls are clipped and the clipped perturbation is used in
+        the update, so the plan never leaves the box.
+    batch_size : int
+        Number B of independent problems planned per call.
+    iterations : int
+        Sample/evaluate/update rounds per control step (>= 1).
+    include_nominal : bool
+        Keep sample 0 of each problem unperturbed (the current nominal).
+    shift_fill : "repeat", "zero", float or (nu,) sequence
+        How the last step is filled after the receding-horizon shift.
+    u_init : float or (nu,) sequence
+        Initial (and :meth:`reset`) nominal control, repeated over the horizon; default 0.
+    seed : int, optional
+        Seed for a private ``torch.Generator``. Ignored if ``generator`` is given.
+    generator : torch.Generator, optional
+        Random source for the perturbations; same seed, same plan.
+    dtype, device
+        Of every buffer; states passed to :meth:`forward` must match (step form).
+    compile : bool
+        Compile the horizon loop of the step form with ``torch.compile``.
+    """
+
+    def __init__(
+        self,
+        dynamics: Callable | None = None,
+        running_cost: Callable | None = None,
+        *,
+        nu: int,
+        horizon: int,
+        num_samples: int,
+        sampler: Sampler | None = None,
+        temperature: float = 1.0,
+        terminal_cost: Callable | None = None,
+        model: Any = None,
+        u_min=None,
+        u_max=None,
+        batch_size: int = 1,
+        iterations: int = 1,
+        include_nominal: bool = False,
+        shift_fill: str | float | Sequence[float] = "repeat",
+        u_init=0.0,
+        seed: int | None = None,
+        generator: torch.Generator | None = None,
+        dtype: torch.dtype = torch.float32,
+        device: torch.device | str | None = None,
+        compile: bool = False,
+    ):
+        super().__init__()
+        self.nu = check_int_at_least("nu", nu, 1)
+        self.horizon = check_int_at_least("horizon", horizon, 2)
+        self.num_samples = check_int_at_least("num_samples", num_samples, 1)
+        self.batch_size = check_int_at_least("batch_size", batch_size, 1)
+        self.iterations = check_int_at_least("iterations", iterations, 1)
+        check_positive("temperature", temperature)
+        if dtype not in (torch.float32, torch.float64, torch.float16, torch.bfloat16):
+            raise ValueError(f"dtype must be a floating torch dtype, got {dtype!r}")
+        device = torch.device(device) if device is not None else torch.device("cpu")
+        self.include_nominal = bool(include_nominal)
+
+        self.sampler = White(1.0) if sampler is None else sampler
+        if not isinstance(self.sampler, Sampler):
+            raise ValueError(f"sampler must be a torch_lpmppi Sampler, got {type(self.sampler).__name__}")
+        if self.sampler.nu is not None and self.sampler.nu != self.nu:
+            raise ValueError(f"sampler sigma has {self.sampler.nu} entries but nu={self.nu}")
+
+        # -- dynamics: one trajectory-model protocol behind both forms ---------------------
+        if model is not None:
+            if dynamics is not None or running_cost is not None or terminal_cost is not None:
+                raise ValueError("give either model=... (trajectory form) or dynamics and running_cost (step form), not both")
+            if compile:
+                raise ValueError("compile=True applies to the step form (dynamics, running_cost) only")
+            fn = getattr(model, "rollout", model)
+            if not callable(fn):
+                raise ValueError(f"model must be callable or have a rollout(state, U) method, got {type(model).__name__}")
+            self._rollout_fn = fn
+            self.model = model if isinstance(model, nn.Module) else None
+            self.step_form = False
+        else:
+            if dynamics is None or running_cost is None:
+                raise ValueError("the step form needs both dynamics f(x, u) and running_cost c(x, u)")
+            self.model = StepRollout(dynamics, running_cost, terminal_cost, compile=compile)
+            self._rollout_fn = self.model
+            self.step_form = True
+
+        # -- bounds and buffers ----------------------------------------------------------
+        lo = self._vector("u_min", -np.inf if u_min is None else u_min, dtype, device)
+        hi = self._vector("u_max", np.inf if u_max is None else u_max, dtype, device)
+        if bool((lo > hi).any()):
+            raise ValueError(f"u_min must be <= u_max elementwise, got u_min={lo.tolist()} and u_max={hi.tolist()}")
+        init = self._vector("u_init", u_init, dtype, device)
+        if bool(((init < lo) | (init > hi)).any()):
+            raise ValueError(f"u_init={init.tolist()} lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
+        if isinstance(shift_fill, str):
+            if shift_fill not in ("repeat", "zero"):
+                raise ValueError(f"shift_fill must be 'repeat', 'zero' or a value, got {shift_fill!r}")
+            self.shift_mode = shift_fill
+            fill = torch.zeros(self.nu, dtype=dtype, device=device)
+        else:
+            self.shift_mode = "value"
+            fill = self._vector("shift_fill", shift_fill, dtype, device)
+
+        self.register_buffer("u_min", lo)
+        self.register_buffer("u_max", hi)
+        self.register_buffer("u_init", init)
+        self.register_buffer("shift_value", fill)
+        self.register_buffer("temperature", torch.tensor(float(temperature), dtype=dtype, device=device))
+        self.register_buffer("sigma", self._vector("sigma", self.sampler.sigma, dtype, device, strict=False))
+        mix = self.sampler.matrix(self.horizon, dtype=dtype, device=device)
+        self.register_buffer("mix", mix)  # (H, K), None for white noise
+        self.register_buffer("nominal", init.expand(self.batch_size, self.horizon, self.nu).clone())
+        self._bounded = bool(torch.isfinite(lo).any() or torch.isfinite(hi).any())
+
+        if generator is None:
+            generator = torch.Generator(device=device)
+            if seed is None:
+                generator.seed()
+            else:
+                generator.manual_seed(int(seed))
+        elif torch.device(generator.device).type != device.type:
+            raise ValueError(f"generator is on {generator.device} but the controller on {device}")
+        self.generator = generator
+
+    # ------------------------------------------------------------------------------------
+    def _vector(self, name, value, dtype, device, strict=True) -> torch.Tensor:
+        if torch.is_tensor(value) and strict:
+            if value.device.type != device.type:
+                raise ValueError(f"{name} is on {value.device} but the controller on {device}; move it or pass device=")
+            if value.is_floating_point() and value.dtype != dtype:
+                raise ValueError(f"{name} has dtype {value.dtype} but the controller uses {dtype}; cast it or pass dtype=")
+        t = torch.as_tensor(value, dtype=dtype).to(device).detach().clone()
+        if t.ndim == 0:
+            t = t.expand(self.nu).clone()
+        if t.shape != (self.nu,):
+            raise ValueError(f"{name} must be a scalar or have shape (nu,) = ({self.nu},), got {tuple(t.shape)}")
+        if torch.isnan(t).any():
+            raise ValueError(f"{name} must not contain NaN, got {t.tolist()}")
+        return t
+
+    def _get_generator(self) -> torch.Generator:
+        dev = self.nominal.device
+        if torch.device(self.generator.device).type != dev.type:
+            # The module was moved with .to(): continue deterministically on the new device.
+            seed = int(torch.randint(0, 2**62, (1,), generator=self.generator))
+            self.generator = torch.Generator(device=dev)
+            self.generator.manual_seed(seed)
+        return self.generator
+
+    def get_extra_state(self) -> dict:
+        """Saved with :meth:`state_dict`: the random generator's state, so a reload continues identically."""
+        return {"generator_state": self.generator.get_state()}
+
+    def set_extra_state(self, state: dict) -> None:
+        self.generator.set_state(state["generator_state"])
+
+    # -- the algorithm ---------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        """Reset the nominal sequence to ``u_init`` (and reseed the generator if ``seed`` is given)."""
+        with torch.no_grad():
+            self.nominal.copy_(self.u_init.expand_as(self.nominal))
+        if seed is not None:
+            self._get_generator().manual_seed(int(seed))
+
+    def _check_state(self, state: Any) -> None:
+        for leaf in pytree.tree_leaves(state):
+            if torch.is_tensor(leaf) or isinstance(leaf, np.ndarray):
+                if leaf.ndim == 0 or leaf.shape[0] != self.batch_size:
+                    raise ValueError(
+                        f"state leaves must have shape (B, ...) with B = batch_size = {self.batch_size}, "
+                        f"got {tuple(leaf.shape)}"
+                    )
+            if self.step_form and torch.is_tensor(leaf):
+                if leaf.device.type != self.nominal.device.type:
+                    raise ValueError(f"state is on {leaf.device} but the controller on {self.nominal.device}")
+                if leaf.is_floating_point() and leaf.dtype != self.nominal.dtype:
+                    raise ValueError(f"state has dtype {leaf.dtype} but the controller uses {self.nominal.dtype}")
+
+    def _perturbations(self) -> torch.Tensor:
+        """Draw (B, N, H, nu) perturbations; sample 0 is zero when ``include_nominal``."""
+        eps = draw(self.mix, self.sigma, (self.batch_size, self.num_samples), self.horizon, self.nu, self._get_generator())
+        if self.include_nominal:
+            eps[:, 0] = 0.0
+        return eps
+
+    def _candidates(self, eps: torch.Tensor) -> torch.Tensor:
+        """Perturbed, clipped control sequences (B, N, H, nu)."""
+        u = self.nominal.unsqueeze(1) + eps
+        if self._bounded:
+            u = torch.clamp(u, self.u_min, self.u_max)
+        return u
+
+    def _evaluate(self, state: Any, controls: torch.Tensor) -> torch.Tensor:
+        costs = self._rollout_fn(state, controls)
+        if not torch.is_tensor(costs):
+            costs = torch.as_tensor(np.asarray(costs))
+        expected = (self.batch_size, self.num_samples)
+        if costs.shape != expected:
+            raise ValueError(f"the model must return costs of shape (B, N) = {expected}, got {tuple(costs.shape)}")
+        return costs.to(device=self.nominal.device, dtype=self.nominal.dtype)
+
+    def _weights(self, costs: torch.Tensor):
+        costs = torch.where(torch.isfinite(costs), costs, torch.full_like(costs, float("inf")))
+        best = costs.min(dim=1, keepdim=True).values
+        valid = torch.isfinite(best)  # (B, 1)
+        logits = -(costs - torch.where(valid, best, torch.zeros_like(best))) / self.temperature
+        weights = torch.softmax(logits, dim=1)
+        weights = torch.where(valid, weights, torch.zeros_like(weights))
+        return costs, weights, valid.squeeze(1)
+
+    def _update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor, valid: torch.Tensor) -> None:
+        new = torch.einsum("bn,bnhd->bhd", weights, candidates)
+        self.nominal.copy_(torch.where(valid[:, None, None], new, self.nominal))
+
+    def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
+        return None
+
+    @torch.no_grad()
+    def plan(self, state: Any) -> PlanResult:
+        """Run ``iterations`` MPPI updates of the nominal from ``state: (B, ...)``; no shift.
+
+        Returns
+        -------
+        PlanResult
+            ``controls (B, H, nu)``, ``costs (B, N)``, ``weights (B, N)``, ``ess (B,)``,
+            ``all_invalid (B,)``.
+        """
+        self._check_state(state)
+        for _ in range(self.iterations):
+            eps = self._perturbations()
+            candidates = self._candidates(eps)
+            costs = self._evaluate(state, candidates)
+            extra = self._extra_cost(candidates)
+            if extra is not None:
+                costs = costs + extra
+            costs, weights, valid = self._weights(costs)
+            self._update(weights, candidates, eps, valid)
+        ess = torch.where(valid, 1.0 / (weights**2).sum(dim=1).clamp_min(1e-30), torch.zeros_like(weights[:, 0]))
+        return PlanResult(self._plan_controls().clone(), costs, weights, ess, ~valid)
+
+    def _plan_controls(self) -> torch.Tensor:
+        return self.nominal
+
+    def shift(self) -> None:
+        """Receding horizon: drop the first step, fill the last per ``shift_fill``."""
+        self._shift(self.nominal, self.shift_mode)
+
+    def _shift(self, seq: torch.Tensor, mode: str) -> None:
+        last = seq[:, -1].clone()
+        seq[:, :-1] = seq[:, 1:].clone()
+        if mode == "repeat":
+            seq[:, -1] = last
+        elif mode == "zero":
+            seq[:, -1] = 0.0
+        else:
+            seq[:, -1] = self.shift_value
+
+    @torch.no_grad()
+    def forward(self, state: Any) -> torch.Tensor:
+        """Plan from ``state: (B, ...)``, return the first control ``(B, nu)``, then shift."""
+        result = self.plan(state)
+        self.shift()
+        return result.action
+
+    def extra_repr(self) -> str:
+        return (
+            f"nu={self.nu}, horizon={self.horizon}, num_samples={self.num_samples}, batch_size={self.batch_size}, "
+            f"iterations={self.iterations}, temperature={float(self.temperature):g}, sampler={self.sampler!r}"
+        )
+
+
+class SMPPI(MPPI):
+    """Smooth MPPI by input lifting (Kim et al., 2022): the perturbation acts on the control derivative.
+
+    The planner keeps a nominal action sequence ``A: (B, H, nu)`` and a nominal derivative
+    sequence ``V: (B, H, nu)`` (the buffer ``nominal``). Candidates are
+    ``a_i = clip(A + dt * clip(V + eps_i, -dv_max, dv_max))``; their cost gets the action-sequence
+    smoothness term ``smoothness_weight * sum_h ||a_{h+1} - a_h||**2``; the update sets ``V`` to
+    the weighted mean of the derivative candidates and ``A`` to the weighted mean of the action
+    candidates (which equals ``clip(A + dt * V)`` without active bounds). ``sampler`` draws
+    ``eps`` (usually :class:`White`).
+
+    Parameters
+    ----------
+    dt : float
+        Integration step of the lifted input (> 0).
+    smoothness_weight : float
+        Weight of the action-sequence smoothness cost (>= 0).
+    dv_max : float or (nu,) sequence, optional
+        Bound on the derivative; default unbounded.
+    """
+
+    def __init__(self, dynamics=None, running_cost=None, *, dt: float, smoothness_weight: float = 1.0, dv_max=None, **kwargs):
+        super().__init__(dynamics, running_cost, **kwargs)
+        check_positive("dt", dt)
+        if not float(smoothness_weight) >= 0:
+            raise ValueError(f"smoothness_weight must be >= 0, got {smoothness_weight!r}")
+        self.dt = float(dt)
+        self.smoothness_weight = float(smoothness_weight)
+        dtype, device = self.nominal.dtype, self.nominal.device
+        dv = self._vector("dv_max", np.inf if dv_max is None else dv_max, dtype, device)
+        check_positive("dv_max", dv)
+        self.register_buffer("dv_max", dv)
+        # The nominal derivative starts at zero; the action sequence at u_init.
+        self.register_buffer("actions", self.nominal.clone())
+        self.nominal.zero_()
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        with torch.no_grad():
+            self.actions.copy_(self.nominal)
+            self.nominal.zero_()
+
+    def _derivatives(self, eps: torch.Tensor) -> torch.Tensor:
+        v = self.nominal.unsqueeze(1) + eps
+        return torch.maximum(torch.minimum(v, self.dv_max), -self.dv_max)
+
+    def _candidates(self, eps: torch.Tensor) -> torch.Tensor:
+        a = self.actions.unsqueeze(1) + self.dt * self._derivatives(eps)
+        if self._bounded:
+            a = torch.clamp(a, self.u_min, self.u_max)
+        return a
+
+    def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
+        if self.smoothness_weight == 0:
+            return None
+        return self.smoothness_weight * (candidates.diff(dim=2) ** 2).sum(dim=(2, 3))
+
+    def _update(self, weights, candidates, eps, valid) -> None:
+        new_v = torch.einsum("bn,bnhd->bhd", weights, self._derivatives(eps))
+        new_a = torch.einsum("bn,bnhd->bhd", weights, candidates)
+        keep = valid[:, None, None]
+        self.nominal.copy_(torch.where(keep, new_v, self.nominal))
+        self.actions.copy_(torch.where(keep, new_a, self.actions))
+
+    def _plan_controls(self) -> torch.Tensor:
+        return self.actions
+
+    def shift(self) -> None:
+        """Shift actions per ``shift_fill``; the derivative repeats its last step, or 0 otherwise."""
+        self._shift(self.actions, self.shift_mode)
+        self._shift(self.nominal, "repeat" if self.shift_mode == "repeat" else "zero")
+
+
+def LPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float, init: str = "zero", **kwargs) -> MPPI:
+    """LP-MPPI (Algorithm 2): :class:`MPPI` with ``sampler=LowPass(sigma, cutoff_hz, order, dt, init)``."""
+    return MPPI(dynamics, running_cost, sampler=LowPass(sigma, cutoff_hz, order, dt, init=init), **kwargs)
+
+
+def ColoredMPPI(dynamics=None, running_cost=None, *, sigma=1.0, beta: float = 1.0, dt: float = 1.0, **kwargs) -> MPPI:
+    """ColoredMPPI: :class:`MPPI` with ``sampler=Colored(sigma, beta)``."""
+    return MPPI(dynamics, running_cost, sampler=Colored(sigma, beta, dt=dt), **kwargs)
+
+
+def SCPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, num_knots: int = 4, dt: float = 1.0, **kwargs) -> MPPI:
+    """SCP-MPPI: :class:`MPPI` with ``sampler=Spline(sigma, num_knots)``."""
+    return MPPI(dynamics, running_cost, sampler=Spline(sigma, num_knots, dt=dt), **kwargs)

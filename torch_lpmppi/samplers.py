@@ -1,0 +1,410 @@
+"""Perturbation samplers: every noise family of the paper as one linear Gaussian map.
+
+Each sampler draws control perturbations ``eps = sigma * (M @ z)`` with ``z ~ N(0, I)``, where
+``M`` is a fixed ``(H, K)`` mixing matrix over time and ``sigma`` a scalar or per-dimension
+``(nu,)`` scale applied after it (``../shared/DESIGN.md`` section 2):
+
+===========  =========================================================  ==================
+sampler      mixing matrix ``M``                                        used by
+===========  =========================================================  ==================
+``White``    identity                                                   MPPI
+``LowPass``  Butterworth impulse-response Toeplitz (or its stationary   LP-MPPI
+             autocovariance square root)
+``Colored``  real Fourier basis scaled by ``f**(-beta/2)`` (the          ColoredMPPI
+             construction of the ``colorednoise`` package)
+``Spline``   natural cubic spline interpolation from K knots to H steps  SCP-MPPI
+===========  =========================================================  ==================
+
+Because the map is linear, each sampler knows exactly its time covariance ``M M^T``, its
+per-step variance and its power spectral density, which :mod:`spectral` fits to the action
+spectra of trained policies. Design (filter coefficients, matrices) happens once, in float64
+numpy; applying it is one batched matmul in torch (no loop over time, runs on any device).
+
+Spectra are one-sided densities in ``unit**2 / Hz`` with ``fs = 1 / dt``, the convention of
+``scipy.signal.welch(..., scaling="density")``.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Sequence
+
+import numpy as np
+import scipy.interpolate
+import scipy.signal
+import torch
+
+from ._validation import check_frequency, check_int_at_least, check_positive
+
+__all__ = ["Sampler", "White", "LowPass", "Colored", "Spline", "draw"]
+
+
+def draw(
+    mix: torch.Tensor | None,
+    sigma: torch.Tensor,
+    batch_shape: Sequence[int],
+    horizon: int,
+    nu: int,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """Draw ``eps = sigma * (mix @ z)`` for standard normal ``z``.
+
+    Parameters
+    ----------
+    mix : (H, K) tensor or None
+        Mixing matrix; ``None`` means identity (white noise, ``K = H``).
+    sigma : (nu,) or () tensor
+        Per-dimension scale, same dtype/device as ``mix``.
+    batch_shape : tuple of int
+        Leading shape, e.g. ``(B, N)``.
+
+    Returns
+    -------
+    (*batch_shape, H, nu) tensor
+    """
+    k = horizon if mix is None else mix.shape[-1]
+    z = torch.randn((*batch_shape, k, nu), generator=generator, dtype=sigma.dtype, device=sigma.device)
+    eps = z if mix is None else torch.matmul(mix, z)
+    return eps * sigma
+
+
+class Sampler:
+    """Base class: a zero-mean Gaussian perturbation ``eps = sigma * (M @ z)`` over H steps.
+
+    Subclasses implement :meth:`unit_matrix`. Everything else (covariance, variance, expected
+    finite-horizon spectrum, sampling) follows from it.
+
+    Parameters
+    ----------
+    sigma : float or sequence of float, shape () or (nu,)
+        Standard deviation per control dimension (> 0).
+    dt : float
+        Control period in seconds (> 0); sets the frequency axis of :meth:`psd`.
+    """
+
+    #: True when ``M`` is the identity (sampling then skips the matmul).
+    is_identity = False
+
+    def __init__(self, sigma: float | Sequence[float] | torch.Tensor = 1.0, dt: float = 1.0):
+        check_positive("sigma", sigma)
+        check_positive("dt", dt)
+        s = torch.as_tensor(sigma, dtype=torch.float64).detach().clone()
+        if s.ndim > 1:
+            raise ValueError(f"sigma must be a scalar or a (nu,) vector, got shape {tuple(s.shape)}")
+        self.sigma = s
+        self.dt = float(dt)
+
+    # -- design ---------------------------------------------------------------------------
+    def unit_matrix(self, horizon: int) -> np.ndarray:
+        """Mixing matrix for unit sigma, ``(H, K)`` float64 numpy."""
+        raise NotImplementedError
+
+    def _checked_matrix(self, horizon: int) -> np.ndarray:
+        horizon = check_int_at_least("horizon", horizon, 2)
+        return self.unit_matrix(horizon)
+
+    def matrix(self, horizon: int, dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor | None:
+        """Mixing matrix ``(H, K)`` as a torch tensor, or ``None`` for the identity."""
+        m = self._checked_matrix(horizon)
+        if self.is_identity:
+            return None
+        return torch.as_tensor(m, dtype=dtype, device=device)
+
+    @property
+    def nu(self) -> int | None:
+        """Control dimension fixed by a vector sigma, or None for a scalar sigma."""
+        return None if self.sigma.ndim == 0 else int(self.sigma.numel())
+
+    # -- statistics -----------------------------------------------------------------------
+    def covariance(self, horizon: int) -> np.ndarray:
+        """Time covariance ``M M^T`` for unit sigma, ``(H, H)``; multiply by ``sigma_d**2``."""
+        m = self._checked_matrix(horizon)
+        return m @ m.T
+
+    def variance(self, horizon: int) -> np.ndarray:
+        """Per-step variance for unit sigma, ``(H,)``."""
+        m = self._checked_matrix(horizon)
+        return np.einsum("hk,hk->h", m, m)
+
+    def psd(self, freqs_hz, horizon: int | None = None) -> np.ndarray:
+        """One-sided power spectral density in ``unit**2 / Hz``.
+
+        Parameters
+        ----------
+        freqs_hz : array_like, shape (F,)
+            Frequencies in Hz, within ``[0, 1 / (2 dt)]``.
+        horizon : int, optional
+            ``None`` gives the analytic spectrum of the infinite-length process (where the family
+            has one). An integer H gives the exact *expected periodogram* of H-step draws
+            (boxcar window, ``scipy.signal.periodogram`` convention), computed from the
+            covariance, so it is comparable with the empirical spectrum of sampled sequences.
+
+        Returns
+        -------
+        ndarray, shape (F,) for scalar sigma or (F, nu) for vector sigma
+        """
+        f = np.atleast_1d(np.asarray(freqs_hz, dtype=np.float64))
+        if np.any(f < 0) or np.any(f > 0.5 / self.dt + 1e-12):
+            raise ValueError(f"freqs_hz must lie in [0, {0.5 / self.dt:g}] Hz for dt={self.dt:g}")
+        unit = self._unit_psd(f) if horizon is None else self._expected_periodogram(f, horizon)
+        s2 = self.sigma.numpy() ** 2
+        return unit * s2 if s2.ndim == 0 else unit[:, None] * s2[None, :]
+
+    def _unit_psd(self, f: np.ndarray) -> np.ndarray:
+        raise NotImplementedError(
+            f"{type(self).__name__} has no infinite-horizon spectrum; pass horizon=H for the "
+            "expected spectrum of H-step draws"
+        )
+
+    def _expected_periodogram(self, f: np.ndarray, horizon: int) -> np.ndarray:
+        c = self.covariance(horizon)
+        t = np.arange(horizon) * self.dt
+        phase = 2 * np.pi * f[:, None] * t[None, :]
+        a, b = np.cos(phase), np.sin(phase)
+        power = np.einsum("ft,tu,fu->f", a, c, a) + np.einsum("ft,tu,fu->f", b, c, b)
+        onesided = np.where((f == 0) | np.isclose(f, 0.5 / self.dt), 1.0, 2.0)
+        return onesided * power * self.dt / horizon
+
+    # -- sampling -------------------------------------------------------------------------
+    def transform(self, z: torch.Tensor, horizon: int | None = None) -> torch.Tensor:
+        """Map standard normal ``z: (..., K, nu)`` to perturbations ``(..., H, nu)``.
+
+        The deterministic half of :meth:`sample`. ``K`` equals H for every sampler but
+        :class:`Spline` (``K = num_knots``); ``horizon`` defaults to ``z.shape[-2]``.
+        """
+        horizon = z.shape[-2] if horizon is None else horizon
+        mix = self.matrix(horizon, dtype=z.dtype, device=z.device)
+        out = z if mix is None else torch.matmul(mix, z)
+        return out * self.sigma.to(dtype=z.dtype, device=z.device)
+
+    def sample(
+        self,
+        batch_shape: Sequence[int],
+        horizon: int,
+        nu: int | None = None,
+        generator: torch.Generator | None = None,
+        dtype: torch.dtype = torch.float32,
+        device=None,
+    ) -> torch.Tensor:
+        """Draw perturbations of shape ``(*batch_shape, H, nu)``."""
+        nu = self._resolve_nu(nu)
+        mix = self.matrix(horizon, dtype=dtype, device=device)
+        sigma = self.sigma.to(dtype=dtype, device=device)
+        return draw(mix, sigma, tuple(batch_shape), horizon, nu, generator)
+
+    def _resolve_nu(self, nu: int | None) -> int:
+        if self.nu is not None:
+            if nu is not None and nu != self.nu:
+                raise ValueError(f"nu={nu} does not match sigma of length {self.nu}")
+            return self.nu
+        if nu is None:
+            raise ValueError("nu is required when sigma is a scalar")
+        return check_int_at_least("nu", nu, 1)
+
+    def _params(self) -> str:
+        s = self.sigma.tolist()
+        return f"sigma={s}"
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._params()}, dt={self.dt:g})"
+
+
+class White(Sampler):
+    """White Gaussian noise, i.i.d. over time: the perturbation of the original MPPI.
+
+    ``M = I``; the spectrum is flat, ``2 sigma**2 dt``.
+    """
+
+    is_identity = True
+
+    def unit_matrix(self, horizon: int) -> np.ndarray:
+        return np.eye(horizon)
+
+    def _unit_psd(self, f: np.ndarray) -> np.ndarray:
+        return _onesided(f, self.dt) * self.dt
+
+
+class LowPass(Sampler):
+    """Butterworth low-pass filtered white noise: the perturbation of LP-MPPI (Algorithm 2).
+
+    The filter is designed once with ``scipy.signal.butter(order, cutoff_hz, fs=1/dt,
+    output="sos")``. Filtering a whole ``(..., H, nu)`` batch is one matmul with the
+    lower-triangular Toeplitz matrix of its impulse response ``h``.
+
+    Parameters
+    ----------
+    sigma : float or (nu,) sequence
+        Target per-step standard deviation.
+    cutoff_hz : float
+        -3 dB cutoff frequency in Hz, ``0 < cutoff_hz < 1 / (2 dt)``.
+    order : int
+        Butterworth order (>= 1): the stop-band roll-off is ``-20 * order`` dB per decade.
+    dt : float
+        Control period in seconds.
+    init : {"zero", "stationary"}
+        ``"zero"`` (the paper's implementation): the filter starts at rest; one scalar gain
+        ``c`` (analytic, from ``h``) makes the *mean* per-step std equal sigma, so the first
+        steps explore less than the last. ``"stationary"``: the filter as if it had run
+        forever; every step has std sigma and the covariance is the normalised stationary
+        autocovariance Toeplitz matrix (sampled through its symmetric square root).
+    """
+
+    def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "zero"):
+        super().__init__(sigma, dt)
+        self.cutoff_hz = check_frequency("cutoff_hz", cutoff_hz, self.dt)
+        self.order = check_int_at_least("order", order, 1)
+        if init not in ("zero", "stationary"):
+            raise ValueError(f"init must be 'zero' or 'stationary', got {init!r}")
+        self.init = init
+        self.sos = scipy.signal.butter(self.order, self.cutoff_hz, fs=1.0 / self.dt, output="sos")
+
+    def impulse_response(self, length: int) -> np.ndarray:
+        """First ``length`` samples of the filter's impulse response, float64."""
+        delta = np.zeros(length)
+        delta[0] = 1.0
+        return scipy.signal.sosfilt(self.sos, delta)
+
+    @functools.cached_property
+    def stationary_autocovariance(self) -> np.ndarray:
+        """Autocovariance ``r[k] = sum_j h[j] h[j+k]`` of the filter driven by unit white noise.
+
+        Computed from an impulse response long enough that the neglected tail energy is below
+        ``1e-15`` of the total.
+        """
+        n = 1024
+        while True:
+            h = self.impulse_response(n)
+            energy = np.cumsum(h[::-1] ** 2)[::-1]  # tail energy from each index on
+            if energy[n // 2] <= 1e-15 * energy[0] or n >= 2**22:
+                break
+            n *= 2
+        spec = np.fft.rfft(h, 2 * n)
+        return np.fft.irfft(np.abs(spec) ** 2, 2 * n)[:n]
+
+    def gain(self, horizon: int) -> float:
+        """Scalar gain ``c`` applied to the filtered unit noise (see ``init``)."""
+        if self.init == "stationary":
+            return 1.0 / np.sqrt(self.stationary_autocovariance[0])
+        h = self.impulse_response(horizon)
+        return 1.0 / np.mean(np.sqrt(np.cumsum(h**2)))
+
+    def unit_matrix(self, horizon: int) -> np.ndarray:
+        if self.init == "zero":
+            h = self.impulse_response(horizon)
+            return self.gain(horizon) * _toeplitz_lower(h)
+        r = self.stationary_autocovariance
+        lags = np.arange(horizon)
+        cov = r[np.abs(lags[:, None] - lags[None, :])] / r[0]
+        w, v = np.linalg.eigh(cov)
+        return (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T
+
+    def frequency_response(self, freqs_hz) -> np.ndarray:
+        """Complex frequency response ``H(f)`` of the designed filter (not normalised)."""
+        _, resp = scipy.signal.sosfreqz(self.sos, worN=np.atleast_1d(freqs_hz), fs=1.0 / self.dt)
+        return resp
+
+    def _unit_psd(self, f: np.ndarray) -> np.ndarray:
+        mag2 = np.abs(self.frequency_response(f)) ** 2
+        return _onesided(f, self.dt) * self.dt * mag2 / self.stationary_autocovariance[0]
+
+    def _params(self) -> str:
+        return f"{super()._params()}, cutoff_hz={self.cutoff_hz:g}, order={self.order}, init={self.init!r}"
+
+
+class Colored(Sampler):
+    """Colored Gaussian noise with power spectrum ``~ 1 / f**beta``: the ColoredMPPI perturbation.
+
+    Exactly the distribution that ``colorednoise.powerlaw_psd_gaussian(beta, H)`` draws: a
+    random real spectrum with amplitude ``f**(-beta/2)`` (frequencies below ``fmin``, default
+    ``1/H`` cycles per sample, clamped to it) transformed by an inverse real FFT. Written here as
+    the linear map of its ``H`` independent normal coefficients, normalised analytically so that
+    every step has variance sigma**2 (the process is circulant, so all steps are alike).
+
+    Parameters
+    ----------
+    beta : float
+        Spectral exponent (>= 0). 0 is white, 1 pink, 2 brown.
+    fmin : float
+        Low-frequency cut-off in cycles per sample (``0 <= fmin <= 0.5``); 0 means ``1/H``.
+    """
+
+    def __init__(self, sigma=1.0, beta: float = 1.0, dt: float = 1.0, fmin: float = 0.0):
+        super().__init__(sigma, dt)
+        b = float(beta)
+        if not np.isfinite(b) or b < 0:
+            raise ValueError(f"beta must be finite and >= 0, got {beta!r}")
+        if not 0.0 <= float(fmin) <= 0.5:
+            raise ValueError(f"fmin must lie in [0, 0.5] cycles per sample, got {fmin!r}")
+        self.beta = b
+        self.fmin = float(fmin)
+
+    def unit_matrix(self, horizon: int) -> np.ndarray:
+        n = horizon
+        f = np.fft.rfftfreq(n)
+        fmin = max(self.fmin, 1.0 / n)
+        scale = np.maximum(f, fmin) ** (-self.beta / 2.0)
+        real_gain = scale.copy()
+        real_gain[0] *= np.sqrt(2.0)
+        imag_gain = scale.copy()
+        imag_gain[0] = 0.0
+        if n % 2 == 0:
+            real_gain[-1] *= np.sqrt(2.0)
+            imag_gain[-1] = 0.0
+        eye = np.eye(len(f))
+        cols_r = np.fft.irfft(eye * real_gain[None, :], n=n, axis=1)  # (F, n): one row per coefficient
+        cols_i = np.fft.irfft(1j * eye * imag_gain[None, :], n=n, axis=1)
+        cols = np.concatenate([cols_r, cols_i[imag_gain > 0]], axis=0).T  # (n, K)
+        var = np.einsum("hk,hk->h", cols, cols).mean()
+        return cols / np.sqrt(var)
+
+    def _unit_psd(self, f: np.ndarray) -> np.ndarray:
+        # Pure power law, normalised to equal the unit-variance white level at Nyquist.
+        nyq = 0.5 / self.dt
+        with np.errstate(divide="ignore"):
+            shape = np.where(f > 0, (f / nyq) ** (-self.beta), np.inf if self.beta > 0 else 1.0)
+        return _onesided(f, self.dt) * self.dt * shape
+
+    def _params(self) -> str:
+        return f"{super()._params()}, beta={self.beta:g}"
+
+
+class Spline(Sampler):
+    """Perturbations through ``num_knots`` knots, interpolated by a natural cubic spline (SCP-MPPI).
+
+    Knot values are i.i.d. normal; knots sit evenly over the horizon ``[0, H-1]``, first and
+    last step included. ``M`` is the ``(H, K)`` interpolation matrix; one scalar factor
+    (analytic) makes the mean per-step variance sigma**2 (steps between knots vary less).
+
+    Parameters
+    ----------
+    num_knots : int
+        Number of knots K, ``2 <= K <= H``.
+    """
+
+    def __init__(self, sigma=1.0, num_knots: int = 4, dt: float = 1.0):
+        super().__init__(sigma, dt)
+        self.num_knots = check_int_at_least("num_knots", num_knots, 2)
+
+    def unit_matrix(self, horizon: int) -> np.ndarray:
+        if self.num_knots > horizon:
+            raise ValueError(f"num_knots must be <= horizon={horizon}, got {self.num_knots}")
+        knots = np.linspace(0.0, horizon - 1.0, self.num_knots)
+        spline = scipy.interpolate.CubicSpline(knots, np.eye(self.num_knots), bc_type="natural", axis=0)
+        m = spline(np.arange(horizon, dtype=np.float64))  # (H, K)
+        return m / np.sqrt(np.einsum("hk,hk->h", m, m).mean())
+
+    def _params(self) -> str:
+        return f"{super()._params()}, num_knots={self.num_knots}"
+
+
+def _onesided(f: np.ndarray, dt: float) -> np.ndarray:
+    """2 for interior frequencies, 1 at DC and Nyquist (one-sided density convention)."""
+    return np.where((f == 0) | np.isclose(f, 0.5 / dt), 1.0, 2.0)
+
+
+def _toeplitz_lower(h: np.ndarray) -> np.ndarray:
+    n = len(h)
+    idx = np.arange(n)
+    lag = idx[:, None] - idx[None, :]
+    return np.where(lag >= 0, h[np.clip(lag, 0, None)], 0.0)
+
