@@ -286,6 +286,8 @@ class MPPI(nn.Module):
 
     def _update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor, valid: torch.Tensor) -> None:
         new = torch.einsum("bn,bnhd->bhd", weights, candidates)
+        if self._bounded:  # a convex combination of in-box samples; clamp only absorbs rounding
+            new = torch.clamp(new, self.u_min, self.u_max)
         self.nominal.copy_(torch.where(valid[:, None, None], new, self.nominal))
 
     def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
@@ -375,7 +377,8 @@ class SMPPI(MPPI):
         self.smoothness_weight = float(smoothness_weight)
         dtype, device = self.nominal.dtype, self.nominal.device
         dv = self._vector("dv_max", np.inf if dv_max is None else dv_max, dtype, device)
-        check_positive("dv_max", dv)
+        if not bool((dv > 0).all()):
+            raise ValueError(f"dv_max must be > 0, got {dv.tolist()}")
         self.register_buffer("dv_max", dv)
         # The nominal derivative starts at zero; the action sequence at u_init.
         self.register_buffer("actions", self.nominal.clone())
@@ -405,6 +408,8 @@ class SMPPI(MPPI):
     def _update(self, weights, candidates, eps, valid) -> None:
         new_v = torch.einsum("bn,bnhd->bhd", weights, self._derivatives(eps))
         new_a = torch.einsum("bn,bnhd->bhd", weights, candidates)
+        if self._bounded:
+            new_a = torch.clamp(new_a, self.u_min, self.u_max)
         keep = valid[:, None, None]
         self.nominal.copy_(torch.where(keep, new_v, self.nominal))
         self.actions.copy_(torch.where(keep, new_a, self.actions))

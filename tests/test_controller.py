@@ -1,0 +1,332 @@
+"""The MPPI controller: Algorithm 1 reference, bounds, reproducibility, numerics, closed loop."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import torch_lpmppi as lp
+
+
+# -- a tiny linear problem with a loop-based reference of Algorithm 1 ------------------------
+A = np.array([[1.0, 0.1], [0.0, 1.0]])
+Bm = np.array([[0.0, 0.5], [0.1, 0.0]])
+
+
+def lin_dyn(x, u):
+    return x @ torch.as_tensor(A.T, dtype=x.dtype) + u @ torch.as_tensor(Bm.T, dtype=x.dtype)
+
+
+def lin_cost(x, u):
+    return (x**2).sum(dim=1) + 0.1 * (u**2).sum(dim=1)
+
+
+def lin_terminal(x):
+    return 3.0 * (x**2).sum(dim=1)
+
+
+def reference_algorithm1(x0, nominal, eps, temperature, u_min, u_max):
+    """Plain-Python MPPI update (one iteration) for every problem b."""
+    b_count, n_count, h_count, nu = eps.shape
+    new = np.zeros_like(nominal)
+    for b in range(b_count):
+        costs, controls = [], []
+        for i in range(n_count):
+            u_seq = np.clip(nominal[b] + eps[b, i], u_min, u_max)
+            x = x0[b].copy()
+            j = 0.0
+            for h in range(h_count):
+                j += float(x @ x) + 0.1 * float(u_seq[h] @ u_seq[h])
+                x = A @ x + Bm @ u_seq[h]
+            j += 3.0 * float(x @ x)
+            costs.append(j)
+            controls.append(u_seq)
+        costs = np.array(costs)
+        w = np.exp(-(costs - costs.min()) / temperature)
+        w /= w.sum()
+        for i in range(n_count):
+            new[b] += w[i] * controls[i]
+    return new
+
+
+@pytest.mark.parametrize("bounds", [(None, None), (-0.3, 0.4)])
+def test_update_equals_loop_based_algorithm1_with_fixed_noise(bounds, monkeypatch):
+    b, n, h, nu = 2, 6, 5, 2
+    rng = np.random.default_rng(0)
+    eps = rng.standard_normal((b, n, h, nu))
+    x0 = rng.standard_normal((b, 2))
+    ctrl = lp.MPPI(lin_dyn, lin_cost, terminal_cost=lin_terminal, nu=nu, horizon=h, num_samples=n, batch_size=b,
+                   temperature=0.7, u_min=bounds[0], u_max=bounds[1], u_init=0.1 if bounds[0] is None else 0.0,
+                   dtype=torch.float64)
+    nominal0 = ctrl.nominal.numpy().copy()
+    monkeypatch.setattr(ctrl, "_perturbations", lambda: torch.as_tensor(eps))
+    res = ctrl.plan(torch.as_tensor(x0))
+    lo = -np.inf if bounds[0] is None else bounds[0]
+    hi = np.inf if bounds[1] is None else bounds[1]
+    ref = reference_algorithm1(x0, nominal0, eps, 0.7, lo, hi)
+    np.testing.assert_allclose(res.controls.numpy(), ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(res.weights.sum(dim=1).numpy(), 1.0)
+    assert res.costs.shape == (b, n) and res.ess.shape == (b,)
+    assert torch.all((res.ess >= 1) & (res.ess <= n))
+
+
+def test_forward_returns_first_control_and_shifts_with_repeat_fill():
+    ctrl = lp.MPPI(lin_dyn, lin_cost, nu=2, horizon=4, num_samples=8, seed=0, dtype=torch.float64)
+    x = torch.zeros(1, 2, dtype=torch.float64)
+    res = ctrl.plan(x)
+    planned = res.controls.clone()
+    ctrl.shift()
+    assert torch.equal(ctrl.nominal[:, :-1], planned[:, 1:])
+    assert torch.equal(ctrl.nominal[:, -1], planned[:, -1])
+    u = ctrl(x)
+    assert u.shape == (1, 2)
+
+
+def test_plans_never_leave_the_control_box():
+    seen = []
+
+    def dyn(x, u):
+        seen.append(u.clone())
+        return x + 0.1 * u
+
+    ctrl = lp.LPMPPI(dyn, lambda x, u: ((x - 5.0) ** 2).sum(1), sigma=3.0, cutoff_hz=2.0, order=2, dt=0.05,
+                     nu=2, horizon=10, num_samples=64, batch_size=3, u_min=[-0.5, -1.0], u_max=[0.2, 1.0], seed=1)
+    x = torch.zeros(3, 2)
+    for _ in range(15):
+        u = ctrl(x)
+        assert torch.all(u >= ctrl.u_min) and torch.all(u <= ctrl.u_max)
+        assert torch.all(ctrl.nominal >= ctrl.u_min) and torch.all(ctrl.nominal <= ctrl.u_max)
+        x = x + 0.1 * u
+    allu = torch.cat(seen)
+    assert torch.all(allu >= ctrl.u_min) and torch.all(allu <= ctrl.u_max)
+    # The goal lies outside the box: the plan saturates at the upper bound.
+    assert torch.allclose(u, ctrl.u_max.expand(3, 2), atol=0.05)
+
+
+def test_same_seed_same_plan_and_different_seed_different_plan():
+    pend = lp.models.Pendulum()
+    x = torch.tensor([[2.0, 0.5]])
+
+    def make(seed):
+        return lp.LPMPPI(pend.dynamics, pend.cost, sigma=1.0, cutoff_hz=3.0, order=2, dt=0.05, nu=1, horizon=20,
+                         num_samples=64, seed=seed)
+
+    a, b, c = make(3).plan(x), make(3).plan(x), make(4).plan(x)
+    assert torch.equal(a.controls, b.controls) and torch.equal(a.costs, b.costs)
+    assert not torch.equal(a.controls, c.controls)
+
+
+def test_state_dict_round_trips_the_warm_start_and_the_random_stream():
+    pend = lp.models.Pendulum()
+    kw = dict(sigma=1.0, cutoff_hz=3.0, order=2, dt=0.05, nu=1, horizon=20, num_samples=32)
+    a = lp.LPMPPI(pend.dynamics, pend.cost, seed=0, **kw)
+    x = torch.tensor([[math.pi, 0.0]])
+    for _ in range(3):
+        x = pend.dynamics(x, a(x))
+    b = lp.LPMPPI(pend.dynamics, pend.cost, seed=99, **kw)
+    b.load_state_dict(a.state_dict())
+    assert torch.equal(a.nominal, b.nominal)
+    assert torch.equal(a(x), b(x))
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_dtype_is_kept_end_to_end(dtype):
+    pend = lp.models.Pendulum()
+    ctrl = lp.MPPI(pend.dynamics, pend.cost, nu=1, horizon=10, num_samples=16, seed=0, dtype=dtype)
+    res = ctrl.plan(torch.tensor([[1.0, 0.0]], dtype=dtype))
+    assert res.controls.dtype == dtype and res.costs.dtype == dtype and ctrl.nominal.dtype == dtype
+    other = torch.float64 if dtype == torch.float32 else torch.float32
+    with pytest.raises(ValueError, match="dtype"):
+        ctrl(torch.tensor([[1.0, 0.0]], dtype=other))
+    ctrl.to(other)
+    assert ctrl.nominal.dtype == other and ctrl(torch.tensor([[1.0, 0.0]], dtype=other)).dtype == other
+
+
+def test_nan_and_inf_costs_are_ignored_and_all_invalid_keeps_the_nominal():
+    class Model:
+        def __init__(self):
+            self.bad = "some"
+
+        def rollout(self, state, U):
+            j = (U**2).sum(dim=(2, 3))
+            if self.bad == "some":
+                j[:, ::2] = float("nan")
+                j[:, 1] = float("inf")
+            elif self.bad == "row":
+                j[0] = float("nan")
+            return j
+
+    model = Model()
+    ctrl = lp.MPPI(model=model, nu=1, horizon=5, num_samples=10, batch_size=2, seed=0, u_init=0.3)
+    res = ctrl.plan(torch.zeros(2, 1))
+    assert torch.all(res.weights[:, ::2] == 0) and torch.all(res.weights[:, 1] == 0)
+    assert torch.isinf(res.costs[:, ::2]).all()
+    assert not res.all_invalid.any()
+    model.bad = "row"
+    before = ctrl.nominal.clone()
+    res = ctrl.plan(torch.zeros(2, 1))
+    assert res.all_invalid.tolist() == [True, False]
+    assert torch.equal(ctrl.nominal[0], before[0]) and not torch.equal(ctrl.nominal[1], before[1])
+    assert res.ess[0] == 0 and torch.all(res.weights[0] == 0)
+
+
+def test_include_nominal_keeps_the_unperturbed_sequence_as_sample_zero():
+    got = {}
+
+    def model(state, U):
+        got["U"] = U.clone()
+        return (U**2).sum(dim=(2, 3))
+
+    ctrl = lp.MPPI(model=model, nu=2, horizon=6, num_samples=5, batch_size=2, include_nominal=True, u_init=0.25, seed=0)
+    ctrl.plan(torch.zeros(2, 3))
+    assert torch.all(got["U"][:, 0] == 0.25)
+    assert not torch.all(got["U"][:, 1] == 0.25)
+
+
+def test_batched_problems_with_a_pytree_state_reach_their_own_goals():
+    goals = torch.tensor([[-1.0], [0.5], [2.0]])
+
+    def dyn(x, u):
+        return {"pos": x["pos"] + 0.1 * u, "goal": x["goal"]}
+
+    def cost(x, u):
+        return ((x["pos"] - x["goal"]) ** 2).sum(1) + 1e-3 * (u**2).sum(1)
+
+    ctrl = lp.LPMPPI(dyn, cost, sigma=1.0, cutoff_hz=2.0, order=2, dt=0.1, nu=1, horizon=15, num_samples=128,
+                     batch_size=3, temperature=0.02, seed=0)
+    x = {"pos": torch.zeros(3, 1), "goal": goals}
+    tail = []
+    for t in range(60):
+        x = dyn(x, ctrl(x))
+        if t >= 40:
+            tail.append(x["pos"])
+    tail = torch.stack(tail)
+    assert torch.all((tail.mean(0) - goals).abs() < 0.1)  # every problem holds its own goal
+    assert torch.all((tail - goals).abs() < 0.5)
+
+
+def test_more_iterations_lower_the_planned_cost():
+    def costs_after(iterations):
+        ctrl = lp.MPPI(lin_dyn, lin_cost, terminal_cost=lin_terminal, nu=2, horizon=10, num_samples=32,
+                       iterations=iterations, temperature=0.5, seed=0, dtype=torch.float64)
+        x = torch.tensor([[2.0, -1.0]], dtype=torch.float64)
+        ctrl.plan(x)
+        probe = lp.MPPI(lin_dyn, lin_cost, terminal_cost=lin_terminal, nu=2, horizon=10, num_samples=1,
+                        include_nominal=True, dtype=torch.float64)
+        probe.nominal.copy_(ctrl.nominal)
+        return float(probe.plan(x).costs[0, 0])
+
+    assert costs_after(8) < 0.9 * costs_after(1)
+
+
+def pendulum_episode(ctrl, seed, steps=120):
+    pend = lp.models.Pendulum()
+    ctrl.reset(seed)
+    x = torch.tensor([[math.pi, 0.0]], dtype=ctrl.nominal.dtype)
+    costs, us = [], []
+    for _ in range(steps):
+        u = ctrl(x)
+        costs.append(float(pend.cost(x, u)))
+        us.append(u)
+        x = pend.dynamics(x, u)
+    return np.array(costs), torch.cat(us)
+
+
+PENDULUM_MEAN_COST_THRESHOLD = 2.5  # random/zero torque from the bottom scores about 9.8 per step
+PENDULUM_FINAL_COST_THRESHOLD = 0.05  # upright and still over the last 30 steps
+
+
+@pytest.mark.parametrize(
+    "sampler",
+    [
+        pytest.param(lp.White(1.0), id="MPPI"),
+        pytest.param(lp.LowPass(1.0, cutoff_hz=3.0, order=2, dt=0.05), id="LP-MPPI"),
+        pytest.param(lp.LowPass(1.0, cutoff_hz=3.0, order=2, dt=0.05, init="stationary"), id="LP-MPPI-stationary"),
+        pytest.param(lp.Colored(1.0, beta=1.0), id="ColoredMPPI"),
+        pytest.param(lp.Spline(1.0, num_knots=6), id="SCP-MPPI"),
+    ],
+)
+def test_torch_pendulum_swing_up_is_solved_over_five_seeds(sampler):
+    pend = lp.models.Pendulum()
+    ctrl = lp.MPPI(pend.dynamics, pend.cost, sampler=sampler, nu=1, horizon=30, num_samples=256,
+                   temperature=1.0, u_min=-2.0, u_max=2.0, seed=0)
+    means, finals = [], []
+    for seed in range(5):
+        costs, us = pendulum_episode(ctrl, seed)
+        means.append(costs.mean())
+        finals.append(costs[-30:].mean())
+        assert torch.all(us.abs() <= 2.0)
+    assert np.mean(means) < PENDULUM_MEAN_COST_THRESHOLD
+    assert max(finals) < PENDULUM_FINAL_COST_THRESHOLD
+
+
+def test_smppi_swings_up_the_pendulum_with_smoother_controls_than_mppi():
+    pend = lp.models.Pendulum()
+    common = dict(nu=1, horizon=30, num_samples=256, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0)
+    smppi = lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, smoothness_weight=1.0, sampler=lp.White(20.0), **common)
+    mppi = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
+    cs, us = pendulum_episode(smppi, 0, steps=150)
+    cm, um = pendulum_episode(mppi, 0, steps=150)
+    # The lifted input is slower to settle than MPPI: looser, stated thresholds (upright within ~0.5 rad).
+    assert cs.mean() < 3.0 and cs[-30:].mean() < 0.3
+    assert lp.metrics.mssd(us) < 0.5 * lp.metrics.mssd(um)
+
+
+def test_compiled_rollout_gives_the_same_costs_as_eager():
+    pend = lp.models.Pendulum()
+    kw = dict(nu=1, horizon=8, num_samples=16, seed=0, dtype=torch.float64)
+    eager = lp.MPPI(pend.dynamics, pend.cost, **kw)
+    compiled = lp.MPPI(pend.dynamics, pend.cost, compile=True, **kw)
+    x = torch.tensor([[2.0, 0.1]], dtype=torch.float64)
+    a, b = eager.plan(x), compiled.plan(x)
+    torch.testing.assert_close(a.costs, b.costs, rtol=1e-10, atol=1e-10)
+    torch.testing.assert_close(a.controls, b.controls, rtol=1e-10, atol=1e-10)
+
+
+# -- bad input ---------------------------------------------------------------------------------
+PEND = lp.models.Pendulum()
+OK = dict(nu=1, horizon=10, num_samples=8)
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(horizon=1), "horizon must be an integer >= 2, got 1"),
+        (dict(num_samples=0), "num_samples must be an integer >= 1, got 0"),
+        (dict(temperature=0.0), "temperature must be finite and > 0"),
+        (dict(u_min=1.0, u_max=-1.0), r"u_min must be <= u_max.*\[1.0\].*\[-1.0\]"),
+        (dict(u_min=[-1.0, -1.0]), r"u_min must be a scalar or have shape \(nu,\) = \(1,\)"),
+        (dict(u_min=-1.0, u_max=1.0, u_init=3.0), "u_init"),
+        (dict(iterations=0), "iterations"),
+        (dict(batch_size=0), "batch_size"),
+        (dict(u_max=torch.tensor([1.0], dtype=torch.float64)), "u_max has dtype torch.float64"),
+        (dict(sampler=lp.White([1.0, 2.0])), "sampler sigma has 2 entries but nu=1"),
+        (dict(shift_fill="mirror"), "shift_fill"),
+    ],
+)
+def test_controller_rejects_bad_parameters_with_named_error(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        lp.MPPI(PEND.dynamics, PEND.cost, **{**OK, **kwargs})
+
+
+def test_wrong_shapes_from_user_functions_name_the_expected_shape():
+    bad_cost = lp.MPPI(PEND.dynamics, lambda x, u: x, **OK)
+    with pytest.raises(ValueError, match=r"running_cost must return a tensor of shape \(M,\) = \(8,\)"):
+        bad_cost.plan(torch.zeros(1, 2))
+    bad_dyn = lp.MPPI(lambda x, u: x[:, :1], PEND.cost, **OK)
+    with pytest.raises(ValueError, match=r"dynamics must return the next state with shape \(8, 2\)"):
+        bad_dyn.plan(torch.zeros(1, 2))
+    bad_model = lp.MPPI(model=lambda s, U: U.sum(dim=(2, 3)).T, batch_size=2, **OK)
+    with pytest.raises(ValueError, match=r"costs of shape \(B, N\) = \(2, 8\), got \(8, 2\)"):
+        bad_model.plan(torch.zeros(2, 2))
+    ok = lp.MPPI(PEND.dynamics, PEND.cost, batch_size=2, **OK)
+    with pytest.raises(ValueError, match=r"B = batch_size = 2, got \(3, 2\)"):
+        ok.plan(torch.zeros(3, 2))
+
+
+def test_step_and_trajectory_forms_are_exclusive():
+    with pytest.raises(ValueError, match="not both"):
+        lp.MPPI(PEND.dynamics, PEND.cost, model=lambda s, U: None, **OK)
+    with pytest.raises(ValueError, match="needs both"):
+        lp.MPPI(PEND.dynamics, **OK)
