@@ -260,11 +260,15 @@ class MPPI(nn.Module):
         return eps
 
     def _candidates(self, eps: torch.Tensor) -> torch.Tensor:
-        """Perturbed, clipped control sequences (B, N, H, nu)."""
-        u = self.nominal.unsqueeze(1) + eps
+        """Perturbed, clipped control sequences (B, N, H, nu).
+
+        Computed time-major (memory ``(H, B, N, nu)``, as :func:`draw` lays out ``eps``), so a
+        step rollout reads each time step as one contiguous ``(M, nu)`` slice, without a copy.
+        """
+        u = self.nominal.transpose(0, 1).unsqueeze(2) + eps.movedim(-2, 0)
         if self._bounded:
             u = torch.clamp(u, self.u_min, self.u_max)
-        return u
+        return u.movedim(0, -2)
 
     def _evaluate(self, state: Any, controls: torch.Tensor) -> torch.Tensor:
         costs = self._rollout_fn(state, controls)
@@ -391,14 +395,15 @@ class SMPPI(MPPI):
             self.nominal.zero_()
 
     def _derivatives(self, eps: torch.Tensor) -> torch.Tensor:
-        v = self.nominal.unsqueeze(1) + eps
-        return torch.maximum(torch.minimum(v, self.dv_max), -self.dv_max)
+        v = self.nominal.transpose(0, 1).unsqueeze(2) + eps.movedim(-2, 0)  # time-major, see MPPI
+        return torch.maximum(torch.minimum(v, self.dv_max), -self.dv_max).movedim(0, -2)
 
     def _candidates(self, eps: torch.Tensor) -> torch.Tensor:
-        a = self.actions.unsqueeze(1) + self.dt * self._derivatives(eps)
+        d = self._derivatives(eps).movedim(-2, 0)
+        a = self.actions.transpose(0, 1).unsqueeze(2) + self.dt * d
         if self._bounded:
             a = torch.clamp(a, self.u_min, self.u_max)
-        return a
+        return a.movedim(0, -2)
 
     def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
         if self.smoothness_weight == 0:

@@ -61,11 +61,14 @@ def draw(
     Returns
     -------
     (*batch_shape, H, nu) tensor
+        A time-major view (memory laid out as ``(H, *batch_shape, nu)``), so that a rollout
+        reading one time step at a time gets contiguous slices, and the filter is a single
+        ``(H, K) @ (K, prod(batch_shape) * nu)`` matrix product.
     """
     k = horizon if mix is None else mix.shape[-1]
-    z = torch.randn((*batch_shape, k, nu), generator=generator, dtype=sigma.dtype, device=sigma.device)
-    eps = z if mix is None else torch.matmul(mix, z)
-    return eps * sigma
+    z = torch.randn((k, *batch_shape, nu), generator=generator, dtype=sigma.dtype, device=sigma.device)
+    eps = z if mix is None else (mix @ z.reshape(k, -1)).reshape(horizon, *batch_shape, nu)
+    return eps.movedim(0, -2) * sigma
 
 
 class Sampler:

@@ -1,0 +1,123 @@
+"""Planner overhead on the torch pendulum, every method measured side by side in one process.
+
+For each (N, H) case this times, round-robin so that machine load hits all alike:
+  * ``forward()`` of MPPI, LP-MPPI (zero and stationary init), ColoredMPPI, SCP-MPPI and SMPPI;
+  * the bare eager dynamics: the same H calls of ``cost`` and ``dynamics`` on M = N rows that a
+    rollout makes, with nothing else (the user's own floor);
+  * LP-MPPI with the compiled rollout (``compile=True``);
+  * ``pytorch_mppi.MPPI.command()`` (UM-ARM-Lab) on the same dynamics, N, H and dtype, if installed.
+
+Usage::
+
+    python benchmarks/overhead.py [--reps 200] [--threads 1] [--cases 1000x30 10x30] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+
+import torch
+
+import torch_lpmppi as lp
+
+
+def make_methods(pend, n, h, compile_lp):
+    common = dict(nu=1, horizon=h, num_samples=n, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0)
+    methods = {
+        "MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common),
+        "LP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), **common),
+        "LP-MPPI (stationary)": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt, init="stationary"), **common),
+        "ColoredMPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.Colored(1.0, 1.0), **common),
+        "SCP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.Spline(1.0, 6), **common),
+        "SMPPI": lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, sampler=lp.White(20.0), **common),
+    }
+    if compile_lp:
+        methods["LP-MPPI compiled"] = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), compile=True, **common)
+    return methods
+
+
+def bare_dynamics(pend, n, h):
+    """The H cost + dynamics calls of one rollout over M = N rows, nothing else."""
+    x0 = torch.tensor([[math.pi, 0.0]]).expand(n, 2).contiguous()
+    us = torch.randn(h, n, 1).unbind(0)
+
+    def run():
+        x = x0
+        total = None
+        for u in us:
+            c = pend.cost(x, u)
+            total = c if total is None else total + c
+            x = pend.dynamics(x, u)
+        return total
+
+    return run
+
+
+def pytorch_mppi_command(pend, n, h):
+    try:
+        import pytorch_mppi
+    except ImportError:
+        return None
+    ctrl = pytorch_mppi.MPPI(
+        pend.dynamics, pend.cost, nx=2, noise_sigma=torch.eye(1), num_samples=n, horizon=h, lambda_=1.0,
+        u_min=torch.tensor([-2.0]), u_max=torch.tensor([2.0]), device="cpu",
+    )
+    state = torch.tensor([math.pi, 0.0])
+    return lambda: ctrl.command(state)
+
+
+def time_round_robin(funcs: dict, reps: int, warmup: int) -> dict:
+    for f in funcs.values():
+        for _ in range(warmup):
+            f()
+    samples = {k: [] for k in funcs}
+    for _ in range(reps):
+        for k, f in funcs.items():
+            t0 = time.perf_counter()
+            f()
+            samples[k].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) * 1e3 for k, v in samples.items()}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--reps", type=int, default=200)
+    p.add_argument("--warmup", type=int, default=10)
+    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1)")
+    p.add_argument("--cases", nargs="+", default=["1000x30", "10x30"], help="NxH cases")
+    p.add_argument("--no-compile", action="store_true", help="skip the compiled rollout")
+    p.add_argument("--json", help="write the measured table to this file")
+    args = p.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    pend = lp.models.Pendulum()
+    rows = []
+    for case in args.cases:
+        n, h = (int(v) for v in case.lower().split("x"))
+        methods = make_methods(pend, n, h, not args.no_compile)
+        x = torch.tensor([[math.pi, 0.0]])
+        funcs = {name: (lambda c=c: c(x)) for name, c in methods.items()}
+        funcs["bare dynamics"] = bare_dynamics(pend, n, h)
+        peer = pytorch_mppi_command(pend, n, h)
+        if peer is not None:
+            funcs["pytorch-mppi command()"] = peer
+        t0 = time.perf_counter()
+        ms = time_round_robin(funcs, args.reps, args.warmup)
+        base, floor = ms["MPPI"], ms["bare dynamics"]
+        print(f"\n## Pendulum, N={n}, H={h}, float32, {args.threads} thread(s), median of {args.reps} "
+              f"(measured in {time.perf_counter() - t0:.0f} s)\n")
+        print("| method | ms per call | vs MPPI | vs bare dynamics |")
+        print("|---|---:|---:|---:|")
+        for name, v in ms.items():
+            print(f"| {name} | {v:.3f} | {v / base:.3f}x | {v / floor:.2f}x |")
+            rows.append(dict(N=n, H=h, method=name, ms=v, vs_mppi=v / base, vs_bare=v / floor))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(dict(threads=args.threads, reps=args.reps, torch=torch.__version__, rows=rows), fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
