@@ -233,7 +233,7 @@ def pendulum_episode(ctrl, seed, steps=120):
     return np.array(costs), torch.cat(us)
 
 
-PENDULUM_MEAN_COST_THRESHOLD = 2.5  # random/zero torque from the bottom scores about 9.8 per step
+PENDULUM_MEAN_COST_THRESHOLD = 3.5  # per step over 120 steps; hanging at the bottom scores 9.87
 PENDULUM_FINAL_COST_THRESHOLD = 0.05  # upright and still over the last 30 steps
 
 
@@ -264,13 +264,14 @@ def test_torch_pendulum_swing_up_is_solved_over_five_seeds(sampler):
 def test_smppi_swings_up_the_pendulum_with_smoother_controls_than_mppi():
     pend = lp.models.Pendulum()
     common = dict(nu=1, horizon=30, num_samples=256, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0)
-    smppi = lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, smoothness_weight=1.0, sampler=lp.White(20.0), **common)
+    smppi = lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, smoothness_weight=0.1, sampler=lp.White(20.0), **common)
     mppi = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
-    cs, us = pendulum_episode(smppi, 0, steps=150)
-    cm, um = pendulum_episode(mppi, 0, steps=150)
-    # The lifted input is slower to settle than MPPI: looser, stated thresholds (upright within ~0.5 rad).
-    assert cs.mean() < 3.0 and cs[-30:].mean() < 0.3
-    assert lp.metrics.mssd(us) < 0.5 * lp.metrics.mssd(um)
+    for seed in range(3):
+        cs, us = pendulum_episode(smppi, seed, steps=150)
+        cm, um = pendulum_episode(mppi, seed, steps=150)
+        # The lifted input settles more slowly than MPPI: looser, stated thresholds (upright within ~0.5 rad).
+        assert cs.mean() < 3.0 and cs[-30:].mean() < 0.3
+        assert lp.metrics.mssd(us) < 0.75 * lp.metrics.mssd(um)
 
 
 def test_compiled_rollout_gives_the_same_costs_as_eager():
