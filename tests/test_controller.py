@@ -331,3 +331,17 @@ def test_step_and_trajectory_forms_are_exclusive():
         lp.MPPI(PEND.dynamics, PEND.cost, model=lambda s, U: None, **OK)
     with pytest.raises(ValueError, match="needs both"):
         lp.MPPI(PEND.dynamics, **OK)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_plan_matches_cpu_plan_for_the_same_noise(monkeypatch):
+    pend = lp.models.Pendulum()
+    eps = torch.randn(2, 64, 20, 1, dtype=torch.float64)
+    plans = []
+    for device in ("cpu", "cuda"):
+        ctrl = lp.LPMPPI(pend.dynamics, pend.cost, sigma=1.0, cutoff_hz=3.0, order=2, dt=0.05, nu=1, horizon=20,
+                         num_samples=64, batch_size=2, u_min=-2, u_max=2, dtype=torch.float64, device=device, seed=0)
+        monkeypatch.setattr(ctrl, "_perturbations", lambda d=device: eps.to(d))
+        plans.append(ctrl.plan(torch.tensor([[3.0, 0.0], [1.0, 0.5]], dtype=torch.float64, device=device)).controls.cpu())
+        assert ctrl(torch.zeros(2, 2, dtype=torch.float64, device=device)).device.type == "cuda" or device == "cpu"
+    torch.testing.assert_close(plans[0], plans[1], rtol=1e-9, atol=1e-9)
