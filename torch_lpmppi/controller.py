@@ -95,7 +95,9 @@ class MPPI(nn.Module):
     dtype, device
         Of every buffer; states passed to :meth:`forward` must match (step form).
     compile : bool
-        Compile the horizon loop of the step form with ``torch.compile``.
+        Step form only: compile each optimisation round (candidates, the horizon loop through
+        the user's dynamics and cost, weights, update) with ``torch.compile``. The first call
+        pays the compilation (seconds to a minute); later calls with the same shapes reuse it.
     """
 
     def __init__(
@@ -156,9 +158,10 @@ class MPPI(nn.Module):
         else:
             if dynamics is None or running_cost is None:
                 raise ValueError("the step form needs both dynamics f(x, u) and running_cost c(x, u)")
-            self.model = StepRollout(dynamics, running_cost, terminal_cost, compile=compile)
+            self.model = StepRollout(dynamics, running_cost, terminal_cost)
             self._rollout_fn = self.model
             self.step_form = True
+        self._iteration = torch.compile(self._iterate, dynamic=False) if compile else self._iterate
 
         # -- bounds and buffers ----------------------------------------------------------
         lo = self._vector("u_min", -np.inf if u_min is None else u_min, dtype, device)
@@ -297,6 +300,22 @@ class MPPI(nn.Module):
     def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
         return None
 
+    def _iterate(self, state: Any, eps: torch.Tensor):
+        """One sample/evaluate/update round given the perturbations ``eps: (B, N, H, nu)``.
+
+        With ``compile=True`` this whole round (candidates, the rollout through the user's
+        dynamics, weights and update) is one ``torch.compile``-d graph; only the random draw
+        stays outside, so generators behave exactly as in eager mode.
+        """
+        candidates = self._candidates(eps)
+        costs = self._evaluate(state, candidates)
+        extra = self._extra_cost(candidates)
+        if extra is not None:
+            costs = costs + extra
+        costs, weights, valid = self._weights(costs)
+        self._update(weights, candidates, eps, valid)
+        return costs, weights, valid
+
     @torch.no_grad()
     def plan(self, state: Any) -> PlanResult:
         """Run ``iterations`` MPPI updates of the nominal from ``state: (B, ...)``; no shift.
@@ -309,14 +328,7 @@ class MPPI(nn.Module):
         """
         self._check_state(state)
         for _ in range(self.iterations):
-            eps = self._perturbations()
-            candidates = self._candidates(eps)
-            costs = self._evaluate(state, candidates)
-            extra = self._extra_cost(candidates)
-            if extra is not None:
-                costs = costs + extra
-            costs, weights, valid = self._weights(costs)
-            self._update(weights, candidates, eps, valid)
+            costs, weights, valid = self._iteration(state, self._perturbations())
         ess = torch.where(valid, 1.0 / (weights**2).sum(dim=1).clamp_min(1e-30), torch.zeros_like(weights[:, 0]))
         return PlanResult(self._plan_controls().clone(), costs, weights, ess, ~valid)
 

@@ -45,12 +45,9 @@ class StepRollout(nn.Module):
         ``sum_{h} c(x_{t+h}, u_{t+h})``).
     terminal_cost : callable, optional
         ``phi(x_H) -> (M,)`` on the state after the last control.
-    compile : bool
-        Compile the horizon loop with ``torch.compile`` (opt-in; the first call pays the
-        compilation, later calls with the same shapes reuse it).
     """
 
-    def __init__(self, dynamics: StepFn, running_cost: CostFn, terminal_cost: CostFn | None = None, compile: bool = False):
+    def __init__(self, dynamics: StepFn, running_cost: CostFn, terminal_cost: CostFn | None = None):
         super().__init__()
         if not callable(dynamics):
             raise ValueError(f"dynamics must be callable f(x, u) -> x_next, got {type(dynamics).__name__}")
@@ -61,15 +58,9 @@ class StepRollout(nn.Module):
         self.dynamics = dynamics
         self.running_cost = running_cost
         self.terminal_cost = terminal_cost
-        self._impl = torch.compile(self._rollout, dynamic=False) if compile else self._rollout
 
     def forward(self, state: Any, controls: torch.Tensor) -> torch.Tensor:
         """Costs ``(B, N)`` of control sequences ``controls: (B, N, H, nu)`` from ``state: (B, ...)``."""
-        return self._impl(state, controls)
-
-    rollout = forward
-
-    def _rollout(self, state: Any, controls: torch.Tensor) -> torch.Tensor:
         b, n, h, nu = controls.shape
         m = b * n
         x = expand_state(state, n)
@@ -87,6 +78,8 @@ class StepRollout(nn.Module):
             _check_cost(c, m, "terminal_cost")
             total = total + c
         return total.reshape(b, n)
+
+    rollout = forward
 
 
 def _check_cost(c: Any, m: int, name: str) -> None:
