@@ -1,0 +1,433 @@
+"""The one engine behind every tuning and grid evaluation: Optuna studies on a storage URL.
+
+A *plan* is a list of :class:`TuneTask` (an Optuna TPE study that must reach exactly
+``n_trials`` COMPLETE trials) and :class:`GridTask` (a fixed list of keys, e.g.
+``(env, method, H, N, seed)``, each evaluated exactly once, stored as one Optuna trial whose
+user attribute ``key`` identifies it). Any number of workers, in local processes
+(:func:`run_plan` with ``workers=K``) or on other machines sharing the storage (any SQLAlchemy
+URL), run the same plan:
+
+- tuning: before each trial a worker counts COMPLETE + RUNNING trials and asks for a new one only
+  below the quota; after ``ask`` it recounts the trials numbered before its own and, in the rare
+  race where the quota was filled meanwhile, fails its trial (user attribute ``surplus``) without
+  evaluating it, so exactly ``n_trials`` trials complete;
+- grid: missing keys are enqueued as WAITING trials; a worker claims one atomically (WAITING ->
+  RUNNING in a storage transaction); if another trial of the same key is COMPLETE, or RUNNING
+  with a lower number, the claim is dropped (user attribute ``duplicate_of``), so each key
+  completes once; COMPLETE keys are never redone;
+- a killed worker leaves RUNNING trials whose heartbeat stops; after ``grace_period`` seconds any
+  worker fails them (``optuna.storages.fail_stale_trials``) and the work is redone (a new tuning
+  trial; the grid key is enqueued again). Finished trials are never lost.
+
+Plans are built in every worker process from ``(factory, args)`` where ``factory`` is an
+importable ``"module:function"`` returning a :class:`Plan`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import logging
+import math
+import os
+import socket
+import threading
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Sequence
+
+__all__ = ["TuneTask", "GridTask", "Plan", "open_storage", "run_plan", "run_worker", "prepare",
+           "key_string", "best_trial", "grid_trials", "default_storage_url"]
+
+
+def key_string(key: Mapping[str, Any]) -> str:
+    """Canonical JSON of a grid key (sorted fields), the identity of a grid trial."""
+    return json.dumps(dict(key), sort_keys=True, separators=(",", ":"))
+
+
+@dataclass
+class TuneTask:
+    """Maximise ``objective(params)`` with TPE until ``n_trials`` trials are COMPLETE.
+
+    Attributes
+    ----------
+    study_name : str
+    n_trials : int
+    space : {name: (kind, low, high, log)}
+        See :func:`experiments.methods.search_space`.
+    objective : ``params -> (value, user_attrs)``
+    sampler_seed : int
+    startup_trials : int
+        Random trials before TPE starts modelling.
+    label : str
+        For progress bars.
+    """
+
+    study_name: str
+    n_trials: int
+    space: dict
+    objective: Callable[[dict], tuple[float, dict]]
+    sampler_seed: int = 0
+    startup_trials: int = 10
+    label: str = ""
+
+
+@dataclass
+class GridTask:
+    """Evaluate ``evaluate(key, storage) -> (value, user_attrs)`` once for every key.
+
+    Runs after every :class:`TuneTask` of its plan is finished (it may read their best trials).
+    """
+
+    study_name: str
+    keys: list[dict]
+    evaluate: Callable[[dict, Any], tuple[float, dict]]
+    label: str = ""
+
+
+@dataclass
+class Plan:
+    tune: list[TuneTask] = field(default_factory=list)
+    grid: list[GridTask] = field(default_factory=list)
+
+
+def _quiet_optuna() -> None:
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+
+def default_storage_url(out_dir: str) -> str:
+    """``sqlite:///<absolute out_dir>/optuna.db``."""
+    return "sqlite:///" + os.path.abspath(os.path.join(out_dir, "optuna.db"))
+
+
+def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120):
+    """An ``optuna.storages.RDBStorage`` with heartbeats (so killed workers' trials can be failed).
+
+    SQLite connections wait up to 120 s for a lock, so several local workers can share a file.
+    """
+    import optuna
+
+    _quiet_optuna()
+    warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed to be used with Study.optimize")
+    hb = int(heartbeat_interval)
+    gp = int(grace_period)
+    if hb < 1 or gp <= hb:
+        raise ValueError(f"need heartbeat_interval >= 1 and grace_period > heartbeat_interval, got {hb} and {gp}")
+    sqlite = url.startswith("sqlite")
+    engine_kwargs = {"connect_args": {"timeout": 120}} if sqlite else {}
+    storage = optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=hb, grace_period=gp)
+    if sqlite:
+        # WAL journal + synchronous=NORMAL: a commit costs no fsync, readers do not block the writer;
+        # a killed process loses nothing that was committed.
+        import sqlalchemy
+
+        def _pragmas(dbapi_conn, _record):
+            cur = dbapi_conn.cursor()
+            cur.execute("PRAGMA journal_mode=WAL")
+            cur.execute("PRAGMA synchronous=NORMAL")
+            cur.close()
+
+        sqlalchemy.event.listen(storage.engine, "connect", _pragmas)
+        storage.engine.dispose()
+    return storage
+
+
+class _Heartbeat:
+    """Records the trial's heartbeat now and every ``interval`` seconds in a thread."""
+
+    def __init__(self, storage, trial_id: int):
+        self.storage, self.trial_id = storage, trial_id
+        self.interval = storage.get_heartbeat_interval() or 30
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+
+    def _loop(self):
+        while not self._stop.wait(self.interval):
+            try:
+                self.storage.record_heartbeat(self.trial_id)
+            except Exception:  # a transient storage error must not kill the evaluation
+                pass
+
+    def __enter__(self):
+        self.storage.record_heartbeat(self.trial_id)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+
+def _worker_tag() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _load_study(storage, name: str, sampler=None):
+    import optuna
+
+    return optuna.load_study(study_name=name, storage=storage, sampler=sampler)
+
+
+def prepare(plan: Plan, storage) -> None:
+    """Create every study (idempotent), fail stale RUNNING trials and enqueue missing grid keys."""
+    import optuna
+
+    for task in plan.tune:
+        st = optuna.create_study(study_name=task.study_name, storage=storage, direction="maximize", load_if_exists=True)
+        optuna.storages.fail_stale_trials(st)
+    for task in plan.grid:
+        st = optuna.create_study(study_name=task.study_name, storage=storage, direction="maximize", load_if_exists=True)
+        optuna.storages.fail_stale_trials(st)
+        _enqueue_missing(st, task)
+
+
+def _enqueue_missing(study, task: GridTask) -> int:
+    from optuna.trial import TrialState
+
+    live = {t.user_attrs.get("key") for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING, TrialState.WAITING))}
+    n = 0
+    for key in task.keys:
+        ks = key_string(key)
+        if ks not in live:
+            study.enqueue_trial({}, user_attrs={"key": ks})
+            n += 1
+    return n
+
+
+def best_trial(storage, study_name: str):
+    """The COMPLETE trial with the largest value (lowest number on ties)."""
+    from optuna.trial import TrialState
+
+    trials = _load_study(storage, study_name).get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    if not trials:
+        raise ValueError(f"study {study_name!r} has no COMPLETE trial")
+    return max(trials, key=lambda t: (t.value, -t.number))
+
+
+def grid_trials(storage, study_name: str) -> dict[str, Any]:
+    """``{key string: COMPLETE trial}``, the lowest-numbered COMPLETE trial of each key."""
+    from optuna.trial import TrialState
+
+    out = {}
+    for t in _load_study(storage, study_name).get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        out.setdefault(t.user_attrs["key"], t)
+    return out
+
+
+# -- the worker ---------------------------------------------------------------------------------
+class _Orphaned(Exception):
+    pass
+
+
+def _check_parent(parent_pid: int | None) -> None:
+    if parent_pid is not None and os.getppid() != parent_pid:
+        raise _Orphaned()
+
+
+def _tune_counts(study) -> tuple[int, int]:
+    from optuna.trial import TrialState
+
+    trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
+    done = sum(t.state == TrialState.COMPLETE for t in trials)
+    return done, len(trials) - done
+
+
+def _run_tune_trial(task: TuneTask, storage, worker_index: int) -> bool:
+    """Run one trial of ``task`` if its quota allows; True if a trial was evaluated."""
+    import optuna
+    from optuna.trial import TrialState
+
+    from experiments.methods import suggest_params
+
+    base = _load_study(storage, task.study_name)
+    n_existing = len(base.get_trials(deepcopy=False))
+    seed = (task.sampler_seed * 1_000_003 + worker_index * 10_007 + n_existing) % (2**31)
+    sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=task.startup_trials, constant_liar=True)
+    study = _load_study(storage, task.study_name, sampler=sampler)
+    trial = study.ask()
+    with _Heartbeat(storage, trial._trial_id):
+        trial.set_user_attr("worker", _worker_tag())
+        ahead = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
+                 if t.number < trial.number]
+        if len(ahead) >= task.n_trials:
+            trial.set_user_attr("surplus", True)
+            study.tell(trial, state=TrialState.FAIL)
+            return False
+        params = suggest_params(trial, task.space)
+        try:
+            value, attrs = task.objective(params)
+            if not math.isfinite(value):
+                raise ValueError(f"objective returned {value!r}")
+        except BaseException as err:
+            trial.set_user_attr("error", repr(err)[:2000])
+            study.tell(trial, state=TrialState.FAIL)
+            raise
+        trial.set_user_attr("result", attrs)
+        study.tell(trial, value)
+    return True
+
+
+def _claim(study, storage, trial) -> bool:
+    from optuna.exceptions import UpdateFinishedTrialError
+    from optuna.trial import TrialState
+
+    try:
+        if not storage.set_trial_state_values(trial._trial_id, state=TrialState.RUNNING):
+            return False
+    except UpdateFinishedTrialError:
+        return False
+    storage.record_heartbeat(trial._trial_id)
+    storage.set_trial_user_attr(trial._trial_id, "worker", _worker_tag())
+    ks = trial.user_attrs.get("key")
+    for other in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING)):
+        if other.number != trial.number and other.user_attrs.get("key") == ks and (
+            other.state == TrialState.COMPLETE or other.number < trial.number
+        ):
+            storage.set_trial_user_attr(trial._trial_id, "duplicate_of", other.number)
+            storage.set_trial_state_values(trial._trial_id, state=TrialState.FAIL)
+            return False
+    return True
+
+
+def _run_grid_trial(task: GridTask, study, storage, trial) -> None:
+    from optuna.trial import TrialState
+
+    key = json.loads(trial.user_attrs["key"])
+    with _Heartbeat(storage, trial._trial_id):
+        try:
+            value, attrs = task.evaluate(key, storage)
+            if not math.isfinite(value):
+                raise ValueError(f"evaluation of {key} returned {value!r}")
+        except BaseException as err:
+            storage.set_trial_user_attr(trial._trial_id, "error", repr(err)[:2000])
+            storage.set_trial_state_values(trial._trial_id, state=TrialState.FAIL)
+            raise
+        storage.set_trial_user_attr(trial._trial_id, "result", attrs)
+        storage.set_trial_state_values(trial._trial_id, state=TrialState.COMPLETE, values=[float(value)])
+
+
+def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | None = None, progress: bool = True,
+               parent_pid: int | None = None) -> None:
+    """Work on ``plan`` until every tuning study has its trials and every grid key is COMPLETE.
+
+    Safe to run concurrently in any number of processes on one storage. ``parent_pid``: stop when
+    that process is gone (local workers of a killed ``run``).
+    """
+    import optuna
+    import torch
+    from optuna.trial import TrialState
+    from tqdm.auto import tqdm
+
+    torch.set_num_threads(1)
+    _quiet_optuna()
+    poll = float(poll_s if poll_s is not None else max(1.0, storage.get_heartbeat_interval() / 2))
+
+    # -- tuning --------------------------------------------------------------------------------
+    total = sum(t.n_trials for t in plan.tune)
+    with tqdm(total=total, desc=f"tuning [w{worker_index}]", disable=not progress or not plan.tune,
+              position=worker_index, leave=False) as bar:
+        while True:
+            _check_parent(parent_pid)
+            open_task, finished, done_total = None, True, 0
+            for task in plan.tune:
+                st = _load_study(storage, task.study_name)
+                done, running = _tune_counts(st)
+                done_total += min(done, task.n_trials)
+                if done < task.n_trials:
+                    finished = False
+                    if open_task is None and done + running < task.n_trials:
+                        open_task = task
+            bar.n = done_total
+            bar.refresh()
+            if finished:
+                break
+            if open_task is not None:
+                bar.set_postfix_str(open_task.label or open_task.study_name)
+                _run_tune_trial(open_task, storage, worker_index)
+            else:  # others are running the last trials; fail them if their worker died
+                time.sleep(poll)
+                for task in plan.tune:
+                    optuna.storages.fail_stale_trials(_load_study(storage, task.study_name))
+
+    # -- grid ----------------------------------------------------------------------------------
+    for task in plan.grid:
+        study = _load_study(storage, task.study_name)
+        wanted = {key_string(k) for k in task.keys}
+        with tqdm(total=len(wanted), desc=f"{task.label or 'grid'} [w{worker_index}]", disable=not progress,
+                  position=worker_index, leave=False) as bar:
+            while True:
+                _check_parent(parent_pid)
+                trials = study.get_trials(deepcopy=False)
+                done = {t.user_attrs.get("key") for t in trials if t.state == TrialState.COMPLETE} & wanted
+                bar.n = len(done)
+                bar.refresh()
+                if len(done) == len(wanted):
+                    break
+                claimed, todo = None, wanted - done
+                for t in trials:
+                    if t.state == TrialState.WAITING and t.user_attrs.get("key") in todo and _claim(study, storage, t):
+                        claimed = t
+                        break
+                if claimed is not None:
+                    _run_grid_trial(task, study, storage, claimed)
+                    continue
+                live = {t.user_attrs.get("key") for t in trials if t.state in (TrialState.RUNNING, TrialState.WAITING)}
+                if todo - live:
+                    _enqueue_missing(study, task)  # keys whose trial failed (stale worker)
+                    continue
+                time.sleep(poll)
+                optuna.storages.fail_stale_trials(study)
+
+
+def build_plan(factory: str, args: Mapping[str, Any]) -> Plan:
+    """Import ``"module:function"`` and call it with ``**args``."""
+    mod, _, fn = factory.partition(":")
+    return getattr(importlib.import_module(mod), fn)(**args)
+
+
+def _worker_main(factory: str, args: dict, storage_url: str, hb: int, grace: int, index: int,
+                 parent_pid: int, progress: bool) -> None:
+    storage = open_storage(storage_url, hb, grace)
+    try:
+        run_worker(build_plan(factory, args), storage, index, progress=progress, parent_pid=parent_pid)
+    except _Orphaned:
+        logging.getLogger(__name__).warning("worker %d: parent %d is gone, stopping", index, parent_pid)
+        raise SystemExit(3)
+
+
+def run_plan(factory: str, args: Mapping[str, Any], storage_url: str, *, workers: int = 1,
+             heartbeat_interval: int = 30, grace_period: int = 120, progress: bool = True) -> Plan:
+    """Prepare the studies, then run ``workers`` workers (in this process when 1) to completion.
+
+    Returns the plan (as built in this process) for collecting results.
+    """
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    storage = open_storage(storage_url, heartbeat_interval, grace_period)
+    plan = build_plan(factory, args)
+    prepare(plan, storage)
+    if workers == 1:
+        run_worker(plan, storage, 0, progress=progress)
+        return plan
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    procs = [ctx.Process(target=_worker_main, args=(factory, dict(args), storage_url, heartbeat_interval, grace_period,
+                                                    i, os.getpid(), progress)) for i in range(workers)]
+    for p in procs:
+        p.start()
+    try:
+        for p in procs:
+            p.join()
+    except BaseException:
+        for p in procs:
+            p.terminate()
+        raise
+    bad = [(i, p.exitcode) for i, p in enumerate(procs) if p.exitcode != 0]
+    if bad:
+        raise RuntimeError(f"worker(s) failed (index, exit code): {bad}; rerun the same command to resume")
+    return plan
