@@ -1,0 +1,117 @@
+"""The Optuna engine: exact trial counts with concurrent workers, no duplicate grid keys, stale trials redone."""
+
+import json
+import os
+import time
+
+import pytest
+
+optuna = pytest.importorskip("optuna")
+from optuna.trial import TrialState  # noqa: E402
+
+from experiments.engine import (GridTask, Plan, TuneTask, default_storage_url, key_string, open_storage, prepare,
+                                run_plan, run_worker)
+
+
+def _objective(sleep_s, params):
+    time.sleep(sleep_s)
+    return -(params["x"] - 0.3) ** 2, {"x_seen": params["x"]}
+
+
+def _evaluate(sleep_s, key, storage):
+    time.sleep(sleep_s)
+    return 2.0 * key["i"], {"i": key["i"]}
+
+
+def toy_plan(n_trials=6, n_keys=8, sleep_s=0.02, name="toy"):
+    """Engine factory for the tests: one TPE study (maximise -(x - 0.3)^2) and a grid of ``n_keys`` keys."""
+    from functools import partial
+
+    tune = TuneTask(f"{name}-tune", n_trials, {"x": ("float", 0.0, 1.0, False)}, partial(_objective, sleep_s),
+                    sampler_seed=1, startup_trials=2)
+    grid = GridTask(f"{name}-grid", [{"i": i} for i in range(n_keys)], partial(_evaluate, sleep_s))
+    return Plan([tune], [grid])
+
+
+def _states(storage, name):
+    st = optuna.load_study(study_name=name, storage=storage)
+    return st.get_trials(deepcopy=False)
+
+
+def _check_exact(storage, n_trials, n_keys, name="toy"):
+    tune = _states(storage, f"{name}-tune")
+    assert sum(t.state == TrialState.COMPLETE for t in tune) == n_trials
+    assert not [t for t in tune if t.state in (TrialState.RUNNING, TrialState.WAITING)]
+    for t in tune:
+        if t.state == TrialState.COMPLETE:
+            assert t.value == pytest.approx(-(t.params["x"] - 0.3) ** 2)
+    grid = _states(storage, f"{name}-grid")
+    done = [t.user_attrs["key"] for t in grid if t.state == TrialState.COMPLETE]
+    assert sorted(done) == sorted(key_string({"i": i}) for i in range(n_keys))  # every key once, no duplicate
+    for t in grid:
+        if t.state == TrialState.COMPLETE:
+            assert t.value == 2.0 * json.loads(t.user_attrs["key"])["i"]
+    return tune, grid
+
+
+def test_two_worker_processes_run_exactly_the_requested_trials(tmp_path):
+    url = default_storage_url(str(tmp_path))
+    args = dict(n_trials=10, n_keys=12, sleep_s=0.05)
+    run_plan(f"{__name__}:toy_plan", args, url, workers=2, heartbeat_interval=1, grace_period=5, progress=False)
+    storage = open_storage(url, 1, 5)
+    tune, grid = _check_exact(storage, 10, 12)
+    # Rerunning a finished study adds nothing.
+    n_before = len(tune) + len(grid)
+    run_plan(f"{__name__}:toy_plan", args, url, workers=1, heartbeat_interval=1, grace_period=5, progress=False)
+    assert len(_states(storage, "toy-tune")) + len(_states(storage, "toy-grid")) == n_before
+
+
+def test_stale_running_trials_are_failed_and_redone(tmp_path):
+    url = default_storage_url(str(tmp_path))
+    storage = open_storage(url, 1, 2)
+    plan = toy_plan(n_trials=3, n_keys=3, sleep_s=0.0)
+    prepare(plan, storage)
+    # A "killed worker": one tuning trial and one grid trial left RUNNING with a heartbeat that stops.
+    tune_study = optuna.load_study(study_name="toy-tune", storage=storage)
+    dead = tune_study.ask()
+    dead.suggest_float("x", 0.0, 1.0)
+    storage.record_heartbeat(dead._trial_id)
+    grid_study = optuna.load_study(study_name="toy-grid", storage=storage)
+    waiting = grid_study.get_trials(deepcopy=False, states=(TrialState.WAITING,))[0]
+    assert storage.set_trial_state_values(waiting._trial_id, TrialState.RUNNING)
+    storage.record_heartbeat(waiting._trial_id)
+    t0 = time.time()
+    run_worker(plan, storage, progress=False, poll_s=0.5)
+    assert time.time() - t0 >= 2.0  # it had to wait out the grace period of the dead trials
+    assert storage.get_trial(dead._trial_id).state == TrialState.FAIL
+    assert storage.get_trial(waiting._trial_id).state == TrialState.FAIL
+    _check_exact(storage, 3, 3)
+
+
+def test_quota_counts_running_trials_of_other_workers(tmp_path):
+    url = default_storage_url(str(tmp_path))
+    storage = open_storage(url, 1, 2)
+    plan = toy_plan(n_trials=2, n_keys=1, sleep_s=0.0)
+    prepare(plan, storage)
+    st = optuna.load_study(study_name="toy-tune", storage=storage)
+    t = st.ask()  # a live trial of "another worker" ...
+    t.suggest_float("x", 0.0, 1.0)
+    import threading
+
+    def finish_later():
+        time.sleep(1.0)
+        st.tell(t, -1.0)
+
+    th = threading.Thread(target=finish_later)
+    th.start()
+    run_worker(plan, storage, progress=False, poll_s=0.2)
+    th.join()
+    trials = _states(storage, "toy-tune")
+    assert len(trials) == 2 and all(x.state == TrialState.COMPLETE for x in trials)  # the worker ran only 1
+
+
+def test_storage_settings_are_checked(tmp_path):
+    with pytest.raises(ValueError, match="grace_period"):
+        open_storage(default_storage_url(str(tmp_path)), 5, 5)
+    with pytest.raises(ValueError, match="workers"):
+        run_plan(f"{__name__}:toy_plan", {}, default_storage_url(str(tmp_path)), workers=0)
