@@ -218,7 +218,7 @@ def _evaluate(cfg: GymConfig, runners: _Runners, cache: dict, key: dict, storage
              "ms_per_step": float(np.mean(res.plan_ms)), "median_ms": float(np.median(res.plan_ms)),
              "steps": int(len(res.rewards)), "terminated": bool(res.terminated), "params": params}
     if cfg.store_actions:
-        attrs["actions"] = np.round(np.asarray(res.actions, dtype=np.float64), 6).tolist()
+        attrs["actions"] = np.asarray(res.actions, dtype=np.float64).tolist()
     return float(res.total_return), attrs
 
 
