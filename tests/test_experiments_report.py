@@ -1,0 +1,128 @@
+"""Reports render from small fixture tables; numbers match hand computations."""
+
+import json
+import os
+import re
+
+import numpy as np
+import pytest
+
+pd = pytest.importorskip("pandas")
+pytest.importorskip("matplotlib")
+
+from experiments.report import improvement_pct, markdown_table, render_report, reward_grid  # noqa: E402
+from experiments.studies.overhead import summarize  # noqa: E402
+
+# Mean returns per (method, H, N) of the fixture; two seeds at mean +- 1.
+MEANS = {
+    "LP-MPPI": {(5, 10): -50.0, (5, 30): -40.0, (10, 10): -30.0, (10, 30): -20.0},
+    "MPPI": {(5, 10): -100.0, (5, 30): -40.0, (10, 10): -25.0, (10, 30): -40.0},
+    "ColoredMPPI": {(5, 10): -60.0, (5, 30): -50.0, (10, 10): -30.0, (10, 30): -10.0},
+}
+
+
+def _write(folder, study, df=None, files=None):
+    os.makedirs(folder, exist_ok=True)
+    with open(os.path.join(folder, "config.json"), "w") as f:
+        json.dump({"study": study, "preset": "smoke", "config": {}}, f)
+    if df is not None:
+        df.to_csv(os.path.join(folder, files or "results.csv"), index=False)
+
+
+def _gym_table():
+    rows = []
+    for m, cells in MEANS.items():
+        for (h, n), mean in cells.items():
+            for seed, d in enumerate((-1.0, 1.0)):
+                rows.append(dict(study="gym", env="Toy-v0", method=m, horizon=h, num_samples=n, seed=seed, episode=seed,
+                                 **{"return": mean + d}, mssd=0.1, msgfd=0.01, ms_per_step=1.0))
+    return pd.DataFrame(rows)
+
+
+def _md_grid(text, title):
+    """Parse the Markdown table following ``title`` into {(H, N): value}."""
+    rest = text.split(title, 1)[1]
+    block = rest[rest.index("\n|") + 1:].split("\n\n")[0].strip().splitlines()
+    cols = [int(c) for c in block[0].strip("|").split("|")[1:]]
+    out = {}
+    for line in block[2:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        for n, v in zip(cols, cells[1:]):
+            out[(int(cells[0]), n)] = float(v)
+    return out
+
+
+def test_gym_report_heatmaps_and_improvements(tmp_path):
+    df = _gym_table()
+    _write(tmp_path / "gym", "gym", df)
+    files = render_report(str(tmp_path / "gym"))
+    png, md = files
+    assert os.path.getsize(png) > 10_000
+    text = open(md).read()
+    ref = _md_grid(text, "LP-MPPI mean return (rows H, columns N):")
+    assert ref == pytest.approx(MEANS["LP-MPPI"], rel=1e-3)
+    for base in ("MPPI", "ColoredMPPI"):
+        got = _md_grid(text, f"Improvement over {base} [%]")
+        want = {k: 100 * (MEANS["LP-MPPI"][k] - v) / abs(v) for k, v in MEANS[base].items()}
+        assert got == pytest.approx(want, rel=1e-3, abs=1e-3)
+    # Hand values: -50 vs -100 is +50 %, -30 vs -25 is -20 %, -20 vs -10 is -100 %.
+    assert _md_grid(text, "Improvement over MPPI [%]")[(5, 10)] == pytest.approx(50.0)
+    assert _md_grid(text, "Improvement over MPPI [%]")[(10, 10)] == pytest.approx(-20.0)
+    assert _md_grid(text, "Improvement over ColoredMPPI [%]")[(10, 30)] == pytest.approx(-100.0)
+    assert "mean +" in text or "mean -" in text
+
+
+def test_reward_grid_and_improvement_pct():
+    g = reward_grid(_gym_table(), "Toy-v0", "MPPI")
+    assert list(g.index) == [5, 10] and list(g.columns) == [10, 30]
+    assert g.loc[5, 10] == -100.0 and g.loc[10, 30] == -40.0
+    imp = improvement_pct(pd.Series([-50.0, 12.0]), pd.Series([-100.0, 10.0]))
+    assert list(imp) == pytest.approx([50.0, 20.0])
+
+
+def test_smoothness_report_table_and_figure(tmp_path):
+    rng = np.random.default_rng(0)
+    rows = []
+    os.makedirs(tmp_path / "actions")
+    for m, mssd in (("MPPI", [2.0, 4.0]), ("LP-MPPI", [0.3, 0.5])):
+        for seed in range(2):
+            rows.append(dict(env="Toy-v0", method=m, horizon=15, num_samples=100, seed=seed, **{"return": -1.0},
+                             mssd=mssd[seed], msgfd=mssd[seed] / 10))
+            np.save(tmp_path / "actions" / f"Toy-v0__{m}__H15__N100__seed{seed}.npy", rng.uniform(-1, 1, (40, 3)))
+    _write(tmp_path, "smoothness", pd.DataFrame(rows))
+    files = render_report(str(tmp_path), str(tmp_path / "rep"))
+    text = open(files[0]).read()
+    assert re.search(r"\| MPPI \| 3 \+- 1 \| 0\.3 \+- 0\.1 \|", text)
+    assert re.search(r"\| LP-MPPI \| 0\.4 \+- 0\.1 \| 0\.04 \+- 0\.01 \|", text)
+    assert files[1].endswith("_controls.png") and os.path.getsize(files[1]) > 10_000
+
+
+def test_overhead_summary_and_report(tmp_path):
+    raw = pd.DataFrame([dict(env="car", horizon=30, num_samples=10, method=m, round=0, step=i, plan_ms=v)
+                        for m, vals in (("MPPI", [1.0, 2.0, 3.0]), ("LP-MPPI", [1.0, 2.1, 9.0]), ("SMPPI", [3.0, 3.0, 3.0]))
+                        for i, v in enumerate(vals)])
+    s = summarize(raw).set_index("method")
+    assert s.loc["MPPI", "median_ms"] == 2.0 and s.loc["LP-MPPI", "relative_pct"] == pytest.approx(5.0)
+    assert s.loc["SMPPI", "relative_pct"] == pytest.approx(50.0)
+    _write(tmp_path, "overhead", summarize(raw), "overhead_summary.csv")
+    text = open(render_report(str(tmp_path))[0]).read()
+    assert "| car (H=30, N=10) | 2 ms (+0.0%) | 2.1 ms (+5.0%) | 3 ms (+50.0%) |" in text
+    assert text.index("MPPI") < text.index("LP-MPPI")  # MPPI (the reference) first
+
+
+def test_report_of_a_folder_of_studies_and_cli(tmp_path):
+    _write(tmp_path / "gym-a", "gym", _gym_table())
+    _write(tmp_path / "gym-b", "gym", _gym_table())
+    from experiments.cli import main
+
+    assert main(["report", str(tmp_path)]) == 0
+    names = sorted(os.listdir(tmp_path / "report"))
+    assert names == ["README.md", "gym-a.md", "gym-a_heatmaps.png", "gym-b.md", "gym-b_heatmaps.png"]
+    with pytest.raises(ValueError, match="neither a study results folder"):
+        render_report(str(tmp_path / "report"))
+    with pytest.raises(ValueError, match="does not exist"):
+        render_report(str(tmp_path / "missing"))
+
+
+def test_markdown_table():
+    assert markdown_table(["a", "b"], [[1, 0.5], ["x", float("nan")]]) == "| a | b |\n|---|---|\n| 1 | 0.5 |\n| x | nan |\n"
