@@ -51,6 +51,9 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--out", metavar="DIR", help="results folder (default results/<study>-<preset>)")
     run.add_argument("--set", dest="overrides", type=_override, action="append", default=[], metavar="KEY=VALUE",
                      help="override a config field; VALUE is JSON (e.g. --set tune_trials=20 --set 'horizons=[5,10]')")
+    run.add_argument("--fail-running", action="store_true",
+                     help="on resume, fail the RUNNING trials of a killed run at once instead of after the heartbeat "
+                          "grace period (only when no other worker uses the storage)")
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
 
     rep = sub.add_parser("report", help="render figures and Markdown tables of results folders")
@@ -88,11 +91,13 @@ def main(argv=None) -> int:
 
     overrides = dict(args.overrides)
     try:
-        make_config(args.study, args.preset, args.env, args.method, overrides)  # validate before any work
+        cfg = make_config(args.study, args.preset, args.env, args.method, overrides)  # validate before any work
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    print(f"{args.study} ({args.preset}): budget {json.dumps(cfg.budget())}", file=sys.stderr)
     out, table = run_study(args.study, args.preset, envs=args.env, methods=args.method, overrides=overrides,
-                           storage=args.storage, workers=args.workers, out=args.out, progress=not args.no_progress)
+                           storage=args.storage, workers=args.workers, out=args.out, progress=not args.no_progress,
+                           fail_running=args.fail_running)
     print(f"results in {out} ({len(table)} rows); render with: python -m experiments report {out}")
     return 0

@@ -172,17 +172,27 @@ def _load_study(storage, name: str, sampler=None):
     return optuna.load_study(study_name=name, storage=storage, sampler=sampler)
 
 
-def prepare(plan: Plan, storage) -> None:
-    """Create every study (idempotent), fail stale RUNNING trials and enqueue missing grid keys."""
-    import optuna
+def prepare(plan: Plan, storage, fail_running: bool = False) -> None:
+    """Create every study (idempotent), fail stale RUNNING trials and enqueue missing grid keys.
 
-    for task in plan.tune:
+    ``fail_running``: fail *every* RUNNING trial now instead of waiting for its heartbeat to go
+    stale; only when no other worker is alive on this storage.
+    """
+    import optuna
+    from optuna.exceptions import UpdateFinishedTrialError
+    from optuna.trial import TrialState
+
+    for task in [*plan.tune, *plan.grid]:
         st = optuna.create_study(study_name=task.study_name, storage=storage, direction="maximize", load_if_exists=True)
         optuna.storages.fail_stale_trials(st)
-    for task in plan.grid:
-        st = optuna.create_study(study_name=task.study_name, storage=storage, direction="maximize", load_if_exists=True)
-        optuna.storages.fail_stale_trials(st)
-        _enqueue_missing(st, task)
+        if fail_running:
+            for t in st.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+                try:
+                    storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
+                except UpdateFinishedTrialError:
+                    pass
+        if isinstance(task, GridTask):
+            _enqueue_missing(st, task)
 
 
 def _enqueue_missing(study, task: GridTask) -> int:
@@ -400,8 +410,11 @@ def _worker_main(factory: str, args: dict, storage_url: str, hb: int, grace: int
 
 
 def run_plan(factory: str, args: Mapping[str, Any], storage_url: str, *, workers: int = 1,
-             heartbeat_interval: int = 30, grace_period: int = 120, progress: bool = True) -> Plan:
+             heartbeat_interval: int = 30, grace_period: int = 120, progress: bool = True,
+             fail_running: bool = False) -> Plan:
     """Prepare the studies, then run ``workers`` workers (in this process when 1) to completion.
+
+    ``fail_running``: see :func:`prepare`.
 
     Returns the plan (as built in this process) for collecting results.
     """
@@ -409,7 +422,7 @@ def run_plan(factory: str, args: Mapping[str, Any], storage_url: str, *, workers
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     storage = open_storage(storage_url, heartbeat_interval, grace_period)
     plan = build_plan(factory, args)
-    prepare(plan, storage)
+    prepare(plan, storage, fail_running)
     if workers == 1:
         run_worker(plan, storage, 0, progress=progress)
         return plan

@@ -52,8 +52,11 @@ def _hide_password(url: str) -> str:
 
 
 def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, overrides=None, storage: str | None = None,
-              workers: int = 1, out: str | None = None, progress: bool = True):
+              workers: int = 1, out: str | None = None, progress: bool = True, fail_running: bool = False):
     """Run (or resume) ``study``; returns ``(out_dir, table)``.
+
+    ``fail_running``: fail the RUNNING trials left by a killed run at once rather than after
+    their heartbeat's grace period (only when no other worker uses the storage).
 
     Writes ``config.json`` (study, preset, config, storage, budget) next to the results; an
     existing ``config.json`` with a different config is an error (use another ``out``).
@@ -86,7 +89,7 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
         _, summary = run_overhead(cfg, out, progress)
         return out, summary
     run_plan(FACTORIES[study], {"config": cfg.to_dict()}, url, workers=workers, heartbeat_interval=cfg.heartbeat_interval,
-             grace_period=cfg.grace_period, progress=progress)
+             grace_period=cfg.grace_period, progress=progress, fail_running=fail_running)
     from experiments.studies.gym import collect
 
     table = collect(cfg, open_storage(url, cfg.heartbeat_interval, cfg.grace_period), out)

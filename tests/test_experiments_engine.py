@@ -115,3 +115,20 @@ def test_storage_settings_are_checked(tmp_path):
         open_storage(default_storage_url(str(tmp_path)), 5, 5)
     with pytest.raises(ValueError, match="workers"):
         run_plan(f"{__name__}:toy_plan", {}, default_storage_url(str(tmp_path)), workers=0)
+
+
+def test_fail_running_frees_a_killed_runs_trials_at_once(tmp_path):
+    url = default_storage_url(str(tmp_path))
+    storage = open_storage(url, 5, 60)
+    plan = toy_plan(n_trials=2, n_keys=2, sleep_s=0.0)
+    prepare(plan, storage)
+    st = optuna.load_study(study_name="toy-tune", storage=storage)
+    dead = st.ask()
+    dead.suggest_float("x", 0.0, 1.0)
+    storage.record_heartbeat(dead._trial_id)  # fresh heartbeat: not stale for 60 s
+    t0 = time.time()
+    run_plan(f"{__name__}:toy_plan", dict(n_trials=2, n_keys=2, sleep_s=0.0), url, workers=1, heartbeat_interval=5,
+             grace_period=60, progress=False, fail_running=True)
+    assert time.time() - t0 < 30
+    assert storage.get_trial(dead._trial_id).state == TrialState.FAIL
+    _check_exact(storage, 2, 2)
