@@ -364,33 +364,48 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
                     optuna.storages.fail_stale_trials(_load_study(storage, task.study_name))
 
     # -- grid ----------------------------------------------------------------------------------
-    for task in plan.grid:
-        study = _load_study(storage, task.study_name)
-        wanted = {key_string(k) for k in task.keys}
-        with tqdm(total=len(wanted), desc=f"{task.label or 'grid'} [w{worker_index}]", disable=not progress,
-                  position=worker_index, leave=False) as bar:
-            while True:
-                _check_parent(parent_pid)
-                trials = study.get_trials(deepcopy=False)
-                done = {t.user_attrs.get("key") for t in trials if t.state == TrialState.COMPLETE} & wanted
-                bar.n = len(done)
-                bar.refresh()
-                if len(done) == len(wanted):
-                    break
-                claimed, todo = None, wanted - done
-                for t in trials:
-                    if t.state == TrialState.WAITING and t.user_attrs.get("key") in todo and _claim(study, storage, t):
-                        claimed = t
-                        break
-                if claimed is not None:
-                    _run_grid_trial(task, study, storage, claimed)
+    # All grid tasks at once: a worker takes the first claimable key of the first unfinished
+    # task and only waits when every unfinished key is RUNNING elsewhere.
+    studies = {task.study_name: _load_study(storage, task.study_name) for task in plan.grid}
+    wanted = {task.study_name: {key_string(k) for k in task.keys} for task in plan.grid}
+    finished: set[str] = set()
+    with tqdm(total=sum(len(w) for w in wanted.values()), desc=f"evaluation [w{worker_index}]",
+              disable=not progress or not plan.grid, position=worker_index, leave=False) as bar:
+        while True:
+            _check_parent(parent_pid)
+            progressed, n_done = False, 0
+            for task in plan.grid:
+                name, study = task.study_name, studies[task.study_name]
+                if name in finished:
+                    n_done += len(wanted[name])
                     continue
+                trials = study.get_trials(deepcopy=False)
+                done = {t.user_attrs.get("key") for t in trials if t.state == TrialState.COMPLETE} & wanted[name]
+                n_done += len(done)
+                if len(done) == len(wanted[name]):
+                    finished.add(name)
+                    continue
+                todo = wanted[name] - done
+                claimed = next((t for t in trials if t.state == TrialState.WAITING and t.user_attrs.get("key") in todo
+                                and _claim(study, storage, t)), None)
+                if claimed is not None:
+                    bar.set_postfix_str(task.label or name)
+                    _run_grid_trial(task, study, storage, claimed)
+                    progressed = True
+                    break
                 live = {t.user_attrs.get("key") for t in trials if t.state in (TrialState.RUNNING, TrialState.WAITING)}
                 if todo - live:
-                    _enqueue_missing(study, task)  # keys whose trial failed (stale worker)
-                    continue
+                    _enqueue_missing(study, task)  # keys whose trial failed (a dead worker's)
+                    progressed = True
+                    break
+            bar.n = n_done
+            bar.refresh()
+            if len(finished) == len(plan.grid):
+                break
+            if not progressed:
                 time.sleep(poll)
-                optuna.storages.fail_stale_trials(study)
+                for name in set(studies) - finished:
+                    optuna.storages.fail_stale_trials(studies[name])
 
 
 def build_plan(factory: str, args: Mapping[str, Any]) -> Plan:

@@ -203,6 +203,9 @@ def _car_problem() -> TorchProblem:
 
 
 def _torch_runner(env_id: str, problem: TorchProblem) -> EpisodeRunner:
+    if not math.isclose(float(problem.dt), get_env(env_id).dt, rel_tol=1e-9):
+        raise ValueError(f"{env_id}: the model's dt={problem.dt} differs from the registry's dt={get_env(env_id).dt}")
+
     def run(controller, steps, seed, progress):
         return run_torch_episode(env_id, problem, controller, steps, seed, progress)
 

@@ -38,10 +38,12 @@ def _check_gym_study(out, cfg):
         counts, _ = _counts(storage, tune_study_name(cfg, "Pendulum-torch", m))
         assert counts[TrialState.COMPLETE] == cfg.tune_trials
         assert counts[TrialState.RUNNING] == counts[TrialState.WAITING] == 0
-    counts, trials = _counts(storage, eval_study_name(cfg))
-    keys = [t.user_attrs["key"] for t in trials if t.state == TrialState.COMPLETE]
+    keys = []
+    for m in cfg.methods:
+        counts, trials = _counts(storage, eval_study_name(cfg, "Pendulum-torch", m))
+        keys += [t.user_attrs["key"] for t in trials if t.state == TrialState.COMPLETE]
+        assert counts[TrialState.RUNNING] == counts[TrialState.WAITING] == 0
     assert len(keys) == len(set(keys)) == len(cfg.grid_keys())
-    assert counts[TrialState.RUNNING] == counts[TrialState.WAITING] == 0
     df = pd.read_csv(os.path.join(out, "results.csv"))
     assert len(df) == len(cfg.grid_keys())
     assert not df.duplicated(["env", "method", "horizon", "num_samples", "seed"]).any()
@@ -238,3 +240,19 @@ def test_smoothness_and_overhead_smoke_on_mujoco(tmp_path):
     assert a.shape == (30, 6) and np.all(np.abs(a) <= 1.0 + 1e-6)
     _, summary = run_study("overhead", "smoke", out=str(tmp_path / "o"), progress=False)
     assert set(summary.env) == {"Ant-v5"} and (summary.median_ms > 0).all()
+
+
+def test_a_larger_grid_on_the_same_storage_reuses_finished_work(tmp_path):
+    url = "sqlite:///" + str(tmp_path / "shared.db")
+    small = dict(tune_trials=2, eval_seeds=1, horizons=[10], num_samples=[5], episode_steps=15)
+    _, df1 = run_study("gym", "smoke", envs=PEND, overrides=small, storage=url, out=str(tmp_path / "a"), progress=False)
+    _, df2 = run_study("gym", "smoke", envs=PEND, overrides={**small, "eval_seeds": 2}, storage=url,
+                       out=str(tmp_path / "b"), progress=False)
+    assert len(df2) == 2 * len(df1)
+    old = df2[df2.seed == 0].set_index("method")
+    new = df1.set_index("method")
+    assert (old.trial == new.trial).all() and (old["return"] == new["return"]).all()  # same trials, not redone
+    storage = open_storage(url, 5, 15)
+    cfg = make_config("gym", "smoke", PEND, overrides=small)
+    for m in cfg.methods:  # tuning was not repeated either
+        assert _counts(storage, tune_study_name(cfg, "Pendulum-torch", m))[0][TrialState.COMPLETE] == 2

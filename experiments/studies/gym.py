@@ -155,13 +155,13 @@ def tune_study_name(cfg: GymConfig, env: str, method: str) -> str:
     return f"tune|{env}|{method}|{identity_hash(payload)}"
 
 
-def eval_study_name(cfg: GymConfig) -> str:
-    """Name of the grid study: everything that changes an episode's result, but not the grid's extent."""
-    payload = dict(steps={e: cfg.steps(e) for e in cfg.envs}, temperature=cfg.temperature,
-                   fixed=cfg.fixed_params, store_actions=cfg.store_actions,
-                   tuning={f"{e}|{m}": tune_study_name(cfg, e, m) for e in cfg.envs for m in cfg.methods
-                           if m not in cfg.fixed_params})
-    return f"{cfg.study}|eval|{identity_hash(payload)}"
+def eval_study_name(cfg: GymConfig, env: str, method: str) -> str:
+    """Name of the grid study of (env, method): everything that changes an episode's result
+    (steps, temperature, parameters or the tuning study they come from), not the grid's extent,
+    so a larger grid or more seeds reuse the finished keys."""
+    payload = dict(study=cfg.study, steps=cfg.steps(env), temperature=cfg.temperature, store_actions=cfg.store_actions,
+                   params=cfg.fixed_params[method] if method in cfg.fixed_params else tune_study_name(cfg, env, method))
+    return f"{cfg.study}|eval|{env}|{method}|{identity_hash(payload)}"
 
 
 class _Runners:
@@ -242,8 +242,11 @@ def make_plan(cfg: GymConfig) -> Plan:
             tune.append(TuneTask(tune_study_name(cfg, env, method), cfg.tune_trials, space,
                                  partial(_tune_objective, cfg, runners, env, method), cfg.sampler_seed,
                                  cfg.startup_trials, label=f"{env} {method}"))
-    grid = GridTask(eval_study_name(cfg), cfg.grid_keys(), partial(_evaluate, cfg, runners, cache), label=f"{cfg.study} eval")
-    return Plan(tune, [grid])
+    evaluate = partial(_evaluate, cfg, runners, cache)
+    keys = cfg.grid_keys()
+    grid = [GridTask(eval_study_name(cfg, env, method), [k for k in keys if k["env"] == env and k["method"] == method],
+                     evaluate, label=f"{env} {method}") for env in cfg.envs for method in cfg.methods]
+    return Plan(tune, grid)
 
 
 def build_plan(config: dict) -> Plan:
@@ -258,10 +261,10 @@ def collect(cfg: GymConfig, storage, out_dir: str):
     """
     import pandas as pd
 
-    trials = grid_trials(storage, eval_study_name(cfg))
+    trials = {(e, m): grid_trials(storage, eval_study_name(cfg, e, m)) for e in cfg.envs for m in cfg.methods}
     rows = []
-    for i, key in enumerate(cfg.grid_keys()):
-        t = trials.get(key_string(key))
+    for key in cfg.grid_keys():
+        t = trials[(key["env"], key["method"])].get(key_string(key))
         if t is None:
             raise RuntimeError(f"grid key {key} has no COMPLETE trial; rerun to finish the study")
         a = t.user_attrs["result"]
