@@ -35,7 +35,7 @@ import threading
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping
 
 __all__ = ["TuneTask", "GridTask", "Plan", "open_storage", "run_plan", "run_worker", "prepare",
            "key_string", "best_trial", "grid_trials", "default_storage_url"]

@@ -1,7 +1,6 @@
 """The Optuna engine: exact trial counts with concurrent workers, no duplicate grid keys, stale trials redone."""
 
 import json
-import os
 import time
 
 import pytest
