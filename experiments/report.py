@@ -64,7 +64,10 @@ def _heat(ax, grid, title, cmap, norm, fmt):
     for i in range(grid.shape[0]):
         for j in range(grid.shape[1]):
             v = grid.values[i, j]
-            ax.text(j, i, "nan" if not np.isfinite(v) else fmt.format(v), ha="center", va="center", fontsize=7)
+            r, g, b, _ = im.cmap(im.norm(v)) if np.isfinite(v) else (1, 1, 1, 1)
+            color = "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"  # readable on the cell
+            ax.text(j, i, "nan" if not np.isfinite(v) else fmt.format(v), ha="center", va="center", fontsize=7,
+                    color=color)
     return im
 
 
