@@ -1,5 +1,17 @@
-"""World models for the planner: torch-native dynamics and (lazily imported) MuJoCo."""
+"""World models for the planner: torch-native dynamics and (lazily imported) MuJoCo.
+
+``torch_lpmppi.models.MujocoModel`` is resolved on first access, so importing the package does
+not need gymnasium or mujoco.
+"""
 
 from .pendulum import Pendulum
 
-__all__ = ["Pendulum"]
+__all__ = ["Pendulum", "MujocoModel"]
+
+
+def __getattr__(name):
+    if name == "MujocoModel":
+        from .mujoco import MujocoModel
+
+        return MujocoModel
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,144 @@
+"""MujocoModel against Gymnasium's own env.step: per-step rewards and termination flags."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("mujoco")
+pytest.importorskip("gymnasium")
+
+from torch_lpmppi.models.mujoco import SUPPORTED_ENVS, MujocoModel  # noqa: E402
+
+H = 25
+WARMUP = 15
+
+
+@pytest.fixture(scope="module", params=SUPPORTED_ENVS)
+def model(request):
+    m = MujocoModel(request.param, num_threads=2)
+    yield m
+    m.close()
+
+
+def _replay(model, env, seed, warmup_actions, actions):
+    """env.step's rewards and terminated flags for ``actions (H, nu)`` after reset + warmup."""
+    env.reset(seed=seed)
+    for a in warmup_actions:
+        env.step(a)
+    rewards, terms = [], []
+    for a in actions:
+        _, r, term, _, _ = env.step(a)
+        rewards.append(r)
+        terms.append(term)
+        if term:
+            break
+    return np.array(rewards), np.array(terms)
+
+
+@pytest.mark.parametrize("phase", ["reset", "mid-episode"])
+def test_step_rewards_equal_env_step(model, phase):
+    env = model.make_env()
+    rng = np.random.default_rng(123)
+    seed = 7
+    warmup = rng.uniform(model.u_low, model.u_high, (WARMUP if phase == "mid-episode" else 0, model.nu))
+    env.reset(seed=seed)
+    for a in warmup:
+        env.step(a)
+    state = model.get_state(env)
+    start_x = model.start_x(env)
+    warm = model.get_warmstart(env)
+    # two sequences inside the box, one partly outside it (MuJoCo clamps, the cost does not)
+    U = rng.uniform(model.u_low, model.u_high, (1, 3, H, model.nu))
+    U[0, 2] *= 1.3
+    rewards, terminated = model.step_rewards(state[None], torch.from_numpy(U), start_x=[start_x], warmstart=warm[None])
+    assert rewards.shape == (1, 3, H) and rewards.dtype == torch.float64
+    assert terminated.shape == (1, 3, H) and terminated.dtype == torch.bool
+    for j in range(3):
+        ref_r, ref_t = _replay(model, env, seed, warmup, U[0, j])
+        k = len(ref_r)
+        got_r = rewards[0, j, :k].numpy()
+        np.testing.assert_allclose(got_r, ref_r, rtol=1e-6, atol=1e-9, err_msg=f"{model.env_id} {phase} seq {j}")
+        np.testing.assert_array_equal(terminated[0, j, :k].numpy(), ref_t)
+    env.close()
+
+
+def test_rollout_is_minus_the_episode_return(model):
+    """J over a batch of 2 start states equals minus the (termination-truncated) env return."""
+    env = model.make_env()
+    rng = np.random.default_rng(5)
+    states, refs = [], []
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        states.append(model.get_state(env))
+    U32 = torch.from_numpy(rng.uniform(model.u_low, model.u_high, (2, 4, 12, model.nu))).float()
+    J = model.rollout(np.stack(states), U32)  # float32 controls, as the controller passes them
+    U = U32.double().numpy()
+    assert J.shape == (2, 4) and J.dtype == torch.float64
+    for b, seed in enumerate((0, 1)):
+        for i in range(4):
+            r, _ = _replay(model, env, seed, [], U[b, i])
+            refs.append(-r.sum())
+    np.testing.assert_allclose(J.numpy().ravel(), np.array(refs), rtol=1e-6, atol=1e-8)
+    env.close()
+
+
+def test_mid_episode_default_start_is_a_constant_shift():
+    """Without start_x the first forward reward differs from env.step by the same amount for every sample."""
+    m = MujocoModel("Ant-v5", num_threads=1)
+    env = m.make_env()
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        env.step(rng.uniform(-1, 1, m.nu))
+    s = m.get_state(env)
+    U = torch.from_numpy(rng.uniform(-1, 1, (1, 5, 4, m.nu)))
+    exact = m.rollout(s[None], U, start_x=[m.start_x(env)])
+    plain = m.rollout(s[None], U)
+    shift = (plain - exact).numpy()
+    assert np.ptp(shift) < 1e-9
+    assert abs(shift[0, 0]) > 1e-6  # Gymnasium's position really is stale (RK4 stage)
+    m.close()
+    env.close()
+
+
+def test_terminal_cost_and_device_dtype():
+    m = MujocoModel("HalfCheetah-v5", num_threads=1, terminal_cost=lambda x: x[..., 1] * 0 + 2.0)
+    env = m.make_env()
+    env.reset(seed=0)
+    s = torch.from_numpy(m.get_state(env))[None]
+    U = torch.zeros(1, 3, 5, m.nu)
+    base = MujocoModel("HalfCheetah-v5", num_threads=1).rollout(s, U)
+    J = m.rollout(s, U)
+    torch.testing.assert_close(J, base + 2.0)
+    assert m.nu == 6 and m.frame_skip == 5 and abs(m.dt - 0.05) < 1e-12
+    np.testing.assert_array_equal(m.u_low, -np.ones(6))
+    m.close()
+    env.close()
+
+
+def test_bad_inputs_raise():
+    with pytest.raises(ValueError, match="env_id"):
+        MujocoModel("NoSuchEnv-v0")
+    with pytest.raises(ValueError, match="not a MuJoCo environment"):
+        MujocoModel("CartPole-v1")
+    with pytest.raises(ValueError, match="without a reward model"):
+        MujocoModel("Reacher-v5")
+    with pytest.raises(ValueError, match="num_threads"):
+        MujocoModel("Swimmer-v5", num_threads=0)
+    m = MujocoModel("Swimmer-v5", num_threads=1)
+    with pytest.raises(ValueError, match="U must have shape"):
+        m.rollout(np.zeros((1, m.nstate)), torch.zeros(1, 2, 3, m.nu + 1))
+    with pytest.raises(ValueError, match="state must have shape"):
+        m.rollout(np.zeros((2, m.nstate)), torch.zeros(1, 2, 3, m.nu))
+    m.close()
+
+
+def test_package_imports_without_mujoco():
+    code = (
+        "import sys; import torch_lpmppi as lp; assert 'mujoco' not in sys.modules and 'gymnasium' not in sys.modules;"
+        "from torch_lpmppi.models import MujocoModel; assert 'mujoco' not in sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
