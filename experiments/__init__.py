@@ -1,0 +1,1 @@
+"""Experiments: closed-loop episodes, studies and reports built on torch_lpmppi."""
