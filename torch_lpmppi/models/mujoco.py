@@ -222,6 +222,7 @@ class MujocoModel:
         self._datas = [mujoco.MjData(m) for _ in range(max(1, self.num_threads))]
         self._data = mujoco.MjData(m)  # the calling thread's scratch data (last substeps, kinematics)
         self._batch = None  # mujoco.batch.Batch for Ant/Humanoid, made on first use
+        self._threads = None  # ThreadPoolExecutor for their last substeps, made on first use
 
     # -- environment helpers --------------------------------------------------------------
     def make_env(self, **kw):
@@ -261,6 +262,10 @@ class MujocoModel:
         if self._pool is not None:
             self._pool.close()
             self._pool = None
+        if self._threads is not None:
+            self._threads.shutdown(wait=True)
+            self._threads = None
+        self._batch = None
         if self._env is not None:
             self._env.close()
             self._env = None
@@ -369,13 +374,13 @@ class MujocoModel:
         contact = np.empty((m_rows, h))
         cfrc = np.empty((m_rows, m.nbody, 6))
         xipos = np.empty((m_rows, m.nbody, 3)) if self.spec.family == "humanoid" else None
+        use_xipos = self.spec.family == "humanoid"
         main = self.spec.main_body
-        for k in range(h):
-            uk = ctrl[:, k]
-            if fs > 1:
-                batch.rollout(fs - 1, control=np.repeat(uk[:, None], fs - 1, axis=1), record=())
-            out = ends[:, k]
-            for i in range(m_rows):
+
+        def last_substep(k: int, lo: int, hi: int, d) -> None:
+            # mj_step releases the GIL, so the worker threads run this loop in parallel
+            uk, out = ctrl[:, k], ends[:, k]
+            for i in range(lo, hi):
                 row = rows[i]
                 mj.mj_setState(m, d, row, integ)
                 d.ctrl[:] = uk[i]
@@ -384,14 +389,34 @@ class MujocoModel:
                 mj.mj_getState(m, d, row, integ)
                 mj.mj_getState(m, d, out[i], spec)
                 cfrc[i] = d.cfrc_ext
-                if xipos is None:
-                    xs[i, k] = d.xpos[main, 0]
-                else:
+                if use_xipos:
                     xipos[i] = d.xipos
-            if xipos is not None:
+                else:
+                    xs[i, k] = d.xpos[main, 0]
+
+        nchunk = min(self.num_threads, m_rows)
+        bounds = np.linspace(0, m_rows, nchunk + 1).astype(int)
+        for k in range(h):
+            if fs > 1:
+                batch.rollout(fs - 1, control=np.repeat(ctrl[:, k, None], fs - 1, axis=1), record=())
+            if nchunk == 1:
+                last_substep(k, 0, m_rows, self._datas[0])
+            else:
+                futures = [self._executor().submit(last_substep, k, bounds[c], bounds[c + 1], self._datas[c])
+                           for c in range(nchunk)]
+                for f in futures:
+                    f.result()
+            if use_xipos:
                 xs[:, k] = np.einsum("b,mbj->mj", self._body_mass, xipos)[:, 0] / self._body_mass.sum()
             contact[:, k] = self._contact_cost(cfrc)
         return ends, xs, contact
+
+    def _executor(self):
+        if self._threads is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._threads = ThreadPoolExecutor(max_workers=self.num_threads, thread_name_prefix="lpmppi-mujoco")
+        return self._threads
 
     def _batch_for(self, nsim: int):
         """The cached ``mujoco.batch.Batch`` of ``nsim`` simulations (rebuilt when nsim changes)."""

@@ -1,0 +1,188 @@
+"""Main job: a short LP-MPPI vs MPPI comparison on a Gymnasium MuJoCo environment.
+
+Both methods plan with the environment itself as the model (:class:`MujocoModel`, cost = minus
+the Gymnasium reward) with the same number of samples, horizon, temperature, noise level and
+seeds; they differ only in the perturbation: white (MPPI) or Butterworth low-pass (LP-MPPI).
+
+    python -m experiments.demo                       # HalfCheetah-v5, 3 episodes x 200 steps
+    python -m experiments.demo --env Ant-v5 --episodes 2 --steps 150
+
+Prints a table (return mean +- std over episodes, MSSD, MSGFD, planning ms/step) and writes
+``<out>/controls.png`` (the applied controls of both methods in the first episode),
+``<out>/controls.csv`` (the same numbers) and ``<out>/summary.csv`` (one row per episode).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+import torch_lpmppi as lp
+
+from .episode import EpisodeResult, run_episode
+
+
+@dataclass
+class DemoConfig:
+    """Configuration of the demo (written next to its results)."""
+
+    env: str = "HalfCheetah-v5"
+    """Gymnasium MuJoCo environment id."""
+    episodes: int = 3
+    """Episodes per method (seeds 0 .. episodes-1, the same for both methods)."""
+    steps: int = 200
+    """Environment steps per episode."""
+    num_samples: int = 40
+    """Sampled control sequences N per planning step."""
+    horizon: int = 15
+    """Planning horizon H in environment steps (15 x 0.05 s = 0.75 s)."""
+    temperature: float = 0.3
+    """MPPI temperature lambda, in reward units (the cost is minus the summed reward)."""
+    sigma: float = 0.8
+    """Per-step standard deviation of the perturbation (actions lie in [-1, 1])."""
+    cutoff_hz: float = 3.0
+    """LP-MPPI Butterworth cutoff frequency (Nyquist is 10 Hz at dt = 0.05 s)."""
+    order: int = 2
+    """LP-MPPI Butterworth filter order."""
+    out: str = "results/demo"
+    """Output folder."""
+
+    def __post_init__(self):
+        for name in ("episodes", "steps", "num_samples", "horizon"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < (2 if name == "horizon" else 1):
+                raise ValueError(f"{name} must be an integer >= {2 if name == 'horizon' else 1}, got {v!r}")
+        for name in ("temperature", "sigma", "cutoff_hz"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+
+
+def build(method: str, model, cfg: DemoConfig, seed: int) -> lp.MPPI:
+    """The controller of ``method`` ("MPPI" or "LP-MPPI") planning with ``model``."""
+    common = dict(model=model, nu=model.nu, horizon=cfg.horizon, num_samples=cfg.num_samples,
+                  temperature=cfg.temperature, u_min=model.u_low.tolist(), u_max=model.u_high.tolist(), seed=seed)
+    if method == "MPPI":
+        return lp.MPPI(sampler=lp.White(cfg.sigma), **common)
+    if method == "LP-MPPI":
+        return lp.LPMPPI(sigma=cfg.sigma, cutoff_hz=cfg.cutoff_hz, order=cfg.order, dt=model.dt, **common)
+    raise ValueError(f"method must be 'MPPI' or 'LP-MPPI', got {method!r}")
+
+
+def summarize(results: dict[str, list[EpisodeResult]]) -> list[dict]:
+    """One row per method: return mean/std, MSSD, MSGFD and planning time (means over episodes)."""
+    rows = []
+    for method, eps in results.items():
+        ret = np.array([e.total_return for e in eps])
+        rows.append({
+            "method": method,
+            "return_mean": float(ret.mean()),
+            "return_std": float(ret.std(ddof=1)) if len(ret) > 1 else 0.0,
+            "mssd": float(np.mean([e.mssd for e in eps])),
+            "msgfd": float(np.mean([e.msgfd for e in eps])),
+            "plan_ms": float(np.mean([e.plan_ms.mean() for e in eps])),
+            "steps": float(np.mean([e.steps for e in eps])),
+        })
+    return rows
+
+
+def format_table(rows: list[dict]) -> str:
+    head = f"{'method':<9} {'return':>18} {'MSSD':>8} {'MSGFD':>8} {'plan ms/step':>13} {'steps':>6}"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        ret = f"{r['return_mean']:.1f} +- {r['return_std']:.1f}"
+        lines.append(f"{r['method']:<9} {ret:>18} {r['mssd']:>8.3f} {r['msgfd']:>8.4f} {r['plan_ms']:>13.1f} {r['steps']:>6.0f}")
+    return "\n".join(lines)
+
+
+def save_outputs(cfg: DemoConfig, results: dict[str, list[EpisodeResult]], dt: float) -> None:
+    os.makedirs(cfg.out, exist_ok=True)
+    with open(os.path.join(cfg.out, "summary.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["method", "seed", "steps", "return", "mssd", "msgfd", "plan_ms_mean", "terminated"])
+        for method, eps in results.items():
+            for e in eps:
+                w.writerow([method, e.seed, e.steps, e.total_return, e.mssd, e.msgfd, e.plan_ms.mean(), e.terminated])
+    first = {m: eps[0] for m, eps in results.items()}
+    nu = next(iter(first.values())).actions.shape[1]
+    with open(os.path.join(cfg.out, "controls.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["method", "step", "time_s"] + [f"u{d}" for d in range(nu)])
+        for m, e in first.items():
+            for t, a in enumerate(e.actions):
+                w.writerow([m, t, t * dt] + [f"{x:.6f}" for x in a])
+    with open(os.path.join(cfg.out, "config.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        for k, v in asdict(cfg).items():
+            w.writerow([k, v])
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(nu, 1, figsize=(9, 1.5 * nu + 1), sharex=True, squeeze=False)
+    colors = {"MPPI": "tab:red", "LP-MPPI": "tab:blue"}
+    for d in range(nu):
+        ax = axes[d, 0]
+        for m, e in first.items():
+            t = np.arange(len(e.actions)) * dt
+            ax.plot(t, e.actions[:, d], lw=1.0, color=colors.get(m), label=f"{m} (MSSD {e.mssd:.2f})")
+        ax.set_ylabel(f"u{d}")
+        ax.set_ylim(-1.1, 1.1)
+    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=2)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(f"{cfg.env}: applied controls, episode seed {first['MPPI'].seed} (N={cfg.num_samples}, H={cfg.horizon})")
+    fig.tight_layout()
+    fig.savefig(os.path.join(cfg.out, "controls.png"), dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> list[dict]:
+    defaults = DemoConfig()
+    p = argparse.ArgumentParser(description="LP-MPPI vs MPPI on a Gymnasium MuJoCo environment (the env is the model)")
+    p.add_argument("--env", default=defaults.env)
+    p.add_argument("--episodes", type=int, default=defaults.episodes)
+    p.add_argument("--steps", type=int, default=defaults.steps)
+    p.add_argument("--num-samples", type=int, default=defaults.num_samples)
+    p.add_argument("--horizon", type=int, default=defaults.horizon)
+    p.add_argument("--temperature", type=float, default=defaults.temperature)
+    p.add_argument("--sigma", type=float, default=defaults.sigma)
+    p.add_argument("--cutoff-hz", type=float, default=defaults.cutoff_hz)
+    p.add_argument("--out", default=defaults.out)
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    a = p.parse_args(argv)
+    cfg = DemoConfig(env=a.env, episodes=a.episodes, steps=a.steps, num_samples=a.num_samples, horizon=a.horizon,
+                     temperature=a.temperature, sigma=a.sigma, cutoff_hz=a.cutoff_hz, out=a.out)
+    torch.set_num_threads(1)
+    from torch_lpmppi.models.mujoco import MujocoModel
+
+    t0 = time.perf_counter()
+    model = MujocoModel(cfg.env)
+    results: dict[str, list[EpisodeResult]] = {"MPPI": [], "LP-MPPI": []}
+    try:
+        from tqdm.auto import tqdm
+
+        jobs = [(m, s) for s in range(cfg.episodes) for m in results]
+        for method, seed in tqdm(jobs, desc="episodes", disable=a.no_progress):
+            ctrl = build(method, model, cfg, seed)
+            results[method].append(run_episode(cfg.env, ctrl, cfg.steps, seed, model=model, progress=not a.no_progress))
+    finally:
+        model.close()
+    rows = summarize(results)
+    save_outputs(cfg, results, model.dt)
+    print(f"\n{cfg.env}: {cfg.episodes} episodes x {cfg.steps} steps, N={cfg.num_samples}, H={cfg.horizon}, "
+          f"lambda={cfg.temperature:g}, sigma={cfg.sigma:g}, LP cutoff {cfg.cutoff_hz:g} Hz order {cfg.order}, "
+          f"dt={model.dt:g} s (MSSD with dt=1: per-step second differences)")
+    print(format_table(rows))
+    print(f"\nwrote {cfg.out}/controls.png, controls.csv, summary.csv, config.csv ({time.perf_counter() - t0:.0f} s)")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
