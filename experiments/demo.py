@@ -8,7 +8,8 @@ seeds; they differ only in the perturbation: white (MPPI) or Butterworth low-pas
     python -m experiments.demo --env Ant-v5 --episodes 2 --steps 150
 
 Prints a table (return mean +- std over episodes, MSSD, MSGFD, planning ms/step) and writes
-``<out>/controls.png`` (the applied controls of both methods in the first episode),
+``<out>/controls.png`` (the applied controls of both methods in the first episode, first 100
+steps),
 ``<out>/controls.csv`` (the same numbers) and ``<out>/summary.csv`` (one row per episode).
 """
 
@@ -128,11 +129,13 @@ def save_outputs(cfg: DemoConfig, results: dict[str, list[EpisodeResult]], dt: f
 
     fig, axes = plt.subplots(nu, 1, figsize=(9, 1.5 * nu + 1), sharex=True, squeeze=False)
     colors = {"MPPI": "tab:red", "LP-MPPI": "tab:blue"}
+    shown = min(len(e.actions) for e in first.values())
+    shown = min(shown, 100)  # the first 5 s at dt = 0.05: individual steps stay visible
     for d in range(nu):
         ax = axes[d, 0]
         for m, e in first.items():
-            t = np.arange(len(e.actions)) * dt
-            ax.plot(t, e.actions[:, d], lw=1.0, color=colors.get(m), label=f"{m} (MSSD {e.mssd:.2f})")
+            t = np.arange(shown) * dt
+            ax.plot(t, e.actions[:shown, d], lw=1.0, color=colors.get(m), label=f"{m} (MSSD {e.mssd:.2f})")
         ax.set_ylabel(f"u{d}")
         ax.set_ylim(-1.1, 1.1)
     axes[0, 0].legend(loc="upper right", fontsize=8, ncol=2)
