@@ -28,13 +28,15 @@ def _replay(model, env, seed, warmup_actions, actions):
     env.reset(seed=seed)
     for a in warmup_actions:
         env.step(a)
-    rewards, terms = [], []
+    rewards, terms, contact = [], [], []
     for a in actions:
-        _, r, term, _, _ = env.step(a)
+        _, r, term, _, info = env.step(a)
         rewards.append(r)
         terms.append(term)
+        contact.append(info.get("reward_contact", 0.0))
         if term:
             break
+    _replay.contact = np.array(contact)
     return np.array(rewards), np.array(terms)
 
 
@@ -56,12 +58,17 @@ def test_step_rewards_equal_env_step(model, phase):
     rewards, terminated = model.step_rewards(state[None], torch.from_numpy(U), start_x=[start_x], warmstart=warm[None])
     assert rewards.shape == (1, 3, H) and rewards.dtype == torch.float64
     assert terminated.shape == (1, 3, H) and terminated.dtype == torch.bool
+    contact_steps = 0
     for j in range(3):
         ref_r, ref_t = _replay(model, env, seed, warmup, U[0, j])
+        contact_steps += int(np.count_nonzero(_replay.contact))
         k = len(ref_r)
         got_r = rewards[0, j, :k].numpy()
         np.testing.assert_allclose(got_r, ref_r, rtol=1e-6, atol=1e-9, err_msg=f"{model.env_id} {phase} seq {j}")
         np.testing.assert_array_equal(terminated[0, j, :k].numpy(), ref_t)
+    print(f"{model.env_id} {phase}: {contact_steps} compared steps with a nonzero contact cost")
+    if model.spec.family in ("ant", "humanoid"):
+        assert contact_steps > 0, "the comparison must exercise the contact cost"
     env.close()
 
 
