@@ -39,10 +39,10 @@ class DemoConfig:
     """Episodes per method (seeds 0 .. episodes-1, the same for both methods)."""
     steps: int = 200
     """Environment steps per episode."""
-    num_samples: int = 40
+    num_samples: int = 50
     """Sampled control sequences N per planning step."""
-    horizon: int = 15
-    """Planning horizon H in environment steps (15 x 0.05 s = 0.75 s)."""
+    horizon: int = 20
+    """Planning horizon H in environment steps (20 x 0.05 s = 1 s)."""
     temperature: float = 0.3
     """MPPI temperature lambda, in reward units (the cost is minus the summed reward)."""
     sigma: float = 0.8
