@@ -7,6 +7,8 @@ For each environment (Ant-v5 and Humanoid-v5 by default), N=100 samples, H=15 st
 * ``(a) bare rollout``: one ``mujoco.rollout`` call on the same thread pool size, over the same
   controls the controller just evaluated (each repeated frame_skip times), from the same state,
   computing nothing else: the physical floor;
+* ``(a) 1 thread``: the same bare rollout on the calling thread only, which shows how much the
+  thread pool can give on this machine at this moment (on a shared machine: little);
 * ``(b) env.step loop``: what public MPPI code does: for each sample restore the env's full
   physics state (``mj_setState`` + ``mj_forward``, as ``env.set_state`` does) and call
   ``env.step`` H times in Python, summing rewards until termination.
@@ -77,12 +79,13 @@ def bench_env(env_id: str, num_samples: int, horizon: int, reps: int, threads: i
 
     pool = mj_rollout.Rollout(nthread=0 if threads == 1 else threads)
     datas = [mujoco.MjData(model.mj_model) for _ in range(threads)]
+    pool1 = mj_rollout.Rollout(nthread=0)  # single-thread floor: how much the threads can give here
     fs = model.frame_skip
     start = np.ascontiguousarray(np.repeat(state[None], num_samples, axis=0))
     states_out = np.empty((num_samples, horizon * fs, model.nstate))
     models = [model.mj_model] * num_samples
 
-    t_ctrl, t_bare, t_loop = [], [], []
+    t_ctrl, t_bare, t_loop, t_bare1 = [], [], [], []
     ctrl(state_t)  # warm-up (allocations, first Batch)
     for rep in range(reps):
         ctrl.reset(seed + rep)
@@ -95,16 +98,20 @@ def bench_env(env_id: str, num_samples: int, horizon: int, reps: int, threads: i
         pool.rollout(models, datas, start, control, skip_checks=True, nstep=horizon * fs, state=states_out)
         t_bare.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
+        pool1.rollout(models, datas[:1], start, control, skip_checks=True, nstep=horizon * fs, state=states_out)
+        t_bare1.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
         J_loop = _env_step_loop(env, state, U, mujoco)
         t_loop.append(time.perf_counter() - t0)
     # sanity: the peers' loop and the model compute the same costs
     J_model = model.rollout(state[None], torch.from_numpy(U[None]))[0].numpy()
     err = np.abs(J_model - J_loop).max() / max(1.0, np.abs(J_loop).max())
     pool.close()
+    pool1.close()
     model.close()
     env.close()
     med = lambda t: float(np.median(t)) * 1e3  # noqa: E731
-    return {"env": env_id, "controller_ms": med(t_ctrl), "bare_ms": med(t_bare), "loop_ms": med(t_loop),
+    return {"env": env_id, "controller_ms": med(t_ctrl), "bare_ms": med(t_bare), "loop_ms": med(t_loop), "bare1_ms": med(t_bare1),
             "J_rel_err": float(err)}
 
 
@@ -120,14 +127,16 @@ def main(argv=None):
     print(f"N={a.num_samples}, H={a.horizon}, B=1, {a.threads} MuJoCo threads, {os.cpu_count()} CPUs, "
           f"load average at start {os.getloadavg()[0]:.1f} (shared machine: absolute times vary, ratios less)")
     rows = [bench_env(e, a.num_samples, a.horizon, a.reps, a.threads) for e in a.envs]
-    head = (f"{'env':<13} {'controller ms':>14} {'(a) bare ms':>12} {'(b) loop ms':>12} "
-            f"{'ctrl/(a)':>9} {'(b)/ctrl':>9} {'J check':>9}")
+    head = (f"{'env':<13} {'controller ms':>14} {'(a) bare ms':>12} {'(b) loop ms':>12} {'(a) 1 thr ms':>13} "
+            f"{'ctrl/(a)':>9} {'(b)/ctrl':>9} {'(a)1/(a)':>9} {'J check':>9}")
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['env']:<13} {r['controller_ms']:>14.1f} {r['bare_ms']:>12.1f} {r['loop_ms']:>12.1f} "
+        print(f"{r['env']:<13} {r['controller_ms']:>14.1f} {r['bare_ms']:>12.1f} {r['loop_ms']:>12.1f} {r['bare1_ms']:>13.1f} "
               f"{r['controller_ms'] / r['bare_ms']:>9.3f} {r['loop_ms'] / r['controller_ms']:>9.2f} "
+              f"{r['bare1_ms'] / r['bare_ms']:>9.2f} "
               f"{r['J_rel_err']:>9.1e}")
+    print("(a)1/(a): speed-up the thread pool gives on this machine right now (bounds what (b)/ctrl can reach).")
     print("targets: ctrl/(a) <= 1.15, (b)/ctrl >= 2. J check: max |J_model - J_loop| / max(1, |J_loop|) "
           "on the last controls (both start from the restored state's own kinematics)")
     return rows
