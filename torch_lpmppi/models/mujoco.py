@@ -149,6 +149,22 @@ def _reward_spec(env, mujoco) -> _RewardSpec:
     raise AssertionError("unreachable")  # pragma: no cover
 
 
+def _component_index(m, within: int, want: int, mujoco) -> np.ndarray:
+    """Indices of the state components ``want`` inside a state vector of spec ``within``."""
+    idx, offset = [], 0
+    for bit in range(int(mujoco.mjtState.mjNSTATE)):
+        flag = 1 << bit
+        if not within & flag:
+            continue
+        size = int(mujoco.mj_stateSize(m, flag))
+        if want & flag:
+            idx.extend(range(offset, offset + size))
+        offset += size
+    if offset != mujoco.mj_stateSize(m, within):  # pragma: no cover - guards the layout assumption
+        raise RuntimeError("unexpected MuJoCo state layout")
+    return np.asarray(idx, dtype=np.intp)
+
+
 class MujocoModel:
     """A Gymnasium MuJoCo ``*-v5`` environment as a batched trajectory model ``J = -sum rewards``.
 
@@ -223,6 +239,10 @@ class MujocoModel:
         self._data = mujoco.MjData(m)  # the calling thread's scratch data (last substeps, kinematics)
         self._batch = None  # mujoco.batch.Batch for Ant/Humanoid, made on first use
         self._threads = None  # ThreadPoolExecutor for their last substeps, made on first use
+        self._views = [(d.cfrc_ext, d.xpos, d.xipos) for d in self._datas]  # live views, made once
+        integ = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+        self._full_in_integ = _component_index(m, integ, int(self._spec_state), mujoco)
+        self._ctrl_in_integ = _component_index(m, integ, int(mujoco.mjtState.mjSTATE_CTRL), mujoco)
 
     # -- environment helpers --------------------------------------------------------------
     def make_env(self, **kw):
@@ -377,35 +397,34 @@ class MujocoModel:
         use_xipos = self.spec.family == "humanoid"
         main = self.spec.main_body
 
-        def last_substep(k: int, lo: int, hi: int, d) -> None:
+        def last_substep(k: int, lo: int, hi: int, c: int) -> None:
             # mj_step releases the GIL, so the worker threads run this loop in parallel
-            uk, out = ctrl[:, k], ends[:, k]
+            d, cfrc_d, xpos_d, xipos_d = self._datas[c], *self._views[c]
             for i in range(lo, hi):
                 row = rows[i]
-                mj.mj_setState(m, d, row, integ)
-                d.ctrl[:] = uk[i]
+                mj.mj_setState(m, d, row, integ)  # includes ctrl = U[:, k]
                 mj.mj_step(m, d)
                 mj.mj_rnePostConstraint(m, d)
                 mj.mj_getState(m, d, row, integ)
-                mj.mj_getState(m, d, out[i], spec)
-                cfrc[i] = d.cfrc_ext
+                cfrc[i] = cfrc_d
                 if use_xipos:
-                    xipos[i] = d.xipos
+                    xipos[i] = xipos_d
                 else:
-                    xs[i, k] = d.xpos[main, 0]
+                    xs[i, k] = xpos_d[main, 0]
 
         nchunk = min(self.num_threads, m_rows)
         bounds = np.linspace(0, m_rows, nchunk + 1).astype(int)
         for k in range(h):
             if fs > 1:
                 batch.rollout(fs - 1, control=np.repeat(ctrl[:, k, None], fs - 1, axis=1), record=())
+            rows[:, self._ctrl_in_integ] = ctrl[:, k]
             if nchunk == 1:
-                last_substep(k, 0, m_rows, self._datas[0])
+                last_substep(k, 0, m_rows, 0)
             else:
-                futures = [self._executor().submit(last_substep, k, bounds[c], bounds[c + 1], self._datas[c])
-                           for c in range(nchunk)]
+                futures = [self._executor().submit(last_substep, k, bounds[c], bounds[c + 1], c) for c in range(nchunk)]
                 for f in futures:
                     f.result()
+            ends[:, k] = rows[:, self._full_in_integ]
             if use_xipos:
                 xs[:, k] = np.einsum("b,mbj->mj", self._body_mass, xipos)[:, 0] / self._body_mass.sum()
             contact[:, k] = self._contact_cost(cfrc)
