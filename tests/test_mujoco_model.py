@@ -133,6 +133,8 @@ def test_bad_inputs_raise():
         MujocoModel("CartPole-v1")
     with pytest.raises(ValueError, match="without a reward model"):
         MujocoModel("Reacher-v5")
+    with pytest.raises(ValueError, match="env_kwargs"):
+        MujocoModel("Hopper-v5", no_such_kwarg=1.0)
     with pytest.raises(ValueError, match="num_threads"):
         MujocoModel("Swimmer-v5", num_threads=0)
     m = MujocoModel("Swimmer-v5", num_threads=1)
@@ -149,3 +151,28 @@ def test_package_imports_without_mujoco():
         "from torch_lpmppi.models import MujocoModel; assert 'mujoco' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("Ant-v5", dict(forward_reward_weight=2.0, ctrl_cost_weight=0.1, contact_cost_weight=1e-3,
+                    contact_force_range=(-0.5, 0.5), healthy_z_range=(0.3, 0.9), main_body="torso")),
+    ("Humanoid-v5", dict(contact_cost_weight=1e-5, contact_cost_range=(-np.inf, 0.05), healthy_reward=2.0)),
+    ("Hopper-v5", dict(healthy_angle_range=(-0.1, 0.1), terminate_when_unhealthy=False)),
+])
+def test_env_kwargs_are_honoured(env_id, kwargs):
+    m = MujocoModel(env_id, num_threads=2, **kwargs)
+    env = m.make_env()
+    assert env.unwrapped._ctrl_cost_weight == m.spec.ctrl_cost_weight
+    env.reset(seed=11)
+    s = m.get_state(env)
+    rng = np.random.default_rng(2)
+    U = rng.uniform(m.u_low, m.u_high, (1, 2, 20, m.nu))
+    rewards, terminated = m.step_rewards(s[None], torch.from_numpy(U))
+    for j in range(2):
+        ref_r, ref_t = _replay(m, env, 11, [], U[0, j])
+        np.testing.assert_allclose(rewards[0, j, : len(ref_r)].numpy(), ref_r, rtol=1e-6, atol=1e-9)
+        np.testing.assert_array_equal(terminated[0, j, : len(ref_r)].numpy(), ref_t)
+    if not kwargs.get("terminate_when_unhealthy", True):
+        assert not terminated.any()
+    m.close()
+    env.close()

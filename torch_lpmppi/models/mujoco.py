@@ -174,8 +174,9 @@ class MujocoModel:
         One of :data:`SUPPORTED_ENVS` (any registered id whose entry point is one of their
         environment classes works too).
     num_threads : int, optional
-        Threads of the persistent ``mujoco.rollout`` pool; default ``os.cpu_count()``.
-        ``1`` runs on the calling thread.
+        Threads of the persistent ``mujoco.rollout`` pool (for Ant and Humanoid: of the
+        ``mujoco.batch`` pool and of the last-substep worker threads); default ``os.cpu_count()``.
+        ``1`` runs everything on the calling thread.
     terminal_cost : callable, optional
         ``phi(final_states: torch (B, N, nstate) float64) -> (B, N)``, added to J.
     **env_kwargs
@@ -185,6 +186,8 @@ class MujocoModel:
     Attributes
     ----------
     env_id, nu, nstate, dt (= env.dt), frame_skip, u_low (nu,), u_high (nu,) : the action box.
+    spec : the reward terms read from the environment instance (weights, ranges, main body).
+    mj_model : the compiled ``MjModel`` the rollouts use (the internal environment's).
     """
 
     def __init__(self, env_id: str, num_threads: int | None = None, terminal_cost: Callable | None = None, **env_kwargs):
@@ -198,6 +201,8 @@ class MujocoModel:
             env = gym.make(env_id, **env_kwargs)
         except gym.error.Error as exc:
             raise ValueError(f"env_id={env_id!r} is not a registered Gymnasium environment ({exc}); supported: {', '.join(SUPPORTED_ENVS)}") from exc
+        except TypeError as exc:
+            raise ValueError(f"env_kwargs={env_kwargs!r} are not accepted by {env_id!r}: {exc}") from exc
         if not isinstance(env.unwrapped, MujocoEnv):
             env.close()
             raise ValueError(f"env_id={env_id!r} is not a MuJoCo environment; supported: {', '.join(SUPPORTED_ENVS)}")
@@ -236,7 +241,7 @@ class MujocoModel:
         pool_threads = 0 if self.num_threads == 1 else self.num_threads
         self._pool = mj_rollout.Rollout(nthread=pool_threads)
         self._datas = [mujoco.MjData(m) for _ in range(max(1, self.num_threads))]
-        self._data = mujoco.MjData(m)  # the calling thread's scratch data (last substeps, kinematics)
+        self._data = mujoco.MjData(m)  # the calling thread's scratch data (start-state kinematics, Batch rows)
         self._batch = None  # mujoco.batch.Batch for Ant/Humanoid, made on first use
         self._threads = None  # ThreadPoolExecutor for their last substeps, made on first use
         self._views = [(d.cfrc_ext, d.xpos, d.xipos) for d in self._datas]  # live views, made once
