@@ -188,6 +188,9 @@ class MujocoModel:
     env_id, nu, nstate, dt (= env.dt), frame_skip, u_low (nu,), u_high (nu,) : the action box.
     spec : the reward terms read from the environment instance (weights, ranges, main body).
     mj_model : the compiled ``MjModel`` the rollouts use (the internal environment's).
+
+    A model is not safe to call from several Python threads at once (it owns its pools and
+    scratch data); use one model per thread.
     """
 
     def __init__(self, env_id: str, num_threads: int | None = None, terminal_cost: Callable | None = None, **env_kwargs):
@@ -445,7 +448,13 @@ class MujocoModel:
     def _batch_for(self, nsim: int):
         """The cached ``mujoco.batch.Batch`` of ``nsim`` simulations (rebuilt when nsim changes)."""
         if self._batch is None or self._batch.nsim != nsim:
-            from mujoco import batch as mj_batch
+            try:
+                from mujoco import batch as mj_batch
+            except ImportError as exc:  # pragma: no cover - depends on the installation
+                raise ImportError(
+                    f"{self.env_id} needs mujoco.batch (MuJoCo >= 4.0) to carry the solver warm-start "
+                    f"exactly; installed: mujoco {getattr(self._mujoco, '__version__', '?')}"
+                ) from exc
 
             self._batch = mj_batch.Batch(self.mj_model, nsim=nsim, nthread=self.num_threads)
         return self._batch
