@@ -53,9 +53,8 @@ class EpisodeResult:
 
 
 def _model_of(controller):
-    fn = getattr(controller, "_rollout_fn", None)
-    owner = getattr(fn, "__self__", None)
-    return owner if owner is not None and hasattr(owner, "get_state") else None
+    owner = getattr(controller, "model", None)
+    return owner if hasattr(owner, "get_state") else None
 
 
 def run_episode(env_id: str, controller, steps: int, seed: int, model=None, progress: bool = False,

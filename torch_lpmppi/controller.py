@@ -153,7 +153,7 @@ class MPPI(nn.Module):
             if not callable(fn):
                 raise ValueError(f"model must be callable or have a rollout(state, U) method, got {type(model).__name__}")
             self._rollout_fn = fn
-            self.model = model if isinstance(model, nn.Module) else None
+            self.model = model  # the trajectory model, public (a submodule if it is an nn.Module)
             self.step_form = False
         else:
             if dynamics is None or running_cost is None:
