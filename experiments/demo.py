@@ -47,7 +47,7 @@ class DemoConfig:
     """MPPI temperature lambda, in reward units (the cost is minus the summed reward)."""
     sigma: float = 0.8
     """Per-step standard deviation of the perturbation (actions lie in [-1, 1])."""
-    cutoff_hz: float = 3.0
+    cutoff_hz: float = 5.0
     """LP-MPPI Butterworth cutoff frequency (Nyquist is 10 Hz at dt = 0.05 s)."""
     order: int = 2
     """LP-MPPI Butterworth filter order."""

@@ -241,7 +241,7 @@ PENDULUM_FINAL_COST_THRESHOLD = 0.05  # upright and still over the last 30 steps
     "sampler",
     [
         pytest.param(lp.White(1.0), id="MPPI"),
-        pytest.param(lp.LowPass(1.0, cutoff_hz=3.0, order=2, dt=0.05), id="LP-MPPI"),
+        pytest.param(lp.LowPass(1.0, cutoff_hz=3.0, order=2, dt=0.05, init="zero"), id="LP-MPPI-zero"),
         pytest.param(lp.LowPass(1.0, cutoff_hz=3.0, order=2, dt=0.05, init="stationary"), id="LP-MPPI-stationary"),
         pytest.param(lp.Colored(1.0, beta=1.0), id="ColoredMPPI"),
         pytest.param(lp.Spline(1.0, num_knots=6), id="SCP-MPPI"),

@@ -440,7 +440,7 @@ class SMPPI(MPPI):
         self._shift(self.nominal, "repeat" if self.shift_mode == "repeat" else "zero")
 
 
-def LPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float, init: str = "zero", **kwargs) -> MPPI:
+def LPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float, init: str = "stationary", **kwargs) -> MPPI:
     """LP-MPPI (Algorithm 2): :class:`MPPI` with ``sampler=LowPass(sigma, cutoff_hz, order, dt, init)``."""
     return MPPI(dynamics, running_cost, sampler=LowPass(sigma, cutoff_hz, order, dt, init=init), **kwargs)
 

@@ -244,15 +244,16 @@ class LowPass(Sampler):
         Butterworth order (>= 1): the stop-band roll-off is ``-20 * order`` dB per decade.
     dt : float
         Control period in seconds.
-    init : {"zero", "stationary"}
-        ``"zero"`` (the paper's implementation): the filter starts at rest; one scalar gain
+    init : {"stationary", "zero"}
+        Default ``"stationary"`` (it planned better in our comparison: README, "Low-pass
+        initial state"). ``"zero"`` (the paper's implementation): the filter starts at rest; one scalar gain
         ``c`` (analytic, from ``h``) makes the *mean* per-step std equal sigma, so the first
         steps explore less than the last. ``"stationary"``: the filter as if it had run
         forever; every step has std sigma and the covariance is the normalised stationary
         autocovariance Toeplitz matrix (sampled through its symmetric square root).
     """
 
-    def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "zero"):
+    def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary"):
         super().__init__(sigma, dt)
         self.cutoff_hz = check_frequency("cutoff_hz", cutoff_hz, self.dt)
         self.order = check_int_at_least("order", order, 1)
