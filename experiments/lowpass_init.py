@@ -1,0 +1,79 @@
+"""Which initial state of the Butterworth filter plans better: ``"zero"`` or ``"stationary"``?
+
+``init="zero"`` (the paper's code) starts the filter at rest and rescales by one scalar, so the
+first steps of every perturbation explore less than the last; ``init="stationary"`` samples the
+filter as if it had run forever (every step has std sigma). This script runs both, side by side
+with the same seeds, on the torch pendulum swing-up (cost per step, lower is better) and on
+HalfCheetah-v5 with the env as the model (return, higher is better), and prints a table.
+
+Usage::
+
+    python -m experiments.lowpass_init [--pendulum-seeds 8] [--cheetah-seeds 3] [--cheetah-steps 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+import torch_lpmppi as lp
+
+
+def pendulum_cost(init: str, num_samples: int, cutoff_hz: float, seed: int, steps: int = 100) -> float:
+    """Mean cost per step of a 100-step swing-up from hanging down (H=30, sigma=1, order 2)."""
+    pend = lp.models.Pendulum()
+    ctrl = lp.LPMPPI(pend.dynamics, pend.cost, sigma=1.0, cutoff_hz=cutoff_hz, order=2, dt=pend.dt, init=init,
+                     nu=1, horizon=30, num_samples=num_samples, u_min=-2.0, u_max=2.0, seed=seed)
+    x = torch.tensor([[math.pi, 0.0]])
+    total = 0.0
+    for _ in range(steps):
+        u = ctrl(x)
+        total += float(pend.cost(x, u))
+        x = pend.dynamics(x, u)
+    return total / steps
+
+
+def cheetah_return(init: str | None, cutoff_hz: float, seed: int, steps: int, model) -> float:
+    """Return of one HalfCheetah-v5 episode (N=50, H=20, temperature 0.3, sigma 0.8, order 2)."""
+    from experiments.episode import run_episode
+
+    sampler = lp.White(0.8) if init is None else lp.LowPass(0.8, cutoff_hz, 2, model.dt, init=init)
+    ctrl = lp.MPPI(model=model, sampler=sampler, nu=model.nu, horizon=20, num_samples=50, temperature=0.3,
+                   u_min=model.u_low, u_max=model.u_high, seed=seed)
+    return run_episode("HalfCheetah-v5", ctrl, steps, seed, model=model).total_return
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--pendulum-seeds", type=int, default=8)
+    p.add_argument("--cheetah-seeds", type=int, default=3)
+    p.add_argument("--cheetah-steps", type=int, default=200)
+    args = p.parse_args(argv)
+    torch.set_num_threads(1)
+    print("| problem | setting | zero | stationary |\n|---|---|---:|---:|")
+    for n in (8, 32):
+        for fc in (1.0, 3.0):
+            res = {init: [pendulum_cost(init, n, fc, s) for s in range(args.pendulum_seeds)] for init in ("zero", "stationary")}
+            print(f"| pendulum, cost/step (lower is better), {args.pendulum_seeds} seeds | N={n}, cutoff {fc:g} Hz | "
+                  f"{np.mean(res['zero']):.3f} | {np.mean(res['stationary']):.3f} |", flush=True)
+    if args.cheetah_seeds > 0:
+        from torch_lpmppi.models.mujoco import MujocoModel
+
+        model = MujocoModel("HalfCheetah-v5", num_threads=1)
+        seeds = range(args.cheetah_seeds)
+        mppi = [cheetah_return(None, 0.0, s, args.cheetah_steps, model) for s in tqdm(seeds, desc="MPPI")]
+        for fc in (3.0, 5.0):
+            res = {init: [cheetah_return(init, fc, s, args.cheetah_steps, model) for s in tqdm(seeds, desc=f"{init} {fc:g} Hz")]
+                   for init in ("zero", "stationary")}
+            print(f"| HalfCheetah-v5 return (higher is better), {args.cheetah_seeds} seeds x {args.cheetah_steps} steps "
+                  f"(MPPI: {np.mean(mppi):.1f} +- {np.std(mppi):.1f}) | cutoff {fc:g} Hz | "
+                  f"{np.mean(res['zero']):.1f} +- {np.std(res['zero']):.1f} | "
+                  f"{np.mean(res['stationary']):.1f} +- {np.std(res['stationary']):.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
