@@ -1,0 +1,1 @@
+"""Experiment studies built on torch_lpmppi (racing, arm reaching, ...)."""

@@ -1,0 +1,390 @@
+"""F1TENTH oval time trial (the paper's racing task) with a torch-native car and track.
+
+The planner uses the dynamic single-track car (:class:`torch_lpmppi.models.SingleTrackCar`)
+with dt = 50 ms (five 10 ms Euler sub-steps) and horizon H = 30; the simulated "real" car runs
+the same model at ~5 ms Euler sub-steps with perturbed tires (model mismatch, see
+``REAL_TIRE_MISMATCH``) and receives a new control at 30 Hz. The running cost is the paper's
+
+    c = -v_f + 100 log(1 + exp(-100 (T_w/2 - |n|))) + 100 max(|beta| - 0.3, 0) + 2 (psi - theta)^2
+
+with ``v_f`` the speed along the centerline (``ds/dt`` of the Frenet frame), ``n`` the lateral
+offset, ``beta`` the body sideslip angle and ``psi - theta`` the heading error to the
+centerline (wrapped to [-pi, pi)). A trial reports the distance covered along the centerline in
+``duration_s`` seconds.
+
+``racing_trial`` is the per-trial evaluation (several runs are simulated at once: one
+controller with ``batch_size = runs``); ``main`` is the study driver with fixed, hand-tuned
+per-method parameters (``DEFAULT_PARAMS``). Example::
+
+    python -m experiments.racing --runs 15 --num-samples 10 50 --out results/racing
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+import torch_lpmppi as lp
+from torch_lpmppi.models import CarParams, OvalTrack, SingleTrackCar
+from torch_lpmppi.models.track import wrap_angle
+
+__all__ = [
+    "RacingConfig", "RacingTask", "racing_trial", "DEFAULT_PARAMS", "METHOD_NAMES",
+    "REAL_TIRE_MISMATCH", "main",
+]
+
+METHOD_NAMES = ("MPPI", "LP-MPPI", "ColoredMPPI", "SCP-MPPI", "SMPPI")
+
+#: Model mismatch of the simulated car: friction x0.9, Magic-Formula stiffness x1.15, shape x0.95.
+REAL_TIRE_MISMATCH = dict(mu_scale=0.9, b_scale=1.15, c_scale=0.95)
+
+#: Fixed, hand-tuned per-method parameters (sigma per control: steering [rad], acceleration [m/s^2];
+#: for SMPPI sigma is on the control *derivative*, per second).
+DEFAULT_PARAMS: dict[str, dict] = {
+    "MPPI": dict(temperature=1.0, sigma=[0.15, 3.0]),
+    "LP-MPPI": dict(temperature=1.0, sigma=[0.25, 5.0], cutoff_hz=2.0, order=2),
+    "ColoredMPPI": dict(temperature=1.0, sigma=[0.2, 4.0], beta=1.5),
+    "SCP-MPPI": dict(temperature=1.0, sigma=[0.2, 4.0], num_knots=5),
+    "SMPPI": dict(temperature=1.0, sigma=[2.0, 40.0], smoothness_weight=1.0),
+}
+
+
+@dataclass
+class RacingConfig:
+    """Settings of the racing task (defaults: the paper's)."""
+
+    horizon: int = 30
+    """Planning horizon H [steps]."""
+    plan_dt: float = 0.05
+    """Planner step [s]."""
+    plan_substeps: int = 5
+    """Euler sub-steps per planner step."""
+    control_hz: float = 30.0
+    """Rate at which the simulated car receives a new control [Hz]."""
+    sim_substep: float = 0.005
+    """Largest Euler sub-step of the simulated car [s]."""
+    track_length: float = 14.2
+    track_radius: float = 1.5
+    track_width: float = 1.0
+    start_jitter_m: float = 0.05
+    """Runs start at s = 0 with a uniform lateral offset in [-start_jitter_m, start_jitter_m], at rest."""
+    tire_mismatch: dict = field(default_factory=lambda: dict(REAL_TIRE_MISMATCH))
+    """Scales of the simulated car's tires relative to the planner's (``CarParams.with_tires``)."""
+
+    def __post_init__(self):
+        if self.horizon < 2:
+            raise ValueError(f"horizon must be >= 2, got {self.horizon!r}")
+        for name in ("plan_dt", "control_hz", "sim_substep"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        if not 0 <= self.start_jitter_m < self.track_width / 2:
+            raise ValueError(f"start_jitter_m must lie in [0, track_width/2), got {self.start_jitter_m!r}")
+
+
+class RacingTask:
+    """Planner model, simulated car, track and the paper's running cost."""
+
+    def __init__(self, config: RacingConfig | None = None, dtype: torch.dtype = torch.float32):
+        self.config = cfg = RacingConfig() if config is None else config
+        self.dtype = dtype
+        self.track = OvalTrack(cfg.track_length, cfg.track_radius, cfg.track_width)
+        self.planner_car = SingleTrackCar(CarParams(), dt=cfg.plan_dt, substeps=cfg.plan_substeps)
+        self.control_dt = 1.0 / cfg.control_hz
+        self.sim_substeps = max(1, math.ceil(self.control_dt / cfg.sim_substep - 1e-9))
+        self.real_car = SingleTrackCar(CarParams().with_tires(**cfg.tire_mismatch), dt=self.control_dt, substeps=self.sim_substeps)
+        self._compiled = None
+
+    def planner_functions(self, compile: bool = False):
+        """``(dynamics, running_cost)`` for the planner; ``compile=True`` wraps both in
+        ``torch.compile(dynamic=True)`` (compiled once per task, ~30 s, then ~2-4x faster on CPU)."""
+        if not compile:
+            return self.planner_car.dynamics, self.cost
+        if self._compiled is None:
+            self._compiled = (torch.compile(self.planner_car.dynamics, dynamic=True), torch.compile(self.cost, dynamic=True))
+        return self._compiled
+
+    def frenet(self, x: torch.Tensor):
+        """``x: (M, 7)`` -> ``s, n, heading error, v_f`` each ``(M,)``."""
+        s, n, theta = self.track.to_frenet(x[:, 0], x[:, 1])
+        kappa = self.track.curvature(s)
+        dpsi = wrap_angle(x[:, 2] - theta)
+        v_f = (x[:, 3] * torch.cos(dpsi) - x[:, 4] * torch.sin(dpsi)) / (1.0 - n * kappa)
+        return s, n, dpsi, v_f
+
+    def cost(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """The paper's running cost ``(M,)`` of the state ``x: (M, 7)`` (``u: (M, 2)`` unused)."""
+        _, n, dpsi, v_f = self.frenet(x)
+        half_w = self.track.width / 2
+        off_track = 100.0 * F.softplus(-100.0 * (half_w - n.abs()))
+        slip = 100.0 * torch.relu(self.planner_car.sideslip(x).abs() - 0.3)
+        return -v_f + off_track + slip + 2.0 * dpsi**2
+
+    def initial_state(self, runs: int, seed: int) -> torch.Tensor:
+        """Start states ``(runs, 7)``: at rest on the start line, heading along the track."""
+        g = torch.Generator().manual_seed(int(seed) + 7919)
+        n0 = (torch.rand(runs, generator=g, dtype=torch.float64) * 2 - 1) * self.config.start_jitter_m
+        s0 = torch.zeros(runs, dtype=torch.float64)
+        x, y = self.track.to_cartesian(s0, n0)
+        _, _, theta, _ = self.track.centerline(s0)
+        state = torch.zeros(runs, 7, dtype=torch.float64)
+        state[:, 0], state[:, 1], state[:, 2] = x, y, theta
+        return state.to(self.dtype)
+
+
+# --- TEMPORARY method -> controller mapping ---------------------------------------------------
+# To be replaced by experiments.methods.build_controller (same signature) once that module lands.
+def _build_controller(method: str, params: dict, *, dynamics, running_cost, nu: int, horizon: int,
+                      num_samples: int, dt: float, u_min, u_max, batch_size: int = 1, seed: int = 0,
+                      dtype=torch.float32) -> lp.MPPI:
+    p = dict(params)
+    common = dict(nu=nu, horizon=horizon, num_samples=num_samples, u_min=u_min, u_max=u_max,
+                  batch_size=batch_size, seed=seed, temperature=float(p.pop("temperature", 1.0)), dtype=dtype)
+    sigma = p.pop("sigma")
+    if method == "MPPI":
+        ctrl = lp.MPPI(dynamics, running_cost, sampler=lp.White(sigma, dt=dt), **common)
+    elif method == "LP-MPPI":
+        ctrl = lp.LPMPPI(dynamics, running_cost, sigma=sigma, cutoff_hz=p.pop("cutoff_hz"), order=int(p.pop("order", 2)), dt=dt, **common)
+    elif method == "ColoredMPPI":
+        ctrl = lp.ColoredMPPI(dynamics, running_cost, sigma=sigma, beta=p.pop("beta"), dt=dt, **common)
+    elif method == "SCP-MPPI":
+        ctrl = lp.SCPMPPI(dynamics, running_cost, sigma=sigma, num_knots=int(p.pop("num_knots")), dt=dt, **common)
+    elif method == "SMPPI":
+        ctrl = lp.SMPPI(dynamics, running_cost, dt=dt, smoothness_weight=p.pop("smoothness_weight", 1.0),
+                        dv_max=p.pop("dv_max", None), sampler=lp.White(sigma, dt=dt), **common)
+    else:
+        raise ValueError(f"method must be one of {METHOD_NAMES}, got {method!r}")
+    if p:
+        raise ValueError(f"unknown parameters for {method}: {sorted(p)}")
+    return ctrl
+# ----------------------------------------------------------------------------------------------
+
+
+_TASKS: dict[str, RacingTask] = {}
+
+
+def _task(config: RacingConfig | None) -> RacingTask:
+    """One RacingTask per distinct configuration (so compiled planner functions are reused)."""
+    key = json.dumps(asdict(config if config is not None else RacingConfig()), sort_keys=True)
+    if key not in _TASKS:
+        _TASKS[key] = RacingTask(config)
+    return _TASKS[key]
+
+
+def racing_trial(method: str, params: dict, num_samples: int, seed: int, duration_s: float = 30.0, *,
+                 runs: int = 1, config: RacingConfig | None = None, progress: bool = False,
+                 record: bool = False, build_controller=None, compile: bool = False) -> dict:
+    """Simulate ``runs`` time trials of ``duration_s`` seconds with one batched controller.
+
+    Parameters
+    ----------
+    method : str
+        One of ``METHOD_NAMES``.
+    params : dict
+        Method parameters (``temperature``, ``sigma`` (2,) and the method's own, see ``DEFAULT_PARAMS``).
+    num_samples : int
+        Rollouts N per control step.
+    seed : int
+        Seeds the controller's generator and the start offsets.
+    duration_s : float
+        Length of each trial [s].
+    runs : int
+        Number of independent runs simulated together (controller ``batch_size``).
+    config : RacingConfig, optional
+    progress : bool
+        Show a tqdm bar over control steps.
+    record : bool
+        Also return the trajectories ``states (T+1, runs, 7)`` and ``controls (T, runs, 2)`` (numpy).
+    build_controller : callable, optional
+        Replacement for the built-in method mapping, with the signature of
+        ``experiments.methods.build_controller``.
+    compile : bool
+        Plan with ``torch.compile``-d dynamics and cost (see :meth:`RacingTask.planner_functions`).
+
+    Returns
+    -------
+    dict
+        ``distance_m`` (mean over runs), ``laps`` (mean), ``off_track_steps`` (total), and per run
+        ``distances_m, laps_per_run, off_track_per_run, mssd_per_run`` (lists); ``plan_ms`` (median
+        time of one batched plan call), ``wall_s``.
+    """
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration_s must be finite and > 0, got {duration_s!r}")
+    if isinstance(runs, bool) or int(runs) != runs or runs < 1:
+        raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
+    task = _task(config)
+    cfg = task.config
+    car = task.planner_car
+    dynamics, running_cost = task.planner_functions(compile)
+    build = _build_controller if build_controller is None else build_controller
+    ctrl = build(method, params, dynamics=dynamics, running_cost=running_cost, nu=2, horizon=cfg.horizon,
+                 num_samples=num_samples, dt=cfg.plan_dt, u_min=car.u_min, u_max=car.u_max,
+                 batch_size=runs, seed=seed)
+    ctrl.reset(seed)
+    steps = int(round(duration_s * cfg.control_hz))
+    x = task.initial_state(runs, seed)
+    s_prev = task.track.to_frenet(x[:, 0], x[:, 1])[0]
+    travelled = torch.zeros(runs, dtype=torch.float64)
+    off_track = torch.zeros(runs, dtype=torch.long)
+    states, controls, plan_s = [x.clone()], [], []
+    t0 = time.perf_counter()
+    it = range(steps)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc=f"{method} N={num_samples}", leave=False)
+    for _ in it:
+        tp = time.perf_counter()
+        u = ctrl(x)
+        plan_s.append(time.perf_counter() - tp)
+        x = task.real_car.dynamics(x, u)
+        s, n, _ = task.track.to_frenet(x[:, 0], x[:, 1])
+        travelled += task.track.progress(s_prev, s).double()
+        s_prev = s
+        off_track += (n.abs() > task.track.width / 2).long()
+        states.append(x.clone())
+        controls.append(u.clone())
+    wall = time.perf_counter() - t0
+    U = torch.stack(controls).double().numpy()  # (T, runs, 2)
+    dist = travelled.numpy()
+    mssd = [lp.metrics.mssd(U[:, b], dt=1.0) for b in range(runs)] if steps >= 3 else [float("nan")] * runs
+    out = dict(
+        method=method, num_samples=int(num_samples), seed=int(seed), duration_s=float(duration_s), runs=int(runs),
+        distance_m=float(dist.mean()), laps=float(dist.mean() / task.track.length),
+        off_track_steps=int(off_track.sum()),
+        distances_m=dist.tolist(), laps_per_run=(dist / task.track.length).tolist(),
+        off_track_per_run=off_track.tolist(), mssd_per_run=mssd,
+        plan_ms=float(np.median(plan_s) * 1e3), wall_s=wall,
+    )
+    if record:
+        out["states"] = torch.stack(states).double().numpy()
+        out["controls"] = U
+    return out
+
+
+# --- plots ------------------------------------------------------------------------------------
+def plot_box(rows: list[dict], path: Path) -> None:
+    """Box plot of the distance per run, one panel per N, methods side by side (paper's figure)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ns = sorted({r["num_samples"] for r in rows})
+    methods = [m for m in METHOD_NAMES if any(r["method"] == m for r in rows)]
+    fig, axes = plt.subplots(1, len(ns), figsize=(3.2 * len(ns) + 1, 3.2), squeeze=False)
+    for ax, n in zip(axes[0], ns):
+        data = [[r["distance_m"] for r in rows if r["method"] == m and r["num_samples"] == n] for m in methods]
+        ax.boxplot(data, labels=methods)
+        ax.set_title(f"N = {n}")
+        ax.set_ylabel("distance in 30 s [m]" if n == ns[0] else "")
+        ax.tick_params(axis="x", labelrotation=30, labelsize=8)
+        ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_lines(track: OvalTrack, lines: dict[str, np.ndarray], path: Path, title: str = "") -> None:
+    """Driven lines ``{label: (T, 2) xy}`` on the track."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    inner, outer, center = (b.numpy() for b in track.boundaries())
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    ax.plot(inner[:, 0], inner[:, 1], "k-", lw=1.2)
+    ax.plot(outer[:, 0], outer[:, 1], "k-", lw=1.2)
+    ax.plot(center[:, 0], center[:, 1], "k:", lw=0.8)
+    for label, xy in lines.items():
+        ax.plot(xy[:, 0], xy[:, 1], lw=1.0, label=label)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    if title:
+        ax.set_title(title)
+    ax.legend(fontsize=7, loc="center", ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# --- driver -----------------------------------------------------------------------------------
+def main(argv=None) -> list[dict]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", type=int, default=15, help="runs per method and N (simulated as one batch)")
+    ap.add_argument("--num-samples", type=int, nargs="+", default=[10, 50])
+    ap.add_argument("--methods", nargs="+", default=list(METHOD_NAMES), choices=METHOD_NAMES)
+    ap.add_argument("--duration", type=float, default=30.0, help="trial length [s]")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    ap.add_argument("--params", type=str, default=None, help="JSON file {method: params} overriding DEFAULT_PARAMS")
+    ap.add_argument("--out", type=Path, default=Path("results/racing"))
+    ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--compile", action="store_true", help="torch.compile the planner's dynamics and cost")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    params = {k: dict(v) for k, v in DEFAULT_PARAMS.items()}
+    if args.params:
+        params.update(json.loads(Path(args.params).read_text()))
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    rows, summaries, lines = [], [], {}
+    t_all = time.perf_counter()
+    for n in args.num_samples:
+        for m in args.methods:
+            res = racing_trial(m, params[m], n, args.seed, args.duration, runs=args.runs,
+                               progress=args.progress, record=True, compile=args.compile)
+            for b in range(args.runs):
+                rows.append(dict(method=m, num_samples=n, run=b, distance_m=res["distances_m"][b],
+                                 laps=res["laps_per_run"][b], off_track_steps=res["off_track_per_run"][b],
+                                 mssd=res["mssd_per_run"][b]))
+            d = np.asarray(res["distances_m"])
+            summaries.append(dict(method=m, num_samples=n, median_m=float(np.median(d)), mean_m=float(d.mean()),
+                                  min_m=float(d.min()), max_m=float(d.max()), off_track_steps=res["off_track_steps"],
+                                  mssd_median=float(np.median(res["mssd_per_run"])), plan_ms=res["plan_ms"],
+                                  wall_s=res["wall_s"]))
+            if n == max(args.num_samples):
+                lines[m] = res["states"][:, 0, :2]
+            print(f"{m:12s} N={n:3d}  median {np.median(d):6.2f} m  [{d.min():6.2f}, {d.max():6.2f}]  "
+                  f"off-track steps {res['off_track_steps']:4d}  plan {res['plan_ms']:.1f} ms  ({res['wall_s']:.0f} s)", flush=True)
+    total = time.perf_counter() - t_all
+
+    with open(args.out / "distances.csv", "w") as f:
+        f.write("method,num_samples,run,distance_m,laps,off_track_steps,mssd\n")
+        for r in rows:
+            f.write(f"{r['method']},{r['num_samples']},{r['run']},{r['distance_m']:.4f},{r['laps']:.4f},"
+                    f"{r['off_track_steps']},{r['mssd']:.6g}\n")
+    cfg = dict(args=vars(args) | {"out": str(args.out), "params": args.params}, racing_config=asdict(RacingConfig()),
+               method_params={m: params[m] for m in args.methods}, total_wall_s=total, summary=summaries)
+    (args.out / "summary.json").write_text(json.dumps(cfg, indent=2, default=str))
+    print(_markdown_table(summaries))
+    print(f"total wall time {total:.0f} s")
+    if not args.no_plots:
+        plot_box(rows, args.out / "racing_box.png")
+        n_max = max(args.num_samples)
+        plot_lines(RacingTask().track, lines, args.out / "racing_line.png", title=f"run 0, N = {n_max}")
+    return rows
+
+
+def _markdown_table(summaries: list[dict]) -> str:
+    head = "| method | N | median [m] | mean [m] | min [m] | max [m] | off-track steps | MSSD (median) | plan [ms] |\n"
+    head += "|---|---|---|---|---|---|---|---|---|\n"
+    return head + "".join(
+        f"| {s['method']} | {s['num_samples']} | {s['median_m']:.2f} | {s['mean_m']:.2f} | {s['min_m']:.2f} | "
+        f"{s['max_m']:.2f} | {s['off_track_steps']} | {s['mssd_median']:.4f} | {s['plan_ms']:.1f} |\n" for s in summaries
+    )
+
+
+if __name__ == "__main__":
+    main()
