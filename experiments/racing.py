@@ -159,7 +159,8 @@ def _build_controller(method: str, params: dict, *, dynamics, running_cost, nu: 
         ctrl = lp.SCPMPPI(dynamics, running_cost, sigma=sigma, num_knots=int(p.pop("num_knots")), dt=dt, **common)
     elif method == "SMPPI":
         ctrl = lp.SMPPI(dynamics, running_cost, dt=dt, smoothness_weight=p.pop("smoothness_weight", 1.0),
-                        dv_max=p.pop("dv_max", None), sampler=lp.White(sigma, dt=dt), **common)
+                        # dv_max default: a huge finite bound (the core rejects dv_max=None, see report).
+                        dv_max=p.pop("dv_max", 1e6), sampler=lp.White(sigma, dt=dt), **common)
     else:
         raise ValueError(f"method must be one of {METHOD_NAMES}, got {method!r}")
     if p:
