@@ -284,7 +284,8 @@ def plot_box(rows: list[dict], path: Path) -> None:
     fig, axes = plt.subplots(1, len(ns), figsize=(3.2 * len(ns) + 1, 3.2), squeeze=False)
     for ax, n in zip(axes[0], ns):
         data = [[r["distance_m"] for r in rows if r["method"] == m and r["num_samples"] == n] for m in methods]
-        ax.boxplot(data, labels=methods)
+        ax.boxplot(data)
+        ax.set_xticks(range(1, len(methods) + 1), methods)
         ax.set_title(f"N = {n}")
         ax.set_ylabel("distance in 30 s [m]" if n == ns[0] else "")
         ax.tick_params(axis="x", labelrotation=30, labelsize=8)
