@@ -47,13 +47,16 @@ METHOD_NAMES = ("MPPI", "LP-MPPI", "ColoredMPPI", "SCP-MPPI", "SMPPI")
 REAL_TIRE_MISMATCH = dict(mu_scale=0.9, b_scale=1.15, c_scale=0.95)
 
 #: Fixed, hand-tuned per-method parameters (sigma per control: steering [rad], acceleration [m/s^2];
-#: for SMPPI sigma is on the control *derivative*, per second).
+#: for SMPPI sigma is on the control *derivative*, per second). Chosen by hand among 2-7 settings per
+#: method on 10 s trials (4 runs, seed 1, N = 10 and 50); see experiments/README_racing.md.
 DEFAULT_PARAMS: dict[str, dict] = {
-    "MPPI": dict(temperature=1.0, sigma=[0.15, 3.0]),
-    "LP-MPPI": dict(temperature=1.0, sigma=[0.25, 5.0], cutoff_hz=2.0, order=2),
-    "ColoredMPPI": dict(temperature=1.0, sigma=[0.2, 4.0], beta=1.5),
-    "SCP-MPPI": dict(temperature=1.0, sigma=[0.2, 4.0], num_knots=5),
-    "SMPPI": dict(temperature=1.0, sigma=[2.0, 40.0], smoothness_weight=1.0),
+    "MPPI": dict(temperature=0.5, sigma=[0.1, 2.0]),
+    "LP-MPPI": dict(temperature=0.5, sigma=[0.1, 2.0], cutoff_hz=3.0, order=2),
+    "ColoredMPPI": dict(temperature=0.5, sigma=[0.1, 2.0], beta=1.0),
+    "SCP-MPPI": dict(temperature=0.5, sigma=[0.1, 2.0], num_knots=8),
+    # SMPPI needs shift_fill="zero": with "repeat" the core also repeats the last control derivative,
+    # which keeps pushing the action after every shift (every "repeat" setting we tried left the track).
+    "SMPPI": dict(temperature=0.5, sigma=[2.0, 40.0], smoothness_weight=0.01, shift_fill="zero"),
 }
 
 
@@ -147,7 +150,8 @@ def _build_controller(method: str, params: dict, *, dynamics, running_cost, nu: 
                       dtype=torch.float32) -> lp.MPPI:
     p = dict(params)
     common = dict(nu=nu, horizon=horizon, num_samples=num_samples, u_min=u_min, u_max=u_max,
-                  batch_size=batch_size, seed=seed, temperature=float(p.pop("temperature", 1.0)), dtype=dtype)
+                  batch_size=batch_size, seed=seed, temperature=float(p.pop("temperature", 1.0)), dtype=dtype,
+                  shift_fill=p.pop("shift_fill", "repeat"))
     sigma = p.pop("sigma")
     if method == "MPPI":
         ctrl = lp.MPPI(dynamics, running_cost, sampler=lp.White(sigma, dt=dt), **common)
@@ -214,8 +218,10 @@ def racing_trial(method: str, params: dict, num_samples: int, seed: int, duratio
     -------
     dict
         ``distance_m`` (mean over runs), ``laps`` (mean), ``off_track_steps`` (total), and per run
-        ``distances_m, laps_per_run, off_track_per_run, mssd_per_run`` (lists); ``plan_ms`` (median
-        time of one batched plan call), ``wall_s``.
+        ``distances_m, laps_per_run, off_track_per_run`` and ``mssd_per_run`` (MSSD of both controls,
+        per-step second differences, ``dt = 1``; dominated by the acceleration in m/s^2),
+        ``mssd_steer_per_run`` (steering only, rad^2) (lists); ``plan_ms`` (median time of one
+        batched plan call), ``wall_s``.
     """
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be finite and > 0, got {duration_s!r}")
@@ -257,12 +263,13 @@ def racing_trial(method: str, params: dict, num_samples: int, seed: int, duratio
     U = torch.stack(controls).double().numpy()  # (T, runs, 2)
     dist = travelled.numpy()
     mssd = [lp.metrics.mssd(U[:, b], dt=1.0) for b in range(runs)] if steps >= 3 else [float("nan")] * runs
+    mssd_steer = [lp.metrics.mssd(U[:, b, 0], dt=1.0) for b in range(runs)] if steps >= 3 else [float("nan")] * runs
     out = dict(
         method=method, num_samples=int(num_samples), seed=int(seed), duration_s=float(duration_s), runs=int(runs),
         distance_m=float(dist.mean()), laps=float(dist.mean() / task.track.length),
         off_track_steps=int(off_track.sum()),
         distances_m=dist.tolist(), laps_per_run=(dist / task.track.length).tolist(),
-        off_track_per_run=off_track.tolist(), mssd_per_run=mssd,
+        off_track_per_run=off_track.tolist(), mssd_per_run=mssd, mssd_steer_per_run=mssd_steer,
         plan_ms=float(np.median(plan_s) * 1e3), wall_s=wall,
     )
     if record:
@@ -296,27 +303,36 @@ def plot_box(rows: list[dict], path: Path) -> None:
 
 
 def plot_lines(track: OvalTrack, lines: dict[str, np.ndarray], path: Path, title: str = "") -> None:
-    """Driven lines ``{label: (T, 2) xy}`` on the track."""
+    """Driven lines ``{label: (T, 7) states}`` on the track, one panel per label, coloured by speed."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     inner, outer, center = (b.numpy() for b in track.boundaries())
-    fig, ax = plt.subplots(figsize=(7, 3.8))
-    ax.plot(inner[:, 0], inner[:, 1], "k-", lw=1.2)
-    ax.plot(outer[:, 0], outer[:, 1], "k-", lw=1.2)
-    ax.plot(center[:, 0], center[:, 1], "k:", lw=0.8)
-    for label, xy in lines.items():
-        ax.plot(xy[:, 0], xy[:, 1], lw=1.0, label=label)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    k = len(lines)
+    cols = min(k, 3)
+    rows = math.ceil(k / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.0 * cols + 1.2, 1.9 * rows + 0.5), squeeze=False)
+    vmax = max(float(np.hypot(x[:, 3], x[:, 4]).max()) for x in lines.values())
+    sc = None
+    for ax, (label, states) in zip(axes.flat, lines.items()):
+        ax.plot(inner[:, 0], inner[:, 1], "k-", lw=1.0)
+        ax.plot(outer[:, 0], outer[:, 1], "k-", lw=1.0)
+        ax.plot(center[:, 0], center[:, 1], "k:", lw=0.6)
+        speed = np.hypot(states[:, 3], states[:, 4])
+        sc = ax.scatter(states[:, 0], states[:, 1], c=speed, s=0.6, cmap="viridis", vmin=0, vmax=vmax)
+        ax.set_aspect("equal")
+        ax.set_title(label, fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    for ax in list(axes.flat)[k:]:
+        ax.axis("off")
+    if sc is not None:
+        fig.colorbar(sc, ax=axes, label="speed [m/s]", shrink=0.8)
     if title:
-        ax.set_title(title)
-    ax.legend(fontsize=7, loc="center", ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+        fig.suptitle(title, fontsize=10)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
@@ -350,23 +366,24 @@ def main(argv=None) -> list[dict]:
             for b in range(args.runs):
                 rows.append(dict(method=m, num_samples=n, run=b, distance_m=res["distances_m"][b],
                                  laps=res["laps_per_run"][b], off_track_steps=res["off_track_per_run"][b],
-                                 mssd=res["mssd_per_run"][b]))
+                                 mssd=res["mssd_per_run"][b], mssd_steer=res["mssd_steer_per_run"][b]))
             d = np.asarray(res["distances_m"])
             summaries.append(dict(method=m, num_samples=n, median_m=float(np.median(d)), mean_m=float(d.mean()),
                                   min_m=float(d.min()), max_m=float(d.max()), off_track_steps=res["off_track_steps"],
-                                  mssd_median=float(np.median(res["mssd_per_run"])), plan_ms=res["plan_ms"],
+                                  mssd_median=float(np.median(res["mssd_per_run"])),
+                                  mssd_steer_median=float(np.median(res["mssd_steer_per_run"])), plan_ms=res["plan_ms"],
                                   wall_s=res["wall_s"]))
             if n == max(args.num_samples):
-                lines[m] = res["states"][:, 0, :2]
+                lines[m] = res["states"][:, 0]
             print(f"{m:12s} N={n:3d}  median {np.median(d):6.2f} m  [{d.min():6.2f}, {d.max():6.2f}]  "
                   f"off-track steps {res['off_track_steps']:4d}  plan {res['plan_ms']:.1f} ms  ({res['wall_s']:.0f} s)", flush=True)
     total = time.perf_counter() - t_all
 
     with open(args.out / "distances.csv", "w") as f:
-        f.write("method,num_samples,run,distance_m,laps,off_track_steps,mssd\n")
+        f.write("method,num_samples,run,distance_m,laps,off_track_steps,mssd,mssd_steer\n")
         for r in rows:
             f.write(f"{r['method']},{r['num_samples']},{r['run']},{r['distance_m']:.4f},{r['laps']:.4f},"
-                    f"{r['off_track_steps']},{r['mssd']:.6g}\n")
+                    f"{r['off_track_steps']},{r['mssd']:.6g},{r['mssd_steer']:.6g}\n")
     cfg = dict(args=vars(args) | {"out": str(args.out), "params": args.params}, racing_config=asdict(RacingConfig()),
                method_params={m: params[m] for m in args.methods}, total_wall_s=total, summary=summaries)
     (args.out / "summary.json").write_text(json.dumps(cfg, indent=2, default=str))
@@ -375,16 +392,18 @@ def main(argv=None) -> list[dict]:
     if not args.no_plots:
         plot_box(rows, args.out / "racing_box.png")
         n_max = max(args.num_samples)
-        plot_lines(RacingTask().track, lines, args.out / "racing_line.png", title=f"run 0, N = {n_max}")
+        plot_lines(RacingTask().track, lines, args.out / "racing_line.png", title=f"driven line of run 0, N = {n_max}, {args.duration:g} s")
     return rows
 
 
 def _markdown_table(summaries: list[dict]) -> str:
-    head = "| method | N | median [m] | mean [m] | min [m] | max [m] | off-track steps | MSSD (median) | plan [ms] |\n"
-    head += "|---|---|---|---|---|---|---|---|---|\n"
+    head = ("| method | N | median [m] | mean [m] | min [m] | max [m] | off-track steps | MSSD (median) "
+            "| steering MSSD (median) | plan [ms] |\n")
+    head += "|---|---|---|---|---|---|---|---|---|---|\n"
     return head + "".join(
         f"| {s['method']} | {s['num_samples']} | {s['median_m']:.2f} | {s['mean_m']:.2f} | {s['min_m']:.2f} | "
-        f"{s['max_m']:.2f} | {s['off_track_steps']} | {s['mssd_median']:.4f} | {s['plan_ms']:.1f} |\n" for s in summaries
+        f"{s['max_m']:.2f} | {s['off_track_steps']} | {s['mssd_median']:.4f} | {s['mssd_steer_median']:.2e} | "
+        f"{s['plan_ms']:.1f} |\n" for s in summaries
     )
 
 

@@ -149,9 +149,11 @@ def test_track_geometry():
     tx, ty = x.diff(), y.diff()
     mid = 0.5 * (s[1:] + s[:-1])
     th_mid = tr.centerline(mid)[2]
-    assert torch.allclose(torch.atan2(ty, tx), th_mid, atol=1e-3) or torch.allclose(
-        torch.remainder(torch.atan2(ty, tx) - th_mid + math.pi, 2 * math.pi) - math.pi, torch.zeros_like(th_mid), atol=1e-3
-    )
+    err = torch.remainder(torch.atan2(ty, tx) - th_mid + math.pi, 2 * math.pi) - math.pi
+    assert err.abs().max().item() < 1e-3
+    # Curvature: 1/R on the two arcs (2 pi R of the length), 0 on the straights.
+    kappa = tr.curvature(mid)
+    assert (kappa > 0).double().mean().item() == pytest.approx(2 * math.pi * tr.radius / tr.length, abs=2e-3)
 
 
 def test_frenet_round_trip():
