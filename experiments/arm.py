@@ -32,7 +32,7 @@ __all__ = [
     "dh_forward_kinematics", "load_panda_chain", "ArmReach", "ArmConfig", "run_reaching", "main",
 ]
 
-PANDA_URDF = Path(__file__).resolve().parent.parent / "torch_lpmppi" / "models" / "assets" / "panda_arm.urdf"
+PANDA_URDF = Path(lp.models.__file__).resolve().parent / "assets" / "panda_arm.urdf"
 
 #: Modified (Craig) DH parameters ``(a, d, alpha)`` of joints 1-7 and the flange (Franka docs).
 PANDA_DH = [

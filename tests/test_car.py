@@ -172,6 +172,20 @@ def test_frenet_round_trip():
     assert torch.hypot(xr - x, yr - y).max().item() < 1e-6
 
 
+def test_frenet_offset_is_a_distance_function():
+    """Away from the centre, n is a signed distance: its gradient w.r.t. (x, y) has unit norm."""
+    tr = OvalTrack()
+    g = torch.Generator().manual_seed(3)
+    s = torch.rand(300, generator=g, dtype=torch.float64) * tr.length
+    n = (torch.rand(300, generator=g, dtype=torch.float64) - 0.5) * 0.9
+    x, y = tr.to_cartesian(s, n)
+    x.requires_grad_(True)
+    y.requires_grad_(True)
+    n2 = tr.to_frenet(x, y)[1]
+    gx, gy = torch.autograd.grad(n2.sum(), (x, y))
+    assert torch.allclose(torch.hypot(gx, gy), torch.ones_like(gx), atol=1e-9)
+
+
 def test_frenet_is_nearest_point():
     tr = OvalTrack()
     g = torch.Generator().manual_seed(2)
