@@ -146,10 +146,10 @@ class ArmReach:
         return self.ee_position(q.to(self.q_min.dtype))
 
 
-#: Hand-tuned on 8 arms x 60 steps, N = 64 (a handful of settings each; sigma in rad/s).
+#: Hand-tuned on 8 arms x 60 steps, N = 64, seed 0 (7-8 settings each; sigma in rad/s).
 DEFAULT_ARM_PARAMS = {
-    "MPPI": dict(temperature=2.0, sigma=0.3),
-    "LP-MPPI": dict(temperature=2.0, sigma=0.3, cutoff_hz=4.0, order=2),
+    "MPPI": dict(temperature=1.0, sigma=0.2),
+    "LP-MPPI": dict(temperature=2.0, sigma=0.2, cutoff_hz=3.0, order=2),
 }
 
 
