@@ -435,9 +435,10 @@ class SMPPI(MPPI):
         return self.actions
 
     def shift(self) -> None:
-        """Shift actions per ``shift_fill``; the derivative repeats its last step, or 0 otherwise."""
+        """Shift actions per ``shift_fill``; the new last derivative is 0 (repeating it would keep
+        the action drifting at the end of the horizon)."""
         self._shift(self.actions, self.shift_mode)
-        self._shift(self.nominal, "repeat" if self.shift_mode == "repeat" else "zero")
+        self._shift(self.nominal, "zero")
 
 
 def LPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float, init: str = "stationary", **kwargs) -> MPPI:

@@ -4,9 +4,11 @@
 not need gymnasium or mujoco.
 """
 
+from .car import CarParams, SingleTrackCar, TireParams
 from .pendulum import Pendulum
+from .track import OvalTrack
 
-__all__ = ["Pendulum", "MujocoModel"]
+__all__ = ["Pendulum", "SingleTrackCar", "CarParams", "TireParams", "OvalTrack", "MujocoModel"]
 
 
 def __getattr__(name):
