@@ -249,6 +249,7 @@ def _tune_counts(study) -> tuple[int, int]:
 def _run_tune_trial(task: TuneTask, storage, worker_index: int) -> bool:
     """Run one trial of ``task`` if its quota allows; True if a trial was evaluated."""
     import optuna
+    from optuna.exceptions import UpdateFinishedTrialError
     from optuna.trial import TrialState
 
     from experiments.methods import suggest_params
@@ -276,8 +277,11 @@ def _run_tune_trial(task: TuneTask, storage, worker_index: int) -> bool:
             trial.set_user_attr("error", repr(err)[:2000])
             study.tell(trial, state=TrialState.FAIL)
             raise
-        trial.set_user_attr("result", attrs)
-        study.tell(trial, value)
+        try:
+            trial.set_user_attr("result", attrs)
+            study.tell(trial, value)
+        except UpdateFinishedTrialError:
+            return False  # failed as stale by another worker meanwhile: the quota has it redone
     return True
 
 
@@ -304,6 +308,8 @@ def _claim(study, storage, trial) -> bool:
 
 
 def _run_grid_trial(task: GridTask, study, storage, trial) -> None:
+    import optuna
+    from optuna.exceptions import UpdateFinishedTrialError
     from optuna.trial import TrialState
 
     key = json.loads(trial.user_attrs["key"])
@@ -316,8 +322,18 @@ def _run_grid_trial(task: GridTask, study, storage, trial) -> None:
             storage.set_trial_user_attr(trial._trial_id, "error", repr(err)[:2000])
             storage.set_trial_state_values(trial._trial_id, state=TrialState.FAIL)
             raise
-        storage.set_trial_user_attr(trial._trial_id, "result", attrs)
-        storage.set_trial_state_values(trial._trial_id, state=TrialState.COMPLETE, values=[float(value)])
+        try:
+            storage.set_trial_user_attr(trial._trial_id, "result", attrs)
+            storage.set_trial_state_values(trial._trial_id, state=TrialState.COMPLETE, values=[float(value)])
+        except UpdateFinishedTrialError:
+            # Another worker failed this trial as stale (our heartbeat was late on a loaded
+            # machine). Keep the finished work: record it as a new COMPLETE trial, unless the key
+            # got completed elsewhere meanwhile.
+            done = {t.user_attrs.get("key") for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))}
+            if trial.user_attrs["key"] not in done:
+                study.add_trial(optuna.trial.create_trial(
+                    value=float(value), user_attrs={"key": trial.user_attrs["key"], "result": attrs,
+                                                    "worker": _worker_tag(), "recovered_from": trial.number}))
 
 
 def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | None = None, progress: bool = True,

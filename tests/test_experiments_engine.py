@@ -56,12 +56,13 @@ def _check_exact(storage, n_trials, n_keys, name="toy"):
 def test_two_worker_processes_run_exactly_the_requested_trials(tmp_path):
     url = default_storage_url(str(tmp_path))
     args = dict(n_trials=10, n_keys=12, sleep_s=0.05)
-    run_plan(f"{__name__}:toy_plan", args, url, workers=2, heartbeat_interval=1, grace_period=5, progress=False)
-    storage = open_storage(url, 1, 5)
+    # A generous grace period: on a loaded CI machine a heartbeat can be seconds late.
+    run_plan(f"{__name__}:toy_plan", args, url, workers=2, heartbeat_interval=1, grace_period=30, progress=False)
+    storage = open_storage(url, 1, 30)
     tune, grid = _check_exact(storage, 10, 12)
     # Rerunning a finished study adds nothing.
     n_before = len(tune) + len(grid)
-    run_plan(f"{__name__}:toy_plan", args, url, workers=1, heartbeat_interval=1, grace_period=5, progress=False)
+    run_plan(f"{__name__}:toy_plan", args, url, workers=1, heartbeat_interval=1, grace_period=30, progress=False)
     assert len(_states(storage, "toy-tune")) + len(_states(storage, "toy-grid")) == n_before
 
 

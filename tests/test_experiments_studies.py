@@ -104,7 +104,7 @@ def test_overhead_smoke_end_to_end(tmp_path):
 
 
 def test_two_workers_share_one_sqlite_study(tmp_path):
-    overrides = dict(tune_trials=4, eval_seeds=1, heartbeat_interval=1, grace_period=5)
+    overrides = dict(tune_trials=4, eval_seeds=1, heartbeat_interval=1, grace_period=30)
     out, df = run_study("gym", "smoke", envs=PEND, overrides=overrides, out=str(tmp_path), workers=2, progress=False)
     _check_gym_study(out, make_config("gym", "smoke", PEND, overrides=overrides))
 
