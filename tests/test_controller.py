@@ -264,14 +264,14 @@ def test_torch_pendulum_swing_up_is_solved_over_five_seeds(sampler):
 def test_smppi_swings_up_the_pendulum_with_smoother_controls_than_mppi():
     pend = lp.models.Pendulum()
     common = dict(nu=1, horizon=30, num_samples=256, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0)
-    smppi = lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, smoothness_weight=0.1, sampler=lp.White(20.0), **common)
+    smppi = lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, smoothness_weight=0.3, sampler=lp.White(10.0), **common)
     mppi = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
     for seed in range(3):
         cs, us = pendulum_episode(smppi, seed, steps=150)
         cm, um = pendulum_episode(mppi, seed, steps=150)
-        # The lifted input settles more slowly than MPPI: looser, stated thresholds (upright within ~0.5 rad).
-        assert cs.mean() < 3.0 and cs[-30:].mean() < 0.3
-        assert lp.metrics.mssd(us) < 0.75 * lp.metrics.mssd(um)
+        # The lifted input settles more slowly than MPPI: looser, stated thresholds (upright within ~0.35 rad).
+        assert cs.mean() < 3.0 and cs[-30:].mean() < 0.15
+        assert lp.metrics.mssd(us) < 0.5 * lp.metrics.mssd(um)
 
 
 def test_compiled_rollout_gives_the_same_costs_as_eager():
