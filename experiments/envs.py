@@ -7,7 +7,8 @@ above Nyquist). :func:`make_runner` builds, lazily, the :class:`EpisodeRunner` a
 - Gymnasium MuJoCo ids (``Ant-v5``, ...): ``torch_lpmppi.models.mujoco.MujocoModel`` as the
   planner's model and ``experiments.episode.run_episode`` for the closed loop;
 - ``Pendulum-torch``: the torch ``Pendulum-v1`` (:mod:`experiments.pendulum`);
-- ``car``: the torch F1TENTH car of ``torch_lpmppi.models.car`` (imported lazily).
+- ``car``: the F1TENTH racing task of :mod:`experiments.racing` (torch single-track car and the
+  paper's racing cost; imported lazily).
 """
 
 from __future__ import annotations
@@ -172,34 +173,24 @@ class EpisodeRunner:
 
 
 def _car_problem() -> TorchProblem:
-    """Adapter for ``torch_lpmppi.models.car`` (the examples helper's F1TENTH car).
+    """The racing task of :mod:`experiments.racing` (F1TENTH oval, the paper's cost) as a
+    :class:`TorchProblem`: the planner's single-track car (dt = 50 ms, five Euler sub-steps) and
+    running cost, starting at rest on the start line (lateral offset drawn from the seed).
 
-    Uses a module-level ``make_problem()`` returning a :class:`TorchProblem`-like object if the
-    module has one; otherwise the first class with ``dynamics``, ``cost`` and ``dt`` attributes,
-    with bounds ``u_min/u_max`` (or ``u_low/u_high``) and an initial state from
-    ``initial_state(seed)``, ``reset(seed)`` or ``x0``.
+    The closed loop of :func:`run_torch_episode` runs the planner's own model (perfect model, one
+    control per 50 ms step), which is what the overhead study times; the racing study itself
+    (``python -m experiments.racing``) drives a mismatched car at 30 Hz.
     """
-    import importlib
+    from experiments.racing import RacingTask
 
-    mod = importlib.import_module("torch_lpmppi.models.car")
-    if hasattr(mod, "make_problem"):
-        return mod.make_problem()
-    cls = next((c for c in vars(mod).values() if isinstance(c, type) and all(hasattr(c, a) for a in ("dynamics", "cost", "dt"))), None)
-    if cls is None:
-        raise ValueError("torch_lpmppi.models.car has no class with dynamics, cost and dt attributes")
-    car = cls()
-    lo = getattr(car, "u_min", getattr(car, "u_low", None))
-    hi = getattr(car, "u_max", getattr(car, "u_high", None))
-    if hasattr(car, "initial_state"):
-        init = lambda seed: torch.as_tensor(car.initial_state(seed)).flatten()
-    elif hasattr(car, "reset"):
-        init = lambda seed: torch.as_tensor(car.reset(seed)).flatten()
-    else:
-        init = lambda seed: torch.as_tensor(car.x0).flatten()
-    lo = None if lo is None else torch.as_tensor(lo).flatten().tolist()
-    hi = None if hi is None else torch.as_tensor(hi).flatten().tolist()
-    nu = int(getattr(car, "nu", len(lo) if lo is not None else 2))
-    return TorchProblem(car.dynamics, car.cost, init, nu, float(car.dt), lo, hi)
+    task = RacingTask()
+    car = task.planner_car
+
+    def initial_state(seed: int) -> torch.Tensor:
+        return task.initial_state(1, int(seed))[0]
+
+    return TorchProblem(car.dynamics, task.cost, initial_state, 2, float(car.dt),
+                        [float(v) for v in car.u_min], [float(v) for v in car.u_max])
 
 
 def _torch_runner(env_id: str, problem: TorchProblem) -> EpisodeRunner:

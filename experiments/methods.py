@@ -6,6 +6,11 @@ the problem are *capped* by a named bound of a :class:`Context` (``"cutoff_max"`
 of the env's dt, ``"horizon_minus_1"`` = H - 1), so the search space is data and there is no code
 branch per method.
 
+A parameter marked ``per_control`` (the perturbation scale ``sigma``) may also be given as one
+value per control dimension (``sigma=[0.1, 2.0]`` for a car's [steer, accel]); a search-space
+override that is a list of ``[low, high]`` pairs, one per control, tunes it per dimension as
+``sigma[0], sigma[1], ...`` (see :func:`search_space` and :func:`unflatten_params`).
+
 >>> ctx = Context(dt=0.05, horizon=15)
 >>> [round(b, 6) for b in METHODS["LP-MPPI"].param("cutoff_hz").bounds(ctx)]
 [0.1, 9.5]
@@ -20,7 +25,7 @@ from typing import Any, Callable, Mapping
 import torch_lpmppi as lp
 
 __all__ = ["ParamSpec", "MethodSpec", "Context", "METHODS", "METHOD_NAMES", "build_controller",
-           "resolve_params", "search_space", "adapt_params", "suggest_params"]
+           "resolve_params", "search_space", "adapt_params", "suggest_params", "unflatten_params", "normalize_range"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +74,14 @@ class ParamSpec:
         asks to tune it (temperature).
     cap : str, optional
         Name of a context bound that caps ``high``.
+    per_control : bool
+        The value may be a sequence, one entry per control dimension, each checked against the
+        range (returned as a list).
+    valid : (low, high), optional
+        Range a *given* value (and a search-range override) must lie in, when wider than the
+        nominal search range: a perturbation scale's useful values depend on the units of the
+        controls (a car's acceleration in m/s^2 vs. a MuJoCo torque in [-1, 1]). ``None``: the
+        nominal range. ``cap`` applies to it too.
     """
 
     name: str
@@ -79,14 +92,30 @@ class ParamSpec:
     default: float = 1.0
     tuned: bool = True
     cap: str | None = None
+    per_control: bool = False
+    valid: tuple[float, float] | None = None
 
     def bounds(self, ctx: Context, low: float | None = None, high: float | None = None) -> tuple[float, float]:
-        """Resolved ``(low, high)`` for ``ctx``; ``low``/``high`` override the nominal range."""
+        """Resolved search range ``(low, high)`` for ``ctx``; ``low``/``high`` override the nominal
+        range (ValueError outside the valid range)."""
         lo = self.low if low is None else float(low)
         hi = self.high if high is None else float(high)
+        if self.valid is not None and (low is not None or high is not None):
+            vlo, vhi = self.valid
+            if not (vlo <= lo and hi <= vhi):
+                raise ValueError(f"{self.name} search range [{lo:g}, {hi:g}] must lie in its valid range [{vlo:g}, {vhi:g}]")
+        return self._resolve(lo, hi, ctx, user_high=high is not None)
+
+    def valid_bounds(self, ctx: Context) -> tuple[float, float]:
+        """Range a given value must lie in for ``ctx`` (``valid`` or the nominal range, capped)."""
+        if self.valid is None:
+            return self.bounds(ctx)
+        return self._resolve(float(self.valid[0]), float(self.valid[1]), ctx, user_high=False)
+
+    def _resolve(self, lo: float, hi: float, ctx: Context, user_high: bool) -> tuple[float, float]:
         if self.cap is not None:
             cap = ctx.cap(self.cap)
-            if high is not None and hi > cap:
+            if user_high and hi > cap:
                 raise ValueError(
                     f"{self.name} upper bound {hi:g} exceeds its limit {cap:g} ({self.cap}) for dt={ctx.dt:g}, H={ctx.horizon}"
                 )
@@ -99,9 +128,25 @@ class ParamSpec:
             )
         return lo, hi
 
-    def check(self, value: Any, ctx: Context) -> float | int:
-        """Return ``value`` cast to the parameter's type; ValueError outside the resolved range."""
-        lo, hi = self.bounds(ctx)
+    def _elementwise(self, value: Any, fn):
+        """``fn`` applied to each entry of a per-control sequence, or to the scalar ``value``."""
+        if _is_sequence(value):
+            if not self.per_control:
+                raise ValueError(f"{self.name} must be a single number, got {value!r}")
+            if len(value) == 0:
+                raise ValueError(f"{self.name} must have one value per control dimension, got an empty {value!r}")
+            return [fn(v) for v in value]
+        return fn(value)
+
+    def check(self, value: Any, ctx: Context) -> float | int | list:
+        """Return ``value`` cast to the parameter's type; ValueError outside the resolved range.
+
+        A ``per_control`` parameter also accepts a sequence ``(nu,)``, checked entry by entry.
+        """
+        return self._elementwise(value, lambda v: self._check_one(v, ctx))
+
+    def _check_one(self, value: Any, ctx: Context) -> float | int:
+        lo, hi = self.valid_bounds(ctx)
         try:
             v = float(value)
         except (TypeError, ValueError):
@@ -113,11 +158,44 @@ class ParamSpec:
             raise ValueError(f"{self.name} must lie in [{lo:g}, {hi:g}]{extra}, got {value!r}")
         return int(v) if self.kind == "int" else v
 
-    def clip(self, value: float, ctx: Context) -> float | int:
-        """``value`` clipped into the resolved range (for reusing tuned values at another H)."""
-        lo, hi = self.bounds(ctx)
-        v = min(max(float(value), lo), hi)
-        return int(round(v)) if self.kind == "int" else v
+    def clip(self, value: Any, ctx: Context) -> float | int | list:
+        """``value`` clipped into the valid range for ``ctx`` (for reusing tuned values at another
+        H); entry by entry for a per-control sequence."""
+        lo, hi = self.valid_bounds(ctx)
+
+        def one(x):
+            v = min(max(float(x), lo), hi)
+            return int(round(v)) if self.kind == "int" else v
+
+        return self._elementwise(value, one)
+
+
+def _is_sequence(value: Any) -> bool:
+    """A list/tuple/array of values (not a string, not a 0-d array)."""
+    if isinstance(value, (str, bytes)):
+        return False
+    if hasattr(value, "ndim"):  # numpy / torch
+        return value.ndim > 0
+    return isinstance(value, (list, tuple))
+
+
+def normalize_range(name: str, rng: Any) -> tuple | list:
+    """A search-space override as data: ``(low, high)`` or, per control, ``[(low, high), ...]``.
+
+    ValueError naming ``name`` unless every pair has two numbers with ``low <= high``.
+    """
+
+    def pair(r):
+        if not _is_sequence(r) or len(r) != 2 or any(_is_sequence(v) for v in r):
+            raise ValueError(f"range of {name} must be [low, high] or a list of [low, high] per control, got {rng!r}")
+        lo, hi = float(r[0]), float(r[1])
+        if not lo <= hi:
+            raise ValueError(f"range of {name} must have low <= high, got {list(r)!r}")
+        return lo, hi
+
+    if _is_sequence(rng) and len(rng) > 0 and all(_is_sequence(r) for r in rng):
+        return [pair(r) for r in rng]
+    return pair(rng)
 
 
 @dataclass(frozen=True)
@@ -162,7 +240,10 @@ def _smppi(dynamics=None, running_cost=None, *, sigma, smoothness_weight, dt, dv
                     sampler=lp.White(sigma, dt=dt), **kw)
 
 
-_SIGMA = ParamSpec("sigma", "float", 0.1, 20.0, log=True, default=1.0)
+# sigma is in the units of the control (its derivative's per second for SMPPI): searched in
+# [0.1, 20] by default, any value in [1e-6, 1e6] accepted (a study with other units passes its
+# own search range, e.g. the racing car's steering in rad and acceleration in m/s^2).
+_SIGMA = ParamSpec("sigma", "float", 0.1, 20.0, log=True, default=1.0, per_control=True, valid=(1e-6, 1e6))
 _TEMPERATURE = ParamSpec("temperature", "float", 1e-3, 10.0, log=True, default=1e-2, tuned=False)
 
 METHODS: dict[str, MethodSpec] = {
@@ -184,7 +265,7 @@ METHODS: dict[str, MethodSpec] = {
         ),
         MethodSpec(
             "SMPPI", _smppi,
-            (ParamSpec("sigma", "float", 0.1, 20.0, log=True, default=1.0),  # of the control derivative
+            (_SIGMA,  # of the control derivative, per second
              ParamSpec("smoothness_weight", "float", 1e-3, 10.0, log=True, default=1.0),
              _TEMPERATURE),
             description="perturbed control derivative (input lifting) + smoothness cost; sigma is the derivative's",
@@ -236,14 +317,17 @@ def adapt_params(method: str, params: Mapping[str, Any], ctx: Context) -> dict[s
 
 
 def search_space(method: str, ctx: Context, *, tune_temperature: bool = False,
-                 overrides: Mapping[str, tuple[float, float]] | None = None) -> dict[str, tuple[str, float, float, bool]]:
+                 overrides: Mapping[str, Any] | None = None) -> dict[str, tuple[str, float, float, bool]]:
     """The tuned parameters of ``method``: ``{name: (kind, low, high, log)}`` resolved for ``ctx``.
 
     ``overrides`` replace nominal ranges (``{"cutoff_hz": (0.5, 5.0)}``); a high bound above a
-    cap (e.g. cutoff at or above 0.95 x Nyquist) raises ValueError.
+    cap (e.g. cutoff at or above 0.95 x Nyquist) raises ValueError. For a ``per_control``
+    parameter an override may be a list of ranges, one per control dimension
+    (``{"sigma": [(0.02, 0.5), (0.5, 8.0)]}``): it is searched as ``sigma[0]``, ``sigma[1]``, ...
+    and :func:`suggest_params` / :func:`unflatten_params` put the draws back into a list.
     """
     spec = get_method(method)
-    overrides = dict(overrides or {})
+    overrides = {k: normalize_range(k, v) for k, v in dict(overrides or {}).items()}
     unknown = set(overrides) - {p.name for p in spec.params}
     if unknown:
         raise ValueError(f"search-space override for unknown parameter(s) {sorted(unknown)} of {method}")
@@ -251,23 +335,56 @@ def search_space(method: str, ctx: Context, *, tune_temperature: bool = False,
     for p in spec.params:
         if not (p.tuned or (tune_temperature and p.name == "temperature") or p.name in overrides):
             continue
-        lo, hi = overrides.get(p.name, (None, None))
-        lo, hi = p.bounds(ctx, lo, hi)
-        if p.log and lo <= 0:
-            raise ValueError(f"{p.name} is searched on a log scale; its low bound must be > 0, got {lo:g}")
-        space[p.name] = (p.kind, lo, hi, p.log)
+        rng = overrides.get(p.name, (None, None))
+        if isinstance(rng, list):
+            if not p.per_control:
+                raise ValueError(f"{p.name} of {method} is a single number; its override must be one [low, high], got {rng}")
+            entries = [(f"{p.name}[{i}]", r) for i, r in enumerate(rng)]
+        else:
+            entries = [(p.name, rng)]
+        for name, (lo, hi) in entries:
+            lo, hi = p.bounds(ctx, lo, hi)
+            if p.log and lo <= 0:
+                raise ValueError(f"{name} is searched on a log scale; its low bound must be > 0, got {lo:g}")
+            space[name] = (p.kind, lo, hi, p.log)
     return space
 
 
-def suggest_params(trial, space: Mapping[str, tuple[str, float, float, bool]]) -> dict[str, float | int]:
-    """Draw one value per parameter of ``space`` from an Optuna ``trial``."""
+def unflatten_params(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """Group per-control entries ``name[i]`` of a search-space draw into lists ``name: [v0, v1, ...]``.
+
+    >>> unflatten_params({"sigma[1]": 2.0, "sigma[0]": 0.1, "order": 2})
+    {'order': 2, 'sigma': [0.1, 2.0]}
+    """
+    out: dict[str, Any] = {}
+    vec: dict[str, dict[int, Any]] = {}
+    for key, v in flat.items():
+        if key.endswith("]") and "[" in key:
+            name, _, idx = key[:-1].partition("[")
+            if not idx.isdigit():
+                raise ValueError(f"bad per-control parameter name {key!r}; expected name[index]")
+            vec.setdefault(name, {})[int(idx)] = v
+        else:
+            out[key] = v
+    for name, entries in vec.items():
+        if name in out:
+            raise ValueError(f"parameter {name!r} given both as a whole and per control")
+        if sorted(entries) != list(range(len(entries))):
+            raise ValueError(f"per-control entries of {name!r} must be indexed 0..{len(entries) - 1}, got {sorted(entries)}")
+        out[name] = [entries[i] for i in range(len(entries))]
+    return out
+
+
+def suggest_params(trial, space: Mapping[str, tuple[str, float, float, bool]]) -> dict[str, Any]:
+    """Draw one value per entry of ``space`` from an Optuna ``trial`` (per-control entries
+    ``name[i]`` are returned as one list ``name``)."""
     out = {}
     for name, (kind, lo, hi, log) in space.items():
         if kind == "int":
             out[name] = trial.suggest_int(name, int(lo), int(hi), log=log)
         else:
             out[name] = trial.suggest_float(name, lo, hi, log=log)
-    return out
+    return unflatten_params(out)
 
 
 def build_controller(method: str, params: Mapping[str, Any] | None = None, *, model=None, dynamics=None,

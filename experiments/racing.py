@@ -13,10 +13,16 @@ centerline (wrapped to [-pi, pi)). A trial reports the distance covered along th
 ``duration_s`` seconds.
 
 ``racing_trial`` is the per-trial evaluation (several runs are simulated at once: one
-controller with ``batch_size = runs``); ``main`` is the study driver with fixed, hand-tuned
-per-method parameters (``DEFAULT_PARAMS``). Example::
+controller with ``batch_size = runs``; controllers come from ``experiments.methods``);
+``main`` is the study driver. With ``--tune-trials K`` it first tunes every method for every N
+with Optuna TPE (``experiments.engine``: one study per (method, N) on a storage URL, default
+``<out>/optuna.db``, resumable, exactly K COMPLETE trials; objective = mean distance of a short
+batched trial on tuning seeds, see :class:`TuneSettings`), writes ``tuned_params.json`` and
+evaluates the best parameters with the 15-run x 30 s protocol; with ``--tune-trials 0`` (the
+default) it evaluates the fixed, hand-tuned ``DEFAULT_PARAMS``. Examples::
 
     python -m experiments.racing --runs 15 --num-samples 10 50 --out results/racing
+    python -m experiments.racing --tune-trials 50 --out results/racing-tuned   # the paper's budget
 """
 
 from __future__ import annotations
@@ -38,7 +44,8 @@ from torch_lpmppi.models.track import wrap_angle
 
 __all__ = [
     "RacingConfig", "RacingTask", "racing_trial", "DEFAULT_PARAMS", "METHOD_NAMES",
-    "REAL_TIRE_MISMATCH", "main",
+    "REAL_TIRE_MISMATCH", "SEARCH_SPACE", "TuneSettings", "search_space_for", "tune_study_name", "tune_plan", "tune",
+    "main",
 ]
 
 METHOD_NAMES = ("MPPI", "LP-MPPI", "ColoredMPPI", "SCP-MPPI", "SMPPI")
@@ -54,9 +61,7 @@ DEFAULT_PARAMS: dict[str, dict] = {
     "LP-MPPI": dict(temperature=0.5, sigma=[0.1, 2.0], cutoff_hz=3.0, order=2),
     "ColoredMPPI": dict(temperature=0.5, sigma=[0.1, 2.0], beta=1.0),
     "SCP-MPPI": dict(temperature=0.5, sigma=[0.1, 2.0], num_knots=8),
-    # SMPPI needs shift_fill="zero": with "repeat" the core also repeats the last control derivative,
-    # which keeps pushing the action after every shift (every "repeat" setting we tried left the track).
-    "SMPPI": dict(temperature=0.5, sigma=[2.0, 40.0], smoothness_weight=0.01, shift_fill="zero"),
+    "SMPPI": dict(temperature=0.5, sigma=[2.0, 40.0], smoothness_weight=0.01),
 }
 
 
@@ -143,36 +148,6 @@ class RacingTask:
         return state.to(self.dtype)
 
 
-# --- TEMPORARY method -> controller mapping ---------------------------------------------------
-# To be replaced by experiments.methods.build_controller (same signature) once that module lands.
-def _build_controller(method: str, params: dict, *, dynamics, running_cost, nu: int, horizon: int,
-                      num_samples: int, dt: float, u_min, u_max, batch_size: int = 1, seed: int = 0,
-                      dtype=torch.float32) -> lp.MPPI:
-    p = dict(params)
-    common = dict(nu=nu, horizon=horizon, num_samples=num_samples, u_min=u_min, u_max=u_max,
-                  batch_size=batch_size, seed=seed, temperature=float(p.pop("temperature", 1.0)), dtype=dtype,
-                  shift_fill=p.pop("shift_fill", "repeat"))
-    sigma = p.pop("sigma")
-    if method == "MPPI":
-        ctrl = lp.MPPI(dynamics, running_cost, sampler=lp.White(sigma, dt=dt), **common)
-    elif method == "LP-MPPI":
-        ctrl = lp.LPMPPI(dynamics, running_cost, sigma=sigma, cutoff_hz=p.pop("cutoff_hz"), order=int(p.pop("order", 2)), dt=dt, **common)
-    elif method == "ColoredMPPI":
-        ctrl = lp.ColoredMPPI(dynamics, running_cost, sigma=sigma, beta=p.pop("beta"), dt=dt, **common)
-    elif method == "SCP-MPPI":
-        ctrl = lp.SCPMPPI(dynamics, running_cost, sigma=sigma, num_knots=int(p.pop("num_knots")), dt=dt, **common)
-    elif method == "SMPPI":
-        ctrl = lp.SMPPI(dynamics, running_cost, dt=dt, smoothness_weight=p.pop("smoothness_weight", 1.0),
-                        # dv_max default: a huge finite bound (the core rejects dv_max=None, see report).
-                        dv_max=p.pop("dv_max", 1e6), sampler=lp.White(sigma, dt=dt), **common)
-    else:
-        raise ValueError(f"method must be one of {METHOD_NAMES}, got {method!r}")
-    if p:
-        raise ValueError(f"unknown parameters for {method}: {sorted(p)}")
-    return ctrl
-# ----------------------------------------------------------------------------------------------
-
-
 _TASKS: dict[str, RacingTask] = {}
 
 
@@ -209,8 +184,7 @@ def racing_trial(method: str, params: dict, num_samples: int, seed: int, duratio
     record : bool
         Also return the trajectories ``states (T+1, runs, 7)`` and ``controls (T, runs, 2)`` (numpy).
     build_controller : callable, optional
-        Replacement for the built-in method mapping, with the signature of
-        ``experiments.methods.build_controller``.
+        Replacement for ``experiments.methods.build_controller`` (same signature).
     compile : bool
         Plan with ``torch.compile``-d dynamics and cost (see :meth:`RacingTask.planner_functions`).
 
@@ -231,7 +205,10 @@ def racing_trial(method: str, params: dict, num_samples: int, seed: int, duratio
     cfg = task.config
     car = task.planner_car
     dynamics, running_cost = task.planner_functions(compile)
-    build = _build_controller if build_controller is None else build_controller
+    if build_controller is None:
+        from experiments.methods import build_controller as build
+    else:
+        build = build_controller
     ctrl = build(method, params, dynamics=dynamics, running_cost=running_cost, nu=2, horizon=cfg.horizon,
                  num_samples=num_samples, dt=cfg.plan_dt, u_min=car.u_min, u_max=car.u_max,
                  batch_size=runs, seed=seed)
@@ -336,6 +313,154 @@ def plot_lines(track: OvalTrack, lines: dict[str, np.ndarray], path: Path, title
     plt.close(fig)
 
 
+# --- tuning -----------------------------------------------------------------------------------
+#: Search ranges of the racing study per method: sigma per control [steering rad, acceleration
+#: m/s^2] (SMPPI: of the control derivative, per second); the other parameters keep the
+#: registry's nominal ranges (``experiments.methods``; cutoff <= 0.95 x Nyquist = 9.5 Hz,
+#: knots <= H - 1 = 29).
+SEARCH_SPACE: dict[str, dict] = {
+    "MPPI": {"sigma": [(0.02, 0.4), (0.5, 8.0)]},
+    "LP-MPPI": {"sigma": [(0.02, 0.4), (0.5, 8.0)]},
+    "ColoredMPPI": {"sigma": [(0.02, 0.4), (0.5, 8.0)]},
+    "SCP-MPPI": {"sigma": [(0.02, 0.4), (0.5, 8.0)]},
+    "SMPPI": {"sigma": [(0.2, 8.0), (4.0, 160.0)]},
+}
+
+#: Tuning trials use seeds ``TUNE_SEED_OFFSET + seed`` (start offsets and controller noise), the
+#: evaluation ``seed``: the evaluated runs are never the ones the parameters were chosen on.
+TUNE_SEED_OFFSET = 10_000
+
+
+@dataclass
+class TuneSettings:
+    """What a racing tuning study depends on (its identity; JSON-serialisable).
+
+    Attributes
+    ----------
+    n_trials : int
+        COMPLETE TPE trials per (method, N).
+    duration_s : float
+        Length of a tuning trial [s].
+    runs : int
+        Runs per tuning trial (one batched controller); the objective is their mean distance.
+    seed : int
+        Tuning seed = ``TUNE_SEED_OFFSET + seed``.
+    tune_temperature : bool
+        Also search the temperature in [1e-3, 10] (log); otherwise it is fixed at the method's
+        ``temperature`` in ``base_params``.
+    base_params : {method: params}
+        Fixed values (the temperature when not tuned) and the fallback for untuned entries.
+    sampler_seed, startup_trials : int
+        TPE seed and number of random trials before TPE models the objective.
+    compile : bool
+        Plan with ``torch.compile``-d dynamics and cost.
+    """
+
+    n_trials: int
+    duration_s: float = 10.0
+    runs: int = 4
+    seed: int = 0
+    tune_temperature: bool = False
+    base_params: dict = field(default_factory=lambda: {k: dict(v) for k, v in DEFAULT_PARAMS.items()})
+    sampler_seed: int = 0
+    startup_trials: int = 10
+    compile: bool = False
+
+    def __post_init__(self):
+        if isinstance(self.n_trials, bool) or int(self.n_trials) != self.n_trials or self.n_trials < 1:
+            raise ValueError(f"n_trials must be an integer >= 1, got {self.n_trials!r}")
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"duration_s must be finite and > 0, got {self.duration_s!r}")
+        if isinstance(self.runs, bool) or int(self.runs) != self.runs or self.runs < 1:
+            raise ValueError(f"runs must be an integer >= 1, got {self.runs!r}")
+        if isinstance(self.startup_trials, bool) or int(self.startup_trials) != self.startup_trials or self.startup_trials < 0:
+            raise ValueError(f"startup_trials must be an integer >= 0, got {self.startup_trials!r}")
+
+
+def search_space_for(method: str, tune_temperature: bool = False) -> dict:
+    """The racing search space of ``method`` ``{name: (kind, low, high, log)}`` (H = 30, dt = 50 ms)."""
+    from experiments.methods import Context, search_space
+
+    cfg = RacingConfig()
+    return search_space(method, Context(cfg.plan_dt, cfg.horizon), tune_temperature=tune_temperature,
+                        overrides=SEARCH_SPACE.get(method, {}))
+
+
+def tune_study_name(settings: TuneSettings, method: str, num_samples: int) -> str:
+    """Study name of (method, N): equal settings resume the same study (identity hash)."""
+    from experiments.studies.common import identity_hash
+
+    payload = dict(method=method, num_samples=int(num_samples), duration_s=float(settings.duration_s),
+                   runs=int(settings.runs), seed=int(settings.seed), tune_temperature=bool(settings.tune_temperature),
+                   fixed=_fixed_params(settings, method), space=search_space_for(method, settings.tune_temperature),
+                   sampler_seed=int(settings.sampler_seed), racing_config=asdict(RacingConfig()))
+    return f"racing|tune|{method}|N{int(num_samples)}|{identity_hash(payload)}"
+
+
+def _fixed_params(settings: TuneSettings, method: str) -> dict:
+    """The entries of ``base_params[method]`` that the tuner does not search."""
+    searched = {k.partition("[")[0] for k in search_space_for(method, settings.tune_temperature)}
+    return {k: v for k, v in settings.base_params.get(method, {}).items() if k not in searched}
+
+
+def tuned_params(settings: TuneSettings, method: str, params: dict) -> dict:
+    """A full parameter set: ``base_params[method]`` updated with the (unflattened) tuned values."""
+    from experiments.methods import unflatten_params
+
+    return {**settings.base_params.get(method, {}), **unflatten_params(params)}
+
+
+def _tune_objective(settings: TuneSettings, method: str, num_samples: int, params: dict):
+    full = tuned_params(settings, method, params)
+    r = racing_trial(method, full, num_samples, TUNE_SEED_OFFSET + settings.seed, settings.duration_s,
+                     runs=settings.runs, compile=settings.compile)
+    return r["distance_m"], dict(distances_m=r["distances_m"], off_track_steps=r["off_track_steps"],
+                                 plan_ms=r["plan_ms"], wall_s=r["wall_s"])
+
+
+def tune_plan(settings: dict, methods: list, num_samples: list):
+    """Engine plan (``experiments.engine``): one TPE :class:`~experiments.engine.TuneTask` per
+    (method, N); built from JSON-able arguments so that worker processes can rebuild it."""
+    from functools import partial
+
+    from experiments.engine import Plan, TuneTask
+
+    st = TuneSettings(**settings)
+    tasks = [TuneTask(tune_study_name(st, m, n), st.n_trials, search_space_for(m, st.tune_temperature),
+                      partial(_tune_objective, st, m, n), st.sampler_seed, min(st.startup_trials, st.n_trials),
+                      label=f"{m} N={n}")
+             for n in num_samples for m in methods]
+    return Plan(tune=tasks)
+
+
+def tune(settings: TuneSettings, methods, num_samples, storage_url: str, workers: int = 1,
+         progress: bool = True) -> dict:
+    """Run (or resume) the tuning studies; exactly ``settings.n_trials`` COMPLETE trials each.
+
+    Returns ``{method: {str(N): {"params", "best_distance_m", "trials", "study", "best_trial"}}}``
+    (``params`` is the full parameter set passed to :func:`racing_trial`).
+    """
+    from optuna.trial import TrialState
+
+    from experiments.engine import best_trial, open_storage, run_plan
+
+    args = dict(settings=asdict(settings), methods=list(methods), num_samples=[int(n) for n in num_samples])
+    run_plan("experiments.racing:tune_plan", args, storage_url, workers=workers, progress=progress)
+    storage = open_storage(storage_url)
+    out: dict = {}
+    for m in methods:
+        for n in num_samples:
+            name = tune_study_name(settings, m, n)
+            best = best_trial(storage, name)
+            import optuna
+
+            done = len(optuna.load_study(study_name=name, storage=storage).get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+            out.setdefault(m, {})[str(int(n))] = dict(
+                params=tuned_params(settings, m, best.params), best_distance_m=float(best.value),
+                best_trial=int(best.number), trials=done, study=name)
+    return out
+
+
 # --- driver -----------------------------------------------------------------------------------
 def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -350,18 +475,50 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--progress", action="store_true")
     ap.add_argument("--compile", action="store_true", help="torch.compile the planner's dynamics and cost")
+    tg = ap.add_argument_group("tuning (Optuna TPE per method and N; 0 trials: DEFAULT_PARAMS / --params)")
+    tg.add_argument("--tune-trials", type=int, default=0, help="COMPLETE trials per (method, N); the paper used 50")
+    tg.add_argument("--tune-duration", type=float, default=10.0, help="length of a tuning trial [s]")
+    tg.add_argument("--tune-runs", type=int, default=4, help="runs per tuning trial (objective: their mean distance)")
+    tg.add_argument("--tune-temperature", action="store_true", help="also tune the temperature")
+    tg.add_argument("--startup-trials", type=int, default=10, help="random trials before TPE")
+    tg.add_argument("--storage", type=str, default=None, help="Optuna storage URL (default sqlite:///<out>/optuna.db)")
+    tg.add_argument("--workers", type=int, default=1, help="local tuning worker processes sharing the storage")
     args = ap.parse_args(argv)
+    if args.tune_trials < 0:
+        raise ValueError(f"--tune-trials must be >= 0, got {args.tune_trials}")
     torch.set_num_threads(args.threads)
     params = {k: dict(v) for k, v in DEFAULT_PARAMS.items()}
     if args.params:
         params.update(json.loads(Path(args.params).read_text()))
     args.out.mkdir(parents=True, exist_ok=True)
+    # params_for[(method, N)]: the tuned parameters, or the fixed ones
+    params_for = {(m, n): params[m] for m in args.methods for n in args.num_samples}
+    tuning = None
+    if args.tune_trials > 0:
+        from experiments.engine import default_storage_url
+
+        settings = TuneSettings(args.tune_trials, args.tune_duration, args.tune_runs, args.seed, args.tune_temperature,
+                                params, startup_trials=args.startup_trials, compile=args.compile)
+        url = args.storage or default_storage_url(str(args.out))
+        t_tune = time.perf_counter()
+        tuning = tune(settings, args.methods, args.num_samples, url, workers=args.workers, progress=args.progress)
+        tune_wall = time.perf_counter() - t_tune
+        for m, by_n in tuning.items():
+            for n, rec in by_n.items():
+                params_for[(m, int(n))] = rec["params"]
+                print(f"tuned {m:12s} N={n:>3s}: best {rec['best_distance_m']:6.2f} m over {rec['trials']} trials "
+                      f"-> {json.dumps(rec['params'])}", flush=True)
+        (args.out / "tuned_params.json").write_text(json.dumps(
+            dict(settings=asdict(settings), storage=_hide_password(url), tune_wall_s=tune_wall,
+                 search_space={m: search_space_for(m, args.tune_temperature) for m in args.methods}, tuned=tuning),
+            indent=2))
+        print(f"tuning wall time {tune_wall:.0f} s (this invocation)", flush=True)
 
     rows, summaries, lines = [], [], {}
     t_all = time.perf_counter()
     for n in args.num_samples:
         for m in args.methods:
-            res = racing_trial(m, params[m], n, args.seed, args.duration, runs=args.runs,
+            res = racing_trial(m, params_for[(m, n)], n, args.seed, args.duration, runs=args.runs,
                                progress=args.progress, record=True, compile=args.compile)
             for b in range(args.runs):
                 rows.append(dict(method=m, num_samples=n, run=b, distance_m=res["distances_m"][b],
@@ -385,7 +542,8 @@ def main(argv=None) -> list[dict]:
             f.write(f"{r['method']},{r['num_samples']},{r['run']},{r['distance_m']:.4f},{r['laps']:.4f},"
                     f"{r['off_track_steps']},{r['mssd']:.6g},{r['mssd_steer']:.6g}\n")
     cfg = dict(args=vars(args) | {"out": str(args.out), "params": args.params}, racing_config=asdict(RacingConfig()),
-               method_params={m: params[m] for m in args.methods}, total_wall_s=total, summary=summaries)
+               method_params={m: {str(n): params_for[(m, n)] for n in args.num_samples} for m in args.methods},
+               tuned=tuning is not None, total_wall_s=total, summary=summaries)
     (args.out / "summary.json").write_text(json.dumps(cfg, indent=2, default=str))
     print(_markdown_table(summaries))
     print(f"total wall time {total:.0f} s")
@@ -394,6 +552,12 @@ def main(argv=None) -> list[dict]:
         n_max = max(args.num_samples)
         plot_lines(RacingTask().track, lines, args.out / "racing_line.png", title=f"driven line of run 0, N = {n_max}, {args.duration:g} s")
     return rows
+
+
+def _hide_password(url: str) -> str:
+    from experiments.runner import _hide_password as hide
+
+    return hide(url)
 
 
 def _markdown_table(summaries: list[dict]) -> str:

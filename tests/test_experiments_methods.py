@@ -7,7 +7,7 @@ import torch
 
 import torch_lpmppi as lp
 from experiments.methods import (METHOD_NAMES, METHODS, Context, adapt_params, build_controller, resolve_params,
-                                 search_space, suggest_params)
+                                 search_space, suggest_params, unflatten_params)
 
 PEND = lp.models.Pendulum()
 
@@ -120,3 +120,45 @@ def test_suggest_params_draws_inside_the_space():
         assert 0.1 <= p["sigma"] <= 20 and 0.1 <= p["cutoff_hz"] <= 9.5 + 1e-12 and p["order"] in range(1, 11)
         resolve_params("LP-MPPI", p, Context(0.05, 15))  # every draw is a valid parameter set
         study.tell(t, 0.0)
+
+
+def test_per_control_sigma_builds_a_vector_sampler():
+    car_like = dict(dynamics=lambda x, u: x + 0.05 * u, running_cost=lambda x, u: (x**2).sum(-1), nu=2, horizon=8,
+                    num_samples=6, dt=0.05, u_min=[-0.4, -9.5], u_max=[0.4, 9.5], seed=1)
+    ctrl = build_controller("LP-MPPI", {"sigma": [0.1, 2.0], "cutoff_hz": 3.0}, **car_like)
+    torch.testing.assert_close(ctrl.sampler.sigma, torch.tensor([0.1, 2.0], dtype=torch.float64))
+    ref = lp.LPMPPI(car_like["dynamics"], car_like["running_cost"], sigma=[0.1, 2.0], cutoff_hz=3.0, order=2, dt=0.05,
+                    temperature=1e-2, **{k: v for k, v in car_like.items() if k not in ("dynamics", "running_cost", "dt")})
+    x = torch.tensor([[0.3, -0.2]])
+    torch.testing.assert_close(ctrl(x), ref(x))
+    # SMPPI's derivative sigma is in other units: a value above the default search range is valid.
+    smppi = build_controller("SMPPI", {"sigma": [2.0, 40.0], "smoothness_weight": 0.01}, **car_like)
+    assert smppi.sampler.sigma.tolist() == [2.0, 40.0]
+    with pytest.raises(ValueError, match="sigma must lie in"):
+        build_controller("MPPI", {"sigma": [0.1, 0.0]}, **car_like)  # each entry is checked
+    with pytest.raises(ValueError, match="order must be a single number"):
+        build_controller("LP-MPPI", {"sigma": 1.0, "order": [2, 3]}, **car_like)  # only per_control params take lists
+    # adapt_params clips entry by entry into the valid range
+    assert adapt_params("MPPI", {"sigma": [1e-9, 3.0]}, Context(0.05, 10))["sigma"] == [1e-6, 3.0]
+
+
+def test_per_control_search_space_round_trip():
+    optuna = pytest.importorskip("optuna")
+    ctx = Context(0.05, 30)
+    space = search_space("SMPPI", ctx, overrides={"sigma": [(0.2, 8.0), (4.0, 160.0)]})
+    assert space["sigma[0]"] == ("float", 0.2, 8.0, True) and space["sigma[1]"] == ("float", 4.0, 160.0, True)
+    assert "sigma" not in space and "smoothness_weight" in space
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=1))
+    for _ in range(10):
+        t = study.ask()
+        p = suggest_params(t, space)
+        assert len(p["sigma"]) == 2 and 0.2 <= p["sigma"][0] <= 8.0 and 4.0 <= p["sigma"][1] <= 160.0
+        resolve_params("SMPPI", p, ctx)
+        assert unflatten_params(t.params) == p  # what the storage keeps maps back to the same parameters
+        study.tell(t, 0.0)
+    with pytest.raises(ValueError, match="single number"):
+        search_space("LP-MPPI", ctx, overrides={"order": [(1, 3), (2, 4)]})
+    with pytest.raises(ValueError, match="valid range"):
+        search_space("MPPI", ctx, overrides={"sigma": [(0.0, 1.0), (0.5, 2.0)]})
+    with pytest.raises(ValueError, match="indexed 0..1"):
+        unflatten_params({"sigma[0]": 1.0, "sigma[2]": 2.0})

@@ -239,7 +239,7 @@ def test_smoothness_and_overhead_smoke_on_mujoco(tmp_path):
     a = np.load(os.path.join(out, "actions", f"HalfCheetah-v5__LP-MPPI__H10__N10__seed0.npy"))
     assert a.shape == (30, 6) and np.all(np.abs(a) <= 1.0 + 1e-6)
     _, summary = run_study("overhead", "smoke", out=str(tmp_path / "o"), progress=False)
-    assert set(summary.env) == {"Ant-v5"} and (summary.median_ms > 0).all()
+    assert set(summary.env) == {"Ant-v5", "car"} and (summary.median_ms > 0).all()
 
 
 def test_a_larger_grid_on_the_same_storage_reuses_finished_work(tmp_path):
@@ -256,3 +256,37 @@ def test_a_larger_grid_on_the_same_storage_reuses_finished_work(tmp_path):
     cfg = make_config("gym", "smoke", PEND, overrides=small)
     for m in cfg.methods:  # tuning was not repeated either
         assert _counts(storage, tune_study_name(cfg, "Pendulum-torch", m))[0][TrialState.COMPLETE] == 2
+
+
+def test_car_runner_is_the_racing_task(tmp_path):
+    """The overhead study's ``car`` env is experiments.racing's task: same dynamics, cost and start."""
+    import torch
+
+    from experiments.envs import make_runner
+    from experiments.racing import RacingTask
+
+    torch.set_num_threads(1)
+    runner = make_runner("car")
+    task = RacingTask()
+    assert runner.nu == 2 and runner.dt == pytest.approx(0.05)
+    assert runner.u_min == pytest.approx(task.planner_car.u_min) and runner.u_max == pytest.approx(task.planner_car.u_max)
+    ctrl = build_controller("LP-MPPI", {"sigma": [0.1, 2.0], "cutoff_hz": 3.0, "temperature": 0.5}, nu=2, horizon=30,
+                            num_samples=10, dt=runner.dt, u_min=runner.u_min, u_max=runner.u_max, seed=4,
+                            **runner.controller_kwargs)
+    res = runner.run(ctrl, 25, seed=4)
+    assert res.actions.shape == (25, 2) and res.plan_ms.shape == (25,)
+    # Replay the applied controls on the racing task's planner car: rewards are minus its cost.
+    x = task.initial_state(1, 4)
+    rewards = []
+    for u in torch.as_tensor(res.actions, dtype=torch.float32):
+        rewards.append(-float(task.cost(x, u[None])[0]))
+        x = task.planner_car.dynamics(x, u[None])
+    np.testing.assert_allclose(res.rewards, rewards, rtol=1e-5, atol=1e-5)
+    assert res.total_return == pytest.approx(sum(rewards), rel=1e-5)
+    # The car moves forward along the track: the cost is dominated by -v_f, so rewards grow.
+    assert np.mean(res.rewards[-5:]) > 0.5
+    # The overhead study runs on it (one short round per method).
+    _, summary = run_study("overhead", "smoke", envs=["car"], out=str(tmp_path), progress=False,
+                           overrides=dict(steps=4, rounds=1, warmup_rounds=0))
+    assert list(summary.env.unique()) == ["car"] and (summary.horizon == 30).all() and (summary.num_samples == 10).all()
+    assert len(summary) == len(METHOD_NAMES) and (summary.median_ms > 0).all()

@@ -9,7 +9,7 @@ import math
 from typing import Any, ClassVar, Mapping, Sequence
 
 from experiments.envs import get_env
-from experiments.methods import METHODS, Context, get_method, resolve_params, search_space
+from experiments.methods import METHODS, Context, get_method, normalize_range, resolve_params, search_space
 
 __all__ = ["StudyConfig", "check_int", "check_envs", "check_methods", "identity_hash"]
 
@@ -70,23 +70,33 @@ def check_fixed_params(fixed: Mapping[str, Mapping[str, Any]], envs: Sequence[st
     return {m: dict(p) for m, p in fixed.items()}
 
 
-def check_search_space(overrides: Mapping[str, Mapping[str, Sequence[float]]], methods, envs, horizon: int,
+def check_search_space(overrides: Mapping[str, Mapping[str, Sequence]], methods, envs, horizon: int,
                        tune_temperature: bool) -> dict:
+    """``{method: {param: [low, high]}}`` (or, for a per-control parameter such as ``sigma``, a
+    list of ``[low, high]`` per control) valid for every env's dt at ``horizon``; returned as lists."""
     if not isinstance(overrides, Mapping):
         raise ValueError(f"search_space must be a mapping {{method: {{param: [low, high]}}}}, got {overrides!r}")
+    norm = {}
     for method, ranges in overrides.items():
         get_method(method)
+        norm[method] = {}
         for name, rng in ranges.items():
-            if len(rng) != 2 or not rng[0] <= rng[1]:
-                raise ValueError(f"search_space[{method!r}][{name!r}] must be [low, high] with low <= high, got {rng!r}")
+            try:
+                norm[method][name] = normalize_range(name, rng)
+            except ValueError as err:
+                raise ValueError(f"search_space[{method!r}][{name!r}]: {err}") from None
     for method in methods:
         for env in envs:
             try:
                 search_space(method, Context(get_env(env).dt, horizon), tune_temperature=tune_temperature,
-                             overrides={k: tuple(v) for k, v in overrides.get(method, {}).items()})
+                             overrides=norm.get(method, {}))
             except ValueError as err:
                 raise ValueError(f"search space of {method} for {env} (dt={get_env(env).dt:g} s), H={horizon}: {err}") from None
-    return {m: {k: [float(v[0]), float(v[1])] for k, v in r.items()} for m, r in overrides.items()}
+
+    def as_list(r):
+        return [as_list(x) for x in r] if isinstance(r, list) else [float(r[0]), float(r[1])]
+
+    return {m: {k: as_list(v) for k, v in r.items()} for m, r in norm.items()}
 
 
 def identity_hash(payload: Mapping[str, Any]) -> str:

@@ -16,7 +16,7 @@ import numpy as np
 
 from experiments.engine import GridTask, Plan, TuneTask, best_trial, grid_trials, key_string
 from experiments.envs import get_env, make_runner
-from experiments.methods import METHOD_NAMES, Context, adapt_params, build_controller, search_space
+from experiments.methods import METHOD_NAMES, Context, adapt_params, build_controller, search_space, unflatten_params
 from experiments.studies.common import (StudyConfig, check_envs, check_fixed_params, check_int, check_ints,
                                         check_methods, check_search_space, finite_positive, identity_hash)
 
@@ -202,7 +202,7 @@ def params_for(cfg: GymConfig, storage, env: str, method: str, cache: dict | Non
     if method in cfg.fixed_params:
         p = {"temperature": cfg.temperature, **cfg.fixed_params[method]}
     else:
-        p = {"temperature": cfg.temperature, **best_trial(storage, tune_study_name(cfg, env, method)).params}
+        p = {"temperature": cfg.temperature, **unflatten_params(best_trial(storage, tune_study_name(cfg, env, method)).params)}
     if cache is not None:
         cache[(env, method)] = p
     return p
@@ -297,6 +297,6 @@ def collect(cfg: GymConfig, storage, out_dir: str):
             best = best_trial(storage, name)
             tuning.append(dict(env=env, method=method, study_name=name,
                                trials=len(st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))),
-                               best_value=best.value, params=json.dumps(best.params, sort_keys=True)))
+                               best_value=best.value, params=json.dumps(unflatten_params(best.params), sort_keys=True)))
     pd.DataFrame(tuning).to_csv(os.path.join(out_dir, "tuning.csv"), index=False)
     return df

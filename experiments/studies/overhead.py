@@ -53,7 +53,7 @@ class OverheadConfig(StudyConfig):
 
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
-        "smoke": dict(cases=(("Ant-v5", 10, 10),), steps=15, rounds=2, warmup_rounds=1),
+        "smoke": dict(cases=(("Ant-v5", 10, 10), ("car", 30, 10)), steps=15, rounds=2, warmup_rounds=1),
     }
 
     def __post_init__(self):
