@@ -75,3 +75,51 @@ def test_cli_small(tmp_path):
     lines = (tmp_path / "distances.csv").read_text().splitlines()
     assert lines[0].startswith("method,num_samples,run,distance_m") and len(lines) == 5
     assert np.isfinite([r["distance_m"] for r in rows]).all()
+
+
+def test_tuning_runs_resumes_and_writes_params(tmp_path):
+    """--tune-trials 2 for one method: exactly 2 COMPLETE trials, the best one's parameters are
+    evaluated and written; a re-run resumes the finished study without new trials."""
+    import json
+
+    optuna = pytest.importorskip("optuna")
+    from optuna.trial import TrialState
+
+    from experiments.methods import Context, resolve_params
+    from experiments.racing import TUNE_SEED_OFFSET, TuneSettings, tune_study_name
+
+    torch.set_num_threads(1)
+    argv = ["--methods", "LP-MPPI", "--num-samples", "5", "--runs", "1", "--duration", "0.4", "--no-plots",
+            "--tune-trials", "2", "--tune-duration", "0.3", "--tune-runs", "1", "--startup-trials", "1",
+            "--out", str(tmp_path)]
+    rows = main(argv)
+    doc = json.loads((tmp_path / "tuned_params.json").read_text())
+    rec = doc["tuned"]["LP-MPPI"]["5"]
+    assert rec["trials"] == 2 and doc["settings"]["n_trials"] == 2
+    settings = TuneSettings(**doc["settings"])
+    assert rec["study"] == tune_study_name(settings, "LP-MPPI", 5)
+    storage = f"sqlite:///{tmp_path / 'optuna.db'}"
+    trials = optuna.load_study(study_name=rec["study"], storage=storage).get_trials()
+    done = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(trials) == len(done) == 2
+    best = max(done, key=lambda t: t.value)
+    assert rec["best_distance_m"] == best.value and rec["best_trial"] == best.number
+    # The written parameters: the fixed temperature plus the best trial's draws (sigma per control),
+    # valid for the registry; re-simulating the tuning trial with them reproduces its value.
+    p = rec["params"]
+    assert p["temperature"] == DEFAULT_PARAMS["LP-MPPI"]["temperature"]
+    assert p["sigma"] == [best.params["sigma[0]"], best.params["sigma[1]"]]
+    assert 0.02 <= p["sigma"][0] <= 0.4 and 0.5 <= p["sigma"][1] <= 8.0
+    resolve_params("LP-MPPI", p, Context(0.05, 30))
+    again = racing_trial("LP-MPPI", p, 5, seed=TUNE_SEED_OFFSET, duration_s=0.3, runs=1)
+    assert again["distance_m"] == pytest.approx(best.value, rel=1e-9)
+    # The evaluation used those parameters (seed 0, not a tuning seed).
+    ev = racing_trial("LP-MPPI", p, 5, seed=0, duration_s=0.4, runs=1)
+    assert rows[0]["distance_m"] == pytest.approx(ev["distances_m"][0], rel=1e-9)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["tuned"] and summary["method_params"]["LP-MPPI"]["5"] == p
+    # Resume: the same command finds the study complete and runs no new trial.
+    main(argv)
+    trials2 = optuna.load_study(study_name=rec["study"], storage=storage).get_trials()
+    assert [(t.number, t.value, t.params) for t in trials2] == [(t.number, t.value, t.params) for t in trials]
+    assert json.loads((tmp_path / "tuned_params.json").read_text())["tuned"] == doc["tuned"]
