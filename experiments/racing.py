@@ -440,6 +440,7 @@ def tune(settings: TuneSettings, methods, num_samples, storage_url: str, workers
     Returns ``{method: {str(N): {"params", "best_distance_m", "trials", "study", "best_trial"}}}``
     (``params`` is the full parameter set passed to :func:`racing_trial`).
     """
+    import optuna
     from optuna.trial import TrialState
 
     from experiments.engine import best_trial, open_storage, run_plan
@@ -452,8 +453,6 @@ def tune(settings: TuneSettings, methods, num_samples, storage_url: str, workers
         for n in num_samples:
             name = tune_study_name(settings, m, n)
             best = best_trial(storage, name)
-            import optuna
-
             done = len(optuna.load_study(study_name=name, storage=storage).get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
             out.setdefault(m, {})[str(int(n))] = dict(
                 params=tuned_params(settings, m, best.params), best_distance_m=float(best.value),
