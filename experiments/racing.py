@@ -17,7 +17,7 @@ controller with ``batch_size = runs``; controllers come from ``experiments.metho
 ``main`` is the study driver. With ``--tune-trials K`` it first tunes every method for every N
 with Optuna TPE (``experiments.engine``: one study per (method, N) on a storage URL, default
 ``<out>/optuna.db``, resumable, exactly K COMPLETE trials; objective = mean distance of a short
-batched trial on tuning seeds, see :class:`TuneSettings`), writes ``tuned_params.json`` and
+batched trial on tuning seeds, a run that leaves the track scoring 0, see :class:`TuneSettings`), writes ``tuned_params.json`` and
 evaluates the best parameters with the 15-run x 30 s protocol; with ``--tune-trials 0`` (the
 default) it evaluates the fixed, hand-tuned ``DEFAULT_PARAMS``. Examples::
 
@@ -414,8 +414,10 @@ def _tune_objective(settings: TuneSettings, method: str, num_samples: int, param
     full = tuned_params(settings, method, params)
     r = racing_trial(method, full, num_samples, TUNE_SEED_OFFSET + settings.seed, settings.duration_s,
                      runs=settings.runs, compile=settings.compile)
-    return r["distance_m"], dict(distances_m=r["distances_m"], off_track_steps=r["off_track_steps"],
-                                 plan_ms=r["plan_ms"], wall_s=r["wall_s"])
+    # A run that leaves the track would have crashed the real car: it scores 0 while tuning.
+    scores = [d if off == 0 else 0.0 for d, off in zip(r["distances_m"], r["off_track_per_run"])]
+    return float(np.mean(scores)), dict(distances_m=r["distances_m"], off_track_steps=r["off_track_steps"],
+                                        plan_ms=r["plan_ms"], wall_s=r["wall_s"])
 
 
 def tune_plan(settings: dict, methods: list, num_samples: list):
