@@ -1,0 +1,366 @@
+"""Fit white, colored and low-pass noise spectra to policy action spectra.
+
+Each family's analytic spectrum is the one the planner's samplers report,
+``lp.White / lp.Colored / lp.LowPass(...).psd(freqs, horizon=None)``. Parameters are chosen to
+minimise the Euclidean norm of ``log10 S_family(f) - log10 S_policy(f)`` over the frequencies of the
+band (``f = 0`` and the Nyquist frequency are always excluded: the colored spectrum is infinite at
+0 and the Butterworth one is 0 at Nyquist). The level ``sigma`` enters as ``2 log10 sigma``, so it
+is solved in closed form (the mean log ratio); the remaining parameters are searched on a grid and
+refined with a bounded scalar minimiser: ``beta`` for colored noise, ``cutoff_hz`` for each
+integer low-pass ``order`` in the search range (best order kept).
+
+CLI::
+
+    python -m spectral.fit --env Ant-v5 Humanoid-v5 --seeds 100 --out spectral/results \
+        --figure docs/figures/spectral.png --readme spectral/README_section.md
+
+writes ``spectra.csv`` (tidy: env, series, joint, freq_hz, psd), ``fits.csv`` / ``fits.json``
+(parameters and residuals per env and family), the figure and the README snippet.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+FAMILIES = ("white", "colored", "lowpass")
+
+
+@dataclass
+class FitResult:
+    """Best fit of one noise family.
+
+    Attributes:
+        family: "white", "colored" or "lowpass".
+        params: ``sigma`` plus ``beta`` (colored) or ``cutoff_hz`` and ``order`` (low-pass).
+        residual_l2: ``||log10 S_fit - log10 S_policy||_2`` over the band (decades).
+        residual_rms: ``residual_l2 / sqrt(n_freqs)`` (decades per frequency).
+        n_freqs: number of frequencies in the band.
+        sampler: the fitted ``torch_lpmppi`` sampler (its ``psd`` is the fitted spectrum).
+        per_order: low-pass only: ``{order: (cutoff_hz, residual_l2)}`` for every order tried.
+    """
+
+    family: str
+    params: dict[str, float]
+    residual_l2: float
+    residual_rms: float
+    n_freqs: int
+    sampler: Any = None
+    per_order: dict[int, tuple[float, float]] = field(default_factory=dict)
+
+    def psd(self, freqs_hz) -> np.ndarray:
+        """Fitted analytic spectrum at ``freqs_hz (F,)`` -> ``(F,)``."""
+        return self.sampler.psd(freqs_hz, horizon=None)
+
+
+def band_mask(freqs: np.ndarray, dt: float, band: Sequence[float] | None = None) -> np.ndarray:
+    """Boolean mask ``(F,)`` of frequencies used by the fit: ``lo <= f <= hi``, ``0 < f < Nyquist``."""
+    freqs = np.asarray(freqs, dtype=np.float64)
+    nyq = 0.5 / dt
+    mask = (freqs > 0) & (freqs < nyq * (1 - 1e-9))
+    if band is not None:
+        lo, hi = float(band[0]), float(band[1])
+        if not (0 <= lo < hi):
+            raise ValueError(f"band=({lo}, {hi}) must satisfy 0 <= lo < hi")
+        mask &= (freqs >= lo) & (freqs <= hi)
+    if mask.sum() < 3:
+        raise ValueError(f"band={band} keeps {int(mask.sum())} frequencies; at least 3 are needed")
+    return mask
+
+
+def _check_spectrum(freqs, psd, dt):
+    freqs = np.asarray(freqs, dtype=np.float64)
+    psd = np.asarray(psd, dtype=np.float64)
+    if freqs.ndim != 1 or psd.shape != freqs.shape:
+        raise ValueError(f"freqs and psd must both have shape (F,), got {freqs.shape} and {psd.shape}")
+    if not dt > 0:
+        raise ValueError(f"dt={dt} must be > 0")
+    return freqs, psd
+
+
+def _profile(log_target: np.ndarray, unit_psd: np.ndarray) -> tuple[float, float]:
+    """Closed-form level: returns ``(sigma, residual_l2)`` for a unit-sigma model spectrum."""
+    with np.errstate(divide="ignore"):
+        lu = np.log10(unit_psd)
+    if not np.all(np.isfinite(lu)):
+        return float("nan"), float("inf")
+    d = log_target - lu
+    c = d.mean()  # = log10 sigma^2
+    return float(10 ** (c / 2)), float(np.linalg.norm(d - c))
+
+
+def _refine(fun, grid: np.ndarray) -> tuple[float, float]:
+    """Minimise ``fun`` over a 1-D grid, then refine between the best point's neighbours."""
+    from scipy.optimize import minimize_scalar
+
+    vals = np.array([fun(x) for x in grid])
+    i = int(np.nanargmin(vals))
+    lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+    best_x, best_v = grid[i], vals[i]
+    if hi > lo:
+        r = minimize_scalar(fun, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6 * max(1.0, abs(hi))})
+        if r.fun <= best_v:
+            best_x, best_v = float(r.x), float(r.fun)
+    return float(best_x), float(best_v)
+
+
+def fit_white(freqs, psd, dt: float, band=None) -> FitResult:
+    """Fit ``lp.White(sigma, dt)``: level only."""
+    import torch_lpmppi as lp
+
+    freqs, psd = _check_spectrum(freqs, psd, dt)
+    m = band_mask(freqs, dt, band)
+    f, lt = freqs[m], np.log10(psd[m])
+    sigma, res = _profile(lt, lp.White(1.0, dt=dt).psd(f))
+    return FitResult("white", {"sigma": sigma}, res, res / np.sqrt(m.sum()), int(m.sum()), lp.White(sigma, dt=dt))
+
+
+def fit_colored(freqs, psd, dt: float, band=None, beta_range: tuple[float, float] = (0.0, 6.0)) -> FitResult:
+    """Fit ``lp.Colored(sigma, beta, dt)``: level and exponent ``beta`` in ``beta_range``."""
+    import torch_lpmppi as lp
+
+    freqs, psd = _check_spectrum(freqs, psd, dt)
+    lo, hi = float(beta_range[0]), float(beta_range[1])
+    if not 0 <= lo < hi:
+        raise ValueError(f"beta_range=({lo}, {hi}) must satisfy 0 <= lo < hi")
+    m = band_mask(freqs, dt, band)
+    f, lt = freqs[m], np.log10(psd[m])
+
+    def obj(beta):
+        return _profile(lt, lp.Colored(1.0, beta=float(beta), dt=dt).psd(f))[1]
+
+    beta, _ = _refine(obj, np.linspace(lo, hi, 61))
+    sigma, res = _profile(lt, lp.Colored(1.0, beta=beta, dt=dt).psd(f))
+    return FitResult("colored", {"sigma": sigma, "beta": beta}, res, res / np.sqrt(m.sum()), int(m.sum()),
+                     lp.Colored(sigma, beta=beta, dt=dt))
+
+
+def fit_lowpass(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(1, 11),
+                cutoff_range: tuple[float, float] | None = None, grid_points: int = 48) -> FitResult:
+    """Fit ``lp.LowPass(sigma, cutoff_hz, order, dt)``.
+
+    For every integer ``order`` the cutoff is searched on a log grid over ``cutoff_range``
+    (default: from a quarter of the lowest band frequency to 0.995 Nyquist) and refined; the order
+    with the smallest residual wins.
+    """
+    import torch_lpmppi as lp
+
+    freqs, psd = _check_spectrum(freqs, psd, dt)
+    orders = sorted({int(o) for o in orders})
+    if not orders or orders[0] < 1:
+        raise ValueError(f"orders={orders} must be integers >= 1")
+    m = band_mask(freqs, dt, band)
+    f, lt = freqs[m], np.log10(psd[m])
+    nyq = 0.5 / dt
+    if cutoff_range is None:
+        cutoff_range = (f[0] / 4, 0.995 * nyq)
+    clo, chi = float(cutoff_range[0]), float(cutoff_range[1])
+    if not 0 < clo < chi < nyq:
+        raise ValueError(f"cutoff_range=({clo}, {chi}) must satisfy 0 < lo < hi < Nyquist={nyq:g}")
+    grid = np.linspace(np.log(clo), np.log(chi), grid_points)
+    per_order: dict[int, tuple[float, float]] = {}
+    for order in orders:
+        def obj(logc, order=order):
+            return _profile(lt, lp.LowPass(1.0, cutoff_hz=float(np.exp(logc)), order=order, dt=dt).psd(f))[1]
+
+        logc, res = _refine(obj, grid)
+        per_order[order] = (float(np.exp(logc)), float(res))
+    order = min(per_order, key=lambda o: per_order[o][1])
+    cutoff = per_order[order][0]
+    sigma, res = _profile(lt, lp.LowPass(1.0, cutoff_hz=cutoff, order=order, dt=dt).psd(f))
+    return FitResult("lowpass", {"sigma": sigma, "cutoff_hz": cutoff, "order": order}, res, res / np.sqrt(m.sum()),
+                     int(m.sum()), lp.LowPass(sigma, cutoff_hz=cutoff, order=order, dt=dt), per_order)
+
+
+def fit_all(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(1, 11)) -> dict[str, FitResult]:
+    """Fit the three families; returns ``{"white": ..., "colored": ..., "lowpass": ...}``."""
+    return {"white": fit_white(freqs, psd, dt, band), "colored": fit_colored(freqs, psd, dt, band),
+            "lowpass": fit_lowpass(freqs, psd, dt, band, orders=orders)}
+
+
+# ----------------------------------------------------------------------------------------------
+# outputs
+
+def spectra_rows(spec, fits: dict[str, FitResult]) -> list[dict[str, Any]]:
+    """Tidy rows ``env, series, joint, freq_hz, psd`` (series: policy or a family; joint 'mean' or index)."""
+    rows = []
+    for k, f in enumerate(spec.freqs):
+        rows.append({"env": spec.env_id, "series": "policy", "joint": "mean", "freq_hz": f, "psd": spec.psd[k]})
+        for j in range(spec.psd_joint.shape[1]):
+            rows.append({"env": spec.env_id, "series": "policy", "joint": str(j), "freq_hz": f,
+                         "psd": spec.psd_joint[k, j]})
+    fpos = spec.freqs[(spec.freqs > 0) & (spec.freqs < 0.5 / spec.dt)]
+    for name, fr in fits.items():
+        for f, p in zip(fpos, fr.psd(fpos)):
+            rows.append({"env": spec.env_id, "series": name, "joint": "mean", "freq_hz": f, "psd": p})
+    return rows
+
+
+def fit_row(spec, fr: FitResult, band, meta: dict) -> dict[str, Any]:
+    return {"env": spec.env_id, "family": fr.family, "sigma": fr.params["sigma"],
+            "beta": fr.params.get("beta"), "cutoff_hz": fr.params.get("cutoff_hz"), "order": fr.params.get("order"),
+            "residual_l2_log10": fr.residual_l2, "residual_rms_log10": fr.residual_rms, "n_freqs": fr.n_freqs,
+            "band_lo_hz": None if band is None else band[0], "band_hi_hz": None if band is None else band[1],
+            "dt": spec.dt, "nperseg": spec.nperseg, "episodes": len(spec.seeds),
+            "skipped_episodes": len(spec.skipped_seeds), "mean_length": float(np.mean(spec.lengths)),
+            "mean_return": float(np.mean(spec.returns)), **meta}
+
+
+def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band=None) -> None:
+    """Log-log figure, one panel per env: policy PSD and the three fitted spectra."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(results)
+    fig, axes = plt.subplots(1, n, figsize=(4.6 * n, 3.6), squeeze=False)
+    styles = {"white": ("tab:gray", ":"), "colored": ("tab:pink", "--"), "lowpass": ("tab:blue", "-")}
+    for ax, (spec, fits) in zip(axes[0], results):
+        fpos = spec.freqs > 0
+        ax.loglog(spec.freqs[fpos], spec.psd[fpos], color="k", lw=2.0, label="policy")
+        fin = spec.freqs[fpos & (spec.freqs < 0.5 / spec.dt)]
+        for name, fr in fits.items():
+            c, ls = styles[name]
+            p = fr.params
+            lab = {"white": f"white (res {fr.residual_rms:.2f})",
+                   "colored": f"colored beta={p.get('beta', 0):.2f} (res {fr.residual_rms:.2f})",
+                   "lowpass": f"low-pass {p.get('cutoff_hz', 0):.2f} Hz, n={p.get('order')} "
+                              f"(res {fr.residual_rms:.2f})"}[name]
+            ax.loglog(fin, fr.psd(fin), color=c, ls=ls, lw=1.4, label=lab)
+        if band is not None:
+            ax.axvspan(band[0], band[1], color="0.9", zorder=-1)
+        ax.set_title(f"{spec.env_id} ({len(spec.seeds)} episodes)")
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel("action PSD [unit$^2$/Hz]")
+        ax.legend(fontsize=7, loc="lower left")
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
+    """Markdown snippet: figure link and the residual table."""
+    lines = ["### Policy action spectra", "",
+             f"Deterministic roll-outs of SAC agents ({meta['seeds']} seeds per env, Welch PSD with "
+             f"nperseg={meta['nperseg']}, fs = 1/env.dt, averaged over joints and seeds). Each noise family's "
+             "analytic spectrum (`lp.White/lp.Colored/lp.LowPass(...).psd(f)`) is fitted by minimising "
+             "the L2 norm of the log10 spectra over the band; `res` is that norm divided by sqrt(#freqs) "
+             "(decades, RMS). Reproduce with `python -m spectral.fit " + meta["cli"] + "`.", "",
+             f"![policy action spectra]({figure})", "",
+             "| env | family | sigma | beta | cutoff [Hz] | order | res (RMS log10) | L2 log10 |",
+             "|---|---|---|---|---|---|---|---|"]
+
+    def fmt(v, spec):
+        return "" if v is None else format(v, spec)
+
+    for r in rows:
+        lines.append(f"| {r['env']} | {r['family']} | {r['sigma']:.3g} | {fmt(r['beta'], '.2f')} | "
+                     f"{fmt(r['cutoff_hz'], '.2f')} | {fmt(r['order'], 'd')} | {r['residual_rms_log10']:.3f} | "
+                     f"{r['residual_l2_log10']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int = 100, max_steps: int | None = None,
+        nperseg: int = 256, band: Sequence[float] | None = None, orders: Sequence[int] = range(1, 11),
+        out: str | Path = "spectral/results", figure: str | Path | None = "docs/figures/spectral.png",
+        readme: str | Path | None = None, progress: bool = True, cli: str = "") -> list[dict[str, Any]]:
+    """Roll out, fit and write all outputs; returns the fit rows."""
+    import torch
+
+    from .policies import load_policy, packaged_policy_path
+    from .psd import policy_spectrum
+
+    torch.set_num_threads(1)
+    if policies is not None and len(policies) != len(envs):
+        raise ValueError(f"policies has {len(policies)} entries but envs has {len(envs)}")
+    if seeds < 1:
+        raise ValueError(f"seeds={seeds} must be >= 1")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results, rows, spec_rows = [], [], []
+    for i, env in enumerate(envs):
+        path = policies[i] if policies is not None else packaged_policy_path(env)
+        pol = load_policy(path, env_id=env)
+        t0 = time.time()
+        spec = policy_spectrum(pol, env, seeds=seeds, max_steps=max_steps, nperseg=nperseg, progress=progress)
+        t_roll = time.time() - t0
+        t0 = time.time()
+        fits = fit_all(spec.freqs, spec.psd, spec.dt, band=band, orders=orders)
+        t_fit = time.time() - t0
+        meta = {"policy": str(pol.path), "algo": pol.algo, "train_steps": pol.meta.get("steps"),
+                "rollout_s": round(t_roll, 1), "fit_s": round(t_fit, 2)}
+        for fr in fits.values():
+            rows.append(fit_row(spec, fr, band, meta))
+        spec_rows += spectra_rows(spec, fits)
+        results.append((spec, fits))
+        if progress:
+            print(f"[fit] {env}: " + ", ".join(f"{k} res={v.residual_rms:.3f}" for k, v in fits.items())
+                  + f" (rollout {t_roll:.0f}s, fit {t_fit:.1f}s)", flush=True)
+    _write_csv(out / "spectra.csv", spec_rows)
+    _write_csv(out / "fits.csv", rows)
+    per_order = {spec.env_id: {str(o): {"cutoff_hz": c, "residual_l2_log10": r}
+                               for o, (c, r) in fits["lowpass"].per_order.items()} for spec, fits in results}
+    with open(out / "fits.json", "w") as f:
+        json.dump({"fits": rows, "lowpass_per_order": per_order,
+                   "settings": {"seeds": seeds, "max_steps": max_steps, "nperseg": nperseg, "band": band,
+                                "orders": list(orders)}}, f, indent=2)
+    if figure is not None:
+        plot(results, figure, band=band)
+    if readme is not None:
+        fig_ref = str(figure) if figure is not None else ""
+        Path(readme).write_text(readme_section(rows, fig_ref, {"seeds": seeds, "nperseg": nperseg, "cli": cli}))
+    return rows
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    import csv
+
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m spectral.fit", description="Fit noise families to policy action spectra.")
+    p.add_argument("--env", nargs="+", required=True, help="Gymnasium env id(s), e.g. Ant-v5 Humanoid-v5")
+    p.add_argument("--policy", nargs="+", default=None,
+                   help="policy per env: SB3 zip or rl-zoo3 run folder (default: the packaged policy)")
+    p.add_argument("--seeds", type=int, default=100, help="episodes (reset seeds 0..n-1) per env")
+    p.add_argument("--max-steps", type=int, default=None, help="cap on episode length (default: env limit)")
+    p.add_argument("--nperseg", type=int, default=256, help="Welch segment length")
+    p.add_argument("--band", nargs=2, type=float, default=None, metavar=("LO_HZ", "HI_HZ"),
+                   help="frequency band of the fit (default: all 0 < f < Nyquist)")
+    p.add_argument("--max-order", type=int, default=10, help="low-pass orders searched: 1..max-order")
+    p.add_argument("--out", default="spectral/results")
+    p.add_argument("--figure", default="docs/figures/spectral.png")
+    p.add_argument("--readme", default=None, help="write the Markdown snippet here")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    if a.max_order < 1:
+        p.error(f"--max-order={a.max_order} must be >= 1")
+    cli = " ".join(sys.argv[1:] if argv is None else argv)
+    rows = run(a.env, a.policy, seeds=a.seeds, max_steps=a.max_steps, nperseg=a.nperseg, band=a.band,
+               orders=range(1, a.max_order + 1), out=a.out, figure=a.figure, readme=a.readme,
+               progress=not a.no_progress, cli=cli)
+    for r in rows:
+        print(f"{r['env']:>12} {r['family']:>8} sigma={r['sigma']:.3g} beta={r['beta']} cutoff={r['cutoff_hz']} "
+              f"order={r['order']} res_rms={r['residual_rms_log10']:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,333 @@
+"""Train an SB3 agent on a Gymnasium MuJoCo env with rl-zoo3's published hyperparameters.
+
+Usage::
+
+    python -m spectral.train --algo sac --env Ant-v5 --steps 200000 --max-minutes 32 \
+        --out spectral/policies/Ant-v5
+
+The hyperparameters are read at run time from the installed ``rl_zoo3`` package
+(``rl_zoo3/hyperparams/<algo>.yml``); an ``-vN`` env without an entry falls back to the
+newest lower version that has one (rl-zoo3 publishes ``-v4`` entries, which serve ``-v5``).
+
+The output folder receives ``<env>.zip`` (SB3 ``model.save``; the replay buffer is not
+included), ``vecnormalize.pkl`` when the zoo config normalises observations, ``config.yml``
+(the zoo hyperparameters used, in the zoo's own format) and ``<env>.json`` (algorithm, steps
+actually done, seed, wall time, evaluation return).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+import time
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ALGOS = ("sac", "td3", "ppo")
+
+# Keys of the zoo yml that are not constructor arguments of the SB3 algorithm.
+_NON_MODEL_KEYS = ("n_timesteps", "normalize", "n_envs", "noise_type", "noise_std", "env_kwargs")
+_UNSUPPORTED_KEYS = ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs",
+                     "replay_buffer_class", "replay_buffer_kwargs")
+
+
+def zoo_hyperparams_path(algo: str) -> Path:
+    """Path of the installed rl-zoo3 ``hyperparams/<algo>.yml`` file."""
+    algo = _check_algo(algo)
+    import rl_zoo3
+
+    path = Path(rl_zoo3.__file__).resolve().parent / "hyperparams" / f"{algo}.yml"
+    if not path.is_file():
+        raise FileNotFoundError(f"rl_zoo3 has no hyperparameter file {path}")
+    return path
+
+
+def _check_algo(algo: str) -> str:
+    a = str(algo).lower()
+    if a not in ALGOS:
+        raise ValueError(f"algo={algo!r} is not supported; allowed: {', '.join(ALGOS)}")
+    return a
+
+
+def zoo_hyperparams(algo: str, env_id: str) -> tuple[dict[str, Any], str]:
+    """Read rl-zoo3's hyperparameters for ``env_id``.
+
+    Returns ``(hyperparams, key)`` where ``key`` is the yml entry used (``env_id`` itself or the
+    newest lower ``-vN`` version of the same env). Raises ValueError when none exists.
+    """
+    import yaml
+
+    path = zoo_hyperparams_path(algo)
+    with open(path) as f:
+        table = yaml.safe_load(f)
+    m = re.fullmatch(r"(.+)-v(\d+)", env_id)
+    candidates = [env_id]
+    if m:
+        candidates += [f"{m.group(1)}-v{v}" for v in range(int(m.group(2)) - 1, -1, -1)]
+    for key in candidates:
+        if key in table:
+            return dict(table[key]), key
+    raise ValueError(f"env={env_id!r}: rl_zoo3 {path.name} has no entry for any of {candidates}")
+
+
+def _schedule(value: Any):
+    """zoo schedule strings 'lin_<x>' -> linear schedule from x to 0; numbers pass through."""
+    if isinstance(value, str):
+        kind, _, init = value.partition("_")
+        if kind != "lin":
+            raise ValueError(f"schedule {value!r} is not supported (only 'lin_<value>')")
+        init = float(init)
+        return lambda progress_remaining: progress_remaining * init
+    return value
+
+
+def build_model_kwargs(algo: str, hp: dict[str, Any], nu: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Turn a zoo hyperparameter dict into SB3 constructor kwargs.
+
+    Returns ``(model_kwargs, extra)`` where ``extra`` holds ``normalize`` (dict of VecNormalize
+    kwargs or None) and ``n_envs``.
+    """
+    import torch.nn as nn  # noqa: F401  (used by eval of policy_kwargs strings, as in the zoo)
+
+    bad = [k for k in _UNSUPPORTED_KEYS if k in hp]
+    if bad:
+        raise ValueError(f"zoo hyperparameters use unsupported keys {bad}")
+    kw = {k: v for k, v in hp.items() if k not in _NON_MODEL_KEYS}
+    for key in ("learning_rate", "clip_range", "clip_range_vf"):
+        if key in kw:
+            kw[key] = _schedule(kw[key])
+    if isinstance(kw.get("train_freq"), list):
+        kw["train_freq"] = tuple(kw["train_freq"])
+    if isinstance(kw.get("policy_kwargs"), str):
+        kw["policy_kwargs"] = eval(kw["policy_kwargs"], {"nn": nn, "dict": dict})  # zoo format
+    if hp.get("noise_type") is not None:
+        from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+        std = float(hp["noise_std"]) * np.ones(nu)
+        kind = hp["noise_type"].strip()
+        if kind == "normal":
+            kw["action_noise"] = NormalActionNoise(np.zeros(nu), std)
+        elif kind == "ornstein-uhlenbeck":
+            kw["action_noise"] = OrnsteinUhlenbeckActionNoise(np.zeros(nu), std)
+        else:
+            raise ValueError(f"noise_type={kind!r} is not supported")
+    norm = hp.get("normalize", False)
+    if isinstance(norm, str):
+        norm = eval(norm, {"dict": dict})
+    if norm is True:
+        norm = {}
+    elif norm is False:
+        norm = None
+    if isinstance(norm, dict) and "gamma" in hp:
+        norm = {**norm, "gamma": hp["gamma"]}
+    return kw, {"normalize": norm, "n_envs": int(hp.get("n_envs", 1))}
+
+
+def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_every_s: float):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _Cap(BaseCallback):
+        """Progress bar, periodic steps/sec log, and a clean wall-clock stop."""
+
+        def __init__(self):
+            super().__init__()
+            self.t0 = None
+            self.last_log = 0.0
+            self.bar = None
+            self.capped = False
+            self.ep_returns: list[float] = []
+
+        def _on_training_start(self):
+            self.t0 = time.time()
+            self.last_log = self.t0
+            if progress:
+                from tqdm.auto import tqdm
+
+                self.bar = tqdm(total=total, desc="train", unit="step", mininterval=5.0,
+                                initial=self.model.num_timesteps)
+
+        def _on_step(self) -> bool:
+            for info in self.locals.get("infos", []):
+                if "episode" in info:
+                    self.ep_returns.append(float(info["episode"]["r"]))
+            if self.bar is not None:
+                self.bar.n = self.model.num_timesteps
+                self.bar.refresh() if self.bar.n % 1000 == 0 else None
+            now = time.time()
+            if now - self.last_log >= log_every_s:
+                self.last_log = now
+                el = now - self.t0
+                recent = np.mean(self.ep_returns[-10:]) if self.ep_returns else float("nan")
+                print(f"[train] steps={self.model.num_timesteps} elapsed={el:.0f}s "
+                      f"steps/s={self.model.num_timesteps / max(el, 1e-9):.1f} "
+                      f"recent_ep_return={recent:.1f}", flush=True)
+            if max_minutes is not None and now - self.t0 >= 60.0 * max_minutes:
+                self.capped = True
+                print(f"[train] wall-clock cap of {max_minutes} min reached at "
+                      f"{self.model.num_timesteps} steps; stopping", flush=True)
+                return False
+            return True
+
+        def _on_training_end(self):
+            if self.bar is not None:
+                self.bar.n = self.model.num_timesteps
+                self.bar.close()
+
+    return _Cap()
+
+
+def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
+             progress: bool = False) -> dict[str, Any]:
+    """Deterministic evaluation: returns mean/std return and mean length over ``episodes``."""
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    rets, lens = [], []
+    it = range(episodes)
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(it, desc="eval", unit="ep")
+    for e in it:
+        obs, _ = env.reset(seed=seed + 10_000 + e)
+        ret, n, done = 0.0, 0, False
+        while not done:
+            o = vecnormalize.normalize_obs(obs) if vecnormalize is not None else obs
+            a, _ = model.predict(o, deterministic=True)
+            obs, r, term, trunc, _ = env.step(a)
+            ret += float(r)
+            n += 1
+            done = term or trunc
+        rets.append(ret)
+        lens.append(n)
+    env.close()
+    return {"eval_episodes": episodes, "eval_return_mean": float(np.mean(rets)),
+            "eval_return_std": float(np.std(rets)), "eval_length_mean": float(np.mean(lens)),
+            "eval_returns": [float(r) for r in rets]}
+
+
+def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: str | os.PathLike | None = None,
+          max_minutes: float | None = None, eval_episodes: int = 5, progress: bool = True,
+          num_threads: int = 1, log_every_s: float = 60.0, overrides: dict[str, Any] | None = None,
+          layout: str = "plain") -> dict[str, Any]:
+    """Train ``algo`` on ``env_id`` with rl-zoo3 hyperparameters and save the policy.
+
+    Args:
+        steps: total environment steps (default: the zoo's ``n_timesteps``).
+        max_minutes: wall-clock cap; training stops cleanly at the cap and the model is saved.
+        overrides: hyperparameters replacing zoo values (e.g. ``{"learning_starts": 100}`` in tests).
+        layout: "plain" writes ``out/<env>.zip``; "zoo" writes the rl-zoo3 log-folder layout
+            ``out/<algo>/<env>_1/<env>.zip`` with ``<env>/config.yml`` (and ``vecnormalize.pkl``).
+    Returns the metadata dict that is also written to ``<env>.json``.
+    """
+    algo = _check_algo(algo)
+    if steps is not None and int(steps) < 1:
+        raise ValueError(f"steps={steps} must be >= 1")
+    if max_minutes is not None and not max_minutes > 0:
+        raise ValueError(f"max_minutes={max_minutes} must be > 0")
+    if eval_episodes < 0:
+        raise ValueError(f"eval_episodes={eval_episodes} must be >= 0")
+    if layout not in ("plain", "zoo"):
+        raise ValueError(f"layout={layout!r}; allowed: 'plain', 'zoo'")
+    import torch
+
+    torch.set_num_threads(num_threads)
+    import gymnasium as gym
+    import stable_baselines3 as sb3
+    import yaml
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    hp, key = zoo_hyperparams(algo, env_id)
+    hp_used = dict(hp)
+    if overrides:
+        hp_used.update(overrides)
+    total = int(steps) if steps is not None else int(float(hp_used["n_timesteps"]))
+    probe = gym.make(env_id)
+    nu = int(np.prod(probe.action_space.shape))
+    probe.close()
+    kw, extra = build_model_kwargs(algo, hp_used, nu)
+    venv = make_vec_env(env_id, n_envs=extra["n_envs"], seed=seed)
+    if extra["normalize"] is not None:
+        venv = VecNormalize(venv, **extra["normalize"])
+    cls = {"sac": sb3.SAC, "td3": sb3.TD3, "ppo": sb3.PPO}[algo]
+    policy = kw.pop("policy", "MlpPolicy")
+    model = cls(policy, venv, seed=seed, verbose=0, device="cpu", **kw)
+    cb = _make_callbacks(total, max_minutes, progress, log_every_s)
+    t0 = time.time()
+    model.learn(total_timesteps=total, callback=cb)
+    wall = time.time() - t0
+
+    out = Path(out) if out is not None else Path("spectral/policies") / env_id
+    if layout == "zoo":
+        run_dir = out / algo / f"{env_id}_1"
+        params_dir = run_dir / env_id
+    else:
+        run_dir = params_dir = out
+    run_dir.mkdir(parents=True, exist_ok=True)
+    params_dir.mkdir(parents=True, exist_ok=True)
+    zip_path = run_dir / f"{env_id}.zip"
+    model.save(zip_path)  # replay buffer excluded by SB3's save
+    vn = None
+    if extra["normalize"] is not None:
+        vn = model.get_vec_normalize_env()
+        vn.save(str(params_dir / "vecnormalize.pkl"))
+        vn.training = False
+        vn.norm_reward = False
+    # config.yml / args.yml as the zoo writes them (yaml.dump of an OrderedDict, sorted keys)
+    with open(params_dir / "config.yml", "w") as f:
+        yaml.dump(OrderedDict((k, hp_used[k]) for k in sorted(hp_used)), f)
+    if layout == "zoo":
+        args = {"algo": algo, "env": env_id, "seed": seed, "n_timesteps": total}
+        with open(params_dir / "args.yml", "w") as f:
+            yaml.dump(OrderedDict(sorted(args.items())), f)
+    meta: dict[str, Any] = {
+        "algo": algo, "env_id": env_id, "zoo_hyperparams_key": key, "steps": int(model.num_timesteps),
+        "steps_requested": total, "stopped_by_wall_clock_cap": bool(cb.capped), "max_minutes": max_minutes,
+        "seed": seed, "wall_time_s": round(wall, 1), "steps_per_s": round(model.num_timesteps / max(wall, 1e-9), 2),
+        "train_recent_ep_return": (float(np.mean(cb.ep_returns[-10:])) if cb.ep_returns else None),
+        "hyperparams": {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
+                        for k, v in hp_used.items()},
+        "versions": {"stable_baselines3": sb3.__version__, "gymnasium": gym.__version__,
+                     "torch": torch.__version__},
+        "zip_bytes": zip_path.stat().st_size, "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
+    }
+    if eval_episodes > 0:
+        t1 = time.time()
+        meta.update(evaluate(model, env_id, eval_episodes, seed, vecnormalize=vn, progress=progress))
+        meta["eval_wall_time_s"] = round(time.time() - t1, 1)
+    with open(run_dir / f"{env_id}.json", "w") as f:
+        json.dump(meta, f, indent=2)
+    venv.close()
+    return meta
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m spectral.train", description=__doc__.split("\n")[0])
+    p.add_argument("--algo", required=True, choices=ALGOS)
+    p.add_argument("--env", required=True, help="Gymnasium env id, e.g. Ant-v5")
+    p.add_argument("--steps", type=int, default=None, help="total env steps (default: zoo n_timesteps)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="output folder (default spectral/policies/<env>)")
+    p.add_argument("--max-minutes", type=float, default=None, help="wall-clock cap; saves at the cap")
+    p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--layout", choices=("plain", "zoo"), default="plain")
+    p.add_argument("--log-every", type=float, default=60.0, help="seconds between steps/sec log lines")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    meta = train(a.algo, a.env, steps=a.steps, seed=a.seed, out=a.out, max_minutes=a.max_minutes,
+                 eval_episodes=a.eval_episodes, progress=not a.no_progress, num_threads=a.threads,
+                 log_every_s=a.log_every, layout=a.layout)
+    print(json.dumps({k: v for k, v in meta.items() if k not in ("hyperparams", "eval_returns")}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
