@@ -215,7 +215,7 @@ def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
 def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: str | os.PathLike | None = None,
           max_minutes: float | None = None, eval_episodes: int = 5, progress: bool = True,
           num_threads: int = 1, log_every_s: float = 60.0, overrides: dict[str, Any] | None = None,
-          layout: str = "plain") -> dict[str, Any]:
+          layout: str = "plain", return_model: bool = False):
     """Train ``algo`` on ``env_id`` with rl-zoo3 hyperparameters and save the policy.
 
     Args:
@@ -224,7 +224,9 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
         overrides: hyperparameters replacing zoo values (e.g. ``{"learning_starts": 100}`` in tests).
         layout: "plain" writes ``out/<env>.zip``; "zoo" writes the rl-zoo3 log-folder layout
             ``out/<algo>/<env>_1/<env>.zip`` with ``<env>/config.yml`` (and ``vecnormalize.pkl``).
-    Returns the metadata dict that is also written to ``<env>.json``.
+        return_model: also return the trained SB3 model.
+    Returns the metadata dict that is also written to ``<env>.json`` (``(meta, model)`` with
+    ``return_model=True``).
     """
     algo = _check_algo(algo)
     if steps is not None and int(steps) < 1:
@@ -305,7 +307,7 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
     with open(run_dir / f"{env_id}.json", "w") as f:
         json.dump(meta, f, indent=2)
     venv.close()
-    return meta
+    return (meta, model) if return_model else meta
 
 
 def main(argv: list[str] | None = None) -> int:

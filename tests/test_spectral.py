@@ -1,0 +1,222 @@
+"""Tests for the spectral package: fits on synthetic signals, policy loader, hub error, CLI."""
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.signal
+
+pytest.importorskip("gymnasium")
+pytest.importorskip("stable_baselines3")
+
+from spectral.fit import band_mask, fit_all, fit_colored, fit_lowpass, fit_white, main as fit_main  # noqa: E402
+from spectral.policies import (  # noqa: E402
+    PACKAGE_POLICIES,
+    HubUnavailableError,
+    algo_from_zip,
+    download_from_hub,
+    load_policy,
+)
+from spectral.psd import policy_spectrum, welch_psd  # noqa: E402
+from spectral.train import train, zoo_hyperparams  # noqa: E402
+
+DT = 0.05  # Ant-v5's control period
+
+
+def _butter_noise(cutoff, order, n=40000, nu=4, seed=0, scale=0.3):
+    """White noise through scipy's Butterworth filter (independent of torch_lpmppi)."""
+    rng = np.random.default_rng(seed)
+    sos = scipy.signal.butter(order, cutoff, fs=1 / DT, output="sos")
+    return scale * scipy.signal.sosfilt(sos, rng.standard_normal((n, nu)), axis=0)[2000:]
+
+
+def test_lowpass_fit_recovers_cutoff_and_order():
+    x = _butter_noise(3.0, 2)
+    f, p = welch_psd(x, DT, 256)
+    r = fit_lowpass(f, p.mean(axis=1), DT)
+    assert r.params["order"] == 2
+    assert abs(r.params["cutoff_hz"] - 3.0) / 3.0 < 0.10
+    # sigma is the per-step std of the stationary process (lp.LowPass convention)
+    assert r.params["sigma"] == pytest.approx(x.std(), rel=0.10)
+    # the winning order is clearly better than its neighbours
+    assert r.per_order[2][1] < 0.5 * min(r.per_order[1][1], r.per_order[3][1])
+
+
+def test_lowpass_fit_other_order():
+    x = _butter_noise(1.2, 4, seed=1)
+    f, p = welch_psd(x, DT, 256)
+    # above ~6 Hz this spectrum is 15 decades below its peak: the float64 round-off floor of the
+    # FFT, so the fit band stops there
+    r = fit_lowpass(f, p.mean(axis=1), DT, band=(0.0, 6.0), orders=range(1, 11))
+    assert r.params["order"] == 4
+    assert abs(r.params["cutoff_hz"] - 1.2) / 1.2 < 0.10
+
+
+def test_colored_fit_recovers_beta():
+    cn = pytest.importorskip("colorednoise")
+    y = np.stack([cn.powerlaw_psd_gaussian(1.5, 2**15, random_state=i) for i in range(4)], axis=1)
+    f, p = welch_psd(y, DT, 256)
+    fits = fit_all(f, p.mean(axis=1), DT)
+    assert abs(fits["colored"].params["beta"] - 1.5) < 0.1
+    assert fits["colored"].residual_rms < fits["white"].residual_rms
+    assert fits["colored"].residual_rms < fits["lowpass"].residual_rms
+
+
+def test_white_fit_level_and_ranking():
+    rng = np.random.default_rng(3)
+    x = 0.7 * rng.standard_normal((20000, 3))
+    f, p = welch_psd(x, DT, 128)
+    fits = fit_all(f, p.mean(axis=1), DT)
+    assert fits["white"].params["sigma"] == pytest.approx(0.7, rel=0.05)
+    assert fits["colored"].params["beta"] < 0.1
+    assert fits["white"].residual_rms < 0.05
+
+
+def test_fit_rejects_bad_input():
+    f = np.linspace(0, 10, 129)
+    p = np.ones_like(f)
+    with pytest.raises(ValueError, match="band"):
+        band_mask(f, DT, band=(5.0, 5.05))
+    with pytest.raises(ValueError, match="shape"):
+        fit_white(f, p[:-1], DT)
+    with pytest.raises(ValueError, match="orders"):
+        fit_lowpass(f, p, DT, orders=[0, 1])
+    with pytest.raises(ValueError, match="beta_range"):
+        fit_colored(f, p, DT, beta_range=(2.0, 1.0))
+    with pytest.raises(ValueError, match="nperseg"):
+        welch_psd(np.zeros(10), DT, 64)
+
+
+def test_zoo_hyperparams_read_from_package():
+    hp, key = zoo_hyperparams("sac", "Ant-v5")
+    assert key == "Ant-v4" and hp["learning_starts"] == 10000
+    hp, key = zoo_hyperparams("sac", "Humanoid-v5")
+    assert key == "Humanoid-v4" and float(hp["n_timesteps"]) == 2e6
+    with pytest.raises(ValueError, match="algo"):
+        zoo_hyperparams("dqnx", "Ant-v5")
+    with pytest.raises(ValueError, match="env"):
+        zoo_hyperparams("sac", "NoSuchEnv-v3")
+
+
+@pytest.fixture(scope="module")
+def tiny_sac(tmp_path_factory):
+    """A SAC Pendulum agent trained for 200 steps (80 gradient steps), saved in both layouts."""
+    root = tmp_path_factory.mktemp("pol")
+    kw = dict(steps=200, seed=1, eval_episodes=1, progress=False, overrides={"learning_starts": 120},
+              return_model=True)
+    meta, model = train("sac", "Pendulum-v1", out=root / "plain", layout="plain", **kw)
+    train("sac", "Pendulum-v1", out=root / "zoo", layout="zoo", **kw)
+    return root, meta, model
+
+
+def test_loader_round_trip_both_layouts(tiny_sac):
+    root, meta, model = tiny_sac
+    assert meta["steps"] == 200 and meta["algo"] == "sac" and meta["seed"] == 1
+    assert set(meta) >= {"wall_time_s", "eval_return_mean", "steps_per_s", "hyperparams"}
+    obs = np.random.default_rng(0).uniform(-1, 1, size=(16, 3)).astype(np.float32)
+    expect, _ = model.predict(obs, deterministic=True)
+    sources = [root / "plain" / "Pendulum-v1.zip", root / "plain", root / "zoo" / "sac" / "Pendulum-v1_1"]
+    for src in sources:
+        pol = load_policy(src)
+        assert pol.algo == "sac" and pol.env_id == "Pendulum-v1"
+        np.testing.assert_allclose(pol.predict(obs), expect, rtol=0, atol=1e-6)
+    # zoo log root + algo/env picks the latest run; zoo config.yml (OrderedDict tag) is parsed
+    pol = load_policy(root / "zoo", algo="sac", env_id="Pendulum-v1")
+    assert pol.config["learning_starts"] == 100 and pol.config["learning_rate"] == 1e-3
+    np.testing.assert_allclose(pol.predict(obs), expect, rtol=0, atol=1e-6)
+    # a bare zip (no json, no zoo folders) still loads: algorithm read from the zip
+    bare = root / "bare" / "Pendulum-v1.zip"
+    bare.parent.mkdir()
+    bare.write_bytes((root / "plain" / "Pendulum-v1.zip").read_bytes())
+    assert algo_from_zip(bare) == "sac"
+    np.testing.assert_allclose(load_policy(bare).predict(obs), expect, rtol=0, atol=1e-6)
+
+
+def test_loader_applies_vecnormalize(tmp_path):
+    """PPO on Ant uses normalize: true in the zoo; the loader must apply the saved statistics."""
+    meta, model = train("ppo", "Ant-v5", steps=64, seed=0, out=tmp_path, layout="zoo", eval_episodes=0,
+                        progress=False, overrides={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
+                        return_model=True)
+    run = tmp_path / "ppo" / "Ant-v5_1"
+    assert (run / "Ant-v5" / "vecnormalize.pkl").is_file()
+    pol = load_policy(run)
+    assert pol.algo == "ppo" and pol.vecnormalize is not None
+    obs = np.random.default_rng(1).normal(size=(5, 105)) * 3
+    vn = model.get_vec_normalize_env()
+    expect, _ = model.predict(vn.normalize_obs(obs), deterministic=True)
+    np.testing.assert_allclose(pol.predict(obs), np.clip(expect, -1, 1), atol=1e-6)
+    raw, _ = model.predict(obs, deterministic=True)
+    assert not np.allclose(np.clip(raw, -1, 1), pol.predict(obs))
+
+
+def test_loader_errors(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        load_policy(tmp_path / "missing.zip")
+    with pytest.raises(FileNotFoundError, match="zip"):
+        load_policy(tmp_path)
+
+
+def test_hub_offline_error(tmp_path, monkeypatch):
+    with pytest.raises(HubUnavailableError) as e:
+        download_from_hub("sac", "Ant-v5", tmp_path, endpoint="http://127.0.0.1:9", timeout=1.0)
+    msg = str(e.value)
+    assert "sb3/sac-Ant-v5" in msg
+    assert str(tmp_path / "sac" / "Ant-v5_1" / "Ant-v5.zip") in msg and "load_policy" in msg
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    with pytest.raises(HubUnavailableError, match="cannot reach"):
+        download_from_hub("sac", "Ant-v5", tmp_path)
+    with pytest.raises(ValueError, match="algo"):
+        download_from_hub("nope", "Ant-v5", tmp_path)
+
+
+def test_policy_spectrum_of_tiny_policy(tiny_sac):
+    root, _, _ = tiny_sac
+    pol = load_policy(root / "plain")
+    spec = policy_spectrum(pol, seeds=[0, 1, 2], max_steps=150, nperseg=64)
+    assert spec.freqs.shape == (33,) and spec.psd_joint.shape == (33, 1)
+    assert spec.dt == pytest.approx(0.05) and spec.seeds == [0, 1, 2]
+    np.testing.assert_allclose(spec.psd, spec.psd_joint.mean(axis=1))
+    with pytest.raises(ValueError, match="nperseg"):
+        policy_spectrum(pol, seeds=2, max_steps=20, nperseg=64)
+
+
+def test_cli_end_to_end(tiny_sac, tmp_path):
+    root, _, _ = tiny_sac
+    out = tmp_path / "res"
+    fig = tmp_path / "fig.png"
+    readme = tmp_path / "section.md"
+    rc = fit_main(["--env", "Pendulum-v1", "--policy", str(root / "plain"), "--seeds", "3", "--max-steps", "128",
+                   "--nperseg", "64", "--max-order", "4", "--out", str(out), "--figure", str(fig),
+                   "--readme", str(readme), "--no-progress"])
+    assert rc == 0
+    with open(out / "fits.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["family"] for r in rows] == ["white", "colored", "lowpass"]
+    res = {r["family"]: float(r["residual_rms_log10"]) for r in rows}
+    assert all(np.isfinite(v) and v >= 0 for v in res.values())
+    # white is nested in colored (beta=0), so colored can never fit worse
+    assert res["colored"] <= res["white"] + 1e-9
+    assert 1 <= int(rows[2]["order"]) <= 4
+    data = json.loads((out / "fits.json").read_text())
+    assert data["settings"]["seeds"] == 3 and len(data["lowpass_per_order"]["Pendulum-v1"]) == 4
+    with open(out / "spectra.csv") as f:
+        spec = list(csv.DictReader(f))
+    assert {r["series"] for r in spec} == {"policy", "white", "colored", "lowpass"}
+    assert fig.stat().st_size > 1000
+    text = readme.read_text()
+    assert str(fig) in text and "| Pendulum-v1 | lowpass |" in text
+
+
+@pytest.mark.parametrize("env_id", ["Ant-v5", "Humanoid-v5"])
+def test_packaged_policies(env_id):
+    folder = PACKAGE_POLICIES / env_id
+    meta = json.loads((folder / f"{env_id}.json").read_text())
+    assert meta["algo"] == "sac" and meta["env_id"] == env_id
+    assert meta["steps"] > 10000 and meta["wall_time_s"] > 0 and "eval_return_mean" in meta
+    assert (folder / f"{env_id}.zip").stat().st_size < 10 * 2**20
+    pol = load_policy(folder)
+    obs_dim = pol.model.observation_space.shape[0]
+    act = pol.predict(np.zeros((2, obs_dim)))
+    assert act.shape == (2, pol.model.action_space.shape[0])
