@@ -249,9 +249,10 @@ def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band
 
 
 def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
-    """Markdown snippet: figure link and the residual table."""
+    """Markdown snippet: figure link, the residual table and the policies used."""
+    algos = "/".join(sorted({str(r["algo"]).upper() for r in rows}))
     lines = ["### Policy action spectra", "",
-             f"Deterministic roll-outs of SAC agents ({meta['seeds']} seeds per env, Welch PSD with "
+             f"Deterministic roll-outs of {algos} agents ({meta['seeds']} seeds per env, Welch PSD with "
              f"nperseg={meta['nperseg']}, fs = 1/env.dt, averaged over joints and seeds). Each noise family's "
              "analytic spectrum (`lp.White/lp.Colored/lp.LowPass(...).psd(f)`) is fitted by minimising "
              "the L2 norm of the log10 spectra over the band; `res` is that norm divided by sqrt(#freqs) "
@@ -267,14 +268,27 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
         lines.append(f"| {r['env']} | {r['family']} | {r['sigma']:.3g} | {fmt(r['beta'], '.2f')} | "
                      f"{fmt(r['cutoff_hz'], '.2f')} | {fmt(r['order'], 'd')} | {r['residual_rms_log10']:.3f} | "
                      f"{r['residual_l2_log10']:.2f} |")
+    lines += ["", "| env | policy | train steps | episodes used | mean length | mean return |",
+              "|---|---|---|---|---|---|"]
+    seen = set()
+    for r in rows:
+        if r["env"] in seen:
+            continue
+        seen.add(r["env"])
+        lines.append(f"| {r['env']} | {str(r['algo']).upper()} | {r['train_steps']} | {r['episodes']} | "
+                     f"{r['mean_length']:.0f} | {r['mean_return']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
 def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int = 100, max_steps: int | None = None,
-        nperseg: int = 256, band: Sequence[float] | None = None, orders: Sequence[int] = range(1, 11),
+        nperseg: int | Sequence[int] = 256, band: Sequence[float] | None = None, orders: Sequence[int] = range(1, 11),
         out: str | Path = "spectral/results", figure: str | Path | None = "docs/figures/spectral.png",
         readme: str | Path | None = None, progress: bool = True, cli: str = "") -> list[dict[str, Any]]:
-    """Roll out, fit and write all outputs; returns the fit rows."""
+    """Roll out, fit and write all outputs; returns the fit rows.
+
+    ``nperseg`` is one Welch segment length for all envs or one per env (envs whose policy
+    terminates early need shorter segments: episodes shorter than ``nperseg`` are skipped).
+    """
     import torch
 
     from .policies import load_policy, packaged_policy_path
@@ -285,6 +299,11 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
         raise ValueError(f"policies has {len(policies)} entries but envs has {len(envs)}")
     if seeds < 1:
         raise ValueError(f"seeds={seeds} must be >= 1")
+    npers = [int(nperseg)] * len(envs) if np.ndim(nperseg) == 0 else [int(n) for n in nperseg]
+    if len(npers) == 1:
+        npers = npers * len(envs)
+    if len(npers) != len(envs):
+        raise ValueError(f"nperseg has {len(npers)} entries but envs has {len(envs)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results, rows, spec_rows = [], [], []
@@ -292,7 +311,7 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
         path = policies[i] if policies is not None else packaged_policy_path(env)
         pol = load_policy(path, env_id=env)
         t0 = time.time()
-        spec = policy_spectrum(pol, env, seeds=seeds, max_steps=max_steps, nperseg=nperseg, progress=progress)
+        spec = policy_spectrum(pol, env, seeds=seeds, max_steps=max_steps, nperseg=npers[i], progress=progress)
         t_roll = time.time() - t0
         t0 = time.time()
         fits = fit_all(spec.freqs, spec.psd, spec.dt, band=band, orders=orders)
@@ -312,13 +331,13 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
                                for o, (c, r) in fits["lowpass"].per_order.items()} for spec, fits in results}
     with open(out / "fits.json", "w") as f:
         json.dump({"fits": rows, "lowpass_per_order": per_order,
-                   "settings": {"seeds": seeds, "max_steps": max_steps, "nperseg": nperseg, "band": band,
+                   "settings": {"seeds": seeds, "max_steps": max_steps, "nperseg": npers, "band": band,
                                 "orders": list(orders)}}, f, indent=2)
     if figure is not None:
         plot(results, figure, band=band)
     if readme is not None:
         fig_ref = str(figure) if figure is not None else ""
-        Path(readme).write_text(readme_section(rows, fig_ref, {"seeds": seeds, "nperseg": nperseg, "cli": cli}))
+        Path(readme).write_text(readme_section(rows, fig_ref, {"seeds": seeds, "nperseg": "/".join(map(str, npers)), "cli": cli}))
     return rows
 
 
@@ -341,7 +360,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="policy per env: SB3 zip or rl-zoo3 run folder (default: the packaged policy)")
     p.add_argument("--seeds", type=int, default=100, help="episodes (reset seeds 0..n-1) per env")
     p.add_argument("--max-steps", type=int, default=None, help="cap on episode length (default: env limit)")
-    p.add_argument("--nperseg", type=int, default=256, help="Welch segment length")
+    p.add_argument("--nperseg", type=int, nargs="+", default=[256],
+                   help="Welch segment length: one value, or one per env")
     p.add_argument("--band", nargs=2, type=float, default=None, metavar=("LO_HZ", "HI_HZ"),
                    help="frequency band of the fit (default: all 0 < f < Nyquist)")
     p.add_argument("--max-order", type=int, default=10, help="low-pass orders searched: 1..max-order")
