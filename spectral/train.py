@@ -157,8 +157,7 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
                 if "episode" in info:
                     self.ep_returns.append(float(info["episode"]["r"]))
             if self.bar is not None:
-                self.bar.n = self.model.num_timesteps
-                self.bar.refresh() if self.bar.n % 1000 == 0 else None
+                self.bar.update(self.model.num_timesteps - self.bar.n)  # redraws at most every 5 s
             now = time.time()
             if now - self.last_log >= log_every_s:
                 self.last_log = now
