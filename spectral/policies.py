@@ -290,3 +290,37 @@ def download_from_hub(algo: str, env_id: str, folder: str | Path, organization: 
     if "vecnormalize.pkl" in files:
         shutil.copy(files["vecnormalize.pkl"], run / env_id / "vecnormalize.pkl")
     return run
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m spectral.policies download --algo sac --env Ant-v4 --folder rl-trained-agents``
+    (the only code path that touches the network) or ``... show PATH`` (print what the loader finds)."""
+    import argparse
+    import sys
+
+    p = argparse.ArgumentParser(prog="python -m spectral.policies")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    d = sub.add_parser("download", help="fetch an rl-zoo3 agent from the Hugging Face hub (needs network)")
+    d.add_argument("--algo", required=True)
+    d.add_argument("--env", required=True)
+    d.add_argument("--folder", required=True, help="zoo log folder to write <algo>/<env>_1/ into")
+    d.add_argument("--organization", default="sb3")
+    s = sub.add_parser("show", help="print the algorithm, env and files the loader resolves for PATH")
+    s.add_argument("path")
+    a = p.parse_args(argv)
+    if a.cmd == "download":
+        try:
+            run = download_from_hub(a.algo, a.env, a.folder, organization=a.organization)
+        except HubUnavailableError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(run)
+        return 0
+    info = resolve_policy_path(a.path)
+    for k, v in info.items():
+        print(f"{k}: {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

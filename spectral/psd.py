@@ -85,7 +85,18 @@ def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | 
     if max_steps is not None and int(max_steps) < 1:
         raise ValueError(f"max_steps={max_steps} must be >= 1")
     envs = [gym.make(env_id, **(env_kwargs or {})) for _ in seeds]
-    dt = float(envs[0].unwrapped.dt)
+    model = getattr(policy, "model", None)
+    if model is not None and model.observation_space.shape != envs[0].observation_space.shape:
+        for e in envs:
+            e.close()
+        raise ValueError(f"env_id={env_id!r} has observations of shape {envs[0].observation_space.shape} but the "
+                         f"policy expects {model.observation_space.shape}; pass the env the policy was trained on")
+    dt = getattr(envs[0].unwrapped, "dt", None)
+    if dt is None:
+        for e in envs:
+            e.close()
+        raise ValueError(f"env_id={env_id!r} has no 'dt' attribute; the spectrum needs the control period")
+    dt = float(dt)
     obs = [e.reset(seed=s)[0] for e, s in zip(envs, seeds)]
     acts: list[list[np.ndarray]] = [[] for _ in seeds]
     rets = np.zeros(len(seeds))

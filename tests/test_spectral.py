@@ -19,6 +19,7 @@ from spectral.policies import (  # noqa: E402
     download_from_hub,
     load_policy,
 )
+from spectral.policies import main as policies_main  # noqa: E402
 from spectral.psd import policy_spectrum, welch_psd  # noqa: E402
 from spectral.train import train, zoo_hyperparams  # noqa: E402
 
@@ -158,7 +159,7 @@ def test_loader_errors(tmp_path):
         load_policy(tmp_path)
 
 
-def test_hub_offline_error(tmp_path, monkeypatch):
+def test_hub_offline_error(tmp_path, monkeypatch, capsys):
     with pytest.raises(HubUnavailableError) as e:
         download_from_hub("sac", "Ant-v5", tmp_path, endpoint="http://127.0.0.1:9", timeout=1.0)
     msg = str(e.value)
@@ -169,6 +170,9 @@ def test_hub_offline_error(tmp_path, monkeypatch):
         download_from_hub("sac", "Ant-v5", tmp_path)
     with pytest.raises(ValueError, match="algo"):
         download_from_hub("nope", "Ant-v5", tmp_path)
+    # the CLI reports the same message and exits with 2
+    assert policies_main(["download", "--algo", "sac", "--env", "Ant-v5", "--folder", str(tmp_path)]) == 2
+    assert "cannot reach" in capsys.readouterr().err
 
 
 def test_policy_spectrum_of_tiny_policy(tiny_sac):
@@ -180,6 +184,8 @@ def test_policy_spectrum_of_tiny_policy(tiny_sac):
     np.testing.assert_allclose(spec.psd, spec.psd_joint.mean(axis=1))
     with pytest.raises(ValueError, match="nperseg"):
         policy_spectrum(pol, seeds=2, max_steps=20, nperseg=64)
+    with pytest.raises(ValueError, match="observations of shape"):
+        policy_spectrum(pol, env_id="InvertedPendulum-v5", seeds=1, max_steps=70, nperseg=64)
 
 
 def test_cli_end_to_end(tiny_sac, tmp_path):
