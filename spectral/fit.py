@@ -256,7 +256,9 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
              f"nperseg={meta['nperseg']}, fs = 1/env.dt, averaged over joints and seeds). Each noise family's "
              "analytic spectrum (`lp.White/lp.Colored/lp.LowPass(...).psd(f)`) is fitted by minimising "
              "the L2 norm of the log10 spectra over the band; `res` is that norm divided by sqrt(#freqs) "
-             "(decades, RMS). Reproduce with `python -m spectral.fit " + meta["cli"] + "`.", "",
+             "(decades, RMS). `sigma` follows each sampler's convention: per-step std for white and "
+             "low-pass noise, the level at Nyquist (equal to white noise of that sigma) for colored noise. "
+             "Reproduce with `python -m spectral.fit " + meta["cli"] + "`.", "",
              f"![policy action spectra]({figure})", "",
              "| env | family | sigma | beta | cutoff [Hz] | order | res (RMS log10) | L2 log10 |",
              "|---|---|---|---|---|---|---|---|"]
