@@ -1,0 +1,6 @@
+- - learning_starts
+  - 10000
+- - n_timesteps
+  - 1000000.0
+- - policy
+  - MlpPolicy
