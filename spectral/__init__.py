@@ -6,14 +6,22 @@ Modules (heavy dependencies -- gymnasium, stable-baselines3, matplotlib -- are i
 * :mod:`spectral.policies` -- load an SB3 zip or an rl-zoo3 log folder; hub download only on request.
 * :mod:`spectral.psd`      -- deterministic roll-outs and Welch spectra of the actions.
 * :mod:`spectral.fit`      -- ``python -m spectral.fit``: fit ``lp.White/lp.Colored/lp.LowPass`` spectra.
+
+The names below are re-exported lazily (so ``python -m spectral.fit`` does not import the module twice).
 """
 
-from .fit import FAMILIES, FitResult, fit_all, fit_colored, fit_lowpass, fit_white
-from .policies import HubUnavailableError, Policy, download_from_hub, load_policy, packaged_policy_path
-from .psd import PolicySpectrum, policy_spectrum, rollout_actions, welch_psd
+import importlib
 
-__all__ = [
-    "FAMILIES", "FitResult", "fit_all", "fit_colored", "fit_lowpass", "fit_white",
-    "HubUnavailableError", "Policy", "download_from_hub", "load_policy", "packaged_policy_path",
-    "PolicySpectrum", "policy_spectrum", "rollout_actions", "welch_psd",
-]
+_EXPORTS = {
+    "FAMILIES": "fit", "FitResult": "fit", "fit_all": "fit", "fit_colored": "fit", "fit_lowpass": "fit",
+    "fit_white": "fit", "HubUnavailableError": "policies", "Policy": "policies", "download_from_hub": "policies",
+    "load_policy": "policies", "packaged_policy_path": "policies", "PolicySpectrum": "psd",
+    "policy_spectrum": "psd", "rollout_actions": "psd", "welch_psd": "psd",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module 'spectral' has no attribute {name!r}")

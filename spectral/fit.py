@@ -283,13 +283,13 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
 
 
 def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int = 100, max_steps: int | None = None,
-        nperseg: int | Sequence[int] = 256, band: Sequence[float] | None = None, orders: Sequence[int] = range(1, 11),
+        nperseg: int | str | Sequence[int | str] = "auto", band: Sequence[float] | None = None, orders: Sequence[int] = range(1, 11),
         out: str | Path = "spectral/results", figure: str | Path | None = "docs/figures/spectral.png",
         readme: str | Path | None = None, progress: bool = True, cli: str = "") -> list[dict[str, Any]]:
     """Roll out, fit and write all outputs; returns the fit rows.
 
-    ``nperseg`` is one Welch segment length for all envs or one per env (envs whose policy
-    terminates early need shorter segments: episodes shorter than ``nperseg`` are skipped).
+    ``nperseg`` is one Welch segment length for all envs or one per env; "auto" picks the largest
+    power of two <= 256 that 75% of the episodes reach (episodes shorter than ``nperseg`` are skipped).
     """
     import torch
 
@@ -301,7 +301,8 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
         raise ValueError(f"policies has {len(policies)} entries but envs has {len(envs)}")
     if seeds < 1:
         raise ValueError(f"seeds={seeds} must be >= 1")
-    npers = [int(nperseg)] * len(envs) if np.ndim(nperseg) == 0 else [int(n) for n in nperseg]
+    npers = [nperseg] if isinstance(nperseg, (str, int, np.integer)) else list(nperseg)
+    npers = [n if n == "auto" else int(n) for n in npers]
     if len(npers) == 1:
         npers = npers * len(envs)
     if len(npers) != len(envs):
@@ -333,13 +334,15 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
                                for o, (c, r) in fits["lowpass"].per_order.items()} for spec, fits in results}
     with open(out / "fits.json", "w") as f:
         json.dump({"fits": rows, "lowpass_per_order": per_order,
-                   "settings": {"seeds": seeds, "max_steps": max_steps, "nperseg": npers, "band": band,
+                   "settings": {"seeds": seeds, "max_steps": max_steps, "nperseg": npers,
+                                "nperseg_used": [spec.nperseg for spec, _ in results], "band": band,
                                 "orders": list(orders)}}, f, indent=2)
     if figure is not None:
         plot(results, figure, band=band)
     if readme is not None:
         fig_ref = str(figure) if figure is not None else ""
-        Path(readme).write_text(readme_section(rows, fig_ref, {"seeds": seeds, "nperseg": "/".join(map(str, npers)), "cli": cli}))
+        used = "/".join(str(spec.nperseg) for spec, _ in results)
+        Path(readme).write_text(readme_section(rows, fig_ref, {"seeds": seeds, "nperseg": used, "cli": cli}))
     return rows
 
 
@@ -362,8 +365,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="policy per env: SB3 zip or rl-zoo3 run folder (default: the packaged policy)")
     p.add_argument("--seeds", type=int, default=100, help="episodes (reset seeds 0..n-1) per env")
     p.add_argument("--max-steps", type=int, default=None, help="cap on episode length (default: env limit)")
-    p.add_argument("--nperseg", type=int, nargs="+", default=[256],
-                   help="Welch segment length: one value, or one per env")
+    p.add_argument("--nperseg", nargs="+", default=["auto"],
+                   help="Welch segment length: one value or one per env; 'auto' (default): the largest "
+                        "power of two <= 256 that 75%% of the episodes reach")
     p.add_argument("--band", nargs=2, type=float, default=None, metavar=("LO_HZ", "HI_HZ"),
                    help="frequency band of the fit (default: all 0 < f < Nyquist)")
     p.add_argument("--max-order", type=int, default=10, help="low-pass orders searched: 1..max-order")
@@ -372,6 +376,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--readme", default=None, help="write the Markdown snippet here")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
+    try:
+        a.nperseg = [n if n == "auto" else int(n) for n in a.nperseg]
+    except ValueError:
+        p.error(f"--nperseg {a.nperseg}: each value must be an integer or 'auto'")
     if a.max_order < 1:
         p.error(f"--max-order={a.max_order} must be >= 1")
     cli = " ".join(sys.argv[1:] if argv is None else argv)

@@ -128,13 +128,30 @@ def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | 
     return [np.asarray(x) for x in acts], rets, dt
 
 
+def auto_nperseg(lengths: Sequence[int], max_nperseg: int = 256, min_nperseg: int = 16,
+                 coverage: float = 0.75) -> int:
+    """Largest power of two in ``[min_nperseg, max_nperseg]`` that at least ``coverage`` of the
+    episodes reach (``min_nperseg`` if none does). Episodes that terminate early would otherwise
+    be dropped from a long-segment Welch average, biasing it towards the successful ones."""
+    if not 0 < coverage <= 1:
+        raise ValueError(f"coverage={coverage} must lie in (0, 1]")
+    if not 2 <= min_nperseg <= max_nperseg:
+        raise ValueError(f"need 2 <= min_nperseg={min_nperseg} <= max_nperseg={max_nperseg}")
+    lengths = np.asarray(lengths)
+    n = 1 << int(np.floor(np.log2(max_nperseg)))
+    while n > min_nperseg and np.mean(lengths >= n) < coverage:
+        n //= 2
+    return max(n, int(min_nperseg))
+
+
 def policy_spectrum(policy, env_id: str | None = None, seeds: int | Sequence[int] = 100, max_steps: int | None = None,
-                    nperseg: int = 256, progress: bool = False) -> PolicySpectrum:
+                    nperseg: int | str = 256, progress: bool = False, max_nperseg: int = 256) -> PolicySpectrum:
     """Welch PSD (``fs = 1/env.dt``) of each joint's action, averaged over joints and seeds.
 
     Args:
         seeds: number of episodes (seeds ``0..n-1``) or an explicit list of reset seeds.
-        nperseg: Welch segment length; episodes shorter than it are skipped (listed in
+        nperseg: Welch segment length, or "auto" (:func:`auto_nperseg` of the episode lengths,
+            at most ``max_nperseg``). Episodes shorter than it are skipped (listed in
             ``skipped_seeds``); raises ValueError if all are.
     """
     env_id = env_id or policy.env_id
@@ -142,7 +159,11 @@ def policy_spectrum(policy, env_id: str | None = None, seeds: int | Sequence[int
         if seeds < 1:
             raise ValueError(f"seeds={seeds} must be >= 1")
         seeds = list(range(int(seeds)))
+    if not (nperseg == "auto" or (isinstance(nperseg, (int, np.integer)) and nperseg >= 2)):
+        raise ValueError(f"nperseg={nperseg!r} must be an integer >= 2 or 'auto'")
     acts, rets, dt = rollout_actions(policy, env_id, seeds, max_steps=max_steps, progress=progress)
+    if nperseg == "auto":
+        nperseg = auto_nperseg([len(a) for a in acts], max_nperseg=max_nperseg)
     used, per, lengths, used_rets, skipped = [], [], [], [], []
     freqs = None
     for s, a, r in zip(seeds, acts, rets):

@@ -20,7 +20,7 @@ from spectral.policies import (  # noqa: E402
     load_policy,
 )
 from spectral.policies import main as policies_main  # noqa: E402
-from spectral.psd import policy_spectrum, welch_psd  # noqa: E402
+from spectral.psd import auto_nperseg, policy_spectrum, welch_psd  # noqa: E402
 from spectral.train import train, zoo_hyperparams  # noqa: E402
 
 DT = 0.05  # Ant-v5's control period
@@ -88,6 +88,16 @@ def test_fit_rejects_bad_input():
         fit_colored(f, p, DT, beta_range=(2.0, 1.0))
     with pytest.raises(ValueError, match="nperseg"):
         welch_psd(np.zeros(10), DT, 64)
+
+
+def test_auto_nperseg():
+    assert auto_nperseg([1000] * 10) == 256
+    assert auto_nperseg([1000] * 7 + [100] * 3, coverage=0.75) == 64
+    assert auto_nperseg([1000] * 8 + [100] * 2, coverage=0.75) == 256
+    assert auto_nperseg([5, 6], min_nperseg=16) == 16
+    assert auto_nperseg([300] * 4, max_nperseg=200) == 128
+    with pytest.raises(ValueError, match="coverage"):
+        auto_nperseg([10], coverage=0.0)
 
 
 def test_zoo_hyperparams_read_from_package():
@@ -184,6 +194,9 @@ def test_policy_spectrum_of_tiny_policy(tiny_sac):
     np.testing.assert_allclose(spec.psd, spec.psd_joint.mean(axis=1))
     with pytest.raises(ValueError, match="nperseg"):
         policy_spectrum(pol, seeds=2, max_steps=20, nperseg=64)
+    with pytest.raises(ValueError, match="nperseg"):
+        policy_spectrum(pol, seeds=2, max_steps=20, nperseg="big")
+    assert policy_spectrum(pol, seeds=2, max_steps=100, nperseg="auto").nperseg == 64
     with pytest.raises(ValueError, match="observations of shape"):
         policy_spectrum(pol, env_id="InvertedPendulum-v5", seeds=1, max_steps=70, nperseg=64)
 
