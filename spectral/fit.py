@@ -210,7 +210,8 @@ def fit_row(spec, fr: FitResult, band, meta: dict) -> dict[str, Any]:
             "band_lo_hz": None if band is None else band[0], "band_hi_hz": None if band is None else band[1],
             "dt": spec.dt, "nperseg": spec.nperseg, "episodes": len(spec.seeds),
             "skipped_episodes": len(spec.skipped_seeds), "mean_length": float(np.mean(spec.lengths)),
-            "mean_return": float(np.mean(spec.returns)), **meta}
+            "mean_return": float(np.mean(spec.returns)), "mean_length_all": float(np.mean(spec.lengths_all)),
+            "mean_return_all": float(np.mean(spec.returns_all)), **meta}
 
 
 def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band=None) -> None:
@@ -270,15 +271,17 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
         lines.append(f"| {r['env']} | {r['family']} | {r['sigma']:.3g} | {fmt(r['beta'], '.2f')} | "
                      f"{fmt(r['cutoff_hz'], '.2f')} | {fmt(r['order'], 'd')} | {r['residual_rms_log10']:.3f} | "
                      f"{r['residual_l2_log10']:.2f} |")
-    lines += ["", "| env | policy | train steps | episodes used | mean length | mean return |",
-              "|---|---|---|---|---|---|"]
+    lines += ["", "Policies (all roll-outs; episodes shorter than nperseg are left out of the spectrum):", "",
+              "| env | policy | train steps | episodes used / rolled out | nperseg | mean length | mean return |",
+              "|---|---|---|---|---|---|---|"]
     seen = set()
     for r in rows:
         if r["env"] in seen:
             continue
         seen.add(r["env"])
-        lines.append(f"| {r['env']} | {str(r['algo']).upper()} | {r['train_steps']} | {r['episodes']} | "
-                     f"{r['mean_length']:.0f} | {r['mean_return']:.0f} |")
+        n_all = r["episodes"] + r["skipped_episodes"]
+        lines.append(f"| {r['env']} | {str(r['algo']).upper()} | {r['train_steps']} | {r['episodes']} / {n_all} | "
+                     f"{r['nperseg']} | {r['mean_length_all']:.0f} | {r['mean_return_all']:.0f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -48,6 +48,7 @@ class PolicySpectrum:
         lengths: ``(len(seeds),)`` episode lengths used.
         skipped_seeds: seeds whose episode was shorter than ``nperseg`` (not used).
         returns: ``(len(seeds),)`` episode returns.
+        lengths_all, returns_all: length and return of every episode rolled out (skipped ones too).
     """
 
     env_id: str
@@ -60,6 +61,8 @@ class PolicySpectrum:
     returns: np.ndarray
     nperseg: int
     skipped_seeds: list[int] = field(default_factory=list)
+    lengths_all: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    returns_all: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | None = None,
@@ -180,4 +183,4 @@ def policy_spectrum(policy, env_id: str | None = None, seeds: int | Sequence[int
     pj = np.mean(per, axis=0)
     return PolicySpectrum(env_id=env_id, dt=dt, freqs=freqs, psd=pj.mean(axis=1), psd_joint=pj, seeds=used,
                           lengths=np.asarray(lengths), returns=np.asarray(used_rets), nperseg=nperseg,
-                          skipped_seeds=skipped)
+                          skipped_seeds=skipped, lengths_all=np.array([len(a) for a in acts]), returns_all=rets)
