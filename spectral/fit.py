@@ -225,9 +225,9 @@ def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band
     fig, axes = plt.subplots(1, n, figsize=(4.6 * n, 3.6), squeeze=False)
     styles = {"white": ("tab:gray", ":"), "colored": ("tab:pink", "--"), "lowpass": ("tab:blue", "-")}
     for ax, (spec, fits) in zip(axes[0], results):
-        fpos = spec.freqs > 0
-        ax.loglog(spec.freqs[fpos], spec.psd[fpos], color="k", lw=2.0, label="policy")
-        fin = spec.freqs[fpos & (spec.freqs < 0.5 / spec.dt)]
+        inner = (spec.freqs > 0) & (spec.freqs < 0.5 / spec.dt * (1 - 1e-9))  # the bins the fit can use
+        ax.loglog(spec.freqs[inner], spec.psd[inner], color="k", lw=2.0, label="policy")
+        fin = spec.freqs[inner]
         for name, fr in fits.items():
             c, ls = styles[name]
             p = fr.params
@@ -241,7 +241,7 @@ def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band
         ax.set_title(f"{spec.env_id} ({len(spec.seeds)} episodes)")
         ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel("action PSD [unit$^2$/Hz]")
-        ax.legend(fontsize=7, loc="lower left")
+        ax.legend(fontsize=7, loc="best", framealpha=0.6)
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
