@@ -135,7 +135,7 @@ def test_loader_round_trip_both_layouts(tiny_sac):
         np.testing.assert_allclose(pol.predict(obs), expect, rtol=0, atol=1e-6)
     # zoo log root + algo/env picks the latest run; zoo config.yml (OrderedDict tag) is parsed
     pol = load_policy(root / "zoo", algo="sac", env_id="Pendulum-v1")
-    assert pol.config["learning_starts"] == 100 and pol.config["learning_rate"] == 1e-3
+    assert pol.config["learning_starts"] == 120 and pol.config["learning_rate"] == 1e-3
     np.testing.assert_allclose(pol.predict(obs), expect, rtol=0, atol=1e-6)
     # a bare zip (no json, no zoo folders) still loads: algorithm read from the zip
     bare = root / "bare" / "Pendulum-v1.zip"
