@@ -239,3 +239,13 @@ def test_packaged_policies(env_id):
     obs_dim = pol.model.observation_space.shape[0]
     act = pol.predict(np.zeros((2, obs_dim)))
     assert act.shape == (2, pol.model.action_space.shape[0])
+
+
+def test_cli_on_packaged_policy(tmp_path):
+    """Default policy lookup (no --policy): the committed Ant-v5 agent, 2 short episodes."""
+    out = tmp_path / "res"
+    assert fit_main(["--env", "Ant-v5", "--seeds", "2", "--max-steps", "64", "--nperseg", "32", "--max-order", "3",
+                     "--out", str(out), "--figure", str(tmp_path / "f.png"), "--no-progress"]) == 0
+    rows = json.loads((out / "fits.json").read_text())["fits"]
+    assert rows[0]["policy"].endswith("Ant-v5.zip") and rows[0]["train_steps"] > 10000
+    assert rows[0]["episodes"] + rows[0]["skipped_episodes"] == 2 and rows[0]["nperseg"] == 32
