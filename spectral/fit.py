@@ -82,6 +82,9 @@ def _check_spectrum(freqs, psd, dt):
         raise ValueError(f"freqs and psd must both have shape (F,), got {freqs.shape} and {psd.shape}")
     if not dt > 0:
         raise ValueError(f"dt={dt} must be > 0")
+    inner = (freqs > 0) & (freqs < 0.5 / dt * (1 - 1e-9))
+    if not np.all(np.isfinite(psd[inner]) & (psd[inner] > 0)):
+        raise ValueError("psd must be finite and > 0 at every frequency 0 < f < Nyquist (log spectra are fitted)")
     return freqs, psd
 
 

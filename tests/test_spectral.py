@@ -82,6 +82,8 @@ def test_fit_rejects_bad_input():
         band_mask(f, DT, band=(5.0, 5.05))
     with pytest.raises(ValueError, match="shape"):
         fit_white(f, p[:-1], DT)
+    with pytest.raises(ValueError, match="psd must be finite"):
+        fit_white(f, np.where(f > 3, 0.0, 1.0), DT)
     with pytest.raises(ValueError, match="orders"):
         fit_lowpass(f, p, DT, orders=[0, 1])
     with pytest.raises(ValueError, match="beta_range"):
