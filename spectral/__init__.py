@@ -1,0 +1,27 @@
+"""Policy action spectra of SB3 / rl-zoo3 agents, fitted with white, colored and low-pass noise.
+
+Modules (heavy dependencies -- gymnasium, stable-baselines3, matplotlib -- are imported lazily):
+
+* :mod:`spectral.train`    -- ``python -m spectral.train``: train SAC/TD3/PPO with rl-zoo3's hyperparameters.
+* :mod:`spectral.policies` -- load an SB3 zip or an rl-zoo3 log folder; hub download only on request.
+* :mod:`spectral.psd`      -- deterministic roll-outs and Welch spectra of the actions.
+* :mod:`spectral.fit`      -- ``python -m spectral.fit``: fit ``lp.White/lp.Colored/lp.LowPass`` spectra.
+
+The names below are re-exported lazily (so ``python -m spectral.fit`` does not import the module twice).
+"""
+
+import importlib
+
+_EXPORTS = {
+    "FAMILIES": "fit", "FitResult": "fit", "fit_all": "fit", "fit_colored": "fit", "fit_lowpass": "fit",
+    "fit_white": "fit", "HubUnavailableError": "policies", "Policy": "policies", "download_from_hub": "policies",
+    "load_policy": "policies", "packaged_policy_path": "policies", "PolicySpectrum": "psd",
+    "policy_spectrum": "psd", "rollout_actions": "psd", "welch_psd": "psd",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module 'spectral' has no attribute {name!r}")
