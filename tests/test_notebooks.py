@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = {
     "quickstart.ipynb": {"LPMPPI_NB_STEPS": "40", "LPMPPI_NB_SAMPLES": "64"},
     "racing.ipynb": {"LPMPPI_NB_DURATION": "2.0", "LPMPPI_NB_SAMPLES": "20"},
+    "spectral.ipynb": {"LPMPPI_NB_SEEDS": "4", "LPMPPI_NB_MAX_STEPS": "200"},
 }
 
 
