@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 import torch_lpmppi as lp
+from experiments.episode import EpisodeResult
 
 __all__ = ["EnvSpec", "ENVS", "get_env", "EpisodeRunner", "make_runner", "TorchEpisodeResult",
            "run_torch_episode", "TorchProblem"]
@@ -71,25 +72,8 @@ def get_env(env_id: str) -> EnvSpec:
     return ENVS[env_id]
 
 
-@dataclass
-class TorchEpisodeResult:
-    """One closed-loop episode on a torch model; the fields of ``experiments.episode.EpisodeResult``.
-
-    Attributes
-    ----------
-    rewards : (T,) ; actions : (T, nu) ; plan_ms : (T,) milliseconds per planning call
-    """
-
-    env_id: str
-    seed: int
-    steps: int
-    total_return: float
-    rewards: np.ndarray
-    actions: np.ndarray
-    plan_ms: np.ndarray
-    mssd: float
-    msgfd: float
-    terminated: bool
+# Torch-model episodes return the same record as MuJoCo ones.
+TorchEpisodeResult = EpisodeResult
 
 
 @dataclass
