@@ -1,7 +1,8 @@
 """Planner overhead on the torch pendulum, every method measured side by side in one process.
 
-For each (N, H) case this times, round-robin so that machine load hits all alike:
-  * ``forward()`` of MPPI, LP-MPPI (zero and stationary init), ColoredMPPI, SCP-MPPI and SMPPI;
+For each (N, H) case this times, round-robin in a shuffled order per repetition, so that machine
+load and cache effects hit all alike:
+  * ``forward()`` of MPPI, LP-MPPI (default stationary and zero init), ColoredMPPI, SCP-MPPI and SMPPI;
   * the bare eager dynamics: the same H calls of ``cost`` and ``dynamics`` on M = N rows that a
     rollout makes, with nothing else (the user's own floor);
   * LP-MPPI with the compiled rollout (``compile=True``);
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import random
 import statistics
 import time
 
@@ -30,7 +32,7 @@ def make_methods(pend, n, h, compile_lp):
     methods = {
         "MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common),
         "LP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), **common),
-        "LP-MPPI (stationary)": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt, init="stationary"), **common),
+        "LP-MPPI (zero init)": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt, init="zero"), **common),
         "ColoredMPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.Colored(1.0, 1.0), **common),
         "SCP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.Spline(1.0, 6), **common),
         "SMPPI": lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, sampler=lp.White(20.0), **common),
@@ -75,10 +77,13 @@ def time_round_robin(funcs: dict, reps: int, warmup: int) -> dict:
         for _ in range(warmup):
             f()
     samples = {k: [] for k in funcs}
+    order = list(funcs)
+    rng = random.Random(0)
     for _ in range(reps):
-        for k, f in funcs.items():
+        rng.shuffle(order)  # no method always runs right after the same other one
+        for k in order:
             t0 = time.perf_counter()
-            f()
+            funcs[k]()
             samples[k].append(time.perf_counter() - t0)
     return {k: statistics.median(v) * 1e3 for k, v in samples.items()}
 
