@@ -8,8 +8,10 @@ python_bin="${PYTHON:-python3}"
 [ -x .venv/bin/python ] || "$python_bin" -m venv .venv
 # shellcheck disable=SC1091
 . .venv/bin/activate
-python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
+quiet_pip() {  # pip -q, minus this machine's index-location warnings
+  python -m pip install -q "$@" 2> >(grep -v "WARNING: Location" >&2)
+}
 if ! python -c "import torch" >/dev/null 2>&1; then
-  python -m pip install -q "torch==2.13.0"
+  quiet_pip "torch==2.13.0"
 fi
-python -m pip install -q -e ".[$extras]"
+quiet_pip -e ".[$extras]"
