@@ -116,6 +116,10 @@ def test_spline_perturbation_is_a_natural_cubic_spline_through_its_knots():
     ref = scipy.interpolate.CubicSpline(knots, z, bc_type="natural")(np.arange(h))
     np.testing.assert_allclose(curve, gain * ref, rtol=1e-10, atol=1e-12)
     assert np.mean(s.variance(h)) == pytest.approx(1.0)
+    zt = torch.as_tensor(z)[:, None]
+    np.testing.assert_allclose(s.transform(zt, horizon=h)[:, 0].numpy(), curve, rtol=1e-12)
+    with pytest.raises(ValueError, match="needs horizon"):
+        s.transform(zt)
 
 
 def test_vector_sigma_scales_each_dimension():

@@ -397,6 +397,14 @@ class Spline(Sampler):
         m = spline(np.arange(horizon, dtype=np.float64))  # (H, K)
         return m / np.sqrt(np.einsum("hk,hk->h", m, m).mean())
 
+    def transform(self, z: torch.Tensor, horizon: int | None = None) -> torch.Tensor:
+        """Map knot values ``z: (..., K, nu)`` to perturbations ``(..., H, nu)``; ``horizon`` is required."""
+        if horizon is None:
+            raise ValueError("Spline.transform needs horizon=H: z holds the K knot values, not H steps")
+        if z.shape[-2] != self.num_knots:
+            raise ValueError(f"z must have shape (..., num_knots={self.num_knots}, nu), got {tuple(z.shape)}")
+        return super().transform(z, horizon)
+
     def _params(self) -> str:
         return f"{super()._params()}, num_knots={self.num_knots}"
 
