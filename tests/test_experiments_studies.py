@@ -109,10 +109,13 @@ def test_two_workers_share_one_sqlite_study(tmp_path):
     _check_gym_study(out, make_config("gym", "smoke", PEND, overrides=overrides))
 
 
+KILL_TUNE_TRIALS = 12  # enough work that a fast machine cannot finish before the kill
+
+
 def _cli(out, *extra):
     return [sys.executable, "-m", "experiments", "run", "gym", "--preset", "smoke", "--env", "Pendulum-torch",
             "--out", str(out), "--no-progress", "--set", "heartbeat_interval=1", "--set", "grace_period=2",
-            "--set", "tune_trials=4", "--set", "eval_seeds=1", "--set", "horizons=[10]", "--set", "num_samples=[10]",
+            "--set", f"tune_trials={KILL_TUNE_TRIALS}", "--set", "eval_seeds=1", "--set", "horizons=[10]", "--set", "num_samples=[10]",
             "--set", "episode_steps=60", "--set", "tune_num_samples=100", *extra]
 
 
@@ -120,7 +123,7 @@ def test_killed_run_resumes_without_losing_or_redoing_trials(tmp_path):
     env = {**os.environ, "PYTHONPATH": ROOT}
     proc = subprocess.Popen(_cli(tmp_path), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     db = tmp_path / "optuna.db"
-    cfg = make_config("gym", "smoke", PEND, overrides=dict(heartbeat_interval=1, grace_period=2, tune_trials=4,
+    cfg = make_config("gym", "smoke", PEND, overrides=dict(heartbeat_interval=1, grace_period=2, tune_trials=KILL_TUNE_TRIALS,
                                                             eval_seeds=1, horizons=[10], num_samples=[10],
                                                             episode_steps=60, tune_num_samples=100))
     names = [tune_study_name(cfg, "Pendulum-torch", m) for m in cfg.methods]
@@ -147,7 +150,7 @@ def test_killed_run_resumes_without_losing_or_redoing_trials(tmp_path):
     storage = open_storage(f"sqlite:///{db}", 1, 2)
     before = {t._trial_id: t.value for n in names for t in _counts(storage, n)[1] if t.state == TrialState.COMPLETE}
     orphans = [t._trial_id for n in names for t in _counts(storage, n)[1] if t.state == TrialState.RUNNING]
-    assert 5 <= len(before) < 4 * len(names)
+    assert 5 <= len(before) < KILL_TUNE_TRIALS * len(names)
     assert not (tmp_path / "results.csv").exists()
 
     res = subprocess.run(_cli(tmp_path), cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
