@@ -152,14 +152,12 @@ class MPPI(nn.Module):
             fn = getattr(model, "rollout", model)
             if not callable(fn):
                 raise ValueError(f"model must be callable or have a rollout(state, U) method, got {type(model).__name__}")
-            self._rollout_fn = fn
             self.model = model  # the trajectory model, public (a submodule if it is an nn.Module)
             self.step_form = False
         else:
             if dynamics is None or running_cost is None:
                 raise ValueError("the step form needs both dynamics f(x, u) and running_cost c(x, u)")
             self.model = StepRollout(dynamics, running_cost, terminal_cost)
-            self._rollout_fn = self.model
             self.step_form = True
         self._iteration = torch.compile(self._iterate, dynamic=False) if compile else self._iterate
 
@@ -274,7 +272,7 @@ class MPPI(nn.Module):
         return u.movedim(0, -2)
 
     def _evaluate(self, state: Any, controls: torch.Tensor) -> torch.Tensor:
-        costs = self._rollout_fn(state, controls)
+        costs = getattr(self.model, "rollout", self.model)(state, controls)
         if not torch.is_tensor(costs):
             costs = torch.as_tensor(np.asarray(costs))
         expected = (self.batch_size, self.num_samples)

@@ -165,8 +165,7 @@ class Sampler:
         phase = 2 * np.pi * f[:, None] * t[None, :]
         a, b = np.cos(phase), np.sin(phase)
         power = np.einsum("ft,tu,fu->f", a, c, a) + np.einsum("ft,tu,fu->f", b, c, b)
-        onesided = np.where((f == 0) | np.isclose(f, 0.5 / self.dt), 1.0, 2.0)
-        return onesided * power * self.dt / horizon
+        return _onesided(f, self.dt) * power * self.dt / horizon
 
     # -- sampling -------------------------------------------------------------------------
     def transform(self, z: torch.Tensor, horizon: int | None = None) -> torch.Tensor:
