@@ -119,7 +119,7 @@ def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120
         raise ValueError(f"need heartbeat_interval >= 1 and grace_period > heartbeat_interval, got {hb} and {gp}")
     sqlite = url.startswith("sqlite")
     engine_kwargs = {"connect_args": {"timeout": 120}} if sqlite else {}
-    storage = optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=hb, grace_period=gp)
+    storage = _create_rdb_storage(url, engine_kwargs, hb, gp)
     if sqlite:
         # WAL journal + synchronous=NORMAL: a commit costs no fsync, readers do not block the writer;
         # a killed process loses nothing that was committed.
@@ -134,6 +134,29 @@ def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120
         sqlalchemy.event.listen(storage.engine, "connect", _pragmas)
         storage.engine.dispose()
     return storage
+
+
+def _create_rdb_storage(url: str, engine_kwargs: dict, hb: int, gp: int, attempts: int = 8):
+    """``RDBStorage(...)``, retried while another process creates the schema of a fresh database.
+
+    Optuna creates the tables and stamps the schema version without a lock, so two processes
+    opening a new database at the same moment make one of them fail with "table ... already
+    exists" or a UNIQUE constraint on ``alembic_version``. Once the other process is done the
+    schema is there and a retry succeeds; any other error, or one that persists, is raised.
+    """
+    import random
+
+    import optuna
+    import sqlalchemy.exc
+
+    for attempt in range(attempts):
+        try:
+            return optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=hb, grace_period=gp)
+        except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError) as err:
+            racing = "already exists" in str(err) or "alembic_version" in str(err) or "locked" in str(err)
+            if not racing or attempt == attempts - 1:
+                raise
+            time.sleep(0.05 * (attempt + 1) * (1 + random.random()))
 
 
 class _Heartbeat:

@@ -132,3 +132,29 @@ def test_fail_running_frees_a_killed_runs_trials_at_once(tmp_path):
     assert time.time() - t0 < 30
     assert storage.get_trial(dead._trial_id).state == TrialState.FAIL
     _check_exact(storage, 2, 2)
+
+
+def _open_at(url, start_at):
+    while time.time() < start_at:  # both processes leave the barrier together
+        pass
+    try:
+        open_storage(url, 1, 2)
+        return "ok"
+    except Exception as err:  # reported, not raised: the test shows which process failed and why
+        return repr(err)
+
+
+def test_processes_opening_a_fresh_database_at_once_all_succeed(tmp_path):
+    # Optuna creates the schema without a lock: without the retry in open_storage one of two
+    # processes opening a new SQLite file together fails ("table studies already exists" or a
+    # UNIQUE constraint on alembic_version) in most rounds of this test.
+    import multiprocessing as mp
+
+    with mp.get_context("spawn").Pool(2) as pool:
+        pool.starmap(_open_at, [("sqlite://", 0.0)] * 2)  # imports done before the timed rounds
+        for k in range(6):
+            url = f"sqlite:///{tmp_path / f'fresh{k}.db'}"
+            t0 = time.time() + 0.5
+            assert pool.starmap(_open_at, [(url, t0), (url, t0 + 0.001 * k)]) == ["ok", "ok"]
+            storage = open_storage(url, 1, 2)
+            optuna.create_study(study_name="s", storage=storage)  # the schema is whole

@@ -119,15 +119,29 @@ def _cli(out, *extra):
             "--set", "episode_steps=60", "--set", "tune_num_samples=100", *extra]
 
 
+def _complete_trials(db, names):
+    """COMPLETE trials of the named studies, read through a read-only SQLite connection: the
+    observer must not write to (or create the schema of) the database the run is using."""
+    import sqlite3
+
+    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=30)
+    try:
+        marks = ",".join("?" * len(names))
+        return con.execute(f"SELECT COUNT(*) FROM trials JOIN studies ON trials.study_id = studies.study_id "
+                           f"WHERE studies.study_name IN ({marks}) AND trials.state = 'COMPLETE'", names).fetchone()[0]
+    finally:
+        con.close()
+
+
 def test_killed_run_resumes_without_losing_or_redoing_trials(tmp_path):
     env = {**os.environ, "PYTHONPATH": ROOT}
-    proc = subprocess.Popen(_cli(tmp_path), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    log = open(tmp_path / "stderr.txt", "w+")
+    proc = subprocess.Popen(_cli(tmp_path), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=log)
     db = tmp_path / "optuna.db"
     cfg = make_config("gym", "smoke", PEND, overrides=dict(heartbeat_interval=1, grace_period=2, tune_trials=KILL_TUNE_TRIALS,
                                                             eval_seeds=1, horizons=[10], num_samples=[10],
                                                             episode_steps=60, tune_num_samples=100))
     names = [tune_study_name(cfg, "Pendulum-torch", m) for m in cfg.methods]
-    before = {}
     deadline = time.time() + 120
     try:
         while time.time() < deadline and proc.poll() is None:
@@ -135,18 +149,20 @@ def test_killed_run_resumes_without_losing_or_redoing_trials(tmp_path):
             if not db.exists():
                 continue
             try:
-                storage = open_storage(f"sqlite:///{db}", 1, 2)
-                done = [t for n in names for t in _counts(storage, n)[1] if t.state == TrialState.COMPLETE]
+                done = _complete_trials(db, names)
             except Exception:  # tables not created yet
                 continue
-            if len(done) >= 5:  # mid-run: past the first tuning study
+            if done >= 5:  # mid-run: past the first tuning study
                 proc.send_signal(signal.SIGKILL)
                 break
         proc.wait(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == -signal.SIGKILL, "the run finished before it could be interrupted"
+        log.seek(0)
+        stderr = log.read()
+        log.close()
+    assert proc.returncode == -signal.SIGKILL, f"the run ended (exit {proc.returncode}) before it was killed:\n{stderr[-3000:]}"
     storage = open_storage(f"sqlite:///{db}", 1, 2)
     before = {t._trial_id: t.value for n in names for t in _counts(storage, n)[1] if t.state == TrialState.COMPLETE}
     orphans = [t._trial_id for n in names for t in _counts(storage, n)[1] if t.state == TrialState.RUNNING]
