@@ -80,14 +80,14 @@ def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | 
         ``(actions, returns, dt)``: list of ``(T_i, nu)`` arrays of the actions sent to the env,
         ``(len(seeds),)`` episode returns, and ``env.dt``.
     """
-    import gymnasium as gym
+    from torch_lpmppi.models.mujoco import gym_make
 
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("seeds must not be empty")
     if max_steps is not None and int(max_steps) < 1:
         raise ValueError(f"max_steps={max_steps} must be >= 1")
-    envs = [gym.make(env_id, **(env_kwargs or {})) for _ in seeds]
+    envs = [gym_make(env_id, **(env_kwargs or {})) for _ in seeds]
     model = getattr(policy, "model", None)
     if model is not None and model.observation_space.shape != envs[0].observation_space.shape:
         for e in envs:

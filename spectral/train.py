@@ -184,9 +184,9 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
 def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
              progress: bool = False) -> dict[str, Any]:
     """Deterministic evaluation: returns mean/std return and mean length over ``episodes``."""
-    import gymnasium as gym
+    from torch_lpmppi.models.mujoco import gym_make
 
-    env = gym.make(env_id)
+    env = gym_make(env_id)
     rets, lens = [], []
     it = range(episodes)
     if progress:
@@ -245,12 +245,14 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from torch_lpmppi.models.mujoco import gym_make
+
     hp, key = zoo_hyperparams(algo, env_id)
     hp_used = dict(hp)
     if overrides:
         hp_used.update(overrides)
     total = int(steps) if steps is not None else int(float(hp_used["n_timesteps"]))
-    probe = gym.make(env_id)
+    probe = gym_make(env_id)
     nu = int(np.prod(probe.action_space.shape))
     probe.close()
     kw, extra = build_model_kwargs(algo, hp_used, nu)

@@ -176,3 +176,28 @@ def test_env_kwargs_are_honoured(env_id, kwargs):
         assert not terminated.any()
     m.close()
     env.close()
+
+
+def test_making_half_cheetah_prints_no_upstream_deprecation_and_writes_no_log(tmp_path, monkeypatch, capfd):
+    import mujoco
+
+    from torch_lpmppi.models.mujoco import _forward_mujoco_warning, gym_make
+
+    monkeypatch.chdir(tmp_path)
+    m = MujocoModel("HalfCheetah-v5", num_threads=1)
+    m.make_env().close()
+    m.close()
+    gym_make("HalfCheetah-v5").close()
+    out, err = capfd.readouterr()
+    assert "settotalmass" not in out + err
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert mujoco.get_mju_user_warning() is None  # the default handler is back
+    # Without the filter, gymnasium.make prints the warning (so the check above can fail).
+    import gymnasium
+
+    gymnasium.make("HalfCheetah-v5").close()
+    out, err = capfd.readouterr()
+    assert "settotalmass" in out + err
+    # Any other MuJoCo warning reaches the user as a Python warning.
+    with pytest.warns(RuntimeWarning, match="MuJoCo: something else"):
+        _forward_mujoco_warning("something else went wrong")

@@ -54,7 +54,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-__all__ = ["MujocoModel", "SUPPORTED_ENVS"]
+__all__ = ["MujocoModel", "SUPPORTED_ENVS", "gym_make"]
 
 SUPPORTED_ENVS = ("Ant-v5", "Humanoid-v5", "HalfCheetah-v5", "Hopper-v5", "Walker2d-v5", "Swimmer-v5")
 
@@ -69,6 +69,41 @@ def _import_mujoco():
             "torch_lpmppi.models.mujoco needs gymnasium and mujoco: pip install 'torch-lpmppi[gym]'"
         ) from exc
     return gymnasium, mujoco, mj_rollout
+
+
+#: MuJoCo compiler warnings that Gymnasium's own model files raise with MuJoCo >= 4 and that a
+#: user can do nothing about; they are dropped instead of printed at every ``gymnasium.make``.
+_UPSTREAM_COMPILER_WARNINGS = ("compiler attribute 'settotalmass' is deprecated",)
+
+
+def _forward_mujoco_warning(message: str) -> None:
+    """MuJoCo warning handler used while Gymnasium compiles a model (see :func:`gym_make`)."""
+    if not any(message.startswith(w) for w in _UPSTREAM_COMPILER_WARNINGS):
+        import warnings
+
+        warnings.warn(f"MuJoCo: {message}", RuntimeWarning, stacklevel=2)
+
+
+def gym_make(env_id: str, **kwargs):
+    """``gymnasium.make(env_id, **kwargs)`` without the upstream MuJoCo deprecation noise.
+
+    With MuJoCo >= 4, compiling Gymnasium's ``half_cheetah.xml`` prints a ``settotalmass``
+    deprecation warning (and writes ``MUJOCO_LOG.TXT``) each time an environment is made. While
+    the environment is made, MuJoCo's warnings go through a handler that drops that message and
+    turns every other one into a Python ``RuntimeWarning``; the previous handler is restored.
+    """
+    import gymnasium as gym
+
+    try:
+        import mujoco
+    except ImportError:  # not a MuJoCo environment then; gymnasium says so if it is one
+        return gym.make(env_id, **kwargs)
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_forward_mujoco_warning)
+    try:
+        return gym.make(env_id, **kwargs)
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 @dataclass(frozen=True)
@@ -201,7 +236,7 @@ class MujocoModel:
         if not isinstance(env_id, str):
             raise ValueError(f"env_id must be a Gymnasium id string, got {env_id!r}")
         try:
-            env = gym.make(env_id, **env_kwargs)
+            env = gym_make(env_id, **env_kwargs)
         except gym.error.Error as exc:
             raise ValueError(f"env_id={env_id!r} is not a registered Gymnasium environment ({exc}); supported: {', '.join(SUPPORTED_ENVS)}") from exc
         except TypeError as exc:
@@ -254,10 +289,8 @@ class MujocoModel:
 
     # -- environment helpers --------------------------------------------------------------
     def make_env(self, **kw):
-        """A fresh ``gymnasium.make(env_id, **env_kwargs, **kw)`` environment."""
-        import gymnasium as gym
-
-        return gym.make(self.env_id, **{**self.env_kwargs, **kw})
+        """A fresh ``gymnasium.make(env_id, **env_kwargs, **kw)`` environment (see :func:`gym_make`)."""
+        return gym_make(self.env_id, **{**self.env_kwargs, **kw})
 
     def get_state(self, env) -> np.ndarray:
         """Full physics state ``(nstate,)`` (``mjSTATE_FULLPHYSICS``) of a Gymnasium env instance."""
