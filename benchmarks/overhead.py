@@ -1,7 +1,8 @@
 """Planner overhead on the torch pendulum, every method measured side by side in one process.
 
 For each (N, H) case this times, round-robin in a shuffled order per repetition, so that machine
-load and cache effects hit all alike:
+load and cache effects hit all alike (the table gives the ratio of medians to MPPI and the median
+of the per-repetition ratios, "paired"):
   * ``forward()`` of MPPI, LP-MPPI (default stationary and zero init), ColoredMPPI, SCP-MPPI and SMPPI;
   * the bare eager dynamics: the same H calls of ``cost`` and ``dynamics`` on M = N rows that a
     rollout makes, with nothing else (the user's own floor);
@@ -18,6 +19,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import platform
 import random
 import statistics
 import time
@@ -25,6 +28,17 @@ import time
 import torch
 
 import torch_lpmppi as lp
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
 
 
 def make_methods(pend, n, h, compile_lp):
@@ -85,7 +99,7 @@ def time_round_robin(funcs: dict, reps: int, warmup: int) -> dict:
             t0 = time.perf_counter()
             funcs[k]()
             samples[k].append(time.perf_counter() - t0)
-    return {k: statistics.median(v) * 1e3 for k, v in samples.items()}
+    return samples
 
 
 def main(argv=None):
@@ -100,6 +114,9 @@ def main(argv=None):
     torch.set_num_threads(args.threads)
     pend = lp.models.Pendulum()
     rows = []
+    machine = dict(torch=torch.__version__, cpu=_cpu_name(), capability=torch.backends.cpu.get_cpu_capability(),
+                   MKL_ENABLE_INSTRUCTIONS=os.environ.get("MKL_ENABLE_INSTRUCTIONS", "(default)"))
+    print("machine: " + ", ".join(f"{k} {v}" for k, v in machine.items()))
     for case in args.cases:
         n, h = (int(v) for v in case.lower().split("x"))
         methods = make_methods(pend, n, h, not args.no_compile)
@@ -110,18 +127,22 @@ def main(argv=None):
         if peer is not None:
             funcs["pytorch-mppi command()"] = peer
         t0 = time.perf_counter()
-        ms = time_round_robin(funcs, args.reps, args.warmup)
+        samples = time_round_robin(funcs, args.reps, args.warmup)
+        ms = {k: statistics.median(v) * 1e3 for k, v in samples.items()}
+        # Paired: the median over repetitions of (this entry / MPPI in the same repetition), which
+        # cancels load that drifts over the run.
+        paired = {k: statistics.median(a / b for a, b in zip(v, samples["MPPI"])) for k, v in samples.items()}
         base, floor = ms["MPPI"], ms["bare dynamics"]
         print(f"\n## Pendulum, N={n}, H={h}, float32, {args.threads} thread(s), median of {args.reps} "
               f"(measured in {time.perf_counter() - t0:.0f} s)\n")
-        print("| method | ms per call | vs MPPI | vs bare dynamics |")
-        print("|---|---:|---:|---:|")
+        print("| method | ms per call | vs MPPI | vs MPPI (paired) | vs bare dynamics |")
+        print("|---|---:|---:|---:|---:|")
         for name, v in ms.items():
-            print(f"| {name} | {v:.3f} | {v / base:.3f}x | {v / floor:.2f}x |")
-            rows.append(dict(N=n, H=h, method=name, ms=v, vs_mppi=v / base, vs_bare=v / floor))
+            print(f"| {name} | {v:.3f} | {v / base:.3f}x | {paired[name]:.3f}x | {v / floor:.2f}x |")
+            rows.append(dict(N=n, H=h, method=name, ms=v, vs_mppi=v / base, vs_mppi_paired=paired[name], vs_bare=v / floor))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(dict(threads=args.threads, reps=args.reps, torch=torch.__version__, rows=rows), fh, indent=1)
+            json.dump(dict(threads=args.threads, reps=args.reps, machine=machine, rows=rows), fh, indent=1)
 
 
 if __name__ == "__main__":
