@@ -42,7 +42,19 @@ def reward_grid(df, env: str, method: str):
 
 def improvement_pct(ref, base):
     """``100 * (ref - base) / |base|``: positive where ``ref`` has the higher return."""
-    return 100.0 * (ref - base) / base.abs()
+    return 100.0 * (ref - base) / abs(base)
+
+
+def pooled_returns(df, env: str, ref: str) -> list[list]:
+    """Rows ``[method, mean, s.e.m., episodes, improvement of ref over it in %]`` over every cell and seed of ``env``."""
+    d = df[df.env == env]
+    ref_mean = float(d[d.method == ref]["return"].mean())
+    rows = []
+    for method in dict.fromkeys(d.method):
+        r = d[d.method == method]["return"]
+        sem = float(r.std(ddof=1) / np.sqrt(len(r))) if len(r) > 1 else float("nan")
+        rows.append([method, float(r.mean()), sem, len(r), float(improvement_pct(ref_mean, float(r.mean())))])
+    return rows
 
 
 def _figure():
@@ -96,6 +108,10 @@ def _gym(df, name: str, out: str) -> list[str]:
             _heat(axes[r, c], imp, f"{env}: vs {base} [%]", "RdYlGn", TwoSlopeNorm(0.0, -lim, lim), "{:+.1f}")
             md.append(f"\nImprovement over {base} [%] (mean {np.nanmean(imp.values):+.2f}):\n\n")
             md.append(markdown_table(["H \\ N"] + list(imp.columns), [[h] + list(imp.loc[h]) for h in imp.index]))
+        md.append(f"\nPooled over every (H, N) cell and seed of {env} (mean return +- standard error of the mean; "
+                  f"the last column is {ref}'s improvement over the method's pooled mean):\n\n")
+        md.append(markdown_table(["method", "mean return", "s.e.m.", "episodes", f"{ref} vs it [%]"],
+                                 pooled_returns(df, env, ref)))
     fig.tight_layout()
     files = [os.path.join(out, f"{name}_heatmaps.png"), os.path.join(out, f"{name}.md")]
     fig.savefig(files[0], dpi=130)

@@ -126,3 +126,21 @@ def test_report_of_a_folder_of_studies_and_cli(tmp_path):
 
 def test_markdown_table():
     assert markdown_table(["a", "b"], [[1, 0.5], ["x", float("nan")]]) == "| a | b |\n|---|---|\n| 1 | 0.5 |\n| x | nan |\n"
+
+
+def test_gym_report_pools_every_cell_and_seed_with_standard_errors(tmp_path):
+    df = _gym_table()
+    _write(tmp_path / "gym", "gym", df)
+    text = open(render_report(str(tmp_path / "gym"))[1]).read()
+    block = text.split("Pooled over every (H, N) cell and seed of Toy-v0", 1)[1]
+    lines = [ln for ln in block.splitlines() if ln.startswith("| ") and not ln.startswith("| method")]
+    got = {c[0]: [float(v) for v in c[1:]] for c in ([x.strip() for x in ln.strip("|").split("|")] for ln in lines)}
+    lp_mean = np.mean(list(MEANS["LP-MPPI"].values()))
+    for m, cells in MEANS.items():
+        returns = [mu + d for mu in cells.values() for d in (-1.0, 1.0)]  # the fixture's episodes
+        mean, sem, episodes, imp = got[m]
+        assert mean == pytest.approx(np.mean(returns), rel=1e-3)
+        assert sem == pytest.approx(np.std(returns, ddof=1) / np.sqrt(len(returns)), rel=1e-3)
+        assert episodes == len(returns)
+        assert imp == pytest.approx(100 * (lp_mean - np.mean(returns)) / abs(np.mean(returns)), rel=1e-3, abs=1e-3)
+    assert got["LP-MPPI"][3] == 0.0
