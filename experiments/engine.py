@@ -152,8 +152,11 @@ def _create_rdb_storage(url: str, engine_kwargs: dict, hb: int, gp: int, attempt
     for attempt in range(attempts):
         try:
             return optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=hb, grace_period=gp)
-        except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError) as err:
-            racing = "already exists" in str(err) or "alembic_version" in str(err) or "locked" in str(err)
+        except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError) as err:
+            # SQLite: "table ... already exists", "UNIQUE constraint failed: alembic_version...",
+            # "database is locked"; PostgreSQL: "relation ... already exists", "duplicate key".
+            text = str(err)
+            racing = any(w in text for w in ("already exists", "alembic_version", "locked", "duplicate key"))
             if not racing or attempt == attempts - 1:
                 raise
             time.sleep(0.05 * (attempt + 1) * (1 + random.random()))
