@@ -11,7 +11,7 @@ of the per-repetition ratios, "paired"):
 
 Usage::
 
-    python benchmarks/overhead.py [--reps 200] [--threads 1] [--cases 1000x30 10x30] [--json out.json]
+    python benchmarks/overhead.py [--reps 200] [--threads 1] [--cases 1000x30 10x30] [--decompose] [--json out.json]
 """
 
 from __future__ import annotations
@@ -54,6 +54,30 @@ def make_methods(pend, n, h, compile_lp):
     if compile_lp:
         methods["LP-MPPI compiled"] = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), compile=True, **common)
     return methods
+
+
+def decomposition(pend, n, h):
+    """Diagnostic entries that split LP-MPPI's extra time over MPPI (``--decompose``).
+
+    * ``draw: white`` / ``draw: low-pass``: the perturbation draw alone (``randn``; plus the
+      filter GEMM for low-pass);
+    * ``MPPI + identity GEMM``: MPPI whose white noise goes through an (H, H) identity GEMM, i.e.
+      LP-MPPI's code path with white-noise values;
+    * ``MPPI, precomputed low-pass noise``: MPPI fed low-pass draws made beforehand (a copy per
+      call, no ``randn``, no GEMM), i.e. LP-MPPI's noise values without its code path.
+    """
+    common = dict(nu=1, horizon=h, num_samples=n, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0)
+    white = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
+    low = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), **common)
+    eye = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
+    eye.mix = torch.eye(h)  # the buffer the draw multiplies by (None for white noise)
+    pre = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
+    pool = [low._perturbations() for _ in range(8)]
+    calls = iter(range(1 << 62))
+    pre._perturbations = lambda: pool[next(calls) % len(pool)].clone()
+    x = torch.tensor([[math.pi, 0.0]])
+    return {"draw: white": white._perturbations, "draw: low-pass": low._perturbations,
+            "MPPI + identity GEMM": lambda: eye(x), "MPPI, precomputed low-pass noise": lambda: pre(x)}
 
 
 def bare_dynamics(pend, n, h):
@@ -109,6 +133,7 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1)")
     p.add_argument("--cases", nargs="+", default=["1000x30", "10x30"], help="NxH cases")
     p.add_argument("--no-compile", action="store_true", help="skip the compiled rollout")
+    p.add_argument("--decompose", action="store_true", help="add the entries that split LP-MPPI's extra time (see decomposition())")
     p.add_argument("--json", help="write the measured table to this file")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -123,6 +148,8 @@ def main(argv=None):
         x = torch.tensor([[math.pi, 0.0]])
         funcs = {name: (lambda c=c: c(x)) for name, c in methods.items()}
         funcs["bare dynamics"] = bare_dynamics(pend, n, h)
+        if args.decompose:
+            funcs.update(decomposition(pend, n, h))
         peer = pytorch_mppi_command(pend, n, h)
         if peer is not None:
             funcs["pytorch-mppi command()"] = peer

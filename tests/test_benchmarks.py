@@ -9,10 +9,11 @@ from benchmarks import overhead
 
 def test_overhead_script_reports_every_method_relative_to_mppi(tmp_path, capsys):
     out = tmp_path / "overhead.json"
-    overhead.main(["--reps", "3", "--warmup", "1", "--cases", "10x8", "--no-compile", "--json", str(out)])
+    overhead.main(["--reps", "3", "--warmup", "1", "--cases", "10x8", "--no-compile", "--decompose", "--json", str(out)])
     data = json.loads(out.read_text())
     rows = {r["method"]: r for r in data["rows"]}
-    assert {"MPPI", "LP-MPPI", "LP-MPPI (zero init)", "ColoredMPPI", "SCP-MPPI", "SMPPI", "bare dynamics"} <= set(rows)
+    assert {"MPPI", "LP-MPPI", "LP-MPPI (zero init)", "ColoredMPPI", "SCP-MPPI", "SMPPI", "bare dynamics",
+            "draw: low-pass", "MPPI + identity GEMM", "MPPI, precomputed low-pass noise"} <= set(rows)
     assert rows["MPPI"]["vs_mppi"] == rows["MPPI"]["vs_mppi_paired"] == 1.0
     for r in rows.values():
         assert r["N"] == 10 and r["H"] == 8 and r["ms"] > 0
