@@ -53,6 +53,14 @@ def _check_exact(storage, n_trials, n_keys, name="toy"):
     return tune, grid
 
 
+def _running_tune_trial(storage):
+    """A RUNNING toy-tune trial with one heartbeat, as a worker killed mid-trial leaves it."""
+    trial = optuna.load_study(study_name="toy-tune", storage=storage).ask()
+    trial.suggest_float("x", 0.0, 1.0)
+    storage.record_heartbeat(trial._trial_id)
+    return trial
+
+
 def test_two_worker_processes_run_exactly_the_requested_trials(tmp_path):
     url = default_storage_url(str(tmp_path))
     args = dict(n_trials=10, n_keys=12, sleep_s=0.05)
@@ -72,10 +80,7 @@ def test_stale_running_trials_are_failed_and_redone(tmp_path):
     plan = toy_plan(n_trials=3, n_keys=3, sleep_s=0.0)
     prepare(plan, storage)
     # A "killed worker": one tuning trial and one grid trial left RUNNING with a heartbeat that stops.
-    tune_study = optuna.load_study(study_name="toy-tune", storage=storage)
-    dead = tune_study.ask()
-    dead.suggest_float("x", 0.0, 1.0)
-    storage.record_heartbeat(dead._trial_id)
+    dead = _running_tune_trial(storage)
     grid_study = optuna.load_study(study_name="toy-grid", storage=storage)
     waiting = grid_study.get_trials(deepcopy=False, states=(TrialState.WAITING,))[0]
     assert storage.set_trial_state_values(waiting._trial_id, TrialState.RUNNING)
@@ -122,10 +127,7 @@ def test_fail_running_frees_a_killed_runs_trials_at_once(tmp_path):
     storage = open_storage(url, 5, 60)
     plan = toy_plan(n_trials=2, n_keys=2, sleep_s=0.0)
     prepare(plan, storage)
-    st = optuna.load_study(study_name="toy-tune", storage=storage)
-    dead = st.ask()
-    dead.suggest_float("x", 0.0, 1.0)
-    storage.record_heartbeat(dead._trial_id)  # fresh heartbeat: not stale for 60 s
+    dead = _running_tune_trial(storage)  # fresh heartbeat: not stale for 60 s
     t0 = time.time()
     run_plan(f"{__name__}:toy_plan", dict(n_trials=2, n_keys=2, sleep_s=0.0), url, workers=1, heartbeat_interval=5,
              grace_period=60, progress=False, fail_running=True)
