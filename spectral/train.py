@@ -13,6 +13,19 @@ The output folder receives ``<env>.zip`` (SB3 ``model.save``; the replay buffer 
 included), ``vecnormalize.pkl`` when the zoo config normalises observations, ``config.yml``
 (the zoo hyperparameters used, in the zoo's own format) and ``<env>.json`` (algorithm, steps
 actually done, seed, wall time, evaluation return).
+
+Long runs resume across sessions::
+
+    python -m spectral.train --algo sac --env Ant-v5 --max-minutes 150 --resume \
+        --checkpoint-minutes 20 --out spectral/policies/Ant-v5
+
+``--resume`` continues from ``<out>/<env>.zip`` (steps, optimiser state, entropy coefficient,
+VecNormalize statistics) towards the same total. The model is saved every
+``--checkpoint-minutes`` and at the wall-clock cap, so a killed run loses at most one interval.
+Off-policy replay buffers (hundreds of MB; too large to commit) are saved beside a checkpoint
+under ``--buffer-dir`` (default ``~/.cache/torch-lpmppi/replay``); when none is found on
+resume the buffer is refilled for ``learning_starts`` steps before gradient steps continue, and
+``<env>.json`` records every such refill under ``"resumes"``.
 """
 
 from __future__ import annotations
@@ -129,7 +142,8 @@ def build_model_kwargs(algo: str, hp: dict[str, Any], nu: int) -> tuple[dict[str
     return kw, {"normalize": norm, "n_envs": int(hp.get("n_envs", 1))}
 
 
-def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_every_s: float):
+def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_every_s: float,
+                    checkpoint_minutes: float | None = None, checkpoint=None):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Cap(BaseCallback):
@@ -142,10 +156,13 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
             self.bar = None
             self.capped = False
             self.ep_returns: list[float] = []
+            self.last_ckpt = 0.0
+            self.start_steps = 0
 
         def _on_training_start(self):
             self.t0 = time.time()
-            self.last_log = self.t0
+            self.last_log = self.last_ckpt = self.t0
+            self.start_steps = self.model.num_timesteps
             if progress:
                 from tqdm.auto import tqdm
 
@@ -163,9 +180,13 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
                 self.last_log = now
                 el = now - self.t0
                 recent = np.mean(self.ep_returns[-10:]) if self.ep_returns else float("nan")
+                rate = (self.model.num_timesteps - self.start_steps) / max(el, 1e-9)
                 print(f"[train] steps={self.model.num_timesteps} elapsed={el:.0f}s "
-                      f"steps/s={self.model.num_timesteps / max(el, 1e-9):.1f} "
-                      f"recent_ep_return={recent:.1f}", flush=True)
+                      f"steps/s={rate:.1f} recent_ep_return={recent:.1f}", flush=True)
+            if checkpoint is not None and checkpoint_minutes is not None \
+                    and now - self.last_ckpt >= 60.0 * checkpoint_minutes:
+                self.last_ckpt = now
+                checkpoint(self)
             if max_minutes is not None and now - self.t0 >= 60.0 * max_minutes:
                 self.capped = True
                 print(f"[train] wall-clock cap of {max_minutes} min reached at "
@@ -211,27 +232,66 @@ def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
             "eval_returns": [float(r) for r in rets]}
 
 
+def default_buffer_dir() -> Path:
+    """Where replay buffers of resumable runs are kept (outside the repository: they are large)."""
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "torch-lpmppi" / "replay"
+
+
+def _run_dirs(out: Path, algo: str, env_id: str, layout: str) -> tuple[Path, Path]:
+    """``(run_dir, params_dir)``: where the zip/json and the config/VecNormalize files go."""
+    if layout == "zoo":
+        run_dir = out / algo / f"{env_id}_1"
+        return run_dir, run_dir / env_id
+    return out, out
+
+
 def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: str | os.PathLike | None = None,
           max_minutes: float | None = None, eval_episodes: int = 5, progress: bool = True,
           num_threads: int = 1, log_every_s: float = 60.0, overrides: dict[str, Any] | None = None,
-          layout: str = "plain", return_model: bool = False):
+          layout: str = "plain", return_model: bool = False, resume: bool = False,
+          checkpoint_minutes: float | None = None, buffer_dir: str | os.PathLike | None = None):
     """Train ``algo`` on ``env_id`` with rl-zoo3 hyperparameters and save the policy.
 
-    Args:
-        steps: total environment steps (default: the zoo's ``n_timesteps``).
-        max_minutes: wall-clock cap; training stops cleanly at the cap and the model is saved.
-        overrides: hyperparameters replacing zoo values (e.g. ``{"learning_starts": 100}`` in tests).
-        layout: "plain" writes ``out/<env>.zip``; "zoo" writes the rl-zoo3 log-folder layout
-            ``out/<algo>/<env>_1/<env>.zip`` with ``<env>/config.yml`` (and ``vecnormalize.pkl``).
-        return_model: also return the trained SB3 model.
-    Returns the metadata dict that is also written to ``<env>.json`` (``(meta, model)`` with
-    ``return_model=True``).
+    Parameters
+    ----------
+    algo, env_id : str
+        SB3 algorithm (one of ``ALGOS``) and Gymnasium env id.
+    steps : int, optional
+        Total environment steps (default: the zoo's ``n_timesteps``). With ``resume`` this is
+        the total over all runs, not the steps of this run.
+    seed : int
+        Seed of the model and the training envs (a resumed run seeds its envs with
+        ``seed + steps done`` so it does not replay the first run's episodes).
+    max_minutes : float, optional
+        Wall-clock cap of this run; training stops cleanly at the cap and the model is saved.
+    overrides : dict, optional
+        Hyperparameters replacing zoo values (e.g. ``{"learning_starts": 100}`` in tests).
+    layout : {"plain", "zoo"}
+        "plain" writes ``out/<env>.zip``; "zoo" writes the rl-zoo3 log-folder layout
+        ``out/<algo>/<env>_1/<env>.zip`` with ``<env>/config.yml`` (and ``vecnormalize.pkl``).
+    return_model : bool
+        Also return the trained SB3 model.
+    resume : bool
+        Continue from the saved ``<env>.zip`` in ``out`` when there is one (a fresh start
+        otherwise). A run already at ``steps`` is evaluated again but not trained further.
+    checkpoint_minutes : float, optional
+        Save model (and replay buffer) every this many minutes of training.
+    buffer_dir : path, optional
+        Folder of off-policy replay buffers (default :func:`default_buffer_dir`); used only by
+        ``resume`` and ``checkpoint_minutes``.
+
+    Returns
+    -------
+    dict
+        The metadata also written to ``<env>.json`` (``(meta, model)`` with ``return_model``).
     """
     algo = _check_algo(algo)
     if steps is not None and int(steps) < 1:
         raise ValueError(f"steps={steps} must be >= 1")
     if max_minutes is not None and not max_minutes > 0:
         raise ValueError(f"max_minutes={max_minutes} must be > 0")
+    if checkpoint_minutes is not None and not checkpoint_minutes > 0:
+        raise ValueError(f"checkpoint_minutes={checkpoint_minutes} must be > 0")
     if eval_episodes < 0:
         raise ValueError(f"eval_episodes={eval_episodes} must be >= 0")
     if layout not in ("plain", "zoo"):
@@ -256,57 +316,118 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
     nu = int(np.prod(probe.action_space.shape))
     probe.close()
     kw, extra = build_model_kwargs(algo, hp_used, nu)
-    venv = make_vec_env(env_id, n_envs=extra["n_envs"], seed=seed)
-    if extra["normalize"] is not None:
-        venv = VecNormalize(venv, **extra["normalize"])
     cls = {"sac": sb3.SAC, "td3": sb3.TD3, "ppo": sb3.PPO}[algo]
-    policy = kw.pop("policy", "MlpPolicy")
-    model = cls(policy, venv, seed=seed, verbose=0, device="cpu", **kw)
-    cb = _make_callbacks(total, max_minutes, progress, log_every_s)
-    t0 = time.time()
-    model.learn(total_timesteps=total, callback=cb)
-    wall = time.time() - t0
+    off_policy = algo in ("sac", "td3")
 
     out = Path(out) if out is not None else Path("spectral/policies") / env_id
-    if layout == "zoo":
-        run_dir = out / algo / f"{env_id}_1"
-        params_dir = run_dir / env_id
+    run_dir, params_dir = _run_dirs(out, algo, env_id, layout)
+    zip_path = run_dir / f"{env_id}.zip"
+    json_path = run_dir / f"{env_id}.json"
+    vn_path = params_dir / "vecnormalize.pkl"
+    buffer_path = Path(buffer_dir or default_buffer_dir()) / f"{env_id}-{algo}-seed{seed}.pkl"
+
+    prev: dict[str, Any] = {}
+    resuming = resume and zip_path.is_file()
+    if resuming and json_path.is_file():
+        prev = json.loads(json_path.read_text())
+        if prev.get("algo", algo) != algo or int(prev.get("seed", seed)) != seed:
+            raise ValueError(f"resume: {json_path} holds algo={prev.get('algo')!r} seed={prev.get('seed')}, "
+                             f"not algo={algo!r} seed={seed}; pick another --out or drop --resume")
+    if resuming:
+        steps_done = int(prev.get("steps", 0))
+        venv = make_vec_env(env_id, n_envs=extra["n_envs"], seed=seed + steps_done)
+        if extra["normalize"] is not None:
+            if vn_path.is_file():
+                venv = VecNormalize.load(str(vn_path), venv)
+                venv.training = True
+            else:
+                venv = VecNormalize(venv, **extra["normalize"])
+        model = cls.load(zip_path, env=venv, device="cpu")
+        resume_note = {"at_steps": int(model.num_timesteps), "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                       "replay_buffer": None}
+        if off_policy:
+            if buffer_path.is_file():
+                model.load_replay_buffer(buffer_path)
+                resume_note["replay_buffer"] = f"loaded ({model.replay_buffer.size()} transitions)"
+            else:  # refill before training again, as at the first start
+                model.learning_starts = int(model.num_timesteps) + int(hp_used.get("learning_starts", 100))
+                resume_note["replay_buffer"] = f"missing; refilled until step {model.learning_starts}"
+        print(f"[train] resuming {zip_path} at {model.num_timesteps} steps; replay buffer: "
+              f"{resume_note['replay_buffer']}", flush=True)
     else:
-        run_dir = params_dir = out
+        venv = make_vec_env(env_id, n_envs=extra["n_envs"], seed=seed)
+        if extra["normalize"] is not None:
+            venv = VecNormalize(venv, **extra["normalize"])
+        policy = kw.pop("policy", "MlpPolicy")
+        model = cls(policy, venv, seed=seed, verbose=0, device="cpu", **kw)
+        resume_note = None
+    wall_before = float(prev.get("wall_time_s", 0.0)) if resuming else 0.0
+    resumes = list(prev.get("resumes", [])) + ([resume_note] if resume_note else [])
+
     run_dir.mkdir(parents=True, exist_ok=True)
     params_dir.mkdir(parents=True, exist_ok=True)
-    zip_path = run_dir / f"{env_id}.zip"
-    model.save(zip_path)  # replay buffer excluded by SB3's save
-    vn = None
-    if extra["normalize"] is not None:
-        vn = model.get_vec_normalize_env()
-        vn.save(str(params_dir / "vecnormalize.pkl"))
-        vn.training = False
-        vn.norm_reward = False
-    # config.yml / args.yml as the zoo writes them (yaml.dump of an OrderedDict, sorted keys)
-    with open(params_dir / "config.yml", "w") as f:
-        yaml.dump(OrderedDict((k, hp_used[k]) for k in sorted(hp_used)), f)
-    if layout == "zoo":
-        args = {"algo": algo, "env": env_id, "seed": seed, "n_timesteps": total}
-        with open(params_dir / "args.yml", "w") as f:
-            yaml.dump(OrderedDict(sorted(args.items())), f)
-    meta: dict[str, Any] = {
-        "algo": algo, "env_id": env_id, "zoo_hyperparams_key": key, "steps": int(model.num_timesteps),
-        "steps_requested": total, "stopped_by_wall_clock_cap": bool(cb.capped), "max_minutes": max_minutes,
-        "seed": seed, "wall_time_s": round(wall, 1), "steps_per_s": round(model.num_timesteps / max(wall, 1e-9), 2),
-        "train_recent_ep_return": (float(np.mean(cb.ep_returns[-10:])) if cb.ep_returns else None),
-        "hyperparams": {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
-                        for k, v in hp_used.items()},
-        "versions": {"stable_baselines3": sb3.__version__, "gymnasium": gym.__version__,
-                     "torch": torch.__version__},
-        "zip_bytes": zip_path.stat().st_size, "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
-    }
+    t0 = time.time()
+
+    def save(cb, final: bool) -> dict[str, Any]:
+        """Write zip, VecNormalize, config and json (and the replay buffer when resumable)."""
+        model.save(zip_path)  # replay buffer excluded by SB3's save
+        if extra["normalize"] is not None:
+            model.get_vec_normalize_env().save(str(vn_path))
+        if off_policy and (resume or checkpoint_minutes is not None):
+            buffer_path.parent.mkdir(parents=True, exist_ok=True)
+            model.save_replay_buffer(buffer_path)
+        # config.yml / args.yml as the zoo writes them (yaml.dump of an OrderedDict, sorted keys)
+        with open(params_dir / "config.yml", "w") as f:
+            yaml.dump(OrderedDict((k, hp_used[k]) for k in sorted(hp_used)), f)
+        if layout == "zoo":
+            args = {"algo": algo, "env": env_id, "seed": seed, "n_timesteps": total}
+            with open(params_dir / "args.yml", "w") as f:
+                yaml.dump(OrderedDict(sorted(args.items())), f)
+        wall = time.time() - t0
+        steps_run = int(model.num_timesteps) - (resume_note["at_steps"] if resume_note else 0)
+        recent = cb.ep_returns[-10:] if cb.ep_returns else []
+        meta: dict[str, Any] = {
+            "algo": algo, "env_id": env_id, "zoo_hyperparams_key": key, "steps": int(model.num_timesteps),
+            "steps_requested": total, "finished": int(model.num_timesteps) >= total,
+            "stopped_by_wall_clock_cap": bool(cb.capped), "max_minutes": max_minutes,
+            "seed": seed, "wall_time_s": round(wall_before + wall, 1),
+            "steps_per_s": round(steps_run / max(wall, 1e-9), 2),
+            "train_recent_ep_return": (float(np.mean(recent)) if recent else prev.get("train_recent_ep_return")),
+            "hyperparams": {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
+                            for k, v in hp_used.items()},
+            "versions": {"stable_baselines3": sb3.__version__, "gymnasium": gym.__version__,
+                         "torch": torch.__version__},
+            "zip_bytes": zip_path.stat().st_size, "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        }
+        if resumes:
+            meta["resumes"] = resumes
+        if not final:
+            meta["checkpoint"] = True
+        with open(json_path, "w") as f:
+            json.dump(meta, f, indent=2)
+        if not final:
+            print(f"[train] checkpoint at {model.num_timesteps} steps -> {zip_path}", flush=True)
+        return meta
+
+    cb = _make_callbacks(total, max_minutes, progress, log_every_s, checkpoint_minutes,
+                         checkpoint=lambda c: save(c, final=False))
+    remaining = total - int(model.num_timesteps)
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=cb, reset_num_timesteps=not resuming)
+    else:
+        print(f"[train] {zip_path} already has {model.num_timesteps} >= {total} steps", flush=True)
+    meta = save(cb, final=True)
     if eval_episodes > 0:
+        vn = None
+        if extra["normalize"] is not None:
+            vn = model.get_vec_normalize_env()
+            vn.training = False
+            vn.norm_reward = False
         t1 = time.time()
         meta.update(evaluate(model, env_id, eval_episodes, seed, vecnormalize=vn, progress=progress))
         meta["eval_wall_time_s"] = round(time.time() - t1, 1)
-    with open(run_dir / f"{env_id}.json", "w") as f:
-        json.dump(meta, f, indent=2)
+        with open(json_path, "w") as f:
+            json.dump(meta, f, indent=2)
     venv.close()
     return (meta, model) if return_model else meta
 
@@ -324,10 +445,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--layout", choices=("plain", "zoo"), default="plain")
     p.add_argument("--log-every", type=float, default=60.0, help="seconds between steps/sec log lines")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from <out>/<env>.zip towards the same total (fresh start if absent)")
+    p.add_argument("--checkpoint-minutes", type=float, default=None,
+                   help="save model and replay buffer every this many minutes (default: only at the end)")
+    p.add_argument("--buffer-dir", default=None,
+                   help=f"replay buffer folder for --resume/--checkpoint-minutes (default {default_buffer_dir()})")
     a = p.parse_args(argv)
     meta = train(a.algo, a.env, steps=a.steps, seed=a.seed, out=a.out, max_minutes=a.max_minutes,
                  eval_episodes=a.eval_episodes, progress=not a.no_progress, num_threads=a.threads,
-                 log_every_s=a.log_every, layout=a.layout)
+                 log_every_s=a.log_every, layout=a.layout, resume=a.resume,
+                 checkpoint_minutes=a.checkpoint_minutes, buffer_dir=a.buffer_dir)
     print(json.dumps({k: v for k, v in meta.items() if k not in ("hyperparams", "eval_returns")}, indent=2))
     return 0
 
