@@ -9,6 +9,13 @@ is solved in closed form (the mean log ratio); the remaining parameters are sear
 refined with a bounded scalar minimiser: ``beta`` for colored noise, ``cutoff_hz`` for each
 integer low-pass ``order`` in the search range (best order kept).
 
+The paper says only that each family's parameters "minimize the norm between" the spectra, so a
+second norm is offered: ``norm="linear"`` minimises ``||S_family - S_policy||_2`` on the linear
+scale, where the level ``sigma^2`` is again closed form (a least-squares projection) and the
+residual is reported relative to ``||S_policy||_2``. The log norm weighs every frequency alike
+(a spectrum falling by decades toward Nyquist counts as much there as at its peak); the linear
+norm is dominated by the frequencies where the policy's power is, such as a bump near 2 Hz.
+
 CLI::
 
     python -m spectral.fit --env Ant-v5 Humanoid-v5 --seeds 100 --out spectral/results \
@@ -31,6 +38,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 FAMILIES = ("white", "colored", "lowpass")
+NORMS = ("log", "linear")
 
 
 @dataclass
@@ -40,8 +48,10 @@ class FitResult:
     Attributes:
         family: "white", "colored" or "lowpass".
         params: ``sigma`` plus ``beta`` (colored) or ``cutoff_hz`` and ``order`` (low-pass).
-        residual_l2: ``||log10 S_fit - log10 S_policy||_2`` over the band (decades).
-        residual_rms: ``residual_l2 / sqrt(n_freqs)`` (decades per frequency).
+        residual_l2: ``||log10 S_fit - log10 S_policy||_2`` over the band (decades) for the log
+            norm; ``||S_fit - S_policy||_2 / ||S_policy||_2`` (relative) for the linear norm.
+        residual_rms: log norm: ``residual_l2 / sqrt(n_freqs)`` (decades per frequency); linear
+            norm: the same relative error as ``residual_l2`` (RMS error over RMS of the policy PSD).
         n_freqs: number of frequencies in the band.
         sampler: the fitted ``torch_lpmppi`` sampler (its ``psd`` is the fitted spectrum).
         per_order: low-pass only: ``{order: (cutoff_hz, residual_l2)}`` for every order tried.
@@ -54,6 +64,7 @@ class FitResult:
     n_freqs: int
     sampler: Any = None
     per_order: dict[int, tuple[float, float]] = field(default_factory=dict)
+    norm: str = "log"
 
     def psd(self, freqs_hz) -> np.ndarray:
         """Fitted analytic spectrum at ``freqs_hz (F,)`` -> ``(F,)``."""
@@ -88,15 +99,27 @@ def _check_spectrum(freqs, psd, dt):
     return freqs, psd
 
 
-def _profile(log_target: np.ndarray, unit_psd: np.ndarray) -> tuple[float, float]:
-    """Closed-form level: returns ``(sigma, residual_l2)`` for a unit-sigma model spectrum."""
-    with np.errstate(divide="ignore"):
-        lu = np.log10(unit_psd)
-    if not np.all(np.isfinite(lu)):
+def _check_norm(norm: str) -> str:
+    if norm not in NORMS:
+        raise ValueError(f"norm={norm!r}; allowed: {', '.join(map(repr, NORMS))}")
+    return norm
+
+
+def _profile(target: np.ndarray, unit_psd: np.ndarray, norm: str = "log") -> tuple[float, float]:
+    """Closed-form level for a unit-sigma model spectrum ``unit_psd (F,)``.
+
+    ``target (F,)`` is the policy PSD. Returns ``(sigma, residual_l2)`` in the ``norm``'s units
+    (see :class:`FitResult`); ``(nan, inf)`` when the model spectrum is not finite and positive.
+    """
+    unit_psd = np.asarray(unit_psd, dtype=np.float64)
+    if not np.all(np.isfinite(unit_psd) & (unit_psd > 0)):
         return float("nan"), float("inf")
-    d = log_target - lu
-    c = d.mean()  # = log10 sigma^2
-    return float(10 ** (c / 2)), float(np.linalg.norm(d - c))
+    if norm == "log":
+        d = np.log10(target) - np.log10(unit_psd)
+        c = d.mean()  # = log10 sigma^2
+        return float(10 ** (c / 2)), float(np.linalg.norm(d - c))
+    s2 = max(float(unit_psd @ target) / float(unit_psd @ unit_psd), 0.0)  # least-squares sigma^2
+    return float(np.sqrt(s2)), float(np.linalg.norm(s2 * unit_psd - target) / np.linalg.norm(target))
 
 
 def _refine(fun, grid: np.ndarray) -> tuple[float, float]:
@@ -114,53 +137,78 @@ def _refine(fun, grid: np.ndarray) -> tuple[float, float]:
     return float(best_x), float(best_v)
 
 
-def fit_white(freqs, psd, dt: float, band=None) -> FitResult:
-    """Fit ``lp.White(sigma, dt)``: level only."""
+def _rms(res: float, n: int, norm: str) -> float:
+    return res / np.sqrt(n) if norm == "log" else res
+
+
+def fit_white(freqs, psd, dt: float, band=None, norm: str = "log") -> FitResult:
+    """Fit ``lp.White(sigma, dt)``: level only.
+
+    Parameters
+    ----------
+    freqs, psd : array_like, shape (F,)
+        One-sided policy PSD at ``freqs`` [Hz].
+    dt : float
+        Sample period [s] (Nyquist is ``0.5 / dt``).
+    band : (float, float), optional
+        Frequency band of the fit [Hz] (default: all ``0 < f < Nyquist``).
+    norm : {"log", "linear"}
+        Norm minimised (see the module docstring).
+    """
     import torch_lpmppi as lp
 
+    norm = _check_norm(norm)
     freqs, psd = _check_spectrum(freqs, psd, dt)
     m = band_mask(freqs, dt, band)
-    f, lt = freqs[m], np.log10(psd[m])
-    sigma, res = _profile(lt, lp.White(1.0, dt=dt).psd(f))
-    return FitResult("white", {"sigma": sigma}, res, res / np.sqrt(m.sum()), int(m.sum()), lp.White(sigma, dt=dt))
+    f, tgt = freqs[m], psd[m]
+    sigma, res = _profile(tgt, lp.White(1.0, dt=dt).psd(f), norm)
+    return FitResult("white", {"sigma": sigma}, res, _rms(res, m.sum(), norm), int(m.sum()),
+                     lp.White(sigma, dt=dt), norm=norm)
 
 
-def fit_colored(freqs, psd, dt: float, band=None, beta_range: tuple[float, float] = (0.0, 6.0)) -> FitResult:
-    """Fit ``lp.Colored(sigma, beta, dt)``: level and exponent ``beta`` in ``beta_range``."""
+def fit_colored(freqs, psd, dt: float, band=None, beta_range: tuple[float, float] = (0.0, 6.0),
+                norm: str = "log") -> FitResult:
+    """Fit ``lp.Colored(sigma, beta, dt)``: level and exponent ``beta`` in ``beta_range``.
+
+    Arguments as :func:`fit_white`.
+    """
     import torch_lpmppi as lp
 
+    norm = _check_norm(norm)
     freqs, psd = _check_spectrum(freqs, psd, dt)
     lo, hi = float(beta_range[0]), float(beta_range[1])
     if not 0 <= lo < hi:
         raise ValueError(f"beta_range=({lo}, {hi}) must satisfy 0 <= lo < hi")
     m = band_mask(freqs, dt, band)
-    f, lt = freqs[m], np.log10(psd[m])
+    f, tgt = freqs[m], psd[m]
 
     def obj(beta):
-        return _profile(lt, lp.Colored(1.0, beta=float(beta), dt=dt).psd(f))[1]
+        return _profile(tgt, lp.Colored(1.0, beta=float(beta), dt=dt).psd(f), norm)[1]
 
     beta, _ = _refine(obj, np.linspace(lo, hi, 61))
-    sigma, res = _profile(lt, lp.Colored(1.0, beta=beta, dt=dt).psd(f))
-    return FitResult("colored", {"sigma": sigma, "beta": beta}, res, res / np.sqrt(m.sum()), int(m.sum()),
-                     lp.Colored(sigma, beta=beta, dt=dt))
+    sigma, res = _profile(tgt, lp.Colored(1.0, beta=beta, dt=dt).psd(f), norm)
+    return FitResult("colored", {"sigma": sigma, "beta": beta}, res, _rms(res, m.sum(), norm), int(m.sum()),
+                     lp.Colored(sigma, beta=beta, dt=dt), norm=norm)
 
 
 def fit_lowpass(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(1, 11),
-                cutoff_range: tuple[float, float] | None = None, grid_points: int = 48) -> FitResult:
+                cutoff_range: tuple[float, float] | None = None, grid_points: int = 48,
+                norm: str = "log") -> FitResult:
     """Fit ``lp.LowPass(sigma, cutoff_hz, order, dt)``.
 
     For every integer ``order`` the cutoff is searched on a log grid over ``cutoff_range``
     (default: from a quarter of the lowest band frequency to 0.995 Nyquist) and refined; the order
-    with the smallest residual wins.
+    with the smallest residual wins. Other arguments as :func:`fit_white`.
     """
     import torch_lpmppi as lp
 
+    norm = _check_norm(norm)
     freqs, psd = _check_spectrum(freqs, psd, dt)
     orders = sorted({int(o) for o in orders})
     if not orders or orders[0] < 1:
         raise ValueError(f"orders={orders} must be integers >= 1")
     m = band_mask(freqs, dt, band)
-    f, lt = freqs[m], np.log10(psd[m])
+    f, tgt = freqs[m], psd[m]
     nyq = 0.5 / dt
     if cutoff_range is None:
         cutoff_range = (f[0] / 4, 0.995 * nyq)
@@ -171,45 +219,56 @@ def fit_lowpass(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(
     per_order: dict[int, tuple[float, float]] = {}
     for order in orders:
         def obj(logc, order=order):
-            return _profile(lt, lp.LowPass(1.0, cutoff_hz=float(np.exp(logc)), order=order, dt=dt).psd(f))[1]
+            return _profile(tgt, lp.LowPass(1.0, cutoff_hz=float(np.exp(logc)), order=order, dt=dt).psd(f),
+                            norm)[1]
 
         logc, res = _refine(obj, grid)
         per_order[order] = (float(np.exp(logc)), float(res))
     order = min(per_order, key=lambda o: per_order[o][1])
     cutoff = per_order[order][0]
-    sigma, res = _profile(lt, lp.LowPass(1.0, cutoff_hz=cutoff, order=order, dt=dt).psd(f))
-    return FitResult("lowpass", {"sigma": sigma, "cutoff_hz": cutoff, "order": order}, res, res / np.sqrt(m.sum()),
-                     int(m.sum()), lp.LowPass(sigma, cutoff_hz=cutoff, order=order, dt=dt), per_order)
+    sigma, res = _profile(tgt, lp.LowPass(1.0, cutoff_hz=cutoff, order=order, dt=dt).psd(f), norm)
+    return FitResult("lowpass", {"sigma": sigma, "cutoff_hz": cutoff, "order": order}, res,
+                     _rms(res, m.sum(), norm), int(m.sum()), lp.LowPass(sigma, cutoff_hz=cutoff, order=order, dt=dt),
+                     per_order, norm=norm)
 
 
-def fit_all(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(1, 11)) -> dict[str, FitResult]:
+def fit_all(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(1, 11),
+            norm: str = "log") -> dict[str, FitResult]:
     """Fit the three families; returns ``{"white": ..., "colored": ..., "lowpass": ...}``."""
-    return {"white": fit_white(freqs, psd, dt, band), "colored": fit_colored(freqs, psd, dt, band),
-            "lowpass": fit_lowpass(freqs, psd, dt, band, orders=orders)}
+    return {"white": fit_white(freqs, psd, dt, band, norm=norm),
+            "colored": fit_colored(freqs, psd, dt, band, norm=norm),
+            "lowpass": fit_lowpass(freqs, psd, dt, band, orders=orders, norm=norm)}
 
 
 # ----------------------------------------------------------------------------------------------
 # outputs
 
-def spectra_rows(spec, fits: dict[str, FitResult]) -> list[dict[str, Any]]:
-    """Tidy rows ``env, series, joint, freq_hz, psd`` (series: policy or a family; joint 'mean' or index)."""
+def spectra_rows(spec, fits: dict[str, FitResult], with_policy: bool = True) -> list[dict[str, Any]]:
+    """Tidy rows ``env, series, norm, joint, freq_hz, psd``.
+
+    ``series`` is "policy" or a family, ``norm`` the fit's norm (empty for the policy), ``joint``
+    "mean" or a joint index. ``with_policy=False`` leaves the policy rows out (written once per env).
+    """
     rows = []
-    for k, f in enumerate(spec.freqs):
-        rows.append({"env": spec.env_id, "series": "policy", "joint": "mean", "freq_hz": f, "psd": spec.psd[k]})
+    for k, f in enumerate(spec.freqs if with_policy else []):
+        rows.append({"env": spec.env_id, "series": "policy", "norm": "", "joint": "mean", "freq_hz": f,
+                     "psd": spec.psd[k]})
         for j in range(spec.psd_joint.shape[1]):
-            rows.append({"env": spec.env_id, "series": "policy", "joint": str(j), "freq_hz": f,
+            rows.append({"env": spec.env_id, "series": "policy", "norm": "", "joint": str(j), "freq_hz": f,
                          "psd": spec.psd_joint[k, j]})
     fpos = spec.freqs[(spec.freqs > 0) & (spec.freqs < 0.5 / spec.dt)]
     for name, fr in fits.items():
         for f, p in zip(fpos, fr.psd(fpos)):
-            rows.append({"env": spec.env_id, "series": name, "joint": "mean", "freq_hz": f, "psd": p})
+            rows.append({"env": spec.env_id, "series": name, "norm": fr.norm, "joint": "mean", "freq_hz": f,
+                         "psd": p})
     return rows
 
 
 def fit_row(spec, fr: FitResult, band, meta: dict) -> dict[str, Any]:
-    return {"env": spec.env_id, "family": fr.family, "sigma": fr.params["sigma"],
+    """One row of ``fits.csv``: the family's parameters, residual, spectrum settings and ``meta``."""
+    return {"env": spec.env_id, "norm": fr.norm, "family": fr.family, "sigma": fr.params["sigma"],
             "beta": fr.params.get("beta"), "cutoff_hz": fr.params.get("cutoff_hz"), "order": fr.params.get("order"),
-            "residual_l2_log10": fr.residual_l2, "residual_rms_log10": fr.residual_rms, "n_freqs": fr.n_freqs,
+            "residual_l2": fr.residual_l2, "residual_rms": fr.residual_rms, "n_freqs": fr.n_freqs,
             "band_lo_hz": None if band is None else band[0], "band_hi_hz": None if band is None else band[1],
             "dt": spec.dt, "nperseg": spec.nperseg, "episodes": len(spec.seeds),
             "skipped_episodes": len(spec.skipped_seeds), "mean_length": float(np.mean(spec.lengths)),
@@ -218,30 +277,34 @@ def fit_row(spec, fr: FitResult, band, meta: dict) -> dict[str, Any]:
 
 
 def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band=None) -> None:
-    """Log-log figure, one panel per env: policy PSD and the three fitted spectra."""
+    """Log-log figure, one panel per env and norm (rows: norms): policy PSD and the fitted spectra."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = len(results)
-    fig, axes = plt.subplots(1, n, figsize=(4.6 * n, 3.6), squeeze=False)
+    envs = list(dict.fromkeys(spec.env_id for spec, _ in results))
+    norms = list(dict.fromkeys(next(iter(fits.values())).norm for _, fits in results))
+    fig, axes = plt.subplots(len(norms), len(envs), figsize=(4.6 * len(envs), 3.6 * len(norms)), squeeze=False)
     styles = {"white": ("tab:gray", ":"), "colored": ("tab:pink", "--"), "lowpass": ("tab:blue", "-")}
-    for ax, (spec, fits) in zip(axes[0], results):
+    unit = {"log": "dec", "linear": "rel"}
+    for spec, fits in results:
+        norm = next(iter(fits.values())).norm
+        ax = axes[norms.index(norm)][envs.index(spec.env_id)]
         inner = (spec.freqs > 0) & (spec.freqs < 0.5 / spec.dt * (1 - 1e-9))  # the bins the fit can use
         ax.loglog(spec.freqs[inner], spec.psd[inner], color="k", lw=2.0, label="policy")
         fin = spec.freqs[inner]
         for name, fr in fits.items():
             c, ls = styles[name]
             p = fr.params
-            lab = {"white": f"white (res {fr.residual_rms:.2f})",
-                   "colored": f"colored beta={p.get('beta', 0):.2f} (res {fr.residual_rms:.2f})",
-                   "lowpass": f"low-pass {p.get('cutoff_hz', 0):.2f} Hz, n={p.get('order')} "
-                              f"(res {fr.residual_rms:.2f})"}[name]
+            res = f"(res {fr.residual_rms:.2f} {unit[norm]})"
+            lab = {"white": f"white {res}",
+                   "colored": f"colored beta={p.get('beta', 0):.2f} {res}",
+                   "lowpass": f"low-pass {p.get('cutoff_hz', 0):.2f} Hz, n={p.get('order')} {res}"}[name]
             ax.loglog(fin, fr.psd(fin), color=c, ls=ls, lw=1.4, label=lab)
         if band is not None:
             ax.axvspan(band[0], band[1], color="0.9", zorder=-1)
-        ax.set_title(f"{spec.env_id} ({len(spec.seeds)} episodes)")
+        ax.set_title(f"{spec.env_id} ({len(spec.seeds)} episodes), {norm} norm")
         ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel("action PSD [unit$^2$/Hz]")
         ax.legend(fontsize=7, loc="best", framealpha=0.6)
@@ -252,28 +315,55 @@ def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band
     plt.close(fig)
 
 
+def verdicts(rows: list[dict]) -> list[dict[str, Any]]:
+    """Best family per (env, norm) and the low-pass residual relative to the best other family.
+
+    Returns rows ``env, norm, best, lowpass_vs_white, lowpass_vs_colored`` (ratios of residuals;
+    below 1 means the low-pass spectrum fits better) and ``lowpass_is_white`` (its cutoff within
+    2 % of Nyquist, where the Butterworth spectrum is flat over the band: low-pass then says
+    nothing beyond white noise).
+    """
+    out = []
+    for key in dict.fromkeys((r["env"], r["norm"]) for r in rows):
+        by = {r["family"]: r for r in rows if (r["env"], r["norm"]) == key}
+        lp_row = by["lowpass"]
+        nyq = 0.5 / float(lp_row["dt"])
+        out.append({"env": key[0], "norm": key[1], "best": min(by, key=lambda f: by[f]["residual_l2"]),
+                    "lowpass_vs_white": lp_row["residual_l2"] / by["white"]["residual_l2"],
+                    "lowpass_vs_colored": lp_row["residual_l2"] / by["colored"]["residual_l2"],
+                    "lowpass_is_white": bool(lp_row["cutoff_hz"] >= 0.98 * nyq)})
+    return out
+
+
 def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
-    """Markdown snippet: figure link, the residual table and the policies used."""
+    """Markdown snippet: figure link, the residual table, the verdict per norm and the policies used."""
     algos = "/".join(sorted({str(r["algo"]).upper() for r in rows}))
     lines = ["### Policy action spectra", "",
              f"Deterministic roll-outs of {algos} agents ({meta['seeds']} seeds per env, Welch PSD with "
              f"nperseg={meta['nperseg']}, fs = 1/env.dt, averaged over joints and seeds). Each noise family's "
-             "analytic spectrum (`lp.White/lp.Colored/lp.LowPass(...).psd(f)`) is fitted by minimising "
-             "the L2 norm of the log10 spectra over the band; `res` is that norm divided by sqrt(#freqs) "
-             "(decades, RMS). `sigma` follows each sampler's convention: per-step std for white and "
-             "low-pass noise, the level at Nyquist (equal to white noise of that sigma) for colored noise. "
-             "Reproduce with `python -m spectral.fit " + meta["cli"] + "`.", "",
+             "analytic spectrum (`lp.White/lp.Colored/lp.LowPass(...).psd(f)`) is fitted under two norms: "
+             "`log`, the L2 norm of the log10 spectra over the band (`res` = that norm / sqrt(#freqs), "
+             "decades RMS), and `linear`, the L2 norm of the spectra themselves (`res` = "
+             "||S_fit - S_policy|| / ||S_policy||). `sigma` follows each sampler's convention: per-step "
+             "std for white and low-pass noise, the level at Nyquist (equal to white noise of that sigma) "
+             "for colored noise. Reproduce with `python -m spectral.fit " + meta["cli"] + "`.", "",
              f"![policy action spectra]({figure})", "",
-             "| env | family | sigma | beta | cutoff [Hz] | order | res (RMS log10) | L2 log10 |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| env | norm | family | sigma | beta | cutoff [Hz] | order | res | L2 |",
+             "|---|---|---|---|---|---|---|---|---|"]
 
     def fmt(v, spec):
         return "" if v is None else format(v, spec)
 
     for r in rows:
-        lines.append(f"| {r['env']} | {r['family']} | {r['sigma']:.3g} | {fmt(r['beta'], '.2f')} | "
-                     f"{fmt(r['cutoff_hz'], '.2f')} | {fmt(r['order'], 'd')} | {r['residual_rms_log10']:.3f} | "
-                     f"{r['residual_l2_log10']:.2f} |")
+        lines.append(f"| {r['env']} | {r['norm']} | {r['family']} | {r['sigma']:.3g} | {fmt(r['beta'], '.2f')} | "
+                     f"{fmt(r['cutoff_hz'], '.2f')} | {fmt(r['order'], 'd')} | {r['residual_rms']:.3f} | "
+                     f"{r['residual_l2']:.3f} |")
+    lines += ["", "Best family per env and norm (residual ratios below 1: low-pass fits better):", "",
+              "| env | norm | best fit | low-pass / white | low-pass / colored | low-pass cutoff at Nyquist |",
+              "|---|---|---|---:|---:|---|"]
+    for v in verdicts(rows):
+        lines.append(f"| {v['env']} | {v['norm']} | {v['best']} | {v['lowpass_vs_white']:.3f} | "
+                     f"{v['lowpass_vs_colored']:.3f} | {'yes (= white)' if v['lowpass_is_white'] else 'no'} |")
     lines += ["", "Policies (all roll-outs; episodes shorter than nperseg are left out of the spectrum):", "",
               "| env | policy | train steps | episodes used / rolled out | nperseg | mean length | mean return |",
               "|---|---|---|---|---|---|---|"]
@@ -291,8 +381,9 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
 def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int = 100, max_steps: int | None = None,
         nperseg: int | str | Sequence[int | str] = "auto", band: Sequence[float] | None = None, orders: Sequence[int] = range(1, 11),
         out: str | Path = "spectral/results", figure: str | Path | None = "docs/figures/spectral.png",
-        readme: str | Path | None = None, progress: bool = True, cli: str = "") -> list[dict[str, Any]]:
-    """Roll out, fit and write all outputs; returns the fit rows.
+        readme: str | Path | None = None, progress: bool = True, cli: str = "",
+        norms: Sequence[str] = NORMS) -> list[dict[str, Any]]:
+    """Roll out, fit under every norm in ``norms`` and write all outputs; returns the fit rows.
 
     ``nperseg`` is one Welch segment length for all envs or one per env; "auto" picks the largest
     power of two <= 256 that 75% of the episodes reach (episodes shorter than ``nperseg`` are skipped).
@@ -307,6 +398,9 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
         raise ValueError(f"policies has {len(policies)} entries but envs has {len(envs)}")
     if seeds < 1:
         raise ValueError(f"seeds={seeds} must be >= 1")
+    norms = [_check_norm(n) for n in dict.fromkeys(norms)]
+    if not norms:
+        raise ValueError("norms is empty; allowed: " + ", ".join(NORMS))
     npers = [nperseg] if isinstance(nperseg, (str, int, np.integer)) else list(nperseg)
     npers = [n if n == "auto" else int(n) for n in npers]
     if len(npers) == 1:
@@ -322,32 +416,37 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
         t0 = time.time()
         spec = policy_spectrum(pol, env, seeds=seeds, max_steps=max_steps, nperseg=npers[i], progress=progress)
         t_roll = time.time() - t0
-        t0 = time.time()
-        fits = fit_all(spec.freqs, spec.psd, spec.dt, band=band, orders=orders)
-        t_fit = time.time() - t0
-        meta = {"policy": str(pol.path), "algo": pol.algo, "train_steps": pol.meta.get("steps"),
-                "rollout_s": round(t_roll, 1), "fit_s": round(t_fit, 2)}
-        for fr in fits.values():
-            rows.append(fit_row(spec, fr, band, meta))
-        spec_rows += spectra_rows(spec, fits)
-        results.append((spec, fits))
-        if progress:
-            print(f"[fit] {env}: " + ", ".join(f"{k} res={v.residual_rms:.3f}" for k, v in fits.items())
-                  + f" (rollout {t_roll:.0f}s, fit {t_fit:.1f}s)", flush=True)
+        for j, norm in enumerate(norms):
+            t0 = time.time()
+            fits = fit_all(spec.freqs, spec.psd, spec.dt, band=band, orders=orders, norm=norm)
+            t_fit = time.time() - t0
+            meta = {"policy": str(pol.path), "algo": pol.algo, "train_steps": pol.meta.get("steps"),
+                    "rollout_s": round(t_roll, 1), "fit_s": round(t_fit, 2)}
+            for fr in fits.values():
+                rows.append(fit_row(spec, fr, band, meta))
+            spec_rows += spectra_rows(spec, fits, with_policy=j == 0)
+            results.append((spec, fits))
+            if progress:
+                print(f"[fit] {env} ({norm} norm): "
+                      + ", ".join(f"{k} res={v.residual_rms:.3f}" for k, v in fits.items())
+                      + f" (rollout {t_roll:.0f}s, fit {t_fit:.1f}s)", flush=True)
     _write_csv(out / "spectra.csv", spec_rows)
     _write_csv(out / "fits.csv", rows)
-    per_order = {spec.env_id: {str(o): {"cutoff_hz": c, "residual_l2_log10": r}
-                               for o, (c, r) in fits["lowpass"].per_order.items()} for spec, fits in results}
+    nperseg_used = {spec.env_id: spec.nperseg for spec, _ in results}
+    per_order: dict[str, dict] = {}
+    for spec, fits in results:
+        per_order.setdefault(spec.env_id, {})[fits["lowpass"].norm] = {
+            str(o): {"cutoff_hz": c, "residual_l2": r} for o, (c, r) in fits["lowpass"].per_order.items()}
     with open(out / "fits.json", "w") as f:
-        json.dump({"fits": rows, "lowpass_per_order": per_order,
+        json.dump({"fits": rows, "verdicts": verdicts(rows), "lowpass_per_order": per_order,
                    "settings": {"seeds": seeds, "max_steps": max_steps, "nperseg": npers,
-                                "nperseg_used": [spec.nperseg for spec, _ in results], "band": band,
-                                "orders": list(orders)}}, f, indent=2)
+                                "nperseg_used": list(nperseg_used.values()),
+                                "band": band, "orders": list(orders), "norms": norms}}, f, indent=2)
     if figure is not None:
         plot(results, figure, band=band)
     if readme is not None:
         fig_ref = str(figure) if figure is not None else ""
-        used = "/".join(str(spec.nperseg) for spec, _ in results)
+        used = "/".join(str(n) for n in nperseg_used.values())
         Path(readme).write_text(readme_section(rows, fig_ref, {"seeds": seeds, "nperseg": used, "cli": cli}))
     return rows
 
@@ -377,6 +476,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--band", nargs=2, type=float, default=None, metavar=("LO_HZ", "HI_HZ"),
                    help="frequency band of the fit (default: all 0 < f < Nyquist)")
     p.add_argument("--max-order", type=int, default=10, help="low-pass orders searched: 1..max-order")
+    p.add_argument("--norm", nargs="+", choices=NORMS, default=list(NORMS),
+                   help="norm(s) minimised by the fit: log10 spectra and/or linear spectra (default: both)")
     p.add_argument("--out", default="spectral/results")
     p.add_argument("--figure", default="docs/figures/spectral.png")
     p.add_argument("--readme", default=None, help="write the Markdown snippet here")
@@ -391,10 +492,10 @@ def main(argv: list[str] | None = None) -> int:
     cli = " ".join(sys.argv[1:] if argv is None else argv)
     rows = run(a.env, a.policy, seeds=a.seeds, max_steps=a.max_steps, nperseg=a.nperseg, band=a.band,
                orders=range(1, a.max_order + 1), out=a.out, figure=a.figure, readme=a.readme,
-               progress=not a.no_progress, cli=cli)
+               progress=not a.no_progress, cli=cli, norms=a.norm)
     for r in rows:
-        print(f"{r['env']:>12} {r['family']:>8} sigma={r['sigma']:.3g} beta={r['beta']} cutoff={r['cutoff_hz']} "
-              f"order={r['order']} res_rms={r['residual_rms_log10']:.3f}")
+        print(f"{r['env']:>12} {r['norm']:>6} {r['family']:>8} sigma={r['sigma']:.3g} beta={r['beta']} "
+              f"cutoff={r['cutoff_hz']} order={r['order']} res_rms={r['residual_rms']:.3f}")
     return 0
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.signal
+import torch_lpmppi as lp  # noqa: E402
 
 pytest.importorskip("gymnasium")
 pytest.importorskip("stable_baselines3")
@@ -73,6 +74,41 @@ def test_white_fit_level_and_ranking():
     assert fits["white"].params["sigma"] == pytest.approx(0.7, rel=0.05)
     assert fits["colored"].params["beta"] < 0.1
     assert fits["white"].residual_rms < 0.05
+
+
+def test_linear_norm_recovers_lowpass_and_level_is_least_squares():
+    """Under the linear norm an exact Butterworth spectrum is recovered, and sigma^2 is the
+    least-squares level (checked against numpy's lstsq on the fitted shape)."""
+    f = np.linspace(0, 0.5 / DT, 129)
+    truth = lp.LowPass(0.4, cutoff_hz=2.0, order=3, dt=DT)
+    p = truth.psd(f, horizon=None)
+    r = fit_lowpass(f, p, DT, norm="linear", orders=range(1, 6))
+    assert r.norm == "linear" and r.params["order"] == 3
+    assert r.params["cutoff_hz"] == pytest.approx(2.0, rel=1e-3) and r.params["sigma"] == pytest.approx(0.4, rel=1e-3)
+    assert r.residual_l2 < 1e-3
+    # level: sigma^2 = argmin_s ||s u - p|| for the unit spectrum u of the fitted shape
+    rng = np.random.default_rng(0)
+    noisy = p * np.exp(rng.normal(0, 0.3, p.shape))
+    w = fit_white(f, noisy, DT, norm="linear")
+    m = band_mask(f, DT)
+    u = lp.White(1.0, dt=DT).psd(f[m])
+    s2 = np.linalg.lstsq(u[:, None], noisy[m], rcond=None)[0][0]
+    assert w.params["sigma"] == pytest.approx(np.sqrt(s2), rel=1e-9)
+    assert w.residual_l2 == pytest.approx(np.linalg.norm(s2 * u - noisy[m]) / np.linalg.norm(noisy[m]), rel=1e-9)
+
+
+def test_norms_disagree_on_a_bump_over_a_floor():
+    """A 2 Hz low-pass bump over a flat floor two decades down: the log norm is dominated by the
+    floor (many high bins), the linear norm by the bump, so low-pass wins clearly only there."""
+    f = np.linspace(0, 0.5 / DT, 129)
+    p = lp.LowPass(1.0, cutoff_hz=2.0, order=4, dt=DT).psd(f, horizon=None) + 1e-2 * lp.White(1.0, dt=DT).psd(f)
+    lin = fit_all(f, p, DT, norm="linear")
+    log = fit_all(f, p, DT, norm="log")
+    assert lin["lowpass"].residual_l2 < 0.2 * lin["white"].residual_l2
+    assert lin["lowpass"].params["cutoff_hz"] < 3.0
+    assert log["lowpass"].residual_l2 > 0.5 * log["white"].residual_l2
+    with pytest.raises(ValueError, match="norm='l1'"):
+        fit_white(f, p, DT, norm="l1")
 
 
 def test_fit_rejects_bad_input():
@@ -214,20 +250,25 @@ def test_cli_end_to_end(tiny_sac, tmp_path):
     assert rc == 0
     with open(out / "fits.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [r["family"] for r in rows] == ["white", "colored", "lowpass"]
-    res = {r["family"]: float(r["residual_rms_log10"]) for r in rows}
-    assert all(np.isfinite(v) and v >= 0 for v in res.values())
-    # white is nested in colored (beta=0), so colored can never fit worse
-    assert res["colored"] <= res["white"] + 1e-9
-    assert 1 <= int(rows[2]["order"]) <= 4
+    assert [(r["norm"], r["family"]) for r in rows] == [
+        (n, f) for n in ("log", "linear") for f in ("white", "colored", "lowpass")]
+    for norm in ("log", "linear"):
+        res = {r["family"]: float(r["residual_rms"]) for r in rows if r["norm"] == norm}
+        assert all(np.isfinite(v) and v >= 0 for v in res.values())
+        # white is nested in colored (beta=0), so colored can never fit worse
+        assert res["colored"] <= res["white"] + 1e-9
+    assert all(1 <= int(r["order"]) <= 4 for r in rows if r["family"] == "lowpass")
     data = json.loads((out / "fits.json").read_text())
-    assert data["settings"]["seeds"] == 3 and len(data["lowpass_per_order"]["Pendulum-v1"]) == 4
+    assert data["settings"]["seeds"] == 3 and data["settings"]["norms"] == ["log", "linear"]
+    assert {k: len(v) for k, v in data["lowpass_per_order"]["Pendulum-v1"].items()} == {"log": 4, "linear": 4}
+    assert [(v["env"], v["norm"]) for v in data["verdicts"]] == [("Pendulum-v1", "log"), ("Pendulum-v1", "linear")]
     with open(out / "spectra.csv") as f:
         spec = list(csv.DictReader(f))
-    assert {r["series"] for r in spec} == {"policy", "white", "colored", "lowpass"}
+    assert {(r["series"], r["norm"]) for r in spec} == {("policy", "")} | {
+        (f, n) for f in ("white", "colored", "lowpass") for n in ("log", "linear")}
     assert fig.stat().st_size > 1000
     text = readme.read_text()
-    assert str(fig) in text and "| Pendulum-v1 | lowpass |" in text
+    assert str(fig) in text and "| Pendulum-v1 | log | lowpass |" in text and "| Pendulum-v1 | linear |" in text
 
 
 @pytest.mark.parametrize("env_id", ["Ant-v5", "Humanoid-v5"])
