@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-ALGOS = ("sac", "td3", "ppo")
+ALGOS = ("sac", "td3", "ppo", "tqc")  # tqc: sb3-contrib, the zoo's best on Humanoid
 
 # Keys of the zoo yml that are not constructor arguments of the SB3 algorithm.
 _NON_MODEL_KEYS = ("n_timesteps", "normalize", "n_envs", "noise_type", "noise_std", "env_kwargs")
@@ -307,6 +307,8 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
 
     from torch_lpmppi.models.mujoco import gym_make
 
+    from .policies import _algo_class
+
     hp, key = zoo_hyperparams(algo, env_id)
     hp_used = dict(hp)
     if overrides:
@@ -316,8 +318,8 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
     nu = int(np.prod(probe.action_space.shape))
     probe.close()
     kw, extra = build_model_kwargs(algo, hp_used, nu)
-    cls = {"sac": sb3.SAC, "td3": sb3.TD3, "ppo": sb3.PPO}[algo]
-    off_policy = algo in ("sac", "td3")
+    cls = _algo_class(algo)
+    off_policy = algo in ("sac", "td3", "tqc")
 
     out = Path(out) if out is not None else Path("spectral/policies") / env_id
     run_dir, params_dir = _run_dirs(out, algo, env_id, layout)
@@ -434,7 +436,7 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m spectral.train", description=__doc__.split("\n")[0])
-    p.add_argument("--algo", required=True, choices=ALGOS)
+    p.add_argument("--algo", required=True, choices=ALGOS, help="SB3 algorithm (tqc needs sb3-contrib)")
     p.add_argument("--env", required=True, help="Gymnasium env id, e.g. Ant-v5")
     p.add_argument("--steps", type=int, default=None, help="total env steps (default: zoo n_timesteps)")
     p.add_argument("--seed", type=int, default=0)

@@ -80,3 +80,19 @@ def test_checkpoint_minutes_validated_and_cli_flags(tmp_path):
         train("sac", "Pendulum-v1", steps=10, out=tmp_path, checkpoint_minutes=0, **KW)
     with pytest.raises(SystemExit):
         main(["--algo", "sac", "--env", "Pendulum-v1", "--checkpoint-minutes", "x"])
+
+
+def test_tqc_trains_resumes_and_loads(tmp_path):
+    """TQC (sb3-contrib; the zoo's best on Humanoid) through the same resumable path and loader."""
+    import numpy as np
+
+    from spectral.policies import load_policy
+
+    out, buf = tmp_path / "pol", tmp_path / "buf"
+    kw = {**KW, "overrides": {"learning_starts": 50, "buffer_size": 500}}
+    train("tqc", "Pendulum-v1", steps=60, out=out, resume=True, buffer_dir=buf, **kw)
+    meta, model = train("tqc", "Pendulum-v1", steps=90, out=out, resume=True, buffer_dir=buf, **kw)
+    assert type(model).__name__ == "TQC" and model.num_timesteps == 90 and meta["algo"] == "tqc"
+    assert model.replay_buffer.size() == 90
+    obs = np.zeros((3, 3), dtype=np.float32)
+    np.testing.assert_allclose(load_policy(out).predict(obs), model.predict(obs, deterministic=True)[0], atol=1e-6)
