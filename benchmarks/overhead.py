@@ -70,7 +70,7 @@ def decomposition(pend, n, h):
     white = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
     low = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), **common)
     eye = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
-    eye.mix = torch.eye(h)  # the buffer the draw multiplies by (None for white noise)
+    eye.noise.mix = torch.eye(h)  # the bound sampler's mixing matrix (None for white noise)
     pre = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
     pool = [low._perturbations() for _ in range(8)]
     calls = iter(range(1 << 62))

@@ -130,6 +130,54 @@ def test_state_dict_round_trips_the_warm_start_and_the_random_stream():
     assert torch.equal(a(x), b(x))
 
 
+def test_loading_another_controllers_state_swaps_the_noise_together_with_sampler_and_repr():
+    # Trap: the controller used to copy sigma and the mixing matrix into its own buffers, so
+    # loading an LP-MPPI state into an MPPI controller swapped the noise while ctrl.sampler and
+    # the repr still said White.
+    pend = lp.models.Pendulum()
+    kw = dict(nu=1, horizon=20, num_samples=32)
+    src = lp.LPMPPI(pend.dynamics, pend.cost, sigma=0.6, cutoff_hz=2.0, order=3, dt=0.05, seed=0, **kw)
+    dst = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), seed=5, **kw)
+    dst.load_state_dict(src.state_dict())
+    assert dst.sampler == src.sampler and isinstance(dst.sampler, lp.LowPass)
+    assert "LowPass(sigma=0.6" in repr(dst) and "White" not in repr(dst)
+    assert torch.equal(dst.noise.mix, src.noise.mix) and torch.equal(dst.noise.scale, src.noise.scale)
+    x = torch.tensor([[math.pi, 0.0]])
+    assert torch.equal(dst(x), src(x))
+    # A state bound to another horizon is refused with a clear error, not half-loaded.
+    other = lp.MPPI(pend.dynamics, pend.cost, nu=1, horizon=25, num_samples=32)
+    with pytest.raises(ValueError, match="horizon=20, this sampler to horizon=25"):
+        other.load_state_dict(src.state_dict())
+
+
+def test_loaded_bounds_switch_clipping_on():
+    # Trap: loading bounds into an unbounded controller set the u_min/u_max buffers but left
+    # clipping off, and the plan reached |u| = 5.8 with u_max = 1 loaded.
+    def dyn(x, u):
+        return x + 0.1 * u
+
+    def cost(x, u):
+        return ((x - 50.0) ** 2).sum(1)  # pulls the controls far beyond the box
+
+    kw = dict(nu=1, horizon=10, num_samples=64, sampler=lp.White(3.0), seed=0)
+    bounded = lp.MPPI(dyn, cost, u_min=-1.0, u_max=1.0, **kw)
+    free = lp.MPPI(dyn, cost, **kw)
+    free.load_state_dict(bounded.state_dict())
+    x = torch.zeros(1, 1)
+    for _ in range(10):
+        res = free.plan(x)
+        assert res.controls.abs().max() <= 1.0
+        x = dyn(x, free(x))
+    # And the other way round: loading infinite bounds switches clipping off again.
+    bounded.load_state_dict(lp.MPPI(dyn, cost, **kw).state_dict())
+    assert bounded.plan(torch.zeros(1, 1)).controls.abs().max() > 1.0
+    bad = bounded.state_dict()
+    bad["u_min"] = torch.tensor([2.0])
+    bad["u_max"] = torch.tensor([1.0])
+    with pytest.raises(ValueError, match="u_min must be <= u_max"):
+        bounded.load_state_dict(bad)
+
+
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_dtype_is_kept_end_to_end(dtype):
     pend = lp.models.Pendulum()

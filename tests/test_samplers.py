@@ -161,3 +161,74 @@ def test_spline_has_no_infinite_horizon_spectrum():
     with pytest.raises(NotImplementedError):
         lp.Spline(1.0, 4).psd([0.1])
     assert lp.Spline(1.0, 4).psd([0.1, 0.2], horizon=20).shape == (2,)
+
+
+# -- the bound sampler: one sampling API, state = the specification ------------------------------
+FAMILIES = [
+    lp.White([0.5, 2.0], dt=0.05),
+    lp.LowPass([0.5, 2.0], cutoff_hz=3.0, order=2, dt=0.05),
+    lp.LowPass([0.5, 2.0], cutoff_hz=1.0, order=3, dt=0.05, init="zero"),
+    lp.Colored([0.5, 2.0], beta=1.5, dt=0.05),
+    lp.Spline([0.5, 2.0], num_knots=5, dt=0.05),
+]
+
+
+@pytest.mark.parametrize("spec", FAMILIES, ids=repr)
+def test_bound_sample_is_sigma_times_the_unit_matrix_applied_to_the_generators_normals(spec):
+    h = 12
+    bound = spec.bind(h, dtype=torch.float64)
+    eps = bound.sample((3, 4), torch.Generator().manual_seed(5))
+    assert eps.shape == (3, 4, h, 2)
+    # Reference: the same normals, drawn step by step in the documented (K, *batch, nu) order.
+    k = spec.unit_matrix(h).shape[1]
+    z = torch.randn((k, 3, 4, 2), generator=torch.Generator().manual_seed(5), dtype=torch.float64).numpy()
+    m = spec.unit_matrix(h)
+    ref = np.zeros((3, 4, h, 2))
+    for i in range(3):
+        for j in range(4):
+            for d in range(2):
+                ref[i, j, :, d] = spec.sigma[d].item() * (m @ z[:, i, j, d])
+    np.testing.assert_allclose(eps.numpy(), ref, rtol=1e-12, atol=1e-12)
+    # The unbound shorthand is the same draw.
+    again = spec.sample((3, 4), h, generator=torch.Generator().manual_seed(5), dtype=torch.float64)
+    assert torch.equal(again, eps)
+
+
+@pytest.mark.parametrize("spec", FAMILIES, ids=repr)
+def test_sampler_config_rebuilds_an_equal_sampler(spec):
+    again = lp.Sampler.from_config(spec.family(), spec.config())
+    assert again == spec and type(again) is type(spec) and repr(again) == repr(spec)
+    np.testing.assert_array_equal(again.unit_matrix(10), spec.unit_matrix(10))
+    assert lp.White(1.0) != lp.White(2.0)
+
+
+def test_bound_sampler_keeps_its_own_copy_and_rederives_tensors_after_to():
+    spec = lp.LowPass(1.0, cutoff_hz=2.0, order=2, dt=0.05)
+    bound = spec.bind(16, 1, dtype=torch.float64)
+    spec.sigma.fill_(7.0)  # later changes to the user's object do not reach the bound copy
+    assert float(bound.scale) == 1.0 and float(bound.spec.sigma) == 1.0
+    fresh = bound.spec.bind(16, 1, dtype=torch.float64)
+    bound.to(torch.float16).to(torch.float64)  # derived from the float64 spec, not from float16 values
+    assert torch.equal(bound.mix, fresh.mix) and bound.mix.dtype == torch.float64
+    assert set(bound.state_dict()) == {"_extra_state"}  # the specification only; tensors are derived
+
+
+def test_bound_sampler_state_dict_rebinds_to_the_loaded_specification():
+    a = lp.LowPass(0.4, cutoff_hz=2.0, order=3, dt=0.05).bind(10, 1)
+    b = lp.White(1.0).bind(10, 1)
+    b.load_state_dict(a.state_dict())
+    assert b.spec == a.spec and "LowPass" in repr(b)
+    assert torch.equal(b.mix, a.mix) and torch.equal(b.scale, a.scale)
+    g1, g2 = torch.Generator().manual_seed(0), torch.Generator().manual_seed(0)
+    assert torch.equal(a.sample((5,), g1), b.sample((5,), g2))
+    with pytest.raises(ValueError, match="bound to horizon=10, this sampler to horizon=12"):
+        lp.White(1.0).bind(12, 1).load_state_dict(a.state_dict())
+    with pytest.raises(ValueError, match="nu=1, this sampler to nu=2"):
+        lp.White(1.0).bind(10, 2).load_state_dict(a.state_dict())
+
+
+def test_sigma_given_as_a_covariance_matrix_is_explained():
+    with pytest.raises(ValueError, match=r"sigma is the per-dimension standard deviation.*\(2, 2\) matrix"):
+        lp.White(torch.eye(2))
+    with pytest.raises(ValueError, match="sigma must be a number"):
+        lp.White("big")

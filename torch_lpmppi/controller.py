@@ -12,7 +12,7 @@ from torch.utils import _pytree as pytree
 
 from ._validation import check_int_at_least, check_positive
 from .rollout import StepRollout
-from .samplers import Colored, LowPass, Sampler, Spline, White, draw
+from .samplers import Colored, LowPass, Sampler, Spline, White
 
 __all__ = ["MPPI", "SMPPI", "PlanResult", "LPMPPI", "ColoredMPPI", "SCPMPPI"]
 
@@ -137,11 +137,11 @@ class MPPI(nn.Module):
         device = torch.device(device) if device is not None else torch.device("cpu")
         self.include_nominal = bool(include_nominal)
 
-        self.sampler = White(1.0) if sampler is None else sampler
-        if not isinstance(self.sampler, Sampler):
-            raise ValueError(f"sampler must be a torch_lpmppi Sampler, got {type(self.sampler).__name__}")
-        if self.sampler.nu is not None and self.sampler.nu != self.nu:
-            raise ValueError(f"sampler sigma has {self.sampler.nu} entries but nu={self.nu}")
+        sampler = White(1.0) if sampler is None else sampler
+        if not isinstance(sampler, Sampler):
+            raise ValueError(f"sampler must be a torch_lpmppi Sampler, got {type(sampler).__name__}")
+        if sampler.nu is not None and sampler.nu != self.nu:
+            raise ValueError(f"sampler sigma has {sampler.nu} entries but nu={self.nu}")
 
         # -- dynamics: one trajectory-model protocol behind both forms ---------------------
         if model is not None:
@@ -164,11 +164,7 @@ class MPPI(nn.Module):
         # -- bounds and buffers ----------------------------------------------------------
         lo = self._vector("u_min", -np.inf if u_min is None else u_min, dtype, device)
         hi = self._vector("u_max", np.inf if u_max is None else u_max, dtype, device)
-        if bool((lo > hi).any()):
-            raise ValueError(f"u_min must be <= u_max elementwise, got u_min={lo.tolist()} and u_max={hi.tolist()}")
         init = self._vector("u_init", u_init, dtype, device)
-        if bool(((init < lo) | (init > hi)).any()):
-            raise ValueError(f"u_init={init.tolist()} lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
         if isinstance(shift_fill, str):
             if shift_fill not in ("repeat", "zero"):
                 raise ValueError(f"shift_fill must be 'repeat', 'zero' or a value, got {shift_fill!r}")
@@ -183,11 +179,12 @@ class MPPI(nn.Module):
         self.register_buffer("u_init", init)
         self.register_buffer("shift_value", fill)
         self.register_buffer("temperature", torch.tensor(float(temperature), dtype=dtype, device=device))
-        self.register_buffer("sigma", self._vector("sigma", self.sampler.sigma, dtype, device, strict=False))
-        mix = self.sampler.matrix(self.horizon, dtype=dtype, device=device)
-        self.register_buffer("mix", mix)  # (H, K), None for white noise
         self.register_buffer("nominal", init.expand(self.batch_size, self.horizon, self.nu).clone())
-        self._bounded = bool(torch.isfinite(lo).any() or torch.isfinite(hi).any())
+        # The one source of truth about the noise: the bound sampler (its state_dict entry is
+        # the specification; loading another one rebinds it, see BoundSampler).
+        self.noise = sampler.bind(self.horizon, self.nu, dtype=dtype, device=device)
+        self._refresh()
+        self.register_load_state_dict_post_hook(lambda module, incompatible: module._refresh())
 
         if generator is None:
             generator = torch.Generator(device=device)
@@ -199,9 +196,28 @@ class MPPI(nn.Module):
             raise ValueError(f"generator is on {generator.device} but the controller on {device}")
         self.generator = generator
 
+    @property
+    def sampler(self) -> Sampler:
+        """The perturbation family in use (the bound sampler's specification, read-only)."""
+        return self.noise.spec
+
+    def _refresh(self) -> None:
+        """Validate the buffers and recompute every flag derived from them.
+
+        Runs after construction and after :meth:`load_state_dict`, so loaded bounds switch
+        clipping on (or off) exactly as if they had been passed to the constructor.
+        """
+        lo, hi = self.u_min, self.u_max
+        if bool(torch.isnan(lo).any() or torch.isnan(hi).any()) or bool((lo > hi).any()):
+            raise ValueError(f"u_min must be <= u_max elementwise and not NaN, got u_min={lo.tolist()} and u_max={hi.tolist()}")
+        init = self.u_init
+        if bool(((init < lo) | (init > hi)).any()):
+            raise ValueError(f"u_init={init.tolist()} lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
+        self._bounded = bool(torch.isfinite(lo).any() or torch.isfinite(hi).any())
+
     # ------------------------------------------------------------------------------------
-    def _vector(self, name, value, dtype, device, strict=True) -> torch.Tensor:
-        if torch.is_tensor(value) and strict:
+    def _vector(self, name, value, dtype, device) -> torch.Tensor:
+        if torch.is_tensor(value):
             if value.device.type != device.type:
                 raise ValueError(f"{name} is on {value.device} but the controller on {device}; move it or pass device=")
             if value.is_floating_point() and value.dtype != dtype:
@@ -255,7 +271,7 @@ class MPPI(nn.Module):
 
     def _perturbations(self) -> torch.Tensor:
         """Draw (B, N, H, nu) perturbations; sample 0 is zero when ``include_nominal``."""
-        eps = draw(self.mix, self.sigma, (self.batch_size, self.num_samples), self.horizon, self.nu, self._get_generator())
+        eps = self.noise.sample((self.batch_size, self.num_samples), self._get_generator())
         if self.include_nominal:
             eps[:, 0] = 0.0
         return eps
@@ -263,7 +279,7 @@ class MPPI(nn.Module):
     def _candidates(self, eps: torch.Tensor) -> torch.Tensor:
         """Perturbed, clipped control sequences (B, N, H, nu).
 
-        Computed time-major (memory ``(H, B, N, nu)``, as :func:`draw` lays out ``eps``), so a
+        Computed time-major (memory ``(H, B, N, nu)``, as :meth:`BoundSampler.sample` lays out ``eps``), so a
         step rollout reads each time step as one contiguous ``(M, nu)`` slice, without a copy.
         """
         u = self.nominal.transpose(0, 1).unsqueeze(2) + eps.movedim(-2, 0)
@@ -357,7 +373,7 @@ class MPPI(nn.Module):
     def extra_repr(self) -> str:
         return (
             f"nu={self.nu}, horizon={self.horizon}, num_samples={self.num_samples}, batch_size={self.batch_size}, "
-            f"iterations={self.iterations}, temperature={float(self.temperature):g}, sampler={self.sampler!r}"
+            f"iterations={self.iterations}, temperature={float(self.temperature):g}"
         )
 
 

@@ -26,6 +26,7 @@ Spectra are one-sided densities in ``unit**2 / Hz`` with ``fs = 1 / dt``, the co
 
 from __future__ import annotations
 
+import copy
 import functools
 from typing import Sequence
 
@@ -33,54 +34,44 @@ import numpy as np
 import scipy.interpolate
 import scipy.signal
 import torch
+from torch import nn
 
 from ._validation import check_frequency, check_int_at_least, check_positive
 
-__all__ = ["Sampler", "White", "LowPass", "Colored", "Spline", "draw"]
+__all__ = ["Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline"]
 
 
-def draw(
-    mix: torch.Tensor | None,
-    sigma: torch.Tensor,
-    batch_shape: Sequence[int],
-    horizon: int,
-    nu: int,
-    generator: torch.Generator | None = None,
-) -> torch.Tensor:
-    """Draw ``eps = sigma * (mix @ z)`` for standard normal ``z``.
+def _family_name(cls: type) -> str:
+    return f"{cls.__module__}.{cls.__qualname__}"
 
-    Parameters
-    ----------
-    mix : (H, K) tensor or None
-        Mixing matrix; ``None`` means identity (white noise, ``K = H``).
-    sigma : (nu,) or () tensor
-        Per-dimension scale, same dtype/device as ``mix``.
-    batch_shape : tuple of int
-        Leading shape, e.g. ``(B, N)``.
 
-    Returns
-    -------
-    (*batch_shape, H, nu) tensor
-        A time-major view (memory laid out as ``(H, *batch_shape, nu)``), so that a rollout
-        reading one time step at a time gets contiguous slices, and the filter is a single
-        ``(H, K) @ (K, prod(batch_shape) * nu)`` matrix product.
-    """
-    k = horizon if mix is None else mix.shape[-1]
-    z = torch.randn((k, *batch_shape, nu), generator=generator, dtype=sigma.dtype, device=sigma.device)
-    eps = z if mix is None else (mix @ z.reshape(k, -1)).reshape(horizon, *batch_shape, nu)
-    return eps.movedim(0, -2) * sigma
+def _is_numeric(value) -> bool:
+    try:
+        torch.as_tensor(value, dtype=torch.float64)
+    except (TypeError, ValueError, RuntimeError):
+        return False
+    return True
 
 
 class Sampler:
-    """Base class: a zero-mean Gaussian perturbation ``eps = sigma * (M @ z)`` over H steps.
+    """Base class: a Gaussian perturbation family ``eps = sigma * (M @ z)`` over H steps.
 
-    Subclasses implement :meth:`unit_matrix`. Everything else (covariance, variance, expected
-    finite-horizon spectrum, sampling) follows from it.
+    A ``Sampler`` is the *specification* of a noise family (like a ``torch.distributions``
+    class with its parameters): it holds the parameters (``sigma``, ``dt`` and the family's
+    own, see :meth:`config`) and derives everything else from them in float64 numpy: the
+    mixing matrix, covariance, per-step variance and spectrum. To draw, :meth:`bind` it to a
+    horizon, control dimension, dtype and device: the result is a :class:`BoundSampler`, a small
+    ``nn.Module`` that owns the derived tensors and has the one sampling method,
+    :meth:`BoundSampler.sample`. The controller holds exactly one bound sampler (``ctrl.noise``)
+    and nothing else about the noise.
+
+    Subclasses implement :meth:`unit_matrix` and extend :meth:`config` with their constructor
+    arguments.
 
     Parameters
     ----------
     sigma : float or sequence of float, shape () or (nu,)
-        Standard deviation per control dimension (> 0).
+        Standard deviation per control dimension (> 0). Not a covariance matrix.
     dt : float
         Control period in seconds (> 0); sets the frequency axis of :meth:`psd`.
     """
@@ -88,14 +79,54 @@ class Sampler:
     #: True when ``M`` is the identity (sampling then skips the matmul).
     is_identity = False
 
+    _families: dict[str, type] = {}
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        Sampler._families[_family_name(cls)] = cls
+
     def __init__(self, sigma: float | Sequence[float] | torch.Tensor = 1.0, dt: float = 1.0):
+        if not _is_numeric(sigma):
+            raise ValueError(f"sigma must be a number or a (nu,) sequence of numbers, got {sigma!r}")
+        s = torch.as_tensor(sigma, dtype=torch.float64).detach().clone()
+        if s.ndim == 2 and s.shape[0] == s.shape[1]:
+            raise ValueError(
+                f"sigma is the per-dimension standard deviation, a scalar or a (nu,) vector, got a "
+                f"{tuple(s.shape)} matrix; for a diagonal covariance C pass sigma=C.diagonal().sqrt()"
+            )
         check_positive("sigma", sigma)
         check_positive("dt", dt)
-        s = torch.as_tensor(sigma, dtype=torch.float64).detach().clone()
         if s.ndim > 1:
             raise ValueError(f"sigma must be a scalar or a (nu,) vector, got shape {tuple(s.shape)}")
         self.sigma = s
         self.dt = float(dt)
+
+    # -- parameters -----------------------------------------------------------------------
+    def config(self) -> dict:
+        """The constructor arguments as plain Python values: ``type(self)(**self.config())`` is an
+        equal sampler. This is what a controller's ``state_dict`` stores about its noise."""
+        return {"sigma": self.sigma.tolist(), "dt": self.dt}
+
+    @staticmethod
+    def from_config(family: str, config: dict) -> "Sampler":
+        """Rebuild a sampler from ``family`` (``"module.QualName"``, see :meth:`family`) and :meth:`config`."""
+        cls = Sampler._families.get(family)
+        if cls is None:
+            raise ValueError(f"unknown sampler family {family!r}; import the module that defines it first")
+        try:
+            return cls(**config)
+        except TypeError as err:
+            raise ValueError(f"cannot rebuild sampler {family} from config {config!r}: {err}") from err
+
+    @classmethod
+    def family(cls) -> str:
+        """Registry key of this class, ``"module.QualName"``."""
+        return _family_name(cls)
+
+    def __eq__(self, other) -> bool:
+        return type(self) is type(other) and self.config() == other.config()
+
+    __hash__ = object.__hash__
 
     # -- design ---------------------------------------------------------------------------
     def unit_matrix(self, horizon: int) -> np.ndarray:
@@ -147,8 +178,8 @@ class Sampler:
         ndarray, shape (F,) for scalar sigma or (F, nu) for vector sigma
         """
         f = np.atleast_1d(np.asarray(freqs_hz, dtype=np.float64))
-        if np.any(f < 0) or np.any(f > 0.5 / self.dt + 1e-12):
-            raise ValueError(f"freqs_hz must lie in [0, {0.5 / self.dt:g}] Hz for dt={self.dt:g}")
+        if not np.all(np.isfinite(f)) or np.any(f < 0) or np.any(f > 0.5 / self.dt + 1e-12):
+            raise ValueError(f"freqs_hz must be finite and lie in [0, {0.5 / self.dt:g}] Hz for dt={self.dt:g}")
         unit = self._unit_psd(f) if horizon is None else self._expected_periodogram(f, horizon)
         s2 = self.sigma.numpy() ** 2
         return unit * s2 if s2.ndim == 0 else unit[:, None] * s2[None, :]
@@ -168,16 +199,23 @@ class Sampler:
         return _onesided(f, self.dt) * power * self.dt / horizon
 
     # -- sampling -------------------------------------------------------------------------
+    def bind(self, horizon: int, nu: int | None = None, *, dtype: torch.dtype = torch.float32, device=None) -> "BoundSampler":
+        """This family at horizon H with control dimension ``nu``, as a :class:`BoundSampler` module.
+
+        ``nu`` may be left out when ``sigma`` is a vector. The bound sampler keeps its own copy
+        of this specification (later changes to ``self`` do not reach it).
+        """
+        return BoundSampler(self, horizon, nu, dtype=dtype, device=device)
+
     def transform(self, z: torch.Tensor, horizon: int | None = None) -> torch.Tensor:
         """Map standard normal ``z: (..., K, nu)`` to perturbations ``(..., H, nu)``.
 
-        The deterministic half of :meth:`sample`. ``K`` equals H for every sampler but
-        :class:`Spline` (``K = num_knots``); ``horizon`` defaults to ``z.shape[-2]``.
+        Shorthand for ``self.bind(H, nu, dtype=z.dtype, device=z.device).transform(z)``. ``K``
+        equals H for every sampler but :class:`Spline` (``K = num_knots``); ``horizon``
+        defaults to ``z.shape[-2]``.
         """
         horizon = z.shape[-2] if horizon is None else horizon
-        mix = self.matrix(horizon, dtype=z.dtype, device=z.device)
-        out = z if mix is None else torch.matmul(mix, z)
-        return out * self.sigma.to(dtype=z.dtype, device=z.device)
+        return self.bind(horizon, z.shape[-1], dtype=z.dtype, device=z.device).transform(z)
 
     def sample(
         self,
@@ -188,11 +226,12 @@ class Sampler:
         dtype: torch.dtype = torch.float32,
         device=None,
     ) -> torch.Tensor:
-        """Draw perturbations of shape ``(*batch_shape, H, nu)``."""
-        nu = self._resolve_nu(nu)
-        mix = self.matrix(horizon, dtype=dtype, device=device)
-        sigma = self.sigma.to(dtype=dtype, device=device)
-        return draw(mix, sigma, tuple(batch_shape), horizon, nu, generator)
+        """Draw perturbations ``(*batch_shape, H, nu)``: shorthand for
+        ``self.bind(horizon, nu, dtype=dtype, device=device).sample(batch_shape, generator)``.
+
+        Binding designs the mixing matrix; a loop that draws repeatedly should bind once.
+        """
+        return self.bind(horizon, nu, dtype=dtype, device=device).sample(batch_shape, generator)
 
     def _resolve_nu(self, nu: int | None) -> int:
         if self.nu is not None:
@@ -209,6 +248,115 @@ class Sampler:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self._params()}, dt={self.dt:g})"
+
+
+class BoundSampler(nn.Module):
+    """A :class:`Sampler` bound to horizon H, control dimension ``nu``, dtype and device.
+
+    Made by :meth:`Sampler.bind`. Like a ``torch.distributions`` object, its state is the
+    specification :attr:`spec` (the parameters); the tensors it samples with are derived from
+    it and never saved: the buffers ``mix`` (``(H, K)`` unit mixing matrix, ``None`` for white
+    noise) and ``scale`` (``(nu,)`` per-dimension std) are recomputed from :attr:`spec` in the
+    module's dtype and device after ``.to(...)`` and after loading a ``state_dict``.
+
+    ``state_dict`` stores the specification (family, :meth:`Sampler.config`, H, nu) as extra
+    state. Loading one with another family or other parameters (sigma, cutoff, ...) rebinds this
+    module to *that* specification, so the noise drawn, :attr:`spec` and the repr always agree;
+    a different horizon or control dimension is refused with a ``ValueError``.
+
+    Attributes
+    ----------
+    spec : Sampler
+        The specification (a private copy).
+    horizon, nu, num_factors : int
+        H, the control dimension and K (the number of standard normals per dimension per draw).
+    """
+
+    def __init__(self, spec: Sampler, horizon: int, nu: int | None = None, *, dtype: torch.dtype = torch.float32, device=None):
+        super().__init__()
+        if not isinstance(spec, Sampler):
+            raise ValueError(f"spec must be a torch_lpmppi Sampler, got {type(spec).__name__}")
+        if not (isinstance(dtype, torch.dtype) and dtype.is_floating_point):
+            raise ValueError(f"dtype must be a floating torch dtype, got {dtype!r}")
+        self.horizon = check_int_at_least("horizon", horizon, 2)
+        self.nu = spec._resolve_nu(nu)
+        self._configure(copy.deepcopy(spec), dtype, torch.device("cpu") if device is None else torch.device(device))
+
+    def _configure(self, spec: Sampler, dtype: torch.dtype, device: torch.device) -> None:
+        """Derive every tensor from ``spec`` (the one place that does)."""
+        m = spec._checked_matrix(self.horizon)
+        spec._resolve_nu(self.nu)
+        self.spec = spec
+        self.num_factors = int(m.shape[1])
+        mix = None if spec.is_identity else torch.as_tensor(m, dtype=dtype, device=device)
+        self.register_buffer("mix", mix, persistent=False)
+        scale = spec.sigma.to(dtype=dtype, device=device).expand(self.nu).clone()
+        self.register_buffer("scale", scale, persistent=False)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.scale.dtype
+
+    @property
+    def device(self) -> torch.device:
+        return self.scale.device
+
+    def _apply(self, fn, recurse=True):
+        super()._apply(fn, recurse)
+        # Re-derive in the new dtype/device from the float64 specification, not from the
+        # converted tensors (a round trip through float16 must not degrade the noise).
+        self._configure(self.spec, self.scale.dtype, self.scale.device)
+        return self
+
+    # -- sampling -------------------------------------------------------------------------
+    def sample(self, batch_shape: Sequence[int] = (), generator: torch.Generator | None = None) -> torch.Tensor:
+        """Draw perturbations ``eps = scale * (mix @ z)``, ``z ~ N(0, I)``.
+
+        Parameters
+        ----------
+        batch_shape : tuple of int
+            Leading shape, e.g. ``(B, N)``.
+        generator : torch.Generator, optional
+            Random source (on this module's device); ``None`` uses torch's global generator.
+
+        Returns
+        -------
+        (*batch_shape, H, nu) tensor
+            A time-major view (memory laid out as ``(H, *batch_shape, nu)``), so that a rollout
+            reading one time step at a time gets contiguous slices, and the time mixing is a
+            single ``(H, K) @ (K, prod(batch_shape) * nu)`` matrix product.
+        """
+        batch_shape = tuple(batch_shape)
+        k = self.num_factors
+        z = torch.randn((k, *batch_shape, self.nu), generator=generator, dtype=self.scale.dtype, device=self.scale.device)
+        if self.mix is not None:
+            z = (self.mix @ z.reshape(k, -1)).reshape(self.horizon, *batch_shape, self.nu)
+        return z.movedim(0, -2) * self.scale
+
+    def transform(self, z: torch.Tensor) -> torch.Tensor:
+        """The deterministic half of :meth:`sample`: standard normal ``z: (..., K, nu)`` to ``(..., H, nu)``."""
+        if z.shape[-2:] != (self.num_factors, self.nu):
+            raise ValueError(f"z must have shape (..., K={self.num_factors}, nu={self.nu}), got {tuple(z.shape)}")
+        z = z.to(dtype=self.scale.dtype, device=self.scale.device)
+        out = z if self.mix is None else torch.matmul(self.mix, z)
+        return out * self.scale
+
+    # -- state ----------------------------------------------------------------------------
+    def get_extra_state(self) -> dict:
+        return {"family": self.spec.family(), "config": self.spec.config(), "horizon": self.horizon, "nu": self.nu}
+
+    def set_extra_state(self, state: dict) -> None:
+        for key in ("horizon", "nu"):
+            if state[key] != getattr(self, key):
+                raise ValueError(
+                    f"the state_dict's noise was bound to {key}={state[key]}, this sampler to {key}={getattr(self, key)}; "
+                    f"build the controller with {key}={state[key]} to load it"
+                )
+        if state["family"] != self.spec.family() or state["config"] != self.spec.config():
+            self._configure(Sampler.from_config(state["family"], state["config"]), self.scale.dtype, self.scale.device)
+
+    def extra_repr(self) -> str:
+        return f"{self.spec!r}, horizon={self.horizon}, nu={self.nu}, dtype={self.scale.dtype}"
 
 
 class White(Sampler):
@@ -310,6 +458,9 @@ class LowPass(Sampler):
         mag2 = np.abs(self.frequency_response(f)) ** 2
         return _onesided(f, self.dt) * self.dt * mag2 / self.stationary_autocovariance[0]
 
+    def config(self) -> dict:
+        return {**super().config(), "cutoff_hz": self.cutoff_hz, "order": self.order, "init": self.init}
+
     def _params(self) -> str:
         return f"{super()._params()}, cutoff_hz={self.cutoff_hz:g}, order={self.order}, init={self.init!r}"
 
@@ -367,6 +518,9 @@ class Colored(Sampler):
             shape = np.where(f > 0, (f / nyq) ** (-self.beta), np.inf if self.beta > 0 else 1.0)
         return _onesided(f, self.dt) * self.dt * shape
 
+    def config(self) -> dict:
+        return {**super().config(), "beta": self.beta, "fmin": self.fmin}
+
     def _params(self) -> str:
         return f"{super()._params()}, beta={self.beta:g}"
 
@@ -403,6 +557,9 @@ class Spline(Sampler):
         if z.shape[-2] != self.num_knots:
             raise ValueError(f"z must have shape (..., num_knots={self.num_knots}, nu), got {tuple(z.shape)}")
         return super().transform(z, horizon)
+
+    def config(self) -> dict:
+        return {**super().config(), "num_knots": self.num_knots}
 
     def _params(self) -> str:
         return f"{super()._params()}, num_knots={self.num_knots}"
