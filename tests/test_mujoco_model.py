@@ -67,7 +67,7 @@ def test_step_rewards_equal_env_step(model, phase):
         np.testing.assert_allclose(got_r, ref_r, rtol=1e-6, atol=1e-9, err_msg=f"{model.env_id} {phase} seq {j}")
         np.testing.assert_array_equal(terminated[0, j, :k].numpy(), ref_t)
     print(f"{model.env_id} {phase}: {contact_steps} compared steps with a nonzero contact cost")
-    if model.spec.family in ("ant", "humanoid"):
+    if "cfrc_ext" in model.terms.derived:
         assert contact_steps > 0, "the comparison must exercise the contact cost"
     env.close()
 
@@ -162,7 +162,7 @@ def test_package_imports_without_mujoco():
 def test_env_kwargs_are_honoured(env_id, kwargs):
     m = MujocoModel(env_id, num_threads=2, **kwargs)
     env = m.make_env()
-    assert env.unwrapped._ctrl_cost_weight == m.spec.ctrl_cost_weight
+    assert env.unwrapped._ctrl_cost_weight == m.terms.ctrl_cost_weight
     env.reset(seed=11)
     s = m.get_state(env)
     rng = np.random.default_rng(2)
@@ -181,7 +181,7 @@ def test_env_kwargs_are_honoured(env_id, kwargs):
 def test_making_half_cheetah_prints_no_upstream_deprecation_and_writes_no_log(tmp_path, monkeypatch, capfd):
     import mujoco
 
-    from torch_lpmppi.models.mujoco import _forward_mujoco_warning, gym_make
+    from torch_lpmppi.models.gym_env import _forward_mujoco_warning, gym_make
 
     monkeypatch.chdir(tmp_path)
     m = MujocoModel("HalfCheetah-v5", num_threads=1)
