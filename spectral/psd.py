@@ -80,7 +80,7 @@ def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | 
         ``(actions, returns, dt)``: list of ``(T_i, nu)`` arrays of the actions sent to the env,
         ``(len(seeds),)`` episode returns, and ``env.dt``.
     """
-    from torch_lpmppi.models.mujoco import gym_make
+    from torch_lpmppi.models.gym_env import gym_make
 
     seeds = [int(s) for s in seeds]
     if not seeds:

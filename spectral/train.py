@@ -205,7 +205,7 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
 def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
              progress: bool = False) -> dict[str, Any]:
     """Deterministic evaluation: returns mean/std return and mean length over ``episodes``."""
-    from torch_lpmppi.models.mujoco import gym_make
+    from torch_lpmppi.models.gym_env import gym_make
 
     env = gym_make(env_id)
     rets, lens = [], []
@@ -305,7 +305,7 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from torch_lpmppi.models.mujoco import gym_make
+    from torch_lpmppi.models.gym_env import gym_make
 
     from .policies import _algo_class
 

@@ -28,17 +28,22 @@ rewards.RewardTerms.derived>`).
 
 Invalid samples
 ---------------
-When MuJoCo raises a warning in a substep (a NaN or huge control, position, velocity or
-acceleration, after which MuJoCo resets the simulation; a full contact buffer), ``env.step``
-carries on but ``mujoco.rollout`` and ``Batch.rollout`` stop that simulation and repeat its last
-state. A record whose time did not advance therefore marks a stopped simulation; the step that
-contains it and every later step of that sample are *invalid*: their reward is NaN and their
-``terminated`` flag False, so the cost of a sample that is still alive there is NaN (MPPI's
-weights give it zero weight) instead of a silently different finite number. Steps up to and
-including the substep that raised the warning are real physics and equal ``env.step``'s. A start
-state or warm-start with a NaN or infinite entry makes the whole sample invalid. (Conservative
-corner: a MuJoCo reset at the second substep of a rollout that starts at time 0 is also reported
-invalid.)
+MuJoCo warns when a control, position, velocity or acceleration is NaN or huge (and for the last
+three resets the simulation, zeroing ``ctrl`` for the rest of ``env.step``'s substeps), or when a
+buffer overflows. ``env.step`` carries on; ``mujoco.rollout`` and ``Batch.rollout`` stop the
+simulation and repeat its last state. The model does not imitate MuJoCo's reset; it detects:
+
+* a stopped ``mujoco.rollout`` simulation by a record whose time did not advance;
+* a warning in the ``Batch`` substeps by the batch's per-simulation warning counters (zeroed
+  before each call);
+* a reset in the last substep by the zeroed ``ctrl`` of the new state.
+
+The environment step that contains such an event and every later step of that sample are
+*invalid*: their reward is NaN and their ``terminated`` flag False, so the cost of a sample still
+alive there is NaN (MPPI's weights give it zero weight), never a silently different finite
+number. Steps before it equal ``env.step``'s. A start state or warm-start with a NaN or infinite
+entry makes the whole sample invalid. Detection errs only towards NaN: e.g. an Ant step whose
+last substep reset is exact (its control cost reads the action), yet it is reported invalid.
 
 The reference position of the first step is the one of the given state's own kinematics (what
 ``env.step`` uses right after ``reset``). Mid-episode, Gymnasium's stale position differs from
@@ -389,10 +394,10 @@ class MujocoModel:
         b, n, h, nu = u.shape
         m_rows, fs = b * n, self.frame_skip
         mj, m, d = self._mujoco, self.mj_model, self._data
-        integ, time_spec = mj.mjtState.mjSTATE_INTEGRATION, mj.mjtState.mjSTATE_TIME.value
+        integ = mj.mjtState.mjSTATE_INTEGRATION
         ctrl = u.reshape(m_rows, h, nu)
         batch = self._batch_for(m_rows)
-        rows = batch.state  # live (M, n_integration) view; component 0 is the time
+        rows = batch.state  # live (M, n_integration) view
         first = np.empty((b, rows.shape[1]))
         for j in range(b):
             mj.mj_resetData(m, d)
@@ -405,7 +410,7 @@ class MujocoModel:
         derived = {f: np.empty((m_rows, h, *getattr(d, f).shape)) for f in self.terms.derived}
         outs = list(derived.values())
         real = np.ones((m_rows, h), dtype=bool)
-        times = {time_spec: np.empty((m_rows, max(fs - 1, 1), 1))}
+        warnings = batch.warning  # live (M, mjNWARNING, 2) counters (lastinfo, number)
 
         def last_substep(k: int, lo: int, hi: int, c: int) -> None:
             # mj_step releases the GIL, so the worker threads run this loop in parallel
@@ -423,10 +428,9 @@ class MujocoModel:
         bounds = np.linspace(0, m_rows, nchunk + 1).astype(int)
         for k in range(h):
             if fs > 1:
-                t_before = rows[:, 0].copy()
-                batch.rollout(fs - 1, control=np.repeat(ctrl[:, k, None], fs - 1, axis=1), record=(time_spec,), out=times)
-                t = times[time_spec][:, :, 0]
-                real[:, k] = (t != np.concatenate([t_before[:, None], t[:, :-1]], axis=1)).all(axis=1)
+                warnings[:] = 0  # so that any warning is a rise, which stops the simulation
+                batch.rollout(fs - 1, control=np.repeat(ctrl[:, k, None], fs - 1, axis=1), record=())
+                real[:, k] = ~warnings[:, :, 1].any(axis=1)
             rows[:, self._ctrl_in_integ] = ctrl[:, k]
             if nchunk == 1:
                 last_substep(k, 0, m_rows, 0)
@@ -434,6 +438,9 @@ class MujocoModel:
                 futures = [self._executor().submit(last_substep, k, bounds[c], bounds[c + 1], c) for c in range(nchunk)]
                 for f in futures:
                     f.result()
+            # MuJoCo's reset zeroes ctrl (and a NaN control is unequal to itself): env.step's
+            # reward of this step may then differ (Humanoid's control cost reads data.ctrl)
+            real[:, k] &= (rows[:, self._ctrl_in_integ] == ctrl[:, k]).all(axis=1)
             ends[:, k] = rows[:, self._full_in_integ]
         return ends, derived, real
 
