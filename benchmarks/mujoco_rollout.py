@@ -16,14 +16,29 @@ For each environment (Ant-v5 and Humanoid-v5 by default), N=100 samples, H=15 st
 The three are measured interleaved, repetition by repetition, in one run, so that load from
 other processes hits them alike; the table reports medians and their ratios.
 
+``--compare-ref REF`` instead times ``MujocoModel.rollout`` of the library as committed at git
+ref ``REF`` (extracted with ``git archive`` and imported as a separate package) against the
+working tree's, on the same states and controls, alternating which goes first, and reports the
+ratio working tree / REF and the largest cost difference: a check that a change of the model
+code does not slow it (default envs then: all supported ones).
+
     python -m benchmarks.mujoco_rollout [--envs Ant-v5 Humanoid-v5] [--reps 7] [--threads 2]
+    python -m benchmarks.mujoco_rollout --compare-ref main [--envs ...] [--reps 15]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
+import io
 import os
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -115,15 +130,91 @@ def bench_env(env_id: str, num_samples: int, horizon: int, reps: int, threads: i
             "J_rel_err": float(err)}
 
 
+def load_ref_mujoco(ref: str):
+    """``torch_lpmppi.models.mujoco`` as committed at git ref ``ref``, imported as ``torch_lpmppi_ref``.
+
+    The ref's ``torch_lpmppi`` folder is extracted into a temporary directory and imported under
+    another package name, so that both versions live in one process (its relative imports stay
+    inside it).
+    """
+    root = Path(__file__).resolve().parents[1]
+    try:
+        tar = subprocess.run(["git", "archive", ref, "torch_lpmppi"], cwd=root, capture_output=True, check=True).stdout
+    except subprocess.CalledProcessError as exc:
+        raise ValueError(f"--compare-ref {ref!r}: git archive failed: {exc.stderr.decode().strip()}") from exc
+    tmp = Path(tempfile.mkdtemp(prefix="lpmppi-ref-"))
+    with tarfile.open(fileobj=io.BytesIO(tar)) as t:
+        t.extractall(tmp, filter="data")
+    spec = importlib.util.spec_from_file_location(
+        "torch_lpmppi_ref", tmp / "torch_lpmppi" / "__init__.py", submodule_search_locations=[str(tmp / "torch_lpmppi")]
+    )
+    pkg = importlib.util.module_from_spec(spec)
+    sys.modules["torch_lpmppi_ref"] = pkg
+    spec.loader.exec_module(pkg)
+    return importlib.import_module("torch_lpmppi_ref.models.mujoco")
+
+
+def compare_env(env_id: str, ref_mujoco, num_samples: int, horizon: int, reps: int, threads: int, seed: int = 0) -> dict:
+    """Median ``rollout`` times of the ref's and the working tree's ``MujocoModel``, interleaved."""
+    from torch_lpmppi.models.mujoco import MujocoModel
+
+    new = MujocoModel(env_id, num_threads=threads)
+    old = ref_mujoco.MujocoModel(env_id, num_threads=threads)
+    env = new.make_env()
+    env.reset(seed=seed)
+    for _ in range(10):  # onto the ground, as in bench_env
+        env.step(np.zeros(new.nu))
+    state = torch.from_numpy(new.get_state(env))[None]
+    env.close()
+    rng = np.random.default_rng(seed)
+    t_new, t_old, err = [], [], 0.0
+    for rep in range(reps + 1):  # rep 0 warms both up (pools, first Batch) and is not timed
+        U = torch.from_numpy(rng.uniform(new.u_low, new.u_high, (1, num_samples, horizon, new.nu))).float()
+        times = {}
+        for name, model in ((("new", new), ("old", old)) if rep % 2 else (("old", old), ("new", new))):
+            t0 = time.perf_counter()
+            J = model.rollout(state, U)
+            times[name] = (time.perf_counter() - t0, J)
+        if rep:
+            t_new.append(times["new"][0])
+            t_old.append(times["old"][0])
+        err = max(err, float((times["new"][1] - times["old"][1]).abs().max()))
+    new.close()
+    old.close()
+    med = lambda t: float(np.median(t)) * 1e3  # noqa: E731
+    return {"env": env_id, "ref_ms": med(t_old), "new_ms": med(t_new), "ratio": med(t_new) / med(t_old), "J_max_diff": err}
+
+
+def main_compare(a) -> list:
+    from torch_lpmppi.models.mujoco import SUPPORTED_ENVS
+
+    ref_mujoco = load_ref_mujoco(a.compare_ref)
+    envs = a.envs or list(SUPPORTED_ENVS)
+    print(f"MujocoModel.rollout, working tree vs {a.compare_ref}: N={a.num_samples}, H={a.horizon}, B=1, "
+          f"{a.threads} MuJoCo threads, {a.reps} reps, load average at start {os.getloadavg()[0]:.1f}")
+    rows = [compare_env(e, ref_mujoco, a.num_samples, a.horizon, a.reps, a.threads) for e in envs]
+    head = f"{'env':<15} {a.compare_ref + ' ms':>12} {'tree ms':>10} {'tree/ref':>9} {'max |dJ|':>10}"
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['env']:<15} {r['ref_ms']:>12.1f} {r['new_ms']:>10.1f} {r['ratio']:>9.3f} {r['J_max_diff']:>10.1e}")
+    return rows
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--envs", nargs="+", default=["Ant-v5", "Humanoid-v5"])
+    p.add_argument("--envs", nargs="+", default=None, help="default: Ant-v5 Humanoid-v5 (with --compare-ref: all supported)")
     p.add_argument("--num-samples", type=int, default=100)
     p.add_argument("--horizon", type=int, default=15)
     p.add_argument("--reps", type=int, default=7)
     p.add_argument("--threads", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--compare-ref", metavar="REF", default=None,
+                   help="time MujocoModel.rollout of git ref REF against the working tree instead")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
+    if a.compare_ref is not None:
+        return main_compare(a)
+    a.envs = a.envs or ["Ant-v5", "Humanoid-v5"]
     print(f"N={a.num_samples}, H={a.horizon}, B=1, {a.threads} MuJoCo threads, {os.cpu_count()} CPUs, "
           f"load average at start {os.getloadavg()[0]:.1f} (shared machine: absolute times vary, ratios less)")
     rows = [bench_env(e, a.num_samples, a.horizon, a.reps, a.threads) for e in a.envs]

@@ -1,6 +1,9 @@
 """The benchmark scripts run, and what they report is consistent (they are not timed here)."""
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -31,3 +34,23 @@ def test_mujoco_rollout_script_costs_agree_with_the_env_step_loop(capsys):
     assert row["env"] == "Hopper-v5" and row["J_rel_err"] < 1e-6
     assert min(row["controller_ms"], row["bare_ms"], row["loop_ms"]) > 0
     assert "Hopper-v5" in capsys.readouterr().out
+
+
+def test_mujoco_rollout_compare_ref_loads_a_committed_version_beside_the_working_tree(capsys):
+    """--compare-ref HEAD imports HEAD's torch_lpmppi as a second package: its costs equal the tree's
+    wherever the model code is unchanged (HEAD), and the table reports both timings."""
+    pytest.importorskip("mujoco")
+    root = Path(__file__).resolve().parents[1]
+    if subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True).returncode != 0:
+        pytest.skip("not a git checkout")
+    from benchmarks import mujoco_rollout
+
+    rows = mujoco_rollout.main(["--compare-ref", "HEAD", "--envs", "Swimmer-v5", "--num-samples", "3", "--horizon", "2",
+                                "--reps", "1", "--threads", "1"])
+    (row,) = rows
+    assert row["env"] == "Swimmer-v5" and row["ref_ms"] > 0 and row["new_ms"] > 0
+    assert row["ratio"] == pytest.approx(row["new_ms"] / row["ref_ms"])
+    assert sys.modules["torch_lpmppi_ref"].__file__ != sys.modules["torch_lpmppi"].__file__  # really another copy
+    if not subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "torch_lpmppi"], cwd=root).returncode:
+        assert row["J_max_diff"] == 0.0
+    assert "tree/ref" in capsys.readouterr().out
