@@ -155,11 +155,15 @@ def load_ref_mujoco(ref: str):
 
 
 def compare_env(env_id: str, ref_mujoco, num_samples: int, horizon: int, reps: int, threads: int, seed: int = 0) -> dict:
-    """Median ``rollout`` times of the ref's and the working tree's ``MujocoModel``, interleaved."""
+    """Median ``rollout`` wall and CPU times of the ref's and the working tree's ``MujocoModel``, interleaved.
+
+    The CPU time (``time.process_time``, all threads of the process) is the steadier figure on a
+    loaded machine: other processes lengthen the wall time but not the work done.
+    """
     from torch_lpmppi.models.mujoco import MujocoModel
 
-    new = MujocoModel(env_id, num_threads=threads)
-    old = ref_mujoco.MujocoModel(env_id, num_threads=threads)
+    models = {"ref": ref_mujoco.MujocoModel(env_id, num_threads=threads), "new": MujocoModel(env_id, num_threads=threads)}
+    new = models["new"]
     env = new.make_env()
     env.reset(seed=seed)
     for _ in range(10):  # onto the ground, as in bench_env
@@ -167,22 +171,25 @@ def compare_env(env_id: str, ref_mujoco, num_samples: int, horizon: int, reps: i
     state = torch.from_numpy(new.get_state(env))[None]
     env.close()
     rng = np.random.default_rng(seed)
-    t_new, t_old, err = [], [], 0.0
+    wall = {"ref": [], "new": []}
+    cpu = {"ref": [], "new": []}
+    err = 0.0
     for rep in range(reps + 1):  # rep 0 warms both up (pools, first Batch) and is not timed
         U = torch.from_numpy(rng.uniform(new.u_low, new.u_high, (1, num_samples, horizon, new.nu))).float()
-        times = {}
-        for name, model in ((("new", new), ("old", old)) if rep % 2 else (("old", old), ("new", new))):
-            t0 = time.perf_counter()
-            J = model.rollout(state, U)
-            times[name] = (time.perf_counter() - t0, J)
-        if rep:
-            t_new.append(times["new"][0])
-            t_old.append(times["old"][0])
-        err = max(err, float((times["new"][1] - times["old"][1]).abs().max()))
-    new.close()
-    old.close()
+        J = {}
+        for name in ("new", "ref") if rep % 2 else ("ref", "new"):
+            t0, c0 = time.perf_counter(), time.process_time()
+            J[name] = models[name].rollout(state, U)
+            if rep:
+                wall[name].append(time.perf_counter() - t0)
+                cpu[name].append(time.process_time() - c0)
+        err = max(err, float((J["new"] - J["ref"]).abs().max()))
+    for m in models.values():
+        m.close()
     med = lambda t: float(np.median(t)) * 1e3  # noqa: E731
-    return {"env": env_id, "ref_ms": med(t_old), "new_ms": med(t_new), "ratio": med(t_new) / med(t_old), "J_max_diff": err}
+    return {"env": env_id, "ref_ms": med(wall["ref"]), "new_ms": med(wall["new"]), "ratio": med(wall["new"]) / med(wall["ref"]),
+            "ref_cpu_ms": med(cpu["ref"]), "new_cpu_ms": med(cpu["new"]), "cpu_ratio": med(cpu["new"]) / med(cpu["ref"]),
+            "J_max_diff": err}
 
 
 def main_compare(a) -> list:
@@ -191,13 +198,17 @@ def main_compare(a) -> list:
     ref_mujoco = load_ref_mujoco(a.compare_ref)
     envs = a.envs or list(SUPPORTED_ENVS)
     print(f"MujocoModel.rollout, working tree vs {a.compare_ref}: N={a.num_samples}, H={a.horizon}, B=1, "
-          f"{a.threads} MuJoCo threads, {a.reps} reps, load average at start {os.getloadavg()[0]:.1f}")
+          f"{a.threads} MuJoCo threads, {a.reps} reps (medians), {os.cpu_count()} CPUs, load average at start "
+          f"{os.getloadavg()[0]:.1f}")
     rows = [compare_env(e, ref_mujoco, a.num_samples, a.horizon, a.reps, a.threads) for e in envs]
-    head = f"{'env':<15} {a.compare_ref + ' ms':>12} {'tree ms':>10} {'tree/ref':>9} {'max |dJ|':>10}"
+    head = (f"{'env':<15} {'ref ms':>9} {'tree ms':>9} {'tree/ref':>9} {'ref cpu ms':>11} {'tree cpu ms':>12} "
+            f"{'cpu tree/ref':>13} {'max |dJ|':>9}")
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['env']:<15} {r['ref_ms']:>12.1f} {r['new_ms']:>10.1f} {r['ratio']:>9.3f} {r['J_max_diff']:>10.1e}")
+        print(f"{r['env']:<15} {r['ref_ms']:>9.1f} {r['new_ms']:>9.1f} {r['ratio']:>9.3f} {r['ref_cpu_ms']:>11.1f} "
+              f"{r['new_cpu_ms']:>12.1f} {r['cpu_ratio']:>13.3f} {r['J_max_diff']:>9.1e}")
+    print(f"ref = git {a.compare_ref}; tree = the working tree; wall and CPU time (all threads) of one rollout call")
     return rows
 
 

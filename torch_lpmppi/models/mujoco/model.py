@@ -407,22 +407,23 @@ class MujocoModel:
             mj.mj_getState(m, d, first[j], integ)
         rows[:] = np.repeat(first, n, axis=0)
         ends = np.empty((m_rows, h, self.nstate))
-        derived = {f: np.empty((m_rows, h, *getattr(d, f).shape)) for f in self.terms.derived}
-        outs = list(derived.values())
+        by_step = {f: np.empty((h, m_rows, *getattr(d, f).shape)) for f in self.terms.derived}  # (H, M, ...)
+        outs = list(by_step.values())
         real = np.ones((m_rows, h), dtype=bool)
         warnings = batch.warning  # live (M, mjNWARNING, 2) counters (lastinfo, number)
 
         def last_substep(k: int, lo: int, hi: int, c: int) -> None:
             # mj_step releases the GIL, so the worker threads run this loop in parallel
-            d, views = self._datas[c], self._views[c]
+            d = self._datas[c]
+            pairs = list(zip([out[k] for out in outs], self._views[c]))  # (M, ...) destination, live source
             for i in range(lo, hi):
                 row = rows[i]
                 mj.mj_setState(m, d, row, integ)  # includes ctrl = U[:, k]
                 mj.mj_step(m, d)
                 mj.mj_rnePostConstraint(m, d)
                 mj.mj_getState(m, d, row, integ)
-                for out, view in zip(outs, views):
-                    out[i, k] = view
+                for dst, src in pairs:
+                    dst[i] = src
 
         nchunk = min(self.num_threads, m_rows)
         bounds = np.linspace(0, m_rows, nchunk + 1).astype(int)
@@ -442,7 +443,7 @@ class MujocoModel:
             # reward of this step may then differ (Humanoid's control cost reads data.ctrl)
             real[:, k] &= (rows[:, self._ctrl_in_integ] == ctrl[:, k]).all(axis=1)
             ends[:, k] = rows[:, self._full_in_integ]
-        return ends, derived, real
+        return ends, {f: np.swapaxes(a, 0, 1) for f, a in by_step.items()}, real
 
     def _executor(self):
         if self._threads is None:
