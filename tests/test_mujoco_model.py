@@ -201,3 +201,23 @@ def test_making_half_cheetah_prints_no_upstream_deprecation_and_writes_no_log(tm
     # Any other MuJoCo warning reaches the user as a Python warning.
     with pytest.warns(RuntimeWarning, match="MuJoCo: something else"):
         _forward_mujoco_warning("something else went wrong")
+
+
+def test_each_reward_family_is_the_class_gymnasium_registers_for_its_id():
+    """The families' ids and exact classes agree with Gymnasium's registry, and terms_for picks
+    the family of a made env with Gymnasium's default weights."""
+    import gymnasium
+
+    from torch_lpmppi.models.gym_env import gym_make
+    from torch_lpmppi.models.mujoco import terms_for
+    from torch_lpmppi.models.mujoco.rewards import FAMILIES
+
+    assert SUPPORTED_ENVS == tuple(f.env_id for f in FAMILIES)
+    for family in FAMILIES:
+        module, name = gymnasium.spec(family.env_id).entry_point.split(":")
+        assert (module, name) == (f"gymnasium.envs.mujoco.{family.env_class[0]}", family.env_class[1])
+        env = gym_make(family.env_id)
+        terms = terms_for(env)
+        assert type(terms) is family
+        assert terms.ctrl_cost_weight == env.unwrapped._ctrl_cost_weight
+        env.close()

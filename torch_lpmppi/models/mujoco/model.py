@@ -81,6 +81,7 @@ __all__ = ["MujocoModel"]
 
 
 def _import_mujoco():
+    """``(gymnasium, mujoco, mujoco.rollout)``, or an ImportError that names the extra to install."""
     try:
         import gymnasium
         import mujoco
@@ -222,7 +223,18 @@ class MujocoModel:
 
     # -- environment helpers --------------------------------------------------------------
     def make_env(self, **kw):
-        """A fresh ``gymnasium.make(env_id, **env_kwargs, **kw)`` environment (see :func:`gym_make`)."""
+        """A fresh environment of the model's id and kwargs.
+
+        Parameters
+        ----------
+        **kw
+            Extra ``gymnasium.make`` kwargs (e.g. ``render_mode``), over the model's ``env_kwargs``.
+
+        Returns
+        -------
+        gymnasium.Env
+            ``gym_make(env_id, **env_kwargs, **kw)`` (see :func:`~torch_lpmppi.models.gym_env.gym_make`).
+        """
         return gym_make(self.env_id, **{**self.env_kwargs, **kw})
 
     def get_state(self, env) -> np.ndarray:
@@ -239,7 +251,14 @@ class MujocoModel:
         return s
 
     def set_state(self, env, state) -> None:
-        """Write a full physics state ``(nstate,)`` into a Gymnasium env and run ``mj_forward``."""
+        """Write a full physics state into a Gymnasium env and run ``mj_forward``.
+
+        Parameters
+        ----------
+        env : gymnasium.Env
+        state : (nstate,) array
+            ``mjSTATE_FULLPHYSICS`` (:meth:`get_state`).
+        """
         u = env.unwrapped
         self._mujoco.mj_setState(u.model, u.data, np.asarray(state, dtype=np.float64), self._spec_state)
         self._mujoco.mj_forward(u.model, u.data)
@@ -255,7 +274,17 @@ class MujocoModel:
         return np.array(env.unwrapped.data.qacc_warmstart, dtype=np.float64)
 
     def start_x(self, env) -> float:
-        """The position ``env.step`` will difference its first forward velocity from (stale or not)."""
+        """The position ``env.step`` will difference its next forward velocity from.
+
+        Mid-episode this is Gymnasium's stale position (derived fields of the last ``mj_step``),
+        which :meth:`step_rewards` cannot know from the state alone; pass it as ``start_x``.
+
+        Returns
+        -------
+        float
+            :meth:`RewardTerms.position <torch_lpmppi.models.mujoco.rewards.RewardTerms.position>`
+            of ``env.unwrapped.data`` as it is now.
+        """
         d = env.unwrapped.data
         return float(self.terms.position(d.qpos, {f: getattr(d, f) for f in self.terms.derived}))
 
@@ -446,6 +475,7 @@ class MujocoModel:
         return ends, {f: np.swapaxes(a, 0, 1) for f, a in by_step.items()}, real
 
     def _executor(self):
+        """The thread pool of the last substeps (``num_threads`` workers), made on first use."""
         if self._threads is None:
             from concurrent.futures import ThreadPoolExecutor
 
