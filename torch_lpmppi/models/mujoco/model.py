@@ -28,10 +28,11 @@ rewards.RewardTerms.derived>`).
 
 Invalid samples
 ---------------
-MuJoCo warns when a control, position, velocity or acceleration is NaN or huge (and for the last
-three resets the simulation, zeroing ``ctrl`` for the rest of ``env.step``'s substeps), or when a
-buffer overflows. ``env.step`` carries on; ``mujoco.rollout`` and ``Batch.rollout`` stop the
-simulation and repeat its last state. The model does not imitate MuJoCo's reset; it detects:
+MuJoCo warns when a control is NaN (a huge one is clamped to ``ctrlrange`` first), when a
+position, velocity or acceleration is NaN or huge (and then resets the simulation, zeroing
+``ctrl`` for the rest of ``env.step``'s substeps), or when a buffer overflows. ``env.step``
+carries on; ``mujoco.rollout`` and ``Batch.rollout`` stop the simulation and repeat its last
+state. The model does not imitate MuJoCo's reset; it detects:
 
 * a stopped ``mujoco.rollout`` simulation by a record whose time did not advance;
 * a warning in the ``Batch`` substeps by the batch's per-simulation warning counters (zeroed
@@ -396,7 +397,8 @@ class MujocoModel:
             The family's derived fields as each step's last ``mj_step`` left them (empty dict
             for families without).
         real : (M, H) bool ndarray
-            False for a step with a stopped (frozen) record, see the module's "Invalid samples".
+            False for a step in which MuJoCo stopped or reset the simulation (module docstring,
+            "Invalid samples").
         """
         if self.terms.derived:
             return self._simulate_split(s0, u, warm0)

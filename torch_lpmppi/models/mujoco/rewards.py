@@ -120,20 +120,6 @@ class RewardTerms:
         """
         return qpos[..., 0]
 
-    def healthy(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray | None:
-        """Health flags of states, or ``None`` for a family without health conditions.
-
-        Parameters
-        ----------
-        qpos : (..., nq) ndarray
-        qvel : (..., nv) ndarray
-
-        Returns
-        -------
-        (...) bool ndarray or None
-        """
-        return None
-
     def contact_cost(self, derived: Mapping[str, np.ndarray]) -> np.ndarray | None:
         """Contact cost of steps from their derived fields, or ``None`` without one.
 
@@ -176,12 +162,7 @@ class RewardTerms:
         contact = self.contact_cost(derived)
         if contact is not None:
             reward -= contact
-        healthy = self.healthy(qpos, qvel)
-        if healthy is None:
-            return reward, np.zeros(reward.shape, dtype=bool)
-        reward += self.healthy_reward * healthy
-        terminated = ~healthy if self.terminate_when_unhealthy else np.zeros_like(healthy)
-        return reward, terminated
+        return reward, np.zeros(reward.shape, dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -202,7 +183,8 @@ class SwimmerTerms(RewardTerms):
 
 @dataclass(frozen=True)
 class _HealthTerms(RewardTerms):
-    """A family with a health reward and (optionally) termination when unhealthy.
+    """A family with a health reward and (optionally) termination when unhealthy: adds
+    ``healthy_reward * healthy(s_{k+1})`` to each step and terminates after an unhealthy one.
 
     Parameters
     ----------
@@ -217,6 +199,27 @@ class _HealthTerms(RewardTerms):
     healthy_reward: float
     terminate_when_unhealthy: bool
     healthy_z_range: tuple[float, float]
+
+    def healthy(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """Health flags of states.
+
+        Parameters
+        ----------
+        qpos : (..., nq) ndarray
+        qvel : (..., nv) ndarray
+
+        Returns
+        -------
+        (...) bool ndarray
+        """
+        raise NotImplementedError
+
+    def step_rewards(self, x_prev, x, dt, actions, qpos, qvel, derived):
+        reward, _ = super().step_rewards(x_prev, x, dt, actions, qpos, qvel, derived)
+        healthy = self.healthy(qpos, qvel)
+        reward += self.healthy_reward * healthy
+        terminated = ~healthy if self.terminate_when_unhealthy else np.zeros_like(healthy)
+        return reward, terminated
 
 
 @dataclass(frozen=True)
