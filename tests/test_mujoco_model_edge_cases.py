@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +18,10 @@ gym = pytest.importorskip("gymnasium")
 
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv  # noqa: E402
 
+from torch_lpmppi.models.gym_env import gym_make  # noqa: E402
 from torch_lpmppi.models.mujoco import SUPPORTED_ENVS, MujocoModel  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module", params=SUPPORTED_ENVS)
@@ -50,11 +54,12 @@ def _check_exact_or_nan(got, ref, what):
     return nan
 
 
-def test_instability_reset_gives_nan_rewards_never_a_different_finite_number(model, capfd):
+def test_instability_reset_gives_nan_rewards_never_a_different_finite_number(model, capfd, tmp_path, monkeypatch):
     """A NaN control and a start state with huge velocities make MuJoCo warn (and reset); env.step
     carries on, mujoco.rollout stops the sample. Before the fix the model then returned finite
     rewards that differ from env.step's (e.g. 0 instead of 0.178 on HalfCheetah). A huge control
     is clamped to ctrlrange without a warning: it must stay exact, not be reported invalid."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo's default handler logs its warnings to ./MUJOCO_LOG.TXT
     env = model.make_env()
     env.reset(seed=0)
     s = model.get_state(env)
@@ -87,8 +92,9 @@ def test_instability_reset_gives_nan_rewards_never_a_different_finite_number(mod
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
-def test_non_finite_start_state_or_warmstart_gives_nan_costs(model, bad):
+def test_non_finite_start_state_or_warmstart_gives_nan_costs(model, bad, tmp_path, monkeypatch):
     """Before the fix a NaN start state gave finite costs (MuJoCo reset it to the model's default)."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo's default handler logs its warnings to ./MUJOCO_LOG.TXT
     env = model.make_env()
     env.reset(seed=2)
     s = model.get_state(env)
@@ -106,7 +112,7 @@ def test_non_finite_start_state_or_warmstart_gives_nan_costs(model, bad):
     torch.testing.assert_close(J[2], model.rollout(s[None], U[2:], warmstart=warm[None])[0])
 
 
-def test_empty_batches_give_empty_results_instead_of_a_segfault():
+def test_empty_batches_give_empty_results_instead_of_a_segfault(tmp_path):
     """B = 0 or N = 0 segfaulted Python on HalfCheetah/Hopper/Swimmer ("nsim must be positive" on
     Ant/Humanoid); H = 0 costs only the terminal cost. Run in a subprocess: a segfault must fail
     this test, not end the test session."""
@@ -131,7 +137,8 @@ def test_empty_batches_give_empty_results_instead_of_a_segfault():
             m.close()
         print("ok")
     """)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                         env={**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))})
     assert out.returncode == 0 and "ok" in out.stdout, f"rc={out.returncode}\n{out.stdout}\n{out.stderr[-3000:]}"
 
 
@@ -187,7 +194,7 @@ def test_subclass_with_its_own_reward_is_refused_not_modelled_with_the_parents_r
     gym.register(id="LpmppiTestCheetahAlias-v0", entry_point="gymnasium.envs.mujoco.half_cheetah_v5:HalfCheetahEnv",
                  kwargs=dict(ctrl_cost_weight=0.3), max_episode_steps=100)
     try:
-        env = gym.make("LpmppiTestOwnRewardCheetah-v0")
+        env = gym_make("LpmppiTestOwnRewardCheetah-v0")
         env.reset(seed=0)
         _, r, *_ = env.step(np.ones(6))
         assert r <= 0  # its reward really differs from HalfCheetah's (positive when moving forward)
