@@ -67,7 +67,7 @@ def test_step_rewards_equal_env_step(model, phase):
         np.testing.assert_allclose(got_r, ref_r, rtol=1e-6, atol=1e-9, err_msg=f"{model.env_id} {phase} seq {j}")
         np.testing.assert_array_equal(terminated[0, j, :k].numpy(), ref_t)
     print(f"{model.env_id} {phase}: {contact_steps} compared steps with a nonzero contact cost")
-    if model.spec.family in ("ant", "humanoid"):
+    if "cfrc_ext" in model.terms.derived:
         assert contact_steps > 0, "the comparison must exercise the contact cost"
     env.close()
 
@@ -162,7 +162,7 @@ def test_package_imports_without_mujoco():
 def test_env_kwargs_are_honoured(env_id, kwargs):
     m = MujocoModel(env_id, num_threads=2, **kwargs)
     env = m.make_env()
-    assert env.unwrapped._ctrl_cost_weight == m.spec.ctrl_cost_weight
+    assert env.unwrapped._ctrl_cost_weight == m.terms.ctrl_cost_weight
     env.reset(seed=11)
     s = m.get_state(env)
     rng = np.random.default_rng(2)
@@ -181,7 +181,7 @@ def test_env_kwargs_are_honoured(env_id, kwargs):
 def test_making_half_cheetah_prints_no_upstream_deprecation_and_writes_no_log(tmp_path, monkeypatch, capfd):
     import mujoco
 
-    from torch_lpmppi.models.mujoco import _forward_mujoco_warning, gym_make
+    from torch_lpmppi.models.gym_env import _forward_mujoco_warning, gym_make
 
     monkeypatch.chdir(tmp_path)
     m = MujocoModel("HalfCheetah-v5", num_threads=1)
@@ -201,3 +201,23 @@ def test_making_half_cheetah_prints_no_upstream_deprecation_and_writes_no_log(tm
     # Any other MuJoCo warning reaches the user as a Python warning.
     with pytest.warns(RuntimeWarning, match="MuJoCo: something else"):
         _forward_mujoco_warning("something else went wrong")
+
+
+def test_each_reward_family_is_the_class_gymnasium_registers_for_its_id():
+    """The families' ids and exact classes agree with Gymnasium's registry, and terms_for picks
+    the family of a made env with Gymnasium's default weights."""
+    import gymnasium
+
+    from torch_lpmppi.models.gym_env import gym_make
+    from torch_lpmppi.models.mujoco import terms_for
+    from torch_lpmppi.models.mujoco.rewards import FAMILIES
+
+    assert SUPPORTED_ENVS == tuple(f.env_id for f in FAMILIES)
+    for family in FAMILIES:
+        module, name = gymnasium.spec(family.env_id).entry_point.split(":")
+        assert (module, name) == (f"gymnasium.envs.mujoco.{family.env_class[0]}", family.env_class[1])
+        env = gym_make(family.env_id)
+        terms = terms_for(env)
+        assert type(terms) is family
+        assert terms.ctrl_cost_weight == env.unwrapped._ctrl_cost_weight
+        env.close()
