@@ -1,6 +1,7 @@
-- - learning_starts
-  - 10000
-- - n_timesteps
-  - 1000000.0
-- - policy
-  - MlpPolicy
+!!python/object/apply:collections.OrderedDict
+- - - learning_starts
+    - 10000
+  - - n_timesteps
+    - 1000000.0
+  - - policy
+    - MlpPolicy
