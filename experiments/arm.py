@@ -17,134 +17,19 @@ the terminal cost is ``w_terminal * |p_ee - goal|``.
 from __future__ import annotations
 
 import argparse
-import math
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 
 import torch_lpmppi as lp
+from experiments.tasks.arm import (PANDA_DH, PANDA_Q_MAX, PANDA_Q_MIN, PANDA_QD_MAX, PANDA_Q_READY, PANDA_URDF,
+                                   ArmConfig, ArmReach, dh_forward_kinematics, load_panda_chain)
 
 __all__ = [
     "PANDA_URDF", "PANDA_DH", "PANDA_Q_MIN", "PANDA_Q_MAX", "PANDA_QD_MAX", "PANDA_Q_READY",
     "dh_forward_kinematics", "load_panda_chain", "ArmReach", "ArmConfig", "run_reaching", "main",
 ]
-
-PANDA_URDF = Path(lp.models.__file__).resolve().parent / "assets" / "panda_arm.urdf"
-
-#: Modified (Craig) DH parameters ``(a, d, alpha)`` of joints 1-7 and the flange (Franka docs).
-PANDA_DH = [
-    (0.0, 0.333, 0.0), (0.0, 0.0, -math.pi / 2), (0.0, 0.316, math.pi / 2), (0.0825, 0.0, math.pi / 2),
-    (-0.0825, 0.384, -math.pi / 2), (0.0, 0.0, math.pi / 2), (0.088, 0.0, math.pi / 2),
-]
-PANDA_FLANGE_D = 0.107
-PANDA_Q_MIN = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
-PANDA_Q_MAX = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]
-PANDA_QD_MAX = [2.1750, 2.1750, 2.1750, 2.1750, 2.61, 2.61, 2.61]
-#: A comfortable start configuration (Franka's "ready" pose).
-PANDA_Q_READY = [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
-
-
-def dh_forward_kinematics(q: np.ndarray) -> np.ndarray:
-    """Flange positions ``(M, 3)`` of joint angles ``q: (M, 7)`` by the modified-DH product (numpy).
-
-    ``T = prod_i Rx(alpha_i) Tx(a_i) Rz(q_i) Tz(d_i)``, then ``Tz(0.107)`` for the flange: an
-    independent reference for the URDF chain.
-    """
-    q = np.atleast_2d(np.asarray(q, dtype=np.float64))
-    out = np.empty((q.shape[0], 3))
-    for m in range(q.shape[0]):
-        T = np.eye(4)
-        for (a, d, alpha), th in zip(PANDA_DH, q[m]):
-            ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(th), math.sin(th)
-            A = np.array([
-                [ct, -st, 0.0, a],
-                [st * ca, ct * ca, -sa, -d * sa],
-                [st * sa, ct * sa, ca, d * ca],
-                [0.0, 0.0, 0.0, 1.0],
-            ])
-            T = T @ A
-        out[m] = (T @ np.array([0.0, 0.0, PANDA_FLANGE_D, 1.0]))[:3]
-    return out
-
-
-def load_panda_chain(dtype=torch.float32, device=None):
-    """The Panda as a ``pytorch_kinematics.SerialChain`` from ``panda_link0`` to the flange ``panda_link8``."""
-    import pytorch_kinematics as pk
-
-    chain = pk.build_serial_chain_from_urdf(PANDA_URDF.read_text(), "panda_link8", "panda_link0")
-    return chain.to(dtype=dtype, device=device)
-
-
-@dataclass
-class ArmConfig:
-    """Reaching task settings."""
-
-    dt: float = 0.05
-    """Control period and integration step [s]."""
-    horizon: int = 20
-    w_dist: float = 10.0
-    """Weight of the end-effector distance [1/m] per step."""
-    w_terminal: float = 50.0
-    w_limit: float = 1000.0
-    """Weight of the squared joint-limit violation [1/rad^2]."""
-    w_u: float = 0.01
-    """Weight of the squared joint velocity."""
-
-    def __post_init__(self):
-        if not (math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"dt must be finite and > 0, got {self.dt!r}")
-        if self.horizon < 2:
-            raise ValueError(f"horizon must be >= 2, got {self.horizon!r}")
-
-
-class ArmReach:
-    """Dynamics and costs of the batched reaching task (module docstring)."""
-
-    nu = 7
-
-    def __init__(self, config: ArmConfig | None = None, dtype=torch.float32, device=None):
-        self.config = ArmConfig() if config is None else config
-        self.chain = load_panda_chain(dtype, device)
-        kw = dict(dtype=dtype, device=device)
-        self.q_min = torch.tensor(PANDA_Q_MIN, **kw)
-        self.q_max = torch.tensor(PANDA_Q_MAX, **kw)
-        self.qd_max = torch.tensor(PANDA_QD_MAX, **kw)
-
-    def ee_position(self, q: torch.Tensor) -> torch.Tensor:
-        """Flange position ``(M, 3)`` of ``q: (M, 7)``."""
-        return self.chain.forward_kinematics(q).get_matrix()[:, :3, 3]
-
-    def dynamics(self, x: dict, u: torch.Tensor) -> dict:
-        """``{"q": (M, 7), "goal": (M, 3)}, u: (M, 7) -> same structure`` (``q + dt u``)."""
-        return {"q": x["q"] + self.config.dt * u, "goal": x["goal"]}
-
-    def distance(self, x: dict) -> torch.Tensor:
-        """End-effector distance to the goal ``(M,)``."""
-        return (self.ee_position(x["q"]) - x["goal"]).norm(dim=1)
-
-    def running_cost(self, x: dict, u: torch.Tensor) -> torch.Tensor:
-        """``(M,)``: distance, joint-limit violation and control effort."""
-        c = self.config
-        q = x["q"]
-        violation = torch.relu(q - self.q_max) + torch.relu(self.q_min - q)
-        return c.w_dist * self.distance(x) + c.w_limit * (violation**2).sum(dim=1) + c.w_u * (u**2).sum(dim=1)
-
-    def terminal_cost(self, x: dict) -> torch.Tensor:
-        """``(M,)``: weighted final distance."""
-        return self.config.w_terminal * self.distance(x)
-
-    def random_goals(self, num: int, seed: int) -> torch.Tensor:
-        """Reachable goals ``(num, 3)``: flange positions of random configurations inside the limits
-        (within 0.35 rad of the ready pose, so that goals lie in front of the robot)."""
-        g = torch.Generator().manual_seed(int(seed))
-        ready = torch.tensor(PANDA_Q_READY, dtype=torch.float64)
-        q = ready + (torch.rand(num, 7, generator=g, dtype=torch.float64) * 2 - 1) * 0.7
-        q = torch.minimum(torch.maximum(q, self.q_min.double()), self.q_max.double())
-        return self.ee_position(q.to(self.q_min.dtype))
-
 
 #: Hand-tuned on 8 arms x 60 steps, N = 64, seed 0 (7-8 settings each; sigma in rad/s).
 DEFAULT_ARM_PARAMS = {
@@ -153,10 +38,10 @@ DEFAULT_ARM_PARAMS = {
 }
 
 
-def _build(method: str, params: dict, task: ArmReach, num_samples: int, batch_size: int, seed: int) -> lp.MPPI:
-    # TEMPORARY: to be replaced by experiments.methods.build_controller.
+def _build(method: str, params: dict, task: ArmReach, num_samples: int, batch_size: int, seed: int,
+           horizon: int) -> lp.MPPI:
     c = task.config
-    kw = dict(nu=7, horizon=c.horizon, num_samples=num_samples, temperature=params["temperature"],
+    kw = dict(nu=7, horizon=horizon, num_samples=num_samples, temperature=params["temperature"],
               u_min=(-task.qd_max).tolist(), u_max=task.qd_max.tolist(), batch_size=batch_size, seed=seed,
               terminal_cost=task.terminal_cost)
     if method == "MPPI":
@@ -168,7 +53,7 @@ def _build(method: str, params: dict, task: ArmReach, num_samples: int, batch_si
 
 
 def run_reaching(method: str, params: dict | None = None, *, arms: int = 8, steps: int = 60, num_samples: int = 64,
-                 seed: int = 0, config: ArmConfig | None = None, progress: bool = False) -> dict:
+                 seed: int = 0, config: ArmConfig | None = None, horizon: int = 20, progress: bool = False) -> dict:
     """Reach ``arms`` random goals at once; return per-arm final distances and MSSD of the controls.
 
     Returns
@@ -183,7 +68,7 @@ def run_reaching(method: str, params: dict | None = None, *, arms: int = 8, step
         raise ValueError(f"steps must be an integer >= 3, got {steps!r}")
     task = ArmReach(config)
     params = DEFAULT_ARM_PARAMS[method] if params is None else params
-    ctrl = _build(method, params, task, num_samples, arms, seed)
+    ctrl = _build(method, params, task, num_samples, arms, seed, horizon)
     goals = task.random_goals(arms, seed + 1)
     q = torch.tensor(PANDA_Q_READY).expand(arms, 7).clone()
     qs, us, dists, plan_s = [q.clone()], [], [], []

@@ -1,11 +1,14 @@
-"""Command line: ``python -m experiments run|report|list``.
+"""Command line: ``python -m experiments run STUDY|report|list``.
 
 Examples::
 
     python -m experiments run gym --preset smoke --env Pendulum-torch
     python -m experiments run gym --preset paper --workers 8 --storage postgresql://user@host/db
+    python -m experiments run gym --preset paper --tune-trials 60 --horizons 5 10 15 30
     python -m experiments run overhead --preset paper --out results/overhead
     python -m experiments report results/gym-paper
+
+Every study's options are derived from its config dataclass (``run STUDY --help``).
 """
 
 from __future__ import annotations
@@ -13,6 +16,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+
+from experiments.config import add_config_arguments, cli_overrides
 
 __all__ = ["main", "parser"]
 
@@ -28,6 +33,7 @@ def _override(text: str):
 
 
 def parser() -> argparse.ArgumentParser:
+    """The argument parser; ``run STUDY`` has one option per field of the study's config."""
     from experiments.studies import STUDIES
 
     p = argparse.ArgumentParser(prog="python -m experiments", description=__doc__,
@@ -39,46 +45,59 @@ def parser() -> argparse.ArgumentParser:
         description="Run a study, or resume it: finished trials on the storage are kept and never redone. "
                     "Several machines can work on one study by running the same command with the same --storage.",
     )
-    run.add_argument("study", choices=list(STUDIES), help="gym: tune + H x N grid; smoothness: MSSD/MSGFD at one cell; "
-                                                         "overhead: planning time relative to MPPI")
-    run.add_argument("--preset", default="smoke", choices=["smoke", "paper"],
-                     help="smoke: CI-sized; paper: the paper's budget (default: smoke)")
-    run.add_argument("--env", nargs="+", metavar="ENV", help="env ids replacing the preset's (e.g. Ant-v5 Pendulum-torch)")
-    run.add_argument("--method", nargs="+", metavar="METHOD", help="methods replacing the preset's")
-    run.add_argument("--storage", metavar="URL", help="SQLAlchemy URL of the Optuna storage "
-                                                      "(default: sqlite:///<out>/optuna.db)")
-    run.add_argument("--workers", type=int, default=1, metavar="K", help="local worker processes (default 1)")
-    run.add_argument("--out", metavar="DIR", help="results folder (default results/<study>-<preset>)")
-    run.add_argument("--set", dest="overrides", type=_override, action="append", default=[], metavar="KEY=VALUE",
-                     help="override a config field; VALUE is JSON (e.g. --set tune_trials=20 --set 'horizons=[5,10]')")
-    run.add_argument("--fail-running", action="store_true",
-                     help="on resume, fail the RUNNING trials of a killed run at once instead of after the heartbeat "
-                          "grace period (only when no other worker uses the storage)")
-    run.add_argument("--no-progress", action="store_true", help="no progress bars")
+    studies = run.add_subparsers(dest="study", required=True, metavar="STUDY")
+    for name, study in STUDIES.items():
+        r = studies.add_parser(name, help=study.about, description=study.about,
+                               formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        r.add_argument("--preset", default="smoke", choices=list(study.Config.PRESETS),
+                       help="smoke: CI-sized; paper: the paper's budget")
+        fields = study.Config.field_names()
+        if study.takes_envs():
+            r.add_argument("--env", nargs="+", metavar="ENV", default=None,
+                           help="task names replacing the preset's (python -m experiments list)")
+        if "methods" in fields:
+            r.add_argument("--method", nargs="+", metavar="METHOD", default=None, help="methods replacing the preset's")
+        r.add_argument("--storage", metavar="URL", default=None,
+                       help="SQLAlchemy URL of the Optuna storage (None: sqlite:///<out>/optuna.db)")
+        r.add_argument("--workers", type=int, default=1, metavar="K",
+                       help="local worker processes" + (f" (at most {study.max_workers})" if study.max_workers else ""))
+        r.add_argument("--out", metavar="DIR", default=None, help="results folder (None: results/<study>-<preset>)")
+        r.add_argument("--set", dest="overrides", type=_override, action="append", default=[], metavar="KEY=VALUE",
+                       help="override a config field; VALUE is JSON (e.g. --set tune_trials=20 --set 'horizons=[5,10]')")
+        r.add_argument("--fail-running", action="store_true",
+                       help="on resume, fail the RUNNING trials of a killed run at once instead of after the heartbeat "
+                            "grace period (only when no other worker uses the storage)")
+        r.add_argument("--no-progress", action="store_true", help="no progress bars")
+        add_config_arguments(r, study.Config, skip=("envs", "methods"))
 
     rep = sub.add_parser("report", help="render figures and Markdown tables of results folders")
     rep.add_argument("results", help="a study's results folder, or a folder of them")
     rep.add_argument("--out", metavar="DIR", help="report folder (default <results>/report)")
 
-    sub.add_parser("list", help="list studies, presets, methods and envs")
+    sub.add_parser("list", help="list studies, presets, methods and tasks")
     return p
 
 
+def _list() -> None:
+    from experiments.methods import METHODS
+    from experiments.studies import STUDIES
+    from experiments.tasks import TASKS
+
+    for name, s in STUDIES.items():
+        print(f"study {name}: presets {list(s.Config.PRESETS)}; {s.about}")
+    for name, m in METHODS.items():
+        ranges = ", ".join(f"{p.name} [{p.low:g}, {p.high:g}]{' log' if p.log else ''}"
+                           f"{'' if p.tuned else ' (fixed ' + format(p.default, 'g') + ')'}" for p in m.params)
+        print(f"method {name}: {ranges}")
+    for t in TASKS.values():
+        print(f"env {t.name}: {t.kind}, dt={t.dt:g} s, {t.max_steps} steps{', batched' if t.batched else ''}; {t.about}")
+
+
 def main(argv=None) -> int:
+    """Entry point; returns the exit status (2 for a bad config, nothing written then)."""
     args = parser().parse_args(argv)
     if args.command == "list":
-        from experiments.envs import ENVS
-        from experiments.methods import METHODS
-        from experiments.studies import STUDIES
-
-        for name, cls in STUDIES.items():
-            print(f"study {name}: presets {list(cls.PRESETS)}")
-        for name, m in METHODS.items():
-            ranges = ", ".join(f"{p.name} [{p.low:g}, {p.high:g}]{' log' if p.log else ''}{'' if p.tuned else ' (fixed ' + format(p.default, 'g') + ')'}"
-                               for p in m.params)
-            print(f"method {name}: {ranges}")
-        for e in ENVS.values():
-            print(f"env {e.env_id}: {e.kind}, dt={e.dt:g} s, {e.max_steps} steps")
+        _list()
         return 0
     if args.command == "report":
         from experiments.report import render_report
@@ -88,16 +107,19 @@ def main(argv=None) -> int:
         return 0
 
     from experiments.runner import make_config, run_study
+    from experiments.studies import get_study
 
-    overrides = dict(args.overrides)
+    study = get_study(args.study)
+    overrides = {**dict(args.overrides), **cli_overrides(args, study.Config)}
+    envs, methods = getattr(args, "env", None), getattr(args, "method", None)
     try:
-        cfg = make_config(args.study, args.preset, args.env, args.method, overrides)  # validate before any work
+        cfg = make_config(args.study, args.preset, envs, methods, overrides)  # validate before any work
+        print(f"{args.study} ({args.preset}): budget {json.dumps(cfg.budget())}", file=sys.stderr)
+        out, table = run_study(args.study, args.preset, envs=envs, methods=methods, overrides=overrides,
+                               storage=args.storage, workers=args.workers, out=args.out,
+                               progress=not args.no_progress, fail_running=args.fail_running)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    print(f"{args.study} ({args.preset}): budget {json.dumps(cfg.budget())}", file=sys.stderr)
-    out, table = run_study(args.study, args.preset, envs=args.env, methods=args.method, overrides=overrides,
-                           storage=args.storage, workers=args.workers, out=args.out, progress=not args.no_progress,
-                           fail_running=args.fail_running)
     print(f"results in {out} ({len(table)} rows); render with: python -m experiments report {out}")
     return 0

@@ -26,7 +26,7 @@ import torch
 
 import torch_lpmppi as lp
 
-from .episode import EpisodeResult, run_episode
+from experiments.episode import Episode, run_episode
 
 
 @dataclass
@@ -75,7 +75,7 @@ def build(method: str, model, cfg: DemoConfig, seed: int) -> lp.MPPI:
     raise ValueError(f"method must be 'MPPI' or 'LP-MPPI', got {method!r}")
 
 
-def summarize(results: dict[str, list[EpisodeResult]]) -> list[dict]:
+def summarize(results: dict[str, list[Episode]]) -> list[dict]:
     """One row per method: return mean/std, MSSD, MSGFD and planning time (means over episodes)."""
     rows = []
     for method, eps in results.items():
@@ -101,7 +101,7 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def save_outputs(cfg: DemoConfig, results: dict[str, list[EpisodeResult]], dt: float) -> None:
+def save_outputs(cfg: DemoConfig, results: dict[str, list[Episode]], dt: float) -> None:
     os.makedirs(cfg.out, exist_ok=True)
     with open(os.path.join(cfg.out, "summary.csv"), "w", newline="") as f:
         w = csv.writer(f)
@@ -163,20 +163,21 @@ def main(argv=None) -> list[dict]:
     cfg = DemoConfig(env=a.env, episodes=a.episodes, steps=a.steps, num_samples=a.num_samples, horizon=a.horizon,
                      temperature=a.temperature, sigma=a.sigma, cutoff_hz=a.cutoff_hz, out=a.out)
     torch.set_num_threads(1)
-    from torch_lpmppi.models.mujoco import MujocoModel
+    from experiments.tasks.mujoco import MujocoTask
 
     t0 = time.perf_counter()
-    model = MujocoModel(cfg.env)
-    results: dict[str, list[EpisodeResult]] = {"MPPI": [], "LP-MPPI": []}
+    task = MujocoTask(cfg.env, num_threads=None)
+    model = task.model
+    results: dict[str, list[Episode]] = {"MPPI": [], "LP-MPPI": []}
     try:
         from tqdm.auto import tqdm
 
         jobs = [(m, s) for s in range(cfg.episodes) for m in results]
         for method, seed in tqdm(jobs, desc="episodes", disable=a.no_progress):
             ctrl = build(method, model, cfg, seed)
-            results[method].append(run_episode(cfg.env, ctrl, cfg.steps, seed, model=model, progress=not a.no_progress))
+            results[method].append(run_episode(task, ctrl, cfg.steps, seed, progress=not a.no_progress))
     finally:
-        model.close()
+        task.close()
     rows = summarize(results)
     save_outputs(cfg, results, model.dt)
     print(f"\n{cfg.env}: {cfg.episodes} episodes x {cfg.steps} steps, N={cfg.num_samples}, H={cfg.horizon}, "

@@ -20,7 +20,9 @@ URL), run the same plan:
   trial; the grid key is enqueued again). Finished trials are never lost.
 
 Plans are built in every worker process from ``(factory, args)`` where ``factory`` is an
-importable ``"module:function"`` returning a :class:`Plan`.
+importable ``"module:function"`` returning a :class:`Plan`. The engine knows nothing about
+planners or tasks: a search space is a mapping of names to Optuna distributions, an objective
+gets the drawn values as a flat ``{name: value}``.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 __all__ = ["TuneTask", "GridTask", "Plan", "open_storage", "run_plan", "run_worker", "prepare",
-           "key_string", "best_trial", "grid_trials", "default_storage_url"]
+           "key_string", "best_trial", "grid_trials", "complete_trials", "load_study", "default_storage_url"]
 
 
 def key_string(key: Mapping[str, Any]) -> str:
@@ -53,11 +55,16 @@ class TuneTask:
     Attributes
     ----------
     study_name : str
+        Name of the Optuna study on the storage.
     n_trials : int
-    space : {name: (kind, low, high, log)}
-        See :func:`experiments.methods.search_space`.
+        COMPLETE trials the study must reach, over all workers.
+    space : {name: optuna.distributions.BaseDistribution}
+        ``FloatDistribution``, ``IntDistribution`` or ``CategoricalDistribution`` per parameter;
+        each trial is ``study.ask(fixed_distributions=space)``.
     objective : ``params -> (value, user_attrs)``
+        ``params`` is the trial's ``{name: value}``; ``value`` must be finite (maximised).
     sampler_seed : int
+        Seed of the TPE sampler (mixed with the worker index and the trial count).
     startup_trials : int
         Random trials before TPE starts modelling.
     label : str
@@ -78,6 +85,17 @@ class GridTask:
     """Evaluate ``evaluate(key, storage) -> (value, user_attrs)`` once for every key.
 
     Runs after every :class:`TuneTask` of its plan is finished (it may read their best trials).
+
+    Attributes
+    ----------
+    study_name : str
+        Name of the Optuna study holding one trial per key.
+    keys : list of dict
+        JSON-able work items; each is evaluated once (identity: :func:`key_string`).
+    evaluate : ``(key, storage) -> (value, user_attrs)``
+        ``user_attrs`` (JSON-able) is stored as the trial's ``result``.
+    label : str
+        For progress bars.
     """
 
     study_name: str
@@ -88,6 +106,8 @@ class GridTask:
 
 @dataclass
 class Plan:
+    """Tuning studies (run first) and grid studies of one run."""
+
     tune: list[TuneTask] = field(default_factory=list)
     grid: list[GridTask] = field(default_factory=list)
 
@@ -192,10 +212,20 @@ def _worker_tag() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def _load_study(storage, name: str, sampler=None):
+def load_study(storage, name: str, sampler=None):
+    """``optuna.load_study`` of ``name`` on ``storage``."""
     import optuna
 
     return optuna.load_study(study_name=name, storage=storage, sampler=sampler)
+
+
+
+
+def complete_trials(storage, study_name: str) -> list:
+    """The COMPLETE trials of ``study_name``."""
+    from optuna.trial import TrialState
+
+    return load_study(storage, study_name).get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
 
 
 def prepare(plan: Plan, storage, fail_running: bool = False) -> None:
@@ -238,7 +268,7 @@ def best_trial(storage, study_name: str):
     """The COMPLETE trial with the largest value (lowest number on ties)."""
     from optuna.trial import TrialState
 
-    trials = _load_study(storage, study_name).get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    trials = load_study(storage, study_name).get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if not trials:
         raise ValueError(f"study {study_name!r} has no COMPLETE trial")
     return max(trials, key=lambda t: (t.value, -t.number))
@@ -249,7 +279,7 @@ def grid_trials(storage, study_name: str) -> dict[str, Any]:
     from optuna.trial import TrialState
 
     out = {}
-    for t in _load_study(storage, study_name).get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+    for t in load_study(storage, study_name).get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
         out.setdefault(t.user_attrs["key"], t)
     return out
 
@@ -278,14 +308,12 @@ def _run_tune_trial(task: TuneTask, storage, worker_index: int) -> bool:
     from optuna.exceptions import UpdateFinishedTrialError
     from optuna.trial import TrialState
 
-    from experiments.methods import suggest_params
-
-    base = _load_study(storage, task.study_name)
+    base = load_study(storage, task.study_name)
     n_existing = len(base.get_trials(deepcopy=False))
     seed = (task.sampler_seed * 1_000_003 + worker_index * 10_007 + n_existing) % (2**31)
     sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=task.startup_trials, constant_liar=True)
-    study = _load_study(storage, task.study_name, sampler=sampler)
-    trial = study.ask()
+    study = load_study(storage, task.study_name, sampler=sampler)
+    trial = study.ask(fixed_distributions=dict(task.space))
     with _Heartbeat(storage, trial._trial_id):
         trial.set_user_attr("worker", _worker_tag())
         ahead = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
@@ -294,7 +322,7 @@ def _run_tune_trial(task: TuneTask, storage, worker_index: int) -> bool:
             trial.set_user_attr("surplus", True)
             study.tell(trial, state=TrialState.FAIL)
             return False
-        params = suggest_params(trial, task.space)
+        params = dict(trial.params)
         try:
             value, attrs = task.objective(params)
             if not math.isfinite(value):
@@ -386,7 +414,7 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
             _check_parent(parent_pid)
             open_task, finished, done_total = None, True, 0
             for task in plan.tune:
-                st = _load_study(storage, task.study_name)
+                st = load_study(storage, task.study_name)
                 done, running = _tune_counts(st)
                 done_total += min(done, task.n_trials)
                 if done < task.n_trials:
@@ -403,12 +431,12 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
             else:  # others are running the last trials; fail them if their worker died
                 time.sleep(poll)
                 for task in plan.tune:
-                    optuna.storages.fail_stale_trials(_load_study(storage, task.study_name))
+                    optuna.storages.fail_stale_trials(load_study(storage, task.study_name))
 
     # -- grid ----------------------------------------------------------------------------------
     # All grid tasks at once: a worker takes the first claimable key of the first unfinished
     # task and only waits when every unfinished key is RUNNING elsewhere.
-    studies = {task.study_name: _load_study(storage, task.study_name) for task in plan.grid}
+    studies = {task.study_name: load_study(storage, task.study_name) for task in plan.grid}
     wanted = {task.study_name: {key_string(k) for k in task.keys} for task in plan.grid}
     finished: set[str] = set()
     with tqdm(total=sum(len(w) for w in wanted.values()), desc=f"evaluation [w{worker_index}]",

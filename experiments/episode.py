@@ -1,47 +1,68 @@
-"""One closed-loop episode: an MPPI-family controller plans with a :class:`MujocoModel` and acts
-in a separate, real Gymnasium environment."""
+"""The one closed-loop episode runner: any task, any MPPI-family controller, batched where the task allows.
+
+:func:`run_episodes` resets the controller and the task, then alternates ``u = controller(state)``
+and ``task.step(state, u)`` for up to ``steps`` steps, and returns one :class:`Episode` per row of
+the batch, with the smoothness metrics of :mod:`torch_lpmppi.metrics` (:func:`smoothness`).
+"""
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-import torch
 
 import torch_lpmppi as lp
 
-__all__ = ["EpisodeResult", "run_episode"]
+__all__ = ["Episode", "run_episodes", "run_episode", "smoothness"]
+
+
+def smoothness(actions) -> tuple[float, float]:
+    """``(MSSD with dt = 1, MSGFD)`` of an applied control signal ``(T, nu)``.
+
+    NaN where the signal is too short for the metric (MSSD needs 3 steps, MSGFD its window of 11).
+    """
+    a = np.asarray(actions, dtype=np.float64)
+    mssd = lp.metrics.mssd(a, dt=1.0) if len(a) >= 3 else math.nan
+    msgfd = lp.metrics.msgfd(a) if len(a) >= 11 else math.nan
+    return mssd, msgfd
 
 
 @dataclass
-class EpisodeResult:
-    """What one episode produced.
+class Episode:
+    """What one closed-loop episode produced.
 
     Attributes
     ----------
-    env_id : str
+    task : str
+        Task name.
     seed : int
-        Seed of ``env.reset`` and of ``controller.reset``.
+        Seed of the task's reset and of ``controller.reset`` (one seed for a whole batch).
+    run : int
+        Row of the batch this episode was (0 when unbatched).
     steps : int
-        Steps actually taken (fewer than asked if the episode terminated or was truncated).
+        Steps taken (fewer than asked if the episode ended: ``done``).
     total_return : float
-        Sum of the environment's rewards.
+        Sum of the rewards.
     rewards : (T,) float64
     actions : (T, nu) float64
-        Actions passed to ``env.step``.
+        Controls applied to the task.
     plan_ms : (T,) float64
-        Wall-clock time of each ``controller(state)`` call, in milliseconds.
+        Wall-clock time of each ``controller(state)`` call in milliseconds (the whole batch's call).
     mssd : float
-        Mean squared second difference of the actions (``lp.metrics.mssd`` with dt=1); NaN if T < 3.
+        Mean squared second difference of the actions (``lp.metrics.mssd`` with dt = 1); NaN if T < 3.
     msgfd : float
         Mean Savitzky-Golay filter deviation (``lp.metrics.msgfd``, window 11); NaN if T < 11.
     terminated : bool
-        Whether the episode ended by ``terminated`` (e.g. an unhealthy Ant).
+        Whether the task ended the episode with ``info["terminated"]`` (e.g. an unhealthy Ant).
+    info : dict of (T,) arrays
+        The task's per-step records (``Task.step``'s ``info``).
     """
 
-    env_id: str
+    task: str
     seed: int
+    run: int
     steps: int
     total_return: float
     rewards: np.ndarray
@@ -50,91 +71,89 @@ class EpisodeResult:
     mssd: float
     msgfd: float
     terminated: bool
+    info: dict = field(default_factory=dict)
 
 
-def _model_of(controller):
-    owner = getattr(controller, "model", None)
-    return owner if hasattr(owner, "get_state") else None
+def _check_steps(steps) -> int:
+    if isinstance(steps, bool) or not isinstance(steps, (int, float)) or not float(steps).is_integer() or steps < 1:
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
+    return int(steps)
 
 
-def run_episode(env_id: str, controller, steps: int, seed: int, model=None, progress: bool = False,
-                env_kwargs: dict | None = None) -> EpisodeResult:
-    """Run ``controller`` for up to ``steps`` steps in a fresh ``env_id`` environment.
+def run_episodes(task, controller, steps: int, seed: int, batch: int = 1, progress: bool = False) -> list[Episode]:
+    """Run ``batch`` episodes of ``task`` together with one controller.
 
     Parameters
     ----------
-    env_id : str
-        Gymnasium id; must equal ``model.env_id``.
-    controller : lp.MPPI
-        Built with ``model=MujocoModel(env_id, ...)`` and ``batch_size=1``; it receives the
-        full physics state ``(1, nstate)`` (float64 tensor) each step and returns ``(1, nu)``.
-        ``controller.reset(seed)`` is called first.
+    task : experiments.tasks.Task
+    controller : torch_lpmppi.MPPI
+        Built on ``task.controller_kwargs()`` with ``batch_size = batch``; it receives the task's
+        state each step and returns ``(batch, nu)``. ``controller.reset(seed)`` is called first.
     steps : int
-        Maximum number of environment steps (>= 1).
+        Maximum number of control steps (>= 1).
     seed : int
-        Seed of the environment reset and of the controller.
-    model : MujocoModel, optional
-        The planner's model; default: the one the controller was built with. The real
-        environment is ``model.make_env(**env_kwargs)``, a separate instance.
+        Seed of the task's start states and of the controller.
+    batch : int
+        Episodes stepped together (1 for an unbatched task).
     progress : bool
         Show a tqdm progress bar.
-    env_kwargs : dict, optional
-        Extra keyword arguments of the real environment (e.g. ``render_mode``).
-    """
-    if isinstance(steps, bool) or not float(steps).is_integer() or int(steps) < 1:
-        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
-    steps = int(steps)
-    if model is None:
-        model = _model_of(controller)
-        if model is None:
-            raise ValueError("model must be given (a MujocoModel) when the controller was not built with model=MujocoModel(...)")
-    if model.env_id != env_id:
-        raise ValueError(f"env_id={env_id!r} differs from the model's env_id={model.env_id!r}")
-    if getattr(controller, "batch_size", 1) != 1:
-        raise ValueError(f"controller.batch_size must be 1 for an episode, got {controller.batch_size}")
 
-    env = model.make_env(**(env_kwargs or {}))
+    Returns
+    -------
+    list of Episode
+        One per batch row. A row that is ``done`` stops recording; the loop ends when all are.
+    """
+    steps = _check_steps(steps)
+    batch = task.check_batch(batch)
+    if getattr(controller, "batch_size", batch) != batch:
+        raise ValueError(f"controller.batch_size must equal batch={batch}, got {controller.batch_size}")
     controller.reset(seed)
-    env.reset(seed=seed)
-    rewards, actions, plan_ms = [], [], []
-    terminated = False
+    state = task.reset(batch, seed)
+    rewards, actions, plan_ms, infos = [], [], [], []
+    length = np.full(batch, steps)
+    done = np.zeros(batch, dtype=bool)
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=steps, desc=f"{env_id} seed={seed}", leave=False)
+        bar = tqdm(total=steps, desc=f"{task.name} seed={seed}", leave=False)
     try:
-        for _ in range(steps):
-            state = torch.from_numpy(model.get_state(env))[None]
+        for t in range(steps):
             t0 = time.perf_counter()
             u = controller(state)
             plan_ms.append((time.perf_counter() - t0) * 1e3)
-            a = u[0].detach().to("cpu", torch.float64).numpy().copy()
-            _, r, term, trunc, _ = env.step(a)
-            rewards.append(float(r))
-            actions.append(a)
+            state, r, d, info = task.step(state, u)
+            rewards.append(np.asarray(r, dtype=np.float64))
+            actions.append(u.detach().to("cpu").double().numpy().reshape(batch, -1))
+            infos.append(info)
+            newly = np.asarray(d, dtype=bool) & ~done
+            length[newly] = t + 1
+            done |= newly
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(ret=f"{sum(rewards):.1f}", ms=f"{plan_ms[-1]:.0f}")
-            if term or trunc:
-                terminated = bool(term)
+                bar.set_postfix(ret=f"{float(np.sum(rewards, axis=0).mean()):.1f}", ms=f"{plan_ms[-1]:.0f}")
+            if done.all():
                 break
     finally:
         if bar is not None:
             bar.close()
-        env.close()
+    R = np.stack(rewards)  # (T, batch)
+    A = np.stack(actions)  # (T, batch, nu)
+    ms = np.asarray(plan_ms, dtype=np.float64)
+    keys = infos[0].keys() if infos else ()
+    out = []
+    for b in range(batch):
+        n = int(length[b])
+        a = np.ascontiguousarray(A[:n, b])
+        r = np.ascontiguousarray(R[:n, b])
+        info = {k: np.asarray([np.asarray(i[k])[b] for i in infos[:n]]) for k in keys}
+        mssd, msgfd = smoothness(a)
+        out.append(Episode(task=task.name, seed=int(seed), run=b, steps=n, total_return=float(np.sum(r)),
+                           rewards=r, actions=a, plan_ms=ms[:n], mssd=mssd, msgfd=msgfd,
+                           terminated=bool(info["terminated"].any()) if "terminated" in info else False, info=info))
+    return out
 
-    acts = np.asarray(actions, dtype=np.float64).reshape(len(actions), model.nu)
-    t = len(rewards)
-    return EpisodeResult(
-        env_id=env_id,
-        seed=int(seed),
-        steps=t,
-        total_return=float(np.sum(rewards)),
-        rewards=np.asarray(rewards, dtype=np.float64),
-        actions=acts,
-        plan_ms=np.asarray(plan_ms, dtype=np.float64),
-        mssd=lp.metrics.mssd(acts, dt=1.0) if t >= 3 else float("nan"),
-        msgfd=lp.metrics.msgfd(acts) if t >= 11 else float("nan"),
-        terminated=terminated,
-    )
+
+def run_episode(task, controller, steps: int, seed: int, progress: bool = False) -> Episode:
+    """One episode (``batch = 1``) of :func:`run_episodes`."""
+    return run_episodes(task, controller, steps, seed, 1, progress)[0]

@@ -21,33 +21,56 @@ import torch
 from tqdm.auto import tqdm
 
 import torch_lpmppi as lp
+from experiments.episode import run_episode
+from experiments.tasks.pendulum import PendulumTask
 
 
 def pendulum_cost(init: str, num_samples: int, cutoff_hz: float, seed: int, steps: int = 100) -> float:
-    """Mean cost per step of a 100-step swing-up from hanging down (H=30, sigma=1, order 2)."""
-    pend = lp.models.Pendulum()
-    ctrl = lp.LPMPPI(pend.dynamics, pend.cost, sigma=1.0, cutoff_hz=cutoff_hz, order=2, dt=pend.dt, init=init,
-                     nu=1, horizon=30, num_samples=num_samples, u_min=-2.0, u_max=2.0, seed=seed)
-    x = torch.tensor([[math.pi, 0.0]])
-    total = 0.0
-    for _ in range(steps):
-        u = ctrl(x)
-        total += float(pend.cost(x, u))
-        x = pend.dynamics(x, u)
-    return total / steps
+    """Mean cost per step of a ``steps``-step swing-up from hanging down (H=30, sigma=1, order 2).
+
+    Parameters
+    ----------
+    init : {"zero", "stationary"}
+        The low-pass filter's initial state.
+    num_samples : int
+        N.
+    cutoff_hz : float
+        Butterworth cutoff.
+    seed : int
+        Controller seed.
+    steps : int
+        Control steps.
+    """
+    task = PendulumTask(start=(math.pi, 0.0))
+    ctrl = lp.LPMPPI(**task.controller_kwargs(), sigma=1.0, cutoff_hz=cutoff_hz, order=2, dt=task.dt, init=init,
+                     nu=1, horizon=30, num_samples=num_samples, u_min=task.u_min, u_max=task.u_max, seed=seed)
+    return -run_episode(task, ctrl, steps, seed).total_return / steps
 
 
-def cheetah_return(init: str | None, cutoff_hz: float, seed: int, steps: int, model) -> float:
-    """Return of one HalfCheetah-v5 episode (N=50, H=20, temperature 0.3, sigma 0.8, order 2)."""
-    from experiments.episode import run_episode
+def cheetah_return(init: str | None, cutoff_hz: float, seed: int, steps: int, task) -> float:
+    """Return of one HalfCheetah-v5 episode (N=50, H=20, temperature 0.3, sigma 0.8, order 2).
 
-    sampler = lp.White(0.8) if init is None else lp.LowPass(0.8, cutoff_hz, 2, model.dt, init=init)
-    ctrl = lp.MPPI(model=model, sampler=sampler, nu=model.nu, horizon=20, num_samples=50, temperature=0.3,
-                   u_min=model.u_low, u_max=model.u_high, seed=seed)
-    return run_episode("HalfCheetah-v5", ctrl, steps, seed, model=model).total_return
+    Parameters
+    ----------
+    init : {"zero", "stationary"} or None
+        The low-pass filter's initial state; None: MPPI (white noise).
+    cutoff_hz : float
+        Butterworth cutoff (unused for MPPI).
+    seed : int
+        Episode and controller seed.
+    steps : int
+        Control steps.
+    task : experiments.tasks.mujoco.MujocoTask
+        The HalfCheetah-v5 task.
+    """
+    sampler = lp.White(0.8) if init is None else lp.LowPass(0.8, cutoff_hz, 2, task.dt, init=init)
+    ctrl = lp.MPPI(**task.controller_kwargs(), sampler=sampler, nu=task.nu, horizon=20, num_samples=50,
+                   temperature=0.3, u_min=task.u_min, u_max=task.u_max, seed=seed)
+    return run_episode(task, ctrl, steps, seed).total_return
 
 
 def main(argv=None):
+    """Print the comparison table (see the module docstring)."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--pendulum-seeds", type=int, default=8)
     p.add_argument("--cheetah-seeds", type=int, default=3)
@@ -61,13 +84,13 @@ def main(argv=None):
             print(f"| pendulum, cost/step (lower is better), {args.pendulum_seeds} seeds | N={n}, cutoff {fc:g} Hz | "
                   f"{np.mean(res['zero']):.3f} | {np.mean(res['stationary']):.3f} |", flush=True)
     if args.cheetah_seeds > 0:
-        from torch_lpmppi.models.mujoco import MujocoModel
+        from experiments.tasks import make_task
 
-        model = MujocoModel("HalfCheetah-v5", num_threads=1)
+        task = make_task("HalfCheetah-v5", mujoco_threads=1)
         seeds = range(args.cheetah_seeds)
-        mppi = [cheetah_return(None, 0.0, s, args.cheetah_steps, model) for s in tqdm(seeds, desc="MPPI")]
+        mppi = [cheetah_return(None, 0.0, s, args.cheetah_steps, task) for s in tqdm(seeds, desc="MPPI")]
         for fc in (3.0, 5.0):
-            res = {init: [cheetah_return(init, fc, s, args.cheetah_steps, model) for s in tqdm(seeds, desc=f"{init} {fc:g} Hz")]
+            res = {init: [cheetah_return(init, fc, s, args.cheetah_steps, task) for s in tqdm(seeds, desc=f"{init} {fc:g} Hz")]
                    for init in ("zero", "stationary")}
             print(f"| HalfCheetah-v5 return (higher is better), {args.cheetah_seeds} seeds x {args.cheetah_steps} steps "
                   f"(MPPI: {np.mean(mppi):.1f} +- {np.std(mppi):.1f}) | cutoff {fc:g} Hz | "

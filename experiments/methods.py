@@ -19,13 +19,13 @@ override that is a list of ``[low, high]`` pairs, one per control, tunes it per 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 import torch_lpmppi as lp
 
-__all__ = ["ParamSpec", "MethodSpec", "Context", "METHODS", "METHOD_NAMES", "build_controller",
-           "resolve_params", "search_space", "adapt_params", "suggest_params", "unflatten_params", "normalize_range"]
+__all__ = ["ParamSpec", "MethodSpec", "Context", "METHODS", "METHOD_NAMES", "build_controller", "get_method",
+           "resolve_params", "search_space", "adapt_params", "unflatten_params", "normalize_range"]
 
 
 @dataclass(frozen=True)
@@ -205,22 +205,17 @@ class MethodSpec:
     Attributes
     ----------
     name : str
+        Registry name (``"LP-MPPI"``).
     factory : callable
-        ``factory(dynamics, running_cost, **params, **controller_kwargs) -> lp.MPPI``.
+        ``factory(dynamics, running_cost, *, dt, **params, **controller_kwargs) -> lp.MPPI``;
+        ``dt`` is the task's planner step.
     params : tuple of ParamSpec
-    needs_dt : bool
-        Pass ``dt=`` (the env's control period) to the factory.
-    rename : mapping
-        Parameter name -> factory keyword, when they differ.
-    description : str
+        The parameters, named as the factory's keywords.
     """
 
     name: str
     factory: Callable[..., lp.MPPI]
     params: tuple[ParamSpec, ...]
-    needs_dt: bool = True
-    rename: Mapping[str, str] = field(default_factory=dict)
-    description: str = ""
 
     def param(self, name: str) -> ParamSpec:
         for p in self.params:
@@ -229,8 +224,8 @@ class MethodSpec:
         raise ValueError(f"{self.name} has no parameter {name!r}; known: {[p.name for p in self.params]}")
 
 
-def _mppi(dynamics=None, running_cost=None, *, sigma, dt=None, **kw):
-    return lp.MPPI(dynamics, running_cost, sampler=lp.White(sigma, dt=1.0 if dt is None else dt), **kw)
+def _mppi(dynamics=None, running_cost=None, *, sigma, dt, **kw):
+    return lp.MPPI(dynamics, running_cost, sampler=lp.White(sigma, dt=dt), **kw)
 
 
 def _smppi(dynamics=None, running_cost=None, *, sigma, smoothness_weight, dt, dv_max=1e9, **kw):
@@ -249,31 +244,27 @@ _TEMPERATURE = ParamSpec("temperature", "float", 1e-3, 10.0, log=True, default=1
 METHODS: dict[str, MethodSpec] = {
     m.name: m
     for m in (
-        MethodSpec("MPPI", _mppi, (_SIGMA, _TEMPERATURE), description="white Gaussian perturbations"),
+        MethodSpec("MPPI", _mppi, (_SIGMA, _TEMPERATURE)),
         MethodSpec(
             "LP-MPPI", lp.LPMPPI,
             (_SIGMA,
              ParamSpec("cutoff_hz", "float", 0.1, 10.0, log=True, default=3.0, cap="cutoff_max"),
              ParamSpec("order", "int", 1, 10, default=2),
              _TEMPERATURE),
-            description="Butterworth low-pass filtered perturbations",
         ),
         MethodSpec(
             "ColoredMPPI", lp.ColoredMPPI,
             (_SIGMA, ParamSpec("beta", "float", 0.1, 10.0, default=1.0), _TEMPERATURE),
-            description="colored 1/f^beta perturbations",
         ),
         MethodSpec(
             "SMPPI", _smppi,
             (_SIGMA,  # of the control derivative, per second
              ParamSpec("smoothness_weight", "float", 1e-3, 10.0, log=True, default=1.0),
              _TEMPERATURE),
-            description="perturbed control derivative (input lifting) + smoothness cost; sigma is the derivative's",
         ),
         MethodSpec(
             "SCP-MPPI", lp.SCPMPPI,
             (_SIGMA, ParamSpec("num_knots", "int", 4, 1000, default=4, cap="horizon_minus_1"), _TEMPERATURE),
-            description="perturbations through cubic-spline knots",
         ),
     )
 }
@@ -317,15 +308,18 @@ def adapt_params(method: str, params: Mapping[str, Any], ctx: Context) -> dict[s
 
 
 def search_space(method: str, ctx: Context, *, tune_temperature: bool = False,
-                 overrides: Mapping[str, Any] | None = None) -> dict[str, tuple[str, float, float, bool]]:
-    """The tuned parameters of ``method``: ``{name: (kind, low, high, log)}`` resolved for ``ctx``.
+                 overrides: Mapping[str, Any] | None = None) -> dict:
+    """The tuned parameters of ``method`` as Optuna distributions resolved for ``ctx``:
+    ``{name: FloatDistribution | IntDistribution}``.
 
     ``overrides`` replace nominal ranges (``{"cutoff_hz": (0.5, 5.0)}``); a high bound above a
     cap (e.g. cutoff at or above 0.95 x Nyquist) raises ValueError. For a ``per_control``
     parameter an override may be a list of ranges, one per control dimension
     (``{"sigma": [(0.02, 0.5), (0.5, 8.0)]}``): it is searched as ``sigma[0]``, ``sigma[1]``, ...
-    and :func:`suggest_params` / :func:`unflatten_params` put the draws back into a list.
+    and :func:`unflatten_params` puts the draws back into a list.
     """
+    from optuna.distributions import FloatDistribution, IntDistribution
+
     spec = get_method(method)
     overrides = {k: normalize_range(k, v) for k, v in dict(overrides or {}).items()}
     unknown = set(overrides) - {p.name for p in spec.params}
@@ -346,7 +340,8 @@ def search_space(method: str, ctx: Context, *, tune_temperature: bool = False,
             lo, hi = p.bounds(ctx, lo, hi)
             if p.log and lo <= 0:
                 raise ValueError(f"{name} is searched on a log scale; its low bound must be > 0, got {lo:g}")
-            space[name] = (p.kind, lo, hi, p.log)
+            space[name] = IntDistribution(int(lo), int(hi), log=p.log) if p.kind == "int" else \
+                FloatDistribution(lo, hi, log=p.log)
     return space
 
 
@@ -375,18 +370,6 @@ def unflatten_params(flat: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def suggest_params(trial, space: Mapping[str, tuple[str, float, float, bool]]) -> dict[str, Any]:
-    """Draw one value per entry of ``space`` from an Optuna ``trial`` (per-control entries
-    ``name[i]`` are returned as one list ``name``)."""
-    out = {}
-    for name, (kind, lo, hi, log) in space.items():
-        if kind == "int":
-            out[name] = trial.suggest_int(name, int(lo), int(hi), log=log)
-        else:
-            out[name] = trial.suggest_float(name, lo, hi, log=log)
-    return unflatten_params(out)
-
-
 def build_controller(method: str, params: Mapping[str, Any] | None = None, *, model=None, dynamics=None,
                      running_cost=None, nu: int, horizon: int, num_samples: int, dt: float, u_min, u_max,
                      batch_size: int = 1, seed: int = 0, **extra) -> lp.MPPI:
@@ -409,10 +392,8 @@ def build_controller(method: str, params: Mapping[str, Any] | None = None, *, mo
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
     ctx = Context(float(dt), int(horizon))
-    values = resolve_params(method, params, ctx)
-    kw = {spec.rename.get(k, k): v for k, v in values.items()}
-    if spec.needs_dt:
-        kw["dt"] = float(dt)
+    kw = resolve_params(method, params, ctx)
+    kw["dt"] = float(dt)
     if model is not None:
         kw["model"] = model
     return spec.factory(dynamics, running_cost, nu=nu, horizon=horizon, num_samples=num_samples,

@@ -36,11 +36,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 import torch_lpmppi as lp
-from torch_lpmppi.models import CarParams, OvalTrack, SingleTrackCar
-from torch_lpmppi.models.track import wrap_angle
+from experiments.tasks.racing import REAL_TIRE_MISMATCH, RacingConfig, RacingTask
+from torch_lpmppi.models import OvalTrack
 
 __all__ = [
     "RacingConfig", "RacingTask", "racing_trial", "DEFAULT_PARAMS", "METHOD_NAMES",
@@ -49,9 +48,6 @@ __all__ = [
 ]
 
 METHOD_NAMES = ("MPPI", "LP-MPPI", "ColoredMPPI", "SCP-MPPI", "SMPPI")
-
-#: Model mismatch of the simulated car: friction x0.9, Magic-Formula stiffness x1.15, shape x0.95.
-REAL_TIRE_MISMATCH = dict(mu_scale=0.9, b_scale=1.15, c_scale=0.95)
 
 #: Fixed, hand-tuned per-method parameters (sigma per control: steering [rad], acceleration [m/s^2];
 #: for SMPPI sigma is on the control *derivative*, per second). Chosen by hand among 2-7 settings per
@@ -63,99 +59,17 @@ DEFAULT_PARAMS: dict[str, dict] = {
     "SCP-MPPI": dict(temperature=0.5, sigma=[0.1, 2.0], num_knots=8),
     "SMPPI": dict(temperature=0.5, sigma=[2.0, 40.0], smoothness_weight=0.01),
 }
-
-
-@dataclass
-class RacingConfig:
-    """Settings of the racing task (defaults: the paper's)."""
-
-    horizon: int = 30
-    """Planning horizon H [steps]."""
-    plan_dt: float = 0.05
-    """Planner step [s]."""
-    plan_substeps: int = 5
-    """Euler sub-steps per planner step."""
-    control_hz: float = 30.0
-    """Rate at which the simulated car receives a new control [Hz]."""
-    sim_substep: float = 0.005
-    """Largest Euler sub-step of the simulated car [s]."""
-    track_length: float = 14.2
-    track_radius: float = 1.5
-    track_width: float = 1.0
-    start_jitter_m: float = 0.05
-    """Runs start at s = 0 with a uniform lateral offset in [-start_jitter_m, start_jitter_m], at rest."""
-    tire_mismatch: dict = field(default_factory=lambda: dict(REAL_TIRE_MISMATCH))
-    """Scales of the simulated car's tires relative to the planner's (``CarParams.with_tires``)."""
-
-    def __post_init__(self):
-        if self.horizon < 2:
-            raise ValueError(f"horizon must be >= 2, got {self.horizon!r}")
-        for name in ("plan_dt", "control_hz", "sim_substep"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        if not 0 <= self.start_jitter_m < self.track_width / 2:
-            raise ValueError(f"start_jitter_m must lie in [0, track_width/2), got {self.start_jitter_m!r}")
-
-
-class RacingTask:
-    """Planner model, simulated car, track and the paper's running cost."""
-
-    def __init__(self, config: RacingConfig | None = None, dtype: torch.dtype = torch.float32):
-        self.config = cfg = RacingConfig() if config is None else config
-        self.dtype = dtype
-        self.track = OvalTrack(cfg.track_length, cfg.track_radius, cfg.track_width)
-        self.planner_car = SingleTrackCar(CarParams(), dt=cfg.plan_dt, substeps=cfg.plan_substeps)
-        self.control_dt = 1.0 / cfg.control_hz
-        self.sim_substeps = max(1, math.ceil(self.control_dt / cfg.sim_substep - 1e-9))
-        self.real_car = SingleTrackCar(CarParams().with_tires(**cfg.tire_mismatch), dt=self.control_dt, substeps=self.sim_substeps)
-        self._compiled = None
-
-    def planner_functions(self, compile: bool = False):
-        """``(dynamics, running_cost)`` for the planner; ``compile=True`` wraps both in
-        ``torch.compile(dynamic=True)`` (compiled once per task, ~30 s, then ~2-4x faster on CPU)."""
-        if not compile:
-            return self.planner_car.dynamics, self.cost
-        if self._compiled is None:
-            self._compiled = (torch.compile(self.planner_car.dynamics, dynamic=True), torch.compile(self.cost, dynamic=True))
-        return self._compiled
-
-    def frenet(self, x: torch.Tensor):
-        """``x: (M, 7)`` -> ``s, n, heading error, v_f`` each ``(M,)``."""
-        s, n, theta = self.track.to_frenet(x[:, 0], x[:, 1])
-        kappa = self.track.curvature(s)
-        dpsi = wrap_angle(x[:, 2] - theta)
-        v_f = (x[:, 3] * torch.cos(dpsi) - x[:, 4] * torch.sin(dpsi)) / (1.0 - n * kappa)
-        return s, n, dpsi, v_f
-
-    def cost(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        """The paper's running cost ``(M,)`` of the state ``x: (M, 7)`` (``u: (M, 2)`` unused)."""
-        _, n, dpsi, v_f = self.frenet(x)
-        half_w = self.track.width / 2
-        off_track = 100.0 * F.softplus(-100.0 * (half_w - n.abs()))
-        slip = 100.0 * torch.relu(self.planner_car.sideslip(x).abs() - 0.3)
-        return -v_f + off_track + slip + 2.0 * dpsi**2
-
-    def initial_state(self, runs: int, seed: int) -> torch.Tensor:
-        """Start states ``(runs, 7)``: at rest on the start line, heading along the track."""
-        g = torch.Generator().manual_seed(int(seed) + 7919)
-        n0 = (torch.rand(runs, generator=g, dtype=torch.float64) * 2 - 1) * self.config.start_jitter_m
-        s0 = torch.zeros(runs, dtype=torch.float64)
-        x, y = self.track.to_cartesian(s0, n0)
-        _, _, theta, _ = self.track.centerline(s0)
-        state = torch.zeros(runs, 7, dtype=torch.float64)
-        state[:, 0], state[:, 1], state[:, 2] = x, y, theta
-        return state.to(self.dtype)
+HORIZON = 30
 
 
 _TASKS: dict[str, RacingTask] = {}
 
 
-def _task(config: RacingConfig | None) -> RacingTask:
+def _task(config: RacingConfig | None, compile: bool = False) -> RacingTask:
     """One RacingTask per distinct configuration (so compiled planner functions are reused)."""
-    key = json.dumps(asdict(config if config is not None else RacingConfig()), sort_keys=True)
+    key = json.dumps(asdict(config if config is not None else RacingConfig()), sort_keys=True) + str(compile)
     if key not in _TASKS:
-        _TASKS[key] = RacingTask(config)
+        _TASKS[key] = RacingTask(config, compile=compile)
     return _TASKS[key]
 
 
@@ -201,15 +115,15 @@ def racing_trial(method: str, params: dict, num_samples: int, seed: int, duratio
         raise ValueError(f"duration_s must be finite and > 0, got {duration_s!r}")
     if isinstance(runs, bool) or int(runs) != runs or runs < 1:
         raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
-    task = _task(config)
+    task = _task(config, compile)
     cfg = task.config
     car = task.planner_car
-    dynamics, running_cost = task.planner_functions(compile)
+    dynamics, running_cost = task.planner_functions()
     if build_controller is None:
         from experiments.methods import build_controller as build
     else:
         build = build_controller
-    ctrl = build(method, params, dynamics=dynamics, running_cost=running_cost, nu=2, horizon=cfg.horizon,
+    ctrl = build(method, params, dynamics=dynamics, running_cost=running_cost, nu=2, horizon=HORIZON,
                  num_samples=num_samples, dt=cfg.plan_dt, u_min=car.u_min, u_max=car.u_max,
                  batch_size=runs, seed=seed)
     ctrl.reset(seed)
@@ -379,16 +293,19 @@ class TuneSettings:
 
 def search_space_for(method: str, tune_temperature: bool = False) -> dict:
     """The racing search space of ``method`` ``{name: (kind, low, high, log)}`` (H = 30, dt = 50 ms)."""
+    from optuna.distributions import IntDistribution
+
     from experiments.methods import Context, search_space
 
     cfg = RacingConfig()
-    return search_space(method, Context(cfg.plan_dt, cfg.horizon), tune_temperature=tune_temperature,
-                        overrides=SEARCH_SPACE.get(method, {}))
+    space = search_space(method, Context(cfg.plan_dt, HORIZON), tune_temperature=tune_temperature,
+                         overrides=SEARCH_SPACE.get(method, {}))
+    return {k: ("int" if isinstance(d, IntDistribution) else "float", d.low, d.high, d.log) for k, d in space.items()}
 
 
 def tune_study_name(settings: TuneSettings, method: str, num_samples: int) -> str:
     """Study name of (method, N): equal settings resume the same study (identity hash)."""
-    from experiments.studies.common import identity_hash
+    from experiments.config import identity_hash
 
     payload = dict(method=method, num_samples=int(num_samples), duration_s=float(settings.duration_s),
                    runs=int(settings.runs), seed=int(settings.seed), tune_temperature=bool(settings.tune_temperature),
@@ -411,7 +328,7 @@ def tuned_params(settings: TuneSettings, method: str, params: dict) -> dict:
 
 
 def _tune_objective(settings: TuneSettings, method: str, num_samples: int, params: dict):
-    full = tuned_params(settings, method, params)
+    full = tuned_params(settings, method, params)  # unflattens sigma[0], sigma[1]
     r = racing_trial(method, full, num_samples, TUNE_SEED_OFFSET + settings.seed, settings.duration_s,
                      runs=settings.runs, compile=settings.compile)
     # A run that leaves the track would have crashed the real car: it scores 0 while tuning.
@@ -428,7 +345,13 @@ def tune_plan(settings: dict, methods: list, num_samples: list):
     from experiments.engine import Plan, TuneTask
 
     st = TuneSettings(**settings)
-    tasks = [TuneTask(tune_study_name(st, m, n), st.n_trials, search_space_for(m, st.tune_temperature),
+    from optuna.distributions import FloatDistribution, IntDistribution
+
+    def dist(kind, lo, hi, log):
+        return IntDistribution(int(lo), int(hi), log=log) if kind == "int" else FloatDistribution(lo, hi, log=log)
+
+    tasks = [TuneTask(tune_study_name(st, m, n), st.n_trials,
+                      {k: dist(*v) for k, v in search_space_for(m, st.tune_temperature).items()},
                       partial(_tune_objective, st, m, n), st.sampler_seed, min(st.startup_trials, st.n_trials),
                       label=f"{m} N={n}")
              for n in num_samples for m in methods]
@@ -556,7 +479,7 @@ def main(argv=None) -> list[dict]:
 
 
 def _hide_password(url: str) -> str:
-    from experiments.runner import _hide_password as hide
+    from experiments.runner import hide_password as hide
 
     return hide(url)
 

@@ -1,48 +1,30 @@
-"""Run one study end to end: config (validated before any work), results folder, engine, tables."""
+"""Run one study end to end: config (validated before anything is written), results folder,
+engine, tables. The same code for every study (see :mod:`experiments.studies`)."""
 
 from __future__ import annotations
 
 import datetime
 import json
 import os
-from typing import Any, Sequence
+from typing import Annotated, Any, Mapping, Sequence
 
+from experiments.config import Range, check_value
 from experiments.engine import default_storage_url, open_storage, run_plan
+from experiments.studies import get_study
 
-__all__ = ["make_config", "run_study"]
+__all__ = ["make_config", "run_study", "hide_password"]
 
-FACTORIES = {"gym": "experiments.studies.gym:build_plan", "smoothness": "experiments.studies.smoothness:build_plan"}
+PLAN_FACTORY = "experiments.studies:build_plan"
 
 
 def make_config(study: str, preset: str = "smoke", envs: Sequence[str] | None = None,
-                methods: Sequence[str] | None = None, overrides: dict[str, Any] | None = None):
-    """The validated config of ``study`` for ``preset`` with envs, methods and field overrides."""
-    from experiments.studies import STUDIES
-
-    if study not in STUDIES:
-        raise ValueError(f"unknown study {study!r}; known: {list(STUDIES)}")
-    cls = STUDIES[study]
-    if preset not in cls.PRESETS:
-        raise ValueError(f"unknown preset {preset!r} for study {study!r}; known: {list(cls.PRESETS)}")
-    values = {**cls.PRESETS[preset], **(overrides or {})}
-    if envs:
-        values = cls.with_envs(values, list(envs))
-    if methods:
-        values["methods"] = list(methods)
-    return _build(cls, values)
+                methods: Sequence[str] | None = None, overrides: Mapping[str, Any] | None = None):
+    """The validated config of ``study`` for ``preset`` with tasks, methods and field overrides."""
+    return get_study(study).config(preset, overrides, envs, methods)
 
 
-def _build(cls, values):
-    import dataclasses
-
-    names = {f.name for f in dataclasses.fields(cls)}
-    bad = set(values) - names
-    if bad:
-        raise ValueError(f"unknown config field(s) {sorted(bad)} for study {cls.study!r}; known: {sorted(names)}")
-    return cls(**values)
-
-
-def _hide_password(url: str) -> str:
+def hide_password(url: str) -> str:
+    """``url`` with its password masked (for ``config.json``)."""
     try:
         from sqlalchemy.engine import make_url
 
@@ -55,42 +37,58 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
               workers: int = 1, out: str | None = None, progress: bool = True, fail_running: bool = False):
     """Run (or resume) ``study``; returns ``(out_dir, table)``.
 
-    ``fail_running``: fail the RUNNING trials left by a killed run at once rather than after
-    their heartbeat's grace period (only when no other worker uses the storage).
+    Parameters
+    ----------
+    study, preset : str
+        A registered study and one of its presets.
+    envs, methods : list of str, optional
+        Replace the preset's tasks / methods.
+    overrides : dict, optional
+        Config field values.
+    storage : str, optional
+        SQLAlchemy URL of the Optuna storage (default ``sqlite:///<out>/optuna.db``).
+    workers : int
+        Local worker processes (at most the study's ``max_workers``).
+    out : str, optional
+        Results folder (default ``results/<study>-<preset>``).
+    progress : bool
+        Progress bars.
+    fail_running : bool
+        Fail the RUNNING trials left by a killed run at once rather than after their heartbeat's
+        grace period (only when no other worker uses the storage).
 
-    Writes ``config.json`` (study, preset, config, storage, budget) next to the results; an
-    existing ``config.json`` with a different config is an error (use another ``out``).
+    Writes ``config.json`` (study, preset, config, storage, budget) next to the results, after
+    every check passed; an existing ``config.json`` with a different config is an error.
     """
-    cfg = make_config(study, preset, envs, methods, overrides)
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    if study == "overhead" and workers != 1:
-        raise ValueError(f"the overhead study times all methods side by side in one process; workers must be 1, got {workers}")
+    s = get_study(study)
+    cfg = s.config(preset, overrides, envs, methods)
+    workers = check_value("workers", workers, Annotated[int, Range(1)])
+    if s.max_workers is not None and workers > s.max_workers:
+        raise ValueError(f"the {study} study times all methods side by side in one process; "
+                         f"workers must be <= {s.max_workers}, got {workers}")
     out = os.path.abspath(out or os.path.join("results", f"{study}-{preset}"))
-    os.makedirs(out, exist_ok=True)
     meta_path = os.path.join(out, "config.json")
     if os.path.exists(meta_path):
         with open(meta_path) as f:
             old = json.load(f)
-        old_cfg = type(cfg).from_dict(old["config"])
-        if old.get("study") != study or old_cfg.identity() != cfg.identity():
+        same = old.get("study") == study
+        if same:
+            try:
+                same = s.Config.from_dict(old["config"]).identity() == cfg.identity()
+            except ValueError:
+                same = False
+        if not same:
             raise ValueError(f"{out} holds results of a different config ({old.get('study')}, preset {old.get('preset')}); "
                              "pass another --out to start a new study, or the same settings to resume")
-    url = storage or (default_storage_url(out) if study in FACTORIES else None)
+    url = storage or default_storage_url(out)
+    os.makedirs(out, exist_ok=True)
     meta = {"study": study, "preset": preset, "config": cfg.to_dict(), "budget": cfg.budget(),
-            "storage": None if url is None else _hide_password(url),
+            "storage": hide_password(url),
             "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
     with open(meta_path, "w") as f:
         json.dump(meta, f, indent=2)
-
-    if study == "overhead":
-        from experiments.studies.overhead import run_overhead
-
-        _, summary = run_overhead(cfg, out, progress)
-        return out, summary
-    run_plan(FACTORIES[study], {"config": cfg.to_dict()}, url, workers=workers, heartbeat_interval=cfg.heartbeat_interval,
-             grace_period=cfg.grace_period, progress=progress, fail_running=fail_running)
-    from experiments.studies.gym import collect
-
-    table = collect(cfg, open_storage(url, cfg.heartbeat_interval, cfg.grace_period), out)
+    run_plan(PLAN_FACTORY, {"study": study, "config": cfg.to_dict()}, url, workers=workers,
+             heartbeat_interval=cfg.heartbeat_interval, grace_period=cfg.grace_period, progress=progress,
+             fail_running=fail_running)
+    table = s.collect(cfg, open_storage(url, cfg.heartbeat_interval, cfg.grace_period), out)
     return out, table

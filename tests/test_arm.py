@@ -48,8 +48,7 @@ def test_costs_and_joint_limit_penalty():
 @pytest.fixture(scope="module")
 def reach_results():
     torch.set_num_threads(1)
-    cfg = ArmConfig(horizon=15)
-    return {m: run_reaching(m, arms=4, steps=40, num_samples=48, seed=3, config=cfg) for m in ("MPPI", "LP-MPPI")}
+    return {m: run_reaching(m, arms=4, steps=40, num_samples=48, seed=3, horizon=15) for m in ("MPPI", "LP-MPPI")}
 
 
 @pytest.mark.parametrize("method", ["MPPI", "LP-MPPI"])

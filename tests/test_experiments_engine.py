@@ -26,7 +26,9 @@ def toy_plan(n_trials=6, n_keys=8, sleep_s=0.02, name="toy"):
     """Engine factory for the tests: one TPE study (maximise -(x - 0.3)^2) and a grid of ``n_keys`` keys."""
     from functools import partial
 
-    tune = TuneTask(f"{name}-tune", n_trials, {"x": ("float", 0.0, 1.0, False)}, partial(_objective, sleep_s),
+    from optuna.distributions import FloatDistribution
+
+    tune = TuneTask(f"{name}-tune", n_trials, {"x": FloatDistribution(0.0, 1.0)}, partial(_objective, sleep_s),
                     sampler_seed=1, startup_trials=2)
     grid = GridTask(f"{name}-grid", [{"i": i} for i in range(n_keys)], partial(_evaluate, sleep_s))
     return Plan([tune], [grid])

@@ -7,7 +7,7 @@ import torch
 
 import torch_lpmppi as lp
 from experiments.methods import (METHOD_NAMES, METHODS, Context, adapt_params, build_controller, resolve_params,
-                                 search_space, suggest_params, unflatten_params)
+                                 search_space, unflatten_params)
 
 PEND = lp.models.Pendulum()
 
@@ -98,7 +98,11 @@ def test_unknown_method_and_bad_dt():
 
 def test_search_space_overrides_and_caps():
     ctx = Context(0.05, 15)
-    assert search_space("LP-MPPI", ctx, overrides={"cutoff_hz": (0.5, 5.0)})["cutoff_hz"] == ("float", 0.5, 5.0, True)
+    from optuna.distributions import FloatDistribution, IntDistribution
+
+    space = search_space("LP-MPPI", ctx, overrides={"cutoff_hz": (0.5, 5.0)})
+    assert space["cutoff_hz"] == FloatDistribution(0.5, 5.0, log=True)
+    assert space["order"] == IntDistribution(1, 10) and space["sigma"] == FloatDistribution(0.1, 20.0, log=True)
     with pytest.raises(ValueError, match="exceeds its limit"):
         search_space("LP-MPPI", ctx, overrides={"cutoff_hz": (0.5, 12.0)})
     with pytest.raises(ValueError, match="empty range"):
@@ -110,13 +114,13 @@ def test_adapt_params_clips_tuned_values_to_a_shorter_horizon():
     assert p == {"sigma": 2.0, "num_knots": 5, "temperature": 0.01}
 
 
-def test_suggest_params_draws_inside_the_space():
+def test_draws_from_the_search_space_are_valid_parameters():
     optuna = pytest.importorskip("optuna")
     space = search_space("LP-MPPI", Context(0.05, 15))
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
     for _ in range(20):
-        t = study.ask()
-        p = suggest_params(t, space)
+        t = study.ask(fixed_distributions=space)
+        p = unflatten_params(t.params)
         assert 0.1 <= p["sigma"] <= 20 and 0.1 <= p["cutoff_hz"] <= 9.5 + 1e-12 and p["order"] in range(1, 11)
         resolve_params("LP-MPPI", p, Context(0.05, 15))  # every draw is a valid parameter set
         study.tell(t, 0.0)
@@ -146,15 +150,18 @@ def test_per_control_search_space_round_trip():
     optuna = pytest.importorskip("optuna")
     ctx = Context(0.05, 30)
     space = search_space("SMPPI", ctx, overrides={"sigma": [(0.2, 8.0), (4.0, 160.0)]})
-    assert space["sigma[0]"] == ("float", 0.2, 8.0, True) and space["sigma[1]"] == ("float", 4.0, 160.0, True)
+    from optuna.distributions import FloatDistribution
+
+    assert space["sigma[0]"] == FloatDistribution(0.2, 8.0, log=True)
+    assert space["sigma[1]"] == FloatDistribution(4.0, 160.0, log=True)
     assert "sigma" not in space and "smoothness_weight" in space
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=1))
     for _ in range(10):
-        t = study.ask()
-        p = suggest_params(t, space)
+        t = study.ask(fixed_distributions=space)
+        p = unflatten_params(t.params)
         assert len(p["sigma"]) == 2 and 0.2 <= p["sigma"][0] <= 8.0 and 4.0 <= p["sigma"][1] <= 160.0
         resolve_params("SMPPI", p, ctx)
-        assert unflatten_params(t.params) == p  # what the storage keeps maps back to the same parameters
+        assert unflatten_params(study.trials[-1].params) == p  # what the storage keeps maps back to the same parameters
         study.tell(t, 0.0)
     with pytest.raises(ValueError, match="single number"):
         search_space("LP-MPPI", ctx, overrides={"order": [(1, 3), (2, 4)]})

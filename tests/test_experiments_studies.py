@@ -17,10 +17,13 @@ from optuna.trial import TrialState  # noqa: E402
 import torch_lpmppi as lp  # noqa: E402
 from experiments.engine import open_storage  # noqa: E402
 from experiments.methods import METHOD_NAMES, Context, build_controller, resolve_params  # noqa: E402
-from experiments.pendulum import run_pendulum_episode  # noqa: E402
+from experiments.episode import run_episode  # noqa: E402
 from experiments.runner import make_config, run_study  # noqa: E402
-from experiments.studies import STUDIES, GymConfig, OverheadConfig, SmoothnessConfig  # noqa: E402
-from experiments.studies.gym import eval_study_name, tune_study_name  # noqa: E402
+from experiments.studies import STUDIES  # noqa: E402
+from experiments.studies.gym import GymConfig, eval_study_name, tune_study_name  # noqa: E402
+from experiments.studies.overhead import OverheadConfig  # noqa: E402
+from experiments.studies.smoothness import SmoothnessConfig  # noqa: E402
+from experiments.tasks.pendulum import PendulumTask  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PEND = ["Pendulum-torch"]
@@ -40,7 +43,7 @@ def _check_gym_study(out, cfg):
         assert counts[TrialState.RUNNING] == counts[TrialState.WAITING] == 0
     keys = []
     for m in cfg.methods:
-        counts, trials = _counts(storage, eval_study_name(cfg, "Pendulum-torch", m))
+        counts, trials = _counts(storage, eval_study_name(cfg, "gym", "Pendulum-torch", m))
         keys += [t.user_attrs["key"] for t in trials if t.state == TrialState.COMPLETE]
         assert counts[TrialState.RUNNING] == counts[TrialState.WAITING] == 0
     assert len(keys) == len(set(keys)) == len(cfg.grid_keys())
@@ -70,7 +73,7 @@ def test_gym_smoke_end_to_end(tmp_path):
     pend = lp.models.Pendulum()
     ctrl = build_controller("LP-MPPI", params, dynamics=pend.dynamics, running_cost=pend.cost, nu=1, horizon=10,
                             num_samples=int(row.num_samples), dt=pend.dt, u_min=-2.0, u_max=2.0, seed=int(row.seed))
-    res = run_pendulum_episode(ctrl, int(row.steps), int(row.seed))
+    res = run_episode(PendulumTask(), ctrl, int(row.steps), int(row.seed))
     assert res.total_return == pytest.approx(row["return"], rel=1e-9)
     assert res.mssd == pytest.approx(row.mssd, rel=1e-9)
     # The tuned LP-MPPI parameters are the best tuning trial's.
@@ -219,10 +222,10 @@ def test_changed_config_in_the_same_folder_is_refused(tmp_path):
 
 
 def test_presets_round_trip_and_paper_budget():
-    for name, cls in STUDIES.items():
+    for name, study in STUDIES.items():
         for preset in ("smoke", "paper"):
-            cfg = cls.preset(preset)
-            assert cls.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+            cfg = study.Config.preset(preset)
+            assert study.Config.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
     paper = GymConfig.preset("paper")
     assert paper.envs == ("Ant-v5", "HalfCheetah-v5", "Hopper-v5", "Humanoid-v5") and paper.tune_trials == 100
     assert paper.horizons == (5, 10, 15, 30) and paper.num_samples == (10, 30, 100)
@@ -233,7 +236,7 @@ def test_presets_round_trip_and_paper_budget():
     assert tune_study_name(sm, "Ant-v5", "LP-MPPI") == tune_study_name(paper, "Ant-v5", "LP-MPPI")
     oh = OverheadConfig.preset("paper")
     assert oh.cases == (("Ant-v5", 15, 100), ("car", 30, 10))
-    assert OverheadConfig.with_envs(OverheadConfig.PRESETS["paper"], ["car", "Pendulum-torch"])["cases"] == [
+    assert STUDIES["overhead"].with_envs(OverheadConfig.PRESETS["paper"], ["car", "Pendulum-torch"])["cases"] == [
         ("car", 30, 10), ("Pendulum-torch", 15, 100)]
 
 
@@ -277,33 +280,36 @@ def test_a_larger_grid_on_the_same_storage_reuses_finished_work(tmp_path):
         assert _counts(storage, tune_study_name(cfg, "Pendulum-torch", m))[0][TrialState.COMPLETE] == 2
 
 
-def test_car_runner_is_the_racing_task(tmp_path):
-    """The overhead study's ``car`` env is experiments.racing's task: same dynamics, cost and start."""
+def test_car_task_drives_the_racing_simulation(tmp_path):
+    """The ``car`` task is the racing simulation: the planner plans on the nominal car, the
+    mismatched car at 30 Hz is driven, and the reward is the distance along the centerline."""
     import torch
 
-    from experiments.envs import make_runner
-    from experiments.racing import RacingTask
+    from experiments.tasks import make_task
+    from experiments.tasks.racing import RacingTask
 
     torch.set_num_threads(1)
-    runner = make_runner("car")
-    task = RacingTask()
-    assert runner.nu == 2 and runner.dt == pytest.approx(0.05)
-    assert runner.u_min == pytest.approx(task.planner_car.u_min) and runner.u_max == pytest.approx(task.planner_car.u_max)
+    task = make_task("car")
+    assert isinstance(task, RacingTask) and task.nu == 2 and task.dt == pytest.approx(0.05)
     ctrl = build_controller("LP-MPPI", {"sigma": [0.1, 2.0], "cutoff_hz": 3.0, "temperature": 0.5}, nu=2, horizon=30,
-                            num_samples=10, dt=runner.dt, u_min=runner.u_min, u_max=runner.u_max, seed=4,
-                            **runner.controller_kwargs)
-    res = runner.run(ctrl, 25, seed=4)
+                            num_samples=10, dt=task.dt, u_min=task.u_min, u_max=task.u_max, seed=4,
+                            **task.controller_kwargs())
+    res = run_episode(task, ctrl, 25, seed=4)
     assert res.actions.shape == (25, 2) and res.plan_ms.shape == (25,)
-    # Replay the applied controls on the racing task's planner car: rewards are minus its cost.
-    x = task.initial_state(1, 4)
-    rewards = []
+    # Replay the applied controls on an independent simulated car: the rewards are the distance
+    # covered along the centerline at each 30 Hz step.
+    ref = RacingTask()
+    x = ref.initial_state(1, 4)
+    s_prev = ref.track.to_frenet(x[:, 0], x[:, 1])[0]
+    progress = []
     for u in torch.as_tensor(res.actions, dtype=torch.float32):
-        rewards.append(-float(task.cost(x, u[None])[0]))
-        x = task.planner_car.dynamics(x, u[None])
-    np.testing.assert_allclose(res.rewards, rewards, rtol=1e-5, atol=1e-5)
-    assert res.total_return == pytest.approx(sum(rewards), rel=1e-5)
-    # The car moves forward along the track: the cost is dominated by -v_f, so rewards grow.
-    assert np.mean(res.rewards[-5:]) > 0.5
+        x = ref.real_car.dynamics(x, u[None])
+        s = ref.track.to_frenet(x[:, 0], x[:, 1])[0]
+        progress.append(float(ref.track.progress(s_prev, s)[0]))
+        s_prev = s
+    np.testing.assert_allclose(res.rewards, progress, rtol=1e-6, atol=1e-7)
+    assert res.total_return == pytest.approx(sum(progress), rel=1e-6)
+    assert res.total_return > 0.1 and not res.info["off_track"].any()  # it drives forward, on the track
     # The overhead study runs on it (one short round per method).
     _, summary = run_study("overhead", "smoke", envs=["car"], out=str(tmp_path), progress=False,
                            overrides=dict(steps=4, rounds=1, warmup_rounds=0))

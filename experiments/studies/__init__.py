@@ -1,12 +1,34 @@
-"""The studies: ``gym``, ``smoothness`` (tune + grid on the engine) and ``overhead`` (timing).
+"""What is run over the tasks: the studies and their registry.
 
-:data:`STUDIES` maps a name to its config class; :func:`experiments.runner.run_study` runs one.
+:data:`STUDIES` maps a name to a :class:`~experiments.studies.base.Study` object; the runner, the
+report and the CLI only go through it (adding a study is one module and one line here).
+:func:`build_plan` is the engine's plan factory (``"experiments.studies:build_plan"``), so that
+worker processes rebuild a study's plan from its name and JSON config.
 """
 
-from experiments.studies.gym import GymConfig
-from experiments.studies.overhead import OverheadConfig
-from experiments.studies.smoothness import SmoothnessConfig
+from __future__ import annotations
 
-STUDIES = {"gym": GymConfig, "smoothness": SmoothnessConfig, "overhead": OverheadConfig}
+from typing import Any, Mapping
 
-__all__ = ["STUDIES", "GymConfig", "SmoothnessConfig", "OverheadConfig"]
+from experiments.engine import Plan
+from experiments.studies.base import Study, StudyConfig
+from experiments.studies.gym import GymStudy
+from experiments.studies.overhead import OverheadStudy
+from experiments.studies.smoothness import SmoothnessStudy
+
+__all__ = ["STUDIES", "Study", "StudyConfig", "get_study", "build_plan"]
+
+STUDIES: dict[str, Study] = {s.name: s for s in (GymStudy(), SmoothnessStudy(), OverheadStudy())}
+
+
+def get_study(name: str) -> Study:
+    """The registered study ``name``; ValueError naming the known ones otherwise."""
+    if name not in STUDIES:
+        raise ValueError(f"unknown study {name!r}; known: {list(STUDIES)}")
+    return STUDIES[name]
+
+
+def build_plan(study: str, config: Mapping[str, Any]) -> Plan:
+    """Engine plan factory: the plan of ``study`` for its JSON ``config``."""
+    s = get_study(study)
+    return s.plan(s.Config.from_dict(config))

@@ -1,8 +1,9 @@
-"""The ``gym`` study: tune every method on every env (Optuna TPE), then evaluate the tuned
+"""The ``gym`` study: tune every method on every task (Optuna TPE), then evaluate the tuned
 parameters over a grid of horizons H x sample counts N x seeds (the paper's Figure "gym").
 
 Both stages are Optuna studies on one storage (see :mod:`experiments.engine`); the table
-``results.csv`` has one row per (env, method, H, N, seed) episode.
+``results.csv`` has one row per (env, method, H, N, seed) episode. The ``smoothness`` study
+(:mod:`experiments.studies.smoothness`) is this study on one cell with the controls stored.
 """
 
 from __future__ import annotations
@@ -10,17 +11,21 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from functools import partial
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
 
-from experiments.engine import GridTask, Plan, TuneTask, best_trial, grid_trials, key_string
-from experiments.envs import get_env, make_runner
-from experiments.methods import METHOD_NAMES, Context, adapt_params, build_controller, search_space, unflatten_params
-from experiments.studies.common import (StudyConfig, check_envs, check_fixed_params, check_int, check_ints,
-                                        check_methods, check_search_space, finite_positive, identity_hash)
+from experiments import render
+from experiments.config import Positive, Range, Unique, identity_hash
+from experiments.engine import GridTask, Plan, TuneTask, best_trial, complete_trials, grid_trials, key_string
+from experiments.episode import run_episode
+from experiments.methods import METHOD_NAMES, Context, adapt_params, search_space, unflatten_params
+from experiments.studies.base import (Study, StudyConfig, check_envs, check_fixed_params, check_methods,
+                                      check_search_space, controller_for)
+from experiments.tasks import get_task, make_task
 
-__all__ = ["GymConfig", "build_plan", "collect", "tune_study_name", "eval_study_name"]
+__all__ = ["GymConfig", "GymStudy", "TunedStudy", "tune_study_name", "eval_study_name", "params_for"]
 
 GYM_ENVS = ("Ant-v5", "HalfCheetah-v5", "Hopper-v5", "Humanoid-v5")
 TUNE_SEED_OFFSET = 10_000  # tuning episodes use seeds 10000, 10001, ...; evaluation 0, 1, ...
@@ -36,50 +41,44 @@ class GymConfig(StudyConfig):
     ``budget()`` gives the totals.
     """
 
-    study: ClassVar[str] = "gym"
-
-    envs: tuple = GYM_ENVS
-    """Env ids (see :data:`experiments.envs.ENVS`)."""
-    methods: tuple = METHOD_NAMES
-    """Methods of :data:`experiments.methods.METHODS`."""
-    horizons: tuple = (5, 10, 15, 30)
+    envs: Annotated[tuple[str, ...], Unique()] = GYM_ENVS
+    """Task names (``python -m experiments list``)."""
+    methods: Annotated[tuple[str, ...], Unique()] = METHOD_NAMES
+    """Methods of the registry (``python -m experiments list``)."""
+    horizons: Annotated[tuple[int, ...], Range(2), Unique()] = (5, 10, 15, 30)
     """Planning horizons H of the evaluation grid."""
-    num_samples: tuple = (10, 30, 100)
+    num_samples: Annotated[tuple[int, ...], Range(1), Unique()] = (10, 30, 100)
     """Sample counts N of the evaluation grid."""
-    eval_seeds: int = 100
+    eval_seeds: Annotated[int, Range(1)] = 100
     """Evaluation episodes per (env, method, H, N): seeds 0 .. eval_seeds - 1."""
-    episode_steps: int | None = None
-    """Control steps per evaluation episode; None: the env's full episode (1000 for MuJoCo)."""
-    tune_trials: int = 100
+    episode_steps: Annotated[int, Range(1)] | None = None
+    """Control steps per evaluation episode; none: the task's full episode (1000 for MuJoCo)."""
+    tune_trials: Annotated[int, Range(1)] = 100
     """TPE trials per (env, method), in total over all workers."""
-    tune_horizon: int = 15
+    tune_horizon: Annotated[int, Range(2)] = 15
     """H used while tuning."""
-    tune_num_samples: int = 100
+    tune_num_samples: Annotated[int, Range(1)] = 100
     """N used while tuning."""
-    tune_episodes: int = 1
+    tune_episodes: Annotated[int, Range(1)] = 1
     """Episodes per tuning trial (seeds 10000, 10001, ...); the objective is their mean return."""
-    tune_steps: int | None = None
-    """Control steps per tuning episode; None: ``episode_steps``."""
+    tune_steps: Annotated[int, Range(1)] | None = None
+    """Control steps per tuning episode; none: episode_steps."""
     tune_temperature: bool = False
-    """Also tune the temperature (range [1e-3, 10], log); otherwise it is fixed at ``temperature``."""
-    temperature: float = 1e-2
+    """Also tune the temperature (range [1e-3, 10], log); otherwise it is fixed at temperature."""
+    temperature: Annotated[float, Positive] = 1e-2
     """Softmax temperature lambda when not tuned."""
     fixed_params: dict = field(default_factory=dict)
-    """``{method: {param: value}}``: use these instead of tuning that method."""
+    """JSON {method: {param: value}}: use these instead of tuning that method."""
     search_space: dict = field(default_factory=dict)
-    """``{method: {param: [low, high]}}``: replace nominal tuning ranges (highs above caps raise)."""
-    sampler_seed: int = 0
+    """JSON {method: {param: [low, high]}}: replace nominal tuning ranges (highs above caps raise)."""
+    sampler_seed: Annotated[int, Range(0)] = 0
     """Seed of the TPE samplers (mixed with the worker index and trial count)."""
-    startup_trials: int = 10
+    startup_trials: Annotated[int, Range(0)] = 10
     """Random trials before TPE models the objective."""
     store_actions: bool = False
-    """Keep every evaluation episode's applied controls (``actions/*.npy``)."""
-    mujoco_threads: int | None = 1
+    """Keep every evaluation episode's applied controls (actions/*.npy)."""
+    mujoco_threads: Annotated[int, Range(1)] | None = 1
     """Threads of each MuJoCo rollout pool (per worker)."""
-    heartbeat_interval: int = 30
-    """Seconds between heartbeats of a running trial."""
-    grace_period: int = 120
-    """A RUNNING trial without heartbeat for this long is failed (its worker died) and redone."""
 
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
@@ -88,49 +87,34 @@ class GymConfig(StudyConfig):
                       heartbeat_interval=5, grace_period=15),
     }
 
-    def __post_init__(self):
-        self.envs = check_envs(self.envs)
-        self.methods = check_methods(self.methods)
-        self.horizons = check_ints("horizons", self.horizons, 2)
-        self.num_samples = check_ints("num_samples", self.num_samples, 1)
-        self.eval_seeds = check_int("eval_seeds", self.eval_seeds, 1)
-        if self.episode_steps is not None:
-            self.episode_steps = check_int("episode_steps", self.episode_steps, 1)
-        self.tune_trials = check_int("tune_trials", self.tune_trials, 1)
-        self.tune_horizon = check_int("tune_horizon", self.tune_horizon, 2)
-        self.tune_num_samples = check_int("tune_num_samples", self.tune_num_samples, 1)
-        self.tune_episodes = check_int("tune_episodes", self.tune_episodes, 1)
-        if self.tune_steps is not None:
-            self.tune_steps = check_int("tune_steps", self.tune_steps, 1)
-        self.temperature = finite_positive("temperature", self.temperature)
-        self.tune_temperature = bool(self.tune_temperature)
-        self.store_actions = bool(self.store_actions)
-        self.sampler_seed = check_int("sampler_seed", self.sampler_seed, 0)
-        self.startup_trials = check_int("startup_trials", self.startup_trials, 0)
-        if self.mujoco_threads is not None:
-            self.mujoco_threads = check_int("mujoco_threads", self.mujoco_threads, 1)
-        self.heartbeat_interval = check_int("heartbeat_interval", self.heartbeat_interval, 1)
-        self.grace_period = check_int("grace_period", self.grace_period, self.heartbeat_interval + 1)
-        self.fixed_params = check_fixed_params(self.fixed_params, self.envs, self.horizons + (self.tune_horizon,))
+    def validate(self):
+        super().validate()
+        check_envs(self.envs)
+        check_methods(self.methods)
+        dts = [get_task(e).dt for e in self.envs]
+        self.fixed_params = check_fixed_params(self.fixed_params, dts, self.horizons + (self.tune_horizon,))
         tuned = [m for m in self.methods if m not in self.fixed_params]
-        self.search_space = check_search_space(self.search_space, tuned, self.envs, self.tune_horizon, self.tune_temperature)
+        self.search_space = check_search_space(self.search_space, tuned, dts, self.tune_horizon, self.tune_temperature)
         # Every grid horizon must admit every method's parameters (e.g. SCP-MPPI needs H - 1 >= 4 knots).
         for m in self.methods:
             for e in self.envs:
                 for h in self.horizons:
                     try:
-                        search_space(m, Context(get_env(e).dt, h))
+                        search_space(m, Context(get_task(e).dt, h))
                     except ValueError as err:
                         raise ValueError(f"horizons: H={h} is too short for {m} on {e}: {err}") from None
 
     # -- derived -----------------------------------------------------------------------------
     def steps(self, env: str) -> int:
-        return self.episode_steps if self.episode_steps is not None else get_env(env).max_steps
+        """Control steps of an evaluation episode on ``env``."""
+        return self.episode_steps if self.episode_steps is not None else get_task(env).max_steps
 
     def tuning_steps(self, env: str) -> int:
+        """Control steps of a tuning episode on ``env``."""
         return self.tune_steps if self.tune_steps is not None else self.steps(env)
 
     def grid_keys(self) -> list[dict]:
+        """Every evaluation episode ``{env, method, horizon, num_samples, seed}``."""
         return [dict(env=e, method=m, horizon=h, num_samples=n, seed=s)
                 for e in self.envs for m in self.methods for h in self.horizons for n in self.num_samples
                 for s in range(self.eval_seeds)]
@@ -155,41 +139,36 @@ def tune_study_name(cfg: GymConfig, env: str, method: str) -> str:
     return f"tune|{env}|{method}|{identity_hash(payload)}"
 
 
-def eval_study_name(cfg: GymConfig, env: str, method: str) -> str:
+def eval_study_name(cfg: GymConfig, study: str, env: str, method: str) -> str:
     """Name of the grid study of (env, method): everything that changes an episode's result
     (steps, temperature, parameters or the tuning study they come from), not the grid's extent,
     so a larger grid or more seeds reuse the finished keys."""
-    payload = dict(study=cfg.study, steps=cfg.steps(env), temperature=cfg.temperature, store_actions=cfg.store_actions,
+    payload = dict(study=study, steps=cfg.steps(env), temperature=cfg.temperature, store_actions=cfg.store_actions,
                    params=cfg.fixed_params[method] if method in cfg.fixed_params else tune_study_name(cfg, env, method))
-    return f"{cfg.study}|eval|{env}|{method}|{identity_hash(payload)}"
+    return f"{study}|eval|{env}|{method}|{identity_hash(payload)}"
 
 
-class _Runners:
-    """Episode runners of one worker process, built on first use."""
+class _Tasks:
+    """The tasks of one worker process, built on first use."""
 
     def __init__(self, mujoco_threads):
         self.mujoco_threads = mujoco_threads
-        self._runners = {}
+        self._tasks = {}
 
     def __call__(self, env: str):
-        if env not in self._runners:
-            self._runners[env] = make_runner(env, self.mujoco_threads)
-        return self._runners[env]
+        if env not in self._tasks:
+            self._tasks[env] = make_task(env, mujoco_threads=self.mujoco_threads)
+        return self._tasks[env]
 
 
-def _controller(runner, method: str, params: dict, horizon: int, num_samples: int, seed: int):
-    return build_controller(method, params, nu=runner.nu, horizon=horizon, num_samples=num_samples, dt=runner.dt,
-                            u_min=runner.u_min, u_max=runner.u_max, seed=seed, **runner.controller_kwargs)
-
-
-def _tune_objective(cfg: GymConfig, runners: _Runners, env: str, method: str, params: dict):
-    runner = runners(env)
-    full = {"temperature": cfg.temperature, **params}
+def _tune_objective(cfg: GymConfig, tasks: _Tasks, env: str, method: str, flat: dict):
+    task = tasks(env)
+    full = {"temperature": cfg.temperature, **unflatten_params(flat)}
     returns, ms = [], []
     for i in range(cfg.tune_episodes):
         seed = TUNE_SEED_OFFSET + i
-        ctrl = _controller(runner, method, full, cfg.tune_horizon, cfg.tune_num_samples, seed)
-        res = runner.run(ctrl, cfg.tuning_steps(env), seed)
+        ctrl = controller_for(task, method, full, cfg.tune_horizon, cfg.tune_num_samples, seed)
+        res = run_episode(task, ctrl, cfg.tuning_steps(env), seed)
         returns.append(float(res.total_return))
         ms.append(float(np.mean(res.plan_ms)))
     return float(np.mean(returns)), {"returns": returns, "ms_per_step": float(np.mean(ms))}
@@ -208,15 +187,15 @@ def params_for(cfg: GymConfig, storage, env: str, method: str, cache: dict | Non
     return p
 
 
-def _evaluate(cfg: GymConfig, runners: _Runners, cache: dict, key: dict, storage):
+def _evaluate(cfg: GymConfig, tasks: _Tasks, cache: dict, key: dict, storage):
     env, method, h, n, seed = key["env"], key["method"], key["horizon"], key["num_samples"], key["seed"]
-    runner = runners(env)
-    params = adapt_params(method, params_for(cfg, storage, env, method, cache), Context(runner.dt, h))
-    ctrl = _controller(runner, method, params, h, n, seed)
-    res = runner.run(ctrl, cfg.steps(env), seed)
+    task = tasks(env)
+    params = adapt_params(method, params_for(cfg, storage, env, method, cache), Context(task.dt, h))
+    ctrl = controller_for(task, method, params, h, n, seed)
+    res = run_episode(task, ctrl, cfg.steps(env), seed)
     attrs = {"return": float(res.total_return), "mssd": _num(res.mssd), "msgfd": _num(res.msgfd),
              "ms_per_step": float(np.mean(res.plan_ms)), "median_ms": float(np.median(res.plan_ms)),
-             "steps": int(len(res.rewards)), "terminated": bool(res.terminated), "params": params}
+             "steps": int(res.steps), "terminated": bool(res.terminated), "params": params}
     if cfg.store_actions:
         attrs["actions"] = np.asarray(res.actions, dtype=np.float64).tolist()
     return float(res.total_return), attrs
@@ -227,76 +206,125 @@ def _num(x) -> float | None:
     return x if np.isfinite(x) else None
 
 
-def make_plan(cfg: GymConfig) -> Plan:
-    """The tuning tasks (methods without ``fixed_params``) and the evaluation grid of ``cfg``."""
-    from functools import partial
+class TunedStudy(Study):
+    """Tune per (env, method), evaluate the best parameters on a grid of episodes (gym, smoothness)."""
 
-    runners, cache = _Runners(cfg.mujoco_threads), {}
-    tune = []
-    for env in cfg.envs:
-        for method in cfg.methods:
-            if method in cfg.fixed_params:
-                continue
-            space = search_space(method, Context(get_env(env).dt, cfg.tune_horizon), tune_temperature=cfg.tune_temperature,
-                                 overrides={k: tuple(v) for k, v in cfg.search_space.get(method, {}).items()})
-            tune.append(TuneTask(tune_study_name(cfg, env, method), cfg.tune_trials, space,
-                                 partial(_tune_objective, cfg, runners, env, method), cfg.sampler_seed,
-                                 cfg.startup_trials, label=f"{env} {method}"))
-    evaluate = partial(_evaluate, cfg, runners, cache)
-    keys = cfg.grid_keys()
-    grid = [GridTask(eval_study_name(cfg, env, method), [k for k in keys if k["env"] == env and k["method"] == method],
-                     evaluate, label=f"{env} {method}") for env in cfg.envs for method in cfg.methods]
-    return Plan(tune, grid)
+    Config: ClassVar[type] = GymConfig
+
+    def plan(self, cfg: GymConfig) -> Plan:
+        tasks, cache = _Tasks(cfg.mujoco_threads), {}
+        tune = []
+        for env in cfg.envs:
+            for method in cfg.methods:
+                if method in cfg.fixed_params:
+                    continue
+                space = search_space(method, Context(get_task(env).dt, cfg.tune_horizon),
+                                     tune_temperature=cfg.tune_temperature,
+                                     overrides={k: tuple(v) for k, v in cfg.search_space.get(method, {}).items()})
+                tune.append(TuneTask(tune_study_name(cfg, env, method), cfg.tune_trials, space,
+                                     partial(_tune_objective, cfg, tasks, env, method), cfg.sampler_seed,
+                                     cfg.startup_trials, label=f"{env} {method}"))
+        evaluate = partial(_evaluate, cfg, tasks, cache)
+        keys = cfg.grid_keys()
+        grid = [GridTask(eval_study_name(cfg, self.name, env, method),
+                         [k for k in keys if k["env"] == env and k["method"] == method], evaluate, label=f"{env} {method}")
+                for env in cfg.envs for method in cfg.methods]
+        return Plan(tune, grid)
+
+    def collect(self, cfg: GymConfig, storage, out_dir: str):
+        """Write ``results.csv`` (one row per episode), ``tuning.csv`` and, if stored, ``actions/*.npy``."""
+        import pandas as pd
+
+        trials = {(e, m): grid_trials(storage, eval_study_name(cfg, self.name, e, m)) for e in cfg.envs for m in cfg.methods}
+        rows = []
+        for key in cfg.grid_keys():
+            t = trials[(key["env"], key["method"])].get(key_string(key))
+            if t is None:
+                raise RuntimeError(f"grid key {key} has no COMPLETE trial; rerun to finish the study")
+            a = t.user_attrs["result"]
+            row = dict(study=self.name, env=key["env"], method=key["method"], horizon=key["horizon"],
+                       num_samples=key["num_samples"], seed=key["seed"], episode=key["seed"], **{"return": a["return"]},
+                       mssd=a["mssd"], msgfd=a["msgfd"], ms_per_step=a["ms_per_step"], median_ms=a["median_ms"],
+                       steps=a["steps"], terminated=a["terminated"], params=json.dumps(a["params"], sort_keys=True),
+                       trial=t.number)
+            row.update({f"param_{k}": v for k, v in a["params"].items()})
+            rows.append(row)
+            if "actions" in a:
+                os.makedirs(os.path.join(out_dir, "actions"), exist_ok=True)
+                name = f"{key['env']}__{key['method']}__H{key['horizon']}__N{key['num_samples']}__seed{key['seed']}.npy"
+                np.save(os.path.join(out_dir, "actions", name), np.asarray(a["actions"], dtype=np.float64))
+        df = pd.DataFrame(rows)
+        df.to_csv(os.path.join(out_dir, "results.csv"), index=False)
+
+        tuning = []
+        for env in cfg.envs:
+            for method in cfg.methods:
+                if method in cfg.fixed_params:
+                    tuning.append(dict(env=env, method=method, study_name="", trials=0, best_value=None,
+                                       params=json.dumps(cfg.fixed_params[method], sort_keys=True)))
+                    continue
+                name = tune_study_name(cfg, env, method)
+                best = best_trial(storage, name)
+                tuning.append(dict(env=env, method=method, study_name=name, trials=len(complete_trials(storage, name)),
+                                   best_value=best.value, params=json.dumps(unflatten_params(best.params), sort_keys=True)))
+        pd.DataFrame(tuning).to_csv(os.path.join(out_dir, "tuning.csv"), index=False)
+        return df
+
+    @staticmethod
+    def results(results_dir: str):
+        """``results.csv`` of a finished run as a DataFrame."""
+        import pandas as pd
+
+        path = os.path.join(results_dir, "results.csv")
+        if not os.path.exists(path):
+            raise ValueError(f"{results_dir} has no results.csv (the run has not finished)")
+        return pd.read_csv(path)
 
 
-def build_plan(config: dict) -> Plan:
-    """Engine factory: ``"experiments.studies.gym:build_plan"``."""
-    return make_plan(GymConfig.from_dict(config))
+class GymStudy(TunedStudy):
+    """``gym``: tune + H x N grid of returns; report: heatmaps of LP-MPPI's relative improvement."""
 
+    name = "gym"
+    about = "tune every method per env, then returns over an H x N x seeds grid (the paper's Figure 'gym')"
 
-def collect(cfg: GymConfig, storage, out_dir: str):
-    """Write ``results.csv`` (one row per episode), ``tuning.csv`` and, if stored, ``actions/*.npy``.
+    def render(self, results_dir: str, name: str, out: str) -> list[str]:
+        """Per env, LP-MPPI's mean return over H x N and its relative improvement over each
+        baseline, ``100 * (R_LP - R_B) / |R_B|`` (green where LP-MPPI wins): ``<name>_heatmaps.png``
+        and ``<name>.md``."""
+        from matplotlib.colors import TwoSlopeNorm
 
-    Returns the results DataFrame.
-    """
-    import pandas as pd
-
-    trials = {(e, m): grid_trials(storage, eval_study_name(cfg, e, m)) for e in cfg.envs for m in cfg.methods}
-    rows = []
-    for key in cfg.grid_keys():
-        t = trials[(key["env"], key["method"])].get(key_string(key))
-        if t is None:
-            raise RuntimeError(f"grid key {key} has no COMPLETE trial; rerun to finish the study")
-        a = t.user_attrs["result"]
-        row = dict(study=cfg.study, env=key["env"], method=key["method"], horizon=key["horizon"],
-                   num_samples=key["num_samples"], seed=key["seed"], episode=key["seed"], **{"return": a["return"]},
-                   mssd=a["mssd"], msgfd=a["msgfd"], ms_per_step=a["ms_per_step"], median_ms=a["median_ms"],
-                   steps=a["steps"], terminated=a["terminated"], params=json.dumps(a["params"], sort_keys=True),
-                   trial=t.number)
-        row.update({f"param_{k}": v for k, v in a["params"].items()})
-        rows.append(row)
-        if "actions" in a:
-            os.makedirs(os.path.join(out_dir, "actions"), exist_ok=True)
-            name = f"{key['env']}__{key['method']}__H{key['horizon']}__N{key['num_samples']}__seed{key['seed']}.npy"
-            np.save(os.path.join(out_dir, "actions", name), np.asarray(a["actions"], dtype=np.float64))
-    df = pd.DataFrame(rows)
-    df.to_csv(os.path.join(out_dir, "results.csv"), index=False)
-
-    tuning = []
-    from optuna.trial import TrialState
-
-    from experiments.engine import _load_study
-    for env in cfg.envs:
-        for method in cfg.methods:
-            if method in cfg.fixed_params:
-                tuning.append(dict(env=env, method=method, study_name="", trials=0, best_value=None,
-                                   params=json.dumps(cfg.fixed_params[method], sort_keys=True)))
-                continue
-            name = tune_study_name(cfg, env, method)
-            st = _load_study(storage, name)
-            best = best_trial(storage, name)
-            tuning.append(dict(env=env, method=method, study_name=name,
-                               trials=len(st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))),
-                               best_value=best.value, params=json.dumps(unflatten_params(best.params), sort_keys=True)))
-    pd.DataFrame(tuning).to_csv(os.path.join(out_dir, "tuning.csv"), index=False)
-    return df
+        df = self.results(results_dir)
+        plt = render.figure()
+        envs = list(dict.fromkeys(df.env))
+        methods = list(dict.fromkeys(df.method))
+        ref = render.REFERENCE if render.REFERENCE in methods else methods[0]
+        baselines = [m for m in methods if m != ref]
+        md = [f"# {name}: {ref} return over H x N and relative improvement over each baseline\n",
+              "Relative improvement: `100 * (R_ref - R_base) / |R_base|` of the mean returns over seeds; "
+              "positive (green) where the reference wins.\n"]
+        fig, axes = plt.subplots(len(envs), 1 + len(baselines), figsize=(3.2 * (1 + len(baselines)), 2.8 * len(envs)),
+                                 squeeze=False)
+        for r, env in enumerate(envs):
+            g_ref = render.reward_grid(df, env, ref)
+            render.heat(axes[r, 0], g_ref, f"{env}: {ref} return", "viridis", None,
+                        "{:.0f}" if g_ref.abs().max().max() >= 100 else "{:.2f}")
+            md.append(f"\n## {env}\n\n{ref} mean return (rows H, columns N):\n\n")
+            md.append(render.markdown_table(["H \\ N"] + list(g_ref.columns), [[h] + list(g_ref.loc[h]) for h in g_ref.index]))
+            for c, base in enumerate(baselines, start=1):
+                imp = render.improvement_pct(g_ref, render.reward_grid(df, env, base).reindex_like(g_ref))
+                lim = float(np.nanmax(np.abs(imp.values))) if np.isfinite(imp.values).any() else 1.0
+                lim = lim if lim > 0 else 1.0
+                render.heat(axes[r, c], imp, f"{env}: vs {base} [%]", "RdYlGn", TwoSlopeNorm(0.0, -lim, lim), "{:+.1f}")
+                md.append(f"\nImprovement over {base} [%] (mean {np.nanmean(imp.values):+.2f}):\n\n")
+                md.append(render.markdown_table(["H \\ N"] + list(imp.columns), [[h] + list(imp.loc[h]) for h in imp.index]))
+            md.append(f"\nPooled over every (H, N) cell and seed of {env} (mean return +- standard error of the mean; "
+                      f"the last column is {ref}'s improvement over the method's pooled mean):\n\n")
+            md.append(render.markdown_table(["method", "mean return", "s.e.m.", "episodes", f"{ref} vs it [%]"],
+                                            render.pooled_returns(df, env, ref)))
+        fig.tight_layout()
+        files = [os.path.join(out, f"{name}_heatmaps.png"), os.path.join(out, f"{name}.md")]
+        fig.savefig(files[0], dpi=130)
+        plt.close(fig)
+        with open(files[1], "w") as f:
+            f.write("".join(md))
+        return files

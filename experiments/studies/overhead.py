@@ -2,24 +2,30 @@
 Table "time"), on a heavy model (Ant-v5, H=15, N=100) and a light one (the torch F1TENTH car,
 H=30, N=10).
 
-Timings must be comparable, so this study runs in one process (no Optuna, no workers): for
-each env, every round runs one closed-loop episode per method, the method order rotated from
-round to round, with the same seed for all methods in a round; warm-up rounds are discarded.
+Timings must be comparable, so this study runs with one worker (``max_workers = 1``): one grid
+key per (case, round); a round runs one closed-loop episode per method, the method order
+rotated from round to round, with the same seed for all methods in a round. Before its first
+timed round of a case, a process runs ``warmup_rounds`` untimed rounds (so a resumed run warms up
+again). Keys finished before a kill are kept, as in every study.
 """
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Sequence
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
 
-from experiments.envs import get_env, make_runner
-from experiments.methods import METHOD_NAMES, Context, build_controller, resolve_params
-from experiments.studies.common import StudyConfig, check_envs, check_int, check_methods, finite_positive
+from experiments import render
+from experiments.config import Positive, Range, Unique, check_value, identity_hash
+from experiments.engine import GridTask, Plan, grid_trials, key_string
+from experiments.episode import run_episode
+from experiments.methods import METHOD_NAMES, Context, resolve_params
+from experiments.studies.base import Study, StudyConfig, check_envs, check_methods, controller_for
+from experiments.tasks import get_task, make_task
 
-__all__ = ["OverheadConfig", "run_overhead", "summarize"]
+__all__ = ["OverheadConfig", "OverheadStudy", "summarize"]
 
 
 @dataclass
@@ -30,110 +36,94 @@ class OverheadConfig(StudyConfig):
     per method (after 1 warm-up round) = 1000 timed planning calls per method and env.
     """
 
-    study: ClassVar[str] = "overhead"
-
     cases: tuple = (("Ant-v5", 15, 100), ("car", 30, 10))
-    """``(env, H, N)`` triples."""
-    methods: tuple = METHOD_NAMES
+    """JSON list of [env, H, N] triples."""
+    methods: Annotated[tuple[str, ...], Unique()] = METHOD_NAMES
     """Methods to time; must include MPPI (the reference)."""
-    steps: int = 200
+    steps: Annotated[int, Range(1)] = 200
     """Planning calls per episode."""
-    rounds: int = 5
+    rounds: Annotated[int, Range(1)] = 5
     """Timed episodes per method and env."""
-    warmup_rounds: int = 1
-    """Untimed episodes per method and env before the timed ones."""
+    warmup_rounds: Annotated[int, Range(0)] = 1
+    """Untimed episodes per method and env before the timed ones (per process)."""
     fixed_params: dict = field(default_factory=dict)
-    """``{method: {param: value}}``; other parameters take their defaults (timing hardly depends on them)."""
-    temperature: float = 1e-2
+    """JSON {method: {param: value}}; other parameters take their defaults (timing hardly depends on them)."""
+    temperature: Annotated[float, Positive] = 1e-2
     """Softmax temperature lambda."""
-    seed: int = 0
-    """Round r uses seed ``seed + r`` for every method."""
-    mujoco_threads: int | None = 1
+    seed: Annotated[int, Range(0)] = 0
+    """Round r (warm-up rounds first) uses seed seed + r for every method."""
+    mujoco_threads: Annotated[int, Range(1)] | None = 1
     """Threads of the MuJoCo rollout pool."""
 
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
-        "smoke": dict(cases=(("Ant-v5", 10, 10), ("car", 30, 10)), steps=15, rounds=2, warmup_rounds=1),
+        "smoke": dict(cases=(("Ant-v5", 10, 10), ("car", 30, 10)), steps=15, rounds=2, warmup_rounds=1,
+                      heartbeat_interval=5, grace_period=15),
     }
 
-    def __post_init__(self):
+    def validate(self):
+        super().validate()
         if isinstance(self.cases, (str, bytes)) or not self.cases:
             raise ValueError(f"cases must be a non-empty list of (env, horizon, num_samples), got {self.cases!r}")
         cases = []
         for c in self.cases:
-            if len(c) != 3:
+            if isinstance(c, (str, bytes)) or len(c) != 3:
                 raise ValueError(f"each case must be (env, horizon, num_samples), got {c!r}")
             env, h, n = c
             check_envs([env])
-            cases.append((env, check_int("horizon", h, 2), check_int("num_samples", n, 1)))
+            cases.append((env, check_value("horizon", h, Annotated[int, Range(2)]),
+                          check_value("num_samples", n, Annotated[int, Range(1)])))
         self.cases = tuple(cases)
-        self.methods = check_methods(self.methods)
+        check_methods(self.methods)
         if "MPPI" not in self.methods:
             raise ValueError(f"methods must include 'MPPI' (the reference), got {list(self.methods)}")
-        self.steps = check_int("steps", self.steps, 1)
-        self.rounds = check_int("rounds", self.rounds, 1)
-        self.warmup_rounds = check_int("warmup_rounds", self.warmup_rounds, 0)
-        self.temperature = finite_positive("temperature", self.temperature)
-        self.seed = check_int("seed", self.seed, 0)
-        if self.mujoco_threads is not None:
-            self.mujoco_threads = check_int("mujoco_threads", self.mujoco_threads, 1)
         for method in self.methods:
             for env, h, _ in self.cases:
                 try:
                     resolve_params(method, {"temperature": self.temperature, **self.fixed_params.get(method, {})},
-                                   Context(get_env(env).dt, h))
+                                   Context(get_task(env).dt, h))
                 except ValueError as err:
-                    raise ValueError(f"parameters of {method} for {env} (dt={get_env(env).dt:g} s), H={h}: {err}") from None
-
-    @classmethod
-    def with_envs(cls, values: dict[str, Any], envs: Sequence[str]) -> dict[str, Any]:
-        """Cases for ``envs``: an env's own (H, N) from the preset if it has one, else the first case's."""
-        cases = [tuple(c) for c in values.get("cases", cls.cases)]
-        by_env = {c[0]: c for c in cases}
-        _, h0, n0 = cases[0]
-        return {**values, "cases": [by_env.get(e, (e, h0, n0)) for e in envs]}
+                    raise ValueError(f"parameters of {method} for {env} (dt={get_task(env).dt:g} s), H={h}: {err}") from None
 
     def budget(self) -> dict[str, Any]:
         eps = len(self.cases) * len(self.methods) * (self.rounds + self.warmup_rounds)
         return {"episodes": eps, "timed_planning_calls": len(self.cases) * len(self.methods) * self.rounds * self.steps}
 
 
-def run_overhead(cfg: OverheadConfig, out_dir: str, progress: bool = True):
-    """Time every method; write ``overhead.csv`` (one row per timed planning call) and
-    ``overhead_summary.csv``. Returns ``(raw, summary)`` DataFrames."""
-    import pandas as pd
-    import torch
-    from tqdm.auto import tqdm
+def _study_name(cfg: OverheadConfig, env: str, h: int, n: int) -> str:
+    payload = dict(methods=list(cfg.methods), steps=cfg.steps, warmup_rounds=cfg.warmup_rounds,
+                   fixed_params=cfg.fixed_params, temperature=cfg.temperature, seed=cfg.seed)
+    return f"overhead|{env}|H{h}|N{n}|{identity_hash(payload)}"
 
-    torch.set_num_threads(1)
-    rows = []
-    total = sum(len(cfg.methods) * (cfg.rounds + cfg.warmup_rounds) for _ in cfg.cases)
-    with tqdm(total=total, desc="overhead", disable=not progress) as bar:
-        for env, h, n in cfg.cases:
-            runner = make_runner(env, cfg.mujoco_threads)
-            try:
-                for r in range(cfg.warmup_rounds + cfg.rounds):
-                    k = r % len(cfg.methods)
-                    order = cfg.methods[k:] + cfg.methods[:k]
-                    seed = cfg.seed + r
-                    for method in order:
-                        bar.set_postfix_str(f"{env} {method}")
-                        params = {"temperature": cfg.temperature, **cfg.fixed_params.get(method, {})}
-                        ctrl = build_controller(method, params, nu=runner.nu, horizon=h, num_samples=n, dt=runner.dt,
-                                                u_min=runner.u_min, u_max=runner.u_max, seed=seed, **runner.controller_kwargs)
-                        res = runner.run(ctrl, cfg.steps, seed)
-                        if r >= cfg.warmup_rounds:
-                            for step, ms in enumerate(np.asarray(res.plan_ms)):
-                                rows.append(dict(env=env, method=method, horizon=h, num_samples=n,
-                                                 round=r - cfg.warmup_rounds, step=step, plan_ms=float(ms)))
-                        bar.update(1)
-            finally:
-                runner.close()
-    raw = pd.DataFrame(rows)
-    summary = summarize(raw)
-    raw.to_csv(os.path.join(out_dir, "overhead.csv"), index=False)
-    summary.to_csv(os.path.join(out_dir, "overhead_summary.csv"), index=False)
-    return raw, summary
+
+class _Timer:
+    """Tasks of one process and which cases it has warmed up."""
+
+    def __init__(self, cfg: OverheadConfig):
+        self.cfg, self.tasks, self.warm = cfg, {}, set()
+
+    def round(self, env: str, h: int, n: int, r: int) -> dict[str, list[float]]:
+        """Round ``r`` (counting warm-up rounds): one episode per method; ``{method: plan_ms (steps,)}``."""
+        cfg = self.cfg
+        if env not in self.tasks:
+            self.tasks[env] = make_task(env, mujoco_threads=cfg.mujoco_threads)
+        task = self.tasks[env]
+        k = r % len(cfg.methods)
+        out = {}
+        for method in cfg.methods[k:] + cfg.methods[:k]:
+            params = {"temperature": cfg.temperature, **cfg.fixed_params.get(method, {})}
+            ctrl = controller_for(task, method, params, h, n, cfg.seed + r)
+            out[method] = run_episode(task, ctrl, cfg.steps, cfg.seed + r).plan_ms.tolist()
+        return out
+
+    def __call__(self, key: dict, storage):
+        env, h, n, r = key["env"], key["horizon"], key["num_samples"], key["round"]
+        if (env, h, n) not in self.warm:
+            for w in range(self.cfg.warmup_rounds):
+                self.round(env, h, n, w)
+            self.warm.add((env, h, n))
+        times = self.round(env, h, n, self.cfg.warmup_rounds + r)
+        return float(np.median(times["MPPI"])), {"plan_ms": times}
 
 
 def summarize(raw):
@@ -147,3 +137,74 @@ def summarize(raw):
     ref = summary[summary.method == "MPPI"].set_index("env")["median_ms"]
     summary["relative_pct"] = 100.0 * (summary["median_ms"] / summary["env"].map(ref) - 1.0)
     return summary
+
+
+class OverheadStudy(Study):
+    """``overhead``: planning time per control step relative to MPPI; report: one table."""
+
+    name = "overhead"
+    about = "planning time per control step of every method relative to MPPI (the paper's Table 'time')"
+    Config = OverheadConfig
+    max_workers = 1
+
+    def takes_envs(self) -> bool:
+        return True
+
+    def with_envs(self, values: dict[str, Any], envs: list[str]) -> dict[str, Any]:
+        """Cases for ``envs``: an env's own (H, N) from the preset if it has one, else the first case's."""
+        cases = [tuple(c) for c in values.get("cases", OverheadConfig.cases)]
+        by_env = {c[0]: c for c in cases}
+        _, h0, n0 = cases[0]
+        return {**values, "cases": [by_env.get(e, (e, h0, n0)) for e in envs]}
+
+    def keys(self, cfg: OverheadConfig, env: str, h: int, n: int) -> list[dict]:
+        return [dict(env=env, horizon=h, num_samples=n, round=r) for r in range(cfg.rounds)]
+
+    def plan(self, cfg: OverheadConfig) -> Plan:
+        timer = _Timer(cfg)
+        return Plan(grid=[GridTask(_study_name(cfg, env, h, n), self.keys(cfg, env, h, n), timer, label=f"{env} H={h} N={n}")
+                          for env, h, n in cfg.cases])
+
+    def collect(self, cfg: OverheadConfig, storage, out_dir: str):
+        """Write ``overhead.csv`` (one row per timed planning call) and ``overhead_summary.csv``;
+        returns the summary."""
+        import pandas as pd
+
+        rows = []
+        for env, h, n in cfg.cases:
+            trials = grid_trials(storage, _study_name(cfg, env, h, n))
+            for key in self.keys(cfg, env, h, n):
+                t = trials.get(key_string(key))
+                if t is None:
+                    raise RuntimeError(f"overhead key {key} has no COMPLETE trial; rerun to finish the study")
+                for method in cfg.methods:
+                    for step, ms in enumerate(t.user_attrs["result"]["plan_ms"][method]):
+                        rows.append(dict(env=env, method=method, horizon=h, num_samples=n, round=key["round"], step=step,
+                                         plan_ms=float(ms)))
+        raw = pd.DataFrame(rows)
+        summary = summarize(raw)
+        raw.to_csv(os.path.join(out_dir, "overhead.csv"), index=False)
+        summary.to_csv(os.path.join(out_dir, "overhead_summary.csv"), index=False)
+        return summary
+
+    def render(self, results_dir: str, name: str, out: str) -> list[str]:
+        """Median planning time per method and relative to MPPI: ``<name>.md``."""
+        import pandas as pd
+
+        path = os.path.join(results_dir, "overhead_summary.csv")
+        if not os.path.exists(path):
+            raise ValueError(f"{results_dir} has no overhead_summary.csv (the run has not finished)")
+        summary = pd.read_csv(path)
+        order = {m: i for i, m in enumerate(METHOD_NAMES)}
+        methods = sorted(dict.fromkeys(summary.method), key=lambda m: order.get(m, len(order)))
+        rows = []
+        for env, g in summary.groupby("env", sort=False):
+            g = g.set_index("method")
+            h, n = int(g.horizon.iloc[0]), int(g.num_samples.iloc[0])
+            rows.append([f"{env} (H={h}, N={n})"] + [f"{g.loc[m, 'median_ms']:.3g} ms ({g.loc[m, 'relative_pct']:+.1f}%)"
+                                                     if m in g.index else "-" for m in methods])
+        fp = os.path.join(out, f"{name}.md")
+        with open(fp, "w") as f:
+            f.write(f"# {name}: median planning time per control step, relative to MPPI\n\n")
+            f.write(render.markdown_table(["env"] + methods, rows))
+        return [fp]

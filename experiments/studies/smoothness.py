@@ -1,19 +1,23 @@
 """The ``smoothness`` study: tuned methods on Ant-v5 at H=15, N=100; MSSD and MSGFD of the applied
 controls per method (the paper's Table "smoothness") and a figure of the controls.
 
-Same engine and tables as :mod:`experiments.studies.gym` (a one-cell grid with the controls kept);
-with equal tuning settings it reuses the gym study's tuning studies on a shared storage.
+The gym study's plan and tables on a one-cell grid with the controls kept; with equal tuning
+settings it reuses the gym study's tuning studies on a shared storage.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar
 
-from experiments.engine import Plan
-from experiments.studies.gym import GymConfig, make_plan
+import numpy as np
 
-__all__ = ["SmoothnessConfig", "build_plan"]
+from experiments import render
+from experiments.config import Range, Unique
+from experiments.studies.gym import GymConfig, TunedStudy
+
+__all__ = ["SmoothnessConfig", "SmoothnessStudy"]
 
 
 @dataclass
@@ -24,12 +28,16 @@ class SmoothnessConfig(GymConfig):
     shared storage tunes once), 10 evaluation episodes of 1000 steps per method.
     """
 
-    study: ClassVar[str] = "smoothness"
-    envs: tuple = ("Ant-v5",)
-    horizons: tuple = (15,)
-    num_samples: tuple = (100,)
-    eval_seeds: int = 10
+    envs: Annotated[tuple[str, ...], Unique()] = ("Ant-v5",)
+    """Task names (``python -m experiments list``)."""
+    horizons: Annotated[tuple[int, ...], Range(2), Unique()] = (15,)
+    """Planning horizons H of the evaluation grid."""
+    num_samples: Annotated[tuple[int, ...], Range(1), Unique()] = (100,)
+    """Sample counts N of the evaluation grid."""
+    eval_seeds: Annotated[int, Range(1)] = 10
+    """Evaluation episodes per (env, method, H, N): seeds 0 .. eval_seeds - 1."""
     store_actions: bool = True
+    """Keep every evaluation episode's applied controls (actions/*.npy)."""
 
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
@@ -39,6 +47,54 @@ class SmoothnessConfig(GymConfig):
     }
 
 
-def build_plan(config: dict) -> Plan:
-    """Engine factory: ``"experiments.studies.smoothness:build_plan"``."""
-    return make_plan(SmoothnessConfig.from_dict(config))
+class SmoothnessStudy(TunedStudy):
+    """``smoothness``: MSSD/MSGFD of tuned methods at one cell; report: table and controls figure."""
+
+    name = "smoothness"
+    about = "MSSD/MSGFD of the applied controls of tuned methods at one (H, N) cell (the paper's Table 'smoothness')"
+    Config = SmoothnessConfig
+
+    def render(self, results_dir: str, name: str, out: str) -> list[str]:
+        """MSSD and MSGFD per method (mean +- std over episodes), ``<name>.md``, and the applied
+        controls of one episode per method, ``<name>_<env>_controls.png``."""
+        df = self.results(results_dir)
+        plt = render.figure()
+        md = [f"# {name}: smoothness of the applied controls\n",
+              "MSSD: mean squared second difference (dt = 1); MSGFD: mean squared deviation from a "
+              "Savitzky-Golay fit (window 11, cubic). Mean +- std over episodes.\n"]
+        files = []
+        for env in dict.fromkeys(df.env):
+            d = df[df.env == env]
+            rows = []
+            for method, g in d.groupby("method", sort=False):
+                rows.append([method, f"{g.mssd.mean():.4g} +- {g.mssd.std(ddof=0):.2g}",
+                             f"{g.msgfd.mean():.4g} +- {g.msgfd.std(ddof=0):.2g}", f"{g['return'].mean():.4g}", len(g)])
+            h, n = int(d.horizon.iloc[0]), int(d.num_samples.iloc[0])
+            md.append(f"\n## {env} (H={h}, N={n})\n\n")
+            md.append(render.markdown_table(["method", "MSSD", "MSGFD", "return", "episodes"], rows))
+            # Figure: the applied controls of the lowest seed per method.
+            methods = list(dict.fromkeys(d.method))
+            paths = []
+            for m in methods:
+                s = d[d.method == m].sort_values("seed").iloc[0]
+                p = os.path.join(results_dir, "actions",
+                                 f"{env}__{m}__H{int(s.horizon)}__N{int(s.num_samples)}__seed{int(s.seed)}.npy")
+                paths.append((m, int(s.seed), p))
+            if all(os.path.exists(p) for _, _, p in paths):
+                fig, axes = plt.subplots(len(methods), 1, figsize=(8, 1.6 * len(methods)), sharex=True, squeeze=False)
+                for ax, (m, seed, p) in zip(axes[:, 0], paths):
+                    ax.plot(np.load(p), lw=0.8)
+                    ax.set_ylabel(m, fontsize=8)
+                axes[0, 0].set_title(f"{env}: applied controls (seed {paths[0][1]}, all dimensions)", fontsize=9)
+                axes[-1, 0].set_xlabel("control step")
+                fig.tight_layout()
+                fp = os.path.join(out, f"{name}_{env}_controls.png")
+                fig.savefig(fp, dpi=130)
+                plt.close(fig)
+                files.append(fp)
+            else:
+                md.append("\n(no stored controls: run with store_actions)\n")
+        fp = os.path.join(out, f"{name}.md")
+        with open(fp, "w") as f:
+            f.write("".join(md))
+        return [fp] + files
