@@ -1,4 +1,4 @@
-"""Panda arm: URDF chain vs independent DH kinematics; batched reaching with MPPI and LP-MPPI."""
+"""Panda arm: URDF chain vs independent DH kinematics; batched reaching with MPPI and LP-MPPI; the study."""
 
 import numpy as np
 import pytest
@@ -6,9 +6,11 @@ import torch
 
 pytest.importorskip("pytorch_kinematics")
 
-from experiments.arm import (  # noqa: E402
-    PANDA_Q_MAX, PANDA_Q_MIN, PANDA_Q_READY, ArmConfig, ArmReach, dh_forward_kinematics, load_panda_chain,
-    main, run_reaching,
+from experiments.episode import run_episodes  # noqa: E402
+from experiments.studies.arm import DEFAULT_ARM_PARAMS  # noqa: E402
+from experiments.studies.base import controller_for  # noqa: E402
+from experiments.tasks.arm import (  # noqa: E402
+    PANDA_Q_MAX, PANDA_Q_MIN, PANDA_Q_READY, ArmReach, dh_forward_kinematics, load_panda_chain,
 )
 
 
@@ -48,29 +50,49 @@ def test_costs_and_joint_limit_penalty():
 @pytest.fixture(scope="module")
 def reach_results():
     torch.set_num_threads(1)
-    return {m: run_reaching(m, arms=4, steps=40, num_samples=48, seed=3, horizon=15) for m in ("MPPI", "LP-MPPI")}
+    task = ArmReach()
+    out = {}
+    for m in ("MPPI", "LP-MPPI"):
+        ctrl = controller_for(task, m, DEFAULT_ARM_PARAMS[m], 15, 48, 3, 4)
+        out[m] = run_episodes(task, ctrl, 40, 3, 4)
+    return out
 
 
 @pytest.mark.parametrize("method", ["MPPI", "LP-MPPI"])
 def test_batched_reaching_reaches_each_own_goal(reach_results, method):
-    r = reach_results[method]
+    eps = reach_results[method]
     task = ArmReach(dtype=torch.float64)
+    goals = ArmReach().reset(4, 3)["goal"].double()  # the goals the episodes were given
     q0 = torch.tensor(PANDA_Q_READY, dtype=torch.float64).expand(4, 7)
-    start = task.distance({"q": q0, "goal": torch.tensor(r["goals"])}).numpy()
-    assert np.all(r["final_distance_m"] < 0.05), r["final_distance_m"]
-    assert np.all(r["final_distance_m"] < 0.3 * start)
-    # Each arm went to *its* goal (the batch rows were not mixed up).
-    ee = task.ee_position(torch.tensor(r["q"][-1])).numpy()
-    d = np.linalg.norm(ee[:, None, :] - r["goals"][None, :, :], axis=2)
+    start = task.distance({"q": q0, "goal": goals}).numpy()
+    final = np.array([e.info["distance"][-1] for e in eps])
+    assert np.all(final < 0.05), final
+    assert np.all(final < 0.3 * start)
+    # Each arm went to *its* goal (the batch rows were not mixed up): integrate its applied joint
+    # velocities independently and compare the flange with every goal.
+    q = q0 + task.config.dt * torch.tensor(np.stack([e.actions for e in eps])).sum(dim=1)
+    ee = task.ee_position(q).numpy()
+    d = np.linalg.norm(ee[:, None, :] - goals.numpy()[None, :, :], axis=2)
     assert np.all(np.argmin(d, axis=1) == np.arange(4))
-    assert r["limit_violation"] < 0.02
+    np.testing.assert_allclose(d[np.arange(4), np.arange(4)], final, atol=1e-4)
+    assert max(e.info["limit_violation"].max() for e in eps) < 0.02
 
 
 def test_lpmppi_controls_are_smoother(reach_results):
-    assert np.median(reach_results["LP-MPPI"]["mssd"]) < 0.5 * np.median(reach_results["MPPI"]["mssd"])
+    mssd = {m: np.median([e.mssd for e in eps]) for m, eps in reach_results.items()}
+    assert mssd["LP-MPPI"] < 0.5 * mssd["MPPI"]
 
 
-def test_cli_prints_table(capsys):
-    main(["--arms", "2", "--steps", "5", "--num-samples", "8"])
-    out = capsys.readouterr().out
-    assert "| MPPI |" in out and "| LP-MPPI |" in out
+def test_arm_study_smoke_and_report(tmp_path):
+    import pandas as pd
+
+    from experiments.cli import main
+    from experiments.report import render_report
+
+    assert main(["run", "arm", "--preset", "smoke", "--out", str(tmp_path), "--no-progress"]) == 0
+    df = pd.read_csv(tmp_path / "reaching.csv")
+    assert len(df) == 2 * 2 and set(df.method) == {"MPPI", "LP-MPPI"}
+    assert (df.final_distance_m > 0).all()
+    np.testing.assert_allclose(df.mssd_per_s, df.mssd / 0.05**4, rtol=1e-5)  # per step -> per second (6 digits in the CSV)
+    text = open(render_report(str(tmp_path))[0]).read()
+    assert "| MPPI | 8 |" in text and "| LP-MPPI | 8 |" in text

@@ -11,14 +11,17 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from experiments.engine import Plan
+from experiments.studies.arm import ArmStudy
 from experiments.studies.base import Study, StudyConfig
 from experiments.studies.gym import GymStudy
 from experiments.studies.overhead import OverheadStudy
+from experiments.studies.racing import RacingStudy
 from experiments.studies.smoothness import SmoothnessStudy
 
 __all__ = ["STUDIES", "Study", "StudyConfig", "get_study", "build_plan"]
 
-STUDIES: dict[str, Study] = {s.name: s for s in (GymStudy(), SmoothnessStudy(), OverheadStudy())}
+STUDIES: dict[str, Study] = {s.name: s for s in (GymStudy(), SmoothnessStudy(), OverheadStudy(), RacingStudy(),
+                                                  ArmStudy())}
 
 
 def get_study(name: str) -> Study:

@@ -11,7 +11,8 @@ with ``v_f`` the speed along the centerline (``ds/dt`` of the Frenet frame), ``n
 offset, ``beta`` the body sideslip angle and ``psi - theta`` the heading error to the centerline
 (wrapped to [-pi, pi)). The reward of a control step is the distance covered along the
 centerline [m], so an episode's return is the distance of the time trial; ``info["off_track"]``
-flags the steps that end with the centre of gravity outside the track.
+flags the steps that end with the centre of gravity outside the track, ``info["x"]``,
+``info["y"]`` and ``info["speed"]`` record the driven line.
 """
 
 from __future__ import annotations
@@ -153,4 +154,7 @@ class RacingTask(Task):
         progress = self.track.progress(self._s_prev, s).double().numpy()
         self._s_prev = s
         off = (n.abs() > self.track.width / 2).numpy()
-        return x, progress, np.zeros(len(progress), dtype=bool), {"off_track": off}
+        xd = x.detach().double()
+        info = {"off_track": off, "x": xd[:, 0].numpy(), "y": xd[:, 1].numpy(),
+                "speed": torch.hypot(xd[:, 3], xd[:, 4]).numpy()}
+        return x, progress, np.zeros(len(progress), dtype=bool), info
