@@ -68,7 +68,8 @@ def parser() -> argparse.ArgumentParser:
                        help="on resume, fail the RUNNING trials of a killed run at once instead of after the heartbeat "
                             "grace period (only when no other worker uses the storage)")
         r.add_argument("--no-progress", action="store_true", help="no progress bars")
-        add_config_arguments(r, study.Config, skip=("envs", "methods"))
+        add_config_arguments(r, study.Config, skip=("envs", "methods"),
+                             title=f"{study.Config.__name__} fields (replace the preset's values)")
 
     rep = sub.add_parser("report", help="render figures and Markdown tables of results folders")
     rep.add_argument("results", help="a study's results folder, or a folder of them")

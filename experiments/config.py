@@ -261,7 +261,7 @@ def _fmt(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def add_config_arguments(parser: argparse.ArgumentParser, cls, skip: Sequence[str] = ()) -> None:
+def add_config_arguments(parser: argparse.ArgumentParser, cls, skip: Sequence[str] = (), title: str | None = None) -> None:
     """One ``--field-name`` option per field of the config dataclass ``cls``.
 
     The help is the field's docstring followed by its default per preset; numbers and strings
@@ -269,10 +269,20 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls, skip: Sequence[st
     ``--name/--no-name``, ``None`` is written ``none`` and other fields (dicts) take JSON. Parsed
     values land in ``args.<field>`` only when given (``argparse.SUPPRESS`` default); pass them
     to the config as overrides, it checks them.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    cls : type
+        A :class:`Config` dataclass.
+    skip : sequence of str
+        Fields without an option.
+    title : str, optional
+        Title of the option group.
     """
     docs = field_docs(cls)
     hints = typing.get_type_hints(cls, include_extras=True)
-    group = parser.add_argument_group(f"{cls.__name__} fields (override the preset)")
+    group = parser.add_argument_group(title or f"{cls.__name__} fields")
     for f in dataclasses.fields(cls):
         if f.name in skip:
             continue

@@ -20,48 +20,40 @@ import csv
 import os
 import time
 from dataclasses import asdict, dataclass
+from typing import Annotated
 
 import numpy as np
 import torch
 
 import torch_lpmppi as lp
-
+from experiments.config import Config, Positive, Range, add_config_arguments, cli_overrides
 from experiments.episode import Episode, run_episode
 
 
 @dataclass
-class DemoConfig:
-    """Configuration of the demo (written next to its results)."""
+class DemoConfig(Config):
+    """Configuration of the demo (written next to its results); its fields are the command line."""
 
     env: str = "HalfCheetah-v5"
     """Gymnasium MuJoCo environment id."""
-    episodes: int = 3
+    episodes: Annotated[int, Range(1)] = 3
     """Episodes per method (seeds 0 .. episodes-1, the same for both methods)."""
-    steps: int = 200
+    steps: Annotated[int, Range(1)] = 200
     """Environment steps per episode."""
-    num_samples: int = 50
+    num_samples: Annotated[int, Range(1)] = 50
     """Sampled control sequences N per planning step."""
-    horizon: int = 20
+    horizon: Annotated[int, Range(2)] = 20
     """Planning horizon H in environment steps (20 x 0.05 s = 1 s)."""
-    temperature: float = 0.3
+    temperature: Annotated[float, Positive] = 0.3
     """MPPI temperature lambda, in reward units (the cost is minus the summed reward)."""
-    sigma: float = 0.8
+    sigma: Annotated[float, Positive] = 0.8
     """Per-step standard deviation of the perturbation (actions lie in [-1, 1])."""
-    cutoff_hz: float = 5.0
+    cutoff_hz: Annotated[float, Positive] = 5.0
     """LP-MPPI Butterworth cutoff frequency (Nyquist is 10 Hz at dt = 0.05 s)."""
-    order: int = 2
+    order: Annotated[int, Range(1)] = 2
     """LP-MPPI Butterworth filter order."""
     out: str = "results/demo"
     """Output folder."""
-
-    def __post_init__(self):
-        for name in ("episodes", "steps", "num_samples", "horizon"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or int(v) != v or v < (2 if name == "horizon" else 1):
-                raise ValueError(f"{name} must be an integer >= {2 if name == 'horizon' else 1}, got {v!r}")
-        for name in ("temperature", "sigma", "cutoff_hz"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
 
 
 def build(method: str, model, cfg: DemoConfig, seed: int) -> lp.MPPI:
@@ -147,21 +139,12 @@ def save_outputs(cfg: DemoConfig, results: dict[str, list[Episode]], dt: float) 
 
 
 def main(argv=None) -> list[dict]:
-    defaults = DemoConfig()
+    """Run the demo; returns :func:`summarize`'s rows."""
     p = argparse.ArgumentParser(description="LP-MPPI vs MPPI on a Gymnasium MuJoCo environment (the env is the model)")
-    p.add_argument("--env", default=defaults.env)
-    p.add_argument("--episodes", type=int, default=defaults.episodes)
-    p.add_argument("--steps", type=int, default=defaults.steps)
-    p.add_argument("--num-samples", type=int, default=defaults.num_samples)
-    p.add_argument("--horizon", type=int, default=defaults.horizon)
-    p.add_argument("--temperature", type=float, default=defaults.temperature)
-    p.add_argument("--sigma", type=float, default=defaults.sigma)
-    p.add_argument("--cutoff-hz", type=float, default=defaults.cutoff_hz)
-    p.add_argument("--out", default=defaults.out)
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars (default: shown)")
+    add_config_arguments(p, DemoConfig)
     a = p.parse_args(argv)
-    cfg = DemoConfig(env=a.env, episodes=a.episodes, steps=a.steps, num_samples=a.num_samples, horizon=a.horizon,
-                     temperature=a.temperature, sigma=a.sigma, cutoff_hz=a.cutoff_hz, out=a.out)
+    cfg = DemoConfig(**cli_overrides(a, DemoConfig))
     torch.set_num_threads(1)
     from experiments.tasks.mujoco import MujocoTask
 

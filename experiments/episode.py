@@ -10,10 +10,12 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import numpy as np
 
 import torch_lpmppi as lp
+from experiments.config import Range, check_value
 
 __all__ = ["Episode", "run_episodes", "run_episode", "smoothness"]
 
@@ -74,12 +76,6 @@ class Episode:
     info: dict = field(default_factory=dict)
 
 
-def _check_steps(steps) -> int:
-    if isinstance(steps, bool) or not isinstance(steps, (int, float)) or not float(steps).is_integer() or steps < 1:
-        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
-    return int(steps)
-
-
 def run_episodes(task, controller, steps: int, seed: int, batch: int = 1, progress: bool = False) -> list[Episode]:
     """Run ``batch`` episodes of ``task`` together with one controller.
 
@@ -103,7 +99,7 @@ def run_episodes(task, controller, steps: int, seed: int, batch: int = 1, progre
     list of Episode
         One per batch row. A row that is ``done`` stops recording; the loop ends when all are.
     """
-    steps = _check_steps(steps)
+    steps = check_value("steps", steps, Annotated[int, Range(1)])
     batch = task.check_batch(batch)
     if getattr(controller, "batch_size", batch) != batch:
         raise ValueError(f"controller.batch_size must equal batch={batch}, got {controller.batch_size}")

@@ -15,12 +15,15 @@ from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
 import torch_lpmppi as lp
+from experiments.config import Config, Range, add_config_arguments, cli_overrides
 from experiments.episode import run_episode
 from experiments.tasks.pendulum import PendulumTask
 
@@ -69,13 +72,23 @@ def cheetah_return(init: str | None, cutoff_hz: float, seed: int, steps: int, ta
     return run_episode(task, ctrl, steps, seed).total_return
 
 
+@dataclass
+class LowpassInitConfig(Config):
+    """Budget of the comparison; its fields are the command line."""
+
+    pendulum_seeds: Annotated[int, Range(1)] = 8
+    """Controller seeds per pendulum setting."""
+    cheetah_seeds: Annotated[int, Range(0)] = 3
+    """HalfCheetah-v5 episodes per setting (0: skip HalfCheetah)."""
+    cheetah_steps: Annotated[int, Range(1)] = 200
+    """Steps per HalfCheetah-v5 episode."""
+
+
 def main(argv=None):
     """Print the comparison table (see the module docstring)."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--pendulum-seeds", type=int, default=8)
-    p.add_argument("--cheetah-seeds", type=int, default=3)
-    p.add_argument("--cheetah-steps", type=int, default=200)
-    args = p.parse_args(argv)
+    add_config_arguments(p, LowpassInitConfig)
+    args = LowpassInitConfig(**cli_overrides(p.parse_args(argv), LowpassInitConfig))
     torch.set_num_threads(1)
     print("| problem | setting | zero | stationary |\n|---|---|---:|---:|")
     for n in (8, 32):
@@ -96,6 +109,7 @@ def main(argv=None):
                   f"(MPPI: {np.mean(mppi):.1f} +- {np.std(mppi):.1f}) | cutoff {fc:g} Hz | "
                   f"{np.mean(res['zero']):.1f} +- {np.std(res['zero']):.1f} | "
                   f"{np.mean(res['stationary']):.1f} +- {np.std(res['stationary']):.1f} |", flush=True)
+        task.close()
 
 
 if __name__ == "__main__":

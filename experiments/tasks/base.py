@@ -9,9 +9,11 @@ simulated system the controller acts on (``reset``, ``step``). Studies never loo
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+
+from experiments.config import Range, check_value
 
 __all__ = ["Task"]
 
@@ -63,8 +65,7 @@ class Task(ABC):
 
     def check_batch(self, batch: int) -> int:
         """``batch`` as an int; ValueError unless >= 1 (and 1 for an unbatched task)."""
-        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-            raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+        batch = check_value("batch", batch, Annotated[int, Range(1)])
         if batch > 1 and not self.batched:
             raise ValueError(f"task {self.name!r} runs one episode at a time; batch must be 1, got {batch}")
         return batch
