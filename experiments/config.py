@@ -48,6 +48,7 @@ class Range:
     open_low: bool = False
 
     def describe(self) -> str:
+        """The bounds in words (``">= 1"``, ``"in [0, 1]"``)."""
         lo = f"{'>' if self.open_low else '>='} {self.low:g}"
         if self.high is None:
             return lo
@@ -56,6 +57,7 @@ class Range:
         return f"in {'(' if self.open_low else '['}{self.low:g}, {self.high:g}]"
 
     def contains(self, v: float) -> bool:
+        """Whether ``v`` lies within the bounds."""
         above = self.low is None or (v > self.low if self.open_low else v >= self.low)
         return above and (self.high is None or v <= self.high)
 
@@ -194,6 +196,7 @@ class Config:
 
     @classmethod
     def field_names(cls) -> list[str]:
+        """The dataclass fields in order."""
         return [f.name for f in dataclasses.fields(cls)]
 
     @classmethod

@@ -85,6 +85,7 @@ def summarize(results: dict[str, list[Episode]]) -> list[dict]:
 
 
 def format_table(rows: list[dict]) -> str:
+    """:func:`summarize`'s rows as a fixed-width text table."""
     head = f"{'method':<9} {'return':>18} {'MSSD':>8} {'MSGFD':>8} {'plan ms/step':>13} {'steps':>6}"
     lines = [head, "-" * len(head)]
     for r in rows:
@@ -94,6 +95,15 @@ def format_table(rows: list[dict]) -> str:
 
 
 def save_outputs(cfg: DemoConfig, results: dict[str, list[Episode]], dt: float) -> None:
+    """Write ``summary.csv``, ``controls.csv``, ``config.csv`` and ``controls.png`` to ``cfg.out``.
+
+    Parameters
+    ----------
+    cfg : DemoConfig
+    results : {method: list of Episode}
+    dt : float
+        Control period [s] (the time axis of the controls).
+    """
     os.makedirs(cfg.out, exist_ok=True)
     with open(os.path.join(cfg.out, "summary.csv"), "w", newline="") as f:
         w = csv.writer(f)

@@ -218,6 +218,7 @@ class MethodSpec:
     params: tuple[ParamSpec, ...]
 
     def param(self, name: str) -> ParamSpec:
+        """The :class:`ParamSpec` called ``name`` (ValueError naming the known ones)."""
         for p in self.params:
             if p.name == name:
                 return p
@@ -281,7 +282,24 @@ def get_method(method: str) -> MethodSpec:
 def resolve_params(method: str, params: Mapping[str, Any] | None, ctx: Context) -> dict[str, float | int]:
     """Every parameter of ``method``: given values checked against their ranges, defaults otherwise.
 
-    Raises ValueError for an unknown method or parameter name or a value outside its range.
+    Parameters
+    ----------
+    method : str
+        A key of :data:`METHODS`.
+    params : mapping, optional
+        ``{name: value}`` (a ``per_control`` parameter may be a list, one value per control).
+    ctx : Context
+        The task's dt and the horizon the ranges depend on.
+
+    Returns
+    -------
+    dict
+        ``{name: value}`` for every parameter of the method.
+
+    Raises
+    ------
+    ValueError
+        For an unknown method or parameter name or a value outside its range.
     """
     spec = get_method(method)
     params = dict(params or {})
@@ -298,6 +316,14 @@ def adapt_params(method: str, params: Mapping[str, Any], ctx: Context) -> dict[s
     """Like :func:`resolve_params` but clips out-of-range values into the range for ``ctx``.
 
     Used to evaluate parameters tuned at one horizon at another (SCP-MPPI knots <= H - 1).
+
+    Parameters
+    ----------
+    method : str
+    params : mapping
+        Tuned values (missing ones take their defaults).
+    ctx : Context
+        The context to clip into.
     """
     spec = get_method(method)
     out = resolve_params(method, {}, ctx)
@@ -310,8 +336,20 @@ def adapt_params(method: str, params: Mapping[str, Any], ctx: Context) -> dict[s
 def search_space(method: str, ctx: Context, *, tune_temperature: bool = False,
                  overrides: Mapping[str, Any] | None = None) -> dict:
     """The tuned parameters of ``method`` as Optuna distributions resolved for ``ctx``:
-    ``{name: FloatDistribution | IntDistribution}``.
+    ``{name: FloatDistribution | IntDistribution}`` (what the engine passes to
+    ``study.ask(fixed_distributions=...)``).
 
+    Parameters
+    ----------
+    method : str
+    ctx : Context
+    tune_temperature : bool
+        Also search the (normally fixed) temperature.
+    overrides : mapping, optional
+        ``{name: (low, high)}`` replacing nominal ranges (see Notes).
+
+    Notes
+    -----
     ``overrides`` replace nominal ranges (``{"cutoff_hz": (0.5, 5.0)}``); a high bound above a
     cap (e.g. cutoff at or above 0.95 x Nyquist) raises ValueError. For a ``per_control``
     parameter an override may be a list of ranges, one per control dimension
