@@ -219,8 +219,6 @@ def load_study(storage, name: str, sampler=None):
     return optuna.load_study(study_name=name, storage=storage, sampler=sampler)
 
 
-
-
 def complete_trials(storage, study_name: str) -> list:
     """The COMPLETE trials of ``study_name``."""
     from optuna.trial import TrialState

@@ -162,3 +162,29 @@ def test_processes_opening_a_fresh_database_at_once_all_succeed(tmp_path):
             assert pool.starmap(_open_at, [(url, t0), (url, t0 + 0.001 * k)]) == ["ok", "ok"]
             storage = open_storage(url, 1, 2)
             optuna.create_study(study_name="s", storage=storage)  # the schema is whole
+
+
+def _mixed_objective(params):
+    return float(params["n"]) + (1.0 if params["kind"] == "b" else 0.0) - params["x"], dict(params)
+
+
+def mixed_plan(n_trials=8):
+    """One TPE study over a float, an integer and a categorical distribution."""
+    from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
+
+    space = {"x": FloatDistribution(1e-3, 1.0, log=True), "n": IntDistribution(2, 6, step=2),
+             "kind": CategoricalDistribution(["a", "b"])}
+    return Plan([TuneTask("mixed", n_trials, space, _mixed_objective, sampler_seed=3, startup_trials=3)], [])
+
+
+def test_search_spaces_are_optuna_distributions_asked_as_fixed(tmp_path):
+    url = default_storage_url(str(tmp_path))
+    run_plan(f"{__name__}:mixed_plan", {"n_trials": 8}, url, workers=1, progress=False)
+    storage = open_storage(url)
+    trials = [t for t in _states(storage, "mixed") if t.state == TrialState.COMPLETE]
+    assert len(trials) == 8
+    for t in trials:
+        assert set(t.distributions) == {"x", "n", "kind"} and t.distributions == mixed_plan().tune[0].space
+        assert 1e-3 <= t.params["x"] <= 1.0 and t.params["n"] in (2, 4, 6) and t.params["kind"] in ("a", "b")
+        assert t.user_attrs["result"] == t.params  # the objective got exactly the drawn values
+        assert t.value == pytest.approx(t.params["n"] + (t.params["kind"] == "b") - t.params["x"])

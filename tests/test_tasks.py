@@ -1,9 +1,6 @@
 """The task registry agrees with the models: what ``list`` shows can be built and run, what the
 MuJoCo model does not support is refused before anything is written."""
 
-import json
-import os
-
 import numpy as np
 import pytest
 import torch

@@ -75,11 +75,7 @@ class Study(ABC):
             if "methods" not in self.Config.field_names():
                 raise ValueError(f"study {self.name!r} has no method choice")
             values["methods"] = list(methods)
-        bad = set(values) - set(self.Config.field_names())
-        if bad:
-            raise ValueError(f"unknown config field(s) {sorted(bad)} for study {self.name!r}; "
-                             f"known: {sorted(self.Config.field_names())}")
-        return self.Config(**values)
+        return self.Config.from_dict(values)
 
     def takes_envs(self) -> bool:
         """Whether ``--env`` (:meth:`with_envs`) applies to this study."""

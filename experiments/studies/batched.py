@@ -70,9 +70,7 @@ class BatchedConfig(StudyConfig):
         check_methods(self.methods)
         dt = get_task(self.TASK).dt
         self.params = check_fixed_params(self.params, [dt], [self.horizon])
-        if self.tune_trials > 0:
-            self.search_space = check_search_space(self.search_space, self.methods, [dt], self.horizon,
-                                                   self.tune_temperature)
+        self.search_space = check_search_space(self.search_space, self.methods, [dt], self.horizon, self.tune_temperature)
 
     def episode_steps(self) -> int:
         """Control steps of an evaluated episode."""
