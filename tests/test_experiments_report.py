@@ -144,3 +144,16 @@ def test_gym_report_pools_every_cell_and_seed_with_standard_errors(tmp_path):
         assert episodes == len(returns)
         assert imp == pytest.approx(100 * (lp_mean - np.mean(returns)) / abs(np.mean(returns)), rel=1e-3, abs=1e-3)
     assert got["LP-MPPI"][3] == 0.0
+
+
+def test_committed_results_render_to_the_committed_tables(tmp_path):
+    """Every folder of docs/results renders with its study's renderer; the gym and overhead
+    tables come out as committed."""
+    root = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "results")
+    files = render_report(root, str(tmp_path))
+    names = {os.path.basename(f) for f in files}
+    assert {"gym.md", "gym-ant.md", "gym-ant-rep.md", "overhead.md", "smoothness.md", "racing-tuned.md"} <= names
+    for name in ("gym", "overhead"):
+        got = open(tmp_path / f"{name}.md").read().split("\n", 1)[1]  # the title names the folder
+        want = open(os.path.join(root, name, f"{name}.md")).read().split("\n", 1)[1]
+        assert got == want
