@@ -94,27 +94,26 @@ def _optional(hint) -> tuple[Any, bool]:
 
 
 def _check_scalar(name: str, value: Any, base, rng: Range | None) -> Any:
-    what = name
     if base is bool:
         if not isinstance(value, bool):
-            raise ValueError(f"{what} must be true or false, got {value!r}")
+            raise ValueError(f"{name} must be true or false, got {value!r}")
         return value
     if base is int:
         ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value) \
             and float(value).is_integer()
         if not ok or (rng is not None and not rng.contains(value)):
             bound = f" {rng.describe()}" if rng is not None else ""
-            raise ValueError(f"{what} must be an integer{bound}, got {value!r}")
+            raise ValueError(f"{name} must be an integer{bound}, got {value!r}")
         return int(value)
     if base is float:
         ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
         if not ok or (rng is not None and not rng.contains(value)):
             bound = f" {rng.describe()}" if rng is not None else ""
-            raise ValueError(f"{what} must be a finite number{bound}, got {value!r}")
+            raise ValueError(f"{name} must be a finite number{bound}, got {value!r}")
         return float(value)
     if base is str:
         if not isinstance(value, str) or not value:
-            raise ValueError(f"{what} must be a non-empty string, got {value!r}")
+            raise ValueError(f"{name} must be a non-empty string, got {value!r}")
         return value
     return value  # dict, tuple of tuples, ...: checked by the config's own validate()
 
