@@ -393,3 +393,71 @@ def test_cuda_plan_matches_cpu_plan_for_the_same_noise(monkeypatch):
         plans.append(ctrl.plan(torch.tensor([[3.0, 0.0], [1.0, 0.5]], dtype=torch.float64, device=device)).controls.cpu())
         assert ctrl(torch.zeros(2, 2, dtype=torch.float64, device=device)).device.type == "cuda" or device == "cpu"
     torch.testing.assert_close(plans[0], plans[1], rtol=1e-9, atol=1e-9)
+
+
+# -- regression tests for defects found with bad input (issue 10, section 4) ------------------------
+def test_bug_nan_or_inf_state_raises_instead_of_returning_the_stale_nominal():
+    ctrl = lp.MPPI(PEND.dynamics, PEND.cost, batch_size=3, seed=0, **OK)
+    x = torch.zeros(3, 2)
+    x[1, 0] = float("nan")
+    x[2, 1] = float("inf")
+    with pytest.raises(ValueError, match=r"NaN or inf in problem row\(s\) \[1, 2\]"):
+        ctrl(x)
+    traj = lp.MPPI(model=lambda s, U: U.sum(dim=(2, 3)), **OK)
+    with pytest.raises(ValueError, match=r"row\(s\) \[0\]"):
+        traj.plan(np.array([[np.nan, 0.0]]))
+
+
+def test_bug_numpy_state_in_the_step_form_reaches_the_dynamics_as_an_expanded_tensor():
+    seen = {}
+
+    def dyn(x, u):
+        seen["x"] = x
+        return PEND.dynamics(x, u)
+
+    ctrl = lp.MPPI(dyn, PEND.cost, seed=0, **OK)
+    u = ctrl(np.array([[1.0, 0.0]]))
+    assert torch.is_tensor(seen["x"]) and seen["x"].shape == (8, 2) and seen["x"].dtype == torch.float32
+    ref = lp.MPPI(dyn, PEND.cost, seed=0, **OK)(torch.tensor([[1.0, 0.0]]))
+    assert torch.equal(u, ref)
+
+
+@pytest.mark.parametrize("dtype,temperature", [(torch.float16, 1e-8), (torch.float32, 1e-46)])
+def test_bug_temperature_that_underflows_in_the_dtype_is_refused(dtype, temperature):
+    with pytest.raises(ValueError, match=rf"temperature must be finite and > 0 in the controller's dtype {dtype}"):
+        lp.MPPI(model=lambda s, U: U.sum(dim=(2, 3)), temperature=temperature, dtype=dtype, **OK)
+    ctrl = lp.MPPI(model=lambda s, U: U.sum(dim=(2, 3)), temperature=1e-30, **OK)
+    with pytest.raises(ValueError, match="temperature"):
+        ctrl.half()  # converting the buffers would underflow it too
+
+
+@pytest.mark.parametrize("name", ["u_init", "shift_fill"])
+def test_bug_infinite_u_init_or_shift_fill_is_refused(name):
+    with pytest.raises(ValueError, match=rf"{name} must be finite, got \[inf\]"):
+        lp.MPPI(PEND.dynamics, PEND.cost, **{**OK, name: float("inf")})
+
+
+def test_bug_obscure_errors_now_name_the_parameter():
+    with pytest.raises(ValueError, match="horizon must be an integer >= 2, got None"):
+        lp.MPPI(PEND.dynamics, PEND.cost, nu=1, horizon=None, num_samples=8)
+    with pytest.raises(ValueError, match="sigma is the per-dimension standard deviation"):
+        lp.MPPI(PEND.dynamics, PEND.cost, sampler=lp.White(torch.eye(2)), nu=2, horizon=5, num_samples=4)
+    with pytest.raises(ValueError, match="freqs_hz must be finite"):
+        lp.LowPass(1.0, 2.0, 2, 0.05).psd([float("nan")])
+
+
+def test_bug_stationary_lowpass_beyond_1024_steps():
+    s = lp.LowPass(1.0, 2.0, 2, 0.05)
+    cov = s.covariance(1500)
+    np.testing.assert_allclose(np.diag(cov), 1.0, atol=1e-9)
+    r = _autocovariance_from_sosfilt(s.sos, 1500)
+    np.testing.assert_allclose(cov[0, 1100:1110], r[1100:1110] / r[0], atol=1e-12)
+    eps = s.bind(1025, 1).sample((2,))  # the issue's failing case (the square root takes seconds)
+    assert eps.shape == (2, 1025, 1) and bool(torch.isfinite(eps).all())
+
+
+def _autocovariance_from_sosfilt(sos, lags):
+    import scipy.signal
+
+    h = scipy.signal.sosfilt(sos, np.r_[1.0, np.zeros(8191)])
+    return np.array([h[: len(h) - k] @ h[k:] for k in range(lags)])

@@ -10,14 +10,21 @@ import torch
 
 def check_positive(name: str, value: Any) -> None:
     """Raise ``ValueError`` unless every element of ``value`` is a finite number > 0."""
-    t = torch.as_tensor(value, dtype=torch.float64) if not torch.is_tensor(value) else value.detach()
+    try:
+        t = torch.as_tensor(value, dtype=torch.float64) if not torch.is_tensor(value) else value.detach()
+    except (TypeError, ValueError, RuntimeError):
+        raise ValueError(f"{name} must be a finite number > 0, got {_show(value)}") from None
     if t.numel() == 0 or not bool(torch.isfinite(t).all()) or not bool((t > 0).all()):
         raise ValueError(f"{name} must be finite and > 0, got {_show(value)}")
 
 
 def check_int_at_least(name: str, value: Any, minimum: int) -> int:
     """Return ``int(value)``; raise ``ValueError`` unless it is an integer >= ``minimum``."""
-    if isinstance(value, bool) or not float(value).is_integer() or int(value) < minimum:
+    try:
+        ok = not isinstance(value, bool) and float(value).is_integer() and int(value) >= minimum
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {_show(value)}")
     return int(value)
 

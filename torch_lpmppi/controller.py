@@ -164,7 +164,7 @@ class MPPI(nn.Module):
         # -- bounds and buffers ----------------------------------------------------------
         lo = self._vector("u_min", -np.inf if u_min is None else u_min, dtype, device)
         hi = self._vector("u_max", np.inf if u_max is None else u_max, dtype, device)
-        init = self._vector("u_init", u_init, dtype, device)
+        init = self._vector("u_init", u_init, dtype, device, finite=True)
         if isinstance(shift_fill, str):
             if shift_fill not in ("repeat", "zero"):
                 raise ValueError(f"shift_fill must be 'repeat', 'zero' or a value, got {shift_fill!r}")
@@ -172,7 +172,7 @@ class MPPI(nn.Module):
             fill = torch.zeros(self.nu, dtype=dtype, device=device)
         else:
             self.shift_mode = "value"
-            fill = self._vector("shift_fill", shift_fill, dtype, device)
+            fill = self._vector("shift_fill", shift_fill, dtype, device, finite=True)
 
         self.register_buffer("u_min", lo)
         self.register_buffer("u_max", hi)
@@ -214,9 +214,24 @@ class MPPI(nn.Module):
         if bool(((init < lo) | (init > hi)).any()):
             raise ValueError(f"u_init={init.tolist()} lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
         self._bounded = bool(torch.isfinite(lo).any() or torch.isfinite(hi).any())
+        t = self.temperature
+        if not bool(torch.isfinite(t)) or not bool(t > 0):
+            raise ValueError(
+                f"temperature must be finite and > 0 in the controller's dtype {t.dtype}, got {float(t):g} "
+                f"(smallest positive {t.dtype}: {torch.finfo(t.dtype).tiny:g}); rescale the costs so a larger "
+                "temperature works, or use a wider dtype"
+            )
+        for name in ("u_init", "shift_value"):
+            if not bool(torch.isfinite(getattr(self, name)).all()):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name).tolist()}")
+
+    def _apply(self, fn, recurse=True):
+        super()._apply(fn, recurse)
+        self._refresh()  # e.g. .half() can underflow the temperature
+        return self
 
     # ------------------------------------------------------------------------------------
-    def _vector(self, name, value, dtype, device) -> torch.Tensor:
+    def _vector(self, name, value, dtype, device, finite=False) -> torch.Tensor:
         if torch.is_tensor(value):
             if value.device.type != device.type:
                 raise ValueError(f"{name} is on {value.device} but the controller on {device}; move it or pass device=")
@@ -229,6 +244,8 @@ class MPPI(nn.Module):
             raise ValueError(f"{name} must be a scalar or have shape (nu,) = ({self.nu},), got {tuple(t.shape)}")
         if torch.isnan(t).any():
             raise ValueError(f"{name} must not contain NaN, got {t.tolist()}")
+        if finite and not bool(torch.isfinite(t).all()):
+            raise ValueError(f"{name} must be finite, got {t.tolist()}")
         return t
 
     def _get_generator(self) -> torch.Generator:
@@ -255,7 +272,18 @@ class MPPI(nn.Module):
         if seed is not None:
             self._get_generator().manual_seed(int(seed))
 
-    def _check_state(self, state: Any) -> None:
+    def _prepare_state(self, state: Any) -> Any:
+        """Check ``state: (B, ...)`` and return it, numpy leaves as tensors in the step form.
+
+        Raises ``ValueError`` for a wrong batch size, device or dtype, and for NaN/inf in any
+        floating leaf: no plan from such a state is meaningful (the rows are named).
+        """
+        if self.step_form:  # the user's torch dynamics get tensors, not numpy arrays
+            state = pytree.tree_map(
+                lambda v: torch.as_tensor(v, dtype=self.nominal.dtype if np.issubdtype(v.dtype, np.floating) else None,
+                                          device=self.nominal.device) if isinstance(v, np.ndarray) else v,
+                state,
+            )
         for leaf in pytree.tree_leaves(state):
             if torch.is_tensor(leaf) or isinstance(leaf, np.ndarray):
                 if leaf.ndim == 0 or leaf.shape[0] != self.batch_size:
@@ -268,6 +296,16 @@ class MPPI(nn.Module):
                     raise ValueError(f"state is on {leaf.device} but the controller on {self.nominal.device}")
                 if leaf.is_floating_point() and leaf.dtype != self.nominal.dtype:
                     raise ValueError(f"state has dtype {leaf.dtype} but the controller uses {self.nominal.dtype}")
+            if torch.is_tensor(leaf) and (leaf.is_floating_point() or leaf.is_complex()):
+                bad = ~torch.isfinite(leaf.reshape(leaf.shape[0], -1)).all(dim=1)
+            elif isinstance(leaf, np.ndarray) and np.issubdtype(leaf.dtype, np.inexact):
+                bad = torch.as_tensor(~np.isfinite(leaf.reshape(leaf.shape[0], -1)).all(axis=1))
+            else:
+                continue
+            if bool(bad.any()):
+                rows = torch.nonzero(bad).flatten().tolist()
+                raise ValueError(f"state contains NaN or inf in problem row(s) {rows}; the controller cannot plan from it")
+        return state
 
     def _perturbations(self) -> torch.Tensor:
         """Draw (B, N, H, nu) perturbations; sample 0 is zero when ``include_nominal``."""
@@ -339,8 +377,15 @@ class MPPI(nn.Module):
         PlanResult
             ``controls (B, H, nu)``, ``costs (B, N)``, ``weights (B, N)``, ``ess (B,)``,
             ``all_invalid (B,)``.
+
+        Raises
+        ------
+        ValueError
+            If ``state`` has the wrong batch size, device or dtype, or NaN/inf in any floating
+            leaf (a diverged simulation: planning from it would silently return the old
+            nominal). NaN/inf *costs* of individual samples are not an error: they get weight 0.
         """
-        self._check_state(state)
+        state = self._prepare_state(state)
         for _ in range(self.iterations):
             costs, weights, valid = self._iteration(state, self._perturbations())
         ess = torch.where(valid, 1.0 / (weights**2).sum(dim=1).clamp_min(1e-30), torch.zeros_like(weights[:, 0]))

@@ -394,7 +394,9 @@ class LowPass(Sampler):
     init : {"stationary", "zero"}
         Default ``"stationary"`` (it planned better in our comparison: README, "Low-pass
         initial state"). ``"zero"`` (the paper's implementation): the filter starts at rest; one scalar gain
-        ``c`` (analytic, from ``h``) makes the *mean* per-step std equal sigma, so the first
+        ``c`` (analytic, from ``h``) makes the *mean* per-step std equal sigma (the mean
+        per-step variance is then somewhat above sigma**2; normalising the variance instead
+        planned worse: README, "Spline and zero-init low-pass normalisation"), so the first
         steps explore less than the last. ``"stationary"``: the filter as if it had run
         forever; every step has std sigma and the covariance is the normalised stationary
         autocovariance Toeplitz matrix (sampled through its symmetric square root).
@@ -420,9 +422,17 @@ class LowPass(Sampler):
         """Autocovariance ``r[k] = sum_j h[j] h[j+k]`` of the filter driven by unit white noise.
 
         Computed from an impulse response long enough that the neglected tail energy is below
-        ``1e-15`` of the total.
+        ``1e-15`` of the total; at least 1024 lags (see :meth:`autocovariance` for more).
         """
-        n = 1024
+        return self.autocovariance(1024)
+
+    def autocovariance(self, length: int) -> np.ndarray:
+        """At least ``length`` (and >= 1024) lags of :attr:`stationary_autocovariance`, float64."""
+        n = 1 << max(10, int(np.ceil(np.log2(max(int(length), 1)))))
+        cache = self.__dict__.setdefault("_autocovariance_cache", {})
+        if n in cache:
+            return cache[n]
+        n0 = n
         while True:
             h = self.impulse_response(n)
             energy = np.cumsum(h[::-1] ** 2)[::-1]  # tail energy from each index on
@@ -430,7 +440,8 @@ class LowPass(Sampler):
                 break
             n *= 2
         spec = np.fft.rfft(h, 2 * n)
-        return np.fft.irfft(np.abs(spec) ** 2, 2 * n)[:n]
+        cache[n0] = np.fft.irfft(np.abs(spec) ** 2, 2 * n)[:n]
+        return cache[n0]
 
     def gain(self, horizon: int) -> float:
         """Scalar gain ``c`` applied to the filtered unit noise (see ``init``)."""
@@ -443,11 +454,18 @@ class LowPass(Sampler):
         if self.init == "zero":
             h = self.impulse_response(horizon)
             return self.gain(horizon) * _toeplitz_lower(h)
-        r = self.stationary_autocovariance
-        lags = np.arange(horizon)
-        cov = r[np.abs(lags[:, None] - lags[None, :])] / r[0]
-        w, v = np.linalg.eigh(cov)
+        w, v = np.linalg.eigh(self._stationary_covariance(horizon))
         return (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T
+
+    def _stationary_covariance(self, horizon: int) -> np.ndarray:
+        r = self.autocovariance(horizon)
+        lags = np.arange(horizon)
+        return r[np.abs(lags[:, None] - lags[None, :])] / r[0]
+
+    def covariance(self, horizon: int) -> np.ndarray:
+        if self.init == "stationary":  # exact Toeplitz, without the square root's round trip
+            return self._stationary_covariance(check_int_at_least("horizon", horizon, 2))
+        return super().covariance(horizon)
 
     def frequency_response(self, freqs_hz) -> np.ndarray:
         """Complex frequency response ``H(f)`` of the designed filter (not normalised)."""
