@@ -72,7 +72,7 @@ def test_update_equals_loop_based_algorithm1_with_fixed_noise(bounds, monkeypatc
 
 
 def test_forward_returns_first_control_and_shifts_with_repeat_fill():
-    ctrl = lp.MPPI(lin_dyn, lin_cost, nu=2, horizon=4, num_samples=8, seed=0, dtype=torch.float64)
+    ctrl = lp.MPPI(lin_dyn, lin_cost, nu=2, horizon=4, num_samples=8, seed=0, dtype=torch.float64, shift_fill="repeat")
     x = torch.zeros(1, 2, dtype=torch.float64)
     res = ctrl.plan(x)
     planned = res.controls.clone()
@@ -81,6 +81,15 @@ def test_forward_returns_first_control_and_shifts_with_repeat_fill():
     assert torch.equal(ctrl.nominal[:, -1], planned[:, -1])
     u = ctrl(x)
     assert u.shape == (1, 2)
+
+
+def test_default_shift_fill_is_zero_for_mppi_and_repeat_for_smppi_actions():
+    mppi = lp.MPPI(lin_dyn, lin_cost, nu=2, horizon=4, num_samples=8, seed=0, u_init=0.3)
+    mppi.shift()
+    assert torch.all(mppi.nominal[:, -1] == 0) and torch.all(mppi.nominal[:, :-1] == 0.3)
+    smppi = lp.SMPPI(lin_dyn, lin_cost, dt=0.1, nu=2, horizon=4, num_samples=8, seed=0, u_init=0.3)
+    smppi.shift()
+    assert torch.all(smppi.actions == 0.3) and torch.all(smppi.nominal == 0)
 
 
 def test_plans_never_leave_the_control_box():

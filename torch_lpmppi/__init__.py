@@ -11,10 +11,10 @@ torch.Size([1, 1])
 from . import metrics, models
 from .controller import MPPI, SMPPI, ColoredMPPI, LPMPPI, PlanResult, SCPMPPI
 from .rollout import StepRollout
-from .samplers import BoundSampler, Colored, LowPass, Sampler, Spline, White
+from .samplers import BoundSampler, Colored, Kernel, LowPass, Sampler, Spline, White
 
 __all__ = [
     "MPPI", "SMPPI", "LPMPPI", "ColoredMPPI", "SCPMPPI", "PlanResult", "StepRollout",
-    "Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline", "metrics", "models",
+    "Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline", "Kernel", "metrics", "models",
 ]
 __version__ = "0.1.0"

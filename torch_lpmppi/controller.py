@@ -33,6 +33,11 @@ class PlanResult:
         Effective sample size ``1 / sum w**2`` (0 where every sample was invalid).
     all_invalid : (B,) bool
         True where every sample's cost was NaN/inf, so the nominal was kept unchanged.
+    candidates : (B, N, H, nu) or None
+        The clipped control sequences of the last iteration (``plan(x, return_rollouts=True)``).
+    states : pytree or None
+        Step form with ``return_rollouts=True``: the simulated states of the candidates, leaves
+        ``(B, N, H+1, ...)`` (``(B, N, R, H+1, ...)`` with ``rollout_samples = R > 1``).
     """
 
     controls: torch.Tensor
@@ -40,6 +45,8 @@ class PlanResult:
     weights: torch.Tensor
     ess: torch.Tensor
     all_invalid: torch.Tensor
+    candidates: torch.Tensor | None = None
+    states: Any = None
 
     @property
     def action(self) -> torch.Tensor:
@@ -84,10 +91,39 @@ class MPPI(nn.Module):
         Sample/evaluate/update rounds per control step (>= 1).
     include_nominal : bool
         Keep sample 0 of each problem unperturbed (the current nominal).
-    shift_fill : "repeat", "zero", float or (nu,) sequence
-        How the last step is filled after the receding-horizon shift.
+    shift_fill : "repeat", "zero", float or (nu,) sequence, optional
+        How the last step is filled after the receding-horizon shift (and the steps added by
+        :meth:`change_horizon`). Default ``"zero"`` (it planned as well or better than
+        ``"repeat"`` on every problem measured, and much better where a repeated control makes an
+        unbounded plan drift: README, "shift_fill default"); :class:`SMPPI` repeats its last
+        action by default (and fills its derivative with 0, which holds the action still).
     u_init : float or (nu,) sequence
         Initial (and :meth:`reset`) nominal control, repeated over the horizon; default 0.
+    U_init : (B, H, nu) or (H, nu) tensor, optional
+        A whole initial (and :meth:`reset`) plan instead; overrides ``u_init`` for the plan.
+    u_per_command : int
+        Controls returned by :meth:`forward` per call, ``k >= 1``: ``(B, nu)`` for 1, else
+        ``(B, k, nu)``; the plan is shifted by k steps (execute all k before the next call).
+    control_cost : {None, "quadratic", "abs"}
+        Add MPPI's control-cost (importance-sampling) term to every sample's cost:
+        ``temperature * <U, C^+ e S^-1>`` summed over the horizon, with ``U`` the nominal, ``e``
+        the sample's (clipped) perturbation and ``C^+``, ``S^-1`` the sampler's time and
+        dimension precisions (:meth:`BoundSampler.precision`: an eigen-truncated pseudo-inverse of
+        the time covariance; for white noise this is Williams et al.'s ``lambda u^T Sigma^-1 eps``
+        per step). ``"abs"`` uses ``|e|`` (pytorch_mppi's ``noise_abs_cost``). Default: none.
+    control_cost_rcond : float
+        Relative eigenvalue cut-off of that pseudo-inverse (see :meth:`BoundSampler.precision`).
+    cost_timing : {"before", "after"}
+        Step form: running cost on the state before the control, ``c(x_t, u_t)`` (default), or
+        after it, ``c(x_{t+1}, u_t)`` (pytorch_mppi's convention).
+    step_dependent : bool
+        Step form: call ``dynamics(x, u, t)`` and ``running_cost(x, u, t)`` with the step index.
+    rollout_samples, rollout_var_cost, rollout_var_discount
+        Step form, stochastic dynamics: R rollouts per sample, mean cost plus a discounted
+        variance penalty (see :class:`~torch_lpmppi.rollout.StepRollout`).
+    state_per_sample : bool
+        The state passed to :meth:`plan` has leaves ``(B, N, ...)``: one start state per sample
+        (a distribution over the initial state). Step form.
     seed : int, optional
         Seed for a private ``torch.Generator``. Ignored if ``generator`` is given.
     generator : torch.Generator, optional
@@ -99,6 +135,9 @@ class MPPI(nn.Module):
         the user's dynamics and cost, weights, update) with ``torch.compile``. The first call
         pays the compilation (seconds to a minute); later calls with the same shapes reuse it.
     """
+
+    #: ``shift_fill`` when none is given.
+    default_shift_fill = "zero"
 
     def __init__(
         self,
@@ -117,8 +156,18 @@ class MPPI(nn.Module):
         batch_size: int = 1,
         iterations: int = 1,
         include_nominal: bool = False,
-        shift_fill: str | float | Sequence[float] = "repeat",
+        shift_fill: str | float | Sequence[float] | None = None,
         u_init=0.0,
+        U_init=None,
+        u_per_command: int = 1,
+        control_cost: str | None = None,
+        control_cost_rcond: float = 1e-4,
+        cost_timing: str = "before",
+        step_dependent: bool = False,
+        rollout_samples: int = 1,
+        rollout_var_cost: float = 0.0,
+        rollout_var_discount: float = 0.95,
+        state_per_sample: bool = False,
         seed: int | None = None,
         generator: torch.Generator | None = None,
         dtype: torch.dtype = torch.float32,
@@ -136,6 +185,15 @@ class MPPI(nn.Module):
             raise ValueError(f"dtype must be a floating torch dtype, got {dtype!r}")
         device = torch.device(device) if device is not None else torch.device("cpu")
         self.include_nominal = bool(include_nominal)
+        self.u_per_command = check_int_at_least("u_per_command", u_per_command, 1)
+        if self.u_per_command > self.horizon:
+            raise ValueError(f"u_per_command must be <= horizon={self.horizon}, got {self.u_per_command}")
+        if control_cost not in (None, "quadratic", "abs"):
+            raise ValueError(f"control_cost must be None, 'quadratic' or 'abs', got {control_cost!r}")
+        self.control_cost = control_cost
+        check_positive("control_cost_rcond", control_cost_rcond)
+        self.control_cost_rcond = float(control_cost_rcond)
+        self.state_per_sample = bool(state_per_sample)
 
         sampler = White(1.0) if sampler is None else sampler
         if not isinstance(sampler, Sampler):
@@ -147,6 +205,10 @@ class MPPI(nn.Module):
         if model is not None:
             if dynamics is not None or running_cost is not None or terminal_cost is not None:
                 raise ValueError("give either model=... (trajectory form) or dynamics and running_cost (step form), not both")
+            step_only = dict(cost_timing=cost_timing != "before", step_dependent=step_dependent, rollout_samples=rollout_samples != 1,
+                             rollout_var_cost=rollout_var_cost != 0, state_per_sample=state_per_sample)
+            if any(step_only.values()):
+                raise ValueError(f"{[k for k, v in step_only.items() if v]} apply to the step form (dynamics, running_cost) only")
             if compile:
                 raise ValueError("compile=True applies to the step form (dynamics, running_cost) only")
             fn = getattr(model, "rollout", model)
@@ -157,7 +219,9 @@ class MPPI(nn.Module):
         else:
             if dynamics is None or running_cost is None:
                 raise ValueError("the step form needs both dynamics f(x, u) and running_cost c(x, u)")
-            self.model = StepRollout(dynamics, running_cost, terminal_cost)
+            self.model = StepRollout(dynamics, running_cost, terminal_cost, cost_timing=cost_timing, step_dependent=step_dependent,
+                                     rollout_samples=rollout_samples, rollout_var_cost=rollout_var_cost,
+                                     rollout_var_discount=rollout_var_discount)
             self.step_form = True
         self._iteration = torch.compile(self._iterate, dynamic=False) if compile else self._iterate
 
@@ -165,6 +229,7 @@ class MPPI(nn.Module):
         lo = self._vector("u_min", -np.inf if u_min is None else u_min, dtype, device)
         hi = self._vector("u_max", np.inf if u_max is None else u_max, dtype, device)
         init = self._vector("u_init", u_init, dtype, device, finite=True)
+        shift_fill = self.default_shift_fill if shift_fill is None else shift_fill
         if isinstance(shift_fill, str):
             if shift_fill not in ("repeat", "zero"):
                 raise ValueError(f"shift_fill must be 'repeat', 'zero' or a value, got {shift_fill!r}")
@@ -179,7 +244,8 @@ class MPPI(nn.Module):
         self.register_buffer("u_init", init)
         self.register_buffer("shift_value", fill)
         self.register_buffer("temperature", torch.tensor(float(temperature), dtype=dtype, device=device))
-        self.register_buffer("nominal", init.expand(self.batch_size, self.horizon, self.nu).clone())
+        self.register_buffer("plan_init", self._initial_plan(U_init, init, dtype, device))
+        self.register_buffer("nominal", self.plan_init.clone())
         # The one source of truth about the noise: the bound sampler (its state_dict entry is
         # the specification; loading another one rebinds it, see BoundSampler).
         self.noise = sampler.bind(self.horizon, self.nu, dtype=dtype, device=device)
@@ -195,6 +261,19 @@ class MPPI(nn.Module):
         elif torch.device(generator.device).type != device.type:
             raise ValueError(f"generator is on {generator.device} but the controller on {device}")
         self.generator = generator
+
+    def _initial_plan(self, U_init, u_init: torch.Tensor, dtype, device) -> torch.Tensor:
+        shape = (self.batch_size, self.horizon, self.nu)
+        if U_init is None:
+            return u_init.expand(shape).clone()
+        u = torch.as_tensor(U_init).detach().to(dtype=dtype, device=device)
+        if u.ndim == 2:
+            u = u.expand(self.batch_size, *u.shape)
+        if tuple(u.shape) != shape:
+            raise ValueError(f"U_init must have shape (B, H, nu) = {shape} or (H, nu), got {tuple(torch.as_tensor(U_init).shape)}")
+        if not bool(torch.isfinite(u).all()):
+            raise ValueError("U_init must be finite")
+        return u.clone()
 
     @property
     def sampler(self) -> Sampler:
@@ -221,6 +300,8 @@ class MPPI(nn.Module):
                 f"(smallest positive {t.dtype}: {torch.finfo(t.dtype).tiny:g}); rescale the costs so a larger "
                 "temperature works, or use a wider dtype"
             )
+        if bool(((self.plan_init < lo) | (self.plan_init > hi)).any()):
+            raise ValueError(f"U_init lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
         for name in ("u_init", "shift_value"):
             if not bool(torch.isfinite(getattr(self, name)).all()):
                 raise ValueError(f"{name} must be finite, got {getattr(self, name).tolist()}")
@@ -266,9 +347,10 @@ class MPPI(nn.Module):
 
     # -- the algorithm ---------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
-        """Reset the nominal sequence to ``u_init`` (and reseed the generator if ``seed`` is given)."""
+        """Reset the nominal sequence to the initial plan (``U_init``, else ``u_init``), and reseed
+        the generator if ``seed`` is given."""
         with torch.no_grad():
-            self.nominal.copy_(self.u_init.expand_as(self.nominal))
+            self.nominal.copy_(self.plan_init)
         if seed is not None:
             self._get_generator().manual_seed(int(seed))
 
@@ -325,14 +407,19 @@ class MPPI(nn.Module):
             u = torch.clamp(u, self.u_min, self.u_max)
         return u.movedim(0, -2)
 
-    def _evaluate(self, state: Any, controls: torch.Tensor) -> torch.Tensor:
-        costs = getattr(self.model, "rollout", self.model)(state, controls)
+    def _evaluate(self, state: Any, controls: torch.Tensor, record: bool = False):
+        """Costs ``(B, N)`` of ``controls`` (and the simulated states when ``record``, step form)."""
+        if self.step_form:
+            out = self.model(state, controls, state_per_sample=self.state_per_sample, return_states=record)
+            costs, states = out if record else (out, None)
+        else:
+            costs, states = getattr(self.model, "rollout", self.model)(state, controls), None
         if not torch.is_tensor(costs):
             costs = torch.as_tensor(np.asarray(costs))
         expected = (self.batch_size, self.num_samples)
         if costs.shape != expected:
             raise ValueError(f"the model must return costs of shape (B, N) = {expected}, got {tuple(costs.shape)}")
-        return costs.to(device=self.nominal.device, dtype=self.nominal.dtype)
+        return costs.to(device=self.nominal.device, dtype=self.nominal.dtype), states
 
     def _weights(self, costs: torch.Tensor):
         costs = torch.where(torch.isfinite(costs), costs, torch.full_like(costs, float("inf")))
@@ -352,7 +439,34 @@ class MPPI(nn.Module):
     def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
         return None
 
-    def _iterate(self, state: Any, eps: torch.Tensor):
+    def _sampled_perturbation(self, eps: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
+        """The perturbation of the sampled variable after clipping, ``(B, N, H, nu)``."""
+        return candidates - self.nominal.unsqueeze(1)
+
+    def control_cost_term(self, perturbation: torch.Tensor) -> torch.Tensor:
+        """MPPI's control-cost term ``temperature * <U, C^+ e S^-1>`` per sample, ``(B, N)``.
+
+        Parameters
+        ----------
+        perturbation : (B, N, H, nu) tensor
+            ``e``: the (clipped) perturbation of each sample around the nominal ``U`` (the
+            derivative's, for :class:`SMPPI`).
+
+        Notes
+        -----
+        The sampled sequence is Gaussian with covariance ``kron(C, S)`` (time x dimensions), so
+        the importance-sampling term of Williams et al. (2017), ``lambda U^T Sigma^-1 e`` over
+        the flattened sequence, is ``lambda * sum_{t,s,d,e} U[t,d] C^+[t,s] S^-1[d,e] e[s,e]``.
+        ``C^+`` is :meth:`BoundSampler.precision`'s eigen-truncated pseudo-inverse (exact on the
+        directions the noise explores; see there for why). It is computed as one
+        ``(B, H, nu)`` weight ``W = lambda C^+ U S^-1`` per iteration and ``<W, e>``.
+        """
+        time, dims = self.noise.precision(self.control_cost_rcond)
+        w = self.temperature * (time @ self.nominal @ dims)
+        e = perturbation.abs() if self.control_cost == "abs" else perturbation
+        return torch.einsum("bhd,bnhd->bn", w, e)
+
+    def _iterate(self, state: Any, eps: torch.Tensor, record: bool = False):
         """One sample/evaluate/update round given the perturbations ``eps: (B, N, H, nu)``.
 
         With ``compile=True`` this whole round (candidates, the rollout through the user's
@@ -360,17 +474,27 @@ class MPPI(nn.Module):
         stays outside, so generators behave exactly as in eager mode.
         """
         candidates = self._candidates(eps)
-        costs = self._evaluate(state, candidates)
+        costs, states = self._evaluate(state, candidates, record)
         extra = self._extra_cost(candidates)
         if extra is not None:
             costs = costs + extra
+        if self.control_cost is not None:
+            costs = costs + self.control_cost_term(self._sampled_perturbation(eps, candidates))
         costs, weights, valid = self._weights(costs)
         self._update(weights, candidates, eps, valid)
-        return costs, weights, valid
+        return costs, weights, valid, (candidates if record else None), states
 
     @torch.no_grad()
-    def plan(self, state: Any) -> PlanResult:
+    def plan(self, state: Any, return_rollouts: bool = False) -> PlanResult:
         """Run ``iterations`` MPPI updates of the nominal from ``state: (B, ...)``; no shift.
+
+        Parameters
+        ----------
+        state : pytree of (B, ...) tensors (numpy arrays are converted in the step form)
+            Leaves ``(B, N, ...)`` with ``state_per_sample=True``.
+        return_rollouts : bool
+            Also return the last iteration's candidates ``(B, N, H, nu)`` and, in the step
+            form, their simulated states (:class:`PlanResult` ``candidates``, ``states``).
 
         Returns
         -------
@@ -386,34 +510,97 @@ class MPPI(nn.Module):
             nominal). NaN/inf *costs* of individual samples are not an error: they get weight 0.
         """
         state = self._prepare_state(state)
-        for _ in range(self.iterations):
-            costs, weights, valid = self._iteration(state, self._perturbations())
+        for i in range(self.iterations):
+            record = return_rollouts and i == self.iterations - 1
+            costs, weights, valid, candidates, states = self._iteration(state, self._perturbations(), record)
         ess = torch.where(valid, 1.0 / (weights**2).sum(dim=1).clamp_min(1e-30), torch.zeros_like(weights[:, 0]))
-        return PlanResult(self._plan_controls().clone(), costs, weights, ess, ~valid)
+        return PlanResult(self._plan_controls().clone(), costs, weights, ess, ~valid, candidates, states)
 
     def _plan_controls(self) -> torch.Tensor:
         return self.nominal
 
-    def shift(self) -> None:
-        """Receding horizon: drop the first step, fill the last per ``shift_fill``."""
-        self._shift(self.nominal, self.shift_mode)
+    @torch.no_grad()
+    def rollouts(self, state: Any, U: torch.Tensor):
+        """Simulate given control sequences (step form), e.g. the current plan: pytorch_mppi's ``get_rollouts``.
 
-    def _shift(self, seq: torch.Tensor, mode: str) -> None:
-        last = seq[:, -1].clone()
-        seq[:, :-1] = seq[:, 1:].clone()
+        Parameters
+        ----------
+        state : pytree of (B, ...) tensors (``(B, K, ...)`` with ``state_per_sample``)
+        U : (B, K, H', nu) or (B, H', nu) tensor
+            Sequences to apply as they are (not clipped); any length H'.
+
+        Returns
+        -------
+        states : pytree
+            Leaves ``(B, K, H'+1, ...)`` (``(B, H'+1, ...)`` for a ``(B, H', nu)`` U), start state
+            first; ``(B, K, R, H'+1, ...)`` with ``rollout_samples = R > 1``.
+        costs : (B, K) or (B,) tensor
+            Their costs (running and terminal; no control-cost term).
+        """
+        if not self.step_form:
+            raise ValueError("rollouts() needs the step form (dynamics, running_cost); a trajectory model returns costs only")
+        state = self._prepare_state(state)
+        u = torch.as_tensor(U, dtype=self.nominal.dtype, device=self.nominal.device)
+        single = u.ndim == 3
+        if single:
+            u = u.unsqueeze(1)
+        if u.ndim != 4 or u.shape[0] != self.batch_size or u.shape[-1] != self.nu:
+            raise ValueError(f"U must have shape (B, K, H, nu) or (B, H, nu) with B={self.batch_size}, nu={self.nu}, got {tuple(u.shape)}")
+        costs, states = self.model(state, u, state_per_sample=self.state_per_sample, return_states=True)
+        if single:
+            states = pytree.tree_map(lambda v: v[:, 0] if torch.is_tensor(v) else v, states)
+            costs = costs[:, 0]
+        return states, costs
+
+    def shift(self, steps: int = 1) -> None:
+        """Receding horizon: drop the first ``steps`` steps, fill the end per ``shift_fill``."""
+        self._shift(self.nominal, self.shift_mode, steps)
+
+    def _fill(self, seq: torch.Tensor, mode: str, count: int) -> torch.Tensor:
+        """``count`` steps ``(B, count, nu)`` to append to ``seq`` per ``mode``."""
         if mode == "repeat":
-            seq[:, -1] = last
+            row = seq[:, -1:]
         elif mode == "zero":
-            seq[:, -1] = 0.0
+            row = torch.zeros_like(seq[:, -1:])
         else:
-            seq[:, -1] = self.shift_value
+            row = self.shift_value.expand_as(seq[:, -1:])
+        return row.expand(-1, count, -1)
+
+    def _shift(self, seq: torch.Tensor, mode: str, steps: int = 1) -> None:
+        fill = self._fill(seq, mode, steps).clone()
+        seq[:, :-steps] = seq[:, steps:].clone()
+        seq[:, -steps:] = fill
+
+    def _plan_buffers(self) -> dict:
+        """The (B, H, nu) buffers and how :meth:`change_horizon` extends each."""
+        return {"nominal": self.shift_mode, "plan_init": self.shift_mode}
+
+    @torch.no_grad()
+    def change_horizon(self, horizon: int) -> None:
+        """Change H, keeping the plan: truncate it, or extend it per ``shift_fill``; the
+        sampler is rebound (its mixing matrix designed for the new H)."""
+        horizon = check_int_at_least("horizon", horizon, 2)
+        if self.u_per_command > horizon:
+            raise ValueError(f"horizon must be >= u_per_command={self.u_per_command}, got {horizon}")
+        noise = self.noise.spec.bind(horizon, self.nu, dtype=self.nominal.dtype, device=self.nominal.device)
+        for name, mode in self._plan_buffers().items():
+            seq = getattr(self, name)
+            if horizon <= seq.shape[1]:
+                new = seq[:, :horizon].clone()
+            else:
+                new = torch.cat([seq, self._fill(seq, mode, horizon - seq.shape[1])], dim=1)
+            setattr(self, name, new)
+        self.horizon = horizon
+        self.noise = noise
 
     @torch.no_grad()
     def forward(self, state: Any) -> torch.Tensor:
-        """Plan from ``state: (B, ...)``, return the first control ``(B, nu)``, then shift."""
+        """Plan from ``state: (B, ...)``, return the first control ``(B, nu)`` (the first
+        ``u_per_command = k`` controls ``(B, k, nu)`` if k > 1), then shift by k steps."""
         result = self.plan(state)
-        self.shift()
-        return result.action
+        k = self.u_per_command
+        self.shift(k)
+        return result.action if k == 1 else result.controls[:, :k]
 
     def extra_repr(self) -> str:
         return (
@@ -442,6 +629,8 @@ class SMPPI(MPPI):
     dv_max : float or (nu,) sequence, optional
         Bound on the derivative; default unbounded.
     """
+
+    default_shift_fill = "repeat"  # the last action again; its derivative is filled with 0
 
     def __init__(self, dynamics=None, running_cost=None, *, dt: float, smoothness_weight: float = 1.0, dv_max=None, **kwargs):
         super().__init__(dynamics, running_cost, **kwargs)
@@ -493,11 +682,17 @@ class SMPPI(MPPI):
     def _plan_controls(self) -> torch.Tensor:
         return self.actions
 
-    def shift(self) -> None:
-        """Shift actions per ``shift_fill``; the new last derivative is 0 (repeating it would keep
-        the action drifting at the end of the horizon)."""
-        self._shift(self.actions, self.shift_mode)
-        self._shift(self.nominal, "zero")
+    def _sampled_perturbation(self, eps: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
+        return self._derivatives(eps) - self.nominal.unsqueeze(1)  # the derivative is what is sampled
+
+    def _plan_buffers(self) -> dict:
+        return {"nominal": "zero", "plan_init": self.shift_mode, "actions": self.shift_mode}
+
+    def shift(self, steps: int = 1) -> None:
+        """Shift actions per ``shift_fill``; the new last derivatives are 0 (repeating them would
+        keep the action drifting at the end of the horizon)."""
+        self._shift(self.actions, self.shift_mode, steps)
+        self._shift(self.nominal, "zero", steps)
 
 
 def LPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float, init: str = "stationary", **kwargs) -> MPPI:

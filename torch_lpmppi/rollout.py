@@ -8,11 +8,14 @@ simulator (MuJoCo, :mod:`torch_lpmppi.models.mujoco`) implements ``rollout`` its
 
 from __future__ import annotations
 
+import math
 from typing import Any, Callable
 
 import torch
 from torch import nn
 from torch.utils import _pytree as pytree
+
+from ._validation import check_int_at_least
 
 __all__ = ["StepRollout", "expand_state"]
 
@@ -39,15 +42,40 @@ class StepRollout(nn.Module):
     ----------
     dynamics : callable
         ``f(x, u) -> x_next`` with ``x`` a tensor ``(M, nx)`` or any pytree of ``(M, ...)``
-        tensors and ``u: (M, nu)``; must return the same structure and shapes.
+        tensors and ``u: (M, nu)``; must return the same structure and shapes. With
+        ``step_dependent=True`` it is called as ``f(x, u, t)`` (``t`` the int step 0..H-1).
     running_cost : callable
-        ``c(x, u) -> (M,)``, evaluated on the state *before* applying ``u`` (the paper's
-        ``sum_{h} c(x_{t+h}, u_{t+h})``).
+        ``c(x, u) -> (M,)`` (``c(x, u, t)`` with ``step_dependent``). By default evaluated on
+        the state *before* applying ``u`` (the paper's ``sum_{h} c(x_{t+h}, u_{t+h})``).
     terminal_cost : callable, optional
         ``phi(x_H) -> (M,)`` on the state after the last control.
+    cost_timing : {"before", "after"}
+        ``"before"``: ``c(x_h, u_h)``; ``"after"``: ``c(x_{h+1}, u_h)``, the state the control
+        leads to (pytorch_mppi's convention).
+    step_dependent : bool
+        Pass the step index ``t`` to ``dynamics`` and ``running_cost`` (time-varying references,
+        moving obstacles).
+    rollout_samples : int
+        R >= 1 rollouts of every control sequence (stochastic dynamics: each call of
+        ``dynamics`` may draw its own noise). The cost is the mean over the R rollouts plus
+        ``rollout_var_cost * sum_h rollout_var_discount**h * Var_R[c_h]`` (unbiased variance of
+        the step cost across the R rollouts).
+    rollout_var_cost, rollout_var_discount : float
+        Weight (>= 0) and per-step discount (in (0, 1]) of that variance penalty.
     """
 
-    def __init__(self, dynamics: StepFn, running_cost: CostFn, terminal_cost: CostFn | None = None):
+    def __init__(
+        self,
+        dynamics: StepFn,
+        running_cost: CostFn,
+        terminal_cost: CostFn | None = None,
+        *,
+        cost_timing: str = "before",
+        step_dependent: bool = False,
+        rollout_samples: int = 1,
+        rollout_var_cost: float = 0.0,
+        rollout_var_discount: float = 0.95,
+    ):
         super().__init__()
         if not callable(dynamics):
             raise ValueError(f"dynamics must be callable f(x, u) -> x_next, got {type(dynamics).__name__}")
@@ -55,31 +83,109 @@ class StepRollout(nn.Module):
             raise ValueError(f"running_cost must be callable c(x, u) -> (M,), got {type(running_cost).__name__}")
         if terminal_cost is not None and not callable(terminal_cost):
             raise ValueError(f"terminal_cost must be callable phi(x) -> (M,), got {type(terminal_cost).__name__}")
+        if cost_timing not in ("before", "after"):
+            raise ValueError(f"cost_timing must be 'before' (c(x_t, u_t)) or 'after' (c(x_t+1, u_t)), got {cost_timing!r}")
+        self.rollout_samples = check_int_at_least("rollout_samples", rollout_samples, 1)
+        if not (math.isfinite(float(rollout_var_cost)) and float(rollout_var_cost) >= 0):
+            raise ValueError(f"rollout_var_cost must be finite and >= 0, got {rollout_var_cost!r}")
+        if not 0 < float(rollout_var_discount) <= 1:
+            raise ValueError(f"rollout_var_discount must lie in (0, 1], got {rollout_var_discount!r}")
         self.dynamics = dynamics
         self.running_cost = running_cost
         self.terminal_cost = terminal_cost
+        self.cost_timing = cost_timing
+        self.step_dependent = bool(step_dependent)
+        self.rollout_var_cost = float(rollout_var_cost)
+        self.rollout_var_discount = float(rollout_var_discount)
 
-    def forward(self, state: Any, controls: torch.Tensor) -> torch.Tensor:
-        """Costs ``(B, N)`` of control sequences ``controls: (B, N, H, nu)`` from ``state: (B, ...)``."""
+    def forward(self, state: Any, controls: torch.Tensor, *, state_per_sample: bool = False, return_states: bool = False):
+        """Costs ``(B, N)`` of control sequences ``controls: (B, N, H, nu)`` from ``state``.
+
+        Parameters
+        ----------
+        state : pytree of (B, ...) tensors, or (B, N, ...) with ``state_per_sample``
+            Start state per problem, or one start state per sample (e.g. draws from a belief).
+        controls : (B, N, H, nu) tensor
+        return_states : bool
+            Also return the simulated states.
+
+        Returns
+        -------
+        costs : (B, N) tensor
+        states : pytree, only with ``return_states``
+            Leaves ``(B, N, H+1, ...)`` (start state first), or ``(B, N, R, H+1, ...)`` for
+            ``rollout_samples = R > 1``.
+        """
         b, n, h, nu = controls.shape
+        r = self.rollout_samples
         m = b * n
-        x = expand_state(state, n)
+        x = _flatten_samples(state, n) if state_per_sample else expand_state(state, n)
+        if r > 1:
+            x = pytree.tree_map(lambda v: v.unsqueeze(0).expand(r, *v.shape).reshape(r * m, *v.shape[1:]) if torch.is_tensor(v) else v, x)
         u_seq = controls.permute(2, 0, 1, 3).reshape(h, m, nu).unbind(0)
-        total = None
-        for u in u_seq:
-            c = self.running_cost(x, u)
-            _check_cost(c, m, "running_cost")
+        total, var = None, None
+        record = [x] if return_states else None
+        for t, u in enumerate(u_seq):
+            if r > 1:
+                u = u.unsqueeze(0).expand(r, m, nu).reshape(r * m, nu)
+            extra = (t,) if self.step_dependent else ()
+            if self.cost_timing == "before":
+                c = self.running_cost(x, u, *extra)
+                x_next = self.dynamics(x, u, *extra)
+                _check_state(x_next, x)
+                x = x_next
+            else:
+                x_next = self.dynamics(x, u, *extra)
+                _check_state(x_next, x)
+                x = x_next
+                c = self.running_cost(x, u, *extra)
+            _check_cost(c, r * m, "running_cost")
             total = c if total is None else total + c
-            x_next = self.dynamics(x, u)
-            _check_state(x_next, x)
-            x = x_next
+            if r > 1 and self.rollout_var_cost > 0:
+                v = c.reshape(r, m).var(dim=0) * self.rollout_var_discount**t
+                var = v if var is None else var + v
+            if record is not None:
+                record.append(x)
         if self.terminal_cost is not None:
             c = self.terminal_cost(x)
-            _check_cost(c, m, "terminal_cost")
+            _check_cost(c, r * m, "terminal_cost")
             total = total + c
-        return total.reshape(b, n)
+        if r > 1:
+            total = total.reshape(r, m).mean(dim=0)
+            if var is not None:
+                total = total + self.rollout_var_cost * var
+        costs = total.reshape(b, n)
+        if record is None:
+            return costs
+        return costs, _stack_states(record, b, n, r)
 
     rollout = forward
+
+
+def _flatten_samples(state: Any, num_samples: int) -> Any:
+    """Per-sample start states: leaves ``(B, N, ...)`` to ``(B * N, ...)``."""
+
+    def flat(v):
+        if not torch.is_tensor(v):
+            return v
+        if v.ndim < 2 or v.shape[1] != num_samples:
+            raise ValueError(f"per-sample state leaves must have shape (B, N, ...) with N = {num_samples}, got {tuple(v.shape)}")
+        return v.reshape(v.shape[0] * num_samples, *v.shape[2:])
+
+    return pytree.tree_map(flat, state)
+
+
+def _stack_states(record: list, b: int, n: int, r: int) -> Any:
+    """States ``[x_0 .. x_H]`` with leaves ``(R*B*N, ...)`` to ``(B, N, [R,] H+1, ...)``."""
+
+    def stack(*leaves):
+        if not torch.is_tensor(leaves[0]):
+            return leaves[0]
+        s = torch.stack(leaves, dim=0)  # (H+1, R*B*N, ...)
+        s = s.reshape(s.shape[0], r, b, n, *s.shape[2:]).movedim(0, 3)  # (R, B, N, H+1, ...)
+        return s.movedim(0, 2) if r > 1 else s[0]
+
+    return pytree.tree_map(stack, *record)
 
 
 def _check_cost(c: Any, m: int, name: str) -> None:

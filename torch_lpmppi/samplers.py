@@ -13,6 +13,7 @@ sampler      mixing matrix ``M``                                        used by
 ``Colored``  real Fourier basis scaled by ``f**(-beta/2)`` (the          ColoredMPPI
              construction of the ``colorednoise`` package)
 ``Spline``   natural cubic spline interpolation from K knots to H steps  SCP-MPPI
+``Kernel``   RBF kernel interpolation from S support points to H steps  KMPPI
 ===========  =========================================================  ==================
 
 Because the map is linear, each sampler knows exactly its time covariance ``M M^T``, its
@@ -38,7 +39,7 @@ from torch import nn
 
 from ._validation import check_frequency, check_int_at_least, check_positive
 
-__all__ = ["Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline"]
+__all__ = ["Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline", "Kernel"]
 
 
 def _family_name(cls: type) -> str:
@@ -74,6 +75,13 @@ class Sampler:
         Standard deviation per control dimension (> 0). Not a covariance matrix.
     dt : float
         Control period in seconds (> 0); sets the frequency axis of :meth:`psd`.
+    mu : float or (nu,) sequence, optional
+        Noise mean, constant over the horizon (biases the samples): ``eps = mu + ...``.
+    cov : (nu, nu) array_like, optional
+        Full covariance across control dimensions, instead of ``sigma`` (leave sigma at 1):
+        ``eps = mu + (M @ z) @ L.T`` with ``L = cholesky(cov)`` applied after the time mixing,
+        so the covariance of the flattened sequence is ``kron(M M^T, cov)``. ``sigma`` then
+        reads ``sqrt(diag(cov))`` (what :meth:`psd` uses per dimension).
     """
 
     #: True when ``M`` is the identity (sampling then skips the matmul).
@@ -85,7 +93,10 @@ class Sampler:
         super().__init_subclass__(**kwargs)
         Sampler._families[_family_name(cls)] = cls
 
-    def __init__(self, sigma: float | Sequence[float] | torch.Tensor = 1.0, dt: float = 1.0):
+    def __init__(self, sigma: float | Sequence[float] | torch.Tensor = 1.0, dt: float = 1.0, *, mu=None, cov=None):
+        self.cov = None
+        if cov is not None:
+            sigma = self._set_cov(cov, sigma)
         if not _is_numeric(sigma):
             raise ValueError(f"sigma must be a number or a (nu,) sequence of numbers, got {sigma!r}")
         s = torch.as_tensor(sigma, dtype=torch.float64).detach().clone()
@@ -100,12 +111,40 @@ class Sampler:
             raise ValueError(f"sigma must be a scalar or a (nu,) vector, got shape {tuple(s.shape)}")
         self.sigma = s
         self.dt = float(dt)
+        self.mu = None
+        if mu is not None:
+            if not _is_numeric(mu):
+                raise ValueError(f"mu must be a number or a (nu,) sequence of numbers, got {mu!r}")
+            m = torch.as_tensor(mu, dtype=torch.float64).detach().clone()
+            if m.ndim > 1 or not bool(torch.isfinite(m).all()):
+                raise ValueError(f"mu must be a finite scalar or (nu,) vector, got {m.tolist()}")
+            if m.ndim == 1 and self.sigma.ndim == 1 and m.numel() != self.sigma.numel():
+                raise ValueError(f"mu has {m.numel()} entries but sigma/cov {self.sigma.numel()}")
+            self.mu = m
+
+    def _set_cov(self, cov, sigma) -> torch.Tensor:
+        if not (isinstance(sigma, (int, float)) and float(sigma) == 1.0):
+            raise ValueError(f"give either sigma (a std) or cov (a covariance matrix), not both; got sigma={sigma!r}")
+        if not _is_numeric(cov):
+            raise ValueError(f"cov must be a (nu, nu) matrix of numbers, got {cov!r}")
+        c = torch.as_tensor(cov, dtype=torch.float64).detach().clone()
+        if c.ndim != 2 or c.shape[0] != c.shape[1] or not bool(torch.isfinite(c).all()) or not torch.allclose(c, c.T):
+            raise ValueError(f"cov must be a finite symmetric (nu, nu) matrix, got shape {tuple(c.shape)}")
+        if torch.linalg.cholesky_ex(c).info != 0:
+            raise ValueError(f"cov must be positive definite, got eigenvalues {torch.linalg.eigvalsh(c).tolist()}")
+        self.cov = c
+        return c.diagonal().sqrt()
 
     # -- parameters -----------------------------------------------------------------------
     def config(self) -> dict:
         """The constructor arguments as plain Python values: ``type(self)(**self.config())`` is an
         equal sampler. This is what a controller's ``state_dict`` stores about its noise."""
-        return {"sigma": self.sigma.tolist(), "dt": self.dt}
+        out = {"sigma": 1.0 if self.cov is not None else self.sigma.tolist(), "dt": self.dt}
+        if self.mu is not None:
+            out["mu"] = self.mu.tolist()
+        if self.cov is not None:
+            out["cov"] = self.cov.tolist()
+        return out
 
     @staticmethod
     def from_config(family: str, config: dict) -> "Sampler":
@@ -146,8 +185,12 @@ class Sampler:
 
     @property
     def nu(self) -> int | None:
-        """Control dimension fixed by a vector sigma, or None for a scalar sigma."""
-        return None if self.sigma.ndim == 0 else int(self.sigma.numel())
+        """Control dimension fixed by a vector sigma (or mu, or cov), or None if all are scalars."""
+        if self.sigma.ndim == 1:
+            return int(self.sigma.numel())
+        if self.mu is not None and self.mu.ndim == 1:
+            return int(self.mu.numel())
+        return None
 
     # -- statistics -----------------------------------------------------------------------
     def covariance(self, horizon: int) -> np.ndarray:
@@ -243,8 +286,8 @@ class Sampler:
         return check_int_at_least("nu", nu, 1)
 
     def _params(self) -> str:
-        s = self.sigma.tolist()
-        return f"sigma={s}"
+        out = f"cov={self.cov.tolist()}" if self.cov is not None else f"sigma={self.sigma.tolist()}"
+        return out if self.mu is None else f"{out}, mu={self.mu.tolist()}"
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self._params()}, dt={self.dt:g})"
@@ -292,6 +335,12 @@ class BoundSampler(nn.Module):
         self.register_buffer("mix", mix, persistent=False)
         scale = spec.sigma.to(dtype=dtype, device=device).expand(self.nu).clone()
         self.register_buffer("scale", scale, persistent=False)
+        full = spec.cov is not None and not torch.equal(spec.cov, torch.diag(spec.cov.diagonal()))
+        tril = torch.linalg.cholesky(spec.cov).to(dtype=dtype, device=device) if full else None
+        self.register_buffer("scale_tril", tril, persistent=False)  # (nu, nu) or None (diagonal)
+        loc = None if spec.mu is None else spec.mu.to(dtype=dtype, device=device).expand(self.nu).clone()
+        self.register_buffer("loc", loc, persistent=False)  # (nu,) or None (zero mean)
+        self._precisions = {}
 
     @property
     def dtype(self) -> torch.dtype:
@@ -331,15 +380,52 @@ class BoundSampler(nn.Module):
         z = torch.randn((k, *batch_shape, self.nu), generator=generator, dtype=self.scale.dtype, device=self.scale.device)
         if self.mix is not None:
             z = (self.mix @ z.reshape(k, -1)).reshape(self.horizon, *batch_shape, self.nu)
-        return z.movedim(0, -2) * self.scale
+        return self._across_dims(z.movedim(0, -2))
+
+    def _across_dims(self, x: torch.Tensor) -> torch.Tensor:
+        x = x * self.scale if self.scale_tril is None else x @ self.scale_tril.mT
+        return x if self.loc is None else x + self.loc
 
     def transform(self, z: torch.Tensor) -> torch.Tensor:
         """The deterministic half of :meth:`sample`: standard normal ``z: (..., K, nu)`` to ``(..., H, nu)``."""
         if z.shape[-2:] != (self.num_factors, self.nu):
             raise ValueError(f"z must have shape (..., K={self.num_factors}, nu={self.nu}), got {tuple(z.shape)}")
         z = z.to(dtype=self.scale.dtype, device=self.scale.device)
-        out = z if self.mix is None else torch.matmul(self.mix, z)
-        return out * self.scale
+        return self._across_dims(z if self.mix is None else torch.matmul(self.mix, z))
+
+    def precision(self, rcond: float = 1e-4) -> tuple[torch.Tensor, torch.Tensor]:
+        """Inverse covariance of the noise, as its two Kronecker factors.
+
+        The flattened ``(H * nu)`` perturbation has covariance ``kron(C, S)`` with ``C = M M^T``
+        the unit time covariance (:meth:`Sampler.covariance`) and ``S`` the covariance across
+        dimensions (``diag(sigma**2)`` or ``cov``), so its inverse is ``kron(C^+, S^-1)``.
+
+        ``C`` is singular for samplers with fewer factors than steps (:class:`Spline`,
+        :class:`Kernel`: rank K) and ill-conditioned for smooth noise (low cutoffs: the
+        high-frequency eigenvalues of a Butterworth covariance fall like ``(f / f_c)**(-2 order)``).
+        So ``C^+`` is the *eigen-truncated pseudo-inverse*: eigen-directions with variance below
+        ``rcond`` times the largest are dropped (the noise essentially never moves there; inverting
+        them would let float rounding and clipping residues dominate), the others inverted
+        exactly. For white noise ``C^+ = I``.
+
+        Returns
+        -------
+        time : (H, H) tensor
+            ``C^+``, computed in float64 from the specification, returned in this module's dtype.
+        dims : (nu, nu) tensor
+            ``S^-1``.
+        """
+        check_positive("rcond", rcond)
+        if rcond not in self._precisions:
+            c = self.spec.covariance(self.horizon)
+            w, v = np.linalg.eigh(c)
+            keep = w > float(rcond) * w.max()
+            time = (v[:, keep] / w[keep]) @ v[:, keep].T
+            cov = self.spec.cov if self.spec.cov is not None else torch.diag(self.spec.sigma.expand(self.nu) ** 2)
+            dims = torch.linalg.inv(cov)
+            kw = dict(dtype=self.scale.dtype, device=self.scale.device)
+            self._precisions[rcond] = (torch.as_tensor(time, **kw), dims.to(**kw))
+        return self._precisions[rcond]
 
     # -- state ----------------------------------------------------------------------------
     def get_extra_state(self) -> dict:
@@ -402,8 +488,8 @@ class LowPass(Sampler):
         autocovariance Toeplitz matrix (sampled through its symmetric square root).
     """
 
-    def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary"):
-        super().__init__(sigma, dt)
+    def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary", *, mu=None, cov=None):
+        super().__init__(sigma, dt, mu=mu, cov=cov)
         self.cutoff_hz = check_frequency("cutoff_hz", cutoff_hz, self.dt)
         self.order = check_int_at_least("order", order, 1)
         if init not in ("zero", "stationary"):
@@ -500,8 +586,8 @@ class Colored(Sampler):
         Low-frequency cut-off in cycles per sample (``0 <= fmin <= 0.5``); 0 means ``1/H``.
     """
 
-    def __init__(self, sigma=1.0, beta: float = 1.0, dt: float = 1.0, fmin: float = 0.0):
-        super().__init__(sigma, dt)
+    def __init__(self, sigma=1.0, beta: float = 1.0, dt: float = 1.0, fmin: float = 0.0, *, mu=None, cov=None):
+        super().__init__(sigma, dt, mu=mu, cov=cov)
         b = float(beta)
         if not np.isfinite(b) or b < 0:
             raise ValueError(f"beta must be finite and >= 0, got {beta!r}")
@@ -556,8 +642,8 @@ class Spline(Sampler):
         Number of knots K, ``2 <= K <= H``.
     """
 
-    def __init__(self, sigma=1.0, num_knots: int = 4, dt: float = 1.0):
-        super().__init__(sigma, dt)
+    def __init__(self, sigma=1.0, num_knots: int = 4, dt: float = 1.0, *, mu=None, cov=None):
+        super().__init__(sigma, dt, mu=mu, cov=cov)
         self.num_knots = check_int_at_least("num_knots", num_knots, 2)
 
     def unit_matrix(self, horizon: int) -> np.ndarray:
@@ -581,6 +667,72 @@ class Spline(Sampler):
 
     def _params(self) -> str:
         return f"{super()._params()}, num_knots={self.num_knots}"
+
+
+class Kernel(Sampler):
+    """Perturbations at ``num_support`` support points, interpolated with an RBF kernel (KMPPI).
+
+    Support points sit evenly over ``[0, H-1]`` (first and last step included); their values are
+    i.i.d. ``N(0, sigma**2)``; step ``t`` gets ``sum_j W[t, j] theta_j`` with the kernel
+    interpolation weights ``W = K(t, t_s) K(t_s, t_s)^-1`` and ``K(a, b) = exp(-(a - b)**2 /
+    (2 length_scale**2))`` (the kernel interpolation of KMPPI, Miura et al.). ``M = W``: it passes
+    through the support values, so ``sigma`` is the std *at the support points* (no rescaling,
+    as in KMPPI; between them the variance is lower).
+
+    Parameters
+    ----------
+    num_support : int, optional
+        Number of support points S, ``2 <= S <= H``; default ``max(2, H // 2)`` (KMPPI's default).
+    length_scale : float
+        RBF length scale in *steps* (> 0); KMPPI's ``RBFKernel(sigma=...)``.
+
+    Raises
+    ------
+    ValueError
+        From :meth:`unit_matrix` when ``K(t_s, t_s)`` is too ill-conditioned to invert (condition
+        number above 1e10: support points too dense for the length scale).
+    """
+
+    def __init__(self, sigma=1.0, num_support: int | None = None, length_scale: float = 1.0, dt: float = 1.0, *, mu=None, cov=None):
+        super().__init__(sigma, dt, mu=mu, cov=cov)
+        self.num_support = None if num_support is None else check_int_at_least("num_support", num_support, 2)
+        check_positive("length_scale", length_scale)
+        self.length_scale = float(length_scale)
+
+    def support(self, horizon: int) -> np.ndarray:
+        """Support-point times in steps, ``(S,)``."""
+        s = max(2, horizon // 2) if self.num_support is None else self.num_support
+        if s > horizon:
+            raise ValueError(f"num_support must be <= horizon={horizon}, got {s}")
+        return np.linspace(0.0, horizon - 1.0, s)
+
+    def _rbf(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.exp(-((a[:, None] - b[None, :]) ** 2) / (2.0 * self.length_scale**2))
+
+    def unit_matrix(self, horizon: int) -> np.ndarray:
+        tk = self.support(horizon)
+        kss = self._rbf(tk, tk)
+        cond = np.linalg.cond(kss)
+        if not np.isfinite(cond) or cond > 1e10:
+            raise ValueError(
+                f"the kernel matrix of {len(tk)} support points over {horizon} steps with length_scale="
+                f"{self.length_scale:g} is ill-conditioned (condition number {cond:.3g} > 1e10); "
+                "use fewer support points or a smaller length_scale"
+            )
+        kts = self._rbf(np.arange(horizon, dtype=np.float64), tk)
+        return np.linalg.solve(kss, kts.T).T  # (H, S) = K(t, t_s) K(t_s, t_s)^-1
+
+    def transform(self, z: torch.Tensor, horizon: int | None = None) -> torch.Tensor:
+        """Map support values ``z: (..., S, nu)`` to perturbations ``(..., H, nu)``; ``horizon`` is required."""
+        if horizon is None:
+            raise ValueError("Kernel.transform needs horizon=H: z holds the S support values, not H steps")
+        return super().transform(z, horizon)
+
+    def config(self) -> dict:
+        return {**super().config(), "num_support": self.num_support, "length_scale": self.length_scale}
+
+    def _params(self) -> str:
+        return f"{super()._params()}, num_support={self.num_support}, length_scale={self.length_scale:g}"
 
 
 def _onesided(f: np.ndarray, dt: float) -> np.ndarray:
