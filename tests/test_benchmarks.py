@@ -31,3 +31,15 @@ def test_mujoco_rollout_script_costs_agree_with_the_env_step_loop(capsys):
     assert row["env"] == "Hopper-v5" and row["J_rel_err"] < 1e-6
     assert min(row["controller_ms"], row["bare_ms"], row["loop_ms"]) > 0
     assert "Hopper-v5" in capsys.readouterr().out
+
+
+def test_pytorch_mppi_parity_script_reports_every_planner(capsys):
+    pytest.importorskip("pytorch_mppi")
+    from benchmarks import pytorch_mppi_parity
+
+    rows = pytorch_mppi_parity.main(["--seeds", "2", "--num-samples", "8", "--horizon", "4", "--steps", "3", "--no-progress"])
+    names = [r["planner"] for r in rows]
+    assert names[0].startswith("pytorch_mppi.MPPI") and names[1].startswith("compat.MPPI") and len(names) == 11
+    for r in rows:
+        assert len(r["scores"]) == 2 and r["mean"] == pytest.approx(sum(r["scores"]) / 2)
+    assert "| compat.MPPI (the same arguments) |" in capsys.readouterr().out

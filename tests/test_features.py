@@ -46,9 +46,9 @@ def test_white_control_cost_is_lambda_u_sigma_inv_eps_per_step(kind, monkeypatch
 def test_time_correlated_control_cost_is_the_full_sequence_mahalanobis_product(monkeypatch):
     cov = np.array([[1.0, 0.3], [0.3, 0.5]])
     sampler = lp.LowPass(cutoff_hz=4.0, order=2, dt=0.05, cov=cov.tolist())
-    ctrl, eps, U0 = fixed_noise_controller(sampler, monkeypatch, control_cost="quadratic")
+    ctrl, eps, U0 = fixed_noise_controller(sampler, monkeypatch, control_cost="quadratic", control_cost_rcond=1e-8)
     c = sampler.covariance(H)
-    assert np.linalg.cond(c) < 1e4  # nothing truncated: the pseudo-inverse is the inverse
+    assert np.linalg.cond(c) < 1e8  # nothing truncated: the pseudo-inverse is the inverse
     full = np.kron(c, cov)  # covariance of the flattened (t-major) sequence
     res = ctrl.plan(torch.zeros(B, 1, dtype=torch.float64))
     for b in range(B):
@@ -241,3 +241,32 @@ def test_kernel_sampler_is_rbf_interpolation_through_the_support_points():
     assert lp.Kernel(1.0).bind(10, 1).num_factors == 5  # KMPPI's default H // 2
     with pytest.raises(ValueError, match="ill-conditioned"):
         lp.Kernel(1.0, num_support=30, length_scale=10.0).unit_matrix(30)
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(cost_timing="later"), "cost_timing must be 'before'"),
+        (dict(rollout_samples=0), "rollout_samples must be an integer >= 1, got 0"),
+        (dict(rollout_var_cost=-1.0), "rollout_var_cost must be finite and >= 0"),
+        (dict(rollout_var_discount=1.5), r"rollout_var_discount must lie in \(0, 1\]"),
+        (dict(control_cost="l2"), "control_cost must be None, 'quadratic' or 'abs', got 'l2'"),
+        (dict(control_cost_rcond=0.0), "control_cost_rcond must be finite and > 0"),
+        (dict(u_per_command=0), "u_per_command must be an integer >= 1"),
+        (dict(u_per_command=11), "u_per_command must be <= horizon=10"),
+        (dict(U_init=torch.full((10, 1), float("nan"))), "U_init must be finite"),
+        (dict(U_init=torch.full((10, 1), 3.0), u_min=-1.0, u_max=1.0), r"U_init lies outside \[u_min, u_max\]"),
+    ],
+)
+def test_new_options_reject_bad_values_with_named_errors(kwargs, match):
+    pend = lp.models.Pendulum()
+    with pytest.raises(ValueError, match=match):
+        lp.MPPI(pend.dynamics, pend.cost, nu=1, horizon=10, num_samples=4, **kwargs)
+
+
+def test_step_form_options_are_refused_for_a_trajectory_model():
+    with pytest.raises(ValueError, match=r"\['cost_timing', 'state_per_sample'\] apply to the step form"):
+        lp.MPPI(model=quad_model, nu=1, horizon=4, num_samples=4, cost_timing="after", state_per_sample=True)
+    ctrl = lp.MPPI(model=quad_model, nu=1, horizon=4, num_samples=4)
+    with pytest.raises(ValueError, match="rollouts\\(\\) needs the step form"):
+        ctrl.rollouts(torch.zeros(1, 1), torch.zeros(1, 4, 1))

@@ -161,7 +161,7 @@ class MPPI(nn.Module):
         U_init=None,
         u_per_command: int = 1,
         control_cost: str | None = None,
-        control_cost_rcond: float = 1e-4,
+        control_cost_rcond: float = 1e-2,
         cost_timing: str = "before",
         step_dependent: bool = False,
         rollout_samples: int = 1,
@@ -297,7 +297,7 @@ class MPPI(nn.Module):
         if not bool(torch.isfinite(t)) or not bool(t > 0):
             raise ValueError(
                 f"temperature must be finite and > 0 in the controller's dtype {t.dtype}, got {float(t):g} "
-                f"(smallest positive {t.dtype}: {torch.finfo(t.dtype).tiny:g}); rescale the costs so a larger "
+                f"(smallest normal {t.dtype}: {torch.finfo(t.dtype).tiny:g}); rescale the costs so a larger "
                 "temperature works, or use a wider dtype"
             )
         if bool(((self.plan_init < lo) | (self.plan_init > hi)).any()):
@@ -510,6 +510,8 @@ class MPPI(nn.Module):
             nominal). NaN/inf *costs* of individual samples are not an error: they get weight 0.
         """
         state = self._prepare_state(state)
+        if self.control_cost is not None:
+            self.noise.precision(self.control_cost_rcond)  # designed (and cached) outside a compiled round
         for i in range(self.iterations):
             record = return_rollouts and i == self.iterations - 1
             costs, weights, valid, candidates, states = self._iteration(state, self._perturbations(), record)

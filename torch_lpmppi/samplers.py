@@ -2,7 +2,8 @@
 
 Each sampler draws control perturbations ``eps = sigma * (M @ z)`` with ``z ~ N(0, I)``, where
 ``M`` is a fixed ``(H, K)`` mixing matrix over time and ``sigma`` a scalar or per-dimension
-``(nu,)`` scale applied after it (``../shared/DESIGN.md`` section 2):
+``(nu,)`` std applied after it (``../shared/DESIGN.md`` section 2); optionally a mean ``mu`` and a
+full ``(nu, nu)`` covariance ``cov`` across dimensions (``eps = mu + (M @ z) @ cholesky(cov).T``):
 
 ===========  =========================================================  ==================
 sampler      mixing matrix ``M``                                        used by
@@ -20,6 +21,10 @@ Because the map is linear, each sampler knows exactly its time covariance ``M M^
 per-step variance and its power spectral density, which :mod:`spectral` fits to the action
 spectra of trained policies. Design (filter coefficients, matrices) happens once, in float64
 numpy; applying it is one batched matmul in torch (no loop over time, runs on any device).
+
+A :class:`Sampler` is the specification (parameters, float64 design); ``sampler.bind(H, nu,
+dtype=, device=)`` returns the :class:`BoundSampler` module that owns the derived tensors and
+the one sampling method ``sample(batch_shape, generator)`` (what a controller holds as ``noise``).
 
 Spectra are one-sided densities in ``unit**2 / Hz`` with ``fs = 1 / dt``, the convention of
 ``scipy.signal.welch(..., scaling="density")``.
@@ -165,7 +170,8 @@ class Sampler:
     def __eq__(self, other) -> bool:
         return type(self) is type(other) and self.config() == other.config()
 
-    __hash__ = object.__hash__
+    def __hash__(self) -> int:
+        return hash((self.family(), repr(self.config())))
 
     # -- design ---------------------------------------------------------------------------
     def unit_matrix(self, horizon: int) -> np.ndarray:
@@ -393,7 +399,7 @@ class BoundSampler(nn.Module):
         z = z.to(dtype=self.scale.dtype, device=self.scale.device)
         return self._across_dims(z if self.mix is None else torch.matmul(self.mix, z))
 
-    def precision(self, rcond: float = 1e-4) -> tuple[torch.Tensor, torch.Tensor]:
+    def precision(self, rcond: float = 1e-2) -> tuple[torch.Tensor, torch.Tensor]:
         """Inverse covariance of the noise, as its two Kronecker factors.
 
         The flattened ``(H * nu)`` perturbation has covariance ``kron(C, S)`` with ``C = M M^T``
@@ -404,9 +410,11 @@ class BoundSampler(nn.Module):
         :class:`Kernel`: rank K) and ill-conditioned for smooth noise (low cutoffs: the
         high-frequency eigenvalues of a Butterworth covariance fall like ``(f / f_c)**(-2 order)``).
         So ``C^+`` is the *eigen-truncated pseudo-inverse*: eigen-directions with variance below
-        ``rcond`` times the largest are dropped (the noise essentially never moves there; inverting
-        them would let float rounding and clipping residues dominate), the others inverted
-        exactly. For white noise ``C^+ = I``.
+        ``rcond`` times the largest are dropped (the noise hardly moves there; inverting them lets
+        the plan's components there, divided by tiny variances, dominate every sample's cost),
+        the others inverted exactly. For white noise ``C^+ = I``. The default 1e-2 comes from the
+        pendulum swing-up with LP-MPPI (README, "Control-cost term"): with 1e-4 the term wrecked
+        the plan (cost 609 vs 357 without it), with 1e-2 and 1e-1 it was harmless (356, 355).
 
         Returns
         -------

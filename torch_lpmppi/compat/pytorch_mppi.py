@@ -27,7 +27,6 @@ underneath is public as ``.controller`` (a :class:`torch_lpmppi.MPPI`).
 
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import numpy as np
