@@ -360,13 +360,15 @@ class MPPI(nn.Module):
         Raises ``ValueError`` for a wrong batch size, device or dtype, and for NaN/inf in any
         floating leaf: no plan from such a state is meaningful (the rows are named).
         """
-        if self.step_form:  # the user's torch dynamics get tensors, not numpy arrays
+        leaves = [state] if torch.is_tensor(state) else pytree.tree_leaves(state)
+        if self.step_form and any(isinstance(v, np.ndarray) for v in leaves):  # the user's torch dynamics get tensors
             state = pytree.tree_map(
                 lambda v: torch.as_tensor(v, dtype=self.nominal.dtype if np.issubdtype(v.dtype, np.floating) else None,
                                           device=self.nominal.device) if isinstance(v, np.ndarray) else v,
                 state,
             )
-        for leaf in pytree.tree_leaves(state):
+            leaves = pytree.tree_leaves(state)
+        for leaf in leaves:
             if torch.is_tensor(leaf) or isinstance(leaf, np.ndarray):
                 if leaf.ndim == 0 or leaf.shape[0] != self.batch_size:
                     raise ValueError(
@@ -379,6 +381,8 @@ class MPPI(nn.Module):
                 if leaf.is_floating_point() and leaf.dtype != self.nominal.dtype:
                     raise ValueError(f"state has dtype {leaf.dtype} but the controller uses {self.nominal.dtype}")
             if torch.is_tensor(leaf) and (leaf.is_floating_point() or leaf.is_complex()):
+                if bool(torch.isfinite(leaf).all()):
+                    continue
                 bad = ~torch.isfinite(leaf.reshape(leaf.shape[0], -1)).all(dim=1)
             elif isinstance(leaf, np.ndarray) and np.issubdtype(leaf.dtype, np.inexact):
                 bad = torch.as_tensor(~np.isfinite(leaf.reshape(leaf.shape[0], -1)).all(axis=1))
@@ -410,7 +414,7 @@ class MPPI(nn.Module):
     def _evaluate(self, state: Any, controls: torch.Tensor, record: bool = False):
         """Costs ``(B, N)`` of ``controls`` (and the simulated states when ``record``, step form)."""
         if self.step_form:
-            out = self.model(state, controls, state_per_sample=self.state_per_sample, return_states=record)
+            out = self.model.rollout(state, controls, state_per_sample=self.state_per_sample, return_states=record)
             costs, states = out if record else (out, None)
         else:
             costs, states = getattr(self.model, "rollout", self.model)(state, controls), None
@@ -548,7 +552,7 @@ class MPPI(nn.Module):
             u = u.unsqueeze(1)
         if u.ndim != 4 or u.shape[0] != self.batch_size or u.shape[-1] != self.nu:
             raise ValueError(f"U must have shape (B, K, H, nu) or (B, H, nu) with B={self.batch_size}, nu={self.nu}, got {tuple(u.shape)}")
-        costs, states = self.model(state, u, state_per_sample=self.state_per_sample, return_states=True)
+        costs, states = self.model.rollout(state, u, state_per_sample=self.state_per_sample, return_states=True)
         if single:
             states = pytree.tree_map(lambda v: v[:, 0] if torch.is_tensor(v) else v, states)
             costs = costs[:, 0]
@@ -569,9 +573,16 @@ class MPPI(nn.Module):
         return row.expand(-1, count, -1)
 
     def _shift(self, seq: torch.Tensor, mode: str, steps: int = 1) -> None:
-        fill = self._fill(seq, mode, steps).clone()
+        if steps >= seq.shape[1]:
+            seq.copy_(self._fill(seq, mode, seq.shape[1]).clone())
+            return
         seq[:, :-steps] = seq[:, steps:].clone()
-        seq[:, -steps:] = fill
+        if mode == "zero":
+            seq[:, -steps:] = 0.0
+        elif mode == "repeat":
+            seq[:, -steps:] = seq[:, -steps - 1 : -steps]  # the old last step, now at H-1-steps
+        else:
+            seq[:, -steps:] = self.shift_value
 
     def _plan_buffers(self) -> dict:
         """The (B, H, nu) buffers and how :meth:`change_horizon` extends each."""

@@ -125,23 +125,21 @@ class StepRollout(nn.Module):
         u_seq = controls.permute(2, 0, 1, 3).reshape(h, m, nu).unbind(0)
         total, var = None, None
         record = [x] if return_states else None
+        before, timed, track_var = self.cost_timing == "before", self.step_dependent, r > 1 and self.rollout_var_cost > 0
+        f, cost = self.dynamics, self.running_cost
         for t, u in enumerate(u_seq):
             if r > 1:
                 u = u.unsqueeze(0).expand(r, m, nu).reshape(r * m, nu)
-            extra = (t,) if self.step_dependent else ()
-            if self.cost_timing == "before":
-                c = self.running_cost(x, u, *extra)
-                x_next = self.dynamics(x, u, *extra)
-                _check_state(x_next, x)
-                x = x_next
-            else:
-                x_next = self.dynamics(x, u, *extra)
-                _check_state(x_next, x)
-                x = x_next
-                c = self.running_cost(x, u, *extra)
+            if before:
+                c = cost(x, u, t) if timed else cost(x, u)
+            x_next = f(x, u, t) if timed else f(x, u)
+            _check_state(x_next, x)
+            x = x_next
+            if not before:
+                c = cost(x, u, t) if timed else cost(x, u)
             _check_cost(c, r * m, "running_cost")
             total = c if total is None else total + c
-            if r > 1 and self.rollout_var_cost > 0:
+            if track_var:
                 v = c.reshape(r, m).var(dim=0) * self.rollout_var_discount**t
                 var = v if var is None else var + v
             if record is not None:

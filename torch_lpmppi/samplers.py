@@ -346,6 +346,7 @@ class BoundSampler(nn.Module):
         self.register_buffer("scale_tril", tril, persistent=False)  # (nu, nu) or None (diagonal)
         loc = None if spec.mu is None else spec.mu.to(dtype=dtype, device=device).expand(self.nu).clone()
         self.register_buffer("loc", loc, persistent=False)  # (nu,) or None (zero mean)
+        self._plain = tril is None and loc is None  # the common case: one multiply by scale
         self._precisions = {}
 
     @property
@@ -384,9 +385,10 @@ class BoundSampler(nn.Module):
         batch_shape = tuple(batch_shape)
         k = self.num_factors
         z = torch.randn((k, *batch_shape, self.nu), generator=generator, dtype=self.scale.dtype, device=self.scale.device)
-        if self.mix is not None:
-            z = (self.mix @ z.reshape(k, -1)).reshape(self.horizon, *batch_shape, self.nu)
-        return self._across_dims(z.movedim(0, -2))
+        mix = self.mix
+        if mix is not None:
+            z = (mix @ z.reshape(k, -1)).reshape(self.horizon, *batch_shape, self.nu)
+        return z.movedim(0, -2) * self.scale if self._plain else self._across_dims(z.movedim(0, -2))
 
     def _across_dims(self, x: torch.Tensor) -> torch.Tensor:
         x = x * self.scale if self.scale_tril is None else x @ self.scale_tril.mT
