@@ -54,3 +54,14 @@ def test_mujoco_rollout_compare_ref_loads_a_committed_version_beside_the_working
     if not subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "torch_lpmppi"], cwd=root).returncode:
         assert row["J_max_diff"] == 0.0
     assert "tree/ref" in capsys.readouterr().out
+
+def test_pytorch_mppi_parity_script_reports_every_planner(capsys):
+    pytest.importorskip("pytorch_mppi")
+    from benchmarks import pytorch_mppi_parity
+
+    rows = pytorch_mppi_parity.main(["--seeds", "2", "--num-samples", "8", "--horizon", "4", "--steps", "3", "--no-progress"])
+    names = [r["planner"] for r in rows]
+    assert names[0].startswith("pytorch_mppi.MPPI") and names[1].startswith("compat.MPPI") and len(names) == 11
+    for r in rows:
+        assert len(r["scores"]) == 2 and r["mean"] == pytest.approx(sum(r["scores"]) / 2)
+    assert "| compat.MPPI (the same arguments) |" in capsys.readouterr().out

@@ -2,7 +2,8 @@
 
 Each sampler draws control perturbations ``eps = sigma * (M @ z)`` with ``z ~ N(0, I)``, where
 ``M`` is a fixed ``(H, K)`` mixing matrix over time and ``sigma`` a scalar or per-dimension
-``(nu,)`` scale applied after it (``../shared/DESIGN.md`` section 2):
+``(nu,)`` std applied after it (``../shared/DESIGN.md`` section 2); optionally a mean ``mu`` and a
+full ``(nu, nu)`` covariance ``cov`` across dimensions (``eps = mu + (M @ z) @ cholesky(cov).T``):
 
 ===========  =========================================================  ==================
 sampler      mixing matrix ``M``                                        used by
@@ -13,12 +14,17 @@ sampler      mixing matrix ``M``                                        used by
 ``Colored``  real Fourier basis scaled by ``f**(-beta/2)`` (the          ColoredMPPI
              construction of the ``colorednoise`` package)
 ``Spline``   natural cubic spline interpolation from K knots to H steps  SCP-MPPI
+``Kernel``   RBF kernel interpolation from S support points to H steps  KMPPI
 ===========  =========================================================  ==================
 
 Because the map is linear, each sampler knows exactly its time covariance ``M M^T``, its
 per-step variance and its power spectral density, which :mod:`spectral` fits to the action
 spectra of trained policies. Design (filter coefficients, matrices) happens once, in float64
 numpy; applying it is one batched matmul in torch (no loop over time, runs on any device).
+
+A :class:`Sampler` is the specification (parameters, float64 design); ``sampler.bind(H, nu,
+dtype=, device=)`` returns the :class:`BoundSampler` module that owns the derived tensors and
+the one sampling method ``sample(batch_shape, generator)`` (what a controller holds as ``noise``).
 
 Spectra are one-sided densities in ``unit**2 / Hz`` with ``fs = 1 / dt``, the convention of
 ``scipy.signal.welch(..., scaling="density")``.
@@ -38,7 +44,7 @@ from torch import nn
 
 from ._validation import check_frequency, check_int_at_least, check_positive
 
-__all__ = ["Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline"]
+__all__ = ["Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline", "Kernel"]
 
 
 def _family_name(cls: type) -> str:
@@ -74,6 +80,13 @@ class Sampler:
         Standard deviation per control dimension (> 0). Not a covariance matrix.
     dt : float
         Control period in seconds (> 0); sets the frequency axis of :meth:`psd`.
+    mu : float or (nu,) sequence, optional
+        Noise mean, constant over the horizon (biases the samples): ``eps = mu + ...``.
+    cov : (nu, nu) array_like, optional
+        Full covariance across control dimensions, instead of ``sigma`` (leave sigma at 1):
+        ``eps = mu + (M @ z) @ L.T`` with ``L = cholesky(cov)`` applied after the time mixing,
+        so the covariance of the flattened sequence is ``kron(M M^T, cov)``. ``sigma`` then
+        reads ``sqrt(diag(cov))`` (what :meth:`psd` uses per dimension).
     """
 
     #: True when ``M`` is the identity (sampling then skips the matmul).
@@ -85,7 +98,10 @@ class Sampler:
         super().__init_subclass__(**kwargs)
         Sampler._families[_family_name(cls)] = cls
 
-    def __init__(self, sigma: float | Sequence[float] | torch.Tensor = 1.0, dt: float = 1.0):
+    def __init__(self, sigma: float | Sequence[float] | torch.Tensor = 1.0, dt: float = 1.0, *, mu=None, cov=None):
+        self.cov = None
+        if cov is not None:
+            sigma = self._set_cov(cov, sigma)
         if not _is_numeric(sigma):
             raise ValueError(f"sigma must be a number or a (nu,) sequence of numbers, got {sigma!r}")
         s = torch.as_tensor(sigma, dtype=torch.float64).detach().clone()
@@ -100,12 +116,40 @@ class Sampler:
             raise ValueError(f"sigma must be a scalar or a (nu,) vector, got shape {tuple(s.shape)}")
         self.sigma = s
         self.dt = float(dt)
+        self.mu = None
+        if mu is not None:
+            if not _is_numeric(mu):
+                raise ValueError(f"mu must be a number or a (nu,) sequence of numbers, got {mu!r}")
+            m = torch.as_tensor(mu, dtype=torch.float64).detach().clone()
+            if m.ndim > 1 or not bool(torch.isfinite(m).all()):
+                raise ValueError(f"mu must be a finite scalar or (nu,) vector, got {m.tolist()}")
+            if m.ndim == 1 and self.sigma.ndim == 1 and m.numel() != self.sigma.numel():
+                raise ValueError(f"mu has {m.numel()} entries but sigma/cov {self.sigma.numel()}")
+            self.mu = m
+
+    def _set_cov(self, cov, sigma) -> torch.Tensor:
+        if not (isinstance(sigma, (int, float)) and float(sigma) == 1.0):
+            raise ValueError(f"give either sigma (a std) or cov (a covariance matrix), not both; got sigma={sigma!r}")
+        if not _is_numeric(cov):
+            raise ValueError(f"cov must be a (nu, nu) matrix of numbers, got {cov!r}")
+        c = torch.as_tensor(cov, dtype=torch.float64).detach().clone()
+        if c.ndim != 2 or c.shape[0] != c.shape[1] or not bool(torch.isfinite(c).all()) or not torch.allclose(c, c.T):
+            raise ValueError(f"cov must be a finite symmetric (nu, nu) matrix, got shape {tuple(c.shape)}")
+        if torch.linalg.cholesky_ex(c).info != 0:
+            raise ValueError(f"cov must be positive definite, got eigenvalues {torch.linalg.eigvalsh(c).tolist()}")
+        self.cov = c
+        return c.diagonal().sqrt()
 
     # -- parameters -----------------------------------------------------------------------
     def config(self) -> dict:
         """The constructor arguments as plain Python values: ``type(self)(**self.config())`` is an
         equal sampler. This is what a controller's ``state_dict`` stores about its noise."""
-        return {"sigma": self.sigma.tolist(), "dt": self.dt}
+        out = {"sigma": 1.0 if self.cov is not None else self.sigma.tolist(), "dt": self.dt}
+        if self.mu is not None:
+            out["mu"] = self.mu.tolist()
+        if self.cov is not None:
+            out["cov"] = self.cov.tolist()
+        return out
 
     @staticmethod
     def from_config(family: str, config: dict) -> "Sampler":
@@ -126,7 +170,8 @@ class Sampler:
     def __eq__(self, other) -> bool:
         return type(self) is type(other) and self.config() == other.config()
 
-    __hash__ = object.__hash__
+    def __hash__(self) -> int:
+        return hash((self.family(), repr(self.config())))
 
     # -- design ---------------------------------------------------------------------------
     def unit_matrix(self, horizon: int) -> np.ndarray:
@@ -146,8 +191,12 @@ class Sampler:
 
     @property
     def nu(self) -> int | None:
-        """Control dimension fixed by a vector sigma, or None for a scalar sigma."""
-        return None if self.sigma.ndim == 0 else int(self.sigma.numel())
+        """Control dimension fixed by a vector sigma (or mu, or cov), or None if all are scalars."""
+        if self.sigma.ndim == 1:
+            return int(self.sigma.numel())
+        if self.mu is not None and self.mu.ndim == 1:
+            return int(self.mu.numel())
+        return None
 
     # -- statistics -----------------------------------------------------------------------
     def covariance(self, horizon: int) -> np.ndarray:
@@ -243,8 +292,8 @@ class Sampler:
         return check_int_at_least("nu", nu, 1)
 
     def _params(self) -> str:
-        s = self.sigma.tolist()
-        return f"sigma={s}"
+        out = f"cov={self.cov.tolist()}" if self.cov is not None else f"sigma={self.sigma.tolist()}"
+        return out if self.mu is None else f"{out}, mu={self.mu.tolist()}"
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self._params()}, dt={self.dt:g})"
@@ -292,6 +341,13 @@ class BoundSampler(nn.Module):
         self.register_buffer("mix", mix, persistent=False)
         scale = spec.sigma.to(dtype=dtype, device=device).expand(self.nu).clone()
         self.register_buffer("scale", scale, persistent=False)
+        full = spec.cov is not None and not torch.equal(spec.cov, torch.diag(spec.cov.diagonal()))
+        tril = torch.linalg.cholesky(spec.cov).to(dtype=dtype, device=device) if full else None
+        self.register_buffer("scale_tril", tril, persistent=False)  # (nu, nu) or None (diagonal)
+        loc = None if spec.mu is None else spec.mu.to(dtype=dtype, device=device).expand(self.nu).clone()
+        self.register_buffer("loc", loc, persistent=False)  # (nu,) or None (zero mean)
+        self._plain = tril is None and loc is None  # the common case: one multiply by scale
+        self._precisions = {}
 
     @property
     def dtype(self) -> torch.dtype:
@@ -329,17 +385,57 @@ class BoundSampler(nn.Module):
         batch_shape = tuple(batch_shape)
         k = self.num_factors
         z = torch.randn((k, *batch_shape, self.nu), generator=generator, dtype=self.scale.dtype, device=self.scale.device)
-        if self.mix is not None:
-            z = (self.mix @ z.reshape(k, -1)).reshape(self.horizon, *batch_shape, self.nu)
-        return z.movedim(0, -2) * self.scale
+        mix = self.mix
+        if mix is not None:
+            z = (mix @ z.reshape(k, -1)).reshape(self.horizon, *batch_shape, self.nu)
+        return z.movedim(0, -2) * self.scale if self._plain else self._across_dims(z.movedim(0, -2))
+
+    def _across_dims(self, x: torch.Tensor) -> torch.Tensor:
+        x = x * self.scale if self.scale_tril is None else x @ self.scale_tril.mT
+        return x if self.loc is None else x + self.loc
 
     def transform(self, z: torch.Tensor) -> torch.Tensor:
         """The deterministic half of :meth:`sample`: standard normal ``z: (..., K, nu)`` to ``(..., H, nu)``."""
         if z.shape[-2:] != (self.num_factors, self.nu):
             raise ValueError(f"z must have shape (..., K={self.num_factors}, nu={self.nu}), got {tuple(z.shape)}")
         z = z.to(dtype=self.scale.dtype, device=self.scale.device)
-        out = z if self.mix is None else torch.matmul(self.mix, z)
-        return out * self.scale
+        return self._across_dims(z if self.mix is None else torch.matmul(self.mix, z))
+
+    def precision(self, rcond: float = 1e-2) -> tuple[torch.Tensor, torch.Tensor]:
+        """Inverse covariance of the noise, as its two Kronecker factors.
+
+        The flattened ``(H * nu)`` perturbation has covariance ``kron(C, S)`` with ``C = M M^T``
+        the unit time covariance (:meth:`Sampler.covariance`) and ``S`` the covariance across
+        dimensions (``diag(sigma**2)`` or ``cov``), so its inverse is ``kron(C^+, S^-1)``.
+
+        ``C`` is singular for samplers with fewer factors than steps (:class:`Spline`,
+        :class:`Kernel`: rank K) and ill-conditioned for smooth noise (low cutoffs: the
+        high-frequency eigenvalues of a Butterworth covariance fall like ``(f / f_c)**(-2 order)``).
+        So ``C^+`` is the *eigen-truncated pseudo-inverse*: eigen-directions with variance below
+        ``rcond`` times the largest are dropped (the noise hardly moves there; inverting them lets
+        the plan's components there, divided by tiny variances, dominate every sample's cost),
+        the others inverted exactly. For white noise ``C^+ = I``. The default 1e-2 comes from the
+        pendulum swing-up with LP-MPPI (README, "Control-cost term"): with 1e-4 the term wrecked
+        the plan (cost 609 vs 357 without it), with 1e-2 and 1e-1 it was harmless (356, 355).
+
+        Returns
+        -------
+        time : (H, H) tensor
+            ``C^+``, computed in float64 from the specification, returned in this module's dtype.
+        dims : (nu, nu) tensor
+            ``S^-1``.
+        """
+        check_positive("rcond", rcond)
+        if rcond not in self._precisions:
+            c = self.spec.covariance(self.horizon)
+            w, v = np.linalg.eigh(c)
+            keep = w > float(rcond) * w.max()
+            time = (v[:, keep] / w[keep]) @ v[:, keep].T
+            cov = self.spec.cov if self.spec.cov is not None else torch.diag(self.spec.sigma.expand(self.nu) ** 2)
+            dims = torch.linalg.inv(cov)
+            kw = dict(dtype=self.scale.dtype, device=self.scale.device)
+            self._precisions[rcond] = (torch.as_tensor(time, **kw), dims.to(**kw))
+        return self._precisions[rcond]
 
     # -- state ----------------------------------------------------------------------------
     def get_extra_state(self) -> dict:
@@ -394,14 +490,16 @@ class LowPass(Sampler):
     init : {"stationary", "zero"}
         Default ``"stationary"`` (it planned better in our comparison: README, "Low-pass
         initial state"). ``"zero"`` (the paper's implementation): the filter starts at rest; one scalar gain
-        ``c`` (analytic, from ``h``) makes the *mean* per-step std equal sigma, so the first
+        ``c`` (analytic, from ``h``) makes the *mean* per-step std equal sigma (the mean
+        per-step variance is then somewhat above sigma**2; normalising the variance instead
+        planned worse: README, "Spline and zero-init low-pass normalisation"), so the first
         steps explore less than the last. ``"stationary"``: the filter as if it had run
         forever; every step has std sigma and the covariance is the normalised stationary
         autocovariance Toeplitz matrix (sampled through its symmetric square root).
     """
 
-    def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary"):
-        super().__init__(sigma, dt)
+    def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary", *, mu=None, cov=None):
+        super().__init__(sigma, dt, mu=mu, cov=cov)
         self.cutoff_hz = check_frequency("cutoff_hz", cutoff_hz, self.dt)
         self.order = check_int_at_least("order", order, 1)
         if init not in ("zero", "stationary"):
@@ -420,9 +518,17 @@ class LowPass(Sampler):
         """Autocovariance ``r[k] = sum_j h[j] h[j+k]`` of the filter driven by unit white noise.
 
         Computed from an impulse response long enough that the neglected tail energy is below
-        ``1e-15`` of the total.
+        ``1e-15`` of the total; at least 1024 lags (see :meth:`autocovariance` for more).
         """
-        n = 1024
+        return self.autocovariance(1024)
+
+    def autocovariance(self, length: int) -> np.ndarray:
+        """At least ``length`` (and >= 1024) lags of :attr:`stationary_autocovariance`, float64."""
+        n = 1 << max(10, int(np.ceil(np.log2(max(int(length), 1)))))
+        cache = self.__dict__.setdefault("_autocovariance_cache", {})
+        if n in cache:
+            return cache[n]
+        n0 = n
         while True:
             h = self.impulse_response(n)
             energy = np.cumsum(h[::-1] ** 2)[::-1]  # tail energy from each index on
@@ -430,7 +536,8 @@ class LowPass(Sampler):
                 break
             n *= 2
         spec = np.fft.rfft(h, 2 * n)
-        return np.fft.irfft(np.abs(spec) ** 2, 2 * n)[:n]
+        cache[n0] = np.fft.irfft(np.abs(spec) ** 2, 2 * n)[:n]
+        return cache[n0]
 
     def gain(self, horizon: int) -> float:
         """Scalar gain ``c`` applied to the filtered unit noise (see ``init``)."""
@@ -443,11 +550,18 @@ class LowPass(Sampler):
         if self.init == "zero":
             h = self.impulse_response(horizon)
             return self.gain(horizon) * _toeplitz_lower(h)
-        r = self.stationary_autocovariance
-        lags = np.arange(horizon)
-        cov = r[np.abs(lags[:, None] - lags[None, :])] / r[0]
-        w, v = np.linalg.eigh(cov)
+        w, v = np.linalg.eigh(self._stationary_covariance(horizon))
         return (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T
+
+    def _stationary_covariance(self, horizon: int) -> np.ndarray:
+        r = self.autocovariance(horizon)
+        lags = np.arange(horizon)
+        return r[np.abs(lags[:, None] - lags[None, :])] / r[0]
+
+    def covariance(self, horizon: int) -> np.ndarray:
+        if self.init == "stationary":  # exact Toeplitz, without the square root's round trip
+            return self._stationary_covariance(check_int_at_least("horizon", horizon, 2))
+        return super().covariance(horizon)
 
     def frequency_response(self, freqs_hz) -> np.ndarray:
         """Complex frequency response ``H(f)`` of the designed filter (not normalised)."""
@@ -482,8 +596,8 @@ class Colored(Sampler):
         Low-frequency cut-off in cycles per sample (``0 <= fmin <= 0.5``); 0 means ``1/H``.
     """
 
-    def __init__(self, sigma=1.0, beta: float = 1.0, dt: float = 1.0, fmin: float = 0.0):
-        super().__init__(sigma, dt)
+    def __init__(self, sigma=1.0, beta: float = 1.0, dt: float = 1.0, fmin: float = 0.0, *, mu=None, cov=None):
+        super().__init__(sigma, dt, mu=mu, cov=cov)
         b = float(beta)
         if not np.isfinite(b) or b < 0:
             raise ValueError(f"beta must be finite and >= 0, got {beta!r}")
@@ -538,8 +652,8 @@ class Spline(Sampler):
         Number of knots K, ``2 <= K <= H``.
     """
 
-    def __init__(self, sigma=1.0, num_knots: int = 4, dt: float = 1.0):
-        super().__init__(sigma, dt)
+    def __init__(self, sigma=1.0, num_knots: int = 4, dt: float = 1.0, *, mu=None, cov=None):
+        super().__init__(sigma, dt, mu=mu, cov=cov)
         self.num_knots = check_int_at_least("num_knots", num_knots, 2)
 
     def unit_matrix(self, horizon: int) -> np.ndarray:
@@ -563,6 +677,72 @@ class Spline(Sampler):
 
     def _params(self) -> str:
         return f"{super()._params()}, num_knots={self.num_knots}"
+
+
+class Kernel(Sampler):
+    """Perturbations at ``num_support`` support points, interpolated with an RBF kernel (KMPPI).
+
+    Support points sit evenly over ``[0, H-1]`` (first and last step included); their values are
+    i.i.d. ``N(0, sigma**2)``; step ``t`` gets ``sum_j W[t, j] theta_j`` with the kernel
+    interpolation weights ``W = K(t, t_s) K(t_s, t_s)^-1`` and ``K(a, b) = exp(-(a - b)**2 /
+    (2 length_scale**2))`` (the kernel interpolation of KMPPI, Miura et al.). ``M = W``: it passes
+    through the support values, so ``sigma`` is the std *at the support points* (no rescaling,
+    as in KMPPI; between them the variance is lower).
+
+    Parameters
+    ----------
+    num_support : int, optional
+        Number of support points S, ``2 <= S <= H``; default ``max(2, H // 2)`` (KMPPI's default).
+    length_scale : float
+        RBF length scale in *steps* (> 0); KMPPI's ``RBFKernel(sigma=...)``.
+
+    Raises
+    ------
+    ValueError
+        From :meth:`unit_matrix` when ``K(t_s, t_s)`` is too ill-conditioned to invert (condition
+        number above 1e10: support points too dense for the length scale).
+    """
+
+    def __init__(self, sigma=1.0, num_support: int | None = None, length_scale: float = 1.0, dt: float = 1.0, *, mu=None, cov=None):
+        super().__init__(sigma, dt, mu=mu, cov=cov)
+        self.num_support = None if num_support is None else check_int_at_least("num_support", num_support, 2)
+        check_positive("length_scale", length_scale)
+        self.length_scale = float(length_scale)
+
+    def support(self, horizon: int) -> np.ndarray:
+        """Support-point times in steps, ``(S,)``."""
+        s = max(2, horizon // 2) if self.num_support is None else self.num_support
+        if s > horizon:
+            raise ValueError(f"num_support must be <= horizon={horizon}, got {s}")
+        return np.linspace(0.0, horizon - 1.0, s)
+
+    def _rbf(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.exp(-((a[:, None] - b[None, :]) ** 2) / (2.0 * self.length_scale**2))
+
+    def unit_matrix(self, horizon: int) -> np.ndarray:
+        tk = self.support(horizon)
+        kss = self._rbf(tk, tk)
+        cond = np.linalg.cond(kss)
+        if not np.isfinite(cond) or cond > 1e10:
+            raise ValueError(
+                f"the kernel matrix of {len(tk)} support points over {horizon} steps with length_scale="
+                f"{self.length_scale:g} is ill-conditioned (condition number {cond:.3g} > 1e10); "
+                "use fewer support points or a smaller length_scale"
+            )
+        kts = self._rbf(np.arange(horizon, dtype=np.float64), tk)
+        return np.linalg.solve(kss, kts.T).T  # (H, S) = K(t, t_s) K(t_s, t_s)^-1
+
+    def transform(self, z: torch.Tensor, horizon: int | None = None) -> torch.Tensor:
+        """Map support values ``z: (..., S, nu)`` to perturbations ``(..., H, nu)``; ``horizon`` is required."""
+        if horizon is None:
+            raise ValueError("Kernel.transform needs horizon=H: z holds the S support values, not H steps")
+        return super().transform(z, horizon)
+
+    def config(self) -> dict:
+        return {**super().config(), "num_support": self.num_support, "length_scale": self.length_scale}
+
+    def _params(self) -> str:
+        return f"{super()._params()}, num_support={self.num_support}, length_scale={self.length_scale:g}"
 
 
 def _onesided(f: np.ndarray, dt: float) -> np.ndarray:
