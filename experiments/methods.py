@@ -408,6 +408,12 @@ def unflatten_params(flat: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+#: ``shift_fill`` of every study's planners: "repeat", the library default when the committed
+#: results in ``docs/results`` were computed, so they reproduce. (The library now defaults to
+#: "zero" for MPPI, which only differs on unbounded problems; every study here is bounded.)
+STUDY_SHIFT_FILL = "repeat"
+
+
 def build_controller(method: str, params: Mapping[str, Any] | None = None, *, model=None, dynamics=None,
                      running_cost=None, nu: int, horizon: int, num_samples: int, dt: float, u_min, u_max,
                      batch_size: int = 1, seed: int = 0, **extra) -> lp.MPPI:
@@ -425,8 +431,10 @@ def build_controller(method: str, params: Mapping[str, Any] | None = None, *, mo
         As in :class:`torch_lpmppi.MPPI`; ``dt`` is the env's control period.
     **extra
         Further :class:`torch_lpmppi.MPPI` keywords (``terminal_cost``, ``iterations``, ...).
+        ``shift_fill`` defaults to :data:`STUDY_SHIFT_FILL`.
     """
     spec = get_method(method)
+    extra.setdefault("shift_fill", STUDY_SHIFT_FILL)
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
     ctx = Context(float(dt), int(horizon))
