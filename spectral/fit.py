@@ -30,6 +30,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from .policies import ALGOS
+
 FAMILIES = ("white", "colored", "lowpass")
 
 
@@ -291,8 +293,11 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
 def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int = 100, max_steps: int | None = None,
         nperseg: int | str | Sequence[int | str] = "auto", band: Sequence[float] | None = None, orders: Sequence[int] = range(1, 11),
         out: str | Path = "spectral/results", figure: str | Path | None = "docs/figures/spectral.png",
-        readme: str | Path | None = None, progress: bool = True, cli: str = "") -> list[dict[str, Any]]:
+        readme: str | Path | None = None, progress: bool = True, cli: str = "",
+        algo: str | None = None) -> list[dict[str, Any]]:
     """Roll out, fit and write all outputs; returns the fit rows.
+
+    ``algo`` picks the run when a policy is an rl-zoo3 log root (default: inferred per policy).
 
     ``nperseg`` is one Welch segment length for all envs or one per env; "auto" picks the largest
     power of two <= 256 that 75% of the episodes reach (episodes shorter than ``nperseg`` are skipped).
@@ -318,7 +323,8 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
     results, rows, spec_rows = [], [], []
     for i, env in enumerate(envs):
         path = policies[i] if policies is not None else packaged_policy_path(env)
-        pol = load_policy(path, env_id=env)
+        pol = load_policy(path, algo=algo, env_id=env)
+        print(f"[fit] {env}: {pol.describe()}", flush=True)
         t0 = time.time()
         spec = policy_spectrum(pol, env, seeds=seeds, max_steps=max_steps, nperseg=npers[i], progress=progress)
         t_roll = time.time() - t0
@@ -326,6 +332,7 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
         fits = fit_all(spec.freqs, spec.psd, spec.dt, band=band, orders=orders)
         t_fit = time.time() - t0
         meta = {"policy": str(pol.path), "algo": pol.algo, "train_steps": pol.meta.get("steps"),
+                "vecnormalize": str(pol.vecnormalize_path) if pol.vecnormalize_path else None,
                 "rollout_s": round(t_roll, 1), "fit_s": round(t_fit, 2)}
         for fr in fits.values():
             rows.append(fit_row(spec, fr, band, meta))
@@ -365,22 +372,26 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m spectral.fit", description="Fit noise families to policy action spectra.")
+    p = argparse.ArgumentParser(prog="python -m spectral.fit", description="Fit noise families to policy action spectra.",
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--env", nargs="+", required=True, help="Gymnasium env id(s), e.g. Ant-v5 Humanoid-v5")
     p.add_argument("--policy", nargs="+", default=None,
-                   help="policy per env: SB3 zip or rl-zoo3 run folder (default: the packaged policy)")
+                   help="policy per env: SB3 zip, rl-zoo3 run folder, or zoo log root with --algo "
+                        "(None: the packaged policy)")
+    p.add_argument("--algo", default=None, choices=ALGOS,
+                   help="algorithm of the agents: picks the run in a zoo log root (None: inferred)")
     p.add_argument("--seeds", type=int, default=100, help="episodes (reset seeds 0..n-1) per env")
-    p.add_argument("--max-steps", type=int, default=None, help="cap on episode length (default: env limit)")
+    p.add_argument("--max-steps", type=int, default=None, help="cap on episode length (None: env limit)")
     p.add_argument("--nperseg", nargs="+", default=["auto"],
                    help="Welch segment length: one value or one per env; 'auto' (default): the largest "
                         "power of two <= 256 that 75%% of the episodes reach")
     p.add_argument("--band", nargs=2, type=float, default=None, metavar=("LO_HZ", "HI_HZ"),
                    help="frequency band of the fit (default: all 0 < f < Nyquist)")
     p.add_argument("--max-order", type=int, default=10, help="low-pass orders searched: 1..max-order")
-    p.add_argument("--out", default="spectral/results")
-    p.add_argument("--figure", default="docs/figures/spectral.png")
+    p.add_argument("--out", default="spectral/results", help="folder for fits.csv, fits.json, spectra.csv")
+    p.add_argument("--figure", default="docs/figures/spectral.png", help="log-log figure of the fits")
     p.add_argument("--readme", default=None, help="write the Markdown snippet here")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     a = p.parse_args(argv)
     try:
         a.nperseg = [n if n == "auto" else int(n) for n in a.nperseg]
@@ -389,9 +400,21 @@ def main(argv: list[str] | None = None) -> int:
     if a.max_order < 1:
         p.error(f"--max-order={a.max_order} must be >= 1")
     cli = " ".join(sys.argv[1:] if argv is None else argv)
-    rows = run(a.env, a.policy, seeds=a.seeds, max_steps=a.max_steps, nperseg=a.nperseg, band=a.band,
-               orders=range(1, a.max_order + 1), out=a.out, figure=a.figure, readme=a.readme,
-               progress=not a.no_progress, cli=cli)
+    import gymnasium
+
+    for env in a.env:
+        try:
+            gymnasium.spec(env)
+        except gymnasium.error.Error as e:
+            print(f"error: --env {env}: {e}", file=sys.stderr)
+            return 2
+    try:
+        rows = run(a.env, a.policy, seeds=a.seeds, max_steps=a.max_steps, nperseg=a.nperseg, band=a.band,
+                   orders=range(1, a.max_order + 1), out=a.out, figure=a.figure, readme=a.readme,
+                   progress=not a.no_progress, cli=cli, algo=a.algo)
+    except (FileNotFoundError, ValueError) as e:  # user input: missing policy, unknown env, bad options
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     for r in rows:
         print(f"{r['env']:>12} {r['family']:>8} sigma={r['sigma']:.3g} beta={r['beta']} cutoff={r['cutoff_hz']} "
               f"order={r['order']} res_rms={r['residual_rms_log10']:.3f}")

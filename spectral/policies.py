@@ -50,6 +50,8 @@ class Policy:
         path: the model zip.
         meta: JSON metadata beside the zip (training record) or {}.
         config: the zoo ``config.yml`` hyperparameters or {}.
+        vecnormalize_path: the ``vecnormalize.pkl`` that was loaded, or None.
+        zoo_env_id: the env id the agent was trained on (``Ant-v4`` for a hub agent used on ``Ant-v5``).
     """
 
     model: Any
@@ -59,6 +61,14 @@ class Policy:
     path: Path | None = None
     meta: dict = field(default_factory=dict)
     config: dict = field(default_factory=dict)
+    vecnormalize_path: Path | None = None
+    zoo_env_id: str | None = None
+
+    def describe(self) -> str:
+        """One line: model, algorithm, env, and which VecNormalize statistics were loaded."""
+        trained = f" (trained on {self.zoo_env_id})" if self.zoo_env_id and self.zoo_env_id != self.env_id else ""
+        stats = f"VecNormalize statistics {self.vecnormalize_path}" if self.vecnormalize_path else "no VecNormalize"
+        return f"{self.algo.upper()} {self.path} for {self.env_id}{trained}; {stats}"
 
     def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
         """Apply the agent's observation normalisation, ``(..., obs_dim) -> (..., obs_dim)``."""
@@ -110,72 +120,119 @@ def algo_from_zip(zip_path: str | Path) -> str | None:
     return name
 
 
+_CHECKPOINT = re.compile(r"rl_model_\d+_steps\.zip")
+_RUN = re.compile(r"(.+)_(\d+)")
+
+
+def env_versions(env_id: str) -> list[str]:
+    """``env_id`` and the same env's older versions, newest first: ``Ant-v5 -> [Ant-v5, Ant-v4, ..., Ant-v0]``.
+
+    The hub's zoo agents were trained on ``-v3``/``-v4`` ids; our envs are ``-v5``.
+    """
+    m = re.fullmatch(r"(.+)-v(\d+)", env_id)
+    return [env_id] + ([f"{m.group(1)}-v{v}" for v in range(int(m.group(2)) - 1, -1, -1)] if m else [])
+
+
 def _latest_run(root: Path, algo: str, env_id: str) -> Path:
-    algo_dir = root / algo
-    runs = []
-    if algo_dir.is_dir():
-        for d in algo_dir.iterdir():
-            m = re.fullmatch(re.escape(env_id) + r"_(\d+)", d.name)
-            if m and d.is_dir():
-                runs.append((int(m.group(1)), d))
-    if not runs:
-        raise FileNotFoundError(f"no rl-zoo3 run '{env_id}_<n>' under {algo_dir}")
-    return max(runs)[1]
+    """Latest zoo run ``root/algo/<env>_<n>`` for ``env_id`` or, failing that, its newest older version."""
+    from rl_zoo3.utils import get_latest_run_id
+
+    for name in env_versions(env_id):
+        n = get_latest_run_id(str(root / algo), name)
+        if n > 0:
+            return root / algo / f"{name}_{n}"
+    raise FileNotFoundError(f"no rl-zoo3 run '<env>_<n>' for env in {env_versions(env_id)} under {root / algo}")
 
 
-def resolve_policy_path(path: str | Path, algo: str | None = None, env_id: str | None = None) -> dict[str, Any]:
-    """Find the model zip and its companions.
+def _model_zip(run: Path, env_id: str | None, best: bool) -> Path:
+    """The model zip of a folder, as ``rl_zoo3.utils.get_model_path`` picks it.
 
-    Returns a dict with keys ``zip, vecnormalize, config, args, meta_json, env_id, algo``
-    (paths are Path or None). Raises FileNotFoundError when no model zip is found.
+    The final model ``<env>.zip`` (the zoo's default); ``best_model.zip`` with ``best=True`` or
+    when it is the only model; checkpoints ``rl_model_<n>_steps.zip`` are never picked.
+    """
+    if best:
+        if not (run / "best_model.zip").is_file():
+            raise FileNotFoundError(f"best=True but {run / 'best_model.zip'} does not exist")
+        return run / "best_model.zip"
+    zips = sorted(z for z in run.glob("*.zip") if z.name != "best_model.zip" and not _CHECKPOINT.fullmatch(z.name))
+    for name in env_versions(env_id) if env_id else []:
+        if run / f"{name}.zip" in zips:
+            return run / f"{name}.zip"
+    if not zips and (run / "best_model.zip").is_file():
+        return run / "best_model.zip"
+    if len(zips) != 1:
+        raise FileNotFoundError(
+            f"expected exactly one model zip in {run} besides best_model.zip and checkpoints "
+            f"(found {[z.name for z in zips]}); pass the zip itself")
+    return zips[0]
+
+
+def resolve_policy_path(path: str | Path, algo: str | None = None, env_id: str | None = None,
+                        best: bool = False) -> dict[str, Any]:
+    """Find the model zip and its companions the way rl-zoo3 does.
+
+    ``path`` is a zip, a folder with one model zip, a zoo run folder ``<root>/<algo>/<env>_<n>``,
+    or a zoo log root (then ``algo`` is required and ``env_id`` picks the latest run of that env or
+    of its newest older version, e.g. ``Ant-v4_3`` for ``Ant-v5``). As in ``rl_zoo3.enjoy``, the
+    statistics and configs of a run live in ``<run>/<zoo env>/`` where ``<zoo env>`` is the id
+    the agent was trained on (the model zip's name), not the id it is used with.
+
+    Returns a dict with keys ``zip, vecnormalize, config, args, meta_json, env_id, zoo_env_id,
+    algo`` (paths are Path or None). Raises FileNotFoundError when no model zip is found or when
+    the run's config says ``normalize`` but its ``vecnormalize.pkl`` is missing.
     """
     p = Path(path).expanduser()
     if not p.exists():
         raise FileNotFoundError(f"policy path {str(p)!r} does not exist")
-    if p.is_dir() and algo is not None and env_id is not None and (p / algo).is_dir():
-        p = _latest_run(p, algo, env_id)  # log root
+    if p.is_dir() and not any(p.glob("*.zip")):  # a zoo log root: <root>/<algo>/<env>_<n>
+        algos = sorted(d.name for d in p.iterdir() if d.is_dir() and d.name.lower() in ALGOS)
+        if algos:
+            if algo is None:
+                if len(algos) > 1:
+                    raise ValueError(f"{p} is an rl-zoo3 log folder with runs of {algos}: pass algo= (--algo)")
+                algo = algos[0]
+            if env_id is None:
+                raise ValueError(f"{p} is an rl-zoo3 log folder: pass env_id= (--env) to pick the run")
+            p = _latest_run(p, str(algo).lower(), env_id)
     if p.is_dir():
-        zips = sorted(p.glob("*.zip"))
-        if env_id is not None and (p / f"{env_id}.zip").is_file():
-            zips = [p / f"{env_id}.zip"]
-        if len(zips) != 1:
-            raise FileNotFoundError(
-                f"expected exactly one model zip in {p} (found {[z.name for z in zips]}); pass the zip itself"
-            )
-        z = zips[0]
+        z = _model_zip(p, env_id, best)
     else:
         if p.suffix != ".zip":
             raise ValueError(f"path={str(p)!r}: expected an SB3 model .zip or a folder")
         z = p
-    stem = z.stem
-    env = env_id or stem
     run_dir = z.parent
-    # zoo layout keeps stats/config in <run>/<env>/, plain layout beside the zip
-    cand_dirs = [run_dir / env, run_dir]
+    run_name = _RUN.fullmatch(run_dir.name)
+    zoo_env = run_name.group(1) if z.name == "best_model.zip" and run_name else z.stem
+    env = env_id or zoo_env
+    # rl-zoo3: stats_path = <run>/<env name it trained on>; our plain layout keeps them beside the zip
+    cand_dirs = [d for d in dict.fromkeys([run_dir / zoo_env, run_dir / env, run_dir]) if d.is_dir()]
+    stats_dir = next((d for d in cand_dirs if (d / "config.yml").is_file() or (d / "vecnormalize.pkl").is_file()),
+                     None)
 
-    def first(name: str) -> Path | None:
-        for d in cand_dirs:
-            if (d / name).is_file():
-                return d / name
-        return None
+    def in_stats(name: str) -> Path | None:
+        return stats_dir / name if stats_dir is not None and (stats_dir / name).is_file() else None
 
-    meta_json = run_dir / f"{stem}.json"
+    config, vecnorm = in_stats("config.yml"), in_stats("vecnormalize.pkl")
+    if config is not None and vecnorm is None and str(_yaml_load(config).get("normalize", False)).lower() not in (
+            "false", "none"):
+        raise FileNotFoundError(f"{config} says normalize: {_yaml_load(config)['normalize']!r} but "
+                                f"{stats_dir / 'vecnormalize.pkl'} does not exist: the agent would see raw observations")
+    meta_json = run_dir / f"{z.stem}.json"
     algo_guess = algo
     if algo_guess is None and meta_json.is_file():
         algo_guess = json.loads(meta_json.read_text()).get("algo")
-    args = first("args.yml")
+    args = in_stats("args.yml")
     if algo_guess is None and args is not None:
         algo_guess = _yaml_load(args).get("algo")
-    if algo_guess is None and run_dir.parent.name.lower() in ALGOS and re.fullmatch(
-        re.escape(env) + r"_\d+", run_dir.name
-    ):
+    if algo_guess is None and run_dir.parent.name.lower() in ALGOS and run_name:
         algo_guess = run_dir.parent.name.lower()
     if algo_guess is None:
         algo_guess = algo_from_zip(z)
     if algo_guess is None:
         raise ValueError(f"cannot infer the algorithm of {z}; pass algo= one of {ALGOS}")
-    return {"zip": z, "vecnormalize": first("vecnormalize.pkl"), "config": first("config.yml"), "args": args,
-            "meta_json": meta_json if meta_json.is_file() else None, "env_id": env, "algo": str(algo_guess).lower()}
+    return {"zip": z, "vecnormalize": vecnorm, "config": config, "args": args,
+            "meta_json": meta_json if meta_json.is_file() else None, "env_id": env, "zoo_env_id": zoo_env,
+            "algo": str(algo_guess).lower()}
 
 
 def _algo_class(algo: str):
@@ -193,16 +250,21 @@ def _algo_class(algo: str):
     raise ValueError(f"algo={algo!r} is not supported; allowed: {ALGOS}")
 
 
-def load_policy(path: str | Path, algo: str | None = None, env_id: str | None = None, device: str = "cpu") -> Policy:
+def load_policy(path: str | Path, algo: str | None = None, env_id: str | None = None, device: str = "cpu",
+                best: bool = False) -> Policy:
     """Load an agent from a model zip, a folder holding one, or an rl-zoo3 log folder.
 
     Args:
         path: ``model.zip``; a folder with one zip; a zoo run folder ``<root>/<algo>/<env>_<n>``;
             or a zoo log root (then ``algo`` and ``env_id`` pick the latest run).
-        algo: override the inferred algorithm.
-        env_id: override the env id (default: the zip's file name, as the zoo names it).
+        algo: override the inferred algorithm (needed for a log root with runs of several).
+        env_id: the env the agent is used with (default: the zip's file name, as the zoo names it);
+            a zoo run of an older version (``Ant-v4``) still finds its statistics in ``<run>/Ant-v4/``.
+        best: load ``best_model.zip`` instead of the final model (``rl_zoo3.enjoy --load-best``).
+
+    :meth:`Policy.describe` says which VecNormalize statistics were loaded.
     """
-    info = resolve_policy_path(path, algo=algo, env_id=env_id)
+    info = resolve_policy_path(path, algo=algo, env_id=env_id, best=best)
     cls = _algo_class(info["algo"])
     # custom_objects: schedules/noise pickled in the zip are irrelevant for prediction
     model = cls.load(str(info["zip"]), device=device,
@@ -217,7 +279,7 @@ def load_policy(path: str | Path, algo: str | None = None, env_id: str | None = 
     config = _yaml_load(info["config"]) if info["config"] is not None else {}
     env = meta.get("env_id", info["env_id"]) if env_id is None else env_id
     return Policy(model=model, algo=info["algo"], env_id=env, vecnormalize=vn, path=info["zip"], meta=meta,
-                  config=config)
+                  config=config, vecnormalize_path=info["vecnormalize"], zoo_env_id=info["zoo_env_id"])
 
 
 def packaged_policy_path(env_id: str) -> Path:
@@ -301,12 +363,15 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m spectral.policies")
     sub = p.add_subparsers(dest="cmd", required=True)
     d = sub.add_parser("download", help="fetch an rl-zoo3 agent from the Hugging Face hub (needs network)")
-    d.add_argument("--algo", required=True)
-    d.add_argument("--env", required=True)
+    d.add_argument("--algo", required=True, help=f"algorithm, one of {', '.join(ALGOS)}")
+    d.add_argument("--env", required=True, help="env id of the hub agent, e.g. Ant-v4")
     d.add_argument("--folder", required=True, help="zoo log folder to write <algo>/<env>_1/ into")
-    d.add_argument("--organization", default="sb3")
+    d.add_argument("--organization", default="sb3", help="hub organisation (default: %(default)s)")
     s = sub.add_parser("show", help="print the algorithm, env and files the loader resolves for PATH")
-    s.add_argument("path")
+    s.add_argument("path", help="model zip, folder with one, rl-zoo3 run folder, or log root (with --algo, --env)")
+    s.add_argument("--algo", default=None, help="algorithm, for a log root with runs of several (default: inferred)")
+    s.add_argument("--env", default=None, help="env the agent is used with (default: the model zip's name)")
+    s.add_argument("--best", action="store_true", help="best_model.zip instead of the final model (default: final)")
     a = p.parse_args(argv)
     if a.cmd == "download":
         try:
@@ -316,7 +381,11 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         print(run)
         return 0
-    info = resolve_policy_path(a.path)
+    try:
+        info = resolve_policy_path(a.path, algo=a.algo, env_id=a.env, best=a.best)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     for k, v in info.items():
         print(f"{k}: {v}")
     return 0

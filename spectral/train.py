@@ -211,6 +211,19 @@ def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
             "eval_returns": [float(r) for r in rets]}
 
 
+def _zoo_args(algo: str, env_id: str, n_timesteps: int, seed: int, num_threads: int, eval_episodes: int,
+              log_folder: Path, overrides: dict[str, Any] | None) -> dict[str, Any]:
+    """This run as the argument namespace ``python -m rl_zoo3.train`` saves in ``args.yml``
+    (``rl_zoo3.enjoy``, ``record_video`` and ``push_to_hub`` read it; ``env_kwargs`` must be there)."""
+    return {"algo": algo, "env": env_id, "env_kwargs": None, "eval_env_kwargs": None, "gym_packages": [],
+            "hyperparams": dict(overrides) if overrides else None, "n_timesteps": n_timesteps, "seed": seed,
+            "num_threads": num_threads, "device": "cpu", "vec_env": "dummy", "log_folder": str(log_folder),
+            "eval_episodes": eval_episodes, "eval_freq": -1, "n_eval_envs": 1, "save_freq": -1,
+            "save_replay_buffer": False, "trained_agent": "", "tensorboard_log": "", "conf_file": None,
+            "log_interval": -1, "optimize_hyperparameters": False, "truncate_last_trajectory": True,
+            "uuid": False, "track": False, "progress": False, "verbose": 0}
+
+
 def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: str | os.PathLike | None = None,
           max_minutes: float | None = None, eval_episodes: int = 5, progress: bool = True,
           num_threads: int = 1, log_every_s: float = 60.0, overrides: dict[str, Any] | None = None,
@@ -287,9 +300,9 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
     with open(params_dir / "config.yml", "w") as f:
         yaml.dump(OrderedDict((k, hp_used[k]) for k in sorted(hp_used)), f)
     if layout == "zoo":
-        args = {"algo": algo, "env": env_id, "seed": seed, "n_timesteps": total}
         with open(params_dir / "args.yml", "w") as f:
-            yaml.dump(OrderedDict(sorted(args.items())), f)
+            yaml.dump(OrderedDict(sorted(_zoo_args(algo, env_id, total, seed, num_threads, eval_episodes, out,
+                                                   overrides).items())), f)
     meta: dict[str, Any] = {
         "algo": algo, "env_id": env_id, "zoo_hyperparams_key": key, "steps": int(model.num_timesteps),
         "steps_requested": total, "stopped_by_wall_clock_cap": bool(cb.capped), "max_minutes": max_minutes,

@@ -147,21 +147,102 @@ def test_loader_round_trip_both_layouts(tiny_sac):
     np.testing.assert_allclose(load_policy(bare).predict(obs), expect, rtol=0, atol=1e-6)
 
 
-def test_loader_applies_vecnormalize(tmp_path):
-    """PPO on Ant uses normalize: true in the zoo; the loader must apply the saved statistics."""
-    meta, model = train("ppo", "Ant-v5", steps=64, seed=0, out=tmp_path, layout="zoo", eval_episodes=0,
+@pytest.fixture(scope="module")
+def tiny_ppo_ant(tmp_path_factory):
+    """PPO on Ant-v5 for 64 steps in the zoo layout (the zoo's Ant config normalises observations)."""
+    root = tmp_path_factory.mktemp("ppo")
+    meta, model = train("ppo", "Ant-v5", steps=64, seed=0, out=root, layout="zoo", eval_episodes=0,
                         progress=False, overrides={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
                         return_model=True)
-    run = tmp_path / "ppo" / "Ant-v5_1"
+    return root, model
+
+
+def test_loader_applies_vecnormalize(tiny_ppo_ant):
+    """PPO on Ant uses normalize: true in the zoo; the loader must apply the saved statistics."""
+    root, model = tiny_ppo_ant
+    run = root / "ppo" / "Ant-v5_1"
     assert (run / "Ant-v5" / "vecnormalize.pkl").is_file()
     pol = load_policy(run)
     assert pol.algo == "ppo" and pol.vecnormalize is not None
+    assert pol.vecnormalize_path == run / "Ant-v5" / "vecnormalize.pkl" and str(pol.vecnormalize_path) in pol.describe()
     obs = np.random.default_rng(1).normal(size=(5, 105)) * 3
     vn = model.get_vec_normalize_env()
     expect, _ = model.predict(vn.normalize_obs(obs), deterministic=True)
     np.testing.assert_allclose(pol.predict(obs), np.clip(expect, -1, 1), atol=1e-6)
     raw, _ = model.predict(obs, deterministic=True)
     assert not np.allclose(np.clip(raw, -1, 1), pol.predict(obs))
+
+
+def _run(*cmd, cwd, timeout=300):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, *cmd], cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
+    return out.stdout + out.stderr
+
+
+def test_zoo_layout_loads_in_rl_zoo3_enjoy(tiny_ppo_ant):
+    """``spectral.train --layout zoo`` writes what ``rl_zoo3.enjoy`` reads: model, config, args.yml, statistics."""
+    pytest.importorskip("rl_zoo3")
+    root, _ = tiny_ppo_ant
+    log = _run("-m", "rl_zoo3.enjoy", "--algo", "ppo", "--env", "Ant-v5", "-f", str(root), "--exp-id", "1",
+               "--no-render", "-n", "20", "--device", "cpu", "--num-threads", "1", cwd=root)
+    assert f"Loading {root / 'ppo' / 'Ant-v5_1' / 'Ant-v5.zip'}" in log and "Loading running average" in log
+
+
+@pytest.fixture(scope="module")
+def zoo_v4_run(tmp_path_factory):
+    """A run written by ``python -m rl_zoo3.train`` itself: PPO on Ant-v4 (as the hub's agents), 128 steps,
+    with the evaluation callback's ``best_model.zip`` beside the final model."""
+    pytest.importorskip("rl_zoo3")
+    root = tmp_path_factory.mktemp("zoo")
+    _run("-m", "rl_zoo3.train", "--algo", "ppo", "--env", "Ant-v4", "-n", "128", "-f", str(root), "--seed", "0",
+         "--device", "cpu", "--num-threads", "1", "--eval-freq", "64", "--eval-episodes", "1",
+         "--eval-env-kwargs", "max_episode_steps:20", "--hyperparams", "n_steps:64", "batch_size:64", "n_epochs:1",
+         "--verbose", "0", cwd=root)
+    run = root / "ppo" / "Ant-v4_1"
+    assert (run / "best_model.zip").is_file() and (run / "Ant-v4.zip").is_file()
+    return root, run
+
+
+def test_zoo_v4_run_used_with_v5_env_finds_its_statistics(zoo_v4_run, capsys):
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    root, run = zoo_v4_run
+    stats = run / "Ant-v4" / "vecnormalize.pkl"
+    with open(stats, "rb") as f:
+        vn = pickle.load(f)
+    model = PPO.load(run / "Ant-v4.zip", device="cpu")
+    obs = np.random.default_rng(2).normal(size=(4, model.observation_space.shape[0])) * 2
+    expect = np.clip(model.predict(vn.normalize_obs(obs), deterministic=True)[0], -1, 1)
+    # the run folder, and the log root with --algo/--env: the v5 id finds the v4 run and <run>/Ant-v4/
+    for pol in (load_policy(run, env_id="Ant-v5"), load_policy(root, algo="ppo", env_id="Ant-v5")):
+        assert pol.path == run / "Ant-v4.zip" and pol.env_id == "Ant-v5" and pol.zoo_env_id == "Ant-v4"
+        assert pol.vecnormalize_path == stats and pol.config["normalize"] is True
+        assert "trained on Ant-v4" in pol.describe() and str(stats) in pol.describe()
+        np.testing.assert_allclose(pol.predict(obs), expect, atol=1e-6)
+    assert load_policy(run, env_id="Ant-v5", best=True).path == run / "best_model.zip"
+    # `show` with best_model.zip beside the final model
+    assert policies_main(["show", str(run), "--env", "Ant-v5"]) == 0
+    shown = capsys.readouterr().out
+    assert f"zip: {run / 'Ant-v4.zip'}" in shown and f"vecnormalize: {stats}" in shown
+    assert policies_main(["show", str(root), "--env", "Ant-v5"]) == 0  # the only algo there is picked
+
+
+def test_zoo_run_without_its_statistics_is_an_error(zoo_v4_run, tmp_path, capsys):
+    import shutil
+
+    _, run = zoo_v4_run
+    copy = tmp_path / "ppo" / "Ant-v4_1"
+    shutil.copytree(run, copy)
+    (copy / "Ant-v4" / "vecnormalize.pkl").unlink()
+    with pytest.raises(FileNotFoundError, match="normalize: True"):
+        load_policy(copy, env_id="Ant-v5")
+    assert policies_main(["show", str(copy)]) == 2
+    assert capsys.readouterr().err.startswith("error: ")
 
 
 def test_loader_errors(tmp_path):
@@ -228,6 +309,24 @@ def test_cli_end_to_end(tiny_sac, tmp_path):
     assert fig.stat().st_size > 1000
     text = readme.read_text()
     assert str(fig) in text and "| Pendulum-v1 | lowpass |" in text
+
+
+def test_cli_log_root_with_algo(tiny_sac, tmp_path, capsys):
+    """``--policy <zoo log root> --algo``: the latest run of the env; user errors print ``error:`` and exit 2."""
+    root, _, _ = tiny_sac
+    (root / "zoo" / "td3").mkdir(exist_ok=True)  # a second algorithm: --algo is needed
+    common = ["--env", "Pendulum-v1", "--seeds", "2", "--max-steps", "64", "--nperseg", "32", "--max-order", "2",
+              "--out", str(tmp_path), "--figure", str(tmp_path / "f.png"), "--no-progress"]
+    assert fit_main([*common, "--policy", str(root / "zoo")]) == 2
+    assert "pass algo= (--algo)" in capsys.readouterr().err
+    assert fit_main([*common, "--policy", str(root / "zoo"), "--algo", "sac"]) == 0
+    assert "sac" in capsys.readouterr().out.lower()
+    fits = json.loads((tmp_path / "fits.json").read_text())["fits"]
+    assert fits[0]["policy"] == str(root / "zoo" / "sac" / "Pendulum-v1_1" / "Pendulum-v1.zip")
+    assert fit_main([*common, "--policy", str(tmp_path / "missing")]) == 2
+    assert fit_main([*common[:1], "NoSuchEnv-v0", *common[2:]]) == 2
+    err = capsys.readouterr().err
+    assert "error: policy path" in err and "error: --env NoSuchEnv-v0" in err
 
 
 @pytest.mark.parametrize("env_id", ["Ant-v5", "Humanoid-v5"])
