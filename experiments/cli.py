@@ -45,7 +45,8 @@ def parser() -> argparse.ArgumentParser:
                      help="smoke: CI-sized; paper: the paper's budget (default: smoke)")
     run.add_argument("--env", nargs="+", metavar="ENV", help="env ids replacing the preset's (e.g. Ant-v5 Pendulum-torch)")
     run.add_argument("--method", nargs="+", metavar="METHOD", help="methods replacing the preset's")
-    run.add_argument("--storage", metavar="URL", help="SQLAlchemy URL of the Optuna storage "
+    run.add_argument("--storage", metavar="URL", help="SQLAlchemy URL of the Optuna storage: sqlite:///PATH, or "
+                                                      "postgresql://user:password@host:port/db (extra 'postgres') "
                                                       "(default: sqlite:///<out>/optuna.db)")
     run.add_argument("--workers", type=int, default=1, metavar="K", help="local worker processes (default 1)")
     run.add_argument("--out", metavar="DIR", help="results folder (default results/<study>-<preset>)")
@@ -92,12 +93,22 @@ def main(argv=None) -> int:
     overrides = dict(args.overrides)
     try:
         cfg = make_config(args.study, args.preset, args.env, args.method, overrides)  # validate before any work
+        if args.storage is not None:
+            from experiments.engine import storage_url
+
+            storage_url(args.storage)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"{args.study} ({args.preset}): budget {json.dumps(cfg.budget())}", file=sys.stderr)
-    out, table = run_study(args.study, args.preset, envs=args.env, methods=args.method, overrides=overrides,
-                           storage=args.storage, workers=args.workers, out=args.out, progress=not args.no_progress,
-                           fail_running=args.fail_running)
+    from experiments.engine import StorageError
+
+    try:
+        out, table = run_study(args.study, args.preset, envs=args.env, methods=args.method, overrides=overrides,
+                               storage=args.storage, workers=args.workers, out=args.out,
+                               progress=not args.no_progress, fail_running=args.fail_running)
+    except StorageError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     print(f"results in {out} ({len(table)} rows); render with: python -m experiments report {out}")
     return 0

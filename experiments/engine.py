@@ -38,7 +38,8 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 __all__ = ["TuneTask", "GridTask", "Plan", "open_storage", "run_plan", "run_worker", "prepare",
-           "key_string", "best_trial", "grid_trials", "default_storage_url"]
+           "key_string", "best_trial", "grid_trials", "default_storage_url", "storage_url",
+           "StorageError"]
 
 
 def key_string(key: Mapping[str, Any]) -> str:
@@ -104,6 +105,44 @@ def default_storage_url(out_dir: str) -> str:
     return "sqlite:///" + os.path.abspath(os.path.join(out_dir, "optuna.db"))
 
 
+class StorageError(RuntimeError):
+    """The storage database cannot be reached or opened (server down, wrong credentials, no such database)."""
+
+
+def storage_url(url: str) -> str:
+    """Check an Optuna storage URL and its database driver before anything is written.
+
+    Forms: ``sqlite:///<path>`` (one machine), ``postgresql://user:password@host:port/db`` (several
+    machines; driver psycopg 3 from the ``postgres`` extra, or psycopg2 if that is installed),
+    ``postgresql+psycopg://...`` to name the driver; any other SQLAlchemy URL whose driver is
+    installed. Returns the URL with the driver made explicit (``postgresql://`` ->
+    ``postgresql+psycopg://`` when only psycopg 3 is installed). Raises ValueError naming the
+    URL (password hidden) and the package to install.
+    """
+    import importlib.util
+
+    import sqlalchemy.engine
+    import sqlalchemy.exc
+
+    try:
+        parsed = sqlalchemy.engine.make_url(url)
+    except (sqlalchemy.exc.ArgumentError, ValueError) as err:
+        raise ValueError(f"storage={url!r} is not a database URL ({err}); e.g. sqlite:///results/optuna.db "
+                         "or postgresql://user:password@host/db") from None
+    shown = parsed.render_as_string(hide_password=True)
+    if parsed.drivername == "postgresql" and importlib.util.find_spec("psycopg2") is None:
+        parsed = parsed.set(drivername="postgresql+psycopg")  # SQLAlchemy's default is psycopg2
+    try:
+        parsed.get_dialect().import_dbapi()
+    except ImportError as err:
+        hint = ("pip install 'torch-lpmppi[postgres]' (psycopg 3)" if parsed.get_backend_name() == "postgresql"
+                else f"install the {parsed.get_driver_name()} driver")
+        raise ValueError(f"storage={shown!r}: its database driver is not installed ({err}); {hint}") from None
+    except sqlalchemy.exc.NoSuchModuleError as err:
+        raise ValueError(f"storage={shown!r}: unknown database dialect ({err})") from None
+    return parsed.render_as_string(hide_password=False)
+
+
 def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120):
     """An ``optuna.storages.RDBStorage`` with heartbeats (so killed workers' trials can be failed).
 
@@ -117,6 +156,7 @@ def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120
     gp = int(grace_period)
     if hb < 1 or gp <= hb:
         raise ValueError(f"need heartbeat_interval >= 1 and grace_period > heartbeat_interval, got {hb} and {gp}")
+    url = storage_url(url)
     sqlite = url.startswith("sqlite")
     engine_kwargs = {"connect_args": {"timeout": 120}} if sqlite else {}
     storage = _create_rdb_storage(url, engine_kwargs, hb, gp)
@@ -147,6 +187,7 @@ def _create_rdb_storage(url: str, engine_kwargs: dict, hb: int, gp: int, attempt
     import random
 
     import optuna
+    import sqlalchemy.engine
     import sqlalchemy.exc
 
     for attempt in range(attempts):
@@ -157,6 +198,9 @@ def _create_rdb_storage(url: str, engine_kwargs: dict, hb: int, gp: int, attempt
             # "database is locked"; PostgreSQL: "relation ... already exists", "duplicate key".
             text = str(err)
             racing = any(w in text for w in ("already exists", "alembic_version", "locked", "duplicate key"))
+            if isinstance(err, sqlalchemy.exc.OperationalError) and not racing:  # server down, bad credentials
+                shown = sqlalchemy.engine.make_url(url).render_as_string(hide_password=True)
+                raise StorageError(f"cannot open the storage {shown}: {getattr(err, 'orig', err)}".strip()) from err
             if not racing or attempt == attempts - 1:
                 raise
             time.sleep(0.05 * (attempt + 1) * (1 + random.random()))

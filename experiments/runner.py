@@ -7,7 +7,7 @@ import json
 import os
 from typing import Any, Sequence
 
-from experiments.engine import default_storage_url, open_storage, run_plan
+from experiments.engine import default_storage_url, open_storage, run_plan, storage_url
 
 __all__ = ["make_config", "run_study"]
 
@@ -66,6 +66,8 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     if study == "overhead" and workers != 1:
         raise ValueError(f"the overhead study times all methods side by side in one process; workers must be 1, got {workers}")
+    if storage is not None:
+        storage = storage_url(storage)  # a missing driver is an error before anything is written
     out = os.path.abspath(out or os.path.join("results", f"{study}-{preset}"))
     os.makedirs(out, exist_ok=True)
     meta_path = os.path.join(out, "config.json")
@@ -77,6 +79,8 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
             raise ValueError(f"{out} holds results of a different config ({old.get('study')}, preset {old.get('preset')}); "
                              "pass another --out to start a new study, or the same settings to resume")
     url = storage or (default_storage_url(out) if study in FACTORIES else None)
+    if url is not None:
+        open_storage(url, cfg.heartbeat_interval, cfg.grace_period)  # unreachable: StorageError, nothing written
     meta = {"study": study, "preset": preset, "config": cfg.to_dict(), "budget": cfg.budget(),
             "storage": None if url is None else _hide_password(url),
             "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
