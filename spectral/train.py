@@ -147,7 +147,7 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
             self.t0 = time.time()
             self.last_log = self.t0
             if progress:
-                from tqdm.auto import tqdm
+                from torch_lpmppi._progress import progress as tqdm
 
                 self.bar = tqdm(total=total, desc="train", unit="step", mininterval=5.0,
                                 initial=self.model.num_timesteps)
@@ -190,7 +190,7 @@ def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
     rets, lens = [], []
     it = range(episodes)
     if progress:
-        from tqdm.auto import tqdm
+        from torch_lpmppi._progress import progress as tqdm
 
         it = tqdm(it, desc="eval", unit="ep")
     for e in it:
