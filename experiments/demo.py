@@ -1,191 +1,292 @@
-"""Main job: a short LP-MPPI vs MPPI comparison on a Gymnasium MuJoCo environment.
+"""Main job: MPPI vs LP-MPPI on Ant-v5 with the parameters the studies tuned.
 
-Both methods plan with the environment itself as the model (:class:`MujocoModel`, cost = minus
-the Gymnasium reward) with the same number of samples, horizon, temperature, noise level and
-seeds; they differ only in the perturbation: white (MPPI) or Butterworth low-pass (LP-MPPI).
+Both planners use the environment itself as the model (:class:`MujocoModel`, cost = minus the
+Gymnasium reward), the same horizon, number of samples, temperature and seeds; they differ only in
+the perturbation, white (MPPI) or Butterworth low-pass (LP-MPPI). Their parameters are not picked
+by hand: they are the best tuning trials of a study shipped in ``docs/results/`` (default: the
+``smoothness`` study, Optuna TPE with 24 trials per method on Ant-v5 at H=15, N=100; read from its
+``tuning.csv`` and ``config.json``).
 
-    python -m experiments.demo                       # HalfCheetah-v5, 3 episodes x 200 steps
-    python -m experiments.demo --env Ant-v5 --episodes 2 --steps 150
+    python -m experiments.demo                      # Ant-v5, 3 seeds x 200 steps (10 s), H=15, N=30
+    python -m experiments.demo --tuned docs/results/gym-ant --num-samples 100 --seeds 5
 
-Prints a table (return mean +- std over episodes, MSSD, MSGFD, planning ms/step) and writes
-``<out>/controls.png`` (the applied controls of both methods in the first episode, first 100
-steps),
-``<out>/controls.csv`` (the same numbers) and ``<out>/summary.csv`` (one row per episode).
+Prints a table (return mean +- std over seeds, MSSD, MSGFD, planning ms/step) and writes
+``<out>/demo.png`` (two joints of the first seed over the first seconds, and the return of every
+seed), ``<out>/controls.csv`` (the applied controls of the first seed), ``<out>/summary.csv`` (one
+row per episode) and ``<out>/config.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import os
+import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
 
 import numpy as np
-import torch
 
-import torch_lpmppi as lp
+__all__ = ["DemoConfig", "tuned_params", "run_demo", "summarize", "format_table", "main"]
 
-from .episode import EpisodeResult, run_episode
+METHODS = ("MPPI", "LP-MPPI")
+#: Default source of the tuned parameters, inside a checkout.
+TUNED = Path(__file__).resolve().parents[1] / "docs" / "results" / "smoothness"
 
 
 @dataclass
 class DemoConfig:
     """Configuration of the demo (written next to its results)."""
 
-    env: str = "HalfCheetah-v5"
-    """Gymnasium MuJoCo environment id."""
-    episodes: int = 3
-    """Episodes per method (seeds 0 .. episodes-1, the same for both methods)."""
+    env: str = "Ant-v5"
+    """Gymnasium MuJoCo environment id (the tuned study must cover it)."""
+    tuned: str = str(TUNED)
+    """Results folder of a study with ``tuning.csv`` and ``config.json`` (docs/results/<study>)."""
+    seeds: int = 3
+    """Episodes per method (reset and controller seeds 0 .. seeds-1, the same for both methods)."""
     steps: int = 200
-    """Environment steps per episode."""
-    num_samples: int = 50
+    """Environment steps per episode (200 x 0.05 s = 10 s)."""
+    horizon: int = 15
+    """Planning horizon H in environment steps."""
+    num_samples: int = 30
     """Sampled control sequences N per planning step."""
-    horizon: int = 20
-    """Planning horizon H in environment steps (20 x 0.05 s = 1 s)."""
-    temperature: float = 0.3
-    """MPPI temperature lambda, in reward units (the cost is minus the summed reward)."""
-    sigma: float = 0.8
-    """Per-step standard deviation of the perturbation (actions lie in [-1, 1])."""
-    cutoff_hz: float = 5.0
-    """LP-MPPI Butterworth cutoff frequency (Nyquist is 10 Hz at dt = 0.05 s)."""
-    order: int = 2
-    """LP-MPPI Butterworth filter order."""
+    workers: int = 2
+    """Processes running episodes side by side (one MuJoCo thread each)."""
+    plot_seconds: float = 4.0
+    """Seconds of the first episode shown in the joint plot."""
+    joints: tuple = (0, 1)
+    """Control dimensions shown in the plot (Ant-v5: 0 = hip_4, 1 = ankle_4)."""
     out: str = "results/demo"
     """Output folder."""
 
     def __post_init__(self):
-        for name in ("episodes", "steps", "num_samples", "horizon"):
+        for name in ("seeds", "steps", "horizon", "num_samples", "workers"):
             v = getattr(self, name)
-            if isinstance(v, bool) or int(v) != v or v < (2 if name == "horizon" else 1):
-                raise ValueError(f"{name} must be an integer >= {2 if name == 'horizon' else 1}, got {v!r}")
-        for name in ("temperature", "sigma", "cutoff_hz"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+            low = 2 if name == "horizon" else 1
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+        if not self.plot_seconds > 0:
+            raise ValueError(f"plot_seconds must be > 0, got {self.plot_seconds!r}")
+        self.joints = tuple(int(j) for j in self.joints)
+        if not 1 <= len(self.joints) <= 4 or min(self.joints) < 0:
+            raise ValueError(f"joints must be 1 to 4 control indices >= 0, got {self.joints!r}")
 
 
-def build(method: str, model, cfg: DemoConfig, seed: int) -> lp.MPPI:
-    """The controller of ``method`` ("MPPI" or "LP-MPPI") planning with ``model``."""
-    common = dict(model=model, nu=model.nu, horizon=cfg.horizon, num_samples=cfg.num_samples,
-                  temperature=cfg.temperature, u_min=model.u_low.tolist(), u_max=model.u_high.tolist(), seed=seed)
-    if method == "MPPI":
-        return lp.MPPI(sampler=lp.White(cfg.sigma), **common)
-    if method == "LP-MPPI":
-        return lp.LPMPPI(sigma=cfg.sigma, cutoff_hz=cfg.cutoff_hz, order=cfg.order, dt=model.dt, **common)
-    raise ValueError(f"method must be 'MPPI' or 'LP-MPPI', got {method!r}")
+def tuned_params(folder: str | os.PathLike, env: str, methods=METHODS) -> dict[str, dict]:
+    """The best tuning trial's parameters of each method on ``env``, from a study's results folder.
+
+    Reads ``tuning.csv`` (columns ``env, method, trials, best_value, params``) and the study's
+    fixed ``temperature`` from ``config.json``. Returns ``{method: {param: value, "temperature": t}}``.
+    Raises ValueError when the folder, the env or a method is missing.
+    """
+    folder = Path(folder)
+    tuning, config = folder / "tuning.csv", folder / "config.json"
+    if not tuning.is_file() or not config.is_file():
+        raise ValueError(f"tuned={str(folder)!r} has no tuning.csv and config.json (a study's results folder, e.g. "
+                         f"docs/results/smoothness in a checkout)")
+    temperature = json.loads(config.read_text())["config"]["temperature"]
+    with open(tuning) as f:
+        rows = [r for r in csv.DictReader(f) if r["env"] == env]
+    found = {r["method"]: {**json.loads(r["params"]), "temperature": temperature} for r in rows}
+    missing = [m for m in methods if m not in found]
+    if missing:
+        raise ValueError(f"{tuning} has no tuned parameters of {missing} on env={env!r} "
+                         f"(it covers {sorted({r['method'] for r in rows}) or 'no method'} there)")
+    return {m: found[m] for m in methods}
 
 
-def summarize(results: dict[str, list[EpisodeResult]]) -> list[dict]:
-    """One row per method: return mean/std, MSSD, MSGFD and planning time (means over episodes)."""
+# -- episodes ------------------------------------------------------------------------------------
+_RUNNER = None
+
+
+def _episode(job):
+    """One episode ``(env, method, params, seed, steps, horizon, num_samples)`` in this process."""
+    global _RUNNER
+    import torch
+
+    from experiments.envs import make_runner
+    from experiments.methods import build_controller
+
+    env, method, params, seed, steps, horizon, num_samples = job
+    torch.set_num_threads(1)
+    if _RUNNER is None or _RUNNER.env_id != env:
+        _RUNNER = make_runner(env, mujoco_threads=1)
+    r = _RUNNER
+    ctrl = build_controller(method, params, nu=r.nu, horizon=horizon, num_samples=num_samples, dt=r.dt,
+                            u_min=r.u_min, u_max=r.u_max, seed=seed, **r.controller_kwargs)
+    res = r.run(ctrl, steps, seed, False)
+    return {"method": method, "seed": seed, "steps": int(len(res.rewards)), "return": float(res.total_return),
+            "mssd": float(res.mssd), "msgfd": float(res.msgfd), "plan_ms": float(np.mean(res.plan_ms)),
+            "terminated": bool(res.terminated), "actions": np.asarray(res.actions), "dt": float(r.dt)}
+
+
+def run_demo(cfg: DemoConfig, progress: bool = True) -> tuple[list[dict], dict[str, dict]]:
+    """Run every (method, seed) episode; returns ``(episodes, params)``."""
+    from torch_lpmppi._progress import progress as bar
+
+    params = tuned_params(cfg.tuned, cfg.env)
+    jobs = [(cfg.env, m, params[m], s, cfg.steps, cfg.horizon, cfg.num_samples) for s in range(cfg.seeds)
+            for m in METHODS]
+    with bar(total=len(jobs), desc="episodes", disable=not progress, unit="ep") as b:
+        if cfg.workers == 1:
+            episodes = []
+            for job in jobs:
+                episodes.append(_episode(job))
+                b.update(1)
+        else:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(min(cfg.workers, len(jobs))) as pool:
+                episodes = []
+                for ep in pool.imap(_episode, jobs):
+                    episodes.append(ep)
+                    b.update(1)
+    return episodes, params
+
+
+def summarize(episodes: list[dict]) -> list[dict]:
+    """One row per method: return mean and sample std over seeds, mean MSSD, MSGFD and ms/step."""
     rows = []
-    for method, eps in results.items():
-        ret = np.array([e.total_return for e in eps])
-        rows.append({
-            "method": method,
-            "return_mean": float(ret.mean()),
-            "return_std": float(ret.std(ddof=1)) if len(ret) > 1 else 0.0,
-            "mssd": float(np.mean([e.mssd for e in eps])),
-            "msgfd": float(np.mean([e.msgfd for e in eps])),
-            "plan_ms": float(np.mean([e.plan_ms.mean() for e in eps])),
-            "steps": float(np.mean([e.steps for e in eps])),
-        })
+    for m in dict.fromkeys(e["method"] for e in episodes):
+        eps = [e for e in episodes if e["method"] == m]
+        ret = np.array([e["return"] for e in eps])
+        rows.append({"method": m, "episodes": len(eps), "return_mean": float(ret.mean()),
+                     "return_std": float(ret.std(ddof=1)) if len(ret) > 1 else float("nan"),
+                     "mssd": float(np.mean([e["mssd"] for e in eps])),
+                     "msgfd": float(np.mean([e["msgfd"] for e in eps])),
+                     "plan_ms": float(np.mean([e["plan_ms"] for e in eps]))})
     return rows
 
 
 def format_table(rows: list[dict]) -> str:
-    head = f"{'method':<9} {'return':>18} {'MSSD':>8} {'MSGFD':>8} {'plan ms/step':>13} {'steps':>6}"
-    lines = [head, "-" * len(head)]
+    """The summary as a Markdown table."""
+    lines = ["| method | return (mean +- std over seeds) | MSSD | MSGFD | plan ms/step |", "|---|---:|---:|---:|---:|"]
     for r in rows:
-        ret = f"{r['return_mean']:.1f} +- {r['return_std']:.1f}"
-        lines.append(f"{r['method']:<9} {ret:>18} {r['mssd']:>8.3f} {r['msgfd']:>8.4f} {r['plan_ms']:>13.1f} {r['steps']:>6.0f}")
+        lines.append(f"| {r['method']} | {r['return_mean']:.1f} +- {r['return_std']:.1f} (n={r['episodes']}) | "
+                     f"{r['mssd']:.3f} | {r['msgfd']:.4f} | {r['plan_ms']:.1f} |")
     return "\n".join(lines)
 
 
-def save_outputs(cfg: DemoConfig, results: dict[str, list[EpisodeResult]], dt: float) -> None:
+def _param_text(p: dict) -> str:
+    return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in sorted(p.items()))
+
+
+def save_outputs(cfg: DemoConfig, episodes: list[dict], params: dict[str, dict], rows: list[dict]) -> list[str]:
+    """Write ``summary.csv``, ``controls.csv``, ``config.json`` and ``demo.png``; returns the paths."""
     os.makedirs(cfg.out, exist_ok=True)
-    with open(os.path.join(cfg.out, "summary.csv"), "w", newline="") as f:
+    paths = [os.path.join(cfg.out, n) for n in ("summary.csv", "controls.csv", "config.json", "demo.png")]
+    with open(paths[0], "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["method", "seed", "steps", "return", "mssd", "msgfd", "plan_ms_mean", "terminated"])
-        for method, eps in results.items():
-            for e in eps:
-                w.writerow([method, e.seed, e.steps, e.total_return, e.mssd, e.msgfd, e.plan_ms.mean(), e.terminated])
-    first = {m: eps[0] for m, eps in results.items()}
-    nu = next(iter(first.values())).actions.shape[1]
-    with open(os.path.join(cfg.out, "controls.csv"), "w", newline="") as f:
+        for e in episodes:
+            w.writerow([e["method"], e["seed"], e["steps"], e["return"], e["mssd"], e["msgfd"], e["plan_ms"],
+                        e["terminated"]])
+    first = {m: next(e for e in episodes if e["method"] == m and e["seed"] == 0) for m in METHODS}
+    dt = first["MPPI"]["dt"]
+    nu = first["MPPI"]["actions"].shape[1]
+    with open(paths[1], "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["method", "step", "time_s"] + [f"u{d}" for d in range(nu)])
         for m, e in first.items():
-            for t, a in enumerate(e.actions):
-                w.writerow([m, t, t * dt] + [f"{x:.6f}" for x in a])
-    with open(os.path.join(cfg.out, "config.csv"), "w", newline="") as f:
-        w = csv.writer(f)
-        for k, v in asdict(cfg).items():
-            w.writerow([k, v])
+            for t, a in enumerate(e["actions"]):
+                w.writerow([m, t, f"{t * dt:.4f}"] + [f"{x:.6f}" for x in a])
+    with open(paths[2], "w") as f:
+        json.dump({"config": asdict(cfg), "params": params, "summary": rows}, f, indent=2)
 
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(nu, 1, figsize=(9, 1.5 * nu + 1), sharex=True, squeeze=False)
     colors = {"MPPI": "tab:red", "LP-MPPI": "tab:blue"}
-    shown = min(len(e.actions) for e in first.values())
-    shown = min(shown, 100)  # the first 5 s at dt = 0.05: individual steps stay visible
-    for d in range(nu):
-        ax = axes[d, 0]
+    joints = [j for j in cfg.joints if j < nu]
+    fig = plt.figure(figsize=(11, 2.2 * len(joints) + 0.9))
+    grid = fig.add_gridspec(len(joints), 2, width_ratios=(3.2, 1))
+    shown = min(int(round(cfg.plot_seconds / dt)), *(len(e["actions"]) for e in first.values()))
+    t = np.arange(shown) * dt
+    for i, j in enumerate(joints):
+        ax = fig.add_subplot(grid[i, 0])
         for m, e in first.items():
-            t = np.arange(shown) * dt
-            ax.plot(t, e.actions[:shown, d], lw=1.0, color=colors.get(m), label=f"{m} (MSSD {e.mssd:.2f})")
-        ax.set_ylabel(f"u{d}")
-        ax.set_ylim(-1.1, 1.1)
-    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=2)
-    axes[-1, 0].set_xlabel("time [s]")
-    fig.suptitle(f"{cfg.env}: applied controls, episode seed {first['MPPI'].seed} (N={cfg.num_samples}, H={cfg.horizon})")
+            ax.step(t, e["actions"][:shown, j], where="post", lw=1.3, color=colors[m],
+                    label=f"{m} (MSSD of this episode {e['mssd']:.2f})")
+        ax.set_ylabel(f"u{j} [normalised torque]" if cfg.env.startswith("Ant") else f"u{j}")
+        ax.set_ylim(-1.08, 1.08)
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.set_title(f"{cfg.env}: applied control of joint{'s' if len(joints) > 1 else ''} "
+                         f"{', '.join(map(str, joints))}, seed 0, first {shown * dt:g} s", fontsize=10)
+            ax.legend(loc="upper right", fontsize=8)
+        if i == len(joints) - 1:
+            ax.set_xlabel("time [s]")
+    ax = fig.add_subplot(grid[:, 1])
+    for k, m in enumerate(METHODS):
+        r = np.array([e["return"] for e in episodes if e["method"] == m])
+        ax.scatter(np.full(len(r), k) + np.linspace(-0.08, 0.08, len(r)), r, color=colors[m], zorder=3)
+        ax.errorbar(k + 0.25, r.mean(), yerr=r.std(ddof=1) if len(r) > 1 else 0, fmt="_", color="k", capsize=5,
+                    markersize=14)
+    ax.set_xticks(range(len(METHODS)), METHODS)
+    ax.set_xlim(-0.5, len(METHODS) - 0.3)
+    ax.set_ylabel(f"return over {cfg.steps} steps")
+    ax.set_title(f"every seed (n={cfg.seeds}), mean +- std", fontsize=10)
+    ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(f"H={cfg.horizon}, N={cfg.num_samples}; tuned by {Path(cfg.tuned).name}: "
+                 + "; ".join(f"{m}: {_param_text({k: v for k, v in p.items() if k != 'temperature'})}"
+                             for m, p in params.items()) + f"; temperature {params['MPPI']['temperature']:g}",
+                 fontsize=8)
     fig.tight_layout()
-    fig.savefig(os.path.join(cfg.out, "controls.png"), dpi=110)
+    fig.savefig(paths[3], dpi=110)
     plt.close(fig)
+    return paths
 
 
-def main(argv=None) -> list[dict]:
-    defaults = DemoConfig()
-    p = argparse.ArgumentParser(description="LP-MPPI vs MPPI on a Gymnasium MuJoCo environment (the env is the model)")
-    p.add_argument("--env", default=defaults.env)
-    p.add_argument("--episodes", type=int, default=defaults.episodes)
-    p.add_argument("--steps", type=int, default=defaults.steps)
-    p.add_argument("--num-samples", type=int, default=defaults.num_samples)
-    p.add_argument("--horizon", type=int, default=defaults.horizon)
-    p.add_argument("--temperature", type=float, default=defaults.temperature)
-    p.add_argument("--sigma", type=float, default=defaults.sigma)
-    p.add_argument("--cutoff-hz", type=float, default=defaults.cutoff_hz)
-    p.add_argument("--out", default=defaults.out)
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
-    a = p.parse_args(argv)
-    cfg = DemoConfig(env=a.env, episodes=a.episodes, steps=a.steps, num_samples=a.num_samples, horizon=a.horizon,
-                     temperature=a.temperature, sigma=a.sigma, cutoff_hz=a.cutoff_hz, out=a.out)
-    torch.set_num_threads(1)
-    from torch_lpmppi.models.mujoco import MujocoModel
+def parser() -> argparse.ArgumentParser:
+    """The command line, one option per :class:`DemoConfig` field (defaults shown in ``--help``)."""
+    p = argparse.ArgumentParser(prog="python -m experiments.demo", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    d = DemoConfig()
+    docs = {"env": "Gymnasium MuJoCo env id", "tuned": "study results folder with tuning.csv and config.json",
+            "seeds": "episodes per method (seeds 0..n-1)", "steps": "environment steps per episode",
+            "horizon": "planning horizon H (steps)", "num_samples": "samples N per planning step",
+            "workers": "processes running episodes side by side",
+            "plot_seconds": "seconds of the first episode in the plot",
+            "joints": "control dimensions in the plot", "out": "output folder"}
+    for f in fields(DemoConfig):
+        flag = "--" + f.name.replace("_", "-")
+        default = getattr(d, f.name)
+        if isinstance(default, tuple):
+            p.add_argument(flag, type=int, nargs="+", default=list(default), help=docs[f.name])
+        else:
+            p.add_argument(flag, type=type(default), default=default, help=docs[f.name])
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
 
-    t0 = time.perf_counter()
-    model = MujocoModel(cfg.env)
-    results: dict[str, list[EpisodeResult]] = {"MPPI": [], "LP-MPPI": []}
+
+def main(argv=None) -> int:
+    a = parser().parse_args(argv)
+    values = {f.name: getattr(a, f.name) for f in fields(DemoConfig)}
     try:
-        from tqdm.auto import tqdm
+        cfg = DemoConfig(**values)
+        from experiments.envs import get_env
 
-        jobs = [(m, s) for s in range(cfg.episodes) for m in results]
-        for method, seed in tqdm(jobs, desc="episodes", disable=a.no_progress):
-            ctrl = build(method, model, cfg, seed)
-            results[method].append(run_episode(cfg.env, ctrl, cfg.steps, seed, model=model, progress=not a.no_progress))
-    finally:
-        model.close()
-    rows = summarize(results)
-    save_outputs(cfg, results, model.dt)
-    print(f"\n{cfg.env}: {cfg.episodes} episodes x {cfg.steps} steps, N={cfg.num_samples}, H={cfg.horizon}, "
-          f"lambda={cfg.temperature:g}, sigma={cfg.sigma:g}, LP cutoff {cfg.cutoff_hz:g} Hz order {cfg.order}, "
-          f"dt={model.dt:g} s (MSSD with dt=1: per-step second differences)")
+        get_env(cfg.env)  # check before any work
+        tuned_params(cfg.tuned, cfg.env)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    episodes, params = run_demo(cfg, progress=not a.no_progress)
+    rows = summarize(episodes)
+    paths = save_outputs(cfg, episodes, params, rows)
+    print(f"\n{cfg.env}: {cfg.seeds} seeds x {cfg.steps} steps, H={cfg.horizon}, N={cfg.num_samples}; "
+          f"parameters tuned by {cfg.tuned}:")
+    for m, p in params.items():
+        print(f"  {m}: {_param_text(p)}")
     print(format_table(rows))
-    print(f"\nwrote {cfg.out}/controls.png, controls.csv, summary.csv, config.csv ({time.perf_counter() - t0:.0f} s)")
-    return rows
+    print(f"\nwrote {', '.join(paths)} ({time.perf_counter() - t0:.0f} s)")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -23,12 +23,14 @@ class LineWriter:
 
     def __init__(self, stream):
         self.stream = stream
+        self._last = None
 
     def write(self, text: str) -> int:
         for part in _CONTROL.split(text):
             line = part.strip()
-            if line:
+            if line and line != self._last:  # the closing redraw often repeats the last line
                 self.stream.write(line + "\n")
+                self._last = line
         return len(text)
 
     def flush(self) -> None:
