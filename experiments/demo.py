@@ -98,28 +98,29 @@ def tuned_params(folder: str | os.PathLike, env: str, methods=METHODS) -> dict[s
 
 
 # -- episodes ------------------------------------------------------------------------------------
-_RUNNER = None
+_TASK = None
 
 
 def _episode(job):
     """One episode ``(env, method, params, seed, steps, horizon, num_samples)`` in this process."""
-    global _RUNNER
+    global _TASK
     import torch
 
-    from experiments.envs import make_runner
+    from experiments.episode import run_episode
     from experiments.methods import build_controller
+    from experiments.tasks import make_task
 
     env, method, params, seed, steps, horizon, num_samples = job
     torch.set_num_threads(1)
-    if _RUNNER is None or _RUNNER.env_id != env:
-        _RUNNER = make_runner(env, mujoco_threads=1)
-    r = _RUNNER
-    ctrl = build_controller(method, params, nu=r.nu, horizon=horizon, num_samples=num_samples, dt=r.dt,
-                            u_min=r.u_min, u_max=r.u_max, seed=seed, **r.controller_kwargs)
-    res = r.run(ctrl, steps, seed, False)
-    return {"method": method, "seed": seed, "steps": int(len(res.rewards)), "return": float(res.total_return),
+    if _TASK is None or _TASK.name != env:
+        _TASK = make_task(env, mujoco_threads=1)
+    task = _TASK
+    ctrl = build_controller(method, params, nu=task.nu, horizon=horizon, num_samples=num_samples, dt=task.dt,
+                            u_min=task.u_min, u_max=task.u_max, seed=seed, **task.controller_kwargs())
+    res = run_episode(task, ctrl, steps, seed)
+    return {"method": method, "seed": seed, "steps": int(res.steps), "return": float(res.total_return),
             "mssd": float(res.mssd), "msgfd": float(res.msgfd), "plan_ms": float(np.mean(res.plan_ms)),
-            "terminated": bool(res.terminated), "actions": np.asarray(res.actions), "dt": float(r.dt)}
+            "terminated": bool(res.terminated), "actions": np.asarray(res.actions), "dt": float(task.dt)}
 
 
 def run_demo(cfg: DemoConfig, progress: bool = True) -> tuple[list[dict], dict[str, dict]]:
@@ -268,9 +269,10 @@ def main(argv=None) -> int:
     values = {f.name: getattr(a, f.name) for f in fields(DemoConfig)}
     try:
         cfg = DemoConfig(**values)
-        from experiments.envs import get_env
+        from experiments.tasks import get_task
 
-        get_env(cfg.env)  # check before any work
+        if get_task(cfg.env).kind != "mujoco":  # check before any work
+            raise ValueError(f"env={cfg.env!r} is not a Gymnasium MuJoCo task")
         tuned_params(cfg.tuned, cfg.env)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
