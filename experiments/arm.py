@@ -74,7 +74,7 @@ def run_reaching(method: str, params: dict | None = None, *, arms: int = 8, step
     qs, us, dists, plan_s = [q.clone()], [], [], []
     it = range(int(steps))
     if progress:
-        from tqdm import tqdm
+        from torch_lpmppi._progress import progress as tqdm
 
         it = tqdm(it, desc=method, leave=False)
     for _ in it:

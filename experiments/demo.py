@@ -54,7 +54,7 @@ class DemoConfig:
     """Sampled control sequences N per planning step."""
     workers: int = 2
     """Processes running episodes side by side (one MuJoCo thread each)."""
-    plot_seconds: float = 4.0
+    plot_seconds: float = 2.5
     """Seconds of the first episode shown in the joint plot."""
     joints: tuple = (0, 1)
     """Control dimensions shown in the plot (Ant-v5: 0 = hip_4, 1 = ankle_4)."""
@@ -210,15 +210,16 @@ def save_outputs(cfg: DemoConfig, episodes: list[dict], params: dict[str, dict],
     for i, j in enumerate(joints):
         ax = fig.add_subplot(grid[i, 0])
         for m, e in first.items():
-            ax.step(t, e["actions"][:shown, j], where="post", lw=1.3, color=colors[m],
+            ax.plot(t, e["actions"][:shown, j], "-o", lw=1.4, ms=2.8, color=colors[m],
                     label=f"{m} (MSSD of this episode {e['mssd']:.2f})")
         ax.set_ylabel(f"u{j} [normalised torque]" if cfg.env.startswith("Ant") else f"u{j}")
         ax.set_ylim(-1.08, 1.08)
         ax.grid(alpha=0.3)
         if i == 0:
             ax.set_title(f"{cfg.env}: applied control of joint{'s' if len(joints) > 1 else ''} "
-                         f"{', '.join(map(str, joints))}, seed 0, first {shown * dt:g} s", fontsize=10)
-            ax.legend(loc="upper right", fontsize=8)
+                         f"{', '.join(map(str, joints))}, seed 0, first {shown * dt:g} s (one dot per control step)",
+                         fontsize=10)
+            ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.12), ncol=2, fontsize=8, frameon=False)
         if i == len(joints) - 1:
             ax.set_xlabel("time [s]")
     ax = fig.add_subplot(grid[:, 1])

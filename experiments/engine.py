@@ -27,6 +27,7 @@ gets the drawn values as a flat ``{name: value}``.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import logging
@@ -41,7 +42,7 @@ from typing import Any, Callable, Mapping
 
 __all__ = ["TuneTask", "GridTask", "Plan", "open_storage", "run_plan", "run_worker", "prepare",
            "key_string", "best_trial", "grid_trials", "complete_trials", "load_study", "default_storage_url",
-           "storage_url", "StorageError"]
+           "storage_url", "StorageError", "exclusive", "worker_id", "sampler_seed", "WORKERS_STUDY"]
 
 
 def key_string(key: Mapping[str, Any]) -> str:
@@ -65,7 +66,7 @@ class TuneTask:
     objective : ``params -> (value, user_attrs)``
         ``params`` is the trial's ``{name: value}``; ``value`` must be finite (maximised).
     sampler_seed : int
-        Seed of the TPE sampler (mixed with the worker index and the trial count).
+        Seed of the TPE sampler (mixed with the process's :func:`worker_id` and the trial count).
     startup_trials : int
         Random trials before TPE starts modelling.
     label : str
@@ -178,7 +179,10 @@ def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120
         raise ValueError(f"need heartbeat_interval >= 1 and grace_period > heartbeat_interval, got {hb} and {gp}")
     url = storage_url(url)
     sqlite = url.startswith("sqlite")
-    engine_kwargs = {"connect_args": {"timeout": 120}} if sqlite else {}
+    # A worker uses at most 2 connections at once (its loop and its heartbeat thread; 3 while it
+    # holds the start-up lock): a small pool per process keeps K workers at <= 3 K server connections.
+    engine_kwargs = ({"connect_args": {"timeout": 120}} if sqlite
+                     else {"pool_size": 2, "max_overflow": 1, "pool_pre_ping": True, "pool_recycle": 1800})
     storage = _create_rdb_storage(url, engine_kwargs, hb, gp)
     if sqlite:
         # WAL journal + synchronous=NORMAL: a commit costs no fsync, readers do not block the writer;
@@ -282,17 +286,100 @@ def prepare(plan: Plan, storage, fail_running: bool = False) -> None:
     from optuna.exceptions import UpdateFinishedTrialError
     from optuna.trial import TrialState
 
-    for task in [*plan.tune, *plan.grid]:
-        st = optuna.create_study(study_name=task.study_name, storage=storage, direction="maximize", load_if_exists=True)
-        optuna.storages.fail_stale_trials(st)
-        if fail_running:
-            for t in st.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-                try:
-                    storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
-                except UpdateFinishedTrialError:
-                    pass
-        if isinstance(task, GridTask):
-            _enqueue_missing(st, task)
+    # Workers starting at the same moment (on one machine or many) take turns here: each one
+    # enqueues only the keys the ones before it did not, so no key is ever WAITING twice.
+    with exclusive(storage, "prepare"):
+        for task in [*plan.tune, *plan.grid]:
+            st = optuna.create_study(study_name=task.study_name, storage=storage, direction="maximize",
+                                     load_if_exists=True)
+            optuna.storages.fail_stale_trials(st)
+            if fail_running:
+                for t in st.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+                    try:
+                        storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
+                    except UpdateFinishedTrialError:
+                        pass
+            if isinstance(task, GridTask):
+                _enqueue_missing(st, task)
+
+
+@contextlib.contextmanager
+def exclusive(storage, name: str):
+    """Hold the lock ``name`` against every other process using ``storage``, on any machine.
+
+    PostgreSQL: a session advisory lock (``pg_advisory_lock``) on a connection of its own, released
+    by the server if the process dies; MySQL/MariaDB: ``GET_LOCK``; SQLite (one machine by nature):
+    an ``flock`` on ``<database>.lock``. Other backends get no lock (a duplicate grid trial is still
+    dropped when claimed, see :func:`run_worker`).
+    """
+    import sqlalchemy
+
+    url = storage.engine.url
+    backend = url.get_backend_name()
+    if backend == "sqlite":
+        if not url.database or url.database == ":memory:":
+            yield
+            return
+        import fcntl
+
+        with open(url.database + ".lock", "a") as f:
+            fcntl.flock(f, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(f, fcntl.LOCK_UN)
+        return
+    sql = {"postgresql": ("SELECT pg_advisory_lock(:k)", "SELECT pg_advisory_unlock(:k)"),
+           "mysql": ("SELECT GET_LOCK(:n, -1)", "SELECT RELEASE_LOCK(:n)"),
+           "mariadb": ("SELECT GET_LOCK(:n, -1)", "SELECT RELEASE_LOCK(:n)")}.get(backend)
+    if sql is None:
+        yield
+        return
+    full = f"torch-lpmppi:{name}"
+    args = {"k": _hash63(full) - 2**62, "n": full[:64]}  # advisory keys are signed 64-bit
+    with storage.engine.connect() as conn:
+        conn.execute(sqlalchemy.text(sql[0]), args)
+        conn.commit()
+        try:
+            yield
+        finally:
+            conn.execute(sqlalchemy.text(sql[1]), args)
+            conn.commit()
+
+
+def _hash63(text: str) -> int:
+    """A stable 63-bit hash (Python's ``hash`` of a str differs between processes)."""
+    import hashlib
+
+    return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "big") >> 1
+
+
+WORKERS_STUDY = "__workers__"
+_WORKER_IDS: dict[str, int] = {}
+
+
+def worker_id(storage) -> int:
+    """This process's id on ``storage``, handed out by the database (0, 1, 2, ... per process).
+
+    The first call in a process records one trial in the study :data:`WORKERS_STUDY` (user
+    attributes host and pid); its trial number, unique over every machine, is the id. Tuning
+    samplers are seeded with it, so two workers never draw the same parameters.
+    """
+    import optuna
+
+    key = f"{os.getpid()}|{storage.engine.url}"
+    if key not in _WORKER_IDS:
+        study = optuna.create_study(study_name=WORKERS_STUDY, storage=storage, load_if_exists=True)
+        trial = study.ask()
+        trial.set_user_attr("worker", _worker_tag())
+        study.tell(trial, float(trial.number))
+        _WORKER_IDS[key] = trial.number
+    return _WORKER_IDS[key]
+
+
+def sampler_seed(task_seed: int, worker: int, trials: int) -> int:
+    """Seed of a tuning sampler: the study's seed, the process's :func:`worker_id` and the trial count mixed."""
+    return _hash63(f"{int(task_seed)}|{int(worker)}|{int(trials)}") % (2**32)
 
 
 def _enqueue_missing(study, task: GridTask) -> int:
@@ -346,7 +433,7 @@ def _tune_counts(study) -> tuple[int, int]:
     return done, len(trials) - done
 
 
-def _run_tune_trial(task: TuneTask, storage, worker_index: int) -> bool:
+def _run_tune_trial(task: TuneTask, storage) -> bool:
     """Run one trial of ``task`` if its quota allows; True if a trial was evaluated."""
     import optuna
     from optuna.exceptions import UpdateFinishedTrialError
@@ -354,7 +441,8 @@ def _run_tune_trial(task: TuneTask, storage, worker_index: int) -> bool:
 
     base = load_study(storage, task.study_name)
     n_existing = len(base.get_trials(deepcopy=False))
-    seed = (task.sampler_seed * 1_000_003 + worker_index * 10_007 + n_existing) % (2**31)
+    # per process, not per local index: two machines asking at the same moment draw different values
+    seed = sampler_seed(task.sampler_seed, worker_id(storage), n_existing)
     sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=task.startup_trials, constant_liar=True)
     study = load_study(storage, task.study_name, sampler=sampler)
     trial = study.ask(fixed_distributions=dict(task.space))
@@ -444,7 +532,7 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
     import optuna
     import torch
     from optuna.trial import TrialState
-    from tqdm.auto import tqdm
+    from torch_lpmppi._progress import progress as tqdm
 
     torch.set_num_threads(1)
     _quiet_optuna()
@@ -471,7 +559,7 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
                 break
             if open_task is not None:
                 bar.set_postfix_str(open_task.label or open_task.study_name)
-                _run_tune_trial(open_task, storage, worker_index)
+                _run_tune_trial(open_task, storage)
             else:  # others are running the last trials; fail them if their worker died
                 time.sleep(poll)
                 for task in plan.tune:

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
+from torch_lpmppi._progress import progress as tqdm
 
 import torch_lpmppi as lp
 from experiments.episode import run_episode

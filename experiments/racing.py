@@ -136,7 +136,7 @@ def racing_trial(method: str, params: dict, num_samples: int, seed: int, duratio
     t0 = time.perf_counter()
     it = range(steps)
     if progress:
-        from tqdm import tqdm
+        from torch_lpmppi._progress import progress as tqdm
 
         it = tqdm(it, desc=f"{method} N={num_samples}", leave=False)
     for _ in it:

@@ -83,8 +83,9 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
             raise ValueError(f"{out} holds results of a different config ({old.get('study')}, preset {old.get('preset')}); "
                              "pass another --out to start a new study, or the same settings to resume")
     url = storage or default_storage_url(out)
+    if storage is not None:  # a server that cannot be reached is a StorageError before anything is written
+        open_storage(url, cfg.heartbeat_interval, cfg.grace_period)
     os.makedirs(out, exist_ok=True)
-    open_storage(url, cfg.heartbeat_interval, cfg.grace_period)  # unreachable: StorageError, nothing written
     meta = {"study": study, "preset": preset, "config": cfg.to_dict(), "budget": cfg.budget(),
             "storage": hide_password(url),
             "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}

@@ -42,7 +42,7 @@ def test_unreachable_server_fails_before_config_json(tmp_path):
               "--storage", f"postgresql://me:secret@127.0.0.1:{port}/db"])
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert "error: cannot open the storage postgresql+psycopg://me:***@127.0.0.1" in r.stderr
-    assert not (out / "config.json").exists()
+    assert not out.exists()
 
 
 def test_storage_url_forms():
