@@ -24,10 +24,13 @@ import json
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
+
+from experiments.config import Config, Positive, Range, Unique, add_config_arguments, cli_overrides
 
 __all__ = ["DemoConfig", "tuned_params", "run_demo", "summarize", "format_table", "main"]
 
@@ -37,41 +40,33 @@ TUNED = Path(__file__).resolve().parents[1] / "docs" / "results" / "smoothness"
 
 
 @dataclass
-class DemoConfig:
-    """Configuration of the demo (written next to its results)."""
+class DemoConfig(Config):
+    """Configuration of the demo (written next to its results); its fields are the command line."""
 
     env: str = "Ant-v5"
     """Gymnasium MuJoCo environment id (the tuned study must cover it)."""
     tuned: str = str(TUNED)
-    """Results folder of a study with ``tuning.csv`` and ``config.json`` (docs/results/<study>)."""
-    seeds: int = 3
+    """Results folder of a study with tuning.csv and config.json (docs/results/<study> in a checkout)."""
+    seeds: Annotated[int, Range(1)] = 3
     """Episodes per method (reset and controller seeds 0 .. seeds-1, the same for both methods)."""
-    steps: int = 200
-    """Environment steps per episode (200 x 0.05 s = 10 s)."""
-    horizon: int = 15
+    steps: Annotated[int, Range(1)] = 200
+    """Environment steps per episode (200 x 0.05 s = 10 s on Ant-v5)."""
+    horizon: Annotated[int, Range(2)] = 15
     """Planning horizon H in environment steps."""
-    num_samples: int = 30
+    num_samples: Annotated[int, Range(1)] = 30
     """Sampled control sequences N per planning step."""
-    workers: int = 2
+    workers: Annotated[int, Range(1)] = 2
     """Processes running episodes side by side (one MuJoCo thread each)."""
-    plot_seconds: float = 2.5
+    plot_seconds: Annotated[float, Positive] = 2.5
     """Seconds of the first episode shown in the joint plot."""
-    joints: tuple = (0, 1)
+    joints: Annotated[tuple[int, ...], Range(0), Unique()] = (0, 1)
     """Control dimensions shown in the plot (Ant-v5: 0 = hip_4, 1 = ankle_4)."""
     out: str = "results/demo"
     """Output folder."""
 
-    def __post_init__(self):
-        for name in ("seeds", "steps", "horizon", "num_samples", "workers"):
-            v = getattr(self, name)
-            low = 2 if name == "horizon" else 1
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
-                raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
-        if not self.plot_seconds > 0:
-            raise ValueError(f"plot_seconds must be > 0, got {self.plot_seconds!r}")
-        self.joints = tuple(int(j) for j in self.joints)
-        if not 1 <= len(self.joints) <= 4 or min(self.joints) < 0:
-            raise ValueError(f"joints must be 1 to 4 control indices >= 0, got {self.joints!r}")
+    def validate(self):
+        if not 1 <= len(self.joints) <= 4:
+            raise ValueError(f"joints must be 1 to 4 control indices, got {self.joints!r}")
 
 
 def tuned_params(folder: str | os.PathLike, env: str, methods=METHODS) -> dict[str, dict]:
@@ -194,7 +189,7 @@ def save_outputs(cfg: DemoConfig, episodes: list[dict], params: dict[str, dict],
             for t, a in enumerate(e["actions"]):
                 w.writerow([m, t, f"{t * dt:.4f}"] + [f"{x:.6f}" for x in a])
     with open(paths[2], "w") as f:
-        json.dump({"config": asdict(cfg), "params": params, "summary": rows}, f, indent=2)
+        json.dump({"config": cfg.to_dict(), "params": params, "summary": rows}, f, indent=2)
 
     import matplotlib
 
@@ -244,32 +239,17 @@ def save_outputs(cfg: DemoConfig, episodes: list[dict], params: dict[str, dict],
 
 
 def parser() -> argparse.ArgumentParser:
-    """The command line, one option per :class:`DemoConfig` field (defaults shown in ``--help``)."""
-    p = argparse.ArgumentParser(prog="python -m experiments.demo", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    d = DemoConfig()
-    docs = {"env": "Gymnasium MuJoCo env id", "tuned": "study results folder with tuning.csv and config.json",
-            "seeds": "episodes per method (seeds 0..n-1)", "steps": "environment steps per episode",
-            "horizon": "planning horizon H (steps)", "num_samples": "samples N per planning step",
-            "workers": "processes running episodes side by side",
-            "plot_seconds": "seconds of the first episode in the plot",
-            "joints": "control dimensions in the plot", "out": "output folder"}
-    for f in fields(DemoConfig):
-        flag = "--" + f.name.replace("_", "-")
-        default = getattr(d, f.name)
-        if isinstance(default, tuple):
-            p.add_argument(flag, type=int, nargs="+", default=list(default), help=docs[f.name])
-        else:
-            p.add_argument(flag, type=type(default), default=default, help=docs[f.name])
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    """The command line: one option per :class:`DemoConfig` field, defaults in ``--help``."""
+    p = argparse.ArgumentParser(prog="python -m experiments.demo", description=__doc__.split("\n\n")[0])
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar (default: shown)")
+    add_config_arguments(p, DemoConfig)
     return p
 
 
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
-    values = {f.name: getattr(a, f.name) for f in fields(DemoConfig)}
     try:
-        cfg = DemoConfig(**values)
+        cfg = DemoConfig(**cli_overrides(a, DemoConfig))
         from experiments.tasks import get_task
 
         if get_task(cfg.env).kind != "mujoco":  # check before any work

@@ -10,8 +10,7 @@ repository) and puts that folder on ``sys.path`` only in the processes these com
 Commands (``[project.scripts]`` in ``pyproject.toml``)::
 
     lpmppi-demo        = python -m experiments.demo
-    lpmppi-experiments = python -m experiments            (run | report | list)
-    lpmppi-racing      = python -m experiments.racing
+    lpmppi-experiments = python -m experiments            (run STUDY | report | list)
     lpmppi-spectral    = python -m spectral.fit
     lpmppi-train       = python -m spectral.train
     lpmppi-policies    = python -m spectral.policies
@@ -30,7 +29,6 @@ __all__ = ["COMMANDS", "research_root", "run"]
 COMMANDS = {
     "lpmppi-demo": "experiments.demo:main",
     "lpmppi-experiments": "experiments.cli:main",
-    "lpmppi-racing": "experiments.racing:main",
     "lpmppi-spectral": "spectral.fit:main",
     "lpmppi-train": "spectral.train:main",
     "lpmppi-policies": "spectral.policies:main",
@@ -70,7 +68,6 @@ def _command(name: str):
 
 demo_command = _command("lpmppi-demo")
 experiments_command = _command("lpmppi-experiments")
-racing_command = _command("lpmppi-racing")
 spectral_command = _command("lpmppi-spectral")
 train_command = _command("lpmppi-train")
 policies_command = _command("lpmppi-policies")
