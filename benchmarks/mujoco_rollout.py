@@ -116,12 +116,13 @@ def bench_env(env_id: str, num_samples: int, horizon: int, reps: int, threads: i
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--envs", nargs="+", default=["Ant-v5", "Humanoid-v5"])
-    p.add_argument("--num-samples", type=int, default=100)
-    p.add_argument("--horizon", type=int, default=15)
-    p.add_argument("--reps", type=int, default=7)
-    p.add_argument("--threads", type=int, default=os.cpu_count() or 1)
+    p = argparse.ArgumentParser(prog="python -m benchmarks.mujoco_rollout", description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--envs", nargs="+", default=["Ant-v5", "Humanoid-v5"], help="Gymnasium MuJoCo env ids")
+    p.add_argument("--num-samples", type=int, default=100, help="samples N per plan")
+    p.add_argument("--horizon", type=int, default=15, help="horizon H")
+    p.add_argument("--reps", type=int, default=7, help="timed repetitions (median reported)")
+    p.add_argument("--threads", type=int, default=os.cpu_count() or 1, help="MuJoCo rollout threads")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     print(f"N={a.num_samples}, H={a.horizon}, B=1, {a.threads} MuJoCo threads, {os.cpu_count()} CPUs, "

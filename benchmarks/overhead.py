@@ -127,10 +127,13 @@ def time_round_robin(funcs: dict, reps: int, warmup: int) -> dict:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--reps", type=int, default=200)
-    p.add_argument("--warmup", type=int, default=10)
-    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1)")
+    class _Help(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+        pass
+
+    p = argparse.ArgumentParser(prog="python -m benchmarks.overhead", description=__doc__, formatter_class=_Help)
+    p.add_argument("--reps", type=int, default=200, help="timed calls per entry (median reported)")
+    p.add_argument("--warmup", type=int, default=10, help="untimed calls per entry first")
+    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     p.add_argument("--cases", nargs="+", default=["1000x30", "10x30"], help="NxH cases")
     p.add_argument("--no-compile", action="store_true", help="skip the compiled rollout")
     p.add_argument("--decompose", action="store_true", help="add the entries that split LP-MPPI's extra time (see decomposition())")

@@ -103,7 +103,12 @@ def main(argv=None) -> int:
     if args.command == "report":
         from experiments.report import render_report
 
-        for path in render_report(args.results, args.out):
+        try:
+            paths = render_report(args.results, args.out)
+        except ValueError as err:  # no such folder, no results in it, unfinished run
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        for path in paths:
             print(path)
         return 0
 

@@ -86,9 +86,12 @@ class LowpassInitConfig(Config):
 
 def main(argv=None):
     """Print the comparison table (see the module docstring)."""
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="python -m experiments.lowpass_init", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars (default: shown)")
     add_config_arguments(p, LowpassInitConfig)
-    args = LowpassInitConfig(**cli_overrides(p.parse_args(argv), LowpassInitConfig))
+    parsed = p.parse_args(argv)
+    args = LowpassInitConfig(**cli_overrides(parsed, LowpassInitConfig))
     torch.set_num_threads(1)
     print("| problem | setting | zero | stationary |\n|---|---|---:|---:|")
     for n in (8, 32):
@@ -101,9 +104,9 @@ def main(argv=None):
 
         task = make_task("HalfCheetah-v5", mujoco_threads=1)
         seeds = range(args.cheetah_seeds)
-        mppi = [cheetah_return(None, 0.0, s, args.cheetah_steps, task) for s in tqdm(seeds, desc="MPPI")]
+        mppi = [cheetah_return(None, 0.0, s, args.cheetah_steps, task) for s in tqdm(seeds, desc="MPPI", disable=parsed.no_progress)]
         for fc in (3.0, 5.0):
-            res = {init: [cheetah_return(init, fc, s, args.cheetah_steps, task) for s in tqdm(seeds, desc=f"{init} {fc:g} Hz")]
+            res = {init: [cheetah_return(init, fc, s, args.cheetah_steps, task) for s in tqdm(seeds, desc=f"{init} {fc:g} Hz", disable=parsed.no_progress)]
                    for init in ("zero", "stationary")}
             print(f"| HalfCheetah-v5 return (higher is better), {args.cheetah_seeds} seeds x {args.cheetah_steps} steps "
                   f"(MPPI: {np.mean(mppi):.1f} +- {np.std(mppi):.1f}) | cutoff {fc:g} Hz | "

@@ -291,8 +291,6 @@ class GymStudy(TunedStudy):
         """Per env, LP-MPPI's mean return over H x N and its relative improvement over each
         baseline, ``100 * (R_LP - R_B) / |R_B|`` (green where LP-MPPI wins): ``<name>_heatmaps.png``
         and ``<name>.md``."""
-        from matplotlib.colors import TwoSlopeNorm
-
         df = self.results(results_dir)
         plt = render.figure()
         envs = list(dict.fromkeys(df.env))
@@ -301,20 +299,20 @@ class GymStudy(TunedStudy):
         baselines = [m for m in methods if m != ref]
         md = [f"# {name}: {ref} return over H x N and relative improvement over each baseline\n",
               "Relative improvement: `100 * (R_ref - R_base) / |R_base|` of the mean returns over seeds; "
-              "positive (green) where the reference wins.\n"]
-        fig, axes = plt.subplots(len(envs), 1 + len(baselines), figsize=(3.2 * (1 + len(baselines)), 2.8 * len(envs)),
+              "positive (green) where the reference wins. The figure's colour scale is linear within +-10 % and "
+              "logarithmic beyond, so one outlier cell cannot wash out the others; cells show the true values.\n"]
+        fig, axes = plt.subplots(len(envs), 1 + len(baselines), figsize=(3.9 * (1 + len(baselines)), 3.0 * len(envs)),
                                  squeeze=False)
         for r, env in enumerate(envs):
             g_ref = render.reward_grid(df, env, ref)
             render.heat(axes[r, 0], g_ref, f"{env}: {ref} return", "viridis", None,
-                        "{:.0f}" if g_ref.abs().max().max() >= 100 else "{:.2f}")
+                        "{:.0f}" if g_ref.abs().max().max() >= 100 else "{:.2f}", colorbar="mean return over seeds")
             md.append(f"\n## {env}\n\n{ref} mean return (rows H, columns N):\n\n")
             md.append(render.markdown_table(["H \\ N"] + list(g_ref.columns), [[h] + list(g_ref.loc[h]) for h in g_ref.index]))
             for c, base in enumerate(baselines, start=1):
                 imp = render.improvement_pct(g_ref, render.reward_grid(df, env, base).reindex_like(g_ref))
-                lim = float(np.nanmax(np.abs(imp.values))) if np.isfinite(imp.values).any() else 1.0
-                lim = lim if lim > 0 else 1.0
-                render.heat(axes[r, c], imp, f"{env}: vs {base} [%]", "RdYlGn", TwoSlopeNorm(0.0, -lim, lim), "{:+.1f}")
+                render.heat(axes[r, c], imp, f"{env}: {ref} vs {base}", "RdYlGn", render.percent_norm(imp.values),
+                            "{:+.1f}%", colorbar="improvement [%] (log scale beyond +-10)")
                 md.append(f"\nImprovement over {base} [%] (mean {np.nanmean(imp.values):+.2f}):\n\n")
                 md.append(render.markdown_table(["H \\ N"] + list(imp.columns), [[h] + list(imp.loc[h]) for h in imp.index]))
             md.append(f"\nPooled over every (H, N) cell and seed of {env} (mean return +- standard error of the mean; "
