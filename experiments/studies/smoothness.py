@@ -58,7 +58,6 @@ class SmoothnessStudy(TunedStudy):
         """MSSD and MSGFD per method (mean +- std over episodes), ``<name>.md``, and the applied
         controls of one episode per method, ``<name>_<env>_controls.png``."""
         df = self.results(results_dir)
-        plt = render.figure()
         md = [f"# {name}: smoothness of the applied controls\n",
               "MSSD: mean squared second difference (dt = 1); MSGFD: mean squared deviation from a "
               "Savitzky-Golay fit (window 11, cubic). Mean +- std over episodes.\n"]
@@ -81,20 +80,52 @@ class SmoothnessStudy(TunedStudy):
                                  f"{env}__{m}__H{int(s.horizon)}__N{int(s.num_samples)}__seed{int(s.seed)}.npy")
                 paths.append((m, int(s.seed), p))
             if all(os.path.exists(p) for _, _, p in paths):
-                fig, axes = plt.subplots(len(methods), 1, figsize=(8, 1.6 * len(methods)), sharex=True, squeeze=False)
-                for ax, (m, seed, p) in zip(axes[:, 0], paths):
-                    ax.plot(np.load(p), lw=0.8)
-                    ax.set_ylabel(m, fontsize=8)
-                axes[0, 0].set_title(f"{env}: applied controls (seed {paths[0][1]}, all dimensions)", fontsize=9)
-                axes[-1, 0].set_xlabel("control step")
-                fig.tight_layout()
-                fp = os.path.join(out, f"{name}_{env}_controls.png")
-                fig.savefig(fp, dpi=130)
-                plt.close(fig)
-                files.append(fp)
+                files.append(self._controls_figure(env, d, paths, os.path.join(out, f"{name}_{env}_controls.png")))
             else:
                 md.append("\n(no stored controls: run with store_actions)\n")
         fp = os.path.join(out, f"{name}.md")
         with open(fp, "w") as f:
             f.write("".join(md))
         return [fp] + files
+
+    #: Control dimensions shown in the controls figure, and its time window in seconds.
+    FIGURE_JOINTS = (0, 1)
+    FIGURE_SECONDS = 5.0
+
+    def _controls_figure(self, env: str, d, paths, fp: str) -> str:
+        """One row per method, one column per shown joint, the first :attr:`FIGURE_SECONDS` of the
+        lowest seed's episode on a time axis in seconds."""
+        from experiments.tasks import get_task
+
+        plt = render.figure()
+        try:
+            dt, unit = get_task(env).dt, "s"
+        except ValueError:  # not a registered task: the axis counts control steps
+            dt, unit = 1.0, "steps"
+        actions = {m: np.load(p) for m, _, p in paths}
+        joints = [j for j in self.FIGURE_JOINTS if j < next(iter(actions.values())).shape[1]]
+        fig, axes = plt.subplots(len(paths), len(joints), figsize=(4.6 * len(joints), 1.45 * len(paths) + 0.8),
+                                 sharex=True, sharey=True, squeeze=False)
+        for r, (m, seed, _) in enumerate(paths):
+            a = actions[m]
+            shown = min(len(a), int(round(self.FIGURE_SECONDS / dt)) if unit == "s" else 100)
+            t = np.arange(shown) * dt
+            mssd = float(d[(d.method == m) & (d.seed == seed)].mssd.iloc[0])
+            for c, j in enumerate(joints):
+                ax = axes[r, c]
+                ax.plot(t, a[:shown, j], "-o", lw=1.0, ms=2.0, color=f"C{r}")
+                ax.set_ylim(-1.1, 1.1)
+                ax.grid(alpha=0.3)
+                if c == 0:
+                    ax.set_ylabel(f"{m}\nMSSD {mssd:.2f}", fontsize=8)
+                if r == 0:
+                    ax.set_title(f"control u{j} [normalised, -1..1]", fontsize=9)
+        for ax in axes[-1]:
+            ax.set_xlabel(f"time [{unit}]")
+        step = f"{dt * 1000:g} ms control step" if unit == "s" else "control step"
+        fig.suptitle(f"{env}: applied controls of the seed-{paths[0][1]} episode, first {shown * dt:g} {unit} "
+                     f"(one dot per {step}; MSSD over the whole episode, all joints)", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(fp, dpi=130)
+        plt.close(fig)
+        return fp
