@@ -15,6 +15,9 @@ URL), run the same plan:
   RUNNING in a storage transaction); if another trial of the same key is COMPLETE, or RUNNING
   with a lower number, the claim is dropped (user attribute ``duplicate_of``), so each key
   completes once; COMPLETE keys are never redone;
+- start-up: :func:`prepare` runs under a storage-wide lock (:func:`exclusive`), so workers that
+  start together enqueue every grid key once; tuning samplers are seeded per process with a
+  :func:`worker_id` the database hands out, so two machines never draw the same parameters;
 - a killed worker leaves RUNNING trials whose heartbeat stops; after ``grace_period`` seconds any
   worker fails them (``optuna.storages.fail_stale_trials``) and the work is redone (a new tuning
   trial; the grid key is enqueued again). Finished trials are never lost.
