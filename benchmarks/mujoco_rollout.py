@@ -213,12 +213,14 @@ def main_compare(a) -> list:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--envs", nargs="+", default=None, help="default: Ant-v5 Humanoid-v5 (with --compare-ref: all supported)")
-    p.add_argument("--num-samples", type=int, default=100)
-    p.add_argument("--horizon", type=int, default=15)
-    p.add_argument("--reps", type=int, default=7)
-    p.add_argument("--threads", type=int, default=os.cpu_count() or 1)
+    p = argparse.ArgumentParser(prog="python -m benchmarks.mujoco_rollout", description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--envs", nargs="+", default=None,
+                   help="Gymnasium MuJoCo env ids (None: Ant-v5 Humanoid-v5; with --compare-ref: all supported)")
+    p.add_argument("--num-samples", type=int, default=100, help="samples N per plan")
+    p.add_argument("--horizon", type=int, default=15, help="horizon H")
+    p.add_argument("--reps", type=int, default=7, help="timed repetitions (median reported)")
+    p.add_argument("--threads", type=int, default=os.cpu_count() or 1, help="MuJoCo rollout threads")
     p.add_argument("--compare-ref", metavar="REF", default=None,
                    help="time MujocoModel.rollout of git ref REF against the working tree instead")
     a = p.parse_args(argv)

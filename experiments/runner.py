@@ -9,7 +9,7 @@ import os
 from typing import Annotated, Any, Mapping, Sequence
 
 from experiments.config import Range, check_value
-from experiments.engine import default_storage_url, open_storage, run_plan
+from experiments.engine import default_storage_url, open_storage, run_plan, storage_url
 from experiments.studies import get_study
 
 __all__ = ["make_config", "run_study", "hide_password"]
@@ -66,6 +66,8 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
     if s.max_workers is not None and workers > s.max_workers:
         raise ValueError(f"the {study} study times all methods side by side in one process; "
                          f"workers must be <= {s.max_workers}, got {workers}")
+    if storage is not None:
+        storage = storage_url(storage)  # a missing driver is an error before anything is written
     out = os.path.abspath(out or os.path.join("results", f"{study}-{preset}"))
     meta_path = os.path.join(out, "config.json")
     if os.path.exists(meta_path):
@@ -81,6 +83,8 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
             raise ValueError(f"{out} holds results of a different config ({old.get('study')}, preset {old.get('preset')}); "
                              "pass another --out to start a new study, or the same settings to resume")
     url = storage or default_storage_url(out)
+    if storage is not None:  # a server that cannot be reached is a StorageError before anything is written
+        open_storage(url, cfg.heartbeat_interval, cfg.grace_period)
     os.makedirs(out, exist_ok=True)
     meta = {"study": study, "preset": preset, "config": cfg.to_dict(), "budget": cfg.budget(),
             "storage": hide_password(url),

@@ -164,7 +164,7 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
             self.last_log = self.last_ckpt = self.t0
             self.start_steps = self.model.num_timesteps
             if progress:
-                from tqdm.auto import tqdm
+                from torch_lpmppi._progress import progress as tqdm
 
                 self.bar = tqdm(total=total, desc="train", unit="step", mininterval=5.0,
                                 initial=self.model.num_timesteps)
@@ -211,7 +211,7 @@ def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
     rets, lens = [], []
     it = range(episodes)
     if progress:
-        from tqdm.auto import tqdm
+        from torch_lpmppi._progress import progress as tqdm
 
         it = tqdm(it, desc="eval", unit="ep")
     for e in it:
@@ -243,6 +243,19 @@ def _run_dirs(out: Path, algo: str, env_id: str, layout: str) -> tuple[Path, Pat
         run_dir = out / algo / f"{env_id}_1"
         return run_dir, run_dir / env_id
     return out, out
+
+
+def _zoo_args(algo: str, env_id: str, n_timesteps: int, seed: int, num_threads: int, eval_episodes: int,
+              log_folder: Path, overrides: dict[str, Any] | None) -> dict[str, Any]:
+    """This run as the argument namespace ``python -m rl_zoo3.train`` saves in ``args.yml``
+    (``rl_zoo3.enjoy``, ``record_video`` and ``push_to_hub`` read it; ``env_kwargs`` must be there)."""
+    return {"algo": algo, "env": env_id, "env_kwargs": None, "eval_env_kwargs": None, "gym_packages": [],
+            "hyperparams": dict(overrides) if overrides else None, "n_timesteps": n_timesteps, "seed": seed,
+            "num_threads": num_threads, "device": "cpu", "vec_env": "dummy", "log_folder": str(log_folder),
+            "eval_episodes": eval_episodes, "eval_freq": -1, "n_eval_envs": 1, "save_freq": -1,
+            "save_replay_buffer": False, "trained_agent": "", "tensorboard_log": "", "conf_file": None,
+            "log_interval": -1, "optimize_hyperparameters": False, "truncate_last_trajectory": True,
+            "uuid": False, "track": False, "progress": False, "verbose": 0}
 
 
 def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: str | os.PathLike | None = None,
@@ -382,9 +395,9 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
         with open(params_dir / "config.yml", "w") as f:
             yaml.dump(OrderedDict((k, hp_used[k]) for k in sorted(hp_used)), f)
         if layout == "zoo":
-            args = {"algo": algo, "env": env_id, "seed": seed, "n_timesteps": total}
             with open(params_dir / "args.yml", "w") as f:
-                yaml.dump(OrderedDict(sorted(args.items())), f)
+                yaml.dump(OrderedDict(sorted(_zoo_args(algo, env_id, total, seed, num_threads, eval_episodes, out,
+                                                       overrides).items())), f)
         wall = time.time() - t0
         steps_run = int(model.num_timesteps) - (resume_note["at_steps"] if resume_note else 0)
         recent = cb.ep_returns[-10:] if cb.ep_returns else []
