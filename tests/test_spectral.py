@@ -374,8 +374,10 @@ def test_cli_log_root_with_algo(tiny_sac, tmp_path, capsys):
 def test_packaged_policies(env_id):
     folder = PACKAGE_POLICIES / env_id
     meta = json.loads((folder / f"{env_id}.json").read_text())
-    assert meta["algo"] == "sac" and meta["env_id"] == env_id
-    assert meta["steps"] > 10000 and meta["wall_time_s"] > 0 and "eval_return_mean" in meta
+    assert meta["algo"] in ("sac", "tqc", "td3") and meta["env_id"] == env_id
+    assert meta["steps"] > 10000 and meta["wall_time_s"] > 0
+    # a run still training (spectral.train --resume) is committed at a checkpoint, evaluated at its end
+    assert meta.get("checkpoint") or "eval_return_mean" in meta
     assert (folder / f"{env_id}.zip").stat().st_size < 10 * 2**20
     pol = load_policy(folder)
     obs_dim = pol.model.observation_space.shape[0]
