@@ -1,17 +1,26 @@
-"""Planner overhead on the torch pendulum, every method measured side by side in one process.
+"""Planner overhead on the torch pendulum: every method, eager and compiled, side by side in one process.
 
-For each (N, H) case this times, round-robin in a shuffled order per repetition, so that machine
-load and cache effects hit all alike (the table gives the ratio of medians to MPPI and the median
-of the per-repetition ratios, "paired"):
-  * ``forward()`` of MPPI, LP-MPPI (default stationary and zero init), ColoredMPPI, SCP-MPPI and SMPPI;
-  * the bare eager dynamics: the same H calls of ``cost`` and ``dynamics`` on M = N rows that a
+For each case (N samples, horizon H, B problems) this times, round-robin in a shuffled order per
+repetition so that machine load and cache effects hit all alike:
+  * ``forward()`` of MPPI, LP-MPPI (default stationary and zero init), ColoredMPPI, SCP-MPPI and
+    SMPPI, eager;
+  * MPPI and LP-MPPI with ``compile=True`` (the whole optimisation round is one compiled graph);
+  * the bare eager dynamics: the same H calls of ``cost`` and ``dynamics`` on M = B * N rows that a
     rollout makes, with nothing else (the user's own floor);
-  * LP-MPPI with the compiled rollout (``compile=True``);
-  * ``pytorch_mppi.MPPI.command()`` (UM-ARM-Lab) on the same dynamics, N, H and dtype, if installed.
+  * ``pytorch_mppi.MPPI.command()`` (UM-ARM-Lab) on the same dynamics, N, H and dtype, if installed
+    and B = 1.
+
+Every ratio is *paired*: the median over repetitions of (entry / reference in the same
+repetition), which cancels load that drifts over the run. The reference for "vs MPPI" is MPPI in
+the same mode (eager entries against eager MPPI, compiled against compiled MPPI).
 
 Usage::
 
-    python benchmarks/overhead.py [--reps 200] [--threads 1] [--cases 1000x30 10x30] [--decompose] [--json out.json]
+    python benchmarks/overhead.py [--reps 300] [--cases 1000x30 10x30 10000x30] [--threads 1] [--no-compile]
+                                  [--decompose] [--json out.json]
+    python benchmarks/overhead.py --device cuda --cases 10000x30 100000x30 100000x30x64   # NxH or NxHxB
+
+On CUDA every call is timed between two ``torch.cuda.synchronize()``; the dtype is float32 in both.
 """
 
 from __future__ import annotations
@@ -29,6 +38,9 @@ import torch
 
 import torch_lpmppi as lp
 
+#: entries measured against compiled MPPI (all others: against eager MPPI)
+COMPILED = ("MPPI compiled", "LP-MPPI compiled")
+
 
 def _cpu_name() -> str:
     try:
@@ -41,49 +53,71 @@ def _cpu_name() -> str:
     return platform.processor() or "unknown"
 
 
-def make_methods(pend, n, h, compile_lp):
-    common = dict(nu=1, horizon=h, num_samples=n, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0)
+def parse_case(case: str) -> tuple[int, int, int]:
+    """``"NxH"`` or ``"NxHxB"`` -> (N, H, B)."""
+    parts = case.lower().split("x")
+    if len(parts) not in (2, 3) or not all(p.isdigit() and int(p) > 0 for p in parts):
+        raise ValueError(f"a case is NxH or NxHxB with positive integers, e.g. 1000x30 or 1000x30x8; got {case!r}")
+    n, h, b = (int(p) for p in parts + ["1"] * (3 - len(parts)))
+    if h < 2:
+        raise ValueError(f"in a case NxH or NxHxB the horizon H must be >= 2, got {case!r}")
+    return n, h, b
+
+
+def make_methods(pend, n, h, b, device, compiled):
+    common = dict(nu=1, horizon=h, num_samples=n, batch_size=b, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0, device=device)
+    low = lambda **kw: lp.LowPass(1.0, 3.0, 2, pend.dt, **kw)  # noqa: E731
     methods = {
         "MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common),
-        "LP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), **common),
-        "LP-MPPI (zero init)": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt, init="zero"), **common),
+        "LP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=low(), **common),
+        "LP-MPPI (zero init)": lp.MPPI(pend.dynamics, pend.cost, sampler=low(init="zero"), **common),
         "ColoredMPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.Colored(1.0, 1.0), **common),
         "SCP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.Spline(1.0, 6), **common),
         "SMPPI": lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, sampler=lp.White(20.0), **common),
     }
-    if compile_lp:
-        methods["LP-MPPI compiled"] = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), compile=True, **common)
+    if compiled:
+        methods["MPPI compiled"] = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), compile=True, **common)
+        methods["LP-MPPI compiled"] = lp.MPPI(pend.dynamics, pend.cost, sampler=low(), compile=True, **common)
     return methods
 
 
-def decomposition(pend, n, h):
+def decomposition(pend, n, h, b, device):
     """Diagnostic entries that split LP-MPPI's extra time over MPPI (``--decompose``).
 
-    * ``draw: white`` / ``draw: low-pass``: the perturbation draw alone (``randn``; plus the
-      filter GEMM for low-pass);
+    * ``draw: white`` / ``draw: low-pass``: the perturbation draw alone, as a round makes it
+      (into reused memory; ``randn``, plus the filter GEMM for low-pass);
     * ``MPPI + identity GEMM``: MPPI whose white noise goes through an (H, H) identity GEMM, i.e.
       LP-MPPI's code path with white-noise values;
-    * ``MPPI, precomputed low-pass noise``: MPPI fed low-pass draws made beforehand (a copy per
-      call, no ``randn``, no GEMM), i.e. LP-MPPI's noise values without its code path.
+    * ``MPPI, precomputed low-pass noise``: MPPI fed low-pass draws made beforehand (copied into
+      its draw memory, no ``randn``, no GEMM), i.e. LP-MPPI's noise values without its code path.
     """
-    common = dict(nu=1, horizon=h, num_samples=n, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0)
+    common = dict(nu=1, horizon=h, num_samples=n, batch_size=b, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0, device=device)
     white = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
     low = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), **common)
     eye = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
-    eye.noise.mix = torch.eye(h)  # the bound sampler's mixing matrix (None for white noise)
+    eye.noise.mix = eye.noise._scaled_mix = torch.eye(h, device=device)  # what the draw multiplies by (None: white)
     pre = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
-    pool = [low._perturbations() for _ in range(8)]
+    pool = [low.noise.sample((b, n), low.generator) for _ in range(8)]
     calls = iter(range(1 << 62))
-    pre._perturbations = lambda: pool[next(calls) % len(pool)].clone()
-    x = torch.tensor([[math.pi, 0.0]])
+
+    def precomputed():
+        eps = pre.noise.sample_reused((b, n), pre.generator)
+        return eps.copy_(pool[next(calls) % len(pool)])
+
+    pre._perturbations = precomputed
+    x = initial_state(b, device)
     return {"draw: white": white._perturbations, "draw: low-pass": low._perturbations,
             "MPPI + identity GEMM": lambda: eye(x), "MPPI, precomputed low-pass noise": lambda: pre(x)}
 
 
-def bare_dynamics(pend, n, h):
-    """The H cost + dynamics calls of one rollout over M = N rows, nothing else."""
-    x0 = torch.tensor([[math.pi, 0.0]]).expand(n, 2).contiguous()
-    us = torch.randn(h, n, 1).unbind(0)
+def initial_state(b, device):
+    return torch.tensor([[math.pi, 0.0]], device=device).expand(b, 2).contiguous()
+
+
+def bare_dynamics(pend, n, h, b, device):
+    """The H cost + dynamics calls of one rollout over M = B * N rows, nothing else."""
+    x0 = initial_state(b * n, device)
+    us = torch.randn(h, b * n, 1, device=device).unbind(0)
 
     def run():
         x = x0
@@ -97,20 +131,23 @@ def bare_dynamics(pend, n, h):
     return run
 
 
-def pytorch_mppi_command(pend, n, h):
+def pytorch_mppi_command(pend, n, h, b, device):
+    if b != 1:
+        return None
     try:
         import pytorch_mppi
     except ImportError:
         return None
     ctrl = pytorch_mppi.MPPI(
-        pend.dynamics, pend.cost, nx=2, noise_sigma=torch.eye(1), num_samples=n, horizon=h, lambda_=1.0,
-        u_min=torch.tensor([-2.0]), u_max=torch.tensor([2.0]), device="cpu",
+        pend.dynamics, pend.cost, nx=2, noise_sigma=torch.eye(1, device=device), num_samples=n, horizon=h, lambda_=1.0,
+        u_min=torch.tensor([-2.0], device=device), u_max=torch.tensor([2.0], device=device), device=device,
     )
-    state = torch.tensor([math.pi, 0.0])
+    state = torch.tensor([math.pi, 0.0], device=device)
     return lambda: ctrl.command(state)
 
 
-def time_round_robin(funcs: dict, reps: int, warmup: int) -> dict:
+def time_round_robin(funcs: dict, reps: int, warmup: int, sync=None) -> dict:
+    sync = sync or (lambda: None)
     for f in funcs.values():
         for _ in range(warmup):
             f()
@@ -120,56 +157,83 @@ def time_round_robin(funcs: dict, reps: int, warmup: int) -> dict:
     for _ in range(reps):
         rng.shuffle(order)  # no method always runs right after the same other one
         for k in order:
+            sync()
             t0 = time.perf_counter()
             funcs[k]()
+            sync()
             samples[k].append(time.perf_counter() - t0)
     return samples
 
 
+def paired(samples: dict, name: str, ref: str | None) -> float | None:
+    """Median over repetitions of ``samples[name][i] / samples[ref][i]`` (None without a reference)."""
+    if ref not in samples:
+        return None
+    return statistics.median(a / r for a, r in zip(samples[name], samples[ref]))
+
+
+def _fmt(v: float | None, digits: int = 3) -> str:
+    return "" if v is None else f"{v:.{digits}f}x"
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--reps", type=int, default=200)
+    p.add_argument("--reps", type=int, default=300)
     p.add_argument("--warmup", type=int, default=10)
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1)")
-    p.add_argument("--cases", nargs="+", default=["1000x30", "10x30"], help="NxH cases")
-    p.add_argument("--no-compile", action="store_true", help="skip the compiled rollout")
+    p.add_argument("--cases", nargs="+", default=["1000x30", "10x30", "10000x30"], help="NxH or NxHxB cases")
+    p.add_argument("--device", default="cpu", help="cpu (default) or cuda[:i]")
+    p.add_argument("--no-compile", action="store_true", help="skip the compiled entries")
     p.add_argument("--decompose", action="store_true", help="add the entries that split LP-MPPI's extra time (see decomposition())")
-    p.add_argument("--json", help="write the measured table to this file")
+    p.add_argument("--json", help="write the measured tables to this file")
     args = p.parse_args(argv)
+    device = torch.device(args.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise SystemExit("--device cuda: torch sees no CUDA device here")
+    cases = [parse_case(c) for c in args.cases]
     torch.set_num_threads(args.threads)
+    sync = torch.cuda.synchronize if device.type == "cuda" else None
     pend = lp.models.Pendulum()
-    rows = []
     machine = dict(torch=torch.__version__, cpu=_cpu_name(), capability=torch.backends.cpu.get_cpu_capability(),
-                   MKL_ENABLE_INSTRUCTIONS=os.environ.get("MKL_ENABLE_INSTRUCTIONS", "(default)"))
+                   MKL_ENABLE_INSTRUCTIONS=os.environ.get("MKL_ENABLE_INSTRUCTIONS", "(default)"),
+                   device=torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu")
     print("machine: " + ", ".join(f"{k} {v}" for k, v in machine.items()))
-    for case in args.cases:
-        n, h = (int(v) for v in case.lower().split("x"))
-        methods = make_methods(pend, n, h, not args.no_compile)
-        x = torch.tensor([[math.pi, 0.0]])
+    rows = []
+    for n, h, b in cases:
+        methods = make_methods(pend, n, h, b, device, not args.no_compile)
+        x = initial_state(b, device)
+        t0 = time.perf_counter()
+        for name in COMPILED:
+            if name in methods:
+                methods[name](x)  # compile outside the timed loop
+        compile_s = time.perf_counter() - t0
         funcs = {name: (lambda c=c: c(x)) for name, c in methods.items()}
-        funcs["bare dynamics"] = bare_dynamics(pend, n, h)
+        funcs["bare dynamics"] = bare_dynamics(pend, n, h, b, device)
         if args.decompose:
-            funcs.update(decomposition(pend, n, h))
-        peer = pytorch_mppi_command(pend, n, h)
+            funcs.update(decomposition(pend, n, h, b, device))
+        peer = pytorch_mppi_command(pend, n, h, b, device)
         if peer is not None:
             funcs["pytorch-mppi command()"] = peer
         t0 = time.perf_counter()
-        samples = time_round_robin(funcs, args.reps, args.warmup)
+        samples = time_round_robin(funcs, args.reps, args.warmup, sync)
         ms = {k: statistics.median(v) * 1e3 for k, v in samples.items()}
-        # Paired: the median over repetitions of (this entry / MPPI in the same repetition), which
-        # cancels load that drifts over the run.
-        paired = {k: statistics.median(a / b for a, b in zip(v, samples["MPPI"])) for k, v in samples.items()}
-        base, floor = ms["MPPI"], ms["bare dynamics"]
-        print(f"\n## Pendulum, N={n}, H={h}, float32, {args.threads} thread(s), median of {args.reps} "
-              f"(measured in {time.perf_counter() - t0:.0f} s)\n")
-        print("| method | ms per call | vs MPPI | vs MPPI (paired) | vs bare dynamics |")
+        print(f"\n#### Pendulum, N={n}, H={h}, B={b}, float32, {device.type}, {args.threads} thread(s), "
+              f"median of {args.reps} (measured in {time.perf_counter() - t0:.0f} s"
+              + (f"; compiling took {compile_s:.0f} s" if not args.no_compile else "") + ")\n")
+        print("| method | ms per call | vs MPPI, same mode (paired) | vs bare eager dynamics (paired) | vs pytorch-mppi command() (paired) |")
         print("|---|---:|---:|---:|---:|")
         for name, v in ms.items():
-            print(f"| {name} | {v:.3f} | {v / base:.3f}x | {paired[name]:.3f}x | {v / floor:.2f}x |")
-            rows.append(dict(N=n, H=h, method=name, ms=v, vs_mppi=v / base, vs_mppi_paired=paired[name], vs_bare=v / floor))
+            ref = "MPPI compiled" if name in COMPILED else "MPPI"
+            row = dict(N=n, H=h, B=b, device=device.type, method=name, ms=v, reference=ref if name in methods else None,
+                       vs_mppi=paired(samples, name, ref) if name in methods else None,
+                       vs_bare=paired(samples, name, "bare dynamics"),
+                       vs_peer=paired(samples, name, "pytorch-mppi command()"))
+            rows.append(row)
+            print(f"| {name} | {v:.3f} | {_fmt(row['vs_mppi'])} | {_fmt(row['vs_bare'], 2)} | {_fmt(row['vs_peer'])} |")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(dict(threads=args.threads, reps=args.reps, machine=machine, rows=rows), fh, indent=1)
+            json.dump(dict(threads=args.threads, reps=args.reps, device=device.type, machine=machine, rows=rows), fh, indent=1)
+    return rows
 
 
 if __name__ == "__main__":

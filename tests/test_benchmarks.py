@@ -9,17 +9,36 @@ from benchmarks import overhead
 
 def test_overhead_script_reports_every_method_relative_to_mppi(tmp_path, capsys):
     out = tmp_path / "overhead.json"
-    overhead.main(["--reps", "3", "--warmup", "1", "--cases", "10x8", "--no-compile", "--decompose", "--json", str(out)])
+    overhead.main(["--reps", "3", "--warmup", "1", "--cases", "10x8x2", "--no-compile", "--decompose", "--json", str(out)])
     data = json.loads(out.read_text())
     rows = {r["method"]: r for r in data["rows"]}
     assert {"MPPI", "LP-MPPI", "LP-MPPI (zero init)", "ColoredMPPI", "SCP-MPPI", "SMPPI", "bare dynamics",
             "draw: low-pass", "MPPI + identity GEMM", "MPPI, precomputed low-pass noise"} <= set(rows)
-    assert rows["MPPI"]["vs_mppi"] == rows["MPPI"]["vs_mppi_paired"] == 1.0
-    for r in rows.values():
-        assert r["N"] == 10 and r["H"] == 8 and r["ms"] > 0
-        assert r["vs_mppi"] == pytest.approx(r["ms"] / rows["MPPI"]["ms"])
-        assert r["vs_bare"] == pytest.approx(r["ms"] / rows["bare dynamics"]["ms"])
+    assert "pytorch-mppi command()" not in rows  # B = 2: the peer plans one problem per call
+    assert rows["MPPI"]["vs_mppi"] == rows["bare dynamics"]["vs_bare"] == 1.0
+    for name, r in rows.items():
+        assert (r["N"], r["H"], r["B"]) == (10, 8, 2) and r["ms"] > 0 and r["vs_bare"] > 0
+        assert (r["vs_mppi"] is None) == (name in ("bare dynamics", "draw: white", "draw: low-pass", "MPPI + identity GEMM",
+                                                  "MPPI, precomputed low-pass noise"))
     assert data["machine"]["torch"] and "| LP-MPPI |" in capsys.readouterr().out
+
+
+def test_overhead_script_pairs_compiled_entries_with_compiled_mppi(monkeypatch, capsys):
+    # Stand-in for torch.compile (compiling is slow and is not what this checks): the pairing,
+    # the peer column and the table are the same.
+    monkeypatch.setattr(overhead.lp.controller.torch, "compile", lambda fn, **kw: fn)
+    rows = {r["method"]: r for r in overhead.main(["--reps", "3", "--warmup", "1", "--cases", "8x6"])}
+    assert rows["MPPI compiled"]["reference"] == "MPPI compiled" and rows["MPPI compiled"]["vs_mppi"] == 1.0
+    assert rows["LP-MPPI compiled"]["reference"] == "MPPI compiled" and rows["LP-MPPI"]["reference"] == "MPPI"
+    if "pytorch-mppi command()" in rows:
+        assert rows["pytorch-mppi command()"]["vs_peer"] == 1.0 and rows["MPPI"]["vs_peer"] > 0
+    assert "| LP-MPPI compiled |" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("case", ["10", "10x1", "0x30", "10x30x", "axb"])
+def test_overhead_script_rejects_malformed_cases(case):
+    with pytest.raises(ValueError, match="NxH"):
+        overhead.parse_case(case)
 
 
 def test_mujoco_rollout_script_costs_agree_with_the_env_step_loop(capsys):

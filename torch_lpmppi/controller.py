@@ -11,6 +11,7 @@ from torch import nn
 from torch.utils import _pytree as pytree
 
 from ._validation import check_int_at_least, check_positive
+from ._workspace import Workspace
 from .rollout import StepRollout
 from .samplers import Colored, LowPass, Sampler, Spline, White
 
@@ -183,6 +184,7 @@ class MPPI(nn.Module):
         # The one source of truth about the noise: the bound sampler (its state_dict entry is
         # the specification; loading another one rebinds it, see BoundSampler).
         self.noise = sampler.bind(self.horizon, self.nu, dtype=dtype, device=device)
+        self._workspace = Workspace()  # the candidates of the last eager round
         self._refresh()
         self.register_load_state_dict_post_hook(lambda module, incompatible: module._refresh())
 
@@ -214,6 +216,9 @@ class MPPI(nn.Module):
         if bool(((init < lo) | (init > hi)).any()):
             raise ValueError(f"u_init={init.tolist()} lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
         self._bounded = bool(torch.isfinite(lo).any() or torch.isfinite(hi).any())
+        # Bounds equal across dimensions clip as Python scalars: torch.clamp with (nu,) tensor
+        # bounds is a slower kernel (7x at N=10000, H=30, nu=1 on CPU).
+        self._clip = tuple(float(b[0]) if bool((b == b[0]).all()) else b for b in (lo, hi))
 
     # ------------------------------------------------------------------------------------
     def _vector(self, name, value, dtype, device) -> torch.Tensor:
@@ -271,7 +276,7 @@ class MPPI(nn.Module):
 
     def _perturbations(self) -> torch.Tensor:
         """Draw (B, N, H, nu) perturbations; sample 0 is zero when ``include_nominal``."""
-        eps = self.noise.sample((self.batch_size, self.num_samples), self._get_generator())
+        eps = self.noise.sample_reused((self.batch_size, self.num_samples), self._get_generator())
         if self.include_nominal:
             eps[:, 0] = 0.0
         return eps
@@ -281,10 +286,18 @@ class MPPI(nn.Module):
 
         Computed time-major (memory ``(H, B, N, nu)``, as :meth:`BoundSampler.sample` lays out ``eps``), so a
         step rollout reads each time step as one contiguous ``(M, nu)`` slice, without a copy.
+        Eager, into memory reused from round to round (valid until the next round; ``eps`` is
+        left as it is); inside a compiled round, as one fused kernel.
         """
-        u = self.nominal.transpose(0, 1).unsqueeze(2) + eps.movedim(-2, 0)
-        if self._bounded:
-            u = torch.clamp(u, self.u_min, self.u_max)
+        nominal, e = self.nominal.transpose(0, 1).unsqueeze(2), eps.movedim(-2, 0)
+        if torch.compiler.is_compiling():
+            u = nominal + e
+            if self._bounded:
+                u = torch.clamp(u, *self._clip)
+        else:
+            u = torch.add(nominal, e, out=self._workspace.get("candidates", e.shape, e.dtype, e.device))
+            if self._bounded:
+                u.clamp_(*self._clip)
         return u.movedim(0, -2)
 
     def _evaluate(self, state: Any, controls: torch.Tensor) -> torch.Tensor:
@@ -308,7 +321,7 @@ class MPPI(nn.Module):
     def _update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor, valid: torch.Tensor) -> None:
         new = torch.einsum("bn,bnhd->bhd", weights, candidates)
         if self._bounded:  # a convex combination of in-box samples; clamp only absorbs rounding
-            new = torch.clamp(new, self.u_min, self.u_max)
+            new = torch.clamp(new, *self._clip)
         self.nominal.copy_(torch.where(valid[:, None, None], new, self.nominal))
 
     def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
@@ -428,7 +441,7 @@ class SMPPI(MPPI):
         d = self._derivatives(eps).movedim(-2, 0)
         a = self.actions.transpose(0, 1).unsqueeze(2) + self.dt * d
         if self._bounded:
-            a = torch.clamp(a, self.u_min, self.u_max)
+            a = torch.clamp(a, *self._clip)
         return a.movedim(0, -2)
 
     def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
@@ -440,7 +453,7 @@ class SMPPI(MPPI):
         new_v = torch.einsum("bn,bnhd->bhd", weights, self._derivatives(eps))
         new_a = torch.einsum("bn,bnhd->bhd", weights, candidates)
         if self._bounded:
-            new_a = torch.clamp(new_a, self.u_min, self.u_max)
+            new_a = torch.clamp(new_a, *self._clip)
         keep = valid[:, None, None]
         self.nominal.copy_(torch.where(keep, new_v, self.nominal))
         self.actions.copy_(torch.where(keep, new_a, self.actions))

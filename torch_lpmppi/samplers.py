@@ -37,6 +37,7 @@ import torch
 from torch import nn
 
 from ._validation import check_frequency, check_int_at_least, check_positive
+from ._workspace import Workspace
 
 __all__ = ["Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline"]
 
@@ -292,6 +293,12 @@ class BoundSampler(nn.Module):
         self.register_buffer("mix", mix, persistent=False)
         scale = spec.sigma.to(dtype=dtype, device=device).expand(self.nu).clone()
         self.register_buffer("scale", scale, persistent=False)
+        # A scale equal in every dimension goes into the draw itself (the normals' std, or the
+        # mixing matrix), which saves a pass over the (H, ..., nu) result.
+        uniform = bool((scale == scale[0]).all())
+        self._scalar_scale = float(scale[0]) if uniform else None
+        self.register_buffer("_scaled_mix", mix * scale[0] if uniform and mix is not None else mix, persistent=False)
+        self._workspace = Workspace()  # for sample_reused
 
     @property
     def dtype(self) -> torch.dtype:
@@ -326,12 +333,36 @@ class BoundSampler(nn.Module):
             reading one time step at a time gets contiguous slices, and the time mixing is a
             single ``(H, K) @ (K, prod(batch_shape) * nu)`` matrix product.
         """
-        batch_shape = tuple(batch_shape)
-        k = self.num_factors
-        z = torch.randn((k, *batch_shape, self.nu), generator=generator, dtype=self.scale.dtype, device=self.scale.device)
+        return self._draw(tuple(batch_shape), generator, None)
+
+    def sample_reused(self, batch_shape: Sequence[int] = (), generator: torch.Generator | None = None) -> torch.Tensor:
+        """:meth:`sample` into memory this module keeps and reuses: valid until the next call.
+
+        The same numbers as :meth:`sample` for the same generator state, without allocating
+        (the controller draws every round this way). Clone the result to keep it.
+        """
+        return self._draw(tuple(batch_shape), generator, self._workspace)
+
+    def _draw(self, batch_shape: tuple, generator, work: Workspace | None) -> torch.Tensor:
+        def tensor(name, rows):
+            shape = (rows, *batch_shape, self.nu)
+            if work is None:
+                return torch.empty(shape, dtype=self.scale.dtype, device=self.scale.device)
+            return work.get(name, shape, self.scale.dtype, self.scale.device)
+
+        k, s = self.num_factors, self._scalar_scale
+        z = tensor("normals", k)
+        if self.mix is None and s is not None:
+            z.normal_(0.0, s, generator=generator)  # = s * torch.randn(...) from the same generator state
+            return z.movedim(0, -2)
+        z.normal_(generator=generator)
+        eps = z
         if self.mix is not None:
-            z = (self.mix @ z.reshape(k, -1)).reshape(self.horizon, *batch_shape, self.nu)
-        return z.movedim(0, -2) * self.scale
+            eps = tensor("eps", self.horizon)
+            torch.mm(self._scaled_mix, z.view(k, -1), out=eps.view(self.horizon, -1))
+        if s is None:
+            eps.mul_(self.scale)
+        return eps.movedim(0, -2)
 
     def transform(self, z: torch.Tensor) -> torch.Tensor:
         """The deterministic half of :meth:`sample`: standard normal ``z: (..., K, nu)`` to ``(..., H, nu)``."""
