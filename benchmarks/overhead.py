@@ -17,7 +17,7 @@ the same mode (eager entries against eager MPPI, compiled against compiled MPPI)
 Usage::
 
     python benchmarks/overhead.py [--reps 300] [--cases 1000x30 10x30 10000x30] [--threads 1] [--no-compile]
-                                  [--decompose] [--json out.json]
+                                  [--clock wall|cpu] [--decompose] [--json out.json]
     python benchmarks/overhead.py --device cuda --cases 10000x30 100000x30 100000x30x64   # NxH or NxHxB
 
 On CUDA every call is timed between two ``torch.cuda.synchronize()``; the dtype is float32 in both.
@@ -95,7 +95,7 @@ def decomposition(pend, n, h, b, device):
     white = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
     low = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), **common)
     eye = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
-    eye.noise.mix = eye.noise._scaled_mix = torch.eye(h, device=device)  # what the draw multiplies by (None: white)
+    eye.noise.mix = eye.noise._draw_mix = torch.eye(h, device=device)  # what the draw multiplies by (None: white)
     pre = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
     pool = [low.noise.sample((b, n), low.generator) for _ in range(8)]
     calls = iter(range(1 << 62))
@@ -146,7 +146,7 @@ def pytorch_mppi_command(pend, n, h, b, device):
     return lambda: ctrl.command(state)
 
 
-def time_round_robin(funcs: dict, reps: int, warmup: int, sync=None) -> dict:
+def time_round_robin(funcs: dict, reps: int, warmup: int, sync=None, clock=time.perf_counter) -> dict:
     sync = sync or (lambda: None)
     for f in funcs.values():
         for _ in range(warmup):
@@ -158,10 +158,10 @@ def time_round_robin(funcs: dict, reps: int, warmup: int, sync=None) -> dict:
         rng.shuffle(order)  # no method always runs right after the same other one
         for k in order:
             sync()
-            t0 = time.perf_counter()
+            t0 = clock()
             funcs[k]()
             sync()
-            samples[k].append(time.perf_counter() - t0)
+            samples[k].append(clock() - t0)
     return samples
 
 
@@ -183,6 +183,9 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1)")
     p.add_argument("--cases", nargs="+", default=["1000x30", "10x30", "10000x30"], help="NxH or NxHxB cases")
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda[:i]")
+    p.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                   help="wall: elapsed time (default); cpu: this thread's CPU time, which leaves out the time the OS "
+                        "gave to other jobs (for a shared machine; CPU device and one thread only)")
     p.add_argument("--no-compile", action="store_true", help="skip the compiled entries")
     p.add_argument("--decompose", action="store_true", help="add the entries that split LP-MPPI's extra time (see decomposition())")
     p.add_argument("--json", help="write the measured tables to this file")
@@ -190,6 +193,9 @@ def main(argv=None):
     device = torch.device(args.device)
     if device.type == "cuda" and not torch.cuda.is_available():
         raise SystemExit("--device cuda: torch sees no CUDA device here")
+    if args.clock == "cpu" and (device.type != "cpu" or args.threads != 1):
+        raise SystemExit("--clock cpu measures one thread's CPU time: use it with --device cpu --threads 1")
+    clock = time.thread_time if args.clock == "cpu" else time.perf_counter
     cases = [parse_case(c) for c in args.cases]
     torch.set_num_threads(args.threads)
     sync = torch.cuda.synchronize if device.type == "cuda" else None
@@ -215,10 +221,10 @@ def main(argv=None):
         if peer is not None:
             funcs["pytorch-mppi command()"] = peer
         t0 = time.perf_counter()
-        samples = time_round_robin(funcs, args.reps, args.warmup, sync)
+        samples = time_round_robin(funcs, args.reps, args.warmup, sync, clock)
         ms = {k: statistics.median(v) * 1e3 for k, v in samples.items()}
         print(f"\n#### Pendulum, N={n}, H={h}, B={b}, float32, {device.type}, {args.threads} thread(s), "
-              f"median of {args.reps} (measured in {time.perf_counter() - t0:.0f} s"
+              f"{args.clock} clock, median of {args.reps} (measured in {time.perf_counter() - t0:.0f} s"
               + (f"; compiling took {compile_s:.0f} s" if not args.no_compile else "") + ")\n")
         print("| method | ms per call | vs MPPI, same mode (paired) | vs bare eager dynamics (paired) | vs pytorch-mppi command() (paired) |")
         print("|---|---:|---:|---:|---:|")
@@ -232,7 +238,7 @@ def main(argv=None):
             print(f"| {name} | {v:.3f} | {_fmt(row['vs_mppi'])} | {_fmt(row['vs_bare'], 2)} | {_fmt(row['vs_peer'])} |")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(dict(threads=args.threads, reps=args.reps, device=device.type, machine=machine, rows=rows), fh, indent=1)
+            json.dump(dict(threads=args.threads, reps=args.reps, device=device.type, clock=args.clock, machine=machine, rows=rows), fh, indent=1)
     return rows
 
 

@@ -9,7 +9,7 @@ from benchmarks import overhead
 
 def test_overhead_script_reports_every_method_relative_to_mppi(tmp_path, capsys):
     out = tmp_path / "overhead.json"
-    overhead.main(["--reps", "3", "--warmup", "1", "--cases", "10x8x2", "--no-compile", "--decompose", "--json", str(out)])
+    overhead.main(["--reps", "3", "--warmup", "1", "--cases", "10x8x2", "--clock", "cpu", "--no-compile", "--decompose", "--json", str(out)])
     data = json.loads(out.read_text())
     rows = {r["method"]: r for r in data["rows"]}
     assert {"MPPI", "LP-MPPI", "LP-MPPI (zero init)", "ColoredMPPI", "SCP-MPPI", "SMPPI", "bare dynamics",

@@ -138,6 +138,16 @@ class Sampler:
         horizon = check_int_at_least("horizon", horizon, 2)
         return self.unit_matrix(horizon)
 
+    def draw_factor(self, horizon: int, rtol: float = 0.0) -> np.ndarray:
+        """The ``(H, K')`` factor ``F`` that bound samplers draw with, float64.
+
+        ``F F^T`` equals :meth:`covariance` to within ``rtol`` times its largest eigenvalue (in
+        spectral norm), with as few columns (standard normals per draw) as the family allows for
+        that tolerance. Here: the mixing matrix itself, exact. :class:`LowPass` with the
+        stationary start drops the eigen-directions whose variance is below the tolerance.
+        """
+        return self._checked_matrix(horizon)
+
     def matrix(self, horizon: int, dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor | None:
         """Mixing matrix ``(H, K)`` as a torch tensor, or ``None`` for the identity."""
         m = self._checked_matrix(horizon)
@@ -270,7 +280,13 @@ class BoundSampler(nn.Module):
     spec : Sampler
         The specification (a private copy).
     horizon, nu, num_factors : int
-        H, the control dimension and K (the number of standard normals per dimension per draw).
+        H, the control dimension and K (the columns of ``mix``: the standard normals per
+        dimension that :meth:`transform` maps).
+    num_normals : int
+        The standard normals per dimension that a draw takes (:meth:`Sampler.draw_factor` at the
+        dtype's epsilon, ``torch.finfo(dtype).eps``): at most K, fewer where the covariance has
+        eigen-directions below the dtype's resolution (steep stationary low-pass filters). The
+        covariance of the draws then differs from the exact one by at most ``eps * ||C||_2``.
     """
 
     def __init__(self, spec: Sampler, horizon: int, nu: int | None = None, *, dtype: torch.dtype = torch.float32, device=None):
@@ -297,7 +313,12 @@ class BoundSampler(nn.Module):
         # mixing matrix), which saves a pass over the (H, ..., nu) result.
         uniform = bool((scale == scale[0]).all())
         self._scalar_scale = float(scale[0]) if uniform else None
-        self.register_buffer("_scaled_mix", mix * scale[0] if uniform and mix is not None else mix, persistent=False)
+        factor = None
+        if not spec.is_identity:
+            f = spec.draw_factor(self.horizon, rtol=torch.finfo(dtype).eps)
+            factor = torch.as_tensor(f * (float(spec.sigma.flatten()[0]) if uniform else 1.0), dtype=dtype, device=device)
+        self.num_normals = self.num_factors if factor is None else int(factor.shape[1])
+        self.register_buffer("_draw_mix", factor, persistent=False)  # (H, num_normals), uniform scale included
         self._workspace = Workspace()  # for sample_reused
 
     @property
@@ -317,7 +338,10 @@ class BoundSampler(nn.Module):
 
     # -- sampling -------------------------------------------------------------------------
     def sample(self, batch_shape: Sequence[int] = (), generator: torch.Generator | None = None) -> torch.Tensor:
-        """Draw perturbations ``eps = scale * (mix @ z)``, ``z ~ N(0, I)``.
+        """Draw perturbations ``eps = scale * (F @ z)``, ``z ~ N(0, I)`` (:attr:`num_normals` rows).
+
+        ``F`` is the draw factor (see :attr:`num_normals`): ``mix`` itself unless the covariance
+        has eigen-directions below the dtype's resolution, which are then left out.
 
         Parameters
         ----------
@@ -350,7 +374,7 @@ class BoundSampler(nn.Module):
                 return torch.empty(shape, dtype=self.scale.dtype, device=self.scale.device)
             return work.get(name, shape, self.scale.dtype, self.scale.device)
 
-        k, s = self.num_factors, self._scalar_scale
+        k, s = self.num_normals, self._scalar_scale
         z = tensor("normals", k)
         if self.mix is None and s is not None:
             z.normal_(0.0, s, generator=generator)  # = s * torch.randn(...) from the same generator state
@@ -359,7 +383,7 @@ class BoundSampler(nn.Module):
         eps = z
         if self.mix is not None:
             eps = tensor("eps", self.horizon)
-            torch.mm(self._scaled_mix, z.view(k, -1), out=eps.view(self.horizon, -1))
+            torch.mm(self._draw_mix, z.view(k, -1), out=eps.view(self.horizon, -1))
         if s is None:
             eps.mul_(self.scale)
         return eps.movedim(0, -2)
@@ -474,11 +498,32 @@ class LowPass(Sampler):
         if self.init == "zero":
             h = self.impulse_response(horizon)
             return self.gain(horizon) * _toeplitz_lower(h)
+        w, v = self._stationary_eig(horizon)
+        return (v * np.sqrt(w)) @ v.T
+
+    def draw_factor(self, horizon: int, rtol: float = 0.0) -> np.ndarray:
+        """Stationary start: the truncated eigen-factor (Karhunen-Loeve) ``V_K sqrt(L_K)``.
+
+        Keeps the K eigen-directions of the stationary covariance ``C`` whose variance exceeds
+        ``rtol * max(L)``, so ``||V_K L_K V_K^T - C||_2 <= rtol * ||C||_2``; when none is dropped,
+        the exact symmetric square root (:meth:`unit_matrix`). Low-pass noise has few effective
+        degrees of freedom only for steep filters: at ``rtol`` = float32 epsilon, K = 30 of H = 30
+        for order 2 at 3 Hz (dt 0.05 s), 18 for order 4 at 1 Hz, 12 of 15 for order 9 at 3.5 Hz.
+        """
+        if self.init == "zero":
+            return super().draw_factor(horizon, rtol)
+        w, v = self._stationary_eig(check_int_at_least("horizon", horizon, 2))
+        keep = w > float(rtol) * w[-1]
+        if keep.all():
+            return self.unit_matrix(horizon)
+        return v[:, keep] * np.sqrt(w[keep])
+
+    def _stationary_eig(self, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+        """Eigenvalues (ascending, clipped at 0) and eigenvectors of the normalised stationary covariance."""
         r = self.stationary_autocovariance
         lags = np.arange(horizon)
-        cov = r[np.abs(lags[:, None] - lags[None, :])] / r[0]
-        w, v = np.linalg.eigh(cov)
-        return (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T
+        w, v = np.linalg.eigh(r[np.abs(lags[:, None] - lags[None, :])] / r[0])
+        return np.clip(w, 0.0, None), v
 
     def frequency_response(self, freqs_hz) -> np.ndarray:
         """Complex frequency response ``H(f)`` of the designed filter (not normalised)."""

@@ -1,0 +1,129 @@
+"""How a planning round draws: reused memory, the truncated low-pass factor, and its stated bound."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.signal
+import torch
+
+import torch_lpmppi as lp
+
+
+def _lyapunov_covariance(sos, horizon):
+    """Stationary covariance (H, H) of the filter driven by unit white noise, normalised to unit
+    variance, from the discrete Lyapunov equation of its state-space form (independent of the
+    impulse-response route the sampler takes)."""
+    A, B, C, D = scipy.signal.tf2ss(*scipy.signal.sos2tf(sos))
+    P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+    # r[0] = C P C^T + D D^T; r[k] = C A^k P C^T + C A^(k-1) B D^T for k >= 1
+    r = [float((C @ P @ C.T + D @ D.T)[0, 0])]
+    Ak = np.eye(A.shape[0])
+    for _ in range(1, horizon):
+        r.append(float((C @ A @ Ak @ P @ C.T + C @ Ak @ B @ D.T)[0, 0]))
+        Ak = A @ Ak
+    r = np.array(r) / r[0]
+    lag = np.abs(np.arange(horizon)[:, None] - np.arange(horizon)[None, :])
+    return r[lag]
+
+
+@pytest.mark.parametrize("order,cutoff,horizon,expected_k", [(4, 1.0, 30, 18), (6, 2.0, 30, 19), (9, 3.5, 15, 12), (2, 3.0, 30, 30)])
+@pytest.mark.parametrize("rtol", [float(np.finfo(np.float32).eps), 1e-5])
+def test_truncated_lowpass_factor_is_within_the_stated_bound_of_the_lyapunov_covariance(order, cutoff, horizon, expected_k, rtol):
+    s = lp.LowPass(1.0, cutoff, order, 0.05)
+    f = s.draw_factor(horizon, rtol=rtol)
+    exact = _lyapunov_covariance(s.sos, horizon)
+    err = np.linalg.norm(f @ f.T - exact, 2)
+    assert err <= rtol * np.linalg.norm(exact, 2) + 1e-12
+    # as few columns as the bound allows: every kept direction carries more than rtol * ||C||
+    w = np.linalg.eigvalsh(exact)
+    assert f.shape == (horizon, int((w > rtol * w[-1] * (1 + 1e-9)).sum()))
+    if rtol < 1e-6:
+        assert f.shape[1] == expected_k  # the numbers the docstring quotes
+    if f.shape[1] == horizon:
+        np.testing.assert_array_equal(f, s.unit_matrix(horizon))  # nothing dropped: the exact square root
+
+
+def test_bound_sampler_draws_fewer_normals_where_the_dtype_cannot_resolve_the_rest():
+    s = lp.LowPass(0.7, 1.0, 4, 0.05)
+    b32, b64 = s.bind(30, 1, dtype=torch.float32), s.bind(30, 1, dtype=torch.float64)
+    assert (b32.num_factors, b32.num_normals) == (30, 18) and b64.num_normals == 30
+    assert b32.to(torch.float64).num_normals == 30  # re-derived for the new dtype
+    # transform keeps the exact square root (H normals in, the same map as the specification)
+    z = torch.randn(4, 30, 1, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    np.testing.assert_allclose(b64.transform(z).numpy(), 0.7 * (s.unit_matrix(30) @ z.numpy()), atol=1e-12)
+    # the draws of the truncated factor: covariance sigma^2 C within Monte Carlo error
+    eps = b32.sample((100000,), torch.Generator().manual_seed(1))[..., 0].double().numpy()
+    emp = eps.T @ eps / len(eps)
+    exact = 0.49 * _lyapunov_covariance(s.sos, 30)
+    assert np.abs(emp - exact).max() < 0.02  # standard error about 0.49 * sqrt(2 / 1e5) = 0.002
+
+
+SAMPLERS = [lp.White(0.5), lp.White([0.5, 2.0]), lp.LowPass(0.8, 3.0, 2, 0.05), lp.LowPass([0.3, 1.1], 2.0, 3, 0.05, init="zero"),
+            lp.Colored(1.2, 1.0), lp.Spline([1.0, 0.4], 5)]
+
+
+@pytest.mark.parametrize("sampler", SAMPLERS, ids=repr)
+def test_sample_reused_draws_the_numbers_of_sample_into_the_same_memory(sampler):
+    b = sampler.bind(12, 2)
+    g1, g2 = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
+    fresh = [b.sample((2, 5), g1) for _ in range(2)]
+    first = b.sample_reused((2, 5), g2)
+    assert torch.equal(first, fresh[0])
+    ptr = first.data_ptr()
+    second = b.sample_reused((2, 5), g2)
+    assert second.data_ptr() == ptr and torch.equal(second, fresh[1])
+    assert b.sample_reused((3, 5), g2).shape == (3, 5, 12, 2)  # another shape: new memory, right shape
+    # the same distribution as the textbook formula scale * (mix @ z) with z from torch.randn
+    z = torch.randn((b.num_factors, 2, 5, 2), generator=torch.Generator().manual_seed(3))
+    mix = torch.eye(12) if b.mix is None else b.mix
+    ref = (mix @ z.reshape(b.num_factors, -1)).reshape(12, 2, 5, 2).movedim(0, -2) * b.scale
+    torch.testing.assert_close(fresh[0], ref, rtol=1e-5, atol=1e-6)
+
+
+def _pendulum_controller(sampler, **kw):
+    pend = lp.models.Pendulum()
+    return lp.MPPI(pend.dynamics, pend.cost, nu=1, horizon=15, num_samples=64, batch_size=3, sampler=sampler,
+                   u_min=-2.0, u_max=2.0, seed=5, **kw)
+
+
+@pytest.mark.parametrize("sampler", [lp.White(1.0), lp.LowPass(1.0, 3.0, 2, 0.05)], ids=repr)
+def test_a_round_in_reused_memory_plans_what_fresh_tensors_plan(sampler):
+    """The plan equals Algorithm 1 computed step by step from fresh draws of the same generator."""
+    ctrl = _pendulum_controller(sampler)
+    x = torch.tensor([[math.pi, 0.0], [1.0, 0.5], [-0.5, 2.0]])
+    gen = torch.Generator().manual_seed(5)
+    nominal = ctrl.nominal.clone()
+    results = []
+    for _ in range(3):
+        eps = ctrl.noise.sample((3, 64), gen)
+        u = torch.clamp(nominal[:, None] + eps, -2.0, 2.0)
+        w = torch.softmax(-(lambda j: j - j.min(1, keepdim=True).values)(ctrl.model(x, u)), dim=1)
+        nominal = (w[:, :, None, None] * u).sum(1)
+        results.append(ctrl.plan(x))
+        torch.testing.assert_close(results[-1].controls, nominal, rtol=1e-5, atol=1e-6)
+        nominal = results[-1].controls.clone()
+    # what a plan returned is the caller's: later rounds do not write into it
+    kept = results[0].controls.clone(), results[0].costs.clone(), results[0].weights.clone()
+    ctrl.plan(x)
+    assert all(torch.equal(a, b) for a, b in zip(kept, (results[0].controls, results[0].costs, results[0].weights)))
+
+
+def test_per_dimension_bounds_still_clip_each_dimension():
+    seen = []
+
+    def model(state, U):  # trajectory form: records the candidates' range per dimension
+        seen.append((U.amin(dim=(0, 1, 2)), U.amax(dim=(0, 1, 2))))
+        return (U**2).sum(dim=(2, 3))
+
+    ctrl = lp.MPPI(model=model, nu=2, horizon=6, num_samples=200, sampler=lp.White(5.0), u_min=[-1.0, -0.2], u_max=[1.0, 3.0], seed=0)
+    assert not isinstance(ctrl._clip[0], float)
+    ctrl(torch.zeros(1, 1))
+    lo, hi = seen[-1]
+    torch.testing.assert_close(lo, torch.tensor([-1.0, -0.2]))
+    torch.testing.assert_close(hi, torch.tensor([1.0, 3.0]))
+    uniform = lp.MPPI(model=model, nu=2, horizon=6, num_samples=200, sampler=lp.White(5.0), u_min=-1.0, u_max=1.0, seed=0)
+    assert uniform._clip == (-1.0, 1.0)
+    uniform(torch.zeros(1, 1))
+    assert float(seen[-1][0].min()) == -1.0 and float(seen[-1][1].max()) == 1.0
