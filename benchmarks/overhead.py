@@ -14,6 +14,13 @@ Every ratio is *paired*: the median over repetitions of (entry / reference in th
 repetition), which cancels load that drifts over the run. The reference for "vs MPPI" is MPPI in
 the same mode (eager entries against eager MPPI, compiled against compiled MPPI).
 
+Every planner call starts from the same nominal (``reset()`` then ``forward()``), so all methods
+roll out comparable controls. This matters compiled: inductor leaves the pendulum's step a
+scalar loop (its ``(M, 2)`` state is interleaved) whose speed depends on the values it is fed, and
+a closed loop at a fixed state drives MPPI's and LP-MPPI's plans to different controls (measured at N=10000:
+the compiled round took 5.90 vs 6.42 ms in a closed loop, 5.32 vs 5.30 ms from the same nominal).
+``--closed-loop`` keeps the plan from call to call instead.
+
 Usage::
 
     python benchmarks/overhead.py [--reps 300] [--cases 1000x30 10x30 10000x30] [--threads 1] [--no-compile]
@@ -107,7 +114,7 @@ def decomposition(pend, n, h, b, device):
     pre._perturbations = precomputed
     x = initial_state(b, device)
     return {"draw: white": white._perturbations, "draw: low-pass": low._perturbations,
-            "MPPI + identity GEMM": lambda: eye(x), "MPPI, precomputed low-pass noise": lambda: pre(x)}
+            "MPPI + identity GEMM": lambda: (eye.reset(), eye(x)), "MPPI, precomputed low-pass noise": lambda: (pre.reset(), pre(x))}
 
 
 def initial_state(b, device):
@@ -186,6 +193,7 @@ def main(argv=None):
     p.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                    help="wall: elapsed time (default); cpu: this thread's CPU time, which leaves out the time the OS "
                         "gave to other jobs (for a shared machine; CPU device and one thread only)")
+    p.add_argument("--closed-loop", action="store_true", help="keep each planner's plan between calls (default: reset() before each call)")
     p.add_argument("--no-compile", action="store_true", help="skip the compiled entries")
     p.add_argument("--decompose", action="store_true", help="add the entries that split LP-MPPI's extra time (see decomposition())")
     p.add_argument("--json", help="write the measured tables to this file")
@@ -213,7 +221,10 @@ def main(argv=None):
             if name in methods:
                 methods[name](x)  # compile outside the timed loop
         compile_s = time.perf_counter() - t0
-        funcs = {name: (lambda c=c: c(x)) for name, c in methods.items()}
+        if args.closed_loop:
+            funcs = {name: (lambda c=c: c(x)) for name, c in methods.items()}
+        else:
+            funcs = {name: (lambda c=c: (c.reset(), c(x))) for name, c in methods.items()}
         funcs["bare dynamics"] = bare_dynamics(pend, n, h, b, device)
         if args.decompose:
             funcs.update(decomposition(pend, n, h, b, device))
@@ -224,7 +235,7 @@ def main(argv=None):
         samples = time_round_robin(funcs, args.reps, args.warmup, sync, clock)
         ms = {k: statistics.median(v) * 1e3 for k, v in samples.items()}
         print(f"\n#### Pendulum, N={n}, H={h}, B={b}, float32, {device.type}, {args.threads} thread(s), "
-              f"{args.clock} clock, median of {args.reps} (measured in {time.perf_counter() - t0:.0f} s"
+              f"{args.clock} clock, {'closed loop' if args.closed_loop else 'each call from the reset plan'}, median of {args.reps} (measured in {time.perf_counter() - t0:.0f} s"
               + (f"; compiling took {compile_s:.0f} s" if not args.no_compile else "") + ")\n")
         print("| method | ms per call | vs MPPI, same mode (paired) | vs bare eager dynamics (paired) | vs pytorch-mppi command() (paired) |")
         print("|---|---:|---:|---:|---:|")
@@ -238,7 +249,7 @@ def main(argv=None):
             print(f"| {name} | {v:.3f} | {_fmt(row['vs_mppi'])} | {_fmt(row['vs_bare'], 2)} | {_fmt(row['vs_peer'])} |")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(dict(threads=args.threads, reps=args.reps, device=device.type, clock=args.clock, machine=machine, rows=rows), fh, indent=1)
+            json.dump(dict(threads=args.threads, reps=args.reps, device=device.type, clock=args.clock, closed_loop=args.closed_loop, machine=machine, rows=rows), fh, indent=1)
     return rows
 
 
