@@ -37,7 +37,6 @@ import torch
 from torch import nn
 
 from ._validation import check_frequency, check_int_at_least, check_positive
-from ._workspace import Workspace
 
 __all__ = ["Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline"]
 
@@ -319,7 +318,7 @@ class BoundSampler(nn.Module):
             factor = torch.as_tensor(f * (float(spec.sigma.flatten()[0]) if uniform else 1.0), dtype=dtype, device=device)
         self.num_normals = self.num_factors if factor is None else int(factor.shape[1])
         self.register_buffer("_draw_mix", factor, persistent=False)  # (H, num_normals), uniform scale included
-        self._workspace = Workspace()  # for sample_reused
+        self._reused = None  # (batch_shape, views) of sample_reused
 
     @property
     def dtype(self) -> torch.dtype:
@@ -357,7 +356,7 @@ class BoundSampler(nn.Module):
             reading one time step at a time gets contiguous slices, and the time mixing is a
             single ``(H, K) @ (K, prod(batch_shape) * nu)`` matrix product.
         """
-        return self._draw(tuple(batch_shape), generator, None)
+        return self._fill(self._views(tuple(batch_shape)), generator)
 
     def sample_reused(self, batch_shape: Sequence[int] = (), generator: torch.Generator | None = None) -> torch.Tensor:
         """:meth:`sample` into memory this module keeps and reuses: valid until the next call.
@@ -365,28 +364,34 @@ class BoundSampler(nn.Module):
         The same numbers as :meth:`sample` for the same generator state, without allocating
         (the controller draws every round this way). Clone the result to keep it.
         """
-        return self._draw(tuple(batch_shape), generator, self._workspace)
+        batch_shape = tuple(batch_shape)
+        if self._reused is None or self._reused[0] != batch_shape:
+            self._reused = (batch_shape, self._views(batch_shape))
+        return self._fill(self._reused[1], generator)
 
-    def _draw(self, batch_shape: tuple, generator, work: Workspace | None) -> torch.Tensor:
-        def tensor(name, rows):
-            shape = (rows, *batch_shape, self.nu)
-            if work is None:
-                return torch.empty(shape, dtype=self.scale.dtype, device=self.scale.device)
-            return work.get(name, shape, self.scale.dtype, self.scale.device)
+    def _views(self, batch_shape: tuple) -> tuple:
+        """New memory for one draw: the normals, and (unless white) their 2-D view, the 2-D
+        view of the perturbations and the perturbations as returned."""
+        dtype, device = self.scale.dtype, self.scale.device
+        k = self.num_normals
+        z = torch.empty((k, *batch_shape, self.nu), dtype=dtype, device=device)
+        if self.mix is None:
+            return z, None, None, z.movedim(0, -2)
+        eps = torch.empty((self.horizon, *batch_shape, self.nu), dtype=dtype, device=device)
+        return z, z.view(k, -1), eps.view(self.horizon, -1), eps.movedim(0, -2)
 
-        k, s = self.num_normals, self._scalar_scale
-        z = tensor("normals", k)
-        if self.mix is None and s is not None:
+    def _fill(self, views: tuple, generator) -> torch.Tensor:
+        z, z2d, eps2d, out = views
+        s = self._scalar_scale
+        if eps2d is None and s is not None:
             z.normal_(0.0, s, generator=generator)  # = s * torch.randn(...) from the same generator state
-            return z.movedim(0, -2)
-        z.normal_(generator=generator)
-        eps = z
-        if self.mix is not None:
-            eps = tensor("eps", self.horizon)
-            torch.mm(self._draw_mix, z.view(k, -1), out=eps.view(self.horizon, -1))
+            return out
+        z.normal_(generator=generator)  # the numbers torch.randn draws
+        if eps2d is not None:
+            torch.mm(self._draw_mix, z2d, out=eps2d)
         if s is None:
-            eps.mul_(self.scale)
-        return eps.movedim(0, -2)
+            out.mul_(self.scale)
+        return out
 
     def transform(self, z: torch.Tensor) -> torch.Tensor:
         """The deterministic half of :meth:`sample`: standard normal ``z: (..., K, nu)`` to ``(..., H, nu)``."""
