@@ -127,3 +127,13 @@ def test_per_dimension_bounds_still_clip_each_dimension():
     assert uniform._clip == (-1.0, 1.0)
     uniform(torch.zeros(1, 1))
     assert float(seen[-1][0].min()) == -1.0 and float(seen[-1][1].max()) == 1.0
+
+
+def test_returned_rollouts_are_not_overwritten_by_the_next_round():
+    ctrl = _pendulum_controller(lp.LowPass(1.0, 3.0, 2, 0.05))
+    x = torch.tensor([[math.pi, 0.0], [1.0, 0.5], [-0.5, 2.0]])
+    first = ctrl.plan(x, return_rollouts=True)
+    kept = first.candidates.clone()
+    ctrl.plan(x, return_rollouts=True)
+    assert torch.equal(first.candidates, kept)
+    assert float(kept.abs().max()) <= 2.0 and kept.shape == (3, 64, 15, 1)
