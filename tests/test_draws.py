@@ -137,3 +137,16 @@ def test_returned_rollouts_are_not_overwritten_by_the_next_round():
     ctrl.plan(x, return_rollouts=True)
     assert torch.equal(first.candidates, kept)
     assert float(kept.abs().max()) <= 2.0 and kept.shape == (3, 64, 15, 1)
+
+
+@pytest.mark.parametrize("sampler", [lp.White(cov=[[1.0, 0.3], [0.3, 0.5]], mu=[0.2, -0.1]),
+                                     lp.LowPass(cov=[[1.0, 0.3], [0.3, 0.5]], cutoff_hz=3.0, dt=0.05),
+                                     lp.LowPass([0.5, 1.0], 3.0, 2, 0.05, mu=[1.0, 0.0])], ids=repr)
+def test_sample_reused_keeps_the_mean_and_the_covariance_across_dimensions(sampler):
+    b = sampler.bind(10, 2)
+    fresh = b.sample((4, 3), torch.Generator().manual_seed(0))
+    reused = b.sample_reused((4, 3), torch.Generator().manual_seed(0))
+    torch.testing.assert_close(reused, fresh, rtol=0, atol=0)
+    # and both are the documented map of the normals: transform(z) = across-dims(mix @ z)
+    z = torch.randn((b.num_factors, 4, 3, 2), generator=torch.Generator().manual_seed(0)).movedim(0, -2)
+    torch.testing.assert_close(fresh, b.transform(z), rtol=1e-5, atol=1e-6)
