@@ -2,8 +2,8 @@
 
 For each case (N samples, horizon H, B problems) this times, round-robin in a shuffled order per
 repetition so that machine load and cache effects hit all alike:
-  * ``forward()`` of MPPI, LP-MPPI (default stationary and zero init), ColoredMPPI, SCP-MPPI and
-    SMPPI, eager;
+  * ``forward()`` of MPPI, LP-MPPI (default stationary and zero init, and a steep order-4 1 Hz
+    filter whose draws take fewer normals than H), ColoredMPPI, SCP-MPPI and SMPPI, eager;
   * MPPI and LP-MPPI with ``compile=True`` (the whole optimisation round is one compiled graph);
   * the bare eager dynamics: the same H calls of ``cost`` and ``dynamics`` on M = B * N rows that a
     rollout makes, with nothing else (the user's own floor);
@@ -78,6 +78,8 @@ def make_methods(pend, n, h, b, device, compiled):
         "MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common),
         "LP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=low(), **common),
         "LP-MPPI (zero init)": lp.MPPI(pend.dynamics, pend.cost, sampler=low(init="zero"), **common),
+        # a steep filter: its draws need fewer normals than H (BoundSampler.num_normals)
+        "LP-MPPI (order 4, 1 Hz)": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 1.0, 4, pend.dt), **common),
         "ColoredMPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.Colored(1.0, 1.0), **common),
         "SCP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.Spline(1.0, 6), **common),
         "SMPPI": lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, sampler=lp.White(20.0), **common),

@@ -295,8 +295,8 @@ class MPPI(nn.Module):
         if bool(((init < lo) | (init > hi)).any()):
             raise ValueError(f"u_init={init.tolist()} lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
         self._bounded = bool(torch.isfinite(lo).any() or torch.isfinite(hi).any())
-        # Bounds equal across dimensions clip as Python scalars: torch.clamp with (nu,) tensor
-        # bounds is a slower kernel (7x at N=10000, H=30, nu=1 on CPU).
+        # Eager, bounds equal across dimensions clip as Python scalars (torch.clamp with (nu,)
+        # tensor bounds is a 7x slower kernel at N=10000, H=30, nu=1 on CPU); see _bounds.
         self._clip = tuple(float(b[0]) if bool((b == b[0]).all()) else b for b in (lo, hi))
         t = self.temperature
         if not bool(torch.isfinite(t)) or not bool(t > 0):
@@ -315,6 +315,12 @@ class MPPI(nn.Module):
         super()._apply(fn, recurse)
         self._refresh()  # e.g. .half() can underflow the temperature
         return self
+
+    def _bounds(self) -> tuple:
+        """``(lo, hi)`` to clip with: the scalars of ``_clip`` eager, the ``(nu,)`` buffers inside
+        a compiled round (there scalar bounds made inductor's pendulum round 1.6x slower at
+        N=10000, measured; the tensor bounds keep its fusion as it was)."""
+        return (self.u_min, self.u_max) if torch.compiler.is_compiling() else self._clip
 
     # ------------------------------------------------------------------------------------
     def _vector(self, name, value, dtype, device, finite=False) -> torch.Tensor:
@@ -413,11 +419,11 @@ class MPPI(nn.Module):
         if torch.compiler.is_compiling():
             u = nominal + e
             if self._bounded:
-                u = torch.clamp(u, *self._clip)
+                u = torch.clamp(u, *self._bounds())
         else:
             u = torch.add(nominal, e, out=self._workspace.get("candidates", e.shape, e.dtype, e.device))
             if self._bounded:
-                u.clamp_(*self._clip)
+                u.clamp_(*self._bounds())
         return u.movedim(0, -2)
 
     def _evaluate(self, state: Any, controls: torch.Tensor, record: bool = False):
@@ -446,7 +452,7 @@ class MPPI(nn.Module):
     def _update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor, valid: torch.Tensor) -> None:
         new = torch.einsum("bn,bnhd->bhd", weights, candidates)
         if self._bounded:  # a convex combination of in-box samples; clamp only absorbs rounding
-            new = torch.clamp(new, *self._clip)
+            new = torch.clamp(new, *self._bounds())
         self.nominal.copy_(torch.where(valid[:, None, None], new, self.nominal))
 
     def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
@@ -677,7 +683,7 @@ class SMPPI(MPPI):
         d = self._derivatives(eps).movedim(-2, 0)
         a = self.actions.transpose(0, 1).unsqueeze(2) + self.dt * d
         if self._bounded:
-            a = torch.clamp(a, *self._clip)
+            a = torch.clamp(a, *self._bounds())
         return a.movedim(0, -2)
 
     def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
@@ -689,7 +695,7 @@ class SMPPI(MPPI):
         new_v = torch.einsum("bn,bnhd->bhd", weights, self._derivatives(eps))
         new_a = torch.einsum("bn,bnhd->bhd", weights, candidates)
         if self._bounded:
-            new_a = torch.clamp(new_a, *self._clip)
+            new_a = torch.clamp(new_a, *self._bounds())
         keep = valid[:, None, None]
         self.nominal.copy_(torch.where(keep, new_v, self.nominal))
         self.actions.copy_(torch.where(keep, new_a, self.actions))
