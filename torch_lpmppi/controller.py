@@ -11,6 +11,7 @@ from torch import nn
 from torch.utils import _pytree as pytree
 
 from ._validation import check_int_at_least, check_positive
+from ._workspace import Workspace
 from .rollout import StepRollout
 from .samplers import Colored, LowPass, Sampler, Spline, White
 
@@ -249,6 +250,7 @@ class MPPI(nn.Module):
         # The one source of truth about the noise: the bound sampler (its state_dict entry is
         # the specification; loading another one rebinds it, see BoundSampler).
         self.noise = sampler.bind(self.horizon, self.nu, dtype=dtype, device=device)
+        self._workspace = Workspace()  # the candidates of the last eager round
         self._refresh()
         self.register_load_state_dict_post_hook(lambda module, incompatible: module._refresh())
 
@@ -293,6 +295,9 @@ class MPPI(nn.Module):
         if bool(((init < lo) | (init > hi)).any()):
             raise ValueError(f"u_init={init.tolist()} lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
         self._bounded = bool(torch.isfinite(lo).any() or torch.isfinite(hi).any())
+        # Eager, bounds equal across dimensions clip as Python scalars (torch.clamp with (nu,)
+        # tensor bounds is a 7x slower kernel at N=10000, H=30, nu=1 on CPU); see _bounds.
+        self._clip = tuple(float(b[0]) if bool((b == b[0]).all()) else b for b in (lo, hi))
         t = self.temperature
         if not bool(torch.isfinite(t)) or not bool(t > 0):
             raise ValueError(
@@ -310,6 +315,12 @@ class MPPI(nn.Module):
         super()._apply(fn, recurse)
         self._refresh()  # e.g. .half() can underflow the temperature
         return self
+
+    def _bounds(self) -> tuple:
+        """``(lo, hi)`` to clip with: the scalars of ``_clip`` eager, the ``(nu,)`` buffers inside
+        a compiled round (there scalar bounds made inductor's pendulum round 1.6x slower at
+        N=10000, measured; the tensor bounds keep its fusion as it was)."""
+        return (self.u_min, self.u_max) if torch.compiler.is_compiling() else self._clip
 
     # ------------------------------------------------------------------------------------
     def _vector(self, name, value, dtype, device, finite=False) -> torch.Tensor:
@@ -395,7 +406,7 @@ class MPPI(nn.Module):
 
     def _perturbations(self) -> torch.Tensor:
         """Draw (B, N, H, nu) perturbations; sample 0 is zero when ``include_nominal``."""
-        eps = self.noise.sample((self.batch_size, self.num_samples), self._get_generator())
+        eps = self.noise.sample_reused((self.batch_size, self.num_samples), self._get_generator())
         if self.include_nominal:
             eps[:, 0] = 0.0
         return eps
@@ -405,10 +416,18 @@ class MPPI(nn.Module):
 
         Computed time-major (memory ``(H, B, N, nu)``, as :meth:`BoundSampler.sample` lays out ``eps``), so a
         step rollout reads each time step as one contiguous ``(M, nu)`` slice, without a copy.
+        Eager, into memory reused from round to round (valid until the next round; ``eps`` is
+        left as it is); inside a compiled round, as one fused kernel.
         """
-        u = self.nominal.transpose(0, 1).unsqueeze(2) + eps.movedim(-2, 0)
-        if self._bounded:
-            u = torch.clamp(u, self.u_min, self.u_max)
+        nominal, e = self.nominal.transpose(0, 1).unsqueeze(2), eps.movedim(-2, 0)
+        if torch.compiler.is_compiling():
+            u = nominal + e
+            if self._bounded:
+                u = torch.clamp(u, *self._bounds())
+        else:
+            u = torch.add(nominal, e, out=self._workspace.get("candidates", e.shape, e.dtype, e.device))
+            if self._bounded:
+                u.clamp_(*self._bounds())
         return u.movedim(0, -2)
 
     def _evaluate(self, state: Any, controls: torch.Tensor, record: bool = False):
@@ -437,7 +456,7 @@ class MPPI(nn.Module):
     def _update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor, valid: torch.Tensor) -> None:
         new = torch.einsum("bn,bnhd->bhd", weights, candidates)
         if self._bounded:  # a convex combination of in-box samples; clamp only absorbs rounding
-            new = torch.clamp(new, self.u_min, self.u_max)
+            new = torch.clamp(new, *self._bounds())
         self.nominal.copy_(torch.where(valid[:, None, None], new, self.nominal))
 
     def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
@@ -520,6 +539,8 @@ class MPPI(nn.Module):
             record = return_rollouts and i == self.iterations - 1
             costs, weights, valid, candidates, states = self._iteration(state, self._perturbations(), record)
         ess = torch.where(valid, 1.0 / (weights**2).sum(dim=1).clamp_min(1e-30), torch.zeros_like(weights[:, 0]))
+        if candidates is not None:  # eager, they live in memory the next round reuses
+            candidates = candidates.clone()
         return PlanResult(self._plan_controls().clone(), costs, weights, ess, ~valid, candidates, states)
 
     def _plan_controls(self) -> torch.Tensor:
@@ -675,7 +696,7 @@ class SMPPI(MPPI):
         d = self._derivatives(eps).movedim(-2, 0)
         a = self.actions.transpose(0, 1).unsqueeze(2) + self.dt * d
         if self._bounded:
-            a = torch.clamp(a, self.u_min, self.u_max)
+            a = torch.clamp(a, *self._bounds())
         return a.movedim(0, -2)
 
     def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
@@ -687,7 +708,7 @@ class SMPPI(MPPI):
         new_v = torch.einsum("bn,bnhd->bhd", weights, self._derivatives(eps))
         new_a = torch.einsum("bn,bnhd->bhd", weights, candidates)
         if self._bounded:
-            new_a = torch.clamp(new_a, self.u_min, self.u_max)
+            new_a = torch.clamp(new_a, *self._bounds())
         keep = valid[:, None, None]
         self.nominal.copy_(torch.where(keep, new_v, self.nominal))
         self.actions.copy_(torch.where(keep, new_a, self.actions))

@@ -182,6 +182,16 @@ class Sampler:
         horizon = check_int_at_least("horizon", horizon, 2)
         return self.unit_matrix(horizon)
 
+    def draw_factor(self, horizon: int, rtol: float = 0.0) -> np.ndarray:
+        """The ``(H, K')`` factor ``F`` that bound samplers draw with, float64.
+
+        ``F F^T`` equals :meth:`covariance` to within ``rtol`` times its largest eigenvalue (in
+        spectral norm), with as few columns (standard normals per draw) as the family allows for
+        that tolerance. Here: the mixing matrix itself, exact. :class:`LowPass` with the
+        stationary start drops the eigen-directions whose variance is below the tolerance.
+        """
+        return self._checked_matrix(horizon)
+
     def matrix(self, horizon: int, dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor | None:
         """Mixing matrix ``(H, K)`` as a torch tensor, or ``None`` for the identity."""
         m = self._checked_matrix(horizon)
@@ -318,7 +328,13 @@ class BoundSampler(nn.Module):
     spec : Sampler
         The specification (a private copy).
     horizon, nu, num_factors : int
-        H, the control dimension and K (the number of standard normals per dimension per draw).
+        H, the control dimension and K (the columns of ``mix``: the standard normals per
+        dimension that :meth:`transform` maps).
+    num_normals : int
+        The standard normals per dimension that a draw takes (:meth:`Sampler.draw_factor` at the
+        dtype's epsilon, ``torch.finfo(dtype).eps``): at most K, fewer where the covariance has
+        eigen-directions below the dtype's resolution (steep stationary low-pass filters). The
+        covariance of the draws then differs from the exact one by at most ``eps * ||C||_2``.
     """
 
     def __init__(self, spec: Sampler, horizon: int, nu: int | None = None, *, dtype: torch.dtype = torch.float32, device=None):
@@ -346,8 +362,18 @@ class BoundSampler(nn.Module):
         self.register_buffer("scale_tril", tril, persistent=False)  # (nu, nu) or None (diagonal)
         loc = None if spec.mu is None else spec.mu.to(dtype=dtype, device=device).expand(self.nu).clone()
         self.register_buffer("loc", loc, persistent=False)  # (nu,) or None (zero mean)
-        self._plain = tril is None and loc is None  # the common case: one multiply by scale
         self._precisions = {}
+        # A scale equal in every dimension (and no cross-dimension factor) goes into the draw
+        # itself (the normals' std, or the mixing matrix), which saves a pass over the result.
+        uniform = tril is None and bool((scale == scale[0]).all())
+        self._scalar_scale = float(scale[0]) if uniform else None
+        factor = None
+        if not spec.is_identity:
+            f = spec.draw_factor(self.horizon, rtol=torch.finfo(dtype).eps)
+            factor = torch.as_tensor(f * (float(spec.sigma.flatten()[0]) if uniform else 1.0), dtype=dtype, device=device)
+        self.num_normals = self.num_factors if factor is None else int(factor.shape[1])
+        self.register_buffer("_draw_mix", factor, persistent=False)  # (H, num_normals), uniform scale included
+        self._reused = None  # (batch_shape, views) of sample_reused
 
     @property
     def dtype(self) -> torch.dtype:
@@ -366,7 +392,10 @@ class BoundSampler(nn.Module):
 
     # -- sampling -------------------------------------------------------------------------
     def sample(self, batch_shape: Sequence[int] = (), generator: torch.Generator | None = None) -> torch.Tensor:
-        """Draw perturbations ``eps = scale * (mix @ z)``, ``z ~ N(0, I)``.
+        """Draw perturbations ``eps = scale * (F @ z)``, ``z ~ N(0, I)`` (:attr:`num_normals` rows).
+
+        ``F`` is the draw factor (see :attr:`num_normals`): ``mix`` itself unless the covariance
+        has eigen-directions below the dtype's resolution, which are then left out.
 
         Parameters
         ----------
@@ -382,13 +411,44 @@ class BoundSampler(nn.Module):
             reading one time step at a time gets contiguous slices, and the time mixing is a
             single ``(H, K) @ (K, prod(batch_shape) * nu)`` matrix product.
         """
+        return self._fill(self._views(tuple(batch_shape)), generator)
+
+    def sample_reused(self, batch_shape: Sequence[int] = (), generator: torch.Generator | None = None) -> torch.Tensor:
+        """:meth:`sample` into memory this module keeps and reuses: valid until the next call.
+
+        The same numbers as :meth:`sample` for the same generator state, without allocating
+        (the controller draws every round this way). Clone the result to keep it.
+        """
         batch_shape = tuple(batch_shape)
-        k = self.num_factors
-        z = torch.randn((k, *batch_shape, self.nu), generator=generator, dtype=self.scale.dtype, device=self.scale.device)
-        mix = self.mix
-        if mix is not None:
-            z = (mix @ z.reshape(k, -1)).reshape(self.horizon, *batch_shape, self.nu)
-        return z.movedim(0, -2) * self.scale if self._plain else self._across_dims(z.movedim(0, -2))
+        if self._reused is None or self._reused[0] != batch_shape:
+            self._reused = (batch_shape, self._views(batch_shape))
+        return self._fill(self._reused[1], generator)
+
+    def _views(self, batch_shape: tuple) -> tuple:
+        """New memory for one draw: the normals, and (unless white) their 2-D view, the 2-D
+        view of the perturbations and the perturbations as returned."""
+        dtype, device = self.scale.dtype, self.scale.device
+        k = self.num_normals
+        z = torch.empty((k, *batch_shape, self.nu), dtype=dtype, device=device)
+        if self.mix is None:
+            return z, None, None, z.movedim(0, -2)
+        eps = torch.empty((self.horizon, *batch_shape, self.nu), dtype=dtype, device=device)
+        return z, z.view(k, -1), eps.view(self.horizon, -1), eps.movedim(0, -2)
+
+    def _fill(self, views: tuple, generator) -> torch.Tensor:
+        z, z2d, eps2d, out = views
+        s = self._scalar_scale
+        if eps2d is None and s is not None:
+            z.normal_(0.0, s, generator=generator)  # = s * torch.randn(...) from the same generator state
+        else:
+            z.normal_(generator=generator)  # the numbers torch.randn draws
+            if eps2d is not None:
+                torch.mm(self._draw_mix, z2d, out=eps2d)
+            if self.scale_tril is not None:  # correlated dimensions: new memory, still time-major
+                out = (out.movedim(-2, 0) @ self.scale_tril.mT).movedim(0, -2)
+            elif s is None:
+                out.mul_(self.scale)
+        return out if self.loc is None else out.add_(self.loc)
 
     def _across_dims(self, x: torch.Tensor) -> torch.Tensor:
         x = x * self.scale if self.scale_tril is None else x @ self.scale_tril.mT
@@ -550,8 +610,30 @@ class LowPass(Sampler):
         if self.init == "zero":
             h = self.impulse_response(horizon)
             return self.gain(horizon) * _toeplitz_lower(h)
+        w, v = self._stationary_eig(horizon)
+        return (v * np.sqrt(w)) @ v.T
+
+    def draw_factor(self, horizon: int, rtol: float = 0.0) -> np.ndarray:
+        """Stationary start: the truncated eigen-factor (Karhunen-Loeve) ``V_K sqrt(L_K)``.
+
+        Keeps the K eigen-directions of the stationary covariance ``C`` whose variance exceeds
+        ``rtol * max(L)``, so ``||V_K L_K V_K^T - C||_2 <= rtol * ||C||_2``; when none is dropped,
+        the exact symmetric square root (:meth:`unit_matrix`). Low-pass noise has few effective
+        degrees of freedom only for steep filters: at ``rtol`` = float32 epsilon, K = 30 of H = 30
+        for order 2 at 3 Hz (dt 0.05 s), 18 for order 4 at 1 Hz, 12 of 15 for order 9 at 3.5 Hz.
+        """
+        if self.init == "zero":
+            return super().draw_factor(horizon, rtol)
+        w, v = self._stationary_eig(check_int_at_least("horizon", horizon, 2))
+        keep = w > float(rtol) * w[-1]
+        if keep.all():
+            return self.unit_matrix(horizon)
+        return v[:, keep] * np.sqrt(w[keep])
+
+    def _stationary_eig(self, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+        """Eigenvalues (ascending, clipped at 0) and eigenvectors of the normalised stationary covariance."""
         w, v = np.linalg.eigh(self._stationary_covariance(horizon))
-        return (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T
+        return np.clip(w, 0.0, None), v
 
     def _stationary_covariance(self, horizon: int) -> np.ndarray:
         r = self.autocovariance(horizon)
