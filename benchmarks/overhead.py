@@ -78,8 +78,9 @@ def make_methods(pend, n, h, b, device, compiled):
         "MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common),
         "LP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=low(), **common),
         "LP-MPPI (zero init)": lp.MPPI(pend.dynamics, pend.cost, sampler=low(init="zero"), **common),
-        # a steep filter: its draws need fewer normals than H (BoundSampler.num_normals)
-        "LP-MPPI (order 4, 1 Hz)": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 1.0, 4, pend.dt), **common),
+        # a steep filter drawn through its truncated factor: fewer normals than H (BoundSampler.num_normals)
+        "LP-MPPI (order 4, 1 Hz, truncate)": lp.MPPI(pend.dynamics, pend.cost,
+                                                     sampler=lp.LowPass(1.0, 1.0, 4, pend.dt, truncate=True), **common),
         "ColoredMPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.Colored(1.0, 1.0), **common),
         "SCP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.Spline(1.0, 6), **common),
         "SMPPI": lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, sampler=lp.White(20.0), **common),

@@ -46,7 +46,8 @@ def test_truncated_lowpass_factor_is_within_the_stated_bound_of_the_lyapunov_cov
 
 
 def test_bound_sampler_draws_fewer_normals_where_the_dtype_cannot_resolve_the_rest():
-    s = lp.LowPass(0.7, 1.0, 4, 0.05)
+    assert lp.LowPass(0.7, 1.0, 4, 0.05).bind(30, 1, dtype=torch.float32).num_normals == 30  # exact by default
+    s = lp.LowPass(0.7, 1.0, 4, 0.05, truncate=True)
     b32, b64 = s.bind(30, 1, dtype=torch.float32), s.bind(30, 1, dtype=torch.float64)
     assert (b32.num_factors, b32.num_normals) == (30, 18) and b64.num_normals == 30
     assert b32.to(torch.float64).num_normals == 30  # re-derived for the new dtype

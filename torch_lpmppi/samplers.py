@@ -182,6 +182,9 @@ class Sampler:
         horizon = check_int_at_least("horizon", horizon, 2)
         return self.unit_matrix(horizon)
 
+    #: Draw through a factor truncated at the dtype's epsilon (only :class:`LowPass` offers it).
+    truncate = False
+
     def draw_factor(self, horizon: int, rtol: float = 0.0) -> np.ndarray:
         """The ``(H, K')`` factor ``F`` that bound samplers draw with, float64.
 
@@ -331,10 +334,11 @@ class BoundSampler(nn.Module):
         H, the control dimension and K (the columns of ``mix``: the standard normals per
         dimension that :meth:`transform` maps).
     num_normals : int
-        The standard normals per dimension that a draw takes (:meth:`Sampler.draw_factor` at the
-        dtype's epsilon, ``torch.finfo(dtype).eps``): at most K, fewer where the covariance has
-        eigen-directions below the dtype's resolution (steep stationary low-pass filters). The
-        covariance of the draws then differs from the exact one by at most ``eps * ||C||_2``.
+        The standard normals per dimension that a draw takes: K, or fewer for a sampler made with
+        ``truncate=True`` (:meth:`Sampler.draw_factor` at the dtype's epsilon,
+        ``torch.finfo(dtype).eps``) where the covariance has eigen-directions below the dtype's
+        resolution (steep stationary low-pass filters). The covariance of the draws then differs
+        from the exact one by at most ``eps * ||C||_2``.
     """
 
     def __init__(self, spec: Sampler, horizon: int, nu: int | None = None, *, dtype: torch.dtype = torch.float32, device=None):
@@ -363,16 +367,16 @@ class BoundSampler(nn.Module):
         loc = None if spec.mu is None else spec.mu.to(dtype=dtype, device=device).expand(self.nu).clone()
         self.register_buffer("loc", loc, persistent=False)  # (nu,) or None (zero mean)
         self._precisions = {}
-        # A scale equal in every dimension (and no cross-dimension factor) goes into the draw
-        # itself (the normals' std, or the mixing matrix), which saves a pass over the result.
+        # A scale equal in every dimension (and no cross-dimension factor) is one scalar: white
+        # noise draws with it as the normals' std; mixed noise multiplies after the mixing.
         uniform = tril is None and bool((scale == scale[0]).all())
         self._scalar_scale = float(scale[0]) if uniform else None
         factor = None
         if not spec.is_identity:
-            f = spec.draw_factor(self.horizon, rtol=torch.finfo(dtype).eps)
-            factor = torch.as_tensor(f * (float(spec.sigma.flatten()[0]) if uniform else 1.0), dtype=dtype, device=device)
+            f = spec.draw_factor(self.horizon, rtol=torch.finfo(dtype).eps if spec.truncate else 0.0)
+            factor = torch.as_tensor(f, dtype=dtype, device=device)
         self.num_normals = self.num_factors if factor is None else int(factor.shape[1])
-        self.register_buffer("_draw_mix", factor, persistent=False)  # (H, num_normals), uniform scale included
+        self.register_buffer("_draw_mix", factor, persistent=False)  # (H, num_normals)
         self._reused = None  # (batch_shape, views) of sample_reused
 
     @property
@@ -448,6 +452,8 @@ class BoundSampler(nn.Module):
                 out = (out.movedim(-2, 0) @ self.scale_tril.mT).movedim(0, -2)
             elif s is None:
                 out.mul_(self.scale)
+            else:  # scaled after the mixing, so the draws equal sigma * (M @ z) to the last bit
+                eps2d.mul_(s)
         return out if self.loc is None else out.add_(self.loc)
 
     def _across_dims(self, x: torch.Tensor) -> torch.Tensor:
@@ -556,10 +562,21 @@ class LowPass(Sampler):
         steps explore less than the last. ``"stationary"``: the filter as if it had run
         forever; every step has std sigma and the covariance is the normalised stationary
         autocovariance Toeplitz matrix (sampled through its symmetric square root).
+    truncate : bool
+        Stationary start only: draw through the truncated eigen-factor (:meth:`draw_factor` at
+        the controller dtype's epsilon), which takes fewer than H normals for steep filters
+        (18 of 30 for order 4 at 1 Hz, dt 0.05 s) with a covariance error of at most
+        ``eps * ||C||_2``. Default False: the exact square root, whose draws are the same
+        numbers as without this option for the same generator state (so earlier results
+        reproduce).
     """
 
-    def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary", *, mu=None, cov=None):
+    def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary", *,
+                 truncate: bool = False, mu=None, cov=None):
         super().__init__(sigma, dt, mu=mu, cov=cov)
+        if not isinstance(truncate, bool):
+            raise ValueError(f"truncate must be True or False, got {truncate!r}")
+        self.truncate = truncate
         self.cutoff_hz = check_frequency("cutoff_hz", cutoff_hz, self.dt)
         self.order = check_int_at_least("order", order, 1)
         if init not in ("zero", "stationary"):
@@ -655,10 +672,14 @@ class LowPass(Sampler):
         return _onesided(f, self.dt) * self.dt * mag2 / self.stationary_autocovariance[0]
 
     def config(self) -> dict:
-        return {**super().config(), "cutoff_hz": self.cutoff_hz, "order": self.order, "init": self.init}
+        out = {**super().config(), "cutoff_hz": self.cutoff_hz, "order": self.order, "init": self.init}
+        if self.truncate:
+            out["truncate"] = True
+        return out
 
     def _params(self) -> str:
-        return f"{super()._params()}, cutoff_hz={self.cutoff_hz:g}, order={self.order}, init={self.init!r}"
+        trunc = ", truncate=True" if self.truncate else ""
+        return f"{super()._params()}, cutoff_hz={self.cutoff_hz:g}, order={self.order}, init={self.init!r}{trunc}"
 
 
 class Colored(Sampler):
