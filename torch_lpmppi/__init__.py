@@ -10,11 +10,13 @@ torch.Size([1, 1])
 
 from . import metrics, models
 from .controller import MPPI, SMPPI, ColoredMPPI, LPMPPI, PlanResult, SCPMPPI
+from .dial import ColoredDialMPC, DialMPC, LPDialMPC, NodeSpline
 from .rollout import StepRollout
 from .samplers import Colored, LowPass, Sampler, Spline, White
 
 __all__ = [
     "MPPI", "SMPPI", "LPMPPI", "ColoredMPPI", "SCPMPPI", "PlanResult", "StepRollout",
     "Sampler", "White", "LowPass", "Colored", "Spline", "metrics", "models",
+    "DialMPC", "LPDialMPC", "ColoredDialMPC", "NodeSpline",
 ]
 __version__ = "0.1.0"

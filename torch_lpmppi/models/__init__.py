@@ -1,14 +1,15 @@
 """World models for the planner: torch-native dynamics and (lazily imported) MuJoCo.
 
-``torch_lpmppi.models.MujocoModel`` is resolved on first access, so importing the package does
-not need gymnasium or mujoco.
+``torch_lpmppi.models.MujocoModel``, ``QuadrupedEnv`` and ``QuadrupedModel`` are resolved on first
+access, so importing the package does not need gymnasium or mujoco.
 """
 
 from .car import CarParams, SingleTrackCar, TireParams
 from .pendulum import Pendulum
 from .track import OvalTrack
 
-__all__ = ["Pendulum", "SingleTrackCar", "CarParams", "TireParams", "OvalTrack", "MujocoModel"]
+__all__ = ["Pendulum", "SingleTrackCar", "CarParams", "TireParams", "OvalTrack", "MujocoModel", "QuadrupedEnv",
+           "QuadrupedModel"]
 
 
 def __getattr__(name):
@@ -16,4 +17,8 @@ def __getattr__(name):
         from .mujoco import MujocoModel
 
         return MujocoModel
+    if name in ("QuadrupedEnv", "QuadrupedModel"):
+        from . import quadruped
+
+        return getattr(quadruped, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,135 @@
+"""Dial-MPC's annealing schedule against a step-by-step reference loop; the node spline against its
+defining properties."""
+
+import numpy as np
+import pytest
+import scipy.interpolate
+import torch
+
+import torch_lpmppi as lp
+from torch_lpmppi.dial import ColoredDialMPC, DialMPC, LPDialMPC, NodeSpline, annealing_scales
+
+B, N, H, NU = 2, 8, 10, 2
+
+
+class Quadratic:
+    """Trajectory model: J = sum_h |u_h - target_h|**2 (numpy, so the reference can reuse it)."""
+
+    def __init__(self):
+        t = np.arange(H)[:, None]
+        self.target = np.concatenate([np.sin(0.5 * t), 0.5 * np.cos(0.3 * t)], axis=1)
+
+    def cost(self, u):
+        return ((u - self.target) ** 2).sum(axis=(-1, -2))
+
+    def rollout(self, state, U):
+        return torch.as_tensor(self.cost(U.double().numpy()))
+
+
+def test_annealing_scales_closed_form():
+    s = annealing_scales(3, 5, 0.5, 0.9)
+    for i in range(3):
+        for d in range(5):
+            want = 0.0 if d == 0 else 0.5**i * 0.9 ** (5 - 1 - d)
+            assert s[i, d] == pytest.approx(want, rel=1e-15, abs=0)
+    with pytest.raises(ValueError, match="traj_factor"):
+        annealing_scales(2, 5, -1.0)
+
+
+def test_node_spline_interpolates_and_reproduces_quadratics():
+    sp = NodeSpline(1.0, num_nodes=5, degree=2)
+    S = sp.unit_matrix(16)
+    nodes = sp.node_steps(16)
+    assert S.shape == (16, 5)
+    # FITPACK's interpolating quadratic spline, evaluated independently on one node vector
+    y = np.array([0.3, -1.0, 0.4, 0.9, -0.2])
+    ref = scipy.interpolate.InterpolatedUnivariateSpline(nodes, y, k=2)(np.arange(16.0))
+    np.testing.assert_allclose(S @ y, ref, atol=1e-12)
+    # a quadratic polynomial is reproduced exactly; the node values are interpolated
+    poly = lambda t: 0.2 - 0.1 * t + 0.03 * t**2  # noqa: E731
+    np.testing.assert_allclose(S @ poly(nodes), poly(np.arange(16.0)), atol=1e-10)
+    # the refit after a shift: the spline through all 16 controls, read at the nodes, interpolated back
+    u = np.random.default_rng(1).normal(size=16)
+    at_nodes = scipy.interpolate.InterpolatedUnivariateSpline(np.arange(16.0), u, k=2)(nodes)
+    back = scipy.interpolate.InterpolatedUnivariateSpline(nodes, at_nodes, k=2)(np.arange(16.0))
+    np.testing.assert_allclose(sp.projection(16) @ u, back, atol=1e-10)
+    with pytest.raises(ValueError, match="num_nodes"):
+        NodeSpline(1.0, num_nodes=2, degree=2)
+
+
+def _reference_plan(sampler, nominal, gen_state, iterations, sigma, temperature=0.05, traj=0.5, hor=0.9):
+    """Step-by-step Dial-MPC update in numpy loops; draws the same standard normals as the controller."""
+    g = torch.Generator()
+    g.set_state(gen_state)
+    model = Quadratic()
+    base = sampler.unit_matrix(H)
+    on_nodes = isinstance(sampler, NodeSpline)
+    k_dim = base.shape[1]
+    nominal = nominal.copy()
+    for i in range(iterations):
+        z = torch.randn((k_dim, B, N, NU), generator=g, dtype=torch.float64).numpy()
+        eps = np.zeros((B, N, H, NU))
+        for b in range(B):
+            for n in range(1, N):  # sample 0 is the nominal
+                for h in range(H):
+                    for d in range(NU):
+                        acc = 0.0
+                        for k in range(k_dim):
+                            if on_nodes:
+                                scale = 0.0 if k == 0 else traj**i * hor ** (k_dim - 1 - k)
+                                acc += base[h, k] * scale * z[k, b, n, d]
+                            else:
+                                acc += base[h, k] * z[k, b, n, d]
+                        if not on_nodes:
+                            acc *= 0.0 if h == 0 else traj**i * hor ** (H - 1 - h)
+                        eps[b, n, h, d] = sigma * acc
+        cand = np.clip(nominal[:, None] + eps, -1.0, 1.0)
+        rewards = -model.cost(cand)  # (B, N)
+        for b in range(B):
+            r = rewards[b]
+            logits = (r - r[0]) / r.std() / temperature
+            w = np.exp(logits - logits.max())
+            w /= w.sum()
+            nominal[b] = np.einsum("n,nhd->hd", w, cand[b])
+    return nominal
+
+
+@pytest.mark.parametrize("kind", ["nodes", "lowpass", "colored", "white"])
+def test_plan_equals_step_by_step_reference(kind):
+    sampler = {"nodes": NodeSpline(0.7, 5), "lowpass": lp.LowPass(0.7, 3.0, 2, 0.02), "colored": lp.Colored(0.7, 1.5),
+               "white": lp.White(0.7)}[kind]
+    ctrl = DialMPC(model=Quadratic(), sampler=sampler, nu=NU, horizon=H, num_samples=N, batch_size=B, iterations=2,
+                   first_iterations=3, u_min=-1, u_max=1, seed=4, dtype=torch.float64)
+    rng = np.random.default_rng(0)
+    for call, iters in enumerate((3, 2, 2)):  # the first plan after construction runs first_iterations
+        before = ctrl.nominal.numpy().copy()
+        if call == 0:
+            before = rng.uniform(-0.5, 0.5, before.shape)
+            ctrl.nominal.copy_(torch.from_numpy(before))
+        ref = _reference_plan(sampler, before, ctrl.generator.get_state(), iters, 0.7)
+        res = ctrl.plan(torch.zeros(B, 1))
+        np.testing.assert_allclose(res.controls.numpy(), ref, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(res.controls[:, 0].numpy(), np.clip(before[:, 0], -1, 1), rtol=1e-14, atol=1e-15)  # kept
+        # shift: drop the first step, fill zero; with nodes project back onto the splines
+        shifted = np.concatenate([ref[:, 1:], np.zeros((B, 1, NU))], axis=1)
+        if kind == "nodes":
+            shifted = np.einsum("hg,bgd->bhd", sampler.projection(H), shifted)
+        ctrl.shift()
+        np.testing.assert_allclose(ctrl.nominal.numpy(), shifted, rtol=1e-10, atol=1e-12)
+    ctrl.reset()
+    assert ctrl._fresh
+
+
+def test_constructors_and_weights_are_scale_free():
+    m = Quadratic()
+    lpd = LPDialMPC(model=m, nu=NU, horizon=H, num_samples=N, cutoff_hz=3.0, order=3, dt=0.02, seed=0)
+    col = ColoredDialMPC(model=m, nu=NU, horizon=H, num_samples=N, beta=1.0, seed=0)
+    assert isinstance(lpd.sampler, lp.LowPass) and isinstance(col.sampler, lp.Colored)
+    assert float(lpd.temperature) == pytest.approx(0.05) and lpd.include_nominal and lpd.shift_mode == "zero"
+    # std-normalised weights do not change when the costs are scaled and shifted
+    c = torch.tensor([[3.0, 1.0, 2.0, float("inf")] + [5.0] * (N - 4)])
+    d1 = DialMPC(model=m, nu=NU, horizon=H, num_samples=N)
+    _, w1, _ = d1._weights(c)
+    _, w2, _ = d1._weights(10.0 * c - 7.0)
+    torch.testing.assert_close(w1, w2)
+    assert w1[0, 3] == 0 and torch.isclose(w1.sum(), torch.tensor(1.0))

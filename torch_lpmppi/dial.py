@@ -1,0 +1,217 @@
+"""Dial-MPC (Xue et al., 2024): MPPI with a diffusion-style annealing schedule, and its LP and colored variants.
+
+Dial-MPC is :class:`~torch_lpmppi.controller.MPPI` with four settings and one schedule:
+
+* per control step a few "diffusion" iterations ``i = 0 .. I-1`` (the public code: 2, and 10 on
+  the first step, ``first_iterations``);
+* the perturbation of decision variable ``d`` (of ``D``) in iteration ``i`` has the scale
+  ``traj_factor**i * horizon_factor**(D - 1 - d)`` (0.5 and 0.9), and the first decision
+  variable is not perturbed (scale 0): the control applied next is the one the previous plan
+  chose for this step;
+* the weights are ``softmax(-(J - min J) / (std(J) * temperature))``, the costs normalised by
+  their standard deviation over the samples (temperature 0.05);
+* the current nominal is one of the samples (``include_nominal``), and the receding-horizon
+  shift fills zeros.
+
+The schedule is applied as one mixing matrix per iteration (``eps = sigma * M_i z``, see
+:func:`~torch_lpmppi.samplers.draw`), so the sampler, the update and the rollout are the
+controller's own. What "decision variable" means depends on the sampler:
+
+* :class:`NodeSpline` (Dial-MPC): the controls are a quadratic spline through ``num_nodes``
+  nodes (5 nodes, i.e. 4 intervals, over H = 16 in the public code); the nodes are the decision
+  variables and their white noise is scaled before the interpolation (``M_i = S diag(s_i)``).
+  After the shift the nominal is refitted to the nodes and interpolated back (the public code's
+  ``node2u(u2node(.))``: fit the spline through all H controls, read it at the nodes).
+* any other sampler (LP-Dial-MPC with :class:`~torch_lpmppi.samplers.LowPass`, Colored Dial-MPC
+  with :class:`~torch_lpmppi.samplers.Colored`, or :class:`~torch_lpmppi.samplers.White`): the H
+  controls are the decision variables and the sampled noise of step ``h`` is scaled
+  (``M_i = diag(s_i) M``).
+
+Differences from the public code, by design: the nominal is sample 0 of the N samples (the
+public code appends it as sample N + 1); the controller clips the interpolated controls to the
+bounds (the public code clips the nodes); the spline nodes span steps ``0 .. H-1`` of the H
+planned steps (the public code's span H + 1 points).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.interpolate
+import torch
+
+from ._validation import check_int_at_least
+from .controller import MPPI
+from .samplers import Colored, LowPass, Sampler, draw
+
+__all__ = ["NodeSpline", "annealing_scales", "DialMPC", "LPDialMPC", "ColoredDialMPC"]
+
+
+def _spline_matrix(x_from: np.ndarray, x_to: np.ndarray, degree: int) -> np.ndarray:
+    """``(len(x_to), len(x_from))`` matrix of the interpolating spline of ``degree`` through ``x_from``.
+
+    ``scipy.interpolate.make_interp_spline`` with its default knots, which for these inputs is the
+    spline of FITPACK's ``InterpolatedUnivariateSpline(k=degree)`` (the test compares them); the
+    identity as data gives the matrix in one linear solve.
+    """
+    return scipy.interpolate.make_interp_spline(x_from, np.eye(len(x_from)), k=degree, axis=0)(x_to)
+
+
+class NodeSpline(Sampler):
+    """White noise on ``num_nodes`` nodes, interpolated to H steps by a spline of ``degree`` (Dial-MPC).
+
+    Nodes sit evenly over steps ``0 .. H-1``; the interpolation is FITPACK's interpolating spline
+    (that of ``scipy.interpolate.InterpolatedUnivariateSpline(k=degree)``, the spline the public
+    Dial-MPC code uses), written as its ``(H, K)`` matrix. Unlike :class:`~torch_lpmppi.samplers.Spline`
+    it is *not* normalised: node values have std sigma, and steps between nodes less.
+
+    Parameters
+    ----------
+    num_nodes : int
+        Nodes K, ``degree < K <= H``.
+    degree : int
+        Spline degree (1-5; Dial-MPC: 2).
+    """
+
+    def __init__(self, sigma=1.0, num_nodes: int = 5, degree: int = 2, dt: float = 1.0):
+        super().__init__(sigma, dt)
+        self.degree = check_int_at_least("degree", degree, 1)
+        if self.degree > 5:
+            raise ValueError(f"degree must lie in 1..5 (FITPACK), got {degree!r}")
+        self.num_nodes = check_int_at_least("num_nodes", num_nodes, self.degree + 1)
+
+    def node_steps(self, horizon: int) -> np.ndarray:
+        return np.linspace(0.0, horizon - 1.0, self.num_nodes)
+
+    def unit_matrix(self, horizon: int) -> np.ndarray:
+        if self.num_nodes > horizon:
+            raise ValueError(f"num_nodes must be <= horizon={horizon}, got {self.num_nodes}")
+        return _spline_matrix(self.node_steps(horizon), np.arange(horizon, dtype=np.float64), self.degree)
+
+    def projection(self, horizon: int) -> np.ndarray:
+        """``(H, H)`` refit: the spline through all H controls, read at the nodes, interpolated back.
+
+        Not exactly a projection (the H-point spline has other knots), as in the public code.
+        """
+        steps = np.arange(horizon, dtype=np.float64)
+        fit = _spline_matrix(steps, self.node_steps(horizon), self.degree)  # (K, H)
+        return self.unit_matrix(horizon) @ fit
+
+    def _params(self) -> str:
+        return f"{super()._params()}, num_nodes={self.num_nodes}, degree={self.degree}"
+
+
+def annealing_scales(iterations: int, num_variables: int, traj_factor: float = 0.5, horizon_factor: float = 0.9) -> np.ndarray:
+    """``(iterations, D)`` noise scales ``traj_factor**i * horizon_factor**(D - 1 - d)``, column 0 zero."""
+    iterations = check_int_at_least("iterations", iterations, 1)
+    num_variables = check_int_at_least("num_variables", num_variables, 2)
+    for name, v in (("traj_factor", traj_factor), ("horizon_factor", horizon_factor)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+    i = np.arange(iterations, dtype=np.float64)[:, None]
+    d = np.arange(num_variables, dtype=np.float64)[None, :]
+    s = float(traj_factor) ** i * float(horizon_factor) ** (num_variables - 1 - d)
+    s[:, 0] = 0.0
+    return s
+
+
+class DialMPC(MPPI):
+    """Dial-MPC: :class:`MPPI` with the annealing schedule, std-normalised weights and the nominal among the samples.
+
+    Parameters
+    ----------
+    sampler : Sampler
+        Default ``NodeSpline(1.0, num_nodes=5, degree=2)`` (Dial-MPC); ``LowPass(...)`` gives
+        LP-Dial-MPC, ``Colored(...)`` Colored Dial-MPC.
+    iterations : int
+        Diffusion iterations per control step (default 2).
+    first_iterations : int, optional
+        Iterations of the first plan after construction or :meth:`reset` (the public code: 10);
+        default ``iterations``.
+    traj_factor, horizon_factor : float
+        Annealing factors (0.5, 0.9).
+    temperature : float
+        Default 0.05 (in units of the costs' standard deviation).
+    **kwargs
+        Everything else of :class:`MPPI` (``model`` or ``dynamics``/``running_cost``, ``nu``,
+        ``horizon``, ``num_samples``, bounds, seed, ...). ``include_nominal`` defaults to True and
+        ``shift_fill`` to ``"zero"``.
+    """
+
+    def __init__(self, dynamics=None, running_cost=None, *, sampler: Sampler | None = None, iterations: int = 2,
+                 first_iterations: int | None = None, traj_factor: float = 0.5, horizon_factor: float = 0.9,
+                 temperature: float = 0.05, include_nominal: bool = True, shift_fill="zero", **kwargs):
+        sampler = NodeSpline(1.0) if sampler is None else sampler
+        super().__init__(dynamics, running_cost, sampler=sampler, iterations=iterations, temperature=temperature,
+                         include_nominal=include_nominal, shift_fill=shift_fill, **kwargs)
+        first = self.iterations if first_iterations is None else check_int_at_least("first_iterations", first_iterations, 1)
+        self.first_iterations = first
+        self.traj_factor = float(traj_factor)
+        self.horizon_factor = float(horizon_factor)
+        dtype, device = self.nominal.dtype, self.nominal.device
+        h = self.horizon
+        base = self.sampler.unit_matrix(h) if self.mix is not None else np.eye(h)
+        self.on_nodes = isinstance(self.sampler, NodeSpline)
+        d = base.shape[1] if self.on_nodes else h
+        scales = annealing_scales(max(self.iterations, first), d, traj_factor, horizon_factor)
+        mixes = base[None] * scales[:, None, :] if self.on_nodes else scales[:, :, None] * base[None]
+        self.register_buffer("scales", torch.as_tensor(scales, dtype=dtype, device=device))
+        self.register_buffer("mixes", torch.as_tensor(mixes, dtype=dtype, device=device))  # (I, H, K)
+        proj = self.sampler.projection(h) if self.on_nodes else np.eye(h)
+        self.register_buffer("projection", torch.as_tensor(proj, dtype=dtype, device=device))
+        self._round = 0
+        self._fresh = True
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self._fresh = True
+
+    @torch.no_grad()
+    def plan(self, state):
+        """``first_iterations`` (first call after a reset) or ``iterations`` annealed updates; no shift."""
+        saved = self.iterations
+        self.iterations = self.first_iterations if self._fresh else saved
+        self._round = 0
+        try:
+            return super().plan(state)
+        finally:
+            self.iterations = saved
+            self._fresh = False
+
+    def _perturbations(self) -> torch.Tensor:
+        mix = self.mixes[self._round]
+        self._round += 1
+        eps = draw(mix, self.sigma, (self.batch_size, self.num_samples), self.horizon, self.nu, self._get_generator())
+        if self.include_nominal:
+            eps[:, 0] = 0.0
+        return eps
+
+    def _weights(self, costs: torch.Tensor):
+        finite = torch.isfinite(costs)
+        count = finite.sum(dim=1, keepdim=True).clamp_min(1)
+        c = torch.where(finite, costs, torch.zeros_like(costs))
+        mean = c.sum(dim=1, keepdim=True) / count
+        var = (torch.where(finite, costs - mean, torch.zeros_like(costs)) ** 2).sum(dim=1, keepdim=True) / count
+        std = var.sqrt().clamp_min(torch.finfo(costs.dtype).tiny ** 0.5)
+        _, weights, valid = super()._weights(costs / std)
+        return torch.where(finite, costs, torch.full_like(costs, float("inf"))), weights, valid
+
+    def shift(self) -> None:
+        """Shift with zero fill (default); with nodes, refit the nominal to the nodes (:meth:`NodeSpline.projection`)."""
+        super().shift()
+        if self.on_nodes:
+            self.nominal.copy_(torch.einsum("hg,bgd->bhd", self.projection, self.nominal))
+
+    def extra_repr(self) -> str:
+        return (f"{super().extra_repr()}, first_iterations={self.first_iterations}, traj_factor={self.traj_factor:g}, "
+                f"horizon_factor={self.horizon_factor:g}")
+
+
+def LPDialMPC(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float,
+              init: str = "stationary", **kwargs) -> DialMPC:
+    """LP-Dial-MPC: :class:`DialMPC` on full-resolution controls with ``LowPass(sigma, cutoff_hz, order, dt, init)`` noise."""
+    return DialMPC(dynamics, running_cost, sampler=LowPass(sigma, cutoff_hz, order, dt, init=init), **kwargs)
+
+
+def ColoredDialMPC(dynamics=None, running_cost=None, *, sigma=1.0, beta: float = 1.0, dt: float = 1.0, **kwargs) -> DialMPC:
+    """Colored Dial-MPC: :class:`DialMPC` on full-resolution controls with ``Colored(sigma, beta)`` noise."""
+    return DialMPC(dynamics, running_cost, sampler=Colored(sigma, beta, dt=dt), **kwargs)
