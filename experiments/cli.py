@@ -40,7 +40,8 @@ def parser() -> argparse.ArgumentParser:
                     "Several machines can work on one study by running the same command with the same --storage.",
     )
     run.add_argument("study", choices=list(STUDIES), help="gym: tune + H x N grid; smoothness: MSSD/MSGFD at one cell; "
-                                                         "overhead: planning time relative to MPPI")
+                                                         "overhead: planning time relative to MPPI; quadruped: "
+                                                         "Dial-MPC / LP-Dial-MPC on a Go2 and an Aliengo")
     run.add_argument("--preset", default="smoke", choices=["smoke", "paper"],
                      help="smoke: CI-sized; paper: the paper's budget (default: smoke)")
     run.add_argument("--env", nargs="+", metavar="ENV", help="env ids replacing the preset's (e.g. Ant-v5 Pendulum-torch)")

@@ -5,7 +5,9 @@
   and ``<name>.md``;
 - ``smoothness``: MSSD and MSGFD per method (mean +- std over episodes), ``<name>.md``, and the
   applied controls of one episode per method, ``<name>_controls.png``;
-- ``overhead``: median planning time per method and relative to MPPI, ``<name>.md``.
+- ``overhead``: median planning time per method and relative to MPPI, ``<name>.md``;
+- ``quadruped``: reward box plot, table vs Dial-MPC with MSSD/MSGFD, gait picture
+  (:mod:`experiments.report_quadruped`).
 """
 
 from __future__ import annotations
@@ -218,6 +220,10 @@ def render_report(results_dir: str, out: str | None = None) -> list[str]:
             files += _gym(df, name, out) if study == "gym" else _smoothness(df, name, out, d)
         elif study == "overhead":
             files += _overhead(pd.read_csv(os.path.join(d, "overhead_summary.csv")), name, out)
+        elif study == "quadruped":
+            from experiments.report_quadruped import render_quadruped
+
+            files += render_quadruped(d, name, out)
         else:
             raise ValueError(f"{d}: unknown study {study!r}")
     with open(os.path.join(out, "README.md"), "w") as f:

@@ -11,7 +11,8 @@ from experiments.engine import default_storage_url, open_storage, run_plan
 
 __all__ = ["make_config", "run_study"]
 
-FACTORIES = {"gym": "experiments.studies.gym:build_plan", "smoothness": "experiments.studies.smoothness:build_plan"}
+FACTORIES = {"gym": "experiments.studies.gym:build_plan", "smoothness": "experiments.studies.smoothness:build_plan",
+             "quadruped": "experiments.studies.quadruped:build_plan"}
 
 
 def make_config(study: str, preset: str = "smoke", envs: Sequence[str] | None = None,
@@ -90,7 +91,10 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
         return out, summary
     run_plan(FACTORIES[study], {"config": cfg.to_dict()}, url, workers=workers, heartbeat_interval=cfg.heartbeat_interval,
              grace_period=cfg.grace_period, progress=progress, fail_running=fail_running)
-    from experiments.studies.gym import collect
+    if study == "quadruped":
+        from experiments.studies.quadruped import collect
+    else:
+        from experiments.studies.gym import collect
 
     table = collect(cfg, open_storage(url, cfg.heartbeat_interval, cfg.grace_period), out)
     return out, table
