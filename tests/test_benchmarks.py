@@ -31,3 +31,20 @@ def test_mujoco_rollout_script_costs_agree_with_the_env_step_loop(capsys):
     assert row["env"] == "Hopper-v5" and row["J_rel_err"] < 1e-6
     assert min(row["controller_ms"], row["bare_ms"], row["loop_ms"]) > 0
     assert "Hopper-v5" in capsys.readouterr().out
+
+
+def test_quadruped_planner_script_times_planner_and_bare_rollout(capsys):
+    pytest.importorskip("mujoco")
+    from torch_lpmppi.models import quadruped
+
+    try:
+        quadruped.robot_model_dir()
+    except ImportError as exc:  # pragma: no cover - setup installs the wheel
+        pytest.skip(str(exc))
+    from benchmarks import quadruped_planner
+
+    rows = quadruped_planner.main(["--num-samples", "4", "--horizon", "6", "--reps", "1", "--warmup", "1", "--threads", "1"])
+    assert [r["method"] for r in rows] == ["Dial-MPC", "LP-Dial-MPC"]
+    for r in rows:
+        assert r["planner_ms"] > 0 and r["bare_ms"] > 0 and r["ratio"] == pytest.approx(r["planner_ms"] / r["bare_ms"])
+    assert "LP-Dial-MPC" in capsys.readouterr().out
