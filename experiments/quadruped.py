@@ -7,7 +7,8 @@ exact). Episodes run their full length as in the public Dial-MPC loop, which nev
 termination; the steps on which the env flags one are counted (``terminated_steps``) and the
 first is reported (``first_termination``).
 
-``python -m experiments.quadruped --robot go2 --method LP-Dial-MPC --steps 100`` runs one episode.
+``python -m experiments.quadruped --robot go2 --method LP-Dial-MPC --steps 100 [--frames strip.png]``
+runs one episode (and renders it: ``MUJOCO_GL=egl`` gives an offscreen context with Mesa here).
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ import torch
 import torch_lpmppi as lp
 from torch_lpmppi.models.quadruped import QuadrupedEnv, QuadrupedModel, get_task
 
-__all__ = ["METHODS", "SEARCH_SPACES", "DEFAULTS", "QuadEpisode", "build_planner", "run_episode", "main"]
+__all__ = ["METHODS", "SEARCH_SPACES", "DEFAULTS", "QuadEpisode", "build_planner", "run_episode", "render_frames",
+           "save_strip", "main"]
 
 METHODS = ("Dial-MPC", "Colored Dial-MPC", "LP-Dial-MPC")
 #: Optuna search spaces ``{name: (kind, low, high, log)}`` of the tuned methods.
@@ -140,6 +142,55 @@ def run_episode(env: QuadrupedEnv, controller: lp.DialMPC, steps: int, seed: int
     return QuadEpisode(first_termination=first, terminated_steps=count, **arr)
 
 
+def render_frames(task, actions: np.ndarray, every: int = 10, size=(240, 320)) -> list[np.ndarray]:
+    """Replay ``actions (T, 12)`` in a fresh env (the physics is deterministic) and render every
+    ``every``-th step from the side, the camera following the base. Needs an OpenGL context:
+    ``MUJOCO_GL=egl`` works with Debian's Mesa (software) here."""
+    import mujoco
+
+    env = QuadrupedEnv(task)
+    env.reset()
+    renderer = mujoco.Renderer(env.model, *size)
+    cam = mujoco.MjvCamera()
+    cam.distance, cam.azimuth, cam.elevation = 1.2, 90.0, -12.0
+    frames = []
+    try:
+        for k, a in enumerate(actions):
+            env.step(a)
+            if k % every == every - 1:
+                cam.lookat[:] = (env.data.qpos[0], env.data.qpos[1], 0.2)
+                renderer.update_scene(env.data, camera=cam)
+                frames.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    return frames
+
+
+def save_strip(frames: list[np.ndarray], path: str, dt_frame: float, title: str = "") -> None:
+    """A row of frames as one PNG (and, for a ``.gif`` path, an animation instead)."""
+    if path.endswith(".gif"):
+        from PIL import Image
+
+        imgs = [Image.fromarray(f) for f in frames]
+        imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=int(1000 * dt_frame), loop=0)
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(frames), figsize=(1.6 * len(frames), 1.5), squeeze=False)
+    for i, (ax, f) in enumerate(zip(axes[0], frames)):
+        ax.imshow(f)
+        ax.set_axis_off()
+        ax.set_title(f"{(i + 1) * dt_frame:.1f} s", fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m experiments.quadruped", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -151,6 +202,8 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=2, help="MuJoCo rollout threads")
     p.add_argument("--set", dest="params", action="append", default=[], metavar="NAME=VALUE",
                    help="planner parameter, e.g. --set cutoff_hz=4 --set order=3")
+    p.add_argument("--frames", metavar="PATH", help="also render the episode: a frame strip (.png) or an animation (.gif)")
+    p.add_argument("--frame-every", type=int, default=10, help="steps between frames (default 10 = 0.2 s)")
     args = p.parse_args(argv)
     params = {}
     for item in args.params:
@@ -163,6 +216,11 @@ def main(argv=None) -> int:
     print(f"{args.robot} {args.method} {params}: mean reward {ep.mean_reward:.4f}, distance {ep.base[-1, 0]:.2f} m, "
           f"first termination {ep.first_termination}, MSSD {ep.mssd:.4f}, {np.mean(ep.plan_ms):.0f} ms/step")
     model.close()
+    if args.frames:
+        frames = render_frames(task, ep.actions, args.frame_every)
+        save_strip(frames, args.frames, args.frame_every * task.dt,
+                   f"{args.robot}, {args.method} {params or ''}: mean reward {ep.mean_reward:.3f}")
+        print(f"frames: {args.frames}")
     return 0
 
 

@@ -143,3 +143,17 @@ def test_model_equals_env_on_planned_sequences(task):
     U = np.stack(plans)[None]
     _check(model, task, env, warm_action, U)
     model.close()
+
+
+def test_frames_replay_the_episode_offscreen(tmp_path):
+    """Rendering (EGL, software Mesa here) in a subprocess; skipped where no OpenGL context exists."""
+    import os
+
+    code = ("import numpy as np; from experiments.quadruped import render_frames, save_strip; "
+            "f = render_frames('go2', np.zeros((4, 12)), every=2, size=(48, 64)); assert len(f) == 2 and f[0].shape == (48, 64, 3); "
+            "assert f[0].std() > 0; save_strip(f, %r, 0.04); print('ok')" % str(tmp_path / "s.png"))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, "MUJOCO_GL": "egl"})
+    if out.returncode != 0 and ("gl" in out.stderr.lower() or "egl" in out.stderr.lower()):
+        pytest.skip(f"no offscreen OpenGL here: {out.stderr.strip().splitlines()[-1]}")
+    assert out.stdout.strip() == "ok", out.stderr
+    assert (tmp_path / "s.png").stat().st_size > 0
