@@ -66,14 +66,15 @@ def main(argv=None) -> list[dict]:
     args = p.parse_args(argv)
     torch.set_num_threads(1)
 
-    from experiments.quadruped import build_planner
+    from experiments.methods import build_controller
     from torch_lpmppi.models.quadruped import QuadrupedEnv, QuadrupedModel
 
     model = QuadrupedModel(args.robot, num_threads=args.threads)
     rec = _Recorder(model)
     env = QuadrupedEnv(args.robot)
-    ctrls = {m: build_planner(m, {}, rec, horizon=args.horizon, num_samples=args.num_samples, iterations=args.iterations,
-                              first_iterations=args.iterations, seed=0) for m in args.methods}
+    ctrls = {m: build_controller(m, {}, model=rec, nu=12, horizon=args.horizon, num_samples=args.num_samples, dt=model.dt,
+                                 u_min=-1.0, u_max=1.0, seed=0, iterations=args.iterations,
+                                 first_iterations=args.iterations) for m in args.methods}
     rows_h = args.horizon * model.task.substeps
     outputs = (np.empty((args.num_samples, rows_h, model.nstate)), np.empty((args.num_samples, rows_h, model.mj_model.nsensordata)))
     times = {m: {"planner": [], "bare": []} for m in args.methods}
