@@ -322,12 +322,14 @@ class QuadrupedStudy(Study):
               f"({0.02 * cfg['episode_steps']:g} s) per episode, {cfg['eval_seeds']} seeds per variant. "
               "Reward: mean per step over the episode (higher is better; +- the standard error over seeds). "
               "Change: relative to Dial-MPC's mean reward, ``100 (R - R_Dial) / |R_Dial|``. MSSD/MSGFD of the "
-              "applied actions (in [-1, 1], dt = 1). Falls: episodes in which the env flagged a termination "
-              "(the episode ran on, as in the public code). Distance: base x after the episode [m].\n"]
+              "applied actions (in [-1, 1], dt = 1). Flagged steps: mean number of steps the env flagged as "
+              "terminal (upside down, a joint outside its target range, torso too low; the episode runs on, as "
+              "in the public code); first flag: the median step of the first one. Distance: base x after the "
+              "episode [m].\n"]
         for robot in dict.fromkeys(df.robot):
             md.append(f"\n## {ROBOT_TITLES.get(robot, robot)}\n\n")
-            md.append(markdown_table(["variant", "reward", "change vs Dial-MPC", "MSSD", "MSGFD", "falls",
-                                      "distance [m]", "episodes"], summary_rows(df, robot)))
+            md.append(markdown_table(["variant", "reward", "change vs Dial-MPC", "MSSD", "MSGFD", "flagged steps",
+                                      "first flag", "distance [m]", "episodes"], summary_rows(df, robot)))
         tuning = os.path.join(results_dir, "tuning.csv")
         if os.path.exists(tuning) and os.path.getsize(tuning) > 1:
             t = pd.read_csv(tuning)
@@ -351,7 +353,8 @@ def _order(df):
 
 
 def summary_rows(df, robot: str) -> list[list]:
-    """Per variant: mean reward +- s.e.m., change vs Dial-MPC in %, MSSD, MSGFD, falls, distance, episodes."""
+    """Per variant: mean reward +- s.e.m., change vs Dial-MPC in %, MSSD, MSGFD, flagged steps, first flag,
+    distance, episodes."""
     d = df[df.robot == robot]
     base = d[d.variant == "Dial-MPC"].mean_reward.mean() if "Dial-MPC" in set(d.variant) else float("nan")
     rows = []
@@ -359,9 +362,10 @@ def summary_rows(df, robot: str) -> list[list]:
         g = d[d.variant == v]
         sem = g.mean_reward.std(ddof=1) / np.sqrt(len(g)) if len(g) > 1 else float("nan")
         change = 100.0 * (g.mean_reward.mean() - base) / abs(base) if np.isfinite(base) else float("nan")
-        falls = int(g.first_termination.notna().sum())
+        first = g.first_termination.dropna()
         rows.append([v, f"{g.mean_reward.mean():.4f} +- {sem:.4f}", f"{change:+.1f} %", f"{g.mssd.mean():.4g}",
-                     f"{g.msgfd.mean():.4g}", f"{falls}/{len(g)}", f"{g.distance.mean():.2f}", len(g)])
+                     f"{g.msgfd.mean():.4g}", f"{g.terminated_steps.mean():.0f}",
+                     f"{first.median():.0f}" if len(first) else "-", f"{g.distance.mean():.2f}", len(g)])
     return rows
 
 
