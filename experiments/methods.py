@@ -301,6 +301,7 @@ for _m in (
                 ParamSpec("order", "int", 1, 10, default=2, tuned=False), _DIAL_TEMPERATURE)),
 ):
     METHODS[_m.name] = _m
+del _m
 #: Dial-MPC and its variants (the quadruped study; :class:`torch_lpmppi.DialMPC`).
 DIAL_METHOD_NAMES: tuple[str, ...] = ("Dial-MPC", "Colored Dial-MPC", "LP-Dial-MPC")
 
