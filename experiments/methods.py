@@ -24,7 +24,7 @@ from typing import Any, Callable, Mapping
 
 import torch_lpmppi as lp
 
-__all__ = ["ParamSpec", "MethodSpec", "Context", "METHODS", "METHOD_NAMES", "build_controller", "get_method",
+__all__ = ["ParamSpec", "MethodSpec", "Context", "METHODS", "METHOD_NAMES", "DIAL_METHOD_NAMES", "build_controller", "get_method",
            "resolve_params", "search_space", "adapt_params", "unflatten_params", "normalize_range"]
 
 
@@ -269,7 +269,41 @@ METHODS: dict[str, MethodSpec] = {
         ),
     )
 }
+#: The MPPI family of the gym, smoothness and overhead studies.
 METHOD_NAMES: tuple[str, ...] = tuple(METHODS)
+
+
+def _dial(dynamics=None, running_cost=None, *, sigma, num_nodes, dt, **kw):
+    return lp.DialMPC(dynamics, running_cost, sampler=lp.NodeSpline(sigma, num_nodes=num_nodes, degree=2, dt=dt), **kw)
+
+
+def _lp_dial(dynamics=None, running_cost=None, *, sigma, cutoff_hz, order, dt, **kw):
+    return lp.DialMPC(dynamics, running_cost, sampler=lp.LowPass(sigma, cutoff_hz, order, dt), **kw)
+
+
+def _colored_dial(dynamics=None, running_cost=None, *, sigma, beta, dt, **kw):
+    return lp.DialMPC(dynamics, running_cost, sampler=lp.Colored(sigma, beta, dt=dt), **kw)
+
+
+# Dial-MPC's noise is in action units of [-1, 1] (the public code's scale 1); temperature in units
+# of the costs' standard deviation (0.05, the paper's). The annealing (iterations, factors) is
+# passed by the study as controller keywords.
+_DIAL_SIGMA = ParamSpec("sigma", "float", 0.1, 3.0, log=True, default=1.0, valid=(1e-6, 1e6))
+_DIAL_TEMPERATURE = ParamSpec("temperature", "float", 1e-3, 10.0, log=True, default=0.05, tuned=False)
+for _m in (
+    MethodSpec("Dial-MPC", _dial,
+               (_DIAL_SIGMA, ParamSpec("num_nodes", "int", 3, 9, default=5, cap="horizon_minus_1"), _DIAL_TEMPERATURE)),
+    MethodSpec("Colored Dial-MPC", _colored_dial,
+               (_DIAL_SIGMA, ParamSpec("beta", "float", 0.0, 4.0, default=1.0), _DIAL_TEMPERATURE)),
+    MethodSpec("LP-Dial-MPC", _lp_dial,
+               (ParamSpec("sigma", "float", 0.1, 3.0, log=True, default=1.0, tuned=False, valid=(1e-6, 1e6)),
+                ParamSpec("cutoff_hz", "float", 0.1, 10.0, log=True, default=3.0, cap="cutoff_max", tuned=False),
+                ParamSpec("order", "int", 1, 10, default=2, tuned=False), _DIAL_TEMPERATURE)),
+):
+    METHODS[_m.name] = _m
+del _m
+#: Dial-MPC and its variants (the quadruped study; :class:`torch_lpmppi.DialMPC`).
+DIAL_METHOD_NAMES: tuple[str, ...] = ("Dial-MPC", "Colored Dial-MPC", "LP-Dial-MPC")
 
 
 def get_method(method: str) -> MethodSpec:
