@@ -13,9 +13,9 @@ Dial-MPC is :class:`~torch_lpmppi.controller.MPPI` with four settings and one sc
 * the current nominal is one of the samples (``include_nominal``), and the receding-horizon
   shift fills zeros.
 
-The schedule is applied as one mixing matrix per iteration (``eps = sigma * M_i z``, see
-:func:`~torch_lpmppi.samplers.draw`), so the sampler, the update and the rollout are the
-controller's own. What "decision variable" means depends on the sampler:
+The schedule is applied as one mixing matrix per iteration (``eps = sigma * M_i z``; the
+per-dimension scale, mean and covariance are the bound sampler's, ``ctrl.noise``), so the
+sampler, the update and the rollout are the controller's own. What "decision variable" means depends on the sampler:
 
 * :class:`NodeSpline` (Dial-MPC): the controls are a quadratic spline through ``num_nodes``
   nodes (5 nodes, i.e. 4 intervals, over H = 16 in the public code); the nodes are the decision
@@ -41,7 +41,7 @@ import torch
 
 from ._validation import check_int_at_least
 from .controller import MPPI
-from .samplers import Colored, LowPass, Sampler, draw
+from .samplers import Colored, LowPass, Sampler
 
 __all__ = ["NodeSpline", "annealing_scales", "DialMPC", "LPDialMPC", "ColoredDialMPC"]
 
@@ -96,6 +96,9 @@ class NodeSpline(Sampler):
         fit = _spline_matrix(steps, self.node_steps(horizon), self.degree)  # (K, H)
         return self.unit_matrix(horizon) @ fit
 
+    def config(self) -> dict:
+        return {**super().config(), "num_nodes": self.num_nodes, "degree": self.degree}
+
     def _params(self) -> str:
         return f"{super()._params()}, num_nodes={self.num_nodes}, degree={self.degree}"
 
@@ -149,7 +152,7 @@ class DialMPC(MPPI):
         self.horizon_factor = float(horizon_factor)
         dtype, device = self.nominal.dtype, self.nominal.device
         h = self.horizon
-        base = self.sampler.unit_matrix(h) if self.mix is not None else np.eye(h)
+        base = np.eye(h) if self.sampler.is_identity else self.sampler.unit_matrix(h)
         self.on_nodes = isinstance(self.sampler, NodeSpline)
         d = base.shape[1] if self.on_nodes else h
         scales = annealing_scales(max(self.iterations, first), d, traj_factor, horizon_factor)
@@ -178,9 +181,13 @@ class DialMPC(MPPI):
             self._fresh = False
 
     def _perturbations(self) -> torch.Tensor:
-        mix = self.mixes[self._round]
+        mix = self.mixes[self._round]  # (H, K): this iteration's annealed unit mixing matrix
         self._round += 1
-        eps = draw(mix, self.sigma, (self.batch_size, self.num_samples), self.horizon, self.nu, self._get_generator())
+        k = mix.shape[-1]
+        shape = (self.batch_size, self.num_samples, self.nu)
+        z = torch.randn((k, *shape), generator=self._get_generator(), dtype=mix.dtype, device=mix.device)
+        x = (mix @ z.reshape(k, -1)).reshape(self.horizon, *shape)  # time-major, as BoundSampler.sample
+        eps = self.noise._across_dims(x).movedim(0, -2)  # (B, N, H, nu): scale, covariance, mean
         if self.include_nominal:
             eps[:, 0] = 0.0
         return eps
