@@ -93,3 +93,19 @@ def test_overhead_script_refuses_what_it_cannot_measure():
             overhead.main(["--device", "cuda", "--cases", "8x6"])
     with pytest.raises(SystemExit, match="one thread"):
         overhead.main(["--clock", "cpu", "--threads", "2", "--cases", "8x6"])
+
+def test_quadruped_planner_script_times_planner_and_bare_rollout(capsys):
+    pytest.importorskip("mujoco")
+    from torch_lpmppi.models import quadruped
+
+    try:
+        quadruped.robot_model_dir()
+    except ImportError as exc:  # pragma: no cover - setup installs the wheel
+        pytest.skip(str(exc))
+    from benchmarks import quadruped_planner
+
+    rows = quadruped_planner.main(["--num-samples", "4", "--horizon", "6", "--reps", "1", "--warmup", "1", "--threads", "1"])
+    assert [r["method"] for r in rows] == ["Dial-MPC", "LP-Dial-MPC"]
+    for r in rows:
+        assert r["planner_ms"] > 0 and r["bare_ms"] > 0 and r["ratio"] == pytest.approx(r["planner_ms"] / r["bare_ms"])
+    assert "LP-Dial-MPC" in capsys.readouterr().out

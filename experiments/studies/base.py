@@ -163,8 +163,9 @@ def check_search_space(overrides: Mapping[str, Mapping[str, Sequence]], methods:
 
 
 def controller_for(task, method: str, params: Mapping[str, Any], horizon: int, num_samples: int, seed: int,
-                   batch_size: int = 1):
-    """``build_controller`` of ``method`` on ``task``'s model and control box."""
+                   batch_size: int = 1, **extra):
+    """``build_controller`` of ``method`` on ``task``'s model and control box (``extra``: further
+    controller keywords, e.g. Dial-MPC's ``iterations``)."""
     return build_controller(method, params, nu=task.nu, horizon=horizon, num_samples=num_samples, dt=task.dt,
                             u_min=task.u_min, u_max=task.u_max, batch_size=batch_size, seed=seed,
-                            **task.controller_kwargs())
+                            **task.controller_kwargs(), **extra)
