@@ -202,9 +202,9 @@ class DialMPC(MPPI):
         _, weights, valid = super()._weights(costs / std)
         return torch.where(finite, costs, torch.full_like(costs, float("inf"))), weights, valid
 
-    def shift(self) -> None:
+    def shift(self, steps: int = 1) -> None:
         """Shift with zero fill (default); with nodes, refit the nominal to the nodes (:meth:`NodeSpline.projection`)."""
-        super().shift()
+        super().shift(steps)
         if self.on_nodes:
             self.nominal.copy_(torch.einsum("hg,bgd->bhd", self.projection, self.nominal))
 
