@@ -167,6 +167,46 @@ def storage_url(url: str) -> str:
     return parsed.render_as_string(hide_password=False)
 
 
+def fail_stale_trials(study) -> None:
+    """Fail the RUNNING trials of ``study`` whose worker died.
+
+    ``optuna.storages.fail_stale_trials`` fails those whose heartbeat is older than the grace
+    period, but skips a trial that never recorded one: a worker killed between creating the
+    trial (``ask``, or claiming a WAITING grid key) and its first heartbeat would leave it
+    RUNNING for good, and every other worker waiting for it. Such a trial is failed here once it
+    started longer than the grace period ago (by this machine's clock).
+    """
+    import datetime
+
+    import optuna
+    from optuna.exceptions import UpdateFinishedTrialError
+    from optuna.trial import TrialState
+
+    optuna.storages.fail_stale_trials(study)
+    storage = getattr(study._storage, "_backend", study._storage)  # optuna wraps RDB storages in a cache
+    if not isinstance(storage, optuna.storages.RDBStorage) or storage.heartbeat_interval is None:
+        return
+    from optuna.storages._rdb import models
+    from sqlalchemy.orm import selectinload
+
+    grace = storage.grace_period or 2 * storage.heartbeat_interval
+    cutoff = datetime.datetime.now() - datetime.timedelta(seconds=grace)
+    session = storage.scoped_session()
+    try:
+        orphans = [t.trial_id for t in session.query(models.TrialModel)
+                   .options(selectinload(models.TrialModel.heartbeats))
+                   .filter(models.TrialModel.state == TrialState.RUNNING,
+                           models.TrialModel.study_id == study._study_id).all()
+                   if not t.heartbeats and t.datetime_start is not None and t.datetime_start < cutoff]
+    finally:
+        session.close()
+    for trial_id in orphans:
+        try:
+            storage.set_trial_state_values(trial_id, state=TrialState.FAIL)
+        except UpdateFinishedTrialError:
+            pass  # finished (or failed by another worker) meanwhile
+
+
 def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120):
     """An ``optuna.storages.RDBStorage`` with heartbeats (so killed workers' trials can be failed).
 
@@ -293,7 +333,7 @@ def prepare(plan: Plan, storage, fail_running: bool = False) -> None:
         for task in [*plan.tune, *plan.grid]:
             st = optuna.create_study(study_name=task.study_name, storage=storage, direction="maximize",
                                      load_if_exists=True)
-            optuna.storages.fail_stale_trials(st)
+            fail_stale_trials(st)
             if fail_running:
                 for t in st.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
                     try:
@@ -564,7 +604,7 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
             else:  # others are running the last trials; fail them if their worker died
                 time.sleep(poll)
                 for task in plan.tune:
-                    optuna.storages.fail_stale_trials(load_study(storage, task.study_name))
+                    fail_stale_trials(load_study(storage, task.study_name))
 
     # -- grid ----------------------------------------------------------------------------------
     # All grid tasks at once: a worker takes the first claimable key of the first unfinished
@@ -608,7 +648,7 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
             if not progressed:
                 time.sleep(poll)
                 for name in set(studies) - finished:
-                    optuna.storages.fail_stale_trials(studies[name])
+                    fail_stale_trials(studies[name])
 
 
 def build_plan(factory: str, args: Mapping[str, Any]) -> Plan:

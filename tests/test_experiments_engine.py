@@ -188,3 +188,30 @@ def test_search_spaces_are_optuna_distributions_asked_as_fixed(tmp_path):
         assert 1e-3 <= t.params["x"] <= 1.0 and t.params["n"] in (2, 4, 6) and t.params["kind"] in ("a", "b")
         assert t.user_attrs["result"] == t.params  # the objective got exactly the drawn values
         assert t.value == pytest.approx(t.params["n"] + (t.params["kind"] == "b") - t.params["x"])
+
+
+def test_trial_that_never_recorded_a_heartbeat_is_failed_after_the_grace_period(tmp_path):
+    """Regression: a worker killed between creating a trial and its first heartbeat left it RUNNING
+    for good (optuna's fail_stale_trials skips trials without a heartbeat), and every other worker
+    waited for it forever (seen in the two-machine PostgreSQL test on a loaded machine)."""
+    import time
+
+    import optuna
+    from optuna.trial import TrialState
+
+    from experiments.engine import fail_stale_trials, open_storage
+
+    storage = open_storage(f"sqlite:///{tmp_path / 'o.db'}", heartbeat_interval=1, grace_period=2)
+    study = optuna.create_study(study_name="s", storage=storage)
+    orphan = study.ask()  # RUNNING, no heartbeat: its worker "died" right here
+    alive = study.ask()
+    time.sleep(2.5)
+    storage.record_heartbeat(alive._trial_id)  # this one's worker is alive
+    optuna.storages.fail_stale_trials(study)
+    assert storage.get_trial(orphan._trial_id).state == TrialState.RUNNING  # optuna alone: stuck
+    fail_stale_trials(study)
+    assert storage.get_trial(orphan._trial_id).state == TrialState.FAIL
+    assert storage.get_trial(alive._trial_id).state == TrialState.RUNNING
+    young = study.ask()  # started just now: within the grace period, left alone
+    fail_stale_trials(study)
+    assert storage.get_trial(young._trial_id).state == TrialState.RUNNING

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import torch_lpmppi as lp
-from experiments.methods import (METHOD_NAMES, METHODS, Context, adapt_params, build_controller, resolve_params,
+from experiments.methods import (METHOD_NAMES, METHODS, STUDY_SHIFT_FILL, Context, adapt_params, build_controller, resolve_params,
                                  search_space, unflatten_params)
 
 PEND = lp.models.Pendulum()
@@ -52,8 +52,10 @@ def test_build_controller_matches_core_constructor(method, params, sampler_type,
         assert getattr(ctrl.sampler, k) == v
     if method == "SMPPI":
         assert isinstance(ctrl, lp.SMPPI) and ctrl.smoothness_weight == 0.3 and ctrl.dt == PEND.dt
-    # Same plan as the core's own named constructor with the same seed.
-    common = dict(nu=1, horizon=12, num_samples=16, u_min=-2.0, u_max=2.0, seed=3, temperature=0.05)
+    # Same plan as the core's own named constructor with the same seed (and the studies' shift_fill).
+    assert ctrl.shift_mode == STUDY_SHIFT_FILL
+    common = dict(nu=1, horizon=12, num_samples=16, u_min=-2.0, u_max=2.0, seed=3, temperature=0.05,
+                  shift_fill=STUDY_SHIFT_FILL)
     ref = {
         "MPPI": lambda: lp.MPPI(PEND.dynamics, PEND.cost, sampler=lp.White(0.7), **common),
         "LP-MPPI": lambda: lp.LPMPPI(PEND.dynamics, PEND.cost, sigma=0.7, cutoff_hz=2.5, order=3, dt=PEND.dt, **common),

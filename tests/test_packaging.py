@@ -46,12 +46,29 @@ def test_console_scripts_name_the_launcher_commands():
         assert module == "torch_lpmppi_lab" and callable(getattr(torch_lpmppi_lab, func)), name
 
 
+def _clean_source(dest: pathlib.Path) -> pathlib.Path:
+    """The checkout's tracked files (as a fresh clone has them) copied to ``dest``: a local
+    ``build/`` or ``*.egg-info/SOURCES.txt`` left by an older install would otherwise leak old
+    files into the wheel. Outside a git checkout: the tree itself."""
+    import shutil
+
+    ls = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True)
+    if ls.returncode != 0:
+        return ROOT
+    for rel in filter(None, ls.stdout.decode().split("\0")):
+        src = ROOT / rel
+        if src.is_file():
+            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / rel)
+    return dest
+
+
 def test_wheel_holds_the_library_and_the_launcher_only_and_its_commands_run(tmp_path):
     """``pip install .`` into a fresh venv: no top-level ``experiments``/``spectral``, no policy zips,
     and the console commands run outside the checkout."""
     pip = [sys.executable, "-m", "pip"]
-    build = subprocess.run([*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path), str(ROOT)],
-                           capture_output=True, text=True, timeout=300)
+    build = subprocess.run([*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path),
+                            str(_clean_source(tmp_path / "src"))], capture_output=True, text=True, timeout=300)
     assert build.returncode == 0, build.stderr
     wheel = next(tmp_path.glob("torch_lpmppi-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
