@@ -67,6 +67,9 @@ def parser() -> argparse.ArgumentParser:
         r.add_argument("--fail-running", action="store_true",
                        help="on resume, fail the RUNNING trials of a killed run at once instead of after the heartbeat "
                             "grace period (only when no other worker uses the storage)")
+        r.add_argument("--time-budget", type=float, default=None, metavar="SECONDS",
+                       help="start no trial after this many seconds (those running finish); an unfinished study "
+                            "then exits with status 3 and the same command continues it")
         r.add_argument("--no-progress", action="store_true", help="no progress bars")
         add_config_arguments(r, study.Config, skip=("envs", "methods"),
                              title=f"{study.Config.__name__} fields (replace the preset's values)")
@@ -95,7 +98,8 @@ def _list() -> None:
 
 
 def main(argv=None) -> int:
-    """Entry point; returns the exit status (2 for a bad config, nothing written then)."""
+    """Entry point; returns the exit status (2 for a bad config, nothing written then; 3 when
+    ``--time-budget`` stopped an unfinished study)."""
     args = parser().parse_args(argv)
     if args.command == "list":
         _list()
@@ -107,6 +111,7 @@ def main(argv=None) -> int:
             print(path)
         return 0
 
+    from experiments.engine import TimeBudgetReached
     from experiments.runner import make_config, run_study
     from experiments.studies import get_study
 
@@ -118,9 +123,13 @@ def main(argv=None) -> int:
         print(f"{args.study} ({args.preset}): budget {json.dumps(cfg.budget())}", file=sys.stderr)
         out, table = run_study(args.study, args.preset, envs=envs, methods=methods, overrides=overrides,
                                storage=args.storage, workers=args.workers, out=args.out,
-                               progress=not args.no_progress, fail_running=args.fail_running)
+                               progress=not args.no_progress, fail_running=args.fail_running,
+                               time_budget=args.time_budget)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except TimeBudgetReached as err:
+        print(f"unfinished: {err}", file=sys.stderr)
+        return 3
     print(f"results in {out} ({len(table)} rows); render with: python -m experiments report {out}")
     return 0

@@ -17,7 +17,10 @@ URL), run the same plan:
   completes once; COMPLETE keys are never redone;
 - a killed worker leaves RUNNING trials whose heartbeat stops; after ``grace_period`` seconds any
   worker fails them (``optuna.storages.fail_stale_trials``) and the work is redone (a new tuning
-  trial; the grid key is enqueued again). Finished trials are never lost.
+  trial; the grid key is enqueued again). Finished trials are never lost;
+- a time budget (``run_plan(time_budget=...)``) stops every worker before its next trial once the
+  budget is spent (the trials in flight finish and are stored) and raises
+  :class:`TimeBudgetReached`; the same call later continues where it stopped.
 
 Plans are built in every worker process from ``(factory, args)`` where ``factory`` is an
 importable ``"module:function"`` returning a :class:`Plan`. The engine knows nothing about
@@ -40,7 +43,8 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 __all__ = ["TuneTask", "GridTask", "Plan", "open_storage", "run_plan", "run_worker", "prepare",
-           "key_string", "best_trial", "grid_trials", "complete_trials", "load_study", "default_storage_url"]
+           "key_string", "best_trial", "grid_trials", "complete_trials", "load_study", "default_storage_url",
+           "TimeBudgetReached"]
 
 
 def key_string(key: Mapping[str, Any]) -> str:
@@ -287,6 +291,19 @@ class _Orphaned(Exception):
     pass
 
 
+class TimeBudgetReached(RuntimeError):
+    """:func:`run_plan` stopped at its time budget before the plan finished (nothing is lost:
+    every finished trial is stored; the same call continues)."""
+
+
+#: Exit status of a local worker process that stopped at the time budget.
+_EXIT_BUDGET = 75
+
+
+def _past(deadline: float | None) -> bool:
+    return deadline is not None and time.time() >= deadline
+
+
 def _check_parent(parent_pid: int | None) -> None:
     if parent_pid is not None and os.getppid() != parent_pid:
         raise _Orphaned()
@@ -389,11 +406,13 @@ def _run_grid_trial(task: GridTask, study, storage, trial) -> None:
 
 
 def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | None = None, progress: bool = True,
-               parent_pid: int | None = None) -> None:
+               parent_pid: int | None = None, deadline: float | None = None) -> bool:
     """Work on ``plan`` until every tuning study has its trials and every grid key is COMPLETE.
 
     Safe to run concurrently in any number of processes on one storage. ``parent_pid``: stop when
-    that process is gone (local workers of a killed ``run``).
+    that process is gone (local workers of a killed ``run``). ``deadline`` (``time.time()``
+    seconds): start no trial after it but the worker's first (so every call makes progress).
+    Returns True when the plan is finished, False when the deadline stopped the worker first.
     """
     import optuna
     import torch
@@ -403,6 +422,7 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
     torch.set_num_threads(1)
     _quiet_optuna()
     poll = float(poll_s if poll_s is not None else max(1.0, storage.get_heartbeat_interval() / 2))
+    ran = False  # the deadline applies from the second trial on
 
     # -- tuning --------------------------------------------------------------------------------
     total = sum(t.n_trials for t in plan.tune)
@@ -423,9 +443,12 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
             bar.refresh()
             if finished:
                 break
+            if ran and _past(deadline):
+                return False
             if open_task is not None:
                 bar.set_postfix_str(open_task.label or open_task.study_name)
                 _run_tune_trial(open_task, storage, worker_index)
+                ran = True
             else:  # others are running the last trials; fail them if their worker died
                 time.sleep(poll)
                 for task in plan.tune:
@@ -454,12 +477,14 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
                     finished.add(name)
                     continue
                 todo = wanted[name] - done
+                if ran and _past(deadline):
+                    return False
                 claimed = next((t for t in trials if t.state == TrialState.WAITING and t.user_attrs.get("key") in todo
                                 and _claim(study, storage, t)), None)
                 if claimed is not None:
                     bar.set_postfix_str(task.label or name)
                     _run_grid_trial(task, study, storage, claimed)
-                    progressed = True
+                    progressed = ran = True
                     break
                 live = {t.user_attrs.get("key") for t in trials if t.state in (TrialState.RUNNING, TrialState.WAITING)}
                 if todo - live:
@@ -474,6 +499,7 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
                 time.sleep(poll)
                 for name in set(studies) - finished:
                     optuna.storages.fail_stale_trials(studies[name])
+    return True
 
 
 def build_plan(factory: str, args: Mapping[str, Any]) -> Plan:
@@ -483,10 +509,12 @@ def build_plan(factory: str, args: Mapping[str, Any]) -> Plan:
 
 
 def _worker_main(factory: str, args: dict, storage_url: str, hb: int, grace: int, index: int,
-                 parent_pid: int, progress: bool) -> None:
+                 parent_pid: int, progress: bool, deadline: float | None = None) -> None:
     storage = open_storage(storage_url, hb, grace)
     try:
-        run_worker(build_plan(factory, args), storage, index, progress=progress, parent_pid=parent_pid)
+        if not run_worker(build_plan(factory, args), storage, index, progress=progress, parent_pid=parent_pid,
+                          deadline=deadline):
+            raise SystemExit(_EXIT_BUDGET)
     except _Orphaned:
         logging.getLogger(__name__).warning("worker %d: parent %d is gone, stopping", index, parent_pid)
         raise SystemExit(3)
@@ -494,26 +522,34 @@ def _worker_main(factory: str, args: dict, storage_url: str, hb: int, grace: int
 
 def run_plan(factory: str, args: Mapping[str, Any], storage_url: str, *, workers: int = 1,
              heartbeat_interval: int = 30, grace_period: int = 120, progress: bool = True,
-             fail_running: bool = False) -> Plan:
+             fail_running: bool = False, time_budget: float | None = None) -> Plan:
     """Prepare the studies, then run ``workers`` workers (in this process when 1) to completion.
 
-    ``fail_running``: see :func:`prepare`.
+    ``fail_running``: see :func:`prepare`. ``time_budget``: seconds after which no worker starts
+    another trial (those in flight finish, so a run takes up to one trial longer; each worker runs
+    at least one); if the plan is not finished then, :class:`TimeBudgetReached` is raised.
 
     Returns the plan (as built in this process) for collecting results.
     """
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if time_budget is not None and not (isinstance(time_budget, (int, float)) and time_budget > 0):
+        raise ValueError(f"time_budget must be a number of seconds > 0, got {time_budget!r}")
+    deadline = None if time_budget is None else time.time() + float(time_budget)
+    unfinished = TimeBudgetReached(f"time budget of {time_budget:g} s spent before the plan finished; every finished "
+                                   "trial is stored; run the same command again to continue") if deadline else None
     storage = open_storage(storage_url, heartbeat_interval, grace_period)
     plan = build_plan(factory, args)
     prepare(plan, storage, fail_running)
     if workers == 1:
-        run_worker(plan, storage, 0, progress=progress)
+        if not run_worker(plan, storage, 0, progress=progress, deadline=deadline):
+            raise unfinished
         return plan
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
     procs = [ctx.Process(target=_worker_main, args=(factory, dict(args), storage_url, heartbeat_interval, grace_period,
-                                                    i, os.getpid(), progress)) for i in range(workers)]
+                                                    i, os.getpid(), progress, deadline)) for i in range(workers)]
     for p in procs:
         p.start()
     try:
@@ -523,7 +559,9 @@ def run_plan(factory: str, args: Mapping[str, Any], storage_url: str, *, workers
         for p in procs:
             p.terminate()
         raise
-    bad = [(i, p.exitcode) for i, p in enumerate(procs) if p.exitcode != 0]
+    bad = [(i, p.exitcode) for i, p in enumerate(procs) if p.exitcode not in (0, _EXIT_BUDGET)]
     if bad:
         raise RuntimeError(f"worker(s) failed (index, exit code): {bad}; rerun the same command to resume")
+    if any(p.exitcode == _EXIT_BUDGET for p in procs):
+        raise unfinished
     return plan

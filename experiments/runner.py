@@ -34,7 +34,8 @@ def hide_password(url: str) -> str:
 
 
 def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, overrides=None, storage: str | None = None,
-              workers: int = 1, out: str | None = None, progress: bool = True, fail_running: bool = False):
+              workers: int = 1, out: str | None = None, progress: bool = True, fail_running: bool = False,
+              time_budget: float | None = None):
     """Run (or resume) ``study``; returns ``(out_dir, table)``.
 
     Parameters
@@ -56,6 +57,10 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
     fail_running : bool
         Fail the RUNNING trials left by a killed run at once rather than after their heartbeat's
         grace period (only when no other worker uses the storage).
+    time_budget : float, optional
+        Wall-clock seconds after which no worker starts another trial (those in flight finish);
+        if the study is not finished then, :class:`experiments.engine.TimeBudgetReached` is
+        raised (no tables are written; the same call continues the study).
 
     Writes ``config.json`` (study, preset, config, storage, budget) next to the results, after
     every check passed; an existing ``config.json`` with a different config is an error.
@@ -89,6 +94,6 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
         json.dump(meta, f, indent=2)
     run_plan(PLAN_FACTORY, {"study": study, "config": cfg.to_dict()}, url, workers=workers,
              heartbeat_interval=cfg.heartbeat_interval, grace_period=cfg.grace_period, progress=progress,
-             fail_running=fail_running)
+             fail_running=fail_running, time_budget=time_budget)
     table = s.collect(cfg, open_storage(url, cfg.heartbeat_interval, cfg.grace_period), out)
     return out, table

@@ -54,3 +54,19 @@ def test_mujoco_rollout_compare_ref_loads_a_committed_version_beside_the_working
     if not subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "torch_lpmppi"], cwd=root).returncode:
         assert row["J_max_diff"] == 0.0
     assert "tree/ref" in capsys.readouterr().out
+
+
+def test_plan_step_script_times_each_env_and_n(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    from benchmarks import plan_step
+
+    out = tmp_path / "p.json"
+    rows = plan_step.main(["--envs", "Hopper-v5", "HalfCheetah-v5", "--num-samples", "3", "5", "--horizon", "3",
+                           "--steps", "2", "--reps", "1", "--json", str(out)])
+    assert [(r["env"], r["N"]) for r in rows] == [("Hopper-v5", 3), ("HalfCheetah-v5", 3), ("Hopper-v5", 5),
+                                                  ("HalfCheetah-v5", 5)]
+    for r in rows:
+        assert r["wall_ms"] > 0 and r["cpu_ms"] > 0 and r["steps"] == 2 and r["H"] == 3
+        first = next(x for x in rows if x["env"] == "Hopper-v5" and x["N"] == r["N"])
+        assert r["cpu_ratio"] == pytest.approx(r["cpu_ms"] / first["cpu_ms"])
+    assert json.loads(out.read_text())["rows"] == rows and "HalfCheetah-v5" in capsys.readouterr().out

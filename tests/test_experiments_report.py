@@ -132,7 +132,7 @@ def test_gym_report_pools_every_cell_and_seed_with_standard_errors(tmp_path):
     df = _gym_table()
     _write(tmp_path / "gym", "gym", df)
     text = open(render_report(str(tmp_path / "gym"))[1]).read()
-    block = text.split("Pooled over every (H, N) cell and seed of Toy-v0", 1)[1]
+    block = text.split("Pooled over every (H, N) cell and seed of Toy-v0", 1)[1].split("paired by seed", 1)[0]
     lines = [ln for ln in block.splitlines() if ln.startswith("| ") and not ln.startswith("| method")]
     got = {c[0]: [float(v) for v in c[1:]] for c in ([x.strip() for x in ln.strip("|").split("|")] for ln in lines)}
     lp_mean = np.mean(list(MEANS["LP-MPPI"].values()))
@@ -157,3 +157,28 @@ def test_committed_results_render_to_the_committed_tables(tmp_path):
         got = open(tmp_path / f"{name}.md").read().split("\n", 1)[1]  # the title names the folder
         want = open(os.path.join(root, name, f"{name}.md")).read().split("\n", 1)[1]
         assert got == want
+
+
+def test_gym_report_paired_statistics_by_hand(tmp_path):
+    # Both methods have the same seed offsets (-1, +1) in every cell, so the paired differences are
+    # constant within a cell: the bootstrap interval of the difference and of the wins is the point.
+    _write(tmp_path / "gym", "gym", _gym_table())
+    _, md = render_report(str(tmp_path / "gym"))
+    text = open(md).read()
+    row = next(line for line in text.splitlines() if line.startswith("| MPPI | +"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+
+    def value_and_interval(cell):
+        v, lo, hi = (float(x) for x in cell.replace("[", "").replace("]", "").replace(",", "").split())
+        assert lo <= v <= hi
+        return v
+
+    # cells: +50, 0 (a tie, no win), -20, +50 -> mean +20 %, 2 wins of 4; pooled -35 vs -51.25
+    assert value_and_interval(cells[1]) == pytest.approx(20.0, abs=0.05)
+    assert value_and_interval(cells[2]) == pytest.approx(100 * 16.25 / 51.25, abs=0.05)
+    assert cells[3] == "+16.2 [+16.2, +16.2]" and cells[4] == "-35.0 / -51.2"
+    assert cells[5] == "2/4" and cells[7] == "[0.50, 0.50]" and cells[8] == "8 (2)"
+    from experiments.stats import wilson_interval
+
+    lo, hi = wilson_interval(2, 4)
+    assert cells[6] == f"[{lo:.2f}, {hi:.2f}]"

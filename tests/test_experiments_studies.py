@@ -315,3 +315,60 @@ def test_car_task_drives_the_racing_simulation(tmp_path):
                            overrides=dict(steps=4, rounds=1, warmup_rounds=0))
     assert list(summary.env.unique()) == ["car"] and (summary.horizon == 30).all() and (summary.num_samples == 10).all()
     assert len(summary) == len(METHOD_NAMES) and (summary.median_ms > 0).all()
+
+
+def test_time_budget_stops_between_trials_and_the_same_call_continues(tmp_path):
+    # A budget shorter than any trial: each call runs exactly one trial (a worker's first is always
+    # run) and stops; the same call continues, so the study takes one call per trial and nothing is
+    # lost or redone.
+    from experiments.engine import TimeBudgetReached
+
+    overrides = dict(tune_trials=2, eval_seeds=1, horizons=[10], num_samples=[5], episode_steps=10)
+    cfg = make_config("gym", "smoke", PEND, overrides=overrides)
+    n_trials = len(cfg.methods) * cfg.tune_trials + len(cfg.grid_keys())
+    calls, seen = 0, {}
+    while True:
+        calls += 1
+        try:
+            out, df = run_study("gym", "smoke", envs=PEND, overrides=overrides, out=str(tmp_path), progress=False,
+                                time_budget=1e-3)
+            break
+        except TimeBudgetReached:
+            assert not (tmp_path / "results.csv").exists()
+        storage = open_storage("sqlite:///" + str(tmp_path / "optuna.db"), cfg.heartbeat_interval, cfg.grace_period)
+        done = 0
+        for m in cfg.methods:  # finished trials keep their values from call to call
+            for name in (tune_study_name(cfg, "Pendulum-torch", m), eval_study_name(cfg, "gym", "Pendulum-torch", m)):
+                for t in _counts(storage, name)[1]:
+                    if t.state == TrialState.COMPLETE:
+                        assert seen.setdefault(t._trial_id, t.value) == t.value
+                        done += 1
+        assert done == calls
+        assert calls < n_trials
+    assert calls == n_trials
+    storage, _ = _check_gym_study(out, cfg)
+    for m in cfg.methods:  # nothing was redone: no failed trial at all
+        assert _counts(storage, tune_study_name(cfg, "Pendulum-torch", m))[0][TrialState.FAIL] == 0
+        assert _counts(storage, eval_study_name(cfg, "gym", "Pendulum-torch", m))[0][TrialState.FAIL] == 0
+
+
+def test_time_budget_cli_exit_status_and_bad_value(tmp_path):
+    from experiments.cli import main
+
+    args = ["run", "gym", "--preset", "smoke", "--env", "Pendulum-torch", "--out", str(tmp_path), "--no-progress",
+            "--set", "tune_trials=3", "--set", "eval_seeds=1"]
+    assert main(args + ["--time-budget", "0.01"]) == 3 and not (tmp_path / "results.csv").exists()
+    assert main(args + ["--time-budget", "-1", "--out", str(tmp_path / "b")]) == 2
+
+
+def test_humanoid_in_the_gym_and_smoothness_studies(tmp_path):
+    _need_mujoco()
+    tiny = dict(horizons=[5], num_samples=[4], eval_seeds=1, episode_steps=3, tune_trials=2, tune_num_samples=4,
+                tune_horizon=5, startup_trials=1)
+    out, df = run_study("gym", "smoke", envs=["Humanoid-v5"], overrides=tiny, out=str(tmp_path / "g"), progress=False)
+    assert set(df.env) == {"Humanoid-v5"} and set(df.method) == set(METHOD_NAMES)
+    assert np.isfinite(df["return"]).all() and (df.steps == 3).all()
+    out, df = run_study("smoothness", "smoke", envs=["Humanoid-v5"], overrides=tiny, out=str(tmp_path / "s"),
+                        progress=False)
+    a = np.load(os.path.join(out, "actions", "Humanoid-v5__LP-MPPI__H5__N4__seed0.npy"))
+    assert a.shape == (3, 17) and np.all(np.abs(a) <= 0.4 + 1e-6)  # Humanoid's control box is +-0.4

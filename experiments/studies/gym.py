@@ -25,7 +25,8 @@ from experiments.studies.base import (Study, StudyConfig, check_envs, check_fixe
                                       check_search_space, controller_for)
 from experiments.tasks import get_task, make_task
 
-__all__ = ["GymConfig", "GymStudy", "TunedStudy", "tune_study_name", "eval_study_name", "params_for"]
+__all__ = ["GymConfig", "GymStudy", "TunedStudy", "tune_study_name", "eval_study_name", "params_for",
+           "paired_statistics_md"]
 
 GYM_ENVS = ("Ant-v5", "HalfCheetah-v5", "Hopper-v5", "Humanoid-v5")
 TUNE_SEED_OFFSET = 10_000  # tuning episodes use seeds 10000, 10001, ...; evaluation 0, 1, ...
@@ -76,7 +77,7 @@ class GymConfig(StudyConfig):
     startup_trials: Annotated[int, Range(0)] = 10
     """Random trials before TPE models the objective."""
     store_actions: bool = False
-    """Keep every evaluation episode's applied controls (actions/*.npy)."""
+    """Keep every evaluation episode's applied controls (actions/*.npy, float32)."""
     mujoco_threads: Annotated[int, Range(1)] | None = 1
     """Threads of each MuJoCo rollout pool (per worker)."""
 
@@ -197,8 +198,28 @@ def _evaluate(cfg: GymConfig, tasks: _Tasks, cache: dict, key: dict, storage):
              "ms_per_step": float(np.mean(res.plan_ms)), "median_ms": float(np.median(res.plan_ms)),
              "steps": int(res.steps), "terminated": bool(res.terminated), "params": params}
     if cfg.store_actions:
-        attrs["actions"] = np.asarray(res.actions, dtype=np.float64).tolist()
+        attrs["actions"] = pack_array(res.actions)
     return float(res.total_return), attrs
+
+
+def pack_array(a) -> dict:
+    """``a`` as float32 bytes, zlib-compressed and base64-encoded (a storage attribute of a fraction
+    of the size of a JSON list: an episode of Humanoid-v5's 1000 x 17 controls takes about 90 kB)."""
+    import base64
+    import zlib
+
+    a = np.ascontiguousarray(a, dtype=np.float32)
+    return {"dtype": "float32", "shape": list(a.shape), "zlib_b64": base64.b64encode(zlib.compress(a.tobytes(), 6)).decode()}
+
+
+def unpack_array(v) -> np.ndarray:
+    """The array of :func:`pack_array` (or of a plain JSON list, as older storages hold it)."""
+    import base64
+    import zlib
+
+    if isinstance(v, dict):
+        return np.frombuffer(zlib.decompress(base64.b64decode(v["zlib_b64"])), dtype=v["dtype"]).reshape(v["shape"]).copy()
+    return np.asarray(v, dtype=np.float64)
 
 
 def _num(x) -> float | None:
@@ -252,7 +273,7 @@ class TunedStudy(Study):
             if "actions" in a:
                 os.makedirs(os.path.join(out_dir, "actions"), exist_ok=True)
                 name = f"{key['env']}__{key['method']}__H{key['horizon']}__N{key['num_samples']}__seed{key['seed']}.npy"
-                np.save(os.path.join(out_dir, "actions", name), np.asarray(a["actions"], dtype=np.float64))
+                np.save(os.path.join(out_dir, "actions", name), unpack_array(a["actions"]))
         df = pd.DataFrame(rows)
         df.to_csv(os.path.join(out_dir, "results.csv"), index=False)
 
@@ -321,6 +342,7 @@ class GymStudy(TunedStudy):
                       f"the last column is {ref}'s improvement over the method's pooled mean):\n\n")
             md.append(render.markdown_table(["method", "mean return", "s.e.m.", "episodes", f"{ref} vs it [%]"],
                                             render.pooled_returns(df, env, ref)))
+            md.append(paired_statistics_md(df, env, ref, baselines))
         fig.tight_layout()
         files = [os.path.join(out, f"{name}_heatmaps.png"), os.path.join(out, f"{name}.md")]
         fig.savefig(files[0], dpi=130)
@@ -328,3 +350,42 @@ class GymStudy(TunedStudy):
         with open(files[1], "w") as f:
             f.write("".join(md))
         return files
+
+
+def paired_statistics_md(df, env: str, ref: str, baselines, confidence: float = 0.95, n_boot: int = 10_000) -> str:
+    """Markdown: ``ref`` against each baseline on ``env``, paired by (H, N, seed) with bootstrap
+    intervals (:func:`experiments.stats.compare`): the paper's mean of per-cell improvements, the
+    pooled improvement and mean paired difference, and the cells ``ref`` wins."""
+    from experiments.stats import compare, paired_cells
+
+    pct = f"{100 * confidence:g} %"
+    rows, notes = [], []
+
+    def iv(lo, hi, fmt):
+        return f"[{fmt.format(lo)}, {fmt.format(hi)}]"
+
+    for base in baselines:
+        cells, r, b, unpaired = paired_cells(df, env, ref, base)
+        if not cells:
+            notes.append(f"{base}: no episode shares (H, N, seed) with {ref}")
+            continue
+        c = compare(r, b, confidence=confidence, n_boot=n_boot)
+        if unpaired:
+            notes.append(f"{base}: {unpaired} episodes without a partner left out")
+        rows.append([base, f"{c.cells_pct:+.1f} {iv(*c.cells_pct_ci, '{:+.1f}')}",
+                     f"{c.pooled_pct:+.1f} {iv(*c.pooled_pct_ci, '{:+.1f}')}",
+                     f"{c.difference:+.1f} {iv(*c.difference_ci, '{:+.1f}')}",
+                     f"{c.ref_mean:.1f} / {c.base_mean:.1f}", f"{c.wins}/{c.cells}",
+                     iv(*c.wins_wilson, "{:.2f}"), iv(*c.wins_ci, "{:.2f}"), f"{c.pairs} ({c.min_seeds})"])
+    head = (f"\n{ref} against each baseline, paired by seed (both on the same (H, N, seed) episodes); in brackets "
+            f"{pct} percentile intervals of a stratified bootstrap ({n_boot} resamples of the seeds within each "
+            f"(H, N) cell, a drawn seed bringing both methods' episodes):\n\n"
+            f"- mean of cells: the paper's statistic, the mean of the per-cell relative improvements [%];\n"
+            f"- pooled: `100 (mean_ref - mean_base) / |mean_base|` over all paired episodes [%], and the mean "
+            f"paired difference of returns;\n"
+            f"- wins: cells where {ref}'s mean return is higher, with the Wilson interval of that fraction (the "
+            f"cells as a sample of settings) and its bootstrap interval (the seeds' noise only).\n\n")
+    table = render.markdown_table(["baseline", "mean of cells [%]", "pooled [%]", "mean difference",
+                                   f"pooled {ref} / base", f"{ref} wins", f"Wilson {pct}", f"bootstrap {pct}",
+                                   "pairs (min seeds)"], rows)
+    return head + table + "".join(f"\n{n}\n" for n in notes)
