@@ -107,11 +107,16 @@ def main(argv=None) -> int:
     if args.command == "report":
         from experiments.report import render_report
 
-        for path in render_report(args.results, args.out):
+        try:
+            paths = render_report(args.results, args.out)
+        except ValueError as err:  # no such folder, no results in it, unfinished run
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        for path in paths:
             print(path)
         return 0
 
-    from experiments.engine import TimeBudgetReached
+    from experiments.engine import StorageError, TimeBudgetReached, storage_url
     from experiments.runner import make_config, run_study
     from experiments.studies import get_study
 
@@ -120,12 +125,14 @@ def main(argv=None) -> int:
     envs, methods = getattr(args, "env", None), getattr(args, "method", None)
     try:
         cfg = make_config(args.study, args.preset, envs, methods, overrides)  # validate before any work
+        if args.storage is not None:
+            storage_url(args.storage)
         print(f"{args.study} ({args.preset}): budget {json.dumps(cfg.budget())}", file=sys.stderr)
         out, table = run_study(args.study, args.preset, envs=envs, methods=methods, overrides=overrides,
                                storage=args.storage, workers=args.workers, out=args.out,
                                progress=not args.no_progress, fail_running=args.fail_running,
                                time_budget=args.time_budget)
-    except ValueError as err:
+    except (ValueError, StorageError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except TimeBudgetReached as err:

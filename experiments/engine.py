@@ -15,6 +15,9 @@ URL), run the same plan:
   RUNNING in a storage transaction); if another trial of the same key is COMPLETE, or RUNNING
   with a lower number, the claim is dropped (user attribute ``duplicate_of``), so each key
   completes once; COMPLETE keys are never redone;
+- start-up: :func:`prepare` runs under a storage-wide lock (:func:`exclusive`), so workers that
+  start together enqueue every grid key once; tuning samplers are seeded per process with a
+  :func:`worker_id` the database hands out, so two machines never draw the same parameters;
 - a killed worker leaves RUNNING trials whose heartbeat stops; after ``grace_period`` seconds any
   worker fails them (``optuna.storages.fail_stale_trials``) and the work is redone (a new tuning
   trial; the grid key is enqueued again). Finished trials are never lost;
@@ -30,6 +33,7 @@ gets the drawn values as a flat ``{name: value}``.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import logging
@@ -44,6 +48,7 @@ from typing import Any, Callable, Mapping
 
 __all__ = ["TuneTask", "GridTask", "Plan", "open_storage", "run_plan", "run_worker", "prepare",
            "key_string", "best_trial", "grid_trials", "complete_trials", "load_study", "default_storage_url",
+           "storage_url", "StorageError", "exclusive", "worker_id", "sampler_seed", "WORKERS_STUDY",
            "TimeBudgetReached"]
 
 
@@ -68,7 +73,7 @@ class TuneTask:
     objective : ``params -> (value, user_attrs)``
         ``params`` is the trial's ``{name: value}``; ``value`` must be finite (maximised).
     sampler_seed : int
-        Seed of the TPE sampler (mixed with the worker index and the trial count).
+        Seed of the TPE sampler (mixed with the process's :func:`worker_id` and the trial count).
     startup_trials : int
         Random trials before TPE starts modelling.
     label : str
@@ -128,6 +133,44 @@ def default_storage_url(out_dir: str) -> str:
     return "sqlite:///" + os.path.abspath(os.path.join(out_dir, "optuna.db"))
 
 
+class StorageError(RuntimeError):
+    """The storage database cannot be reached or opened (server down, wrong credentials, no such database)."""
+
+
+def storage_url(url: str) -> str:
+    """Check an Optuna storage URL and its database driver before anything is written.
+
+    Forms: ``sqlite:///<path>`` (one machine), ``postgresql://user:password@host:port/db`` (several
+    machines; driver psycopg 3 from the ``postgres`` extra, or psycopg2 if that is installed),
+    ``postgresql+psycopg://...`` to name the driver; any other SQLAlchemy URL whose driver is
+    installed. Returns the URL with the driver made explicit (``postgresql://`` ->
+    ``postgresql+psycopg://`` when only psycopg 3 is installed). Raises ValueError naming the
+    URL (password hidden) and the package to install.
+    """
+    import importlib.util
+
+    import sqlalchemy.engine
+    import sqlalchemy.exc
+
+    try:
+        parsed = sqlalchemy.engine.make_url(url)
+    except (sqlalchemy.exc.ArgumentError, ValueError) as err:
+        raise ValueError(f"storage={url!r} is not a database URL ({err}); e.g. sqlite:///results/optuna.db "
+                         "or postgresql://user:password@host/db") from None
+    shown = parsed.render_as_string(hide_password=True)
+    if parsed.drivername == "postgresql" and importlib.util.find_spec("psycopg2") is None:
+        parsed = parsed.set(drivername="postgresql+psycopg")  # SQLAlchemy's default is psycopg2
+    try:
+        parsed.get_dialect().import_dbapi()
+    except ImportError as err:
+        hint = ("pip install 'torch-lpmppi[postgres]' (psycopg 3)" if parsed.get_backend_name() == "postgresql"
+                else f"install the {parsed.get_driver_name()} driver")
+        raise ValueError(f"storage={shown!r}: its database driver is not installed ({err}); {hint}") from None
+    except sqlalchemy.exc.NoSuchModuleError as err:
+        raise ValueError(f"storage={shown!r}: unknown database dialect ({err})") from None
+    return parsed.render_as_string(hide_password=False)
+
+
 def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120):
     """An ``optuna.storages.RDBStorage`` with heartbeats (so killed workers' trials can be failed).
 
@@ -141,8 +184,12 @@ def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120
     gp = int(grace_period)
     if hb < 1 or gp <= hb:
         raise ValueError(f"need heartbeat_interval >= 1 and grace_period > heartbeat_interval, got {hb} and {gp}")
+    url = storage_url(url)
     sqlite = url.startswith("sqlite")
-    engine_kwargs = {"connect_args": {"timeout": 120}} if sqlite else {}
+    # A worker uses at most 2 connections at once (its loop and its heartbeat thread; 3 while it
+    # holds the start-up lock): a small pool per process keeps K workers at <= 3 K server connections.
+    engine_kwargs = ({"connect_args": {"timeout": 120}} if sqlite
+                     else {"pool_size": 2, "max_overflow": 1, "pool_pre_ping": True, "pool_recycle": 1800})
     storage = _create_rdb_storage(url, engine_kwargs, hb, gp)
     if sqlite:
         # WAL journal + synchronous=NORMAL: a commit costs no fsync, readers do not block the writer;
@@ -171,6 +218,7 @@ def _create_rdb_storage(url: str, engine_kwargs: dict, hb: int, gp: int, attempt
     import random
 
     import optuna
+    import sqlalchemy.engine
     import sqlalchemy.exc
 
     for attempt in range(attempts):
@@ -181,6 +229,9 @@ def _create_rdb_storage(url: str, engine_kwargs: dict, hb: int, gp: int, attempt
             # "database is locked"; PostgreSQL: "relation ... already exists", "duplicate key".
             text = str(err)
             racing = any(w in text for w in ("already exists", "alembic_version", "locked", "duplicate key"))
+            if isinstance(err, sqlalchemy.exc.OperationalError) and not racing:  # server down, bad credentials
+                shown = sqlalchemy.engine.make_url(url).render_as_string(hide_password=True)
+                raise StorageError(f"cannot open the storage {shown}: {getattr(err, 'orig', err)}".strip()) from err
             if not racing or attempt == attempts - 1:
                 raise
             time.sleep(0.05 * (attempt + 1) * (1 + random.random()))
@@ -240,17 +291,100 @@ def prepare(plan: Plan, storage, fail_running: bool = False) -> None:
     from optuna.exceptions import UpdateFinishedTrialError
     from optuna.trial import TrialState
 
-    for task in [*plan.tune, *plan.grid]:
-        st = optuna.create_study(study_name=task.study_name, storage=storage, direction="maximize", load_if_exists=True)
-        optuna.storages.fail_stale_trials(st)
-        if fail_running:
-            for t in st.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-                try:
-                    storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
-                except UpdateFinishedTrialError:
-                    pass
-        if isinstance(task, GridTask):
-            _enqueue_missing(st, task)
+    # Workers starting at the same moment (on one machine or many) take turns here: each one
+    # enqueues only the keys the ones before it did not, so no key is ever WAITING twice.
+    with exclusive(storage, "prepare"):
+        for task in [*plan.tune, *plan.grid]:
+            st = optuna.create_study(study_name=task.study_name, storage=storage, direction="maximize",
+                                     load_if_exists=True)
+            optuna.storages.fail_stale_trials(st)
+            if fail_running:
+                for t in st.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+                    try:
+                        storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
+                    except UpdateFinishedTrialError:
+                        pass
+            if isinstance(task, GridTask):
+                _enqueue_missing(st, task)
+
+
+@contextlib.contextmanager
+def exclusive(storage, name: str):
+    """Hold the lock ``name`` against every other process using ``storage``, on any machine.
+
+    PostgreSQL: a session advisory lock (``pg_advisory_lock``) on a connection of its own, released
+    by the server if the process dies; MySQL/MariaDB: ``GET_LOCK``; SQLite (one machine by nature):
+    an ``flock`` on ``<database>.lock``. Other backends get no lock (a duplicate grid trial is still
+    dropped when claimed, see :func:`run_worker`).
+    """
+    import sqlalchemy
+
+    url = storage.engine.url
+    backend = url.get_backend_name()
+    if backend == "sqlite":
+        if not url.database or url.database == ":memory:":
+            yield
+            return
+        import fcntl
+
+        with open(url.database + ".lock", "a") as f:
+            fcntl.flock(f, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(f, fcntl.LOCK_UN)
+        return
+    sql = {"postgresql": ("SELECT pg_advisory_lock(:k)", "SELECT pg_advisory_unlock(:k)"),
+           "mysql": ("SELECT GET_LOCK(:n, -1)", "SELECT RELEASE_LOCK(:n)"),
+           "mariadb": ("SELECT GET_LOCK(:n, -1)", "SELECT RELEASE_LOCK(:n)")}.get(backend)
+    if sql is None:
+        yield
+        return
+    full = f"torch-lpmppi:{name}"
+    args = {"k": _hash63(full) - 2**62, "n": full[:64]}  # advisory keys are signed 64-bit
+    with storage.engine.connect() as conn:
+        conn.execute(sqlalchemy.text(sql[0]), args)
+        conn.commit()
+        try:
+            yield
+        finally:
+            conn.execute(sqlalchemy.text(sql[1]), args)
+            conn.commit()
+
+
+def _hash63(text: str) -> int:
+    """A stable 63-bit hash (Python's ``hash`` of a str differs between processes)."""
+    import hashlib
+
+    return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "big") >> 1
+
+
+WORKERS_STUDY = "__workers__"
+_WORKER_IDS: dict[str, int] = {}
+
+
+def worker_id(storage) -> int:
+    """This process's id on ``storage``, handed out by the database (0, 1, 2, ... per process).
+
+    The first call in a process records one trial in the study :data:`WORKERS_STUDY` (user
+    attributes host and pid); its trial number, unique over every machine, is the id. Tuning
+    samplers are seeded with it, so two workers never draw the same parameters.
+    """
+    import optuna
+
+    key = f"{os.getpid()}|{storage.engine.url}"
+    if key not in _WORKER_IDS:
+        study = optuna.create_study(study_name=WORKERS_STUDY, storage=storage, load_if_exists=True)
+        trial = study.ask()
+        trial.set_user_attr("worker", _worker_tag())
+        study.tell(trial, float(trial.number))
+        _WORKER_IDS[key] = trial.number
+    return _WORKER_IDS[key]
+
+
+def sampler_seed(task_seed: int, worker: int, trials: int) -> int:
+    """Seed of a tuning sampler: the study's seed, the process's :func:`worker_id` and the trial count mixed."""
+    return _hash63(f"{int(task_seed)}|{int(worker)}|{int(trials)}") % (2**32)
 
 
 def _enqueue_missing(study, task: GridTask) -> int:
@@ -317,7 +451,7 @@ def _tune_counts(study) -> tuple[int, int]:
     return done, len(trials) - done
 
 
-def _run_tune_trial(task: TuneTask, storage, worker_index: int) -> bool:
+def _run_tune_trial(task: TuneTask, storage) -> bool:
     """Run one trial of ``task`` if its quota allows; True if a trial was evaluated."""
     import optuna
     from optuna.exceptions import UpdateFinishedTrialError
@@ -325,7 +459,8 @@ def _run_tune_trial(task: TuneTask, storage, worker_index: int) -> bool:
 
     base = load_study(storage, task.study_name)
     n_existing = len(base.get_trials(deepcopy=False))
-    seed = (task.sampler_seed * 1_000_003 + worker_index * 10_007 + n_existing) % (2**31)
+    # per process, not per local index: two machines asking at the same moment draw different values
+    seed = sampler_seed(task.sampler_seed, worker_id(storage), n_existing)
     sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=task.startup_trials, constant_liar=True)
     study = load_study(storage, task.study_name, sampler=sampler)
     trial = study.ask(fixed_distributions=dict(task.space))
@@ -417,7 +552,7 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
     import optuna
     import torch
     from optuna.trial import TrialState
-    from tqdm.auto import tqdm
+    from torch_lpmppi._progress import progress as tqdm
 
     torch.set_num_threads(1)
     _quiet_optuna()
@@ -447,7 +582,7 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
                 return False
             if open_task is not None:
                 bar.set_postfix_str(open_task.label or open_task.study_name)
-                _run_tune_trial(open_task, storage, worker_index)
+                _run_tune_trial(open_task, storage)
                 ran = True
             else:  # others are running the last trials; fail them if their worker died
                 time.sleep(poll)
