@@ -2,7 +2,7 @@
 
 Each sampler draws control perturbations ``eps = sigma * (M @ z)`` with ``z ~ N(0, I)``, where
 ``M`` is a fixed ``(H, K)`` mixing matrix over time and ``sigma`` a scalar or per-dimension
-``(nu,)`` std applied after it (``../shared/DESIGN.md`` section 2); optionally a mean ``mu`` and a
+``(nu,)`` std applied after it; optionally a mean ``mu`` and a
 full ``(nu, nu)`` covariance ``cov`` across dimensions (``eps = mu + (M @ z) @ cholesky(cov).T``):
 
 ===========  =========================================================  ==================
