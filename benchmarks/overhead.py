@@ -25,6 +25,7 @@ Usage::
 
     python benchmarks/overhead.py [--reps 300] [--cases 1000x30 10x30 10000x30] [--threads 1] [--no-compile]
                                   [--clock wall|cpu] [--decompose] [--json out.json]
+    python -m benchmarks.overhead --profile 200 --cases 10000x30        # where LP-MPPI's extra time goes
     python benchmarks/overhead.py --device cuda --cases 10000x30 100000x30 100000x30x64   # NxH or NxHxB
 
 On CUDA every call is timed between two ``torch.cuda.synchronize()``; the dtype is float32 in both.
@@ -120,6 +121,71 @@ def decomposition(pend, n, h, b, device):
             "MPPI + identity GEMM": lambda: (eye.reset(), eye(x)), "MPPI, precomputed low-pass noise": lambda: (pre.reset(), pre(x))}
 
 
+def profile(pend, n, h, b, device, rounds: int, compiled: bool, top: int = 12) -> list[dict]:
+    """Per-operator self CPU time per call of MPPI vs LP-MPPI (``--profile``), from ``torch.profiler``.
+
+    Both planners (eager, or both ``compile=True`` with inductor's per-kernel profile marks on)
+    make ``rounds`` calls each, alternating, under one profiler; the table lists the operators
+    (and compiled kernels) with the largest difference in self time per call, so the extra time
+    of LP-MPPI is attributed to the operators that spend it rather than guessed.
+    """
+    from torch.profiler import ProfilerActivity
+    from torch.profiler import profile as torch_profile
+    from torch.profiler import record_function
+
+    if compiled:
+        import torch._inductor.config as inductor_config
+
+        inductor_config.cpp.enable_kernel_profile = True  # a profiler mark per generated C++ kernel
+    common = dict(nu=1, horizon=h, num_samples=n, batch_size=b, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0,
+                  device=device, compile=compiled)
+    plans = {"MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common),
+             "LP-MPPI": lp.MPPI(pend.dynamics, pend.cost, sampler=lp.LowPass(1.0, 3.0, 2, pend.dt), **common)}
+    x = initial_state(b, device)
+    for c in plans.values():
+        for _ in range(5):
+            c.reset(), c(x)
+    activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if device.type == "cuda" else [])
+    with torch_profile(activities=activities) as prof:
+        for _ in range(rounds):
+            for name, c in plans.items():
+                with record_function(f"call:{name}"):
+                    c.reset(), c(x)
+    # attribute each event to the call it ran in (its enclosing "call:*" range); per operator, the
+    # median over calls of its self time in a call (robust to a call that the OS interrupted)
+    import bisect
+
+    events = prof.events()
+    calls = sorted((e.time_range.start, e.time_range.end, e.name[5:]) for e in events if e.name.startswith("call:"))
+    starts = [c[0] for c in calls]
+    per_call = [{} for _ in calls]
+    for e in events:
+        if e.name.startswith("call:"):
+            continue
+        i = bisect.bisect_right(starts, e.time_range.start) - 1
+        if i < 0 or e.time_range.end > calls[i][1]:
+            continue
+        per_call[i][e.name] = per_call[i].get(e.name, 0.0) + e.self_cpu_time_total
+    which = [c[2] for c in calls]
+    names = set().union(*per_call)
+    med = {m: {op: statistics.median(d.get(op, 0.0) for d, w in zip(per_call, which) if w == m) for op in names}
+           for m in plans}
+    total = {m: statistics.median(sum(d.values()) for d, w in zip(per_call, which) if w == m) for m in plans}
+    rows = [dict(op=op, mppi_us=med["MPPI"][op], lp_us=med["LP-MPPI"][op]) for op in names]
+    for r in rows:
+        r["diff_us"] = r["lp_us"] - r["mppi_us"]
+    rows.sort(key=lambda r: -abs(r["diff_us"]))
+    mode = "compiled" if compiled else "eager"
+    print(f"\n#### Profile, {mode}: N={n}, H={h}, B={b}, {rounds} calls each (self CPU time per call, median over calls, us)\n")
+    print(f"all operators (median call): MPPI {total['MPPI']:.1f} us, LP-MPPI {total['LP-MPPI']:.1f} us, "
+          f"difference {total['LP-MPPI'] - total['MPPI']:+.1f} us\n")
+    print("| operator | MPPI | LP-MPPI | LP-MPPI - MPPI |")
+    print("|---|---:|---:|---:|")
+    for r in rows[:top]:
+        print(f"| `{r['op']}` | {r['mppi_us']:.1f} | {r['lp_us']:.1f} | {r['diff_us']:+.1f} |")
+    return [dict(r, mode=mode, N=n, H=h, B=b) for r in rows[:top]]
+
+
 def initial_state(b, device):
     return torch.tensor([[math.pi, 0.0]], device=device).expand(b, 2).contiguous()
 
@@ -202,6 +268,9 @@ def main(argv=None):
     p.add_argument("--closed-loop", action="store_true", help="keep each planner's plan between calls (default: reset() before each call)")
     p.add_argument("--no-compile", action="store_true", help="skip the compiled entries")
     p.add_argument("--decompose", action="store_true", help="add the entries that split LP-MPPI's extra time (see decomposition())")
+    p.add_argument("--profile", type=int, default=0, metavar="CALLS",
+                   help="instead of the tables: torch.profiler over CALLS calls of MPPI and LP-MPPI each (eager, and "
+                        "compiled unless --no-compile), operators ranked by LP-MPPI's extra self time")
     p.add_argument("--json", help="write the measured tables to this file")
     args = p.parse_args(argv)
     device = torch.device(args.device)
@@ -219,6 +288,14 @@ def main(argv=None):
                    device=torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu")
     print("machine: " + ", ".join(f"{k} {v}" for k, v in machine.items()))
     rows = []
+    if args.profile:
+        for n, h, b in cases:
+            for compiled in (False,) if args.no_compile else (False, True):
+                rows += profile(pend, n, h, b, device, args.profile, compiled)
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(dict(threads=args.threads, device=device.type, machine=machine, profile=rows), fh, indent=1)
+        return rows
     for n, h, b in cases:
         methods = make_methods(pend, n, h, b, device, not args.no_compile)
         x = initial_state(b, device)

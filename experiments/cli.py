@@ -1,4 +1,4 @@
-"""Command line: ``python -m experiments run STUDY|report|list``.
+"""Command line: ``python -m experiments run STUDY|report|replay|list``.
 
 Examples::
 
@@ -7,6 +7,7 @@ Examples::
     python -m experiments run gym --preset paper --tune-trials 60 --horizons 5 10 15 30
     python -m experiments run overhead --preset paper --out results/overhead
     python -m experiments report results/gym-paper
+    python -m experiments replay docs/results/smoothness --store-actions
 
 Every study's options are derived from its config dataclass (``run STUDY --help``).
 """
@@ -78,6 +79,24 @@ def parser() -> argparse.ArgumentParser:
     rep.add_argument("results", help="a study's results folder, or a folder of them")
     rep.add_argument("--out", metavar="DIR", help="report folder (default <results>/report)")
 
+    rp = sub.add_parser(
+        "replay", help="re-run committed episodes of a gym/smoothness folder and check their returns",
+        description="Re-run rows of RESULTS/results.csv from their recorded parameters with today's code and check "
+                    "each gives its committed return; --store-actions also writes the applied controls to "
+                    "RESULTS/actions/ (for the smoothness figure of a folder run without store_actions).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    rp.add_argument("results", help="a gym or smoothness results folder")
+    rp.add_argument("--rows", choices=("lowest-seed", "all"), default="lowest-seed",
+                    help="lowest-seed: one episode per env, method, H and N (the one the figure shows); all: every row")
+    rp.add_argument("--env", nargs="+", metavar="ENV", default=None, help="only these envs")
+    rp.add_argument("--method", nargs="+", metavar="METHOD", default=None, help="only these methods")
+    rp.add_argument("--store-actions", action="store_true", help="write the matching episodes' controls to actions/")
+    rp.add_argument("--update", action="store_true",
+                    help="re-evaluate on this machine: with --rows all, run every row again with its recorded parameters "
+                         "and rewrite results.csv (returns, metrics, timings, platform) and the stored controls")
+    rp.add_argument("--rel", type=float, default=1e-9, help="relative tolerance on the return")
+    rp.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     sub.add_parser("list", help="list studies, presets, methods and tasks")
     return p
 
@@ -97,9 +116,37 @@ def _list() -> None:
         print(f"env {t.name}: {t.kind}, dt={t.dt:g} s, {t.max_steps} steps{', batched' if t.batched else ''}; {t.about}")
 
 
+def _replay(args) -> int:
+    from experiments.replay import replay_folder
+
+    try:
+        done = replay_folder(args.results, args.rows, args.env, args.method, args.store_actions, args.rel,
+                             progress=not args.no_progress, update=args.update)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    from experiments.platform import platform_key
+
+    for r in done:
+        where = f" -> {r.actions_path}" if r.actions_path else ""
+        other = "" if r.same_platform else f" [run on {r.platform}]"
+        print(f"{'ok  ' if r.matches else 'DIFF'} {r.env} {r.method} H={r.horizon} N={r.num_samples} seed={r.seed}: "
+              f"committed {r.committed:.10g}, replayed {r.replayed:.10g} ({r.steps} steps){other}{where}")
+    bad = sum(not r.matches for r in done)
+    print(f"{len(done) - bad} of {len(done)} episodes reproduce the committed return (this machine: {platform_key()})",
+          file=sys.stderr)
+    if bad and not all(r.same_platform for r in done if not r.matches):
+        print("episodes reproduce bit for bit only on the platform that ran them (CPU kernels, MuJoCo version); "
+              "--rows all --update re-evaluates the folder on this one", file=sys.stderr)
+    if args.update:
+        print(f"re-evaluated {len(done)} episodes: {args.results}/results.csv rewritten", file=sys.stderr)
+        return 0
+    return 1 if bad else 0
+
+
 def main(argv=None) -> int:
     """Entry point; returns the exit status (2 for a bad config, nothing written then; 3 when
-    ``--time-budget`` stopped an unfinished study)."""
+    ``--time-budget`` stopped an unfinished study; 1 when a replayed episode differs)."""
     args = parser().parse_args(argv)
     if args.command == "list":
         _list()
@@ -115,6 +162,9 @@ def main(argv=None) -> int:
         for path in paths:
             print(path)
         return 0
+
+    if args.command == "replay":
+        return _replay(args)
 
     from experiments.engine import StorageError, TimeBudgetReached, storage_url
     from experiments.runner import make_config, run_study

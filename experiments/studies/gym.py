@@ -21,6 +21,7 @@ from experiments.config import Positive, Range, Unique, identity_hash
 from experiments.engine import GridTask, Plan, TuneTask, best_trial, complete_trials, grid_trials, key_string
 from experiments.episode import run_episode
 from experiments.methods import METHOD_NAMES, Context, adapt_params, search_space, unflatten_params
+from experiments.platform import platform_key
 from experiments.studies.base import (Study, StudyConfig, check_envs, check_fixed_params, check_methods,
                                       check_search_space, controller_for)
 from experiments.tasks import get_task, make_task
@@ -196,10 +197,16 @@ def _evaluate(cfg: GymConfig, tasks: _Tasks, cache: dict, key: dict, storage):
     res = run_episode(task, ctrl, cfg.steps(env), seed)
     attrs = {"return": float(res.total_return), "mssd": _num(res.mssd), "msgfd": _num(res.msgfd),
              "ms_per_step": float(np.mean(res.plan_ms)), "median_ms": float(np.median(res.plan_ms)),
-             "steps": int(res.steps), "terminated": bool(res.terminated), "params": params}
+             "steps": int(res.steps), "terminated": bool(res.terminated), "params": params,
+             "platform": platform_key()}
     if cfg.store_actions:
         attrs["actions"] = pack_array(res.actions)
     return float(res.total_return), attrs
+
+
+def actions_file(env: str, method: str, horizon: int, num_samples: int, seed: int) -> str:
+    """File name of one evaluation episode's applied controls under ``<results>/actions/``."""
+    return f"{env}__{method}__H{int(horizon)}__N{int(num_samples)}__seed{int(seed)}.npy"
 
 
 def pack_array(a) -> dict:
@@ -267,12 +274,12 @@ class TunedStudy(Study):
                        num_samples=key["num_samples"], seed=key["seed"], episode=key["seed"], **{"return": a["return"]},
                        mssd=a["mssd"], msgfd=a["msgfd"], ms_per_step=a["ms_per_step"], median_ms=a["median_ms"],
                        steps=a["steps"], terminated=a["terminated"], params=json.dumps(a["params"], sort_keys=True),
-                       trial=t.number)
+                       trial=t.number, platform=a.get("platform", "unrecorded"))
             row.update({f"param_{k}": v for k, v in a["params"].items()})
             rows.append(row)
             if "actions" in a:
                 os.makedirs(os.path.join(out_dir, "actions"), exist_ok=True)
-                name = f"{key['env']}__{key['method']}__H{key['horizon']}__N{key['num_samples']}__seed{key['seed']}.npy"
+                name = actions_file(key["env"], key["method"], key["horizon"], key["num_samples"], key["seed"])
                 np.save(os.path.join(out_dir, "actions", name), unpack_array(a["actions"]))
         df = pd.DataFrame(rows)
         df.to_csv(os.path.join(out_dir, "results.csv"), index=False)

@@ -15,7 +15,7 @@ import numpy as np
 
 from experiments import render
 from experiments.config import Range, Unique
-from experiments.studies.gym import GymConfig, TunedStudy
+from experiments.studies.gym import GymConfig, TunedStudy, actions_file
 
 __all__ = ["SmoothnessConfig", "SmoothnessStudy"]
 
@@ -76,13 +76,12 @@ class SmoothnessStudy(TunedStudy):
             paths = []
             for m in methods:
                 s = d[d.method == m].sort_values("seed").iloc[0]
-                p = os.path.join(results_dir, "actions",
-                                 f"{env}__{m}__H{int(s.horizon)}__N{int(s.num_samples)}__seed{int(s.seed)}.npy")
+                p = os.path.join(results_dir, "actions", actions_file(env, m, s.horizon, s.num_samples, s.seed))
                 paths.append((m, int(s.seed), p))
             if all(os.path.exists(p) for _, _, p in paths):
                 files.append(self._controls_figure(env, d, paths, os.path.join(out, f"{name}_{env}_controls.png")))
             else:
-                md.append("\n(no stored controls: run with store_actions)\n")
+                md.append("\n(no stored controls: run with store_actions, or `python -m experiments replay` the folder)\n")
         fp = os.path.join(out, f"{name}.md")
         with open(fp, "w") as f:
             f.write("".join(md))
