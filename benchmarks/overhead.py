@@ -45,20 +45,14 @@ import time
 import torch
 
 import torch_lpmppi as lp
+from torch_lpmppi._sysinfo import cpu_field
 
 #: entries measured against compiled MPPI (all others: against eager MPPI)
 COMPILED = ("MPPI compiled", "LP-MPPI compiled")
 
 
 def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+    return cpu_field("model name") or platform.processor() or "unknown"
 
 
 def parse_case(case: str) -> tuple[int, int, int]:

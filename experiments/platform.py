@@ -13,6 +13,8 @@ from __future__ import annotations
 import functools
 import platform as _platform
 
+from torch_lpmppi._sysinfo import cpu_field
+
 __all__ = ["LEGACY_PLATFORM", "platform_key"]
 
 #: The platform of results committed before episodes recorded theirs (until 2026-12-14): an
@@ -22,14 +24,7 @@ LEGACY_PLATFORM = "GenuineIntel AVX512, torch 2.13.0+cpu, mujoco 4.0.1"
 
 
 def _cpu_vendor() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("vendor_id"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return _platform.processor() or _platform.machine() or "unknown-cpu"
+    return cpu_field("vendor_id") or _platform.processor() or _platform.machine() or "unknown-cpu"
 
 
 @functools.lru_cache(maxsize=1)

@@ -157,3 +157,25 @@ def test_frames_replay_the_episode_offscreen(tmp_path):
         pytest.skip(f"no offscreen OpenGL here: {out.stderr.strip().splitlines()[-1]}")
     assert out.stdout.strip() == "ok", out.stderr
     assert (tmp_path / "s.png").stat().st_size > 0
+
+
+def test_termination_ranges_targets_or_joint_limits():
+    """A joint past its target range but inside its physical limit ends the episode only under
+    ``terminate_outside="targets"``; past the physical limit under both."""
+    task = Q.get_task("aliengo")
+    model = Q.QuadrupedModel(Q.get_task("aliengo", terminate_outside="joint_limits"), num_threads=1)
+    limits = model.layout.limits
+    model.close()
+    assert np.isinf(limits[1]).all() and limits[2, 0] == pytest.approx(-2.77507)  # thigh unlimited, calf from the MJCF
+    qpos = np.zeros(19)
+    qpos[2], qpos[3] = 0.35, 1.0
+    qpos[7:] = np.mean(np.asarray(task.joint_targets), axis=1)
+    z = np.zeros(4)
+    for thigh, calf, under_targets, under_limits in ((1.45, -1.5, True, False), (0.9, -2.5, True, False),
+                                                     (0.9, -2.8, True, True), (0.9, -1.5, False, False)):
+        qpos[8], qpos[9] = thigh, calf
+        _, _, d_t = Q.reward_terms(task, qpos, np.zeros(18), z, z, np.zeros(12), 0)
+        _, _, d_l = Q.reward_terms(task, qpos, np.zeros(18), z, z, np.zeros(12), 0, limits)
+        assert bool(d_t) == under_targets and bool(d_l) == under_limits, (thigh, calf)
+    with pytest.raises(ValueError, match="terminate_outside must be"):
+        Q.get_task("go2", terminate_outside="never")

@@ -59,3 +59,21 @@ def test_paper_budget_is_stated():
     b = make_config("quadruped", "paper").budget()
     assert b["evaluation_episodes"] == 2 * 11 * 10
     assert b["tuning_episodes"] == 2 * 2 * 30
+
+
+def test_a_changed_task_gets_new_study_names(monkeypatch):
+    """Regression: the Aliengo's gains changed (kp 80 -> 150) while its study names stayed the
+    same, so a resumed storage would have mixed trials of two tasks."""
+    from dataclasses import replace
+
+    from experiments.studies.quadruped import eval_study_name, tune_study_name
+
+    cfg = make_config("quadruped", "smoke")
+    before = tune_study_name(cfg, "aliengo", "Dial-MPC"), eval_study_name(cfg, "aliengo", "LP-Dial-MPC")
+    go2 = tune_study_name(cfg, "go2", "Dial-MPC")
+    monkeypatch.setitem(Q.TASKS, "aliengo", replace(Q.TASKS["aliengo"], kp=80.0))
+    after = tune_study_name(cfg, "aliengo", "Dial-MPC"), eval_study_name(cfg, "aliengo", "LP-Dial-MPC")
+    assert before[0] != after[0] and before[1] != after[1]
+    assert tune_study_name(cfg, "go2", "Dial-MPC") == go2
+    monkeypatch.setitem(Q.TASKS, "aliengo", replace(Q.TASKS["aliengo"], kp=80.0, description="other words"))
+    assert tune_study_name(cfg, "aliengo", "Dial-MPC") == after[0]  # the description is not the task

@@ -170,15 +170,27 @@ class QuadrupedConfig(StudyConfig):
                 "simulated_steps": int(sim)}
 
 
+def task_identity(robot: str) -> dict:
+    """Every parameter of ``robot``'s task (gains, weights, termination): part of the study names,
+    so that trials of a changed task are never resumed as this one's."""
+    import dataclasses
+
+    from torch_lpmppi.models.quadruped import get_task
+
+    d = dataclasses.asdict(get_task(robot))
+    d.pop("description", None)
+    return d
+
+
 def tune_study_name(cfg: QuadrupedConfig, robot: str, method: str) -> str:
     payload = dict(robot=robot, method=method, steps=cfg.tune_steps, planner=cfg.planner_kwargs(tuning=True),
-                   sampler_seed=cfg.sampler_seed)
+                   sampler_seed=cfg.sampler_seed, task=task_identity(robot))
     return f"quadruped|tune|{robot}|{method}|{identity_hash(payload)}"
 
 
 def eval_study_name(cfg: QuadrupedConfig, robot: str, method: str) -> str:
     params = cfg.fixed_params.get(method) or (tune_study_name(cfg, robot, method) if method in cfg.tuned() else cfg.lp_sigma)
-    payload = dict(steps=cfg.episode_steps, planner=cfg.planner_kwargs(), params=params)
+    payload = dict(steps=cfg.episode_steps, planner=cfg.planner_kwargs(), params=params, task=task_identity(robot))
     return f"quadruped|eval|{robot}|{method}|{identity_hash(payload)}"
 
 
