@@ -335,8 +335,8 @@ class QuadrupedStudy(Study):
               "Reward: mean per step over the episode (higher is better; +- the standard error over seeds). "
               "Change: relative to Dial-MPC's mean reward, ``100 (R - R_Dial) / |R_Dial|``. MSSD/MSGFD of the "
               "applied actions (in [-1, 1], dt = 1). Flagged steps: mean number of steps the env flagged as "
-              "terminal (upside down, a joint outside its target range, torso too low; the episode runs on, as "
-              "in the public code); first flag: the median step of the first one. Distance: base x after the "
+              "terminal (upside down, a joint outside its target range (Go2) or joint limit (Aliengo), torso "
+              "too low; the episode runs on, as in the public code); first flag: the median step of the first one. Distance: base x after the "
               "episode [m].\n"]
         for robot in dict.fromkeys(df.robot):
             md.append(f"\n## {ROBOT_TITLES.get(robot, robot)}\n\n")
