@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 
 from experiments.render import improvement_pct, markdown_table, pooled_returns, reward_grid
 from experiments.studies import get_study
+from experiments.studies.base import UnfinishedRun
 
 __all__ = ["render_report", "improvement_pct", "reward_grid", "markdown_table", "pooled_returns"]
 
@@ -55,7 +57,12 @@ def render_report(results_dir: str, out: str | None = None) -> list[str]:
         except ValueError as err:
             raise ValueError(f"{d}: {err}") from None
         label = os.path.basename(os.path.normpath(d)) if len(dirs) > 1 else name
-        files += study.render(d, label, out)
+        try:
+            files += study.render(d, label, out)
+        except UnfinishedRun as err:
+            if len(dirs) == 1:
+                raise
+            print(f"skipped: {err}", file=sys.stderr)  # a long run between slices
     with open(os.path.join(out, "README.md"), "w") as f:
         f.write("# Report\n\n" + "".join(f"- [{os.path.basename(p)}]({os.path.basename(p)})\n" for p in files))
     return files

@@ -182,3 +182,17 @@ def test_gym_report_paired_statistics_by_hand(tmp_path):
 
     lo, hi = wilson_interval(2, 4)
     assert cells[6] == f"[{lo:.2f}, {hi:.2f}]"
+
+
+def test_an_unfinished_run_beside_finished_ones_is_skipped(tmp_path, capsys):
+    """A long run between slices has config.json and no result table: a report of the folder
+    of studies skips it (and says so); a report of that folder alone is an error."""
+    _write(tmp_path / "gym", "gym", _gym_table())
+    (tmp_path / "long").mkdir()
+    (tmp_path / "long" / "config.json").write_text(json.dumps({"study": "gym", "preset": "paper", "config": {}}))
+    files = render_report(str(tmp_path), str(tmp_path / "out"))
+    assert any(os.path.basename(f) == "gym.md" for f in files)
+    assert not any("long" in os.path.basename(f) for f in files)
+    assert "skipped:" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="has no results.csv"):
+        render_report(str(tmp_path / "long"), str(tmp_path / "out2"))

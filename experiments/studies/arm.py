@@ -19,6 +19,7 @@ import numpy as np
 from experiments import render
 from experiments.config import Range, Unique
 from experiments.episode import Episode
+from experiments.studies.base import UnfinishedRun
 from experiments.studies.batched import BatchedConfig, BatchedStudy
 
 __all__ = ["ArmStudyConfig", "ArmStudy", "DEFAULT_ARM_PARAMS"]
@@ -105,7 +106,7 @@ class ArmStudy(BatchedStudy):
 
         path = os.path.join(results_dir, "reaching.csv")
         if not os.path.exists(path):
-            raise ValueError(f"{results_dir} has no reaching.csv (the run has not finished)")
+            raise UnfinishedRun(f"{results_dir} has no reaching.csv (the run has not finished)")
         df = pd.read_csv(path)
         with open(os.path.join(results_dir, "summary.json")) as f:
             doc = json.load(f)

@@ -25,8 +25,13 @@ from experiments.engine import Plan
 from experiments.methods import Context, build_controller, get_method, normalize_range, resolve_params, search_space
 from experiments.tasks import get_task
 
-__all__ = ["Study", "StudyConfig", "check_envs", "check_methods", "check_fixed_params", "check_search_space",
-           "controller_for"]
+__all__ = ["Study", "StudyConfig", "UnfinishedRun", "check_envs", "check_methods", "check_fixed_params",
+           "check_search_space", "controller_for"]
+
+
+class UnfinishedRun(ValueError):
+    """A results folder whose run has not finished: no result table yet (a long run between
+    slices). ``report`` on a folder of studies skips such a folder and says so."""
 
 
 @dataclass

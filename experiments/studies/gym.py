@@ -22,8 +22,8 @@ from experiments.engine import GridTask, Plan, TuneTask, best_trial, complete_tr
 from experiments.episode import run_episode
 from experiments.methods import METHOD_NAMES, Context, adapt_params, search_space, unflatten_params
 from experiments.platform import platform_key
-from experiments.studies.base import (Study, StudyConfig, check_envs, check_fixed_params, check_methods,
-                                      check_search_space, controller_for)
+from experiments.studies.base import (Study, StudyConfig, UnfinishedRun, check_envs, check_fixed_params,
+                                      check_methods, check_search_space, controller_for)
 from experiments.tasks import get_task, make_task
 
 __all__ = ["GymConfig", "GymStudy", "TunedStudy", "tune_study_name", "eval_study_name", "params_for",
@@ -305,7 +305,7 @@ class TunedStudy(Study):
 
         path = os.path.join(results_dir, "results.csv")
         if not os.path.exists(path):
-            raise ValueError(f"{results_dir} has no results.csv (the run has not finished)")
+            raise UnfinishedRun(f"{results_dir} has no results.csv (the run has not finished)")
         return pd.read_csv(path)
 
 

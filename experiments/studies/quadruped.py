@@ -27,7 +27,7 @@ from experiments.config import Positive, Range, Unique, identity_hash
 from experiments.engine import GridTask, Plan, TuneTask, best_trial, grid_trials, key_string
 from experiments.episode import run_episode
 from experiments.methods import DIAL_METHOD_NAMES, Context, resolve_params, search_space
-from experiments.studies.base import Study, StudyConfig, controller_for
+from experiments.studies.base import Study, StudyConfig, UnfinishedRun, controller_for
 from experiments.tasks import make_task
 
 __all__ = ["QuadrupedConfig", "QuadrupedStudy", "variant_label", "tune_study_name", "eval_study_name"]
@@ -319,7 +319,7 @@ class QuadrupedStudy(Study):
 
         path = os.path.join(results_dir, "results.csv")
         if not os.path.exists(path):
-            raise ValueError(f"{results_dir} has no results.csv (the run has not finished)")
+            raise UnfinishedRun(f"{results_dir} has no results.csv (the run has not finished)")
         df = pd.read_csv(path)
         with open(os.path.join(results_dir, "config.json")) as f:
             cfg = json.load(f)["config"]

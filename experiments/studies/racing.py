@@ -25,6 +25,7 @@ import torch_lpmppi as lp
 from experiments import render
 from experiments.config import Positive, Range, Unique
 from experiments.episode import Episode
+from experiments.studies.base import UnfinishedRun
 from experiments.studies.batched import BatchedConfig, BatchedStudy
 from experiments.tasks import make_task
 from experiments.tasks.racing import RacingConfig
@@ -155,7 +156,7 @@ class RacingStudy(BatchedStudy):
 
         path = os.path.join(results_dir, "distances.csv")
         if not os.path.exists(path):
-            raise ValueError(f"{results_dir} has no distances.csv (the run has not finished)")
+            raise UnfinishedRun(f"{results_dir} has no distances.csv (the run has not finished)")
         df = pd.read_csv(path)
         plan_ms = {}
         sp = os.path.join(results_dir, "summary.json")
