@@ -267,6 +267,8 @@ def main(argv=None):
                         "compiled unless --no-compile), operators ranked by LP-MPPI's extra self time")
     p.add_argument("--json", help="write the measured tables to this file")
     args = p.parse_args(argv)
+    if args.profile < 0:
+        p.error(f"--profile takes a number of calls >= 1 (0: no profile), got {args.profile}")
     device = torch.device(args.device)
     if device.type == "cuda" and not torch.cuda.is_available():
         raise SystemExit("--device cuda: torch sees no CUDA device here")

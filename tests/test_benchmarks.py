@@ -125,3 +125,15 @@ def test_plan_step_script_times_each_env_and_n(tmp_path, capsys):
         first = next(x for x in rows if x["env"] == "Hopper-v5" and x["N"] == r["N"])
         assert r["cpu_ratio"] == pytest.approx(r["cpu_ms"] / first["cpu_ms"])
     assert json.loads(out.read_text())["rows"] == rows and "HalfCheetah-v5" in capsys.readouterr().out
+
+
+def test_overhead_profile_puts_the_filter_gemm_on_lp_mppi_only(capsys):
+    """``--profile``: MPPI's white draw has no GEMM and LP-MPPI's has exactly one ``mm`` per call,
+    so ``aten::mm`` must show up as LP-MPPI's extra time and nowhere in MPPI's calls."""
+    rows = overhead.main(["--profile", "4", "--cases", "200x8", "--no-compile"])
+    mm = next(r for r in rows if r["op"] == "aten::mm")
+    assert mm["mppi_us"] == 0.0 and mm["lp_us"] > 0.0 and mm["mode"] == "eager"
+    out = capsys.readouterr().out
+    assert "#### Profile, eager: N=200, H=8, B=1, 4 calls each" in out and "| `aten::mm` | 0.0 |" in out
+    with pytest.raises(SystemExit):
+        overhead.main(["--profile", "-1"])
