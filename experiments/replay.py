@@ -184,23 +184,19 @@ def replay_folder(results_dir: str, select: str = "lowest-seed", envs=None, meth
     return out
 
 
-def _finite_or_none(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
 def _rewrite(results_dir: str, df, episodes: dict, here: str) -> None:
     """``results.csv`` with the re-evaluated episodes, and the record of it in ``config.json``."""
+    from experiments.studies.gym import episode_result
+
     df = df.copy()
+    previous = sorted({str(row_platform(r)) for _, r in df.iterrows()})
+    if "platform" not in df.columns:
+        df["platform"] = here
     changed = 0
     for i, ep in episodes.items():
         changed += float(df.at[i, "return"]) != float(ep.total_return)
-        df.at[i, "return"] = float(ep.total_return)
-        df.at[i, "mssd"], df.at[i, "msgfd"] = _finite_or_none(ep.mssd), _finite_or_none(ep.msgfd)
-        df.at[i, "ms_per_step"], df.at[i, "median_ms"] = float(np.mean(ep.plan_ms)), float(np.median(ep.plan_ms))
-        df.at[i, "steps"], df.at[i, "terminated"] = int(ep.steps), bool(ep.terminated)
-    previous = sorted({str(row_platform(r)) for _, r in df.iterrows()})
-    df["platform"] = here
+        for col, value in episode_result(ep).items():  # the study's own row fields
+            df.at[i, col] = value
     df.to_csv(os.path.join(results_dir, "results.csv"), index=False)
     cfg_fp = os.path.join(results_dir, "config.json")
     meta = {}

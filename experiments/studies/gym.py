@@ -195,13 +195,18 @@ def _evaluate(cfg: GymConfig, tasks: _Tasks, cache: dict, key: dict, storage):
     params = adapt_params(method, params_for(cfg, storage, env, method, cache), Context(task.dt, h))
     ctrl = controller_for(task, method, params, h, n, seed)
     res = run_episode(task, ctrl, cfg.steps(env), seed)
-    attrs = {"return": float(res.total_return), "mssd": _num(res.mssd), "msgfd": _num(res.msgfd),
-             "ms_per_step": float(np.mean(res.plan_ms)), "median_ms": float(np.median(res.plan_ms)),
-             "steps": int(res.steps), "terminated": bool(res.terminated), "params": params,
-             "platform": platform_key()}
+    attrs = {**episode_result(res), "params": params}
     if cfg.store_actions:
         attrs["actions"] = pack_array(res.actions)
     return float(res.total_return), attrs
+
+
+def episode_result(res) -> dict:
+    """The per-episode numbers a results.csv row holds (return, smoothness, timing, length,
+    termination, platform) of an :class:`experiments.episode.Episode`."""
+    return {"return": float(res.total_return), "mssd": _num(res.mssd), "msgfd": _num(res.msgfd),
+            "ms_per_step": float(np.mean(res.plan_ms)), "median_ms": float(np.median(res.plan_ms)),
+            "steps": int(res.steps), "terminated": bool(res.terminated), "platform": platform_key()}
 
 
 def actions_file(env: str, method: str, horizon: int, num_samples: int, seed: int) -> str:
