@@ -10,15 +10,18 @@
 # ones running finish); after each slice the storage is checkpointed and compacted and, with
 # COMMIT=1, the run's folder is committed. The run's next slice starts at once, until it finishes
 # (exit 0: the tables are written and the report rendered into the same folder) or TOTAL seconds
-# have passed since the script started. A session continues by running the same script again: no
-# finished trial is redone; trials a killed session left RUNNING are failed after their heartbeat's
-# grace period (120 s) and done again.
+# have passed since the script started: a slice's budget is cut to what is left of TOTAL, and no
+# slice starts with under MIN_SLICE seconds left (so the script stops within TOTAL plus the trials
+# in flight). A session continues by running the same script again: no finished trial is redone;
+# trials a killed session left RUNNING are failed after their heartbeat's grace period (120 s) and
+# done again.
 #
 # Environment: PY (python; default python), WORKERS (local worker processes; default 2),
 # SLICE (seconds per slice; default 3000, so that a slice plus one trial in flight ends within the
-# hour), TOTAL (seconds for the whole script; default unlimited), COMMIT (1: git commit each run
-# folder after each slice), OUT_ROOT (default docs/results), EXTRA (extra arguments appended to
-# every run command, e.g. for a tiny try-out: EXTRA="--set tune_trials=2" OUT_ROOT=/tmp/lr).
+# hour), TOTAL (seconds for the whole script; default unlimited), MIN_SLICE (the shortest slice
+# started; default 300), COMMIT (1: git commit each run folder after each slice), OUT_ROOT
+# (default docs/results), EXTRA (extra arguments appended to every run command, e.g. for a tiny
+# try-out: EXTRA="--set tune_trials=2" OUT_ROOT=/tmp/lr).
 #
 # Budgets (config.json of each folder states them in full; CPU hours from benchmarks.plan_step, an
 # upper bound since episodes that terminate early cost less): see README "Long runs".
@@ -31,6 +34,7 @@ PY=${PY:-python}
 WORKERS=${WORKERS:-2}
 SLICE=${SLICE:-3000}
 TOTAL=${TOTAL:-0}
+MIN_SLICE=${MIN_SLICE:-300}
 COMMIT=${COMMIT:-0}
 OUT_ROOT=${OUT_ROOT:-docs/results}
 EXTRA=${EXTRA:-}
@@ -94,15 +98,21 @@ commit() {  # commit RUN's folder and its storage's
   git commit -q -m "long runs: $1 ($2)" -- "$OUT_ROOT/$1" "$(storage_dir "$1")" || true
 }
 
-time_left() { [[ $TOTAL == 0 ]] || (( $(date +%s) - START < TOTAL )); }
+slice_budget() {  # this slice's seconds: SLICE, cut to what is left of TOTAL; none when under MIN_SLICE
+  local left
+  if [[ $TOTAL == 0 ]]; then echo "$SLICE"; return 0; fi
+  left=$(( TOTAL - ($(date +%s) - START) ))
+  (( left >= MIN_SLICE )) || return 1
+  echo $(( left < SLICE ? left : SLICE ))
+}
 
 for r in "${RUNS[@]}"; do
-  while time_left; do
+  while budget=$(slice_budget); do
     mkdir -p "$OUT_ROOT/$r"
-    echo "[$(date -u +%FT%TZ)] $r: slice of $SLICE s" >&2
+    echo "[$(date -u +%FT%TZ)] $r: slice of $budget s" >&2
     set +e
     # shellcheck disable=SC2046
-    "$PY" -m experiments $(command_of "$r") --time-budget "$SLICE"
+    "$PY" -m experiments $(command_of "$r") --time-budget "$budget"
     rc=$?
     set -e
     compact "$(storage_dir "$r")"

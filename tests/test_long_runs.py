@@ -43,3 +43,45 @@ def test_every_long_run_is_a_valid_config_with_its_storage_in_docs_results():
         assert g.tune_trials == 100 and s.eval_seeds == 10
     assert cfgs["gym-t100"].tune_trials == 100 and cfgs["gym-t100"].eval_seeds == 10
     assert cfgs["racing-t50"].tune_trials == 50
+
+
+FAKE_PY = """#!/usr/bin/env bash
+# stands in for python: records each study slice's arguments, takes SLEEP seconds, exits RC
+if [[ "$1 $2 $3" == "-m experiments run" ]]; then
+  echo "$@" >> "$LOG"; sleep "$SLEEP"; exit "$RC"
+fi
+cat > /dev/null  # compact's script on stdin, the report: nothing to do
+"""
+
+
+def _run_script(tmp_path, env, *runs):
+    fake = tmp_path / "fakepy"
+    fake.write_text(FAKE_PY)
+    fake.chmod(0o755)
+    log = tmp_path / "slices.log"
+    env = {**os.environ, "PY": str(fake), "LOG": str(log), "OUT_ROOT": str(tmp_path / "out"), "COMMIT": "0", **env}
+    subprocess.run(["bash", os.path.join(ROOT, "scripts", "long_runs.sh"), *runs], check=True, env=env,
+                   capture_output=True, text=True, timeout=60)
+    budgets = []
+    for line in log.read_text().splitlines():
+        argv = line.split()
+        budgets.append(int(argv[argv.index("--time-budget") + 1]))
+    return budgets
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_slices_are_cut_to_what_is_left_of_total(tmp_path):
+    # Regression: TOTAL was checked only before a slice, so a full SLICE could start just before
+    # TOTAL ran out and the script overran it by a whole slice.
+    budgets = _run_script(tmp_path, {"SLICE": "100", "TOTAL": "5", "MIN_SLICE": "2", "SLEEP": "1.2", "RC": "3"},
+                          "gym-ant-t100")
+    assert 2 <= len(budgets) <= 4, budgets  # 5 s of 1.2 s slices, none started with under 2 s left
+    assert budgets[0] in (4, 5) and all(2 <= b <= 5 for b in budgets), budgets
+    assert budgets == sorted(budgets, reverse=True), budgets
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_a_finished_run_ends_its_slices_and_slice_bounds_each(tmp_path):
+    budgets = _run_script(tmp_path, {"SLICE": "7", "TOTAL": "1000", "SLEEP": "0", "RC": "0"}, "gym-ant-t100",
+                          "racing-t50")
+    assert budgets == [7, 7]  # one slice each (exit 0: finished), each of SLICE seconds
