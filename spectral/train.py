@@ -23,9 +23,12 @@ Long runs resume across sessions::
 VecNormalize statistics) towards the same total. The model is saved every
 ``--checkpoint-minutes`` and at the wall-clock cap, so a killed run loses at most one interval.
 Off-policy replay buffers (hundreds of MB; too large to commit) are saved beside a checkpoint
-under ``--buffer-dir`` (default ``~/.cache/torch-lpmppi/replay``); when none is found on
-resume the buffer is refilled for ``learning_starts`` steps before gradient steps continue, and
-``<env>.json`` records every such refill under ``"resumes"``.
+under ``--buffer-dir`` (default ``~/.cache/torch-lpmppi/replay``). When none is found on
+resume, the buffer is refilled with ``--refill-steps`` transitions of the loaded policy's own
+exploration actions (no gradient steps, not counted as training steps) before training continues,
+and ``<env>.json`` records every such refill under ``"resumes"``. (Refilling with uniform random
+actions, as at a first start, made a 661k-step Ant SAC agent's training return fall from 1315 to
+about 0 within 50k steps: the critic relearnt from data no policy of its own would produce.)
 """
 
 from __future__ import annotations
@@ -232,6 +235,51 @@ def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
             "eval_returns": [float(r) for r in rets]}
 
 
+def refill_replay_buffer(model, n_steps: int) -> int:
+    """Add ``n_steps`` transitions of ``model``'s own exploration policy to its replay buffer.
+
+    Actions come from the policy as in training after warm-up (a sample of the stochastic
+    actor for SAC/TQC, the deterministic actor plus ``model.action_noise`` for TD3), never
+    from the uniform warm-up distribution; no gradient step is taken and ``num_timesteps`` is
+    unchanged. Terminal observations and time-limit truncations are stored as SB3 stores them
+    in training (``_store_transition``), and the env is left mid-episode for ``learn`` to
+    continue.
+
+    Parameters
+    ----------
+    model : stable_baselines3.common.off_policy_algorithm.OffPolicyAlgorithm
+        A loaded off-policy model with its training env set.
+    n_steps : int
+        Transitions to add (rounded up to a multiple of the number of envs).
+
+    Returns
+    -------
+    int
+        Transitions added.
+    """
+    if int(n_steps) < 0:
+        raise ValueError(f"n_steps={n_steps} must be >= 0")
+    env = model.get_env()
+    if env is None:
+        raise ValueError("refill_replay_buffer: the model has no env (load it with env=...)")
+    if model._last_obs is None:
+        model._last_obs = env.reset()
+        if model._vec_normalize_env is not None:
+            model._last_original_obs = model._vec_normalize_env.get_original_obs()
+    added = 0
+    while added < int(n_steps):
+        # learning_starts=0: the policy's action, whatever num_timesteps is
+        actions, buffer_actions = model._sample_action(0, model.action_noise, env.num_envs)
+        new_obs, rewards, dones, infos = env.step(actions)
+        model._store_transition(model.replay_buffer, buffer_actions, new_obs, rewards, dones, infos)
+        if model.action_noise is not None:  # a new episode restarts its noise process, as in training
+            for i, done in enumerate(dones):
+                if done:
+                    model.action_noise.reset(**({"indices": [i]} if env.num_envs > 1 else {}))
+        added += env.num_envs
+    return added
+
+
 def default_buffer_dir() -> Path:
     """Where replay buffers of resumable runs are kept (outside the repository: they are large)."""
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "torch-lpmppi" / "replay"
@@ -262,7 +310,8 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
           max_minutes: float | None = None, eval_episodes: int = 5, progress: bool = True,
           num_threads: int = 1, log_every_s: float = 60.0, overrides: dict[str, Any] | None = None,
           layout: str = "plain", return_model: bool = False, resume: bool = False,
-          checkpoint_minutes: float | None = None, buffer_dir: str | os.PathLike | None = None):
+          checkpoint_minutes: float | None = None, buffer_dir: str | os.PathLike | None = None,
+          refill_steps: int = 100_000):
     """Train ``algo`` on ``env_id`` with rl-zoo3 hyperparameters and save the policy.
 
     Parameters
@@ -292,6 +341,10 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
     buffer_dir : path, optional
         Folder of off-policy replay buffers (default :func:`default_buffer_dir`); used only by
         ``resume`` and ``checkpoint_minutes``.
+    refill_steps : int
+        On a resume whose replay buffer is missing, transitions of the loaded policy added
+        before training continues (:func:`refill_replay_buffer`; capped at ``buffer_size``,
+        at least ``learning_starts``). They are extra env steps, not counted in ``steps``.
 
     Returns
     -------
@@ -307,6 +360,8 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
         raise ValueError(f"checkpoint_minutes={checkpoint_minutes} must be > 0")
     if eval_episodes < 0:
         raise ValueError(f"eval_episodes={eval_episodes} must be >= 0")
+    if int(refill_steps) < 0:
+        raise ValueError(f"refill_steps={refill_steps} must be >= 0")
     if layout not in ("plain", "zoo"):
         raise ValueError(f"layout={layout!r}; allowed: 'plain', 'zoo'")
     import torch
@@ -364,9 +419,14 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
             if buffer_path.is_file():
                 model.load_replay_buffer(buffer_path)
                 resume_note["replay_buffer"] = f"loaded ({model.replay_buffer.size()} transitions)"
-            else:  # refill before training again, as at the first start
-                model.learning_starts = int(model.num_timesteps) + int(hp_used.get("learning_starts", 100))
-                resume_note["replay_buffer"] = f"missing; refilled until step {model.learning_starts}"
+            else:  # refill with the policy's own actions before training again
+                n_refill = min(max(int(refill_steps), int(hp_used.get("learning_starts", 100))),
+                               int(model.replay_buffer.buffer_size))
+                t_refill = time.time()
+                added = refill_replay_buffer(model, n_refill)
+                resume_note["replay_buffer"] = (f"missing; refilled with {added} transitions of the policy "
+                                                f"(not counted in steps) in {time.time() - t_refill:.0f} s")
+                resume_note["refill_env_steps"] = added
         print(f"[train] resuming {zip_path} at {model.num_timesteps} steps; replay buffer: "
               f"{resume_note['replay_buffer']}", flush=True)
     else:
@@ -466,11 +526,14 @@ def main(argv: list[str] | None = None) -> int:
                    help="save model and replay buffer every this many minutes (default: only at the end)")
     p.add_argument("--buffer-dir", default=None,
                    help=f"replay buffer folder for --resume/--checkpoint-minutes (default {default_buffer_dir()})")
+    p.add_argument("--refill-steps", type=int, default=100_000,
+                   help="on --resume without a replay buffer: transitions of the loaded policy to refill it "
+                        "with before training (not counted in --steps; default 100000)")
     a = p.parse_args(argv)
     meta = train(a.algo, a.env, steps=a.steps, seed=a.seed, out=a.out, max_minutes=a.max_minutes,
                  eval_episodes=a.eval_episodes, progress=not a.no_progress, num_threads=a.threads,
                  log_every_s=a.log_every, layout=a.layout, resume=a.resume,
-                 checkpoint_minutes=a.checkpoint_minutes, buffer_dir=a.buffer_dir)
+                 checkpoint_minutes=a.checkpoint_minutes, buffer_dir=a.buffer_dir, refill_steps=a.refill_steps)
     print(json.dumps({k: v for k, v in meta.items() if k not in ("hyperparams", "eval_returns")}, indent=2))
     return 0
 

@@ -33,15 +33,60 @@ def test_resume_continues_steps_updates_and_replay_buffer(tmp_path):
     assert saved["steps"] == 200 and "checkpoint" not in saved
 
 
-def test_resume_without_buffer_refills_before_training(tmp_path):
+def test_resume_without_buffer_refills_with_the_policy_not_random_actions(tmp_path, monkeypatch):
+    """Regression: a resume without its replay buffer refilled it with uniform random actions
+    (``learning_starts`` moved past the resume step), and a 661k-step Ant SAC agent's training
+    return fell from 1315 to about 0 within 50k steps. The refill now uses the loaded policy's
+    own actions, takes no gradient step and does not count as training steps."""
+    import numpy as np
+
     out = tmp_path / "pol"
     _, first = train("sac", "Pendulum-v1", steps=100, out=out, resume=True, buffer_dir=tmp_path / "a", **KW)
+
+    def no_uniform(*a, **k):
+        raise AssertionError("refill drew a uniform warm-up action")
+
+    from gymnasium import spaces
+    monkeypatch.setattr(spaces.Box, "sample", no_uniform)
     meta, second = train("sac", "Pendulum-v1", steps=200, out=out, resume=True,
-                         buffer_dir=tmp_path / "empty", **KW)
-    assert second.num_timesteps == 200
-    # 60 refill steps (learning_starts) without gradient steps, then one update per step
-    assert second._n_updates == first._n_updates + (200 - 100 - 60)
-    assert "missing; refilled until step 160" in meta["resumes"][0]["replay_buffer"]
+                         buffer_dir=tmp_path / "empty", refill_steps=70, **KW)
+    # 70 refill transitions without gradient steps, then all 100 remaining steps trained
+    assert second.num_timesteps == 200 and meta["steps"] == 200
+    assert second._n_updates == first._n_updates + 100
+    assert second.replay_buffer.size() == 70 + 100
+    note = meta["resumes"][0]
+    assert note["refill_env_steps"] == 70 and "refilled with 70 transitions of the policy" in note["replay_buffer"]
+    # stored transitions chain: each next observation is the following row's observation
+    buf = second.replay_buffer
+    obs, nxt, done = buf.observations[:170, 0], buf.next_observations[:170, 0], buf.dones[:170, 0]
+    timeouts = buf.timeouts[:170, 0]
+    cont = (done == 0) & (timeouts == 0)
+    np.testing.assert_array_equal(nxt[:-1][cont[:-1]], obs[1:][cont[:-1]])
+
+
+def test_refill_uses_the_policy_distribution_and_validates(tmp_path):
+    """The refilled actions are the SAC actor's samples: inside tanh-squashed bounds, centred on
+    the deterministic action for the stored observation (an independent forward pass)."""
+    import numpy as np
+    import torch
+
+    from spectral.train import refill_replay_buffer
+
+    _, model = train("sac", "Pendulum-v1", steps=80, out=tmp_path / "p", resume=True,
+                     buffer_dir=tmp_path / "b", **KW)
+    model.replay_buffer.reset()
+    assert refill_replay_buffer(model, 300) == 300 and model.replay_buffer.size() == 300
+    obs = torch.as_tensor(model.replay_buffer.observations[:300, 0])
+    acts = model.replay_buffer.actions[:300, 0]  # scaled to [-1, 1]
+    with torch.no_grad():
+        mean, log_std, _ = model.actor.get_action_dist_params(obs)
+    # a sample of tanh(N(mean, std)): its atanh lies within 5 std of the mean
+    z = (np.arctanh(np.clip(acts, -1 + 1e-6, 1 - 1e-6)) - mean.numpy()) / log_std.exp().numpy()
+    assert np.abs(z).max() < 5 and abs(z.mean()) < 0.3
+    with pytest.raises(ValueError, match="n_steps"):
+        refill_replay_buffer(model, -1)
+    with pytest.raises(ValueError, match="refill_steps"):
+        train("sac", "Pendulum-v1", steps=10, out=tmp_path, refill_steps=-5, **KW)
 
 
 def test_resume_finished_run_trains_no_further_and_checks_identity(tmp_path, capsys):
