@@ -24,7 +24,8 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["Comparison", "bootstrap_paired", "compare", "paired_cells", "wilson_interval", "percentile_interval"]
+__all__ = ["Comparison", "bootstrap_paired", "compare", "paired_cells", "paired_ratio", "wilson_interval",
+           "percentile_interval"]
 
 
 def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -180,6 +181,47 @@ def compare(ref: Sequence, base: Sequence, confidence: float = 0.95, n_boot: int
                       cells_pct=float(point["cells_pct"]), cells_pct_ci=ci("cells_pct"),
                       wins=wins, wins_wilson=wilson_interval(wins, len(r), confidence), wins_ci=ci("win_fraction"),
                       confidence=confidence, n_boot=int(n_boot))
+
+
+def paired_ratio(ref: Sequence[float], base: Sequence[float], confidence: float = 0.95, n_boot: int = 10_000,
+                 seed: int = 0) -> tuple[float, tuple[float, float]]:
+    """The ratio of means ``mean(base) / mean(ref)`` of paired episodes, with its paired bootstrap interval.
+
+    For a metric where lower is better (the smoothness report's MSSD), the ratio says how many times
+    the baseline's value is the reference's: 9 means the reference is 9x smoother.
+
+    Parameters
+    ----------
+    ref, base : (n,) array_like
+        The metric of the reference and of the baseline on the same ``n >= 2`` seeds, in the same
+        order; finite, with ``mean(ref) > 0``.
+    confidence : float
+        Coverage of the interval, in (0, 1).
+    n_boot, seed : int
+        Bootstrap resamples (seeds drawn with replacement, both methods' episodes of a drawn seed
+        together) and the generator's seed.
+
+    Returns
+    -------
+    ratio : float
+        ``mean(base) / mean(ref)``.
+    interval : (float, float)
+        Percentile interval of the ratio over the resamples.
+    """
+    r = np.asarray(ref, dtype=np.float64).ravel()
+    b = np.asarray(base, dtype=np.float64).ravel()
+    if r.size < 2 or r.size != b.size:
+        raise ValueError(f"ref and base must hold the same number (>= 2) of paired episodes, got {r.size} and {b.size}")
+    if not (np.isfinite(r).all() and np.isfinite(b).all()):
+        raise ValueError("ref and base must be finite")
+    if not r.mean() > 0.0:
+        raise ValueError(f"mean(ref) must be > 0 for a ratio, got {r.mean()!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    boot = bootstrap_paired([r], [b], n_boot, seed)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = boot["pooled_base"] / boot["pooled_ref"]
+    return float(b.mean() / r.mean()), percentile_interval(ratios, confidence)
 
 
 def paired_cells(df, env: str, ref: str, base: str) -> tuple[list[tuple[int, int]], list[np.ndarray], list[np.ndarray], int]:

@@ -92,8 +92,10 @@ def test_smoothness_report_table_and_figure(tmp_path):
     _write(tmp_path, "smoothness", pd.DataFrame(rows))
     files = render_report(str(tmp_path), str(tmp_path / "rep"))
     text = open(files[0]).read()
-    assert re.search(r"\| MPPI \| 3 \+- 1 \| 0\.3 \+- 0\.1 \|", text)
-    assert re.search(r"\| LP-MPPI \| 0\.4 \+- 0\.1 \| 0\.04 \+- 0\.01 \|", text)
+    # MPPI over LP-MPPI: 3 / 0.4 = 7.5; the paired resamples of 2 seeds give 2/0.3, 7.5 or 4/0.5.
+    assert re.search(r"\| MPPI \| 3 \+- 1 \| 7\.5 \[6\.67, 8\] \| 0\.3 \+- 0\.1 \| 7\.5 \[6\.67, 8\] \|", text)
+    assert re.search(r"\| LP-MPPI \| 0\.4 \+- 0\.1 \| - \| 0\.04 \+- 0\.01 \| - \|", text)
+    assert "reference LP-MPPI" in text
     assert files[1].endswith("_controls.png") and os.path.getsize(files[1]) > 10_000
 
 

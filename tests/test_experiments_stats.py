@@ -6,7 +6,7 @@ import pytest
 pd = pytest.importorskip("pandas")
 scipy_stats = pytest.importorskip("scipy.stats")
 
-from experiments.stats import bootstrap_paired, compare, paired_cells, wilson_interval  # noqa: E402
+from experiments.stats import bootstrap_paired, compare, paired_cells, paired_ratio, wilson_interval  # noqa: E402
 
 
 @pytest.mark.parametrize("k, n", [(0, 12), (3, 12), (7, 12), (12, 12), (1, 1), (40, 97)])
@@ -84,3 +84,31 @@ def test_compare_rejects_unpaired_cells():
         compare([np.ones(3)], [np.ones(2)])
     with pytest.raises(ValueError, match="same number"):
         compare([np.ones(3)], [])
+
+
+def test_paired_ratio_matches_scipy_paired_bootstrap_of_the_ratio_of_means():
+    rng = np.random.default_rng(5)
+    ref = rng.lognormal(np.log(0.35), 0.1, 10)  # e.g. LP-MPPI's MSSD over 10 seeds
+    base = 9.0 * ref * rng.lognormal(0.0, 0.15, 10)  # paired: correlated through ref
+    ratio, (lo, hi) = paired_ratio(ref, base, n_boot=40_000, seed=1)
+    assert ratio == pytest.approx(base.mean() / ref.mean(), rel=1e-12)
+    res = scipy_stats.bootstrap((ref, base), lambda r, b, axis=-1: b.mean(axis) / r.mean(axis), paired=True,
+                                vectorized=True, n_resamples=40_000, method="percentile", confidence_level=0.95,
+                                random_state=np.random.default_rng(2))
+    width = res.confidence_interval.high - res.confidence_interval.low
+    assert lo == pytest.approx(res.confidence_interval.low, abs=0.05 * width)
+    assert hi == pytest.approx(res.confidence_interval.high, abs=0.05 * width)
+    assert lo < ratio < hi
+
+
+def test_paired_ratio_rejects_bad_input():
+    with pytest.raises(ValueError, match="same number"):
+        paired_ratio([1.0, 2.0], [1.0])
+    with pytest.raises(ValueError, match="same number"):
+        paired_ratio([1.0], [1.0])
+    with pytest.raises(ValueError, match="finite"):
+        paired_ratio([1.0, np.nan], [1.0, 2.0])
+    with pytest.raises(ValueError, match=r"mean\(ref\) must be > 0"):
+        paired_ratio([0.0, 0.0], [1.0, 2.0])
+    with pytest.raises(ValueError, match="confidence"):
+        paired_ratio([1.0, 2.0], [1.0, 2.0], confidence=0.0)

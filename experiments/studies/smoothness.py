@@ -15,6 +15,7 @@ import numpy as np
 
 from experiments import render
 from experiments.config import Range, Unique
+from experiments.stats import paired_ratio
 from experiments.studies.gym import GymConfig, TunedStudy, actions_file
 
 __all__ = ["SmoothnessConfig", "SmoothnessStudy"]
@@ -60,17 +61,24 @@ class SmoothnessStudy(TunedStudy):
         df = self.results(results_dir)
         md = [f"# {name}: smoothness of the applied controls\n",
               "MSSD: mean squared second difference (dt = 1); MSGFD: mean squared deviation from a "
-              "Savitzky-Golay fit (window 11, cubic). Mean +- std over episodes.\n"]
+              "Savitzky-Golay fit (window 11, cubic). Mean +- std over episodes. \"x ref\": the method's mean "
+              "over the reference's on the seeds both ran (above 1: the reference is smoother), with its 95 % "
+              "paired bootstrap interval over seeds.\n"]
         files = []
         for env in dict.fromkeys(df.env):
             d = df[df.env == env]
+            methods = list(dict.fromkeys(d.method))
+            ref = render.REFERENCE if render.REFERENCE in methods else methods[0]
             rows = []
             for method, g in d.groupby("method", sort=False):
                 rows.append([method, f"{g.mssd.mean():.4g} +- {g.mssd.std(ddof=0):.2g}",
-                             f"{g.msgfd.mean():.4g} +- {g.msgfd.std(ddof=0):.2g}", f"{g['return'].mean():.4g}", len(g)])
+                             self._ratio(d, ref, method, "mssd"),
+                             f"{g.msgfd.mean():.4g} +- {g.msgfd.std(ddof=0):.2g}",
+                             self._ratio(d, ref, method, "msgfd"), f"{g['return'].mean():.4g}", len(g)])
             h, n = int(d.horizon.iloc[0]), int(d.num_samples.iloc[0])
-            md.append(f"\n## {env} (H={h}, N={n})\n\n")
-            md.append(render.markdown_table(["method", "MSSD", "MSGFD", "return", "episodes"], rows))
+            md.append(f"\n## {env} (H={h}, N={n}; reference {ref})\n\n")
+            md.append(render.markdown_table(["method", "MSSD", "MSSD x ref", "MSGFD", "MSGFD x ref", "return",
+                                             "episodes"], rows))
             # Figure: the applied controls of the lowest seed per method.
             methods = list(dict.fromkeys(d.method))
             paths = []
@@ -86,6 +94,22 @@ class SmoothnessStudy(TunedStudy):
         with open(fp, "w") as f:
             f.write("".join(md))
         return [fp] + files
+
+    @staticmethod
+    def _ratio(d, ref: str, method: str, metric: str) -> str:
+        """``method``'s mean ``metric`` over ``ref``'s on their common seeds, with its 95 % paired
+        bootstrap interval (:func:`experiments.stats.paired_ratio`); "-" for the reference itself or
+        when fewer than 2 seeds are shared or a value is missing."""
+        if method == ref:
+            return "-"
+        a = d[d.method == ref].set_index("seed")[metric]
+        b = d[d.method == method].set_index("seed")[metric]
+        common = a.index.intersection(b.index)
+        x, y = a.loc[common].to_numpy(np.float64), b.loc[common].to_numpy(np.float64)
+        if len(common) < 2 or not (np.isfinite(x).all() and np.isfinite(y).all()) or not x.mean() > 0:
+            return "-"
+        ratio, (lo, hi) = paired_ratio(x, y)
+        return f"{ratio:.3g} [{lo:.3g}, {hi:.3g}]"
 
     #: Control dimensions shown in the controls figure, and its time window in seconds.
     FIGURE_JOINTS = (0, 1)
