@@ -212,13 +212,11 @@ def paired_ratio(ref: Sequence[float], base: Sequence[float], confidence: float 
     b = np.asarray(base, dtype=np.float64).ravel()
     if r.size < 2 or r.size != b.size:
         raise ValueError(f"ref and base must hold the same number (>= 2) of paired episodes, got {r.size} and {b.size}")
-    if not (np.isfinite(r).all() and np.isfinite(b).all()):
-        raise ValueError("ref and base must be finite")
-    if not r.mean() > 0.0:
-        raise ValueError(f"mean(ref) must be > 0 for a ratio, got {r.mean()!r}")
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
-    boot = bootstrap_paired([r], [b], n_boot, seed)
+    boot = bootstrap_paired([r], [b], n_boot, seed)  # validates finiteness and n_boot
+    if not r.mean() > 0.0:
+        raise ValueError(f"mean(ref) must be > 0 for a ratio, got {r.mean()!r}")
     with np.errstate(divide="ignore", invalid="ignore"):
         ratios = boot["pooled_base"] / boot["pooled_ref"]
     return float(b.mean() / r.mean()), percentile_interval(ratios, confidence)

@@ -198,3 +198,14 @@ def test_an_unfinished_run_beside_finished_ones_is_skipped(tmp_path, capsys):
     assert "skipped:" in capsys.readouterr().err
     with pytest.raises(ValueError, match="has no results.csv"):
         render_report(str(tmp_path / "long"), str(tmp_path / "out2"))
+
+
+def test_smoothness_ratio_is_a_dash_where_there_is_no_ratio():
+    from experiments.studies.smoothness import SmoothnessStudy
+
+    d = pd.DataFrame(dict(method=["LP-MPPI"] * 3 + ["MPPI"] * 3, seed=[0, 1, 2] * 2,
+                          mssd=[0.5, np.nan, 0.5, 2.0, 3.0, 4.0], msgfd=[0.0, 0.0, 0.0, 1.0, 1.0, 1.0]))
+    assert SmoothnessStudy._ratio(d, "LP-MPPI", "MPPI", "mssd") == "-"   # a short episode's NaN
+    assert SmoothnessStudy._ratio(d, "LP-MPPI", "MPPI", "msgfd") == "-"  # the reference's mean is 0
+    assert SmoothnessStudy._ratio(d, "LP-MPPI", "LP-MPPI", "mssd") == "-"
+    assert SmoothnessStudy._ratio(d[d.seed != 1], "LP-MPPI", "MPPI", "mssd").startswith("6 [")  # 3 / 0.5

@@ -80,7 +80,6 @@ class SmoothnessStudy(TunedStudy):
             md.append(render.markdown_table(["method", "MSSD", "MSSD x ref", "MSGFD", "MSGFD x ref", "return",
                                              "episodes"], rows))
             # Figure: the applied controls of the lowest seed per method.
-            methods = list(dict.fromkeys(d.method))
             paths = []
             for m in methods:
                 s = d[d.method == m].sort_values("seed").iloc[0]
@@ -98,17 +97,18 @@ class SmoothnessStudy(TunedStudy):
     @staticmethod
     def _ratio(d, ref: str, method: str, metric: str) -> str:
         """``method``'s mean ``metric`` over ``ref``'s on their common seeds, with its 95 % paired
-        bootstrap interval (:func:`experiments.stats.paired_ratio`); "-" for the reference itself or
-        when fewer than 2 seeds are shared or a value is missing."""
+        bootstrap interval (:func:`experiments.stats.paired_ratio`); "-" for the reference itself and
+        where :func:`~experiments.stats.paired_ratio` has no ratio (fewer than 2 shared seeds, a
+        missing value, a zero mean)."""
         if method == ref:
             return "-"
         a = d[d.method == ref].set_index("seed")[metric]
         b = d[d.method == method].set_index("seed")[metric]
         common = a.index.intersection(b.index)
-        x, y = a.loc[common].to_numpy(np.float64), b.loc[common].to_numpy(np.float64)
-        if len(common) < 2 or not (np.isfinite(x).all() and np.isfinite(y).all()) or not x.mean() > 0:
+        try:
+            ratio, (lo, hi) = paired_ratio(a.loc[common].to_numpy(np.float64), b.loc[common].to_numpy(np.float64))
+        except ValueError:
             return "-"
-        ratio, (lo, hi) = paired_ratio(x, y)
         return f"{ratio:.3g} [{lo:.3g}, {hi:.3g}]"
 
     #: Control dimensions shown in the controls figure, and its time window in seconds.
