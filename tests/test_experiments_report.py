@@ -99,6 +99,32 @@ def test_smoothness_report_table_and_figure(tmp_path):
     assert files[1].endswith("_controls.png") and os.path.getsize(files[1]) > 10_000
 
 
+def test_smoothness_controls_figure_in_the_envs_action_units(tmp_path, monkeypatch):
+    """Regression: the controls figure fixed its y range at [-1.1, 1.1] and titled it "normalised",
+    but the stored controls are the env's own (Humanoid-v5's lie in [-0.4, 0.4])."""
+    import matplotlib.figure
+
+    saved = []
+    savefig = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda fig, *a, **k: (saved.append(fig), savefig(fig, *a, **k))[1])
+    rng = np.random.default_rng(1)
+    os.makedirs(tmp_path / "actions")
+    rows = []
+    for m in ("MPPI", "LP-MPPI"):
+        for seed in range(2):
+            rows.append(dict(env="Toy-v0", method=m, horizon=15, num_samples=100, seed=seed, **{"return": -1.0},
+                             mssd=1.0 + seed, msgfd=0.1))
+            a = rng.uniform(-0.3, 0.3, (40, 3))
+            a[5, 1] = -0.4 if m == "LP-MPPI" and seed == 0 else a[5, 1]  # the largest shown |control|
+            np.save(tmp_path / "actions" / f"Toy-v0__{m}__H15__N100__seed{seed}.npy", a)
+    _write(tmp_path, "smoothness", pd.DataFrame(rows))
+    render_report(str(tmp_path), str(tmp_path / "rep"))
+    (fig,) = [f for f in saved if "applied controls" in f._suptitle.get_text()]
+    for ax in fig.axes:
+        assert ax.get_ylim() == pytest.approx((-0.44, 0.44))
+    assert all("normalised" not in ax.get_title() for ax in fig.axes)
+
+
 def test_overhead_summary_and_report(tmp_path):
     raw = pd.DataFrame([dict(env="car", horizon=30, num_samples=10, method=m, round=0, step=i, plan_ms=v)
                         for m, vals in (("MPPI", [1.0, 2.0, 3.0]), ("LP-MPPI", [1.0, 2.1, 9.0]), ("SMPPI", [3.0, 3.0, 3.0]))

@@ -127,6 +127,9 @@ class SmoothnessStudy(TunedStudy):
             dt, unit = 1.0, "steps"
         actions = {m: np.load(p) for m, _, p in paths}
         joints = [j for j in self.FIGURE_JOINTS if j < next(iter(actions.values())).shape[1]]
+        # the env's own action units (Ant's torques lie in [-1, 1], Humanoid's in [-0.4, 0.4]): one
+        # shared y range that holds every shown control
+        peak = max(float(np.abs(a[:, joints]).max(initial=0.0)) for a in actions.values()) or 1.0
         fig, axes = plt.subplots(len(paths), len(joints), figsize=(4.6 * len(joints), 1.45 * len(paths) + 0.8),
                                  sharex=True, sharey=True, squeeze=False)
         for r, (m, seed, _) in enumerate(paths):
@@ -137,12 +140,12 @@ class SmoothnessStudy(TunedStudy):
             for c, j in enumerate(joints):
                 ax = axes[r, c]
                 ax.plot(t, a[:shown, j], "-o", lw=1.0, ms=2.0, color=f"C{r}")
-                ax.set_ylim(-1.1, 1.1)
+                ax.set_ylim(-1.1 * peak, 1.1 * peak)
                 ax.grid(alpha=0.3)
                 if c == 0:
                     ax.set_ylabel(f"{m}\nMSSD {mssd:.2f}", fontsize=8)
                 if r == 0:
-                    ax.set_title(f"control u{j} [normalised, -1..1]", fontsize=9)
+                    ax.set_title(f"control u{j} (the env's action units)", fontsize=9)
         for ax in axes[-1]:
             ax.set_xlabel(f"time [{unit}]")
         step = f"{dt * 1000:g} ms control step" if unit == "s" else "control step"
