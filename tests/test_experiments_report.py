@@ -104,9 +104,14 @@ def test_smoothness_controls_figure_in_the_envs_action_units(tmp_path, monkeypat
     but the stored controls are the env's own (Humanoid-v5's lie in [-0.4, 0.4])."""
     import matplotlib.figure
 
-    saved = []
+    saved = {}  # file name -> the figure saved there
     savefig = matplotlib.figure.Figure.savefig
-    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda fig, *a, **k: (saved.append(fig), savefig(fig, *a, **k))[1])
+
+    def spy(fig, fname, *args, **kwargs):
+        saved[os.path.basename(str(fname))] = fig
+        return savefig(fig, fname, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
     rng = np.random.default_rng(1)
     os.makedirs(tmp_path / "actions")
     rows = []
@@ -119,7 +124,7 @@ def test_smoothness_controls_figure_in_the_envs_action_units(tmp_path, monkeypat
             np.save(tmp_path / "actions" / f"Toy-v0__{m}__H15__N100__seed{seed}.npy", a)
     _write(tmp_path, "smoothness", pd.DataFrame(rows))
     render_report(str(tmp_path), str(tmp_path / "rep"))
-    (fig,) = [f for f in saved if "applied controls" in f._suptitle.get_text()]
+    fig = saved["smoothness_Toy-v0_controls.png"]
     for ax in fig.axes:
         assert ax.get_ylim() == pytest.approx((-0.44, 0.44))
     assert all("normalised" not in ax.get_title() for ax in fig.axes)

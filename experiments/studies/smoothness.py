@@ -128,7 +128,7 @@ class SmoothnessStudy(TunedStudy):
         actions = {m: np.load(p) for m, _, p in paths}
         joints = [j for j in self.FIGURE_JOINTS if j < next(iter(actions.values())).shape[1]]
         # the env's own action units (Ant's torques lie in [-1, 1], Humanoid's in [-0.4, 0.4]): one
-        # shared y range that holds every shown control
+        # y range for all panels, from the largest |control| of the shown joints
         peak = max(float(np.abs(a[:, joints]).max(initial=0.0)) for a in actions.values()) or 1.0
         fig, axes = plt.subplots(len(paths), len(joints), figsize=(4.6 * len(joints), 1.45 * len(paths) + 0.8),
                                  sharex=True, sharey=True, squeeze=False)
