@@ -356,7 +356,9 @@ def download_from_hub(algo: str, env_id: str, folder: str | Path, organization: 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m spectral.policies download --algo sac --env Ant-v4 --folder rl-trained-agents``
-    (the only code path that touches the network) or ``... show PATH`` (print what the loader finds)."""
+    (the only code path that touches the network), ``... show PATH`` (print what the loader finds)
+    or ``... evaluate PATH --episodes 10`` (deterministic return, on the seeds of the evaluation that
+    :mod:`spectral.train` runs at the end of each run, so its first episodes repeat that one's)."""
     import argparse
     import sys
 
@@ -372,7 +374,18 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--algo", default=None, help="algorithm, for a log root with runs of several (default: inferred)")
     s.add_argument("--env", default=None, help="env the agent is used with (default: the model zip's name)")
     s.add_argument("--best", action="store_true", help="best_model.zip instead of the final model (default: final)")
+    e = sub.add_parser("evaluate", help="deterministic return of the agent at PATH (the seeds spectral.train's "
+                                        "final evaluation uses: reset seed SEED + 10000 + episode)")
+    e.add_argument("path", help="model zip, folder with one, rl-zoo3 run folder, or log root (with --algo, --env)")
+    e.add_argument("--episodes", type=int, default=10, help="episodes to roll out (default: %(default)s)")
+    e.add_argument("--seed", type=int, default=0, help="the training seed whose evaluation seeds to use (default: 0)")
+    e.add_argument("--algo", default=None, help="algorithm, for a log root with runs of several (default: inferred)")
+    e.add_argument("--env", default=None, help="env the agent is used with (default: the model zip's name)")
+    e.add_argument("--best", action="store_true", help="best_model.zip instead of the final model (default: final)")
+    e.add_argument("--json", action="store_true", help="print the result as JSON (with every episode's return)")
     a = p.parse_args(argv)
+    if a.cmd == "evaluate" and a.episodes < 1:
+        p.error(f"--episodes={a.episodes} must be >= 1")
     if a.cmd == "download":
         try:
             run = download_from_hub(a.algo, a.env, a.folder, organization=a.organization)
@@ -380,6 +393,24 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
         print(run)
+        return 0
+    if a.cmd == "evaluate":
+        from spectral.train import evaluate
+
+        try:
+            pol = load_policy(a.path, algo=a.algo, env_id=a.env, best=a.best)
+        except (FileNotFoundError, ValueError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        res = evaluate(pol.model, pol.env_id, a.episodes, a.seed, vecnormalize=pol.vecnormalize)
+        res = {"policy": str(pol.path), "algo": pol.algo, "env_id": pol.env_id,
+               "train_steps": int(pol.model.num_timesteps), **res}
+        if a.json:
+            print(json.dumps(res, indent=2))
+        else:
+            print(f"{pol.describe()}\n{res['train_steps']} training steps: return {res['eval_return_mean']:.1f} +- "
+                  f"{res['eval_return_std']:.1f} over {a.episodes} episodes (mean length "
+                  f"{res['eval_length_mean']:.1f}); returns {[round(r, 1) for r in res['eval_returns']]}")
         return 0
     try:
         info = resolve_policy_path(a.path, algo=a.algo, env_id=a.env, best=a.best)

@@ -393,3 +393,22 @@ def test_cli_on_packaged_policy(tmp_path):
     rows = json.loads((out / "fits.json").read_text())["fits"]
     assert rows[0]["policy"].endswith("Ant-v5.zip") and rows[0]["train_steps"] > 10000
     assert rows[0]["episodes"] + rows[0]["skipped_episodes"] == 2 and rows[0]["nperseg"] == 32
+
+
+def test_evaluate_cli_repeats_the_training_runs_own_evaluation(capsys):
+    """``spectral.policies evaluate`` on the committed PPO agent (zip + VecNormalize statistics, loaded
+    from disk) gives, episode for episode, the returns its training run recorded from the model in
+    memory at the end of training (``eval_returns`` in its json): the loader rebuilds the same agent."""
+    folder = PACKAGE_POLICIES / "Ant-v5-ppo"
+    meta = json.loads((folder / "Ant-v5.json").read_text())
+    assert meta["algo"] == "ppo" and (folder / "vecnormalize.pkl").is_file()
+    n = 2
+    assert policies_main(["evaluate", str(folder), "--episodes", str(n), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["train_steps"] == meta["steps"] and res["eval_episodes"] == n
+    np.testing.assert_allclose(res["eval_returns"], meta["eval_returns"][:n], rtol=1e-9)
+    with pytest.raises(SystemExit):
+        policies_main(["evaluate", str(folder), "--episodes", "0"])
+    assert "--episodes=0 must be >= 1" in capsys.readouterr().err
+    assert policies_main(["evaluate", str(folder / "missing.zip")]) == 2
+    assert capsys.readouterr().err.startswith("error: ")
