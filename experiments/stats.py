@@ -24,8 +24,8 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["Comparison", "bootstrap_paired", "compare", "paired_cells", "paired_ratio", "wilson_interval",
-           "percentile_interval"]
+__all__ = ["Comparison", "bootstrap_paired", "compare", "paired_cells", "paired_median_difference", "paired_ratio",
+           "wilson_interval", "percentile_interval"]
 
 
 def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -220,6 +220,45 @@ def paired_ratio(ref: Sequence[float], base: Sequence[float], confidence: float 
     with np.errstate(divide="ignore", invalid="ignore"):
         ratios = boot["pooled_base"] / boot["pooled_ref"]
     return float(b.mean() / r.mean()), percentile_interval(ratios, confidence)
+
+
+def paired_median_difference(ref: Sequence[float], base: Sequence[float], confidence: float = 0.95,
+                             n_boot: int = 10_000, seed: int = 0) -> tuple[float, tuple[float, float]]:
+    """``median(ref) - median(base)`` of paired runs, with its paired bootstrap interval.
+
+    The racing report's statistic: run ``i`` of every method starts from the same state, so a
+    resample draws run indices with replacement and keeps both methods' runs of a drawn index.
+
+    Parameters
+    ----------
+    ref, base : (n,) array_like
+        The metric (distance) of the reference and of the baseline on the same ``n >= 2`` runs, in
+        the same order; finite.
+    confidence : float
+        Coverage of the interval, in (0, 1).
+    n_boot, seed : int
+        Bootstrap resamples (``>= 1``) and the generator's seed.
+
+    Returns
+    -------
+    difference : float
+        ``median(ref) - median(base)``.
+    interval : (float, float)
+        Percentile interval of the difference over the resamples.
+    """
+    r = np.asarray(ref, dtype=np.float64).ravel()
+    b = np.asarray(base, dtype=np.float64).ravel()
+    if r.size < 2 or r.size != b.size:
+        raise ValueError(f"ref and base must hold the same number (>= 2) of paired runs, got {r.size} and {b.size}")
+    if not (np.isfinite(r).all() and np.isfinite(b).all()):
+        raise ValueError("ref and base must be finite")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    if not (isinstance(n_boot, (int, np.integer)) and n_boot >= 1):
+        raise ValueError(f"n_boot must be an integer >= 1, got {n_boot!r}")
+    idx = np.random.default_rng(seed).integers(0, r.size, size=(n_boot, r.size))
+    diffs = np.median(r[idx], axis=1) - np.median(b[idx], axis=1)
+    return float(np.median(r) - np.median(b)), percentile_interval(diffs, confidence)
 
 
 def paired_cells(df, env: str, ref: str, base: str) -> tuple[list[tuple[int, int]], list[np.ndarray], list[np.ndarray], int]:

@@ -6,7 +6,8 @@ import pytest
 pd = pytest.importorskip("pandas")
 scipy_stats = pytest.importorskip("scipy.stats")
 
-from experiments.stats import bootstrap_paired, compare, paired_cells, paired_ratio, wilson_interval  # noqa: E402
+from experiments.stats import (  # noqa: E402
+    bootstrap_paired, compare, paired_cells, paired_median_difference, paired_ratio, wilson_interval)
 
 
 @pytest.mark.parametrize("k, n", [(0, 12), (3, 12), (7, 12), (12, 12), (1, 1), (40, 97)])
@@ -112,3 +113,32 @@ def test_paired_ratio_rejects_bad_input():
         paired_ratio([0.0, 0.0], [1.0, 2.0])
     with pytest.raises(ValueError, match="confidence"):
         paired_ratio([1.0, 2.0], [1.0, 2.0], confidence=0.0)
+
+
+def test_paired_median_difference_matches_scipy_paired_bootstrap():
+    rng = np.random.default_rng(7)
+    start = rng.normal(0.0, 3.0, 15)  # a run's start state shifts both methods' distances alike
+    ref = 120.0 + start + rng.normal(0.0, 1.0, 15)
+    base = 118.5 + start + rng.normal(0.0, 1.0, 15)
+    d, (lo, hi) = paired_median_difference(ref, base, n_boot=40_000, seed=1)
+    assert d == pytest.approx(np.median(ref) - np.median(base), rel=1e-12)
+    res = scipy_stats.bootstrap((ref, base), lambda r, b, axis=-1: np.median(r, axis) - np.median(b, axis),
+                                paired=True, vectorized=True, n_resamples=40_000, method="percentile",
+                                confidence_level=0.95, random_state=np.random.default_rng(2))
+    width = res.confidence_interval.high - res.confidence_interval.low
+    assert lo == pytest.approx(res.confidence_interval.low, abs=0.05 * width)
+    assert hi == pytest.approx(res.confidence_interval.high, abs=0.05 * width)
+    # a constant shift between paired runs: every resample gives that shift
+    d, (lo, hi) = paired_median_difference(ref, ref - 2.5, n_boot=500)
+    assert d == pytest.approx(2.5) and lo == pytest.approx(2.5) and hi == pytest.approx(2.5)
+
+
+def test_paired_median_difference_rejects_bad_input():
+    with pytest.raises(ValueError, match="same number"):
+        paired_median_difference([1.0, 2.0], [1.0])
+    with pytest.raises(ValueError, match="finite"):
+        paired_median_difference([1.0, np.inf], [1.0, 2.0])
+    with pytest.raises(ValueError, match="confidence"):
+        paired_median_difference([1.0, 2.0], [1.0, 2.0], confidence=1.0)
+    with pytest.raises(ValueError, match="n_boot"):
+        paired_median_difference([1.0, 2.0], [1.0, 2.0], n_boot=0)

@@ -111,6 +111,31 @@ def test_committed_racing_results_render(tmp_path):
     assert "| LP-MPPI | 50 | 121.60 |" in text  # the README's tuned LP-MPPI median at N = 50
 
 
+def test_racing_report_paired_median_differences(tmp_path):
+    """The paired table of the 50-trial run: each difference is LP-MPPI's median distance minus the
+    baseline's, read from distances.csv step by step, and lies inside its bootstrap interval."""
+    import csv
+
+    from experiments.report import render_report
+
+    files = render_report("docs/results/racing-t50", str(tmp_path))
+    text = open(files[0]).read()
+    dist: dict = {}
+    with open("docs/results/racing-t50/distances.csv") as f:
+        for r in csv.DictReader(f):
+            dist.setdefault((r["method"], int(r["num_samples"])), []).append(float(r["distance_m"]))
+    rows = [line for line in text.splitlines() if line.startswith("| ") and line.rstrip(" |").endswith("]")
+            and line.count("|") == 6 and not line.startswith("| baseline")]
+    assert len(rows) == 8  # 4 baselines x 2 N
+    for line in rows:
+        m, n, runs, d, ci = [c.strip() for c in line.strip("|").split("|")]
+        ref, base = dist[("LP-MPPI", int(n))], dist[(m, int(n))]
+        assert int(runs) == len(base) == 15
+        assert float(d) == pytest.approx(float(np.median(ref) - np.median(base)), abs=0.006)
+        lo, hi = (float(x) for x in ci.strip("[]").split(","))
+        assert lo <= float(d) <= hi
+
+
 def test_tuning_runs_resumes_and_writes_params(tmp_path):
     """The smoke preset as is (CI runs it here) tunes 2 TPE trials per method and N: exactly 2
     COMPLETE trials, the best one's parameters are evaluated and written; a re-run resumes

@@ -22,7 +22,7 @@ from typing import Annotated, Any, ClassVar
 import numpy as np
 
 import torch_lpmppi as lp
-from experiments import render
+from experiments import render, stats
 from experiments.config import Positive, Range, Unique
 from experiments.episode import Episode
 from experiments.studies.base import UnfinishedRun
@@ -176,12 +176,27 @@ class RacingStudy(BatchedStudy):
                              f"{g.distance_m.min():.2f}", f"{g.distance_m.max():.2f}", int(g.off_track_steps.sum()),
                              f"{g.mssd.median():.4g}", f"{g.mssd_steer.median():.3g}",
                              "-" if ms is None else f"{ms:.1f}"])
+        diff_rows = []  # LP-MPPI's median minus each baseline's, paired by run (the same start state)
+        if "LP-MPPI" in order:
+            for n in sorted(df.num_samples.unique()):
+                ref = df[(df.method == "LP-MPPI") & (df.num_samples == n)].sort_values("run")
+                for m in order:
+                    g = df[(df.method == m) & (df.num_samples == n)].sort_values("run")
+                    if m == "LP-MPPI" or len(g) < 2 or list(g.run) != list(ref.run):
+                        continue
+                    d, (lo, hi) = stats.paired_median_difference(ref.distance_m.values, g.distance_m.values)
+                    diff_rows.append([m, int(n), len(g), f"{d:+.2f}", f"[{lo:+.2f}, {hi:+.2f}]"])
         md = os.path.join(out, f"{name}.md")
         with open(md, "w") as f:
             f.write(f"# {name}: distance covered per run (median over runs), off-track steps, MSSD\n\n")
             f.write(render.markdown_table(["method", "N", "median [m]", "mean [m]", "min [m]", "max [m]",
                                            "off-track steps", "MSSD (median)", "steering MSSD (median)", "plan [ms]"],
                                           rows))
+            if diff_rows:
+                f.write("\nLP-MPPI's median distance minus the baseline's, runs paired by index (the same "
+                        "start state), with the 95 % paired bootstrap interval (10,000 resamples of the runs):\n\n")
+                f.write(render.markdown_table(["baseline", "N", "runs", "LP-MPPI - baseline [m]", "95 % interval"],
+                                              diff_rows))
         plt = render.figure()
         ns = sorted(df.num_samples.unique())
         fig, axes = plt.subplots(1, len(ns), figsize=(3.2 * len(ns) + 1, 3.2), squeeze=False)
