@@ -183,6 +183,19 @@ def compare(ref: Sequence, base: Sequence, confidence: float = 0.95, n_boot: int
                       confidence=confidence, n_boot=int(n_boot))
 
 
+def _paired_samples(ref, base, confidence: float, unit: str) -> tuple[np.ndarray, np.ndarray]:
+    """``ref`` and ``base`` as ``(n,)`` float64 arrays of the same ``n >= 2`` finite values; ``confidence`` in (0, 1)."""
+    r = np.asarray(ref, dtype=np.float64).ravel()
+    b = np.asarray(base, dtype=np.float64).ravel()
+    if r.size < 2 or r.size != b.size:
+        raise ValueError(f"ref and base must hold the same number (>= 2) of paired {unit}, got {r.size} and {b.size}")
+    if not (np.isfinite(r).all() and np.isfinite(b).all()):
+        raise ValueError("ref and base must be finite")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    return r, b
+
+
 def paired_ratio(ref: Sequence[float], base: Sequence[float], confidence: float = 0.95, n_boot: int = 10_000,
                  seed: int = 0) -> tuple[float, tuple[float, float]]:
     """The ratio of means ``mean(base) / mean(ref)`` of paired episodes, with its paired bootstrap interval.
@@ -208,12 +221,7 @@ def paired_ratio(ref: Sequence[float], base: Sequence[float], confidence: float 
     interval : (float, float)
         Percentile interval of the ratio over the resamples.
     """
-    r = np.asarray(ref, dtype=np.float64).ravel()
-    b = np.asarray(base, dtype=np.float64).ravel()
-    if r.size < 2 or r.size != b.size:
-        raise ValueError(f"ref and base must hold the same number (>= 2) of paired episodes, got {r.size} and {b.size}")
-    if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    r, b = _paired_samples(ref, base, confidence, "episodes")
     boot = bootstrap_paired([r], [b], n_boot, seed)  # validates finiteness and n_boot
     if not r.mean() > 0.0:
         raise ValueError(f"mean(ref) must be > 0 for a ratio, got {r.mean()!r}")
@@ -246,14 +254,7 @@ def paired_median_difference(ref: Sequence[float], base: Sequence[float], confid
     interval : (float, float)
         Percentile interval of the difference over the resamples.
     """
-    r = np.asarray(ref, dtype=np.float64).ravel()
-    b = np.asarray(base, dtype=np.float64).ravel()
-    if r.size < 2 or r.size != b.size:
-        raise ValueError(f"ref and base must hold the same number (>= 2) of paired runs, got {r.size} and {b.size}")
-    if not (np.isfinite(r).all() and np.isfinite(b).all()):
-        raise ValueError("ref and base must be finite")
-    if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    r, b = _paired_samples(ref, base, confidence, "runs")
     if not (isinstance(n_boot, (int, np.integer)) and n_boot >= 1):
         raise ValueError(f"n_boot must be an integer >= 1, got {n_boot!r}")
     idx = np.random.default_rng(seed).integers(0, r.size, size=(n_boot, r.size))
