@@ -282,6 +282,36 @@ def load_policy(path: str | Path, algo: str | None = None, env_id: str | None = 
                   config=config, vecnormalize_path=info["vecnormalize"], zoo_env_id=info["zoo_env_id"])
 
 
+def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
+             progress: bool = False) -> dict[str, Any]:
+    """Deterministic evaluation: returns mean/std return and mean length over ``episodes``."""
+    from torch_lpmppi.models.gym_env import gym_make
+
+    env = gym_make(env_id)
+    rets, lens = [], []
+    it = range(episodes)
+    if progress:
+        from torch_lpmppi._progress import progress as tqdm
+
+        it = tqdm(it, desc="eval", unit="ep")
+    for e in it:
+        obs, _ = env.reset(seed=seed + 10_000 + e)
+        ret, n, done = 0.0, 0, False
+        while not done:
+            o = vecnormalize.normalize_obs(obs) if vecnormalize is not None else obs
+            a, _ = model.predict(o, deterministic=True)
+            obs, r, term, trunc, _ = env.step(a)
+            ret += float(r)
+            n += 1
+            done = term or trunc
+        rets.append(ret)
+        lens.append(n)
+    env.close()
+    return {"eval_episodes": episodes, "eval_return_mean": float(np.mean(rets)),
+            "eval_return_std": float(np.std(rets)), "eval_length_mean": float(np.mean(lens)),
+            "eval_returns": [float(r) for r in rets]}
+
+
 def packaged_policy_path(env_id: str) -> Path:
     """Folder of the policy committed with this package for ``env_id`` (``spectral/policies/<env>``)."""
     p = PACKAGE_POLICIES / env_id
@@ -395,8 +425,6 @@ def main(argv: list[str] | None = None) -> int:
         print(run)
         return 0
     if a.cmd == "evaluate":
-        from spectral.train import evaluate
-
         try:
             pol = load_policy(a.path, algo=a.algo, env_id=a.env, best=a.best)
         except (FileNotFoundError, ValueError) as err:

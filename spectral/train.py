@@ -45,6 +45,8 @@ from typing import Any
 
 import numpy as np
 
+from .policies import evaluate
+
 ALGOS = ("sac", "td3", "ppo", "tqc")  # tqc: sb3-contrib, the zoo's best on Humanoid
 
 # Keys of the zoo yml that are not constructor arguments of the SB3 algorithm.
@@ -203,36 +205,6 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
                 self.bar.close()
 
     return _Cap()
-
-
-def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
-             progress: bool = False) -> dict[str, Any]:
-    """Deterministic evaluation: returns mean/std return and mean length over ``episodes``."""
-    from torch_lpmppi.models.gym_env import gym_make
-
-    env = gym_make(env_id)
-    rets, lens = [], []
-    it = range(episodes)
-    if progress:
-        from torch_lpmppi._progress import progress as tqdm
-
-        it = tqdm(it, desc="eval", unit="ep")
-    for e in it:
-        obs, _ = env.reset(seed=seed + 10_000 + e)
-        ret, n, done = 0.0, 0, False
-        while not done:
-            o = vecnormalize.normalize_obs(obs) if vecnormalize is not None else obs
-            a, _ = model.predict(o, deterministic=True)
-            obs, r, term, trunc, _ = env.step(a)
-            ret += float(r)
-            n += 1
-            done = term or trunc
-        rets.append(ret)
-        lens.append(n)
-    env.close()
-    return {"eval_episodes": episodes, "eval_return_mean": float(np.mean(rets)),
-            "eval_return_std": float(np.std(rets)), "eval_length_mean": float(np.mean(lens)),
-            "eval_returns": [float(r) for r in rets]}
 
 
 def refill_replay_buffer(model, n_steps: int) -> int:
