@@ -1,4 +1,4 @@
-"""Command line: ``python -m experiments run STUDY|report|replay|list``.
+"""Command line: ``python -m experiments run STUDY|report|replay|status|list``.
 
 Examples::
 
@@ -8,6 +8,7 @@ Examples::
     python -m experiments run overhead --preset paper --out results/overhead
     python -m experiments report results/gym-paper
     python -m experiments replay docs/results/smoothness --store-actions
+    python -m experiments status docs/results/gym-t100 --workers 2
 
 Every study's options are derived from its config dataclass (``run STUDY --help``).
 """
@@ -97,6 +98,18 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--rel", type=float, default=1e-9, help="relative tolerance on the return")
     rp.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    stp = sub.add_parser(
+        "status", help="how far a results folder's run has got, and the worker-hours left",
+        description="Count the COMPLETE, RUNNING and FAILED trials of every tuning study and evaluation grid of "
+                    "RESULTS's run on its storage, and estimate the worker-hours left from the completed ones. "
+                    "Writes nothing; safe while workers run.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    stp.add_argument("results", help="a study's results folder (with config.json)")
+    stp.add_argument("--storage", metavar="URL", default=None,
+                     help="storage URL replacing config.json's (needed when that one hides a password)")
+    stp.add_argument("--workers", type=int, default=1, metavar="K", help="workers the wall time left is divided by")
+    stp.add_argument("--json", action="store_true", help="print the status as JSON")
+
     sub.add_parser("list", help="list studies, presets, methods and tasks")
     return p
 
@@ -165,6 +178,18 @@ def main(argv=None) -> int:
 
     if args.command == "replay":
         return _replay(args)
+
+    if args.command == "status":
+        from experiments.engine import StorageError
+        from experiments.status import format_status, run_status, status_json
+
+        try:
+            st = run_status(args.results, args.storage)
+            print(json.dumps(status_json(st), indent=2) if args.json else format_status(st, args.workers))
+        except (ValueError, StorageError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        return 0
 
     from experiments.engine import StorageError, TimeBudgetReached, storage_url
     from experiments.runner import make_config, run_study
