@@ -7,8 +7,9 @@
 # Each RUN is a study writing into docs/results/RUN/ with its Optuna storage (SQLite) in that
 # folder, named in the command (a relative URL, so every checkout and session resumes the same
 # study). A run goes in slices of SLICE seconds (`run --time-budget`: no trial starts after it, the
-# ones running finish); after each slice the storage is checkpointed and compacted and, with
-# COMMIT=1, the run's folder is committed. The run's next slice starts at once, until it finishes
+# ones running finish); after each slice the storage is checkpointed and compacted, with
+# COMMIT=1 the run's folder is committed, and `experiments status`'s summary (trials done, the
+# worker-hours left) goes to stderr. The run's next slice starts at once, until it finishes
 # (exit 0: the tables are written and the report rendered into the same folder) or TOTAL seconds
 # have passed since the script started: a slice's budget is cut to what is left of TOTAL, and no
 # slice starts with under MIN_SLICE seconds left (so the script stops within TOTAL plus the trials
@@ -123,6 +124,8 @@ for r in "${RUNS[@]}"; do
       break
     elif [[ $rc == 3 ]]; then
       commit "$r" "slice"
+      # progress and the worker-hours left (python -m experiments status), into the log
+      "$PY" -m experiments status "$OUT_ROOT/$r" --workers "$WORKERS" 2>&1 | tail -n 4 >&2 || true
     else
       echo "[$(date -u +%FT%TZ)] $r: failed (exit $rc); fix and rerun the script" >&2
       exit "$rc"

@@ -50,11 +50,14 @@ FAKE_PY = """#!/usr/bin/env bash
 if [[ "$1 $2 $3" == "-m experiments run" ]]; then
   echo "$@" >> "$LOG"; sleep "$SLEEP"; exit "$RC"
 fi
+if [[ "$1 $2 $3" == "-m experiments status" ]]; then
+  echo "$@" >> "$LOG.status"; echo "left in all: about 1.00 worker-hours"; exit 0
+fi
 cat > /dev/null  # compact's script on stdin, the report: nothing to do
 """
 
 
-def _run_script(tmp_path, env, *runs):
+def _run_script(tmp_path, env, *runs, with_status=False):
     fake = tmp_path / "fakepy"
     fake.write_text(FAKE_PY)
     fake.chmod(0o755)
@@ -66,7 +69,8 @@ def _run_script(tmp_path, env, *runs):
     for line in log.read_text().splitlines():
         argv = line.split()
         budgets.append(int(argv[argv.index("--time-budget") + 1]))
-    return budgets
+    status = tmp_path / "slices.log.status"
+    return (budgets, status.read_text().splitlines() if status.exists() else []) if with_status else budgets
 
 
 @pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
@@ -82,6 +86,16 @@ def test_slices_are_cut_to_what_is_left_of_total(tmp_path):
 
 @pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
 def test_a_finished_run_ends_its_slices_and_slice_bounds_each(tmp_path):
-    budgets = _run_script(tmp_path, {"SLICE": "7", "TOTAL": "1000", "SLEEP": "0", "RC": "0"}, "gym-ant-t100",
-                          "racing-t50")
+    budgets, status = _run_script(tmp_path, {"SLICE": "7", "TOTAL": "1000", "SLEEP": "0", "RC": "0"}, "gym-ant-t100",
+                                  "racing-t50", with_status=True)
     assert budgets == [7, 7]  # one slice each (exit 0: finished), each of SLICE seconds
+    assert status == []  # a finished run gets its report, not a status
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_each_unfinished_slice_is_followed_by_the_runs_status(tmp_path):
+    budgets, status = _run_script(tmp_path, {"SLICE": "100", "TOTAL": "3", "MIN_SLICE": "1", "SLEEP": "1.1",
+                                             "RC": "3", "WORKERS": "1"}, "gym-t100", with_status=True)
+    out = str(tmp_path / "out" / "gym-t100")
+    assert len(status) == len(budgets) >= 2
+    assert all(line.split() == ["-m", "experiments", "status", out, "--workers", "1"] for line in status), status
