@@ -21,7 +21,9 @@ Long runs resume across sessions::
 
 ``--resume`` continues from ``<out>/<env>.zip`` (steps, optimiser state, entropy coefficient,
 VecNormalize statistics) towards the same total. The model is saved every
-``--checkpoint-minutes`` and at the wall-clock cap, so a killed run loses at most one interval.
+``--checkpoint-minutes``, at the wall-clock cap and on the first SIGINT or SIGTERM (``kill PID``
+or Ctrl-C stops cleanly; a second signal stops at once), so only a hard kill loses work, at most
+one interval.
 Off-policy replay buffers (hundreds of MB; too large to commit) are saved beside a checkpoint
 under ``--buffer-dir`` (default ``~/.cache/torch-lpmppi/replay``). When none is found on
 resume, the buffer is refilled with ``--refill-steps`` transitions of the loaded policy's own
@@ -34,10 +36,13 @@ about 0 within 50k steps: the critic relearnt from data no policy of its own wou
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
+import signal
 import sys
+import threading
 import time
 from collections import OrderedDict
 from pathlib import Path
@@ -148,11 +153,13 @@ def build_model_kwargs(algo: str, hp: dict[str, Any], nu: int) -> tuple[dict[str
 
 
 def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_every_s: float,
-                    checkpoint_minutes: float | None = None, checkpoint=None):
+                    checkpoint_minutes: float | None = None, checkpoint=None, stop_request=None):
+    """The training callback; ``stop_request()`` returning a signal name stops training at the
+    next step (then the caller saves as at the wall-clock cap)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Cap(BaseCallback):
-        """Progress bar, periodic steps/sec log, and a clean wall-clock stop."""
+        """Progress bar, periodic steps/sec log, and a clean stop at the wall-clock cap or a signal."""
 
         def __init__(self):
             super().__init__()
@@ -160,6 +167,7 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
             self.last_log = 0.0
             self.bar = None
             self.capped = False
+            self.stopped_by: str | None = None
             self.ep_returns: list[float] = []
             self.last_ckpt = 0.0
             self.start_steps = 0
@@ -192,6 +200,10 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
                     and now - self.last_ckpt >= 60.0 * checkpoint_minutes:
                 self.last_ckpt = now
                 checkpoint(self)
+            if stop_request is not None and (sig := stop_request()) is not None:
+                self.stopped_by = sig
+                print(f"[train] {sig} received at {self.model.num_timesteps} steps; stopping and saving", flush=True)
+                return False
             if max_minutes is not None and now - self.t0 >= 60.0 * max_minutes:
                 self.capped = True
                 print(f"[train] wall-clock cap of {max_minutes} min reached at "
@@ -205,6 +217,31 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
                 self.bar.close()
 
     return _Cap()
+
+
+@contextlib.contextmanager
+def _stop_on_signals():
+    """While training: the first SIGINT or SIGTERM asks for a clean stop (the model, VecNormalize
+    and replay buffer are saved as at the wall-clock cap, so ``--resume`` loses nothing); a second
+    one interrupts at once (KeyboardInterrupt, nothing saved since the last checkpoint). Yields a
+    function returning the name of the signal received, or None. Outside the main thread (where
+    Python cannot set handlers) signals keep their default action."""
+    received: list[str] = []
+
+    def handler(signum, _frame):
+        if received:
+            raise KeyboardInterrupt(f"second {signal.Signals(signum).name}: stopping without saving")
+        received.append(signal.Signals(signum).name)
+
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: None
+        return
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield lambda: received[0] if received else None
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def refill_replay_buffer(model, n_steps: int) -> int:
@@ -436,7 +473,8 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
         meta: dict[str, Any] = {
             "algo": algo, "env_id": env_id, "zoo_hyperparams_key": key, "steps": int(model.num_timesteps),
             "steps_requested": total, "finished": int(model.num_timesteps) >= total,
-            "stopped_by_wall_clock_cap": bool(cb.capped), "max_minutes": max_minutes,
+            "stopped_by_wall_clock_cap": bool(cb.capped), "stopped_by_signal": cb.stopped_by,
+            "max_minutes": max_minutes,
             "seed": seed, "wall_time_s": round(wall_before + wall, 1),
             "steps_per_s": round(steps_run / max(wall, 1e-9), 2),
             "train_recent_ep_return": (float(np.mean(recent)) if recent else prev.get("train_recent_ep_return")),
@@ -456,15 +494,19 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
             print(f"[train] checkpoint at {model.num_timesteps} steps -> {zip_path}", flush=True)
         return meta
 
-    cb = _make_callbacks(total, max_minutes, progress, log_every_s, checkpoint_minutes,
-                         checkpoint=lambda c: save(c, final=False))
     remaining = total - int(model.num_timesteps)
-    if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=cb, reset_num_timesteps=not resuming)
-    else:
-        print(f"[train] {zip_path} already has {model.num_timesteps} >= {total} steps", flush=True)
-    meta = save(cb, final=True)
-    if eval_episodes > 0:
+    with _stop_on_signals() as stop_request:
+        cb = _make_callbacks(total, max_minutes, progress, log_every_s, checkpoint_minutes,
+                             checkpoint=lambda c: save(c, final=False), stop_request=stop_request)
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=cb, reset_num_timesteps=not resuming)
+        else:
+            print(f"[train] {zip_path} already has {model.num_timesteps} >= {total} steps", flush=True)
+        meta = save(cb, final=True)
+    if cb.stopped_by is not None:
+        print(f"[train] saved {zip_path} at {model.num_timesteps} steps after {cb.stopped_by}; evaluation skipped "
+              "(python -m spectral.policies evaluate, or --resume to continue)", flush=True)
+    elif eval_episodes > 0:
         vn = None
         if extra["normalize"] is not None:
             vn = model.get_vec_normalize_env()

@@ -141,3 +141,57 @@ def test_tqc_trains_resumes_and_loads(tmp_path):
     assert model.replay_buffer.size() == 90
     obs = np.zeros((3, 3), dtype=np.float32)
     np.testing.assert_allclose(load_policy(out).predict(obs), model.predict(obs, deterministic=True)[0], atol=1e-6)
+
+
+def test_first_signal_asks_for_a_stop_second_interrupts_handlers_restored():
+    import os
+    import signal
+
+    from spectral.train import _stop_on_signals
+
+    before = signal.getsignal(signal.SIGTERM)
+    with _stop_on_signals() as stop_request:
+        assert stop_request() is None
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert stop_request() == "SIGTERM"
+        with pytest.raises(KeyboardInterrupt, match="second SIGINT"):
+            os.kill(os.getpid(), signal.SIGINT)
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_sigterm_stops_cleanly_saves_and_the_run_resumes(tmp_path):
+    """``kill PID`` of a training run (a session ending) saves model and replay buffer at the
+    current step, as the wall-clock cap does, instead of losing everything since the last
+    checkpoint."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out, buf = tmp_path / "pol", tmp_path / "buf"
+    proc = subprocess.Popen([sys.executable, "-m", "spectral.train", "--algo", "sac", "--env", "Pendulum-v1",
+                             "--steps", "1000000", "--seed", "3", "--out", str(out), "--resume", "--buffer-dir", str(buf),
+                             "--eval-episodes", "0", "--no-progress", "--log-every", "0.5"],
+                            cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        for line in proc.stdout:  # training has started (the handlers are in place) once it logs a rate
+            if line.startswith("[train] steps="):
+                break
+        proc.send_signal(signal.SIGTERM)
+        rest, _ = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, rest
+    assert "SIGTERM received at" in rest and "evaluation skipped" in rest
+    saved = json.loads((out / "Pendulum-v1.json").read_text())
+    assert saved["stopped_by_signal"] == "SIGTERM" and not saved["finished"] and "checkpoint" not in saved
+    done = saved["steps"]
+    assert 0 < done < 1_000_000
+    meta, model = train("sac", "Pendulum-v1", steps=done + 20, out=out, resume=True, buffer_dir=buf,
+                        **{**KW, "overrides": {}})
+    assert model.num_timesteps == done + 20 and meta["stopped_by_signal"] is None
+    # SB3 counts the step on which a callback stops training but stores its transition only after
+    # the callback, so the buffer holds one transition fewer than the steps (as at the wall-clock cap)
+    assert meta["resumes"][0]["replay_buffer"] == f"loaded ({done - 1} transitions)"
+    assert model.replay_buffer.size() == done - 1 + 20
