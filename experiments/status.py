@@ -76,6 +76,7 @@ class RunStatus:
     storage: str
     started: bool
     stages: list[StageStatus]
+    missing_file: str | None = None
 
     def totals(self, stage: str) -> tuple[int, int, float, float | None]:
         """``(done, total, spent seconds, estimated seconds left or None)`` of ``stage``."""
@@ -144,6 +145,7 @@ def run_status(results: str, storage: str | None = None) -> RunStatus:
     path = _sqlite_path(url)
     if path is not None and path not in ("", ":memory:") and not os.path.exists(path):
         status.started = False  # opening it would create an empty database
+        status.missing_file = os.path.abspath(path)
         trials_of = {}
     else:
         st = open_storage(url, cfg.heartbeat_interval, cfg.grace_period)
@@ -219,7 +221,8 @@ def format_status(status: RunStatus, workers: int = 1) -> str:
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     head = (f"{status.results}: study {status.study} (preset {status.preset}), storage {status.storage}"
-            + ("" if status.started else " (not created yet: the run has not started)"))
+            + ("" if status.started else f" (no database file at {status.missing_file}: the run has not started, or "
+                                         "it was started from another folder, as a relative sqlite path names one)"))
     cols = ("stage", "study", "done", "running", "failed", "mean s", "left worker-h")
     rows = [(s.stage, s.label, f"{s.done}/{s.total}", str(s.running), str(s.failed),
              "-" if s.mean_s is None else f"{s.mean_s:.1f}", _hours(s.left_s) + ("*" if s.rough else ""))

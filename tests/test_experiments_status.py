@@ -122,7 +122,7 @@ def test_a_run_not_started_is_reported_without_creating_its_storage(tmp_path, ca
     st = run_status(str(tmp_path))
     assert not st.started and not db.exists()
     assert st.totals("evaluation")[:2] == (0, len(cfg.grid_keys())) and st.totals("evaluation")[3] is None
-    assert "not created yet" in format_status(st)
+    assert f"no database file at {db}" in format_status(st)
 
 
 def test_bad_input_exits_2_naming_the_problem(tmp_path, capsys):
