@@ -312,6 +312,137 @@ def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
             "eval_returns": [float(r) for r in rets]}
 
 
+ZOO_PUBLISHED = Path(__file__).resolve().parent / "zoo_published.json"
+
+
+def read_evaluations(meta_json: str | Path) -> list[dict[str, Any]]:
+    """The ``evaluations`` recorded in a policy's ``<env>.json`` ([] when none or no file)."""
+    p = Path(meta_json)
+    if not p.is_file():
+        return []
+    return list(json.loads(p.read_text()).get("evaluations", []))
+
+
+def record_evaluation(meta_json: str | Path, result: dict[str, Any], steps: int, seed: int, by: str) -> dict[str, Any]:
+    """Add an :func:`evaluate` result to the ``evaluations`` list of the policy's ``<env>.json``.
+
+    Parameters
+    ----------
+    meta_json : path
+        The ``<env>.json`` beside the model zip (written by :mod:`spectral.train`).
+    result : dict
+        What :func:`evaluate` returned.
+    steps : int
+        Training steps of the evaluated model.
+    seed : int
+        The training seed whose evaluation seeds were used.
+    by : str
+        What ran it (``"spectral.train"``, ``"spectral.policies evaluate"``).
+
+    Returns
+    -------
+    dict
+        The recorded entry. An earlier entry of the same steps, episodes and seed is replaced (the
+        evaluation is deterministic); entries stay sorted by steps. The file is replaced atomically.
+    """
+    import os
+    import time
+
+    p = Path(meta_json)
+    if not p.is_file():
+        raise FileNotFoundError(f"meta_json={str(p)!r} does not exist; evaluations are recorded in the <env>.json "
+                                "that spectral.train writes beside the model zip")
+    meta = json.loads(p.read_text())
+    entry = {"steps": int(steps), "episodes": int(result["eval_episodes"]), "seed": int(seed),
+             "return_mean": float(result["eval_return_mean"]), "return_std": float(result["eval_return_std"]),
+             "length_mean": float(result["eval_length_mean"]), "returns": [float(r) for r in result["eval_returns"]],
+             "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "by": by}
+    same = (entry["steps"], entry["episodes"], entry["seed"])
+    evals = [e for e in meta.get("evaluations", []) if (e["steps"], e["episodes"], e["seed"]) != same]
+    meta["evaluations"] = sorted(evals + [entry], key=lambda e: (e["steps"], e["episodes"]))
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp, p)
+    return entry
+
+
+def _zoo_published() -> list[dict[str, Any]]:
+    return json.loads(ZOO_PUBLISHED.read_text())["entries"]
+
+
+def policy_rows(root: str | Path) -> list[dict[str, Any]]:
+    """One row per policy folder under ``root`` (a folder with ``<env>.zip`` and ``<env>.json``).
+
+    Each row: ``policy`` (folder name), ``algo``, ``env_id``, ``steps``, ``steps_requested``,
+    ``finished``, ``wall_time_s``, ``resumes``, ``refills`` (resumes whose replay buffer was
+    refilled), ``evaluation`` (the recorded evaluation at the model's current steps with the most
+    episodes, else None) and ``zoo`` (the zoo's published result for the same algorithm and env
+    family, from ``zoo_published.json``, else None).
+    """
+    rows = []
+    zoo = _zoo_published()
+    for d in sorted(Path(root).iterdir()):
+        metas = sorted(d.glob("*.json")) if d.is_dir() else []
+        metas = [m for m in metas if (d / f"{m.stem}.zip").is_file()]
+        if len(metas) != 1:
+            continue
+        meta = json.loads(metas[0].read_text())
+        steps = int(meta["steps"])
+        evals = [e for e in meta.get("evaluations", []) if e["steps"] == steps]
+        if not evals and "eval_return_mean" in meta and not meta.get("checkpoint"):
+            evals = [{"steps": steps, "episodes": meta["eval_episodes"], "seed": meta.get("seed", 0),
+                      "return_mean": meta["eval_return_mean"], "return_std": meta["eval_return_std"],
+                      "length_mean": meta["eval_length_mean"], "by": "spectral.train"}]
+        family = meta["env_id"].split("-v")[0]
+        published = [z for z in zoo if z["algo"] == meta["algo"] and z["env"].split("-v")[0] == family]
+        resumes = meta.get("resumes", [])
+        rows.append({
+            "policy": d.name, "algo": meta["algo"], "env_id": meta["env_id"], "steps": steps,
+            "steps_requested": int(meta["steps_requested"]), "finished": steps >= int(meta["steps_requested"]),
+            "wall_time_s": float(meta.get("wall_time_s", 0.0)), "resumes": len(resumes),
+            "refills": sum("refill" in str(r.get("replay_buffer", "")) for r in resumes),
+            "evaluation": max(evals, key=lambda e: e["episodes"]) if evals else None,
+            "zoo": published[0] if published else None})
+    return rows
+
+
+def policy_table(root: str | Path) -> str:
+    """:func:`policy_rows` as a Markdown table (what ``python -m spectral.policies table`` prints)."""
+    lines = ["| policy | algo | env | training steps (zoo's budget) | wall time | resumes (refilled) | "
+             "deterministic return (episodes) | zoo's published return |",
+             "|---|---|---|---|---:|---|---|---|"]
+    for r in policy_rows(root):
+        e, z = r["evaluation"], r["zoo"]
+        ev = "not evaluated at these steps" if e is None else \
+            f"{e['return_mean']:.0f} +- {e['return_std']:.0f} ({e['episodes']})"
+        zz = "none published" if z is None else \
+            f"{z['mean_reward']:.0f} +- {z['std_reward']:.0f} ({z['env']}, {z['n_timesteps']:,} steps)"
+        state = "" if r["finished"] else " (unfinished)"
+        lines.append(f"| `{r['policy']}` | {r['algo'].upper()} | {r['env_id']} | {r['steps']:,} of "
+                     f"{r['steps_requested']:,}{state} | {r['wall_time_s'] / 3600:.1f} h | {r['resumes']} "
+                     f"({r['refills']}) | {ev} | {zz} |")
+    return "\n".join(lines) + "\n"
+
+
+README_MARKERS = ("<!-- policies table: python -m spectral.policies table spectral/policies --readme README.md -->",
+                  "<!-- /policies table -->")
+
+
+def update_readme(readme: str | Path, root: str | Path) -> bool:
+    """Replace the policies table between :data:`README_MARKERS` in ``readme``; True if it changed."""
+    p = Path(readme)
+    text = p.read_text()
+    start, end = README_MARKERS
+    if start not in text or end not in text:
+        raise ValueError(f"readme={str(p)!r} has no policies table markers {start!r} ... {end!r}")
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    new = f"{head}{start}\n{policy_table(root)}{end}{tail}"
+    if new != text:
+        p.write_text(new)
+    return new != text
+
+
 def packaged_policy_path(env_id: str) -> Path:
     """Folder of the policy committed with this package for ``env_id`` (``spectral/policies/<env>``)."""
     p = PACKAGE_POLICIES / env_id
@@ -387,8 +518,10 @@ def download_from_hub(algo: str, env_id: str, folder: str | Path, organization: 
 def main(argv: list[str] | None = None) -> int:
     """``python -m spectral.policies download --algo sac --env Ant-v4 --folder rl-trained-agents``
     (the only code path that touches the network), ``... show PATH`` (print what the loader finds)
-    or ``... evaluate PATH --episodes 10`` (deterministic return, on the seeds of the evaluation that
-    :mod:`spectral.train` runs at the end of each run, so its first episodes repeat that one's)."""
+    ``... evaluate PATH --episodes 10 [--record]`` (deterministic return, on the seeds of the
+    evaluation that :mod:`spectral.train` runs at the end of each run, so its first episodes repeat
+    that one's; ``--record`` keeps it in the policy's ``<env>.json``) or ``... table [ROOT]
+    [--readme README.md]`` (the policies, their recorded evaluations and the zoo's results)."""
     import argparse
     import sys
 
@@ -413,7 +546,23 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--env", default=None, help="env the agent is used with (default: the model zip's name)")
     e.add_argument("--best", action="store_true", help="best_model.zip instead of the final model (default: final)")
     e.add_argument("--json", action="store_true", help="print the result as JSON (with every episode's return)")
+    e.add_argument("--record", action="store_true",
+                   help="add the result to the evaluations of the <env>.json beside the model (what `table` shows)")
+    t = sub.add_parser("table", help="Markdown table of the policies under ROOT: steps, resumes, the recorded "
+                                     "evaluation at the current steps, the zoo's published return")
+    t.add_argument("root", nargs="?", default=str(PACKAGE_POLICIES), help="folder of policy folders (default: %(default)s)")
+    t.add_argument("--readme", default=None, help="write the table between the policies-table markers of this file")
     a = p.parse_args(argv)
+    if a.cmd == "table":
+        try:
+            if a.readme is not None:
+                print(f"{a.readme}: {'updated' if update_readme(a.readme, a.root) else 'already up to date'}")
+            else:
+                print(policy_table(a.root), end="")
+        except (FileNotFoundError, ValueError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        return 0
     if a.cmd == "evaluate" and a.episodes < 1:
         p.error(f"--episodes={a.episodes} must be >= 1")
     if a.cmd == "download":
@@ -433,6 +582,12 @@ def main(argv: list[str] | None = None) -> int:
         res = evaluate(pol.model, pol.env_id, a.episodes, a.seed, vecnormalize=pol.vecnormalize)
         res = {"policy": str(pol.path), "algo": pol.algo, "env_id": pol.env_id,
                "train_steps": int(pol.model.num_timesteps), **res}
+        if a.record:
+            meta_json = resolve_policy_path(a.path, algo=a.algo, env_id=a.env, best=a.best)["meta_json"]
+            if meta_json is None:
+                print(f"error: no <env>.json beside {pol.path} to record the evaluation in", file=sys.stderr)
+                return 2
+            record_evaluation(meta_json, res, res["train_steps"], a.seed, by="spectral.policies evaluate")
         if a.json:
             print(json.dumps(res, indent=2))
         else:

@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from .policies import evaluate
+from .policies import evaluate, read_evaluations, record_evaluation
 
 ALGOS = ("sac", "td3", "ppo", "tqc")  # tqc: sb3-contrib, the zoo's best on Humanoid
 
@@ -486,6 +486,11 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
         }
         if resumes:
             meta["resumes"] = resumes
+        # evaluations recorded for this run's earlier steps (read again: `spectral.policies evaluate
+        # --record` may have added one while it trained); a fresh start begins a new record
+        evaluations = read_evaluations(json_path) if resuming else []
+        if evaluations:
+            meta["evaluations"] = evaluations
         if not final:
             meta["checkpoint"] = True
         with open(json_path, "w") as f:
@@ -513,10 +518,13 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
             vn.training = False
             vn.norm_reward = False
         t1 = time.time()
-        meta.update(evaluate(model, env_id, eval_episodes, seed, vecnormalize=vn, progress=progress))
+        result = evaluate(model, env_id, eval_episodes, seed, vecnormalize=vn, progress=progress)
+        meta.update(result)
         meta["eval_wall_time_s"] = round(time.time() - t1, 1)
         with open(json_path, "w") as f:
             json.dump(meta, f, indent=2)
+        record_evaluation(json_path, result, int(model.num_timesteps), seed, by="spectral.train")
+        meta["evaluations"] = read_evaluations(json_path)
     venv.close()
     return (meta, model) if return_model else meta
 

@@ -412,3 +412,52 @@ def test_evaluate_cli_repeats_the_training_runs_own_evaluation(capsys):
     assert "--episodes=0 must be >= 1" in capsys.readouterr().err
     assert policies_main(["evaluate", str(folder / "missing.zip")]) == 2
     assert capsys.readouterr().err.startswith("error: ")
+
+
+def test_policy_table_rows_from_the_json_records_and_the_zoo_results(tmp_path):
+    import json
+
+    from spectral.policies import ZOO_PUBLISHED, policy_table, record_evaluation
+
+    zoo = {(z["algo"], z["env"]): z for z in json.loads(ZOO_PUBLISHED.read_text())["entries"]}
+    done, going = tmp_path / "a-sac", tmp_path / "h-ppo"
+    for d, meta in ((done, {"algo": "sac", "env_id": "Ant-v5", "steps": 1000, "steps_requested": 1000,
+                            "wall_time_s": 7200.0, "eval_episodes": 5, "eval_return_mean": 1234.4,
+                            "eval_return_std": 56.6, "eval_length_mean": 900.0,
+                            "resumes": [{"replay_buffer": "loaded (9 transitions)"},
+                                        {"replay_buffer": "missing; refilled with 5 transitions"}]}),
+                    (going, {"algo": "ppo", "env_id": "Humanoid-v5", "steps": 300, "steps_requested": 1000,
+                             "wall_time_s": 1800.0, "checkpoint": True})):
+        d.mkdir()
+        (d / f"{meta['env_id']}.zip").write_bytes(b"")
+        (d / f"{meta['env_id']}.json").write_text(json.dumps(meta))
+    (tmp_path / "not-a-policy").mkdir()
+    res = {"eval_episodes": 3, "eval_return_mean": 10.0, "eval_return_std": 1.0, "eval_length_mean": 5.0,
+           "eval_returns": [9.0, 10.0, 11.0]}
+    record_evaluation(going / "Humanoid-v5.json", res, steps=200, seed=0, by="test")  # at older steps
+    lines = policy_table(tmp_path).splitlines()
+    assert len(lines) == 4
+    z = zoo["sac", "Ant-v3"]
+    assert lines[2] == (f"| `a-sac` | SAC | Ant-v5 | 1,000 of 1,000 | 2.0 h | 2 (1) | 1234 +- 57 (5) | "
+                        f"{z['mean_reward']:.0f} +- {z['std_reward']:.0f} (Ant-v3, 1,000,000 steps) |")
+    assert lines[3] == ("| `h-ppo` | PPO | Humanoid-v5 | 300 of 1,000 (unfinished) | 0.5 h | 0 (0) | "
+                        "not evaluated at these steps | none published |")
+    record_evaluation(going / "Humanoid-v5.json", res, steps=300, seed=0, by="test")
+    assert "| 10 +- 1 (3) |" in policy_table(tmp_path).splitlines()[3]
+    with pytest.raises(FileNotFoundError, match="meta_json"):
+        record_evaluation(tmp_path / "none.json", res, steps=1, seed=0, by="test")
+
+
+def test_readme_policies_table_is_the_committed_records():
+    """The README's table of trained policies is what ``python -m spectral.policies table`` makes of
+    the committed ``<env>.json`` files (regenerate with ``--readme README.md`` after a checkpoint)."""
+    import os
+
+    from spectral.policies import PACKAGE_POLICIES, README_MARKERS, policy_table
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    text = open(os.path.join(root, "README.md")).read()
+    start, end = README_MARKERS
+    block = text.split(start, 1)[1].split(end, 1)[0]
+    assert block == "\n" + policy_table(PACKAGE_POLICIES), \
+        "README policies table is stale: python -m spectral.policies table spectral/policies --readme README.md"

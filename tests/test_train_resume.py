@@ -195,3 +195,28 @@ def test_sigterm_stops_cleanly_saves_and_the_run_resumes(tmp_path):
     # the callback, so the buffer holds one transition fewer than the steps (as at the wall-clock cap)
     assert meta["resumes"][0]["replay_buffer"] == f"loaded ({done - 1} transitions)"
     assert model.replay_buffer.size() == done - 1 + 20
+
+
+def test_evaluations_are_recorded_and_carried_across_resumes(tmp_path):
+    """The final evaluation of each run and ``spectral.policies evaluate --record`` land in the
+    policy's ``<env>.json``; a resume keeps them; the same seeds give the same returns."""
+    from spectral.policies import main as policies_main
+
+    out, buf = tmp_path / "pol", tmp_path / "buf"
+    kw = {**KW, "eval_episodes": 1}
+    meta, _ = train("sac", "Pendulum-v1", steps=70, out=out, resume=True, buffer_dir=buf, **kw)
+    assert [(e["steps"], e["episodes"], e["by"]) for e in meta["evaluations"]] == [(70, 1, "spectral.train")]
+    assert policies_main(["evaluate", str(out), "--episodes", "2", "--seed", "3", "--record"]) == 0
+    evals = json.loads((out / "Pendulum-v1.json").read_text())["evaluations"]
+    assert [(e["steps"], e["episodes"]) for e in evals] == [(70, 1), (70, 2)]
+    # episode e is reset with seed + 10000 + e in both: the first episodes agree
+    assert evals[1]["returns"][0] == pytest.approx(evals[0]["returns"][0], rel=1e-9)
+    assert evals[0]["return_mean"] == pytest.approx(meta["eval_return_mean"])
+    # recording the same evaluation again replaces it
+    assert policies_main(["evaluate", str(out), "--episodes", "2", "--seed", "3", "--record"]) == 0
+    assert len(json.loads((out / "Pendulum-v1.json").read_text())["evaluations"]) == 2
+    meta, _ = train("sac", "Pendulum-v1", steps=100, out=out, resume=True, buffer_dir=buf, **kw)
+    assert [(e["steps"], e["episodes"]) for e in meta["evaluations"]] == [(70, 1), (70, 2), (100, 1)]
+    # a fresh start (no --resume) is another model: its record starts anew
+    meta, _ = train("sac", "Pendulum-v1", steps=60, out=out, buffer_dir=buf, **kw)
+    assert [(e["steps"], e["episodes"]) for e in meta["evaluations"]] == [(60, 1)]
