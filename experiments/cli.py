@@ -34,6 +34,14 @@ def _override(text: str):
         return key, value
 
 
+def _folder_command(sub, name: str, what: str, summary: str, description: str) -> argparse.ArgumentParser:
+    """A subcommand on one results folder (positional ``results``), its defaults shown in --help."""
+    p = sub.add_parser(name, help=summary, description=description,
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("results", help=what)
+    return p
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser; ``run STUDY`` has one option per field of the study's config."""
     from experiments.studies import STUDIES
@@ -80,13 +88,12 @@ def parser() -> argparse.ArgumentParser:
     rep.add_argument("results", help="a study's results folder, or a folder of them")
     rep.add_argument("--out", metavar="DIR", help="report folder (default <results>/report)")
 
-    rp = sub.add_parser(
-        "replay", help="re-run committed episodes of a gym/smoothness folder and check their returns",
-        description="Re-run rows of RESULTS/results.csv from their recorded parameters with today's code and check "
-                    "each gives its committed return; --store-actions also writes the applied controls to "
-                    "RESULTS/actions/ (for the smoothness figure of a folder run without store_actions).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    rp.add_argument("results", help="a gym or smoothness results folder")
+    rp = _folder_command(
+        sub, "replay", "a gym or smoothness results folder",
+        "re-run committed episodes of a gym/smoothness folder and check their returns",
+        "Re-run rows of RESULTS/results.csv from their recorded parameters with today's code and check each gives "
+        "its committed return; --store-actions also writes the applied controls to RESULTS/actions/ (for the "
+        "smoothness figure of a folder run without store_actions).")
     rp.add_argument("--rows", choices=("lowest-seed", "all"), default="lowest-seed",
                     help="lowest-seed: one episode per env, method, H and N (the one the figure shows); all: every row")
     rp.add_argument("--env", nargs="+", metavar="ENV", default=None, help="only these envs")
@@ -98,13 +105,12 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--rel", type=float, default=1e-9, help="relative tolerance on the return")
     rp.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    stp = sub.add_parser(
-        "status", help="how far a results folder's run has got, and the worker-hours left",
-        description="Count the COMPLETE, RUNNING and FAILED trials of every tuning study and evaluation grid of "
-                    "RESULTS's run on its storage, and estimate the worker-hours left from the completed ones. "
-                    "Writes nothing; safe while workers run.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    stp.add_argument("results", help="a study's results folder (with config.json)")
+    stp = _folder_command(
+        sub, "status", "a study's results folder (with config.json)",
+        "how far a results folder's run has got, and the worker-hours left",
+        "Count the COMPLETE, RUNNING and FAILED trials of every tuning study and evaluation grid of RESULTS's run "
+        "on its storage, and estimate the worker-hours left from the completed ones. Writes nothing; safe while "
+        "workers run.")
     stp.add_argument("--storage", metavar="URL", default=None,
                      help="storage URL replacing config.json's (needed when that one hides a password)")
     stp.add_argument("--workers", type=int, default=1, metavar="K", help="workers the wall time left is divided by")
