@@ -99,3 +99,61 @@ def test_each_unfinished_slice_is_followed_by_the_runs_status(tmp_path):
     out = str(tmp_path / "out" / "gym-t100")
     assert len(status) == len(budgets) >= 2
     assert all(line.split() == ["-m", "experiments", "status", out, "--workers", "1"] for line in status), status
+
+
+BACKGROUND_PY = """#!/usr/bin/env bash
+# stands in for python in scripts/background.sh: records each module call, runs `-c` for real
+if [[ "$1" == "-c" ]]; then exec python3 "$@"; fi
+if [[ "$1" == "-m" ]]; then
+  echo "$@" >> "$LOG"
+  if [[ "$2 $3" == "experiments status" ]]; then echo "{\\"finished\\": $FINISHED}"; fi
+  exit 0
+fi
+cat > /dev/null  # long_runs.sh's compact script on stdin
+"""
+
+
+def _background(tmp_path, minutes, finished):
+    fake = tmp_path / "fakepy"
+    fake.write_text(BACKGROUND_PY)
+    fake.chmod(0o755)
+    log = tmp_path / "calls.log"
+    env = {**os.environ, "PY": str(fake), "LOG": str(log), "OUT_ROOT": str(tmp_path / "out"), "COMMIT": "0",
+           "LOG_DIR": str(tmp_path / "logs"), "FINISHED": finished}
+    proc = subprocess.run(["bash", os.path.join(ROOT, "scripts", "background.sh"), *minutes], env=env,
+                          capture_output=True, text=True, timeout=60)
+    calls = [line.split() for line in log.read_text().splitlines()] if log.exists() else []
+    return proc, calls
+
+
+def _option(argv, name):
+    return argv[argv.index(name) + 1]
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_background_trains_tqc_runs_the_unfinished_long_runs_then_ppo_in_the_time_left(tmp_path):
+    proc, calls = _background(tmp_path, ["12"], "false")
+    assert proc.returncode == 0, proc.stderr
+    train = {_option(c, "--algo"): c for c in calls if c[:2] == ["-m", "spectral.train"]}
+    assert set(train) == {"tqc", "ppo"}
+    tqc, ppo = train["tqc"], train["ppo"]
+    assert _option(tqc, "--env") == "Humanoid-v5" and _option(tqc, "--out") == "spectral/policies/Humanoid-v5-tqc"
+    assert _option(tqc, "--max-minutes") == "12" and "--resume" in tqc and _option(tqc, "--checkpoint-minutes") == "40"
+    assert _option(ppo, "--out") == "spectral/policies/Humanoid-v5-ppo" and int(_option(ppo, "--max-minutes")) in (11, 12)
+    runs = [c for c in calls if c[:3] == ["-m", "experiments", "run"]]
+    assert len(runs) == 1 and _option(runs[0], "--out") == str(tmp_path / "out" / "gym-t100")
+    assert _option(runs[0], "--time-budget") in ("719", "720") and _option(runs[0], "--workers") == "1"
+    # PPO starts only after the long runs are done
+    assert calls.index(runs[0]) < calls.index(ppo)
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_background_skips_finished_long_runs_and_checks_minutes(tmp_path):
+    proc, calls = _background(tmp_path, ["30"], "true")
+    assert proc.returncode == 0, proc.stderr
+    assert not [c for c in calls if c[:3] == ["-m", "experiments", "run"]]
+    assert "gym-t100: finished, not run again" in proc.stderr
+    assert sorted(_option(c, "--algo") for c in calls if c[:2] == ["-m", "spectral.train"]) == ["ppo", "tqc"]
+    (tmp_path / "b").mkdir()
+    proc, calls = _background(tmp_path / "b", ["soon"], "false")
+    assert proc.returncode == 2 and "MINUTES must be a whole number" in proc.stderr and calls == []

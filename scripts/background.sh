@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# The background work of issue 14 for one session of MINUTES, in one command, on 2 cores:
+#
+#   nohup scripts/background.sh [MINUTES] > background.log 2>&1 &     # default 130 minutes
+#
+# core 1: Humanoid-v5 TQC training towards the zoo's 2M steps (the longest job: about 17 hours left
+#         at 25 steps per second on one core), resumed, stopped cleanly at MINUTES;
+# core 2: the unfinished long runs (scripts/long_runs.sh, 1 worker, TOTAL = MINUTES), and with the
+#         time left once they finish, Humanoid-v5 PPO training towards the zoo's 10M steps.
+# Each job resumes where the last session stopped and saves on its wall-clock cap (training also
+# every CHECKPOINT_MINUTES, default 40: a Humanoid replay buffer checkpoint takes about a minute).
+# With COMMIT=1 (default) the long runs commit their folders after each slice, and each training
+# job, when it stops, commits its policy folder with the README's policies table regenerated
+# (`python -m spectral.policies table --readme README.md`). Logs: LOG_DIR (default
+# /tmp/torch-lpmppi-logs): tqc.log, long_runs.log, ppo.log.
+#
+# Environment: PY (default .venv/bin/python), COMMIT (1), CHECKPOINT_MINUTES (40), LOG_DIR, RUNS
+# (the long runs, default gym-t100), SLICE (2400 s per long-run slice).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+MINUTES=${1:-130}
+if ! [[ $MINUTES =~ ^[0-9]+$ ]] || (( MINUTES < 1 )); then
+  echo "MINUTES must be a whole number of minutes >= 1, got '$MINUTES'" >&2
+  exit 2
+fi
+PY=${PY:-.venv/bin/python}
+COMMIT=${COMMIT:-1}
+CHECKPOINT_MINUTES=${CHECKPOINT_MINUTES:-40}
+LOG_DIR=${LOG_DIR:-/tmp/torch-lpmppi-logs}
+RUNS=${RUNS:-gym-t100}
+SLICE=${SLICE:-2400}
+END=$(( $(date +%s) + MINUTES * 60 ))
+mkdir -p "$LOG_DIR"
+
+log() { echo "[$(date -u +%FT%TZ)] $*" >&2; }
+
+commit() {  # MESSAGE PATH...: git commit, retried while another commit (the long runs') holds the index
+  local msg=$1; shift
+  for _ in 1 2 3 4 5 6; do
+    git commit -q -m "$msg" -- "$@" >/dev/null 2>&1 && return 0
+    git diff --quiet HEAD -- "$@" && return 0  # nothing to commit
+    sleep 5
+  done
+  log "could not commit $*"
+}
+
+train() {  # ALGO ENV OUT MINUTES: resume the policy in OUT for MINUTES, then commit it
+  local algo=$1 env=$2 out=$3 minutes=$4
+  log "train $algo $env: $minutes min -> $out"
+  "$PY" -m spectral.train --algo "$algo" --env "$env" --resume --max-minutes "$minutes" \
+    --checkpoint-minutes "$CHECKPOINT_MINUTES" --no-progress --out "$out" || { log "train $algo $env failed"; return 1; }
+  [[ $COMMIT == 1 ]] || return 0
+  "$PY" -m spectral.policies table spectral/policies --readme README.md >&2
+  git add -- "$out" README.md
+  commit "spectral: $algo $env at the end of a session (scripts/background.sh)" "$out" README.md
+}
+
+unfinished=()  # the long runs not finished yet (a finished one is not run again)
+for r in $RUNS; do
+  if [[ -f docs/results/$r/config.json ]] && "$PY" -m experiments status "docs/results/$r" --json 2>/dev/null \
+      | "$PY" -c 'import json, sys; sys.exit(0 if json.load(sys.stdin)["finished"] else 1)'; then
+    log "$r: finished, not run again"
+  else
+    unfinished+=("$r")
+  fi
+done
+
+(train tqc Humanoid-v5 spectral/policies/Humanoid-v5-tqc "$MINUTES" > "$LOG_DIR/tqc.log" 2>&1) &
+tqc=$!
+
+(
+  if (( ${#unfinished[@]} )); then
+    COMMIT=$COMMIT PY=$PY WORKERS=1 SLICE=$SLICE MIN_SLICE=60 TOTAL=$(( MINUTES * 60 )) \
+      scripts/long_runs.sh "${unfinished[@]}" > "$LOG_DIR/long_runs.log" 2>&1 || log "long runs stopped with exit $?"
+  fi
+  left=$(( (END - $(date +%s)) / 60 ))
+  if (( left >= 10 )); then
+    train ppo Humanoid-v5 spectral/policies/Humanoid-v5-ppo "$left" > "$LOG_DIR/ppo.log" 2>&1
+  else
+    log "no time left for the PPO training ($left min)"
+  fi
+) &
+second=$!
+
+status=0
+wait "$tqc" || status=1
+wait "$second" || status=1
+log "done"
+exit "$status"
