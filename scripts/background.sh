@@ -6,13 +6,14 @@
 # core 1: Humanoid-v5 TQC training towards the zoo's 2M steps (the longest job: about 17 hours left
 #         at 25 steps per second on one core), resumed, stopped cleanly at MINUTES;
 # core 2: the unfinished long runs (scripts/long_runs.sh, 1 worker, TOTAL = MINUTES), and with the
-#         time left once they finish, Humanoid-v5 PPO training towards the zoo's 10M steps.
+#         time left once they finish, the cross-check agents: Humanoid-v5 PPO towards the zoo's
+#         10M steps, then Ant-v5 TD3 towards its 1M (each skipped once trained).
 # Each job resumes where the last session stopped and saves on its wall-clock cap (training also
 # every CHECKPOINT_MINUTES, default 40: a Humanoid replay buffer checkpoint takes about a minute).
 # With COMMIT=1 (default) the long runs commit their folders after each slice, and each training
 # job, when it stops, commits its policy folder with the README's policies table regenerated
 # (`python -m spectral.policies table --readme README.md`). Logs: LOG_DIR (default
-# /tmp/torch-lpmppi-logs): tqc.log, long_runs.log, ppo.log.
+# /tmp/torch-lpmppi-logs): tqc.log, long_runs.log, ppo-Humanoid-v5.log, td3-Ant-v5.log.
 #
 # Environment: PY (default .venv/bin/python), COMMIT (1), CHECKPOINT_MINUTES (40), LOG_DIR, RUNS
 # (the long runs, default gym-t100), SLICE (2400 s per long-run slice).
@@ -56,6 +57,10 @@ train() {  # ALGO ENV OUT MINUTES: resume the policy in OUT for MINUTES, then co
   commit "spectral: $algo $env at the end of a session (scripts/background.sh)" "$out" README.md
 }
 
+trained() {  # JSON: whether the policy's <env>.json says it reached its requested steps
+  [[ -f $1 ]] && "$PY" -c 'import json, sys; m = json.load(open(sys.argv[1])); sys.exit(0 if m["steps"] >= m["steps_requested"] else 1)' "$1"
+}
+
 unfinished=()  # the long runs not finished yet (a finished one is not run again)
 for r in $RUNS; do
   if [[ -f docs/results/$r/config.json ]] && "$PY" -m experiments status "docs/results/$r" --json 2>/dev/null \
@@ -74,12 +79,14 @@ tqc=$!
     COMMIT=$COMMIT PY=$PY WORKERS=1 SLICE=$SLICE MIN_SLICE=60 TOTAL=$(( MINUTES * 60 )) \
       scripts/long_runs.sh "${unfinished[@]}" > "$LOG_DIR/long_runs.log" 2>&1 || log "long runs stopped with exit $?"
   fi
-  left=$(( (END - $(date +%s)) / 60 ))
-  if (( left >= 10 )); then
-    train ppo Humanoid-v5 spectral/policies/Humanoid-v5-ppo "$left" > "$LOG_DIR/ppo.log" 2>&1
-  else
-    log "no time left for the PPO training ($left min)"
-  fi
+  # then the cross-check agents, each until it is finished or the time is up
+  for job in "ppo Humanoid-v5 spectral/policies/Humanoid-v5-ppo" "td3 Ant-v5 spectral/policies/Ant-v5-td3"; do
+    read -r algo env out <<< "$job"
+    if trained "$out/$env.json"; then log "$algo $env: trained to the zoo's steps, not run again"; continue; fi
+    left=$(( (END - $(date +%s)) / 60 ))
+    if (( left < 10 )); then log "no time left for $algo $env ($left min)"; break; fi
+    train "$algo" "$env" "$out" "$left" > "$LOG_DIR/$algo-$env.log" 2>&1
+  done
 ) &
 second=$!
 

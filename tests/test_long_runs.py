@@ -1,5 +1,6 @@
 """scripts/long_runs.sh: every run it lists is a valid study config that writes beside its storage."""
 
+import json
 import os
 import shlex
 import shutil
@@ -135,25 +136,34 @@ def test_background_trains_tqc_runs_the_unfinished_long_runs_then_ppo_in_the_tim
     proc, calls = _background(tmp_path, ["12"], "false")
     assert proc.returncode == 0, proc.stderr
     train = {_option(c, "--algo"): c for c in calls if c[:2] == ["-m", "spectral.train"]}
-    assert set(train) == {"tqc", "ppo"}
-    tqc, ppo = train["tqc"], train["ppo"]
+    assert set(train) == {"tqc", "ppo", "td3"}
+    tqc, ppo, td3 = train["tqc"], train["ppo"], train["td3"]
     assert _option(tqc, "--env") == "Humanoid-v5" and _option(tqc, "--out") == "spectral/policies/Humanoid-v5-tqc"
     assert _option(tqc, "--max-minutes") == "12" and "--resume" in tqc and _option(tqc, "--checkpoint-minutes") == "40"
     assert _option(ppo, "--out") == "spectral/policies/Humanoid-v5-ppo" and int(_option(ppo, "--max-minutes")) in (11, 12)
     runs = [c for c in calls if c[:3] == ["-m", "experiments", "run"]]
     assert len(runs) == 1 and _option(runs[0], "--out") == str(tmp_path / "out" / "gym-t100")
     assert _option(runs[0], "--time-budget") in ("719", "720") and _option(runs[0], "--workers") == "1"
-    # PPO starts only after the long runs are done
-    assert calls.index(runs[0]) < calls.index(ppo)
+    assert _option(td3, "--env") == "Ant-v5" and _option(td3, "--out") == "spectral/policies/Ant-v5-td3"
+    # the cross-check agents train only after the long runs are done, one after the other
+    assert calls.index(runs[0]) < calls.index(ppo) < calls.index(td3)
 
 
 @pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
-def test_background_skips_finished_long_runs_and_checks_minutes(tmp_path):
+def test_background_skips_finished_long_runs_trained_agents_and_checks_minutes(tmp_path):
     proc, calls = _background(tmp_path, ["30"], "true")
     assert proc.returncode == 0, proc.stderr
     assert not [c for c in calls if c[:3] == ["-m", "experiments", "run"]]
     assert "gym-t100: finished, not run again" in proc.stderr
-    assert sorted(_option(c, "--algo") for c in calls if c[:2] == ["-m", "spectral.train"]) == ["ppo", "tqc"]
+    assert sorted(_option(c, "--algo") for c in calls if c[:2] == ["-m", "spectral.train"]) == ["ppo", "td3", "tqc"]
+    # an agent at its requested steps is not trained again (the committed Ant SAC: 1M of 1M)
+    done = tmp_path / "done.json"
+    done.write_text(json.dumps({"steps": 1000, "steps_requested": 1000}))
+    assert subprocess.run(["bash", "-c", f'source <(sed -n "/^trained()/,/^}}/p" {ROOT}/scripts/background.sh); '
+                                         f'PY={sys.executable}; trained {done}'], timeout=60).returncode == 0
+    done.write_text(json.dumps({"steps": 999, "steps_requested": 1000}))
+    assert subprocess.run(["bash", "-c", f'source <(sed -n "/^trained()/,/^}}/p" {ROOT}/scripts/background.sh); '
+                                         f'PY={sys.executable}; trained {done}'], timeout=60).returncode == 1
     (tmp_path / "b").mkdir()
     proc, calls = _background(tmp_path / "b", ["soon"], "false")
     assert proc.returncode == 2 and "MINUTES must be a whole number" in proc.stderr and calls == []
