@@ -220,3 +220,22 @@ def test_evaluations_are_recorded_and_carried_across_resumes(tmp_path):
     # a fresh start (no --resume) is another model: its record starts anew
     meta, _ = train("sac", "Pendulum-v1", steps=60, out=out, buffer_dir=buf, **kw)
     assert [(e["steps"], e["episodes"]) for e in meta["evaluations"]] == [(60, 1)]
+
+
+def test_td3_trains_with_the_zoos_action_noise_and_resumes(tmp_path):
+    """TD3 (the Ant cross-check agent of scripts/background.sh): the zoo's ``noise_type`` /
+    ``noise_std`` become SB3's action noise, and the run resumes with its replay buffer."""
+    import numpy as np
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from spectral.train import zoo_hyperparams
+
+    hp, _ = zoo_hyperparams("td3", "Pendulum-v1")
+    out, buf = tmp_path / "pol", tmp_path / "buf"
+    kw = {**KW, "overrides": {"learning_starts": 50, "buffer_size": 500}}
+    _, first = train("td3", "Pendulum-v1", steps=60, out=out, resume=True, buffer_dir=buf, **kw)
+    assert isinstance(first.action_noise, NormalActionNoise) and hp["noise_type"] == "normal"
+    np.testing.assert_allclose(first.action_noise._sigma, float(hp["noise_std"]) * np.ones(1))
+    meta, second = train("td3", "Pendulum-v1", steps=90, out=out, resume=True, buffer_dir=buf, **kw)
+    assert second.num_timesteps == 90 and meta["algo"] == "td3" and second.replay_buffer.size() == 90
+    assert second._n_updates > first._n_updates
