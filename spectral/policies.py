@@ -517,7 +517,7 @@ def download_from_hub(algo: str, env_id: str, folder: str | Path, organization: 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m spectral.policies download --algo sac --env Ant-v4 --folder rl-trained-agents``
-    (the only code path that touches the network), ``... show PATH`` (print what the loader finds)
+    (the only code path that touches the network), ``... show PATH`` (print what the loader finds),
     ``... evaluate PATH --episodes 10 [--record]`` (deterministic return, on the seeds of the
     evaluation that :mod:`spectral.train` runs at the end of each run, so its first episodes repeat
     that one's; ``--record`` keeps it in the policy's ``<env>.json``) or ``... table [ROOT]
