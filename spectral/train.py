@@ -244,6 +244,20 @@ def _stop_on_signals():
             signal.signal(s, h)
 
 
+def _atomic_write(path: Path, write) -> None:
+    """``write(tmp)`` to ``<stem>.partial<suffix>`` beside ``path``, then rename it over ``path``:
+    a run killed while saving (a session's hard stop during a minute-long replay-buffer dump)
+    leaves the previous file whole instead of a truncated one that no resume can load."""
+    path = Path(path)
+    tmp = path.with_name(f"{path.stem}.partial{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def refill_replay_buffer(model, n_steps: int) -> int:
     """Add ``n_steps`` transitions of ``model``'s own exploration policy to its replay buffer.
 
@@ -454,12 +468,12 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
 
     def save(cb, final: bool) -> dict[str, Any]:
         """Write zip, VecNormalize, config and json (and the replay buffer when resumable)."""
-        model.save(zip_path)  # replay buffer excluded by SB3's save
+        _atomic_write(zip_path, model.save)  # replay buffer excluded by SB3's save
         if extra["normalize"] is not None:
-            model.get_vec_normalize_env().save(str(vn_path))
+            _atomic_write(vn_path, lambda tmp: model.get_vec_normalize_env().save(str(tmp)))
         if off_policy and (resume or checkpoint_minutes is not None):
             buffer_path.parent.mkdir(parents=True, exist_ok=True)
-            model.save_replay_buffer(buffer_path)
+            _atomic_write(buffer_path, model.save_replay_buffer)
         # config.yml / args.yml as the zoo writes them (yaml.dump of an OrderedDict, sorted keys)
         with open(params_dir / "config.yml", "w") as f:
             yaml.dump(OrderedDict((k, hp_used[k]) for k in sorted(hp_used)), f)

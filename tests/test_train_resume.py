@@ -239,3 +239,27 @@ def test_td3_trains_with_the_zoos_action_noise_and_resumes(tmp_path):
     meta, second = train("td3", "Pendulum-v1", steps=90, out=out, resume=True, buffer_dir=buf, **kw)
     assert second.num_timesteps == 90 and meta["algo"] == "td3" and second.replay_buffer.size() == 90
     assert second._n_updates > first._n_updates
+
+
+def test_saves_are_atomic_a_failed_write_leaves_the_previous_file(tmp_path):
+    """Regression guard: the 5.6 GB Humanoid replay buffer takes about a minute to write; a run
+    killed meanwhile must leave the previous checkpoint loadable, not a truncated file."""
+    from spectral.train import _atomic_write
+
+    target = tmp_path / "buffer.pkl"
+    target.write_bytes(b"previous")
+
+    def dies_halfway(tmp):
+        tmp.write_bytes(b"trunc")
+        raise KeyboardInterrupt("killed while saving")
+
+    with pytest.raises(KeyboardInterrupt):
+        _atomic_write(target, dies_halfway)
+    assert target.read_bytes() == b"previous" and sorted(p.name for p in tmp_path.iterdir()) == ["buffer.pkl"]
+    _atomic_write(target, lambda tmp: tmp.write_bytes(b"new"))
+    assert target.read_bytes() == b"new" and sorted(p.name for p in tmp_path.iterdir()) == ["buffer.pkl"]
+
+    out, buf = tmp_path / "pol", tmp_path / "buf"
+    train("sac", "Pendulum-v1", steps=70, out=out, resume=True, buffer_dir=buf, **KW)
+    assert not [p for p in list(out.iterdir()) + list(buf.iterdir()) if ".partial" in p.name]
+    assert (buf / "Pendulum-v1-sac-seed3.pkl").is_file() and (out / "Pendulum-v1.zip").is_file()
