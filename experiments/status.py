@@ -14,7 +14,6 @@ started.
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import asdict, dataclass
 from typing import Any, Sequence
@@ -74,9 +73,14 @@ class RunStatus:
     study: str
     preset: str
     storage: str
-    started: bool
     stages: list[StageStatus]
     missing_file: str | None = None
+    """The absolute path of a sqlite storage file that does not exist yet (the run has not started)."""
+
+    @property
+    def started(self) -> bool:
+        """Whether the run's storage exists."""
+        return self.missing_file is None
 
     def totals(self, stage: str) -> tuple[int, int, float, float | None]:
         """``(done, total, spent seconds, estimated seconds left or None)`` of ``stage``."""
@@ -140,12 +144,11 @@ def run_status(results: str, storage: str | None = None) -> RunStatus:
         raise ValueError(f"{meta_path} records the storage with its password hidden ({url}); pass --storage URL")
     plan = build_plan(study.name, meta["config"])
     cfg = study.Config.from_dict(meta["config"])
-    status = RunStatus(results, study.name, meta.get("preset", "?"), url, True, [])
+    status = RunStatus(results, study.name, meta.get("preset", "?"), url, [])
 
     path = _sqlite_path(url)
     if path is not None and path not in ("", ":memory:") and not os.path.exists(path):
-        status.started = False  # opening it would create an empty database
-        status.missing_file = os.path.abspath(path)
+        status.missing_file = os.path.abspath(path)  # opening it would create an empty database
         trials_of = {}
     else:
         st = open_storage(url, cfg.heartbeat_interval, cfg.grace_period)
@@ -255,9 +258,8 @@ def format_status(status: RunStatus, workers: int = 1) -> str:
 def status_json(status: RunStatus) -> dict[str, Any]:
     """The status as JSON-able data (``--json``)."""
     out = asdict(status)
-    out["finished"] = status.finished
+    out["started"], out["finished"] = status.started, status.finished
     for stage in ("tuning", "evaluation"):
         done, total, spent, left = status.totals(stage)
-        out[stage] = {"done": done, "total": total, "spent_s": spent,
-                      "left_s": None if left is None or not math.isfinite(left) else left}
+        out[stage] = {"done": done, "total": total, "spent_s": spent, "left_s": left}
     return out

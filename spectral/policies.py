@@ -52,6 +52,7 @@ class Policy:
         config: the zoo ``config.yml`` hyperparameters or {}.
         vecnormalize_path: the ``vecnormalize.pkl`` that was loaded, or None.
         zoo_env_id: the env id the agent was trained on (``Ant-v4`` for a hub agent used on ``Ant-v5``).
+        meta_path: the JSON file ``meta`` was read from, or None.
     """
 
     model: Any
@@ -63,6 +64,7 @@ class Policy:
     config: dict = field(default_factory=dict)
     vecnormalize_path: Path | None = None
     zoo_env_id: str | None = None
+    meta_path: Path | None = None
 
     def describe(self) -> str:
         """One line: model, algorithm, env, and which VecNormalize statistics were loaded."""
@@ -279,7 +281,8 @@ def load_policy(path: str | Path, algo: str | None = None, env_id: str | None = 
     config = _yaml_load(info["config"]) if info["config"] is not None else {}
     env = meta.get("env_id", info["env_id"]) if env_id is None else env_id
     return Policy(model=model, algo=info["algo"], env_id=env, vecnormalize=vn, path=info["zip"], meta=meta,
-                  config=config, vecnormalize_path=info["vecnormalize"], zoo_env_id=info["zoo_env_id"])
+                  config=config, vecnormalize_path=info["vecnormalize"], zoo_env_id=info["zoo_env_id"],
+                  meta_path=info["meta_json"])
 
 
 def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
@@ -323,13 +326,30 @@ def read_evaluations(meta_json: str | Path) -> list[dict[str, Any]]:
     return list(json.loads(p.read_text()).get("evaluations", []))
 
 
-def record_evaluation(meta_json: str | Path, result: dict[str, Any], steps: int, seed: int, by: str) -> dict[str, Any]:
-    """Add an :func:`evaluate` result to the ``evaluations`` list of the policy's ``<env>.json``.
+def atomic_write(path: str | Path, write) -> None:
+    """``write(tmp)`` to ``<stem>.partial<suffix>`` beside ``path``, then rename it over ``path``:
+    a process killed while saving (a session's hard stop during a minute-long replay-buffer dump)
+    leaves the previous file whole instead of a truncated one that nothing can load."""
+    import os
+
+    path = Path(path)
+    tmp = path.with_name(f"{path.stem}.partial{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def with_evaluation(evaluations: list[dict[str, Any]], result: dict[str, Any], steps: int, seed: int,
+                    by: str) -> list[dict[str, Any]]:
+    """``evaluations`` with the :func:`evaluate` ``result`` of the model at ``steps`` added.
 
     Parameters
     ----------
-    meta_json : path
-        The ``<env>.json`` beside the model zip (written by :mod:`spectral.train`).
+    evaluations : list of dict
+        The entries recorded so far (the ``evaluations`` of a policy's ``<env>.json``).
     result : dict
         What :func:`evaluate` returned.
     steps : int
@@ -341,29 +361,32 @@ def record_evaluation(meta_json: str | Path, result: dict[str, Any], steps: int,
 
     Returns
     -------
-    dict
-        The recorded entry. An earlier entry of the same steps, episodes and seed is replaced (the
-        evaluation is deterministic); entries stay sorted by steps. The file is replaced atomically.
+    list of dict
+        A new list sorted by steps; an earlier entry of the same steps, episodes and seed is
+        replaced (the evaluation is deterministic).
     """
-    import os
     import time
 
-    p = Path(meta_json)
-    if not p.is_file():
-        raise FileNotFoundError(f"meta_json={str(p)!r} does not exist; evaluations are recorded in the <env>.json "
-                                "that spectral.train writes beside the model zip")
-    meta = json.loads(p.read_text())
     entry = {"steps": int(steps), "episodes": int(result["eval_episodes"]), "seed": int(seed),
              "return_mean": float(result["eval_return_mean"]), "return_std": float(result["eval_return_std"]),
              "length_mean": float(result["eval_length_mean"]), "returns": [float(r) for r in result["eval_returns"]],
              "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "by": by}
     same = (entry["steps"], entry["episodes"], entry["seed"])
-    evals = [e for e in meta.get("evaluations", []) if (e["steps"], e["episodes"], e["seed"]) != same]
-    meta["evaluations"] = sorted(evals + [entry], key=lambda e: (e["steps"], e["episodes"]))
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=2))
-    os.replace(tmp, p)
-    return entry
+    kept = [e for e in evaluations if (e["steps"], e["episodes"], e["seed"]) != same]
+    return sorted(kept + [entry], key=lambda e: (e["steps"], e["episodes"]))
+
+
+def record_evaluation(meta_json: str | Path, result: dict[str, Any], steps: int, seed: int, by: str) -> None:
+    """Add an :func:`evaluate` result to the ``evaluations`` of the policy's ``<env>.json`` (the
+    file :mod:`spectral.train` writes beside the model zip), replacing the file atomically; see
+    :func:`with_evaluation` for the arguments."""
+    p = Path(meta_json)
+    if not p.is_file():
+        raise FileNotFoundError(f"meta_json={str(p)!r} does not exist; evaluations are recorded in the <env>.json "
+                                "that spectral.train writes beside the model zip")
+    meta = json.loads(p.read_text())
+    meta["evaluations"] = with_evaluation(meta.get("evaluations", []), result, steps, seed, by)
+    atomic_write(p, lambda tmp: tmp.write_text(json.dumps(meta, indent=2)))
 
 
 def _zoo_published() -> list[dict[str, Any]]:
@@ -583,11 +606,10 @@ def main(argv: list[str] | None = None) -> int:
         res = {"policy": str(pol.path), "algo": pol.algo, "env_id": pol.env_id,
                "train_steps": int(pol.model.num_timesteps), **res}
         if a.record:
-            meta_json = resolve_policy_path(a.path, algo=a.algo, env_id=a.env, best=a.best)["meta_json"]
-            if meta_json is None:
+            if pol.meta_path is None:
                 print(f"error: no <env>.json beside {pol.path} to record the evaluation in", file=sys.stderr)
                 return 2
-            record_evaluation(meta_json, res, res["train_steps"], a.seed, by="spectral.policies evaluate")
+            record_evaluation(pol.meta_path, res, res["train_steps"], a.seed, by="spectral.policies evaluate")
         if a.json:
             print(json.dumps(res, indent=2))
         else:

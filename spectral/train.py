@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from .policies import evaluate, read_evaluations, record_evaluation
+from .policies import atomic_write, evaluate, read_evaluations, with_evaluation
 
 ALGOS = ("sac", "td3", "ppo", "tqc")  # tqc: sb3-contrib, the zoo's best on Humanoid
 
@@ -242,20 +242,6 @@ def _stop_on_signals():
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-
-
-def _atomic_write(path: Path, write) -> None:
-    """``write(tmp)`` to ``<stem>.partial<suffix>`` beside ``path``, then rename it over ``path``:
-    a run killed while saving (a session's hard stop during a minute-long replay-buffer dump)
-    leaves the previous file whole instead of a truncated one that no resume can load."""
-    path = Path(path)
-    tmp = path.with_name(f"{path.stem}.partial{path.suffix}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def refill_replay_buffer(model, n_steps: int) -> int:
@@ -468,12 +454,12 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
 
     def save(cb, final: bool) -> dict[str, Any]:
         """Write zip, VecNormalize, config and json (and the replay buffer when resumable)."""
-        _atomic_write(zip_path, model.save)  # replay buffer excluded by SB3's save
+        atomic_write(zip_path, model.save)  # replay buffer excluded by SB3's save
         if extra["normalize"] is not None:
-            _atomic_write(vn_path, lambda tmp: model.get_vec_normalize_env().save(str(tmp)))
+            atomic_write(vn_path, lambda tmp: model.get_vec_normalize_env().save(str(tmp)))
         if off_policy and (resume or checkpoint_minutes is not None):
             buffer_path.parent.mkdir(parents=True, exist_ok=True)
-            _atomic_write(buffer_path, model.save_replay_buffer)
+            atomic_write(buffer_path, model.save_replay_buffer)
         # config.yml / args.yml as the zoo writes them (yaml.dump of an OrderedDict, sorted keys)
         with open(params_dir / "config.yml", "w") as f:
             yaml.dump(OrderedDict((k, hp_used[k]) for k in sorted(hp_used)), f)
@@ -507,8 +493,7 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
             meta["evaluations"] = evaluations
         if not final:
             meta["checkpoint"] = True
-        with open(json_path, "w") as f:
-            json.dump(meta, f, indent=2)
+        atomic_write(json_path, lambda tmp: tmp.write_text(json.dumps(meta, indent=2)))
         if not final:
             print(f"[train] checkpoint at {model.num_timesteps} steps -> {zip_path}", flush=True)
         return meta
@@ -535,10 +520,9 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
         result = evaluate(model, env_id, eval_episodes, seed, vecnormalize=vn, progress=progress)
         meta.update(result)
         meta["eval_wall_time_s"] = round(time.time() - t1, 1)
-        with open(json_path, "w") as f:
-            json.dump(meta, f, indent=2)
-        record_evaluation(json_path, result, int(model.num_timesteps), seed, by="spectral.train")
-        meta["evaluations"] = read_evaluations(json_path)
+        meta["evaluations"] = with_evaluation(meta.get("evaluations", []), result, int(model.num_timesteps), seed,
+                                              by="spectral.train")
+        atomic_write(json_path, lambda tmp: tmp.write_text(json.dumps(meta, indent=2)))
     venv.close()
     return (meta, model) if return_model else meta
 

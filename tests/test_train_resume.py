@@ -244,7 +244,7 @@ def test_td3_trains_with_the_zoos_action_noise_and_resumes(tmp_path):
 def test_saves_are_atomic_a_failed_write_leaves_the_previous_file(tmp_path):
     """Regression guard: the 5.6 GB Humanoid replay buffer takes about a minute to write; a run
     killed meanwhile must leave the previous checkpoint loadable, not a truncated file."""
-    from spectral.train import _atomic_write
+    from spectral.policies import atomic_write as _atomic_write
 
     target = tmp_path / "buffer.pkl"
     target.write_bytes(b"previous")
