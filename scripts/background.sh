@@ -8,13 +8,15 @@
 #         stopped cleanly at MINUTES;
 # core 2: the unfinished long runs (scripts/long_runs.sh, 1 worker, TOTAL = MINUTES), and with the
 #         time left once they finish, the cross-check agents: Humanoid-v5 PPO towards the zoo's
-#         10M steps, then Ant-v5 TD3 towards its 1M (each skipped once trained).
+#         10M steps, then a second Ant-v5 SAC run (seed 1, towards the zoo's 1M steps: the seed-0
+#         run was refilled three times and evaluates at 1184 against the zoo's 4616), then Ant-v5
+#         TD3 towards its 1M (each skipped once trained).
 # Each job resumes where the last session stopped and saves on its wall-clock cap (training also
 # every CHECKPOINT_MINUTES, default 40: a Humanoid replay buffer checkpoint takes about a minute).
 # With COMMIT=1 (default) the long runs commit their folders after each slice, and each training
 # job, when it stops, commits its policy folder with the README's policies table regenerated
 # (`python -m spectral.policies table --readme README.md`). Logs: LOG_DIR (default
-# /tmp/torch-lpmppi-logs): tqc.log, long_runs.log, ppo-Humanoid-v5.log, td3-Ant-v5.log.
+# /tmp/torch-lpmppi-logs): tqc.log, long_runs.log, ppo-Humanoid-v5.log, sac-Ant-v5.log, td3-Ant-v5.log.
 #
 # Environment: PY (default .venv/bin/python), COMMIT (1), CHECKPOINT_MINUTES (40), LOG_DIR, RUNS
 # (the long runs, default gym-t100), SLICE (2400 s per long-run slice).
@@ -47,10 +49,10 @@ commit() {  # MESSAGE PATH...: git commit, retried while another commit (the lon
   log "could not commit $*"
 }
 
-train() {  # ALGO ENV OUT MINUTES: resume the policy in OUT for MINUTES, then commit it
-  local algo=$1 env=$2 out=$3 minutes=$4
-  log "train $algo $env: $minutes min -> $out"
-  "$PY" -m spectral.train --algo "$algo" --env "$env" --resume --max-minutes "$minutes" \
+train() {  # ALGO ENV OUT MINUTES [SEED]: resume the policy in OUT for MINUTES, then commit it
+  local algo=$1 env=$2 out=$3 minutes=$4 seed=${5:-0}
+  log "train $algo $env (seed $seed): $minutes min -> $out"
+  "$PY" -m spectral.train --algo "$algo" --env "$env" --seed "$seed" --resume --max-minutes "$minutes" \
     --checkpoint-minutes "$CHECKPOINT_MINUTES" --no-progress --out "$out" || { log "train $algo $env failed"; return 1; }
   [[ $COMMIT == 1 ]] || return 0
   "$PY" -m spectral.policies table spectral/policies --readme README.md >&2
@@ -81,12 +83,13 @@ tqc=$!
       scripts/long_runs.sh "${unfinished[@]}" > "$LOG_DIR/long_runs.log" 2>&1 || log "long runs stopped with exit $?"
   fi
   # then the cross-check agents, each until it is finished or the time is up
-  for job in "ppo Humanoid-v5 spectral/policies/Humanoid-v5-ppo" "td3 Ant-v5 spectral/policies/Ant-v5-td3"; do
-    read -r algo env out <<< "$job"
+  for job in "ppo Humanoid-v5 spectral/policies/Humanoid-v5-ppo 0" "sac Ant-v5 spectral/policies/Ant-v5-sac-seed1 1" \
+             "td3 Ant-v5 spectral/policies/Ant-v5-td3 0"; do
+    read -r algo env out seed <<< "$job"
     if trained "$out/$env.json"; then log "$algo $env: trained to the zoo's steps, not run again"; continue; fi
     left=$(( (END - $(date +%s)) / 60 ))
     if (( left < 10 )); then log "no time left for $algo $env ($left min)"; break; fi
-    train "$algo" "$env" "$out" "$left" > "$LOG_DIR/$algo-$env.log" 2>&1
+    train "$algo" "$env" "$out" "$left" "$seed" > "$LOG_DIR/$algo-$env.log" 2>&1
   done
 ) &
 second=$!

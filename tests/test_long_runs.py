@@ -132,12 +132,12 @@ def _option(argv, name):
 
 
 @pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
-def test_background_trains_tqc_runs_the_unfinished_long_runs_then_ppo_in_the_time_left(tmp_path):
+def test_background_trains_tqc_runs_the_unfinished_long_runs_then_the_cross_checks_in_the_time_left(tmp_path):
     proc, calls = _background(tmp_path, ["12"], "false")
     assert proc.returncode == 0, proc.stderr
     train = {_option(c, "--algo"): c for c in calls if c[:2] == ["-m", "spectral.train"]}
-    assert set(train) == {"tqc", "ppo", "td3"}
-    tqc, ppo, td3 = train["tqc"], train["ppo"], train["td3"]
+    assert set(train) == {"tqc", "ppo", "sac", "td3"}
+    tqc, ppo, sac, td3 = train["tqc"], train["ppo"], train["sac"], train["td3"]
     assert _option(tqc, "--env") == "Humanoid-v5" and _option(tqc, "--out") == "spectral/policies/Humanoid-v5-tqc"
     assert _option(tqc, "--max-minutes") == "12" and "--resume" in tqc and _option(tqc, "--checkpoint-minutes") == "40"
     assert _option(ppo, "--out") == "spectral/policies/Humanoid-v5-ppo" and int(_option(ppo, "--max-minutes")) in (11, 12)
@@ -145,8 +145,11 @@ def test_background_trains_tqc_runs_the_unfinished_long_runs_then_ppo_in_the_tim
     assert len(runs) == 1 and _option(runs[0], "--out") == str(tmp_path / "out" / "gym-t100")
     assert _option(runs[0], "--time-budget") in ("719", "720") and _option(runs[0], "--workers") == "1"
     assert _option(td3, "--env") == "Ant-v5" and _option(td3, "--out") == "spectral/policies/Ant-v5-td3"
+    # the second Ant SAC run has a seed (and so a replay-buffer file) of its own; the others seed 0
+    assert _option(sac, "--env") == "Ant-v5" and _option(sac, "--out") == "spectral/policies/Ant-v5-sac-seed1"
+    assert _option(sac, "--seed") == "1" and {_option(c, "--seed") for c in (tqc, ppo, td3)} == {"0"}
     # the cross-check agents train only after the long runs are done, one after the other
-    assert calls.index(runs[0]) < calls.index(ppo) < calls.index(td3)
+    assert calls.index(runs[0]) < calls.index(ppo) < calls.index(sac) < calls.index(td3)
 
 
 @pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
@@ -155,7 +158,7 @@ def test_background_skips_finished_long_runs_trained_agents_and_checks_minutes(t
     assert proc.returncode == 0, proc.stderr
     assert not [c for c in calls if c[:3] == ["-m", "experiments", "run"]]
     assert "gym-t100: finished, not run again" in proc.stderr
-    assert sorted(_option(c, "--algo") for c in calls if c[:2] == ["-m", "spectral.train"]) == ["ppo", "td3", "tqc"]
+    assert sorted(_option(c, "--algo") for c in calls if c[:2] == ["-m", "spectral.train"]) == ["ppo", "sac", "td3", "tqc"]
     # an agent at its requested steps is not trained again (the committed Ant SAC: 1M of 1M)
     done = tmp_path / "done.json"
     done.write_text(json.dumps({"steps": 1000, "steps_requested": 1000}))
