@@ -180,16 +180,28 @@ def test_gym_report_pools_every_cell_and_seed_with_standard_errors(tmp_path):
 
 
 def test_committed_results_render_to_the_committed_tables(tmp_path):
-    """Every folder of docs/results renders with its study's renderer; the gym and overhead
-    tables come out as committed."""
+    """Every folder of docs/results renders with its study's renderer, and every committed report
+    (``<folder>/<study>.md``, the tables the README quotes) comes out as committed: no committed
+    number is older than the code that renders it."""
     root = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "results")
     files = render_report(root, str(tmp_path))
     names = {os.path.basename(f) for f in files}
     assert {"gym.md", "gym-ant.md", "gym-ant-rep.md", "overhead.md", "smoothness.md", "racing-tuned.md"} <= names
-    for name in ("gym", "overhead"):
-        got = open(tmp_path / f"{name}.md").read().split("\n", 1)[1]  # the title names the folder
-        want = open(os.path.join(root, name, f"{name}.md")).read().split("\n", 1)[1]
-        assert got == want
+    compared = []
+    for folder in sorted(os.listdir(root)):
+        config = os.path.join(root, folder, "config.json")
+        if not os.path.isfile(config):
+            continue  # the quadruped study writes its own tables
+        study = json.load(open(config))["study"]
+        committed = os.path.join(root, folder, f"{study}.md")
+        if not os.path.isfile(committed) or f"{folder}.md" not in names:
+            continue  # a run that has not finished, or one whose report was never committed
+        got = open(tmp_path / f"{folder}.md").read().split("\n", 1)[1]  # the title names the folder
+        want = open(committed).read().split("\n", 1)[1]
+        assert got == want, f"docs/results/{folder}/{study}.md differs from its rendering: rerun the report"
+        compared.append(folder)
+    assert {"gym", "overhead", "gym-ant-t100", "gym-humanoid-t100", "smoothness-ant-t100",
+            "smoothness-humanoid-t100", "racing-t50"} <= set(compared)
 
 
 def test_gym_report_paired_statistics_by_hand(tmp_path):
