@@ -16,13 +16,19 @@ residual is reported relative to ``||S_policy||_2``. The log norm weighs every f
 (a spectrum falling by decades toward Nyquist counts as much there as at its peak); the linear
 norm is dominated by the frequencies where the policy's power is, such as a bump near 2 Hz.
 
+Several agents of one env (other algorithms, seeds) are fitted side by side, so that a verdict
+does not rest on one training run: each policy is an *agent*, named by its folder, and every
+output is per agent; :func:`across_agents` counts, per env and norm, the agents each family fits
+best.
+
 CLI::
 
     python -m spectral.fit --env Ant-v5 Humanoid-v5 --seeds 100 --out spectral/results \
         --figure docs/figures/spectral.png --readme spectral/README_section.md
+    python -m spectral.fit --policy spectral/policies/Ant-v5 spectral/policies/Ant-v5-ppo ...  # env from each policy
 
-writes ``spectra.csv`` (tidy: env, series, joint, freq_hz, psd), ``fits.csv`` / ``fits.json``
-(parameters and residuals per env and family), the figure and the README snippet.
+writes ``spectra.csv`` (tidy: env, agent, series, norm, joint, freq_hz, psd), ``fits.csv`` /
+``fits.json`` (parameters and residuals per agent and family), the figure and the README snippet.
 """
 
 from __future__ import annotations
@@ -245,54 +251,74 @@ def fit_all(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(1, 1
 # ----------------------------------------------------------------------------------------------
 # outputs
 
-def spectra_rows(spec, fits: dict[str, FitResult], with_policy: bool = True) -> list[dict[str, Any]]:
-    """Tidy rows ``env, series, norm, joint, freq_hz, psd``.
+def agent_label(policy) -> str:
+    """Name of an agent in every output: its policy folder (``spectral/policies/Ant-v5-ppo`` ->
+    ``Ant-v5-ppo``; the run folder of an rl-zoo3 layout, e.g. ``Ant-v5_1``)."""
+    path = Path(policy.path)
+    return path.parent.name if path.suffix == ".zip" else path.name
+
+
+def spectra_rows(spec, fits: dict[str, FitResult], with_policy: bool = True, agent: str | None = None
+                 ) -> list[dict[str, Any]]:
+    """Tidy rows ``env, agent, series, norm, joint, freq_hz, psd``.
 
     ``series`` is "policy" or a family, ``norm`` the fit's norm (empty for the policy), ``joint``
-    "mean" or a joint index. ``with_policy=False`` leaves the policy rows out (written once per env).
+    "mean" or a joint index. ``with_policy=False`` leaves the policy rows out (written once per
+    agent). ``agent`` defaults to the env id.
     """
+    agent = spec.env_id if agent is None else agent
     rows = []
     for k, f in enumerate(spec.freqs if with_policy else []):
-        rows.append({"env": spec.env_id, "series": "policy", "norm": "", "joint": "mean", "freq_hz": f,
-                     "psd": spec.psd[k]})
+        rows.append({"env": spec.env_id, "agent": agent, "series": "policy", "norm": "", "joint": "mean",
+                     "freq_hz": f, "psd": spec.psd[k]})
         for j in range(spec.psd_joint.shape[1]):
-            rows.append({"env": spec.env_id, "series": "policy", "norm": "", "joint": str(j), "freq_hz": f,
-                         "psd": spec.psd_joint[k, j]})
+            rows.append({"env": spec.env_id, "agent": agent, "series": "policy", "norm": "", "joint": str(j),
+                         "freq_hz": f, "psd": spec.psd_joint[k, j]})
     fpos = spec.freqs[(spec.freqs > 0) & (spec.freqs < 0.5 / spec.dt)]
     for name, fr in fits.items():
         for f, p in zip(fpos, fr.psd(fpos)):
-            rows.append({"env": spec.env_id, "series": name, "norm": fr.norm, "joint": "mean", "freq_hz": f,
-                         "psd": p})
+            rows.append({"env": spec.env_id, "agent": agent, "series": name, "norm": fr.norm, "joint": "mean",
+                         "freq_hz": f, "psd": p})
     return rows
 
 
 def fit_row(spec, fr: FitResult, band, meta: dict) -> dict[str, Any]:
-    """One row of ``fits.csv``: the family's parameters, residual, spectrum settings and ``meta``."""
-    return {"env": spec.env_id, "norm": fr.norm, "family": fr.family, "sigma": fr.params["sigma"],
+    """One row of ``fits.csv``: the family's parameters, residual, spectrum settings and ``meta``
+    (which names the ``agent``; the env id if it does not)."""
+    return {"env": spec.env_id, "agent": meta.get("agent", spec.env_id), "norm": fr.norm, "family": fr.family, "sigma": fr.params["sigma"],
             "beta": fr.params.get("beta"), "cutoff_hz": fr.params.get("cutoff_hz"), "order": fr.params.get("order"),
             "residual_l2": fr.residual_l2, "residual_rms": fr.residual_rms, "n_freqs": fr.n_freqs,
             "band_lo_hz": None if band is None else band[0], "band_hi_hz": None if band is None else band[1],
             "dt": spec.dt, "nperseg": spec.nperseg, "episodes": len(spec.seeds),
             "skipped_episodes": len(spec.skipped_seeds), "mean_length": float(np.mean(spec.lengths)),
             "mean_return": float(np.mean(spec.returns)), "mean_length_all": float(np.mean(spec.lengths_all)),
-            "mean_return_all": float(np.mean(spec.returns_all)), **meta}
+            "mean_return_all": float(np.mean(spec.returns_all)), **{k: v for k, v in meta.items() if k != "agent"}}
 
 
-def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band=None) -> None:
-    """Log-log figure, one panel per env and norm (rows: norms): policy PSD and the fitted spectra."""
+def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band=None,
+         agents: Sequence[str] | None = None) -> None:
+    """Log-log figure, one panel per agent (rows) and norm (columns): policy PSD and the fitted spectra.
+
+    ``results`` holds ``(spectrum, fits)`` per agent and norm; ``agents`` names the agent of each
+    (default: its env id).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    envs = list(dict.fromkeys(spec.env_id for spec, _ in results))
+    agents = [spec.env_id for spec, _ in results] if agents is None else list(agents)
+    if len(agents) != len(results):
+        raise ValueError(f"agents has {len(agents)} entries but results has {len(results)}")
+    columns = list(dict.fromkeys(agents))
     norms = list(dict.fromkeys(next(iter(fits.values())).norm for _, fits in results))
-    fig, axes = plt.subplots(len(norms), len(envs), figsize=(4.6 * len(envs), 3.6 * len(norms)), squeeze=False)
+    fig, axes = plt.subplots(len(columns), len(norms), figsize=(4.6 * len(norms), 3.6 * len(columns)),
+                             squeeze=False)
     styles = {"white": ("tab:gray", ":"), "colored": ("tab:pink", "--"), "lowpass": ("tab:blue", "-")}
     unit = {"log": "dec", "linear": "rel"}
-    for spec, fits in results:
+    for agent, (spec, fits) in zip(agents, results):
         norm = next(iter(fits.values())).norm
-        ax = axes[norms.index(norm)][envs.index(spec.env_id)]
+        ax = axes[columns.index(agent)][norms.index(norm)]
         inner = (spec.freqs > 0) & (spec.freqs < 0.5 / spec.dt * (1 - 1e-9))  # the bins the fit can use
         ax.loglog(spec.freqs[inner], spec.psd[inner], color="k", lw=2.0, label="policy")
         fin = spec.freqs[inner]
@@ -306,7 +332,8 @@ def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band
             ax.loglog(fin, fr.psd(fin), color=c, ls=ls, lw=1.4, label=lab)
         if band is not None:
             ax.axvspan(band[0], band[1], color="0.9", zorder=-1)
-        ax.set_title(f"{spec.env_id} ({len(spec.seeds)} episodes), {norm} norm")
+        name = agent if agent.startswith(spec.env_id) else f"{spec.env_id} {agent}"  # folders name their env
+        ax.set_title(f"{name} ({len(spec.seeds)} episodes), {norm} norm", fontsize=9)
         ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel("action PSD [unit$^2$/Hz]")
         ax.legend(fontsize=7, loc="best", framealpha=0.6)
@@ -318,22 +345,42 @@ def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band
 
 
 def verdicts(rows: list[dict]) -> list[dict[str, Any]]:
-    """Best family per (env, norm) and the low-pass residual relative to the best other family.
+    """Best family per (agent, norm) and the low-pass residual relative to the other families.
 
-    Returns rows ``env, norm, best, lowpass_vs_white, lowpass_vs_colored`` (ratios of residuals;
-    below 1 means the low-pass spectrum fits better) and ``lowpass_is_white`` (its cutoff within
-    2 % of Nyquist, where the Butterworth spectrum is flat over the band: low-pass then says
-    nothing beyond white noise).
+    Returns rows ``env, agent, norm, best, lowpass_vs_white, lowpass_vs_colored`` (ratios of
+    residuals; below 1 means the low-pass spectrum fits better) and ``lowpass_is_white`` (its
+    cutoff within 2 % of Nyquist, where the Butterworth spectrum is flat over the band: low-pass
+    then says nothing beyond white noise). A row without ``agent`` is the agent of its env.
     """
     out = []
-    for key in dict.fromkeys((r["env"], r["norm"]) for r in rows):
-        by = {r["family"]: r for r in rows if (r["env"], r["norm"]) == key}
+    agent = [r.get("agent", r["env"]) for r in rows]
+    for key in dict.fromkeys((a, r["norm"]) for a, r in zip(agent, rows)):
+        by = {r["family"]: r for a, r in zip(agent, rows) if (a, r["norm"]) == key}
         lp_row = by["lowpass"]
         nyq = 0.5 / float(lp_row["dt"])
-        out.append({"env": key[0], "norm": key[1], "best": min(by, key=lambda f: by[f]["residual_l2"]),
+        out.append({"env": lp_row["env"], "agent": key[0], "norm": key[1],
+                    "best": min(by, key=lambda f: by[f]["residual_l2"]),
                     "lowpass_vs_white": lp_row["residual_l2"] / by["white"]["residual_l2"],
                     "lowpass_vs_colored": lp_row["residual_l2"] / by["colored"]["residual_l2"],
                     "lowpass_is_white": bool(lp_row["cutoff_hz"] >= 0.98 * nyq)})
+    return out
+
+
+def across_agents(verdict_rows: list[dict]) -> list[dict[str, Any]]:
+    """Per (env, norm): how many agents each family fits best, and the range of the low-pass
+    residual relative to colored noise's over the agents.
+
+    ``verdict_rows`` are :func:`verdicts` rows. Returns rows ``env, norm, agents`` (their number),
+    ``best`` (``{family: count}``, every family of :data:`FAMILIES`), ``lowpass_vs_colored_min`` and
+    ``lowpass_vs_colored_max``.
+    """
+    out = []
+    for key in dict.fromkeys((v["env"], v["norm"]) for v in verdict_rows):
+        vs = [v for v in verdict_rows if (v["env"], v["norm"]) == key]
+        ratios = [v["lowpass_vs_colored"] for v in vs]
+        out.append({"env": key[0], "norm": key[1], "agents": len(vs),
+                    "best": {f: sum(v["best"] == f for v in vs) for f in FAMILIES},
+                    "lowpass_vs_colored_min": min(ratios), "lowpass_vs_colored_max": max(ratios)})
     return out
 
 
@@ -341,7 +388,7 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
     """Markdown snippet: figure link, the residual table, the verdict per norm and the policies used."""
     algos = "/".join(sorted({str(r["algo"]).upper() for r in rows}))
     lines = ["### Policy action spectra", "",
-             f"Deterministic roll-outs of {algos} agents ({meta['seeds']} seeds per env, Welch PSD with "
+             f"Deterministic roll-outs of {algos} agents ({meta['seeds']} seeds per agent, Welch PSD with "
              f"nperseg={meta['nperseg']}, fs = 1/env.dt, averaged over joints and seeds). Each noise family's "
              "analytic spectrum (`lp.White/lp.Colored/lp.LowPass(...).psd(f)`) is fitted under two norms: "
              "`log`, the L2 norm of the log10 spectra over the band (`res` = that norm / sqrt(#freqs), "
@@ -350,46 +397,65 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
              "std for white and low-pass noise, the level at Nyquist (equal to white noise of that sigma) "
              "for colored noise. Reproduce with `python -m spectral.fit " + meta["cli"] + "`.", "",
              f"![policy action spectra]({figure})", "",
-             "| env | norm | family | sigma | beta | cutoff [Hz] | order | res | L2 |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| env | agent | norm | family | sigma | beta | cutoff [Hz] | order | res | L2 |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
 
     def fmt(v, spec):
         return "" if v is None else format(v, spec)
 
     for r in rows:
-        lines.append(f"| {r['env']} | {r['norm']} | {r['family']} | {r['sigma']:.3g} | {fmt(r['beta'], '.2f')} | "
+        lines.append(f"| {r['env']} | {r.get('agent', r['env'])} | {r['norm']} | {r['family']} | {r['sigma']:.3g} | "
+                     f"{fmt(r['beta'], '.2f')} | "
                      f"{fmt(r['cutoff_hz'], '.2f')} | {fmt(r['order'], 'd')} | {r['residual_rms']:.3f} | "
                      f"{r['residual_l2']:.3f} |")
-    lines += ["", "Best family per env and norm (residual ratios below 1: low-pass fits better):", "",
-              "| env | norm | best fit | low-pass / white | low-pass / colored | low-pass cutoff at Nyquist |",
-              "|---|---|---|---:|---:|---|"]
-    for v in verdicts(rows):
-        lines.append(f"| {v['env']} | {v['norm']} | {v['best']} | {v['lowpass_vs_white']:.3f} | "
+    vs = verdicts(rows)
+    lines += ["", "Best family per agent and norm (residual ratios below 1: low-pass fits better):", "",
+              "| env | agent | norm | best fit | low-pass / white | low-pass / colored | low-pass cutoff at Nyquist |",
+              "|---|---|---|---|---:|---:|---|"]
+    for v in vs:
+        lines.append(f"| {v['env']} | {v['agent']} | {v['norm']} | {v['best']} | {v['lowpass_vs_white']:.3f} | "
                      f"{v['lowpass_vs_colored']:.3f} | {'yes (= white)' if v['lowpass_is_white'] else 'no'} |")
+    summary = across_agents(vs)
+    if any(a["agents"] > 1 for a in summary):
+        lines += ["", "Across agents (how many agents of the env each family fits best):", "",
+                  "| env | norm | agents | low-pass best | colored best | white best | low-pass / colored |",
+                  "|---|---|---:|---:|---:|---:|---|"]
+        for a in summary:
+            lo, hi = a["lowpass_vs_colored_min"], a["lowpass_vs_colored_max"]
+            lines.append(f"| {a['env']} | {a['norm']} | {a['agents']} | {a['best']['lowpass']} | "
+                         f"{a['best']['colored']} | {a['best']['white']} | "
+                         + (f"{lo:.3f}" if a["agents"] == 1 else f"{lo:.3f} to {hi:.3f}") + " |")
     lines += ["", "Policies (all roll-outs; episodes shorter than nperseg are left out of the spectrum):", "",
-              "| env | policy | train steps | episodes used / rolled out | nperseg | mean length | mean return |",
-              "|---|---|---|---|---|---|---|"]
+              "| env | agent | algo | train steps | episodes used / rolled out | nperseg | mean length | mean return |",
+              "|---|---|---|---|---|---|---|---|"]
     seen = set()
     for r in rows:
-        if r["env"] in seen:
+        agent = r.get("agent", r["env"])
+        if agent in seen:
             continue
-        seen.add(r["env"])
+        seen.add(agent)
         n_all = r["episodes"] + r["skipped_episodes"]
-        lines.append(f"| {r['env']} | {str(r['algo']).upper()} | {r['train_steps']} | {r['episodes']} / {n_all} | "
-                     f"{r['nperseg']} | {r['mean_length_all']:.0f} | {r['mean_return_all']:.0f} |")
+        lines.append(f"| {r['env']} | {agent} | {str(r['algo']).upper()} | {r['train_steps']} | {r['episodes']} / "
+                     f"{n_all} | {r['nperseg']} | {r['mean_length_all']:.0f} | {r['mean_return_all']:.0f} |")
     return "\n".join(lines) + "\n"
 
 
-def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int = 100, max_steps: int | None = None,
+def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None = None, seeds: int = 100,
+        max_steps: int | None = None,
         nperseg: int | str | Sequence[int | str] = "auto", band: Sequence[float] | None = None, orders: Sequence[int] = range(1, 11),
         out: str | Path = "spectral/results", figure: str | Path | None = "docs/figures/spectral.png",
         readme: str | Path | None = None, progress: bool = True, cli: str = "",
         norms: Sequence[str] = NORMS, algo: str | None = None) -> list[dict[str, Any]]:
     """Roll out, fit under every norm in ``norms`` and write all outputs; returns the fit rows.
 
+    Each entry of ``policies`` is one agent, fitted in ``envs``' entry of the same index: an env id,
+    or None for the env the policy was trained in (its ``<env>.json``, else the zip's name); an env
+    may have several agents. ``policies=None`` takes the packaged policy of each env. Agents are
+    named by :func:`agent_label`; two of one name are an error.
+
     ``algo`` picks the run when a policy is an rl-zoo3 log root (default: inferred per policy).
 
-    ``nperseg`` is one Welch segment length for all envs or one per env; "auto" picks the largest
+    ``nperseg`` is one Welch segment length for all agents or one per agent; "auto" picks the largest
     power of two <= 256 that 75% of the episodes reach (episodes shorter than ``nperseg`` are skipped).
     """
     import torch
@@ -398,8 +464,16 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
     from .psd import policy_spectrum
 
     torch.set_num_threads(1)
-    if policies is not None and len(policies) != len(envs):
+    if not envs and not policies:
+        raise ValueError("envs and policies are both empty: pass the env ids, the policies, or both")
+    if policies is None:
+        policies = [None] * len(envs)
+    if not envs:
+        envs = [None] * len(policies)
+    if len(policies) != len(envs):
         raise ValueError(f"policies has {len(policies)} entries but envs has {len(envs)}")
+    if any(e is None and p is None for e, p in zip(envs, policies)):
+        raise ValueError("an entry with neither env nor policy: pass the env id or the policy")
     if seeds < 1:
         raise ValueError(f"seeds={seeds} must be >= 1")
     norms = [_check_norm(n) for n in dict.fromkeys(norms)]
@@ -410,14 +484,21 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
     if len(npers) == 1:
         npers = npers * len(envs)
     if len(npers) != len(envs):
-        raise ValueError(f"nperseg has {len(npers)} entries but envs has {len(envs)}")
+        raise ValueError(f"nperseg has {len(npers)} entries but there are {len(envs)} agents")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    results, rows, spec_rows = [], [], []
-    for i, env in enumerate(envs):
-        path = policies[i] if policies is not None else packaged_policy_path(env)
-        pol = load_policy(path, algo=algo, env_id=env)
-        print(f"[fit] {env}: {pol.describe()}", flush=True)
+    results, rows, spec_rows, agents = [], [], [], []
+    pols = []
+    for env, path in zip(envs, policies):  # load all first: a bad policy fails before any roll-out
+        pol = load_policy(packaged_policy_path(env) if path is None else path, algo=algo, env_id=env)
+        name = agent_label(pol)
+        if name in [agent_label(q) for q in pols]:
+            raise ValueError(f"policies: two agents named {name!r} (the policy folder's name); "
+                             "each agent needs a folder of its own")
+        pols.append(pol)
+    for i, pol in enumerate(pols):
+        env, agent = pol.env_id, agent_label(pol)
+        print(f"[fit] {env} {agent}: {pol.describe()}", flush=True)
         t0 = time.time()
         spec = policy_spectrum(pol, env, seeds=seeds, max_steps=max_steps, nperseg=npers[i], progress=progress)
         t_roll = time.time() - t0
@@ -425,36 +506,48 @@ def run(envs: Sequence[str], policies: Sequence[str] | None = None, seeds: int =
             t0 = time.time()
             fits = fit_all(spec.freqs, spec.psd, spec.dt, band=band, orders=orders, norm=norm)
             t_fit = time.time() - t0
-            meta = {"policy": str(pol.path), "algo": pol.algo, "train_steps": pol.meta.get("steps"),
+            meta = {"agent": agent, "policy": str(pol.path), "algo": pol.algo, "train_steps": pol.meta.get("steps"),
+                    "train_seed": pol.meta.get("seed"),
                     "vecnormalize": str(pol.vecnormalize_path) if pol.vecnormalize_path else None,
                     "rollout_s": round(t_roll, 1), "fit_s": round(t_fit, 2)}
             for fr in fits.values():
                 rows.append(fit_row(spec, fr, band, meta))
-            spec_rows += spectra_rows(spec, fits, with_policy=j == 0)
+            spec_rows += spectra_rows(spec, fits, with_policy=j == 0, agent=agent)
             results.append((spec, fits))
+            agents.append(agent)
             if progress:
-                print(f"[fit] {env} ({norm} norm): "
+                print(f"[fit] {env} {agent} ({norm} norm): "
                       + ", ".join(f"{k} res={v.residual_rms:.3f}" for k, v in fits.items())
                       + f" (rollout {t_roll:.0f}s, fit {t_fit:.1f}s)", flush=True)
     _write_csv(out / "spectra.csv", spec_rows)
     _write_csv(out / "fits.csv", rows)
-    nperseg_used = {spec.env_id: spec.nperseg for spec, _ in results}
+    nperseg_used = {agent: spec.nperseg for agent, (spec, _) in zip(agents, results)}
     per_order: dict[str, dict] = {}
-    for spec, fits in results:
-        per_order.setdefault(spec.env_id, {})[fits["lowpass"].norm] = {
+    for agent, (spec, fits) in zip(agents, results):
+        per_order.setdefault(agent, {})[fits["lowpass"].norm] = {
             str(o): {"cutoff_hz": c, "residual_l2": r} for o, (c, r) in fits["lowpass"].per_order.items()}
+    vs = verdicts(rows)
     with open(out / "fits.json", "w") as f:
-        json.dump({"fits": rows, "verdicts": verdicts(rows), "lowpass_per_order": per_order,
+        json.dump({"fits": rows, "verdicts": vs, "across_agents": across_agents(vs), "lowpass_per_order": per_order,
                    "settings": {"seeds": seeds, "max_steps": max_steps, "nperseg": npers,
                                 "nperseg_used": list(nperseg_used.values()),
-                                "band": band, "orders": list(orders), "norms": norms}}, f, indent=2)
+                                "band": band, "orders": list(orders), "norms": norms,
+                                "figure": None if figure is None else str(figure), "cli": cli}}, f, indent=2)
     if figure is not None:
-        plot(results, figure, band=band)
+        plot(results, figure, band=band, agents=agents)
     if readme is not None:
-        fig_ref = str(figure) if figure is not None else ""
-        used = "/".join(str(n) for n in nperseg_used.values())
-        Path(readme).write_text(readme_section(rows, fig_ref, {"seeds": seeds, "nperseg": used, "cli": cli}))
+        Path(readme).write_text(section_from_fits(out / "fits.json"))
     return rows
+
+
+def section_from_fits(fits_json: str | Path) -> str:
+    """The README snippet of a fit, from its ``fits.json`` alone (no roll-outs): what ``--readme``
+    writes, so a committed snippet can be checked against the committed results."""
+    data = json.loads(Path(fits_json).read_text())
+    st = data["settings"]
+    return readme_section(data["fits"], st.get("figure") or "",
+                          {"seeds": st["seeds"], "nperseg": "/".join(str(n) for n in st["nperseg_used"]),
+                           "cli": st.get("cli", "")})
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
@@ -472,16 +565,18 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m spectral.fit", description="Fit noise families to policy action spectra.",
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--env", nargs="+", required=True, help="Gymnasium env id(s), e.g. Ant-v5 Humanoid-v5")
+    p.add_argument("--env", nargs="+", default=None,
+                   help="Gymnasium env id(s), e.g. Ant-v5 Humanoid-v5: one per --policy (None: each policy's "
+                        "own env), or alone for the packaged policies")
     p.add_argument("--policy", nargs="+", default=None,
-                   help="policy per env: SB3 zip, rl-zoo3 run folder, or zoo log root with --algo "
-                        "(None: the packaged policy)")
+                   help="the agents: SB3 zip, policy folder, rl-zoo3 run folder, or zoo log root with --algo; "
+                        "an env may have several (None: the packaged policy of each --env)")
     p.add_argument("--algo", default=None, choices=ALGOS,
                    help="algorithm of the agents: picks the run in a zoo log root (None: inferred)")
     p.add_argument("--seeds", type=int, default=100, help="episodes (reset seeds 0..n-1) per env")
     p.add_argument("--max-steps", type=int, default=None, help="cap on episode length (None: env limit)")
     p.add_argument("--nperseg", nargs="+", default=["auto"],
-                   help="Welch segment length: one value or one per env; 'auto' (default): the largest "
+                   help="Welch segment length: one value or one per agent; 'auto' (default): the largest "
                         "power of two <= 256 that 75%% of the episodes reach")
     p.add_argument("--band", nargs=2, type=float, default=None, metavar=("LO_HZ", "HI_HZ"),
                    help="frequency band of the fit (default: all 0 < f < Nyquist)")
@@ -499,10 +594,15 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--nperseg {a.nperseg}: each value must be an integer or 'auto'")
     if a.max_order < 1:
         p.error(f"--max-order={a.max_order} must be >= 1")
+    if a.env is None and a.policy is None:
+        p.error("pass --env, --policy or both")
+    if a.env is not None and a.policy is not None and len(a.env) != len(a.policy):
+        p.error(f"--env has {len(a.env)} ids but --policy has {len(a.policy)} agents: give one env per "
+                "policy, or leave --env out to use each policy's own env")
     cli = " ".join(sys.argv[1:] if argv is None else argv)
     import gymnasium
 
-    for env in a.env:
+    for env in a.env or []:
         try:
             gymnasium.spec(env)
         except gymnasium.error.Error as e:
@@ -516,7 +616,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     for r in rows:
-        print(f"{r['env']:>12} {r['norm']:>6} {r['family']:>8} sigma={r['sigma']:.3g} beta={r['beta']} "
+        print(f"{r['env']:>12} {r['agent']:>22} {r['norm']:>6} {r['family']:>8} sigma={r['sigma']:.3g} beta={r['beta']} "
               f"cutoff={r['cutoff_hz']} order={r['order']} res_rms={r['residual_rms']:.3f}")
     return 0
 

@@ -341,15 +341,66 @@ def test_cli_end_to_end(tiny_sac, tmp_path):
     assert all(1 <= int(r["order"]) <= 4 for r in rows if r["family"] == "lowpass")
     data = json.loads((out / "fits.json").read_text())
     assert data["settings"]["seeds"] == 3 and data["settings"]["norms"] == ["log", "linear"]
-    assert {k: len(v) for k, v in data["lowpass_per_order"]["Pendulum-v1"].items()} == {"log": 4, "linear": 4}
-    assert [(v["env"], v["norm"]) for v in data["verdicts"]] == [("Pendulum-v1", "log"), ("Pendulum-v1", "linear")]
+    assert {k: len(v) for k, v in data["lowpass_per_order"]["plain"].items()} == {"log": 4, "linear": 4}
+    assert [(v["env"], v["agent"], v["norm"]) for v in data["verdicts"]] == [("Pendulum-v1", "plain", "log"),
+                                                                            ("Pendulum-v1", "plain", "linear")]
     with open(out / "spectra.csv") as f:
         spec = list(csv.DictReader(f))
     assert {(r["series"], r["norm"]) for r in spec} == {("policy", "")} | {
         (f, n) for f in ("white", "colored", "lowpass") for n in ("log", "linear")}
     assert fig.stat().st_size > 1000
     text = readme.read_text()
-    assert str(fig) in text and "| Pendulum-v1 | log | lowpass |" in text and "| Pendulum-v1 | linear |" in text
+    assert str(fig) in text and "| Pendulum-v1 | plain | log | lowpass |" in text
+    assert "| Pendulum-v1 | plain | linear |" in text and "Across agents" not in text  # one agent: no summary
+
+
+def test_several_agents_of_one_env_fit_side_by_side(tiny_sac, tmp_path, capsys):
+    """Two agents of Pendulum-v1 (the plain and the rl-zoo3 copy of one run), their env read from
+    each policy: every output is per agent, each agent's fit is its fit alone, and the summary
+    across agents counts the per-agent verdicts."""
+    import shutil
+    from collections import Counter
+
+    root, _, _ = tiny_sac
+    zoo_run = root / "zoo" / "sac" / "Pendulum-v1_1"
+    common = ["--seeds", "3", "--max-steps", "128", "--nperseg", "64", "--max-order", "3", "--no-progress"]
+
+    def fit(name, *args):
+        return fit_main([*args, *common, "--out", str(tmp_path / name), "--figure", str(tmp_path / f"{name}.png"),
+                         "--readme", str(tmp_path / f"{name}.md")])
+
+    assert fit("both", "--policy", str(root / "plain"), str(zoo_run)) == 0
+    data = json.loads((tmp_path / "both" / "fits.json").read_text())
+    agents = ["plain", "Pendulum-v1_1"]
+    assert [(v["env"], v["agent"], v["norm"]) for v in data["verdicts"]] == [
+        ("Pendulum-v1", a, n) for a in agents for n in ("log", "linear")]
+    assert list(data["lowpass_per_order"]) == agents
+    assert fit("alone", "--env", "Pendulum-v1", "--policy", str(zoo_run)) == 0
+    alone = json.loads((tmp_path / "alone" / "fits.json").read_text())["fits"]
+    side = [r for r in data["fits"] if r["agent"] == "Pendulum-v1_1"]
+    assert len(side) == len(alone) == 6
+    for a, b in zip(alone, side):
+        for k in ("norm", "family", "sigma", "beta", "cutoff_hz", "order", "residual_l2", "episodes"):
+            assert a[k] == b[k], k
+    for summary in data["across_agents"]:
+        mine = [v for v in data["verdicts"] if v["norm"] == summary["norm"]]
+        assert summary["env"] == "Pendulum-v1" and summary["agents"] == 2
+        assert summary["best"] == {f: Counter(v["best"] for v in mine)[f] for f in ("white", "colored", "lowpass")}
+        ratios = [v["lowpass_vs_colored"] for v in mine]
+        assert (summary["lowpass_vs_colored_min"], summary["lowpass_vs_colored_max"]) == (min(ratios), max(ratios))
+    with open(tmp_path / "both" / "spectra.csv") as f:
+        assert {r["agent"] for r in csv.DictReader(f)} == set(agents)
+    text = (tmp_path / "both.md").read_text()
+    assert "Across agents" in text and "| Pendulum-v1 | log | 2 |" in text
+    assert "| Pendulum-v1 | plain | SAC |" in text and "| Pendulum-v1 | Pendulum-v1_1 | SAC |" in text
+    # two agents of one name, and --env not one per --policy, are user errors
+    shutil.copytree(root / "plain", tmp_path / "copy" / "plain")
+    capsys.readouterr()
+    assert fit("dup", "--policy", str(root / "plain"), str(tmp_path / "copy" / "plain")) == 2
+    assert "two agents named 'plain'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        fit("mismatch", "--env", "Pendulum-v1", "--policy", str(root / "plain"), str(zoo_run))
+    assert e.value.code == 2 and "one env per policy" in capsys.readouterr().err
 
 
 def test_cli_log_root_with_algo(tiny_sac, tmp_path, capsys):
@@ -461,3 +512,20 @@ def test_readme_policies_table_is_the_committed_records():
     block = text.split(start, 1)[1].split(end, 1)[0]
     assert block == "\n" + policy_table(PACKAGE_POLICIES), \
         "README policies table is stale: python -m spectral.policies table spectral/policies --readme README.md"
+
+
+def test_readme_spectra_section_is_the_committed_fit():
+    """``spectral/README_section.md`` is what the committed ``spectral/results/fits.json`` renders to,
+    and the README's "Policy action spectra" section carries it word for word (rerun the fit command
+    the section names, then paste the snippet, after changing the fit or its tables)."""
+    import os
+
+    from spectral.fit import section_from_fits
+
+    root = Path(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    snippet = (root / "spectral" / "README_section.md").read_text()
+    assert snippet == section_from_fits(root / "spectral" / "results" / "fits.json")
+    body = snippet.split("\n", 2)[2]  # without its heading
+    assert body.strip() in (root / "README.md").read_text()
+    data = json.loads((root / "spectral" / "results" / "fits.json").read_text())
+    assert (root / data["settings"]["figure"]).is_file()
