@@ -11,6 +11,7 @@
 #         10M steps, then a second Ant-v5 SAC run (seed 1, towards the zoo's 1M steps: the seed-0
 #         run was refilled three times and evaluates at 1184 against the zoo's 4616), then Ant-v5
 #         TD3 towards its 1M (each skipped once trained).
+# Once TQC is trained, core 1 takes cross-check agents too (each agent is claimed by one core).
 # Each job resumes where the last session stopped and saves on its wall-clock cap (training also
 # every CHECKPOINT_MINUTES, default 40: a Humanoid replay buffer checkpoint takes about a minute).
 # With COMMIT=1 (default) the long runs commit their folders after each slice, and each training
@@ -19,7 +20,8 @@
 # /tmp/torch-lpmppi-logs): tqc.log, long_runs.log, ppo-Humanoid-v5.log, sac-Ant-v5.log, td3-Ant-v5.log.
 #
 # Environment: PY (default .venv/bin/python), COMMIT (1), CHECKPOINT_MINUTES (40), LOG_DIR, RUNS
-# (the long runs, default gym-t100), SLICE (2400 s per long-run slice).
+# (the long runs, default gym-t100), SLICE (2400 s per long-run slice), POLICIES (the policy
+# folders' root, default spectral/policies).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -34,8 +36,12 @@ CHECKPOINT_MINUTES=${CHECKPOINT_MINUTES:-40}
 LOG_DIR=${LOG_DIR:-/tmp/torch-lpmppi-logs}
 RUNS=${RUNS:-gym-t100}
 SLICE=${SLICE:-2400}
+POLICIES=${POLICIES:-spectral/policies}
 END=$(( $(date +%s) + MINUTES * 60 ))
 mkdir -p "$LOG_DIR"
+CLAIMS="$LOG_DIR/claims.$$"  # one empty folder per cross-check agent a core has taken (mkdir is atomic)
+mkdir -p "$CLAIMS"
+trap 'rm -rf "$CLAIMS"' EXIT
 
 log() { echo "[$(date -u +%FT%TZ)] $*" >&2; }
 
@@ -55,7 +61,7 @@ train() {  # ALGO ENV OUT MINUTES [SEED]: resume the policy in OUT for MINUTES, 
   "$PY" -m spectral.train --algo "$algo" --env "$env" --seed "$seed" --resume --max-minutes "$minutes" \
     --checkpoint-minutes "$CHECKPOINT_MINUTES" --no-progress --out "$out" || { log "train $algo $env failed"; return 1; }
   [[ $COMMIT == 1 ]] || return 0
-  "$PY" -m spectral.policies table spectral/policies --readme README.md >&2
+  "$PY" -m spectral.policies table "$POLICIES" --readme README.md >&2
   git add -- "$out" README.md
   commit "spectral: $algo $env at the end of a session (scripts/background.sh)" "$out" README.md
 }
@@ -74,7 +80,27 @@ for r in $RUNS; do
   fi
 done
 
-(train tqc Humanoid-v5 spectral/policies/Humanoid-v5-tqc "$MINUTES" > "$LOG_DIR/tqc.log" 2>&1) &
+cross_checks() {  # the cross-check agents in order, each trained (until finished or the time is up) by the first core to claim it
+  local job algo env out seed left
+  for job in "ppo Humanoid-v5 Humanoid-v5-ppo 0" "sac Ant-v5 Ant-v5-sac-seed1 1" "td3 Ant-v5 Ant-v5-td3 0"; do
+    read -r algo env out seed <<< "$job"
+    out=$POLICIES/$out
+    if trained "$out/$env.json"; then log "$algo $env: trained to the zoo's steps, not run again"; continue; fi
+    mkdir "$CLAIMS/$algo-$env-$seed" 2>/dev/null || { log "$algo $env: taken by the other core"; continue; }
+    left=$(( (END - $(date +%s)) / 60 ))
+    if (( left < 10 )); then log "no time left for $algo $env ($left min)"; break; fi
+    train "$algo" "$env" "$out" "$left" "$seed" > "$LOG_DIR/$algo-$env.log" 2>&1 || true  # failure logged; next agent
+  done
+}
+
+(
+  if trained "$POLICIES/Humanoid-v5-tqc/Humanoid-v5.json"; then
+    log "tqc Humanoid-v5: trained to the zoo's steps; core 1 takes cross-check agents"
+    cross_checks
+  else
+    train tqc Humanoid-v5 "$POLICIES/Humanoid-v5-tqc" "$MINUTES" > "$LOG_DIR/tqc.log" 2>&1
+  fi
+) &
 tqc=$!
 
 (
@@ -82,15 +108,7 @@ tqc=$!
     COMMIT=$COMMIT PY=$PY WORKERS=1 SLICE=$SLICE MIN_SLICE=60 TOTAL=$(( MINUTES * 60 )) \
       scripts/long_runs.sh "${unfinished[@]}" > "$LOG_DIR/long_runs.log" 2>&1 || log "long runs stopped with exit $?"
   fi
-  # then the cross-check agents, each until it is finished or the time is up
-  for job in "ppo Humanoid-v5 spectral/policies/Humanoid-v5-ppo 0" "sac Ant-v5 spectral/policies/Ant-v5-sac-seed1 1" \
-             "td3 Ant-v5 spectral/policies/Ant-v5-td3 0"; do
-    read -r algo env out seed <<< "$job"
-    if trained "$out/$env.json"; then log "$algo $env: trained to the zoo's steps, not run again"; continue; fi
-    left=$(( (END - $(date +%s)) / 60 ))
-    if (( left < 10 )); then log "no time left for $algo $env ($left min)"; break; fi
-    train "$algo" "$env" "$out" "$left" "$seed" > "$LOG_DIR/$algo-$env.log" 2>&1
-  done
+  cross_checks  # then the cross-check agents
 ) &
 second=$!
 

@@ -114,13 +114,20 @@ cat > /dev/null  # long_runs.sh's compact script on stdin
 """
 
 
-def _background(tmp_path, minutes, finished):
+def _background(tmp_path, minutes, finished, trained=()):
+    """Run scripts/background.sh with a stand-in python; ``trained``: policy folders (under a fresh
+    POLICIES root) whose ``<env>.json`` says they reached their steps."""
     fake = tmp_path / "fakepy"
     fake.write_text(BACKGROUND_PY)
     fake.chmod(0o755)
     log = tmp_path / "calls.log"
+    policies = tmp_path / "policies"
+    for folder in trained:
+        (policies / folder).mkdir(parents=True)
+        env_id = "Humanoid-v5" if folder.startswith("Humanoid") else "Ant-v5"
+        (policies / folder / f"{env_id}.json").write_text(json.dumps({"steps": 10, "steps_requested": 10}))
     env = {**os.environ, "PY": str(fake), "LOG": str(log), "OUT_ROOT": str(tmp_path / "out"), "COMMIT": "0",
-           "LOG_DIR": str(tmp_path / "logs"), "FINISHED": finished}
+           "LOG_DIR": str(tmp_path / "logs"), "FINISHED": finished, "POLICIES": str(policies)}
     proc = subprocess.run(["bash", os.path.join(ROOT, "scripts", "background.sh"), *minutes], env=env,
                           capture_output=True, text=True, timeout=60)
     calls = [line.split() for line in log.read_text().splitlines()] if log.exists() else []
@@ -138,15 +145,16 @@ def test_background_trains_tqc_runs_the_unfinished_long_runs_then_the_cross_chec
     train = {_option(c, "--algo"): c for c in calls if c[:2] == ["-m", "spectral.train"]}
     assert set(train) == {"tqc", "ppo", "sac", "td3"}
     tqc, ppo, sac, td3 = train["tqc"], train["ppo"], train["sac"], train["td3"]
-    assert _option(tqc, "--env") == "Humanoid-v5" and _option(tqc, "--out") == "spectral/policies/Humanoid-v5-tqc"
+    policies = str(tmp_path / "policies")
+    assert _option(tqc, "--env") == "Humanoid-v5" and _option(tqc, "--out") == f"{policies}/Humanoid-v5-tqc"
     assert _option(tqc, "--max-minutes") == "12" and "--resume" in tqc and _option(tqc, "--checkpoint-minutes") == "40"
-    assert _option(ppo, "--out") == "spectral/policies/Humanoid-v5-ppo" and int(_option(ppo, "--max-minutes")) in (11, 12)
+    assert _option(ppo, "--out") == f"{policies}/Humanoid-v5-ppo" and int(_option(ppo, "--max-minutes")) in (11, 12)
     runs = [c for c in calls if c[:3] == ["-m", "experiments", "run"]]
     assert len(runs) == 1 and _option(runs[0], "--out") == str(tmp_path / "out" / "gym-t100")
     assert _option(runs[0], "--time-budget") in ("719", "720") and _option(runs[0], "--workers") == "1"
-    assert _option(td3, "--env") == "Ant-v5" and _option(td3, "--out") == "spectral/policies/Ant-v5-td3"
+    assert _option(td3, "--env") == "Ant-v5" and _option(td3, "--out") == f"{policies}/Ant-v5-td3"
     # the second Ant SAC run has a seed (and so a replay-buffer file) of its own; the others seed 0
-    assert _option(sac, "--env") == "Ant-v5" and _option(sac, "--out") == "spectral/policies/Ant-v5-sac-seed1"
+    assert _option(sac, "--env") == "Ant-v5" and _option(sac, "--out") == f"{policies}/Ant-v5-sac-seed1"
     assert _option(sac, "--seed") == "1" and {_option(c, "--seed") for c in (tqc, ppo, td3)} == {"0"}
     # the cross-check agents train only after the long runs are done, one after the other
     assert calls.index(runs[0]) < calls.index(ppo) < calls.index(sac) < calls.index(td3)
@@ -170,3 +178,26 @@ def test_background_skips_finished_long_runs_trained_agents_and_checks_minutes(t
     (tmp_path / "b").mkdir()
     proc, calls = _background(tmp_path / "b", ["soon"], "false")
     assert proc.returncode == 2 and "MINUTES must be a whole number" in proc.stderr and calls == []
+    # trained agents are skipped: here TQC and Humanoid PPO
+    (tmp_path / "c").mkdir()
+    proc, calls = _background(tmp_path / "c", ["30"], "true", trained=["Humanoid-v5-tqc", "Humanoid-v5-ppo"])
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(_option(c, "--algo") for c in calls if c[:2] == ["-m", "spectral.train"]) == ["sac", "td3"]
+    assert "tqc Humanoid-v5: trained to the zoo's steps; core 1 takes cross-check agents" in proc.stderr
+    assert "ppo Humanoid-v5: trained to the zoo's steps, not run again" in proc.stderr
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_background_cores_share_the_cross_checks_once_tqc_is_trained(tmp_path):
+    """With TQC trained both cores take cross-check agents: each agent is trained by exactly one of
+    them (the stand-in trains instantly and writes no record, so without the claims both cores
+    would train every agent), and the claims are removed at the end."""
+    for attempt in range(3):  # the cores race; any interleaving must give each agent once
+        d = tmp_path / str(attempt)
+        d.mkdir()
+        proc, calls = _background(d, ["30"], "true", trained=["Humanoid-v5-tqc"])
+        assert proc.returncode == 0, proc.stderr
+        trains = [(_option(c, "--algo"), _option(c, "--env"), _option(c, "--seed"))
+                  for c in calls if c[:2] == ["-m", "spectral.train"]]
+        assert sorted(trains) == [("ppo", "Humanoid-v5", "0"), ("sac", "Ant-v5", "1"), ("td3", "Ant-v5", "0")]
+        assert not list((d / "logs").glob("claims.*"))
