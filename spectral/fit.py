@@ -573,7 +573,7 @@ def main(argv: list[str] | None = None) -> int:
                         "an env may have several (None: the packaged policy of each --env)")
     p.add_argument("--algo", default=None, choices=ALGOS,
                    help="algorithm of the agents: picks the run in a zoo log root (None: inferred)")
-    p.add_argument("--seeds", type=int, default=100, help="episodes (reset seeds 0..n-1) per env")
+    p.add_argument("--seeds", type=int, default=100, help="episodes (reset seeds 0..n-1) per agent")
     p.add_argument("--max-steps", type=int, default=None, help="cap on episode length (None: env limit)")
     p.add_argument("--nperseg", nargs="+", default=["auto"],
                    help="Welch segment length: one value or one per agent; 'auto' (default): the largest "
