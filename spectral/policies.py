@@ -398,9 +398,11 @@ def policy_rows(root: str | Path) -> list[dict[str, Any]]:
 
     Each row: ``policy`` (folder name), ``algo``, ``env_id``, ``steps``, ``steps_requested``,
     ``finished``, ``wall_time_s``, ``resumes``, ``refills`` (resumes whose replay buffer was
-    refilled), ``evaluation`` (the recorded evaluation at the model's current steps with the most
-    episodes, else None) and ``zoo`` (the zoo's published result for the same algorithm and env
-    family, from ``zoo_published.json``, else None).
+    refilled), ``hours_left`` (an unfinished run's steps left at its average rate so far, steps
+    over wall time, else None), ``not_trained_further`` (why a record marked so, such as a snapshot,
+    stays unfinished, else None), ``evaluation`` (the recorded evaluation at the model's current steps
+    with the most episodes, else None) and ``zoo`` (the zoo's published result for the same
+    algorithm and env family, from ``zoo_published.json``, else None).
     """
     rows = []
     zoo = _zoo_published()
@@ -419,10 +421,14 @@ def policy_rows(root: str | Path) -> list[dict[str, Any]]:
         family = meta["env_id"].split("-v")[0]
         published = [z for z in zoo if z["algo"] == meta["algo"] and z["env"].split("-v")[0] == family]
         resumes = meta.get("resumes", [])
+        wall, requested = float(meta.get("wall_time_s", 0.0)), int(meta["steps_requested"])
+        frozen = meta.get("not_trained_further")
+        hours_left = (requested - steps) * wall / steps / 3600 \
+            if steps < requested and wall > 0 and steps > 0 and not frozen else None
         rows.append({
             "policy": d.name, "algo": meta["algo"], "env_id": meta["env_id"], "steps": steps,
-            "steps_requested": int(meta["steps_requested"]), "finished": steps >= int(meta["steps_requested"]),
-            "wall_time_s": float(meta.get("wall_time_s", 0.0)), "resumes": len(resumes),
+            "steps_requested": requested, "finished": steps >= requested,
+            "wall_time_s": wall, "hours_left": hours_left, "not_trained_further": frozen, "resumes": len(resumes),
             "refills": sum("refill" in str(r.get("replay_buffer", "")) for r in resumes),
             "evaluation": max(evals, key=lambda e: e["episodes"]) if evals else None,
             "zoo": published[0] if published else None})
@@ -440,7 +446,13 @@ def policy_table(root: str | Path) -> str:
             f"{e['return_mean']:.0f} +- {e['return_std']:.0f} ({e['episodes']})"
         zz = "none published" if z is None else \
             f"{z['mean_reward']:.0f} +- {z['std_reward']:.0f} ({z['env']}, {z['n_timesteps']:,} steps)"
-        state = "" if r["finished"] else " (unfinished)"
+        if r["finished"]:
+            state = ""
+        elif r["not_trained_further"]:
+            state = f" (unfinished; not trained further: {r['not_trained_further']})"
+        else:
+            state = " (unfinished" + ("" if r["hours_left"] is None else
+                                      f"; about {r['hours_left']:.1f} h left at its rate so far") + ")"
         lines.append(f"| `{r['policy']}` | {r['algo'].upper()} | {r['env_id']} | {r['steps']:,} of "
                      f"{r['steps_requested']:,}{state} | {r['wall_time_s'] / 3600:.1f} h | {r['resumes']} "
                      f"({r['refills']}) | {ev} | {zz} |")

@@ -491,10 +491,16 @@ def test_policy_table_rows_from_the_json_records_and_the_zoo_results(tmp_path):
     z = zoo["sac", "Ant-v3"]
     assert lines[2] == (f"| `a-sac` | SAC | Ant-v5 | 1,000 of 1,000 | 2.0 h | 2 (1) | 1234 +- 57 (5) | "
                         f"{z['mean_reward']:.0f} +- {z['std_reward']:.0f} (Ant-v3, 1,000,000 steps) |")
-    assert lines[3] == ("| `h-ppo` | PPO | Humanoid-v5 | 300 of 1,000 (unfinished) | 0.5 h | 0 (0) | "
+    # 300 steps in 0.5 h: the 700 left take 700 / 600 h at that rate
+    assert lines[3] == ("| `h-ppo` | PPO | Humanoid-v5 | 300 of 1,000 (unfinished; about 1.2 h left at its rate so far) "
+                        "| 0.5 h | 0 (0) | "
                         "not evaluated at these steps | none published |")
     record_evaluation(going / "Humanoid-v5.json", res, steps=300, seed=0, by="test")
     assert "| 10 +- 1 (3) |" in policy_table(tmp_path).splitlines()[3]
+    # a record marked as not trained further (a snapshot) says why instead of the time left
+    meta = json.loads((going / "Humanoid-v5.json").read_text())
+    (going / "Humanoid-v5.json").write_text(json.dumps({**meta, "not_trained_further": "a snapshot"}))
+    assert "| 300 of 1,000 (unfinished; not trained further: a snapshot) |" in policy_table(tmp_path).splitlines()[3]
     with pytest.raises(FileNotFoundError, match="meta_json"):
         record_evaluation(tmp_path / "none.json", res, steps=1, seed=0, by="test")
 
