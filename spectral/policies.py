@@ -478,13 +478,19 @@ def update_readme(readme: str | Path, root: str | Path) -> bool:
     return new != text
 
 
+DEFAULT_POLICIES = {"Humanoid-v5": "Humanoid-v5-tqc"}
+"""Env id -> folder of its default committed policy where that is not ``spectral/policies/<env>``:
+the best-trained agent (on Humanoid TQC, the zoo's best algorithm there)."""
+
+
 def packaged_policy_path(env_id: str) -> Path:
-    """Folder of the policy committed with this package for ``env_id`` (``spectral/policies/<env>``)."""
-    p = PACKAGE_POLICIES / env_id
+    """Folder of the default policy committed with this package for ``env_id``:
+    ``spectral/policies/<folder>`` with the folder of :data:`DEFAULT_POLICIES`, else ``<env>``."""
+    p = PACKAGE_POLICIES / DEFAULT_POLICIES.get(env_id, env_id)
     if not (p / f"{env_id}.zip").is_file():
-        have = sorted(d.name for d in PACKAGE_POLICIES.iterdir() if (d / f"{d.name}.zip").is_file()) \
+        have = sorted({z.stem for d in PACKAGE_POLICIES.iterdir() if d.is_dir() for z in d.glob("*.zip")}) \
             if PACKAGE_POLICIES.is_dir() else []
-        raise FileNotFoundError(f"env_id={env_id!r}: no packaged policy; available: {have}. "
+        raise FileNotFoundError(f"env_id={env_id!r}: no packaged policy; envs with one: {have}. "
                                 "Pass --policy PATH (an SB3 zip or rl-zoo3 log folder).")
     return p
 

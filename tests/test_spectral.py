@@ -421,11 +421,14 @@ def test_cli_log_root_with_algo(tiny_sac, tmp_path, capsys):
     assert "error: policy path" in err and "error: --env NoSuchEnv-v0" in err
 
 
-@pytest.mark.parametrize("env_id", ["Ant-v5", "Humanoid-v5"])
-def test_packaged_policies(env_id):
-    folder = PACKAGE_POLICIES / env_id
+@pytest.mark.parametrize("env_id,algo", [("Ant-v5", "sac"), ("Humanoid-v5", "tqc")])
+def test_packaged_policies(env_id, algo):
+    """The default policy of each env (``--env`` without ``--policy``) is its best-trained agent."""
+    from spectral.policies import packaged_policy_path
+
+    folder = packaged_policy_path(env_id)
     meta = json.loads((folder / f"{env_id}.json").read_text())
-    assert meta["algo"] in ("sac", "tqc", "td3") and meta["env_id"] == env_id
+    assert meta["algo"] == algo and meta["env_id"] == env_id and not meta.get("not_trained_further")
     assert meta["steps"] > 10000 and meta["wall_time_s"] > 0
     # a run still training (spectral.train --resume) is committed at a checkpoint, evaluated at its end
     assert meta.get("checkpoint") or "eval_return_mean" in meta
@@ -444,6 +447,10 @@ def test_cli_on_packaged_policy(tmp_path):
     rows = json.loads((out / "fits.json").read_text())["fits"]
     assert rows[0]["policy"].endswith("Ant-v5.zip") and rows[0]["train_steps"] > 10000
     assert rows[0]["episodes"] + rows[0]["skipped_episodes"] == 2 and rows[0]["nperseg"] == 32
+    with pytest.raises(FileNotFoundError, match=r"'Hopper-v5': no packaged policy; envs with one: .*'Humanoid-v5'"):
+        from spectral.policies import packaged_policy_path
+
+        packaged_policy_path("Hopper-v5")
 
 
 def test_evaluate_cli_repeats_the_training_runs_own_evaluation(capsys):
