@@ -16,7 +16,8 @@
 # every CHECKPOINT_MINUTES, default 40: a Humanoid replay buffer checkpoint takes about a minute).
 # With COMMIT=1 (default) the long runs commit their folders after each slice, and each training
 # job, when it stops, commits its policy folder with the README's policies table regenerated
-# (`python -m spectral.policies table --readme README.md`). Logs: LOG_DIR (default
+# (`python -m spectral.policies table --readme README.md`, from the committed policy folders and
+# its own, one job at a time). Logs: LOG_DIR (default
 # /tmp/torch-lpmppi-logs): tqc.log, long_runs.log, ppo-Humanoid-v5.log, sac-Ant-v5.log, td3-Ant-v5.log.
 #
 # Environment: PY (default .venv/bin/python), COMMIT (1), CHECKPOINT_MINUTES (40), LOG_DIR, RUNS
@@ -61,9 +62,21 @@ train() {  # ALGO ENV OUT MINUTES [SEED]: resume the policy in OUT for MINUTES, 
   "$PY" -m spectral.train --algo "$algo" --env "$env" --seed "$seed" --resume --max-minutes "$minutes" \
     --checkpoint-minutes "$CHECKPOINT_MINUTES" --no-progress --out "$out" || { log "train $algo $env failed"; return 1; }
   [[ $COMMIT == 1 ]] || return 0
-  "$PY" -m spectral.policies table "$POLICIES" --readme README.md >&2
-  git add -- "$out" README.md
-  commit "spectral: $algo $env at the end of a session (scripts/background.sh)" "$out" README.md
+  (  # one job at a time: the table is made from what is committed, so it matches the commit
+    flock 9
+    policies_table "$out"
+    git add -- "$out" README.md
+    commit "spectral: $algo $env at the end of a session (scripts/background.sh)" "$out" README.md
+  ) 9> "$LOG_DIR/commit.lock"
+}
+
+policies_table() {  # OUT: README's policies table from the committed policy folders, OUT as it is now
+  local out=$1 tmp                  # (not from the working tree: another job's folder may hold an
+  tmp=$(mktemp -d)                  # uncommitted checkpoint)
+  git archive HEAD "$POLICIES" | tar -x -C "$tmp"
+  rm -rf "${tmp:?}/$out" && mkdir -p "$tmp/$out" && cp -r "$out/." "$tmp/$out/"
+  "$PY" -m spectral.policies table "$tmp/$POLICIES" --readme README.md >&2
+  rm -rf "$tmp"
 }
 
 trained() {  # JSON: whether the policy's <env>.json says it reached its requested steps

@@ -201,3 +201,60 @@ def test_background_cores_share_the_cross_checks_once_tqc_is_trained(tmp_path):
                   for c in calls if c[:2] == ["-m", "spectral.train"]]
         assert sorted(trains) == [("ppo", "Humanoid-v5", "0"), ("sac", "Ant-v5", "1"), ("td3", "Ant-v5", "0")]
         assert not list((d / "logs").glob("claims.*"))
+
+
+COMMIT_PY = """#!/usr/bin/env bash
+# stands in for python in a scratch repository: spectral.train writes a checkpoint record into --out,
+# spectral.policies table writes "folder steps" of every record under ROOT into the README
+if [[ "$1" == "-c" ]]; then exec python3 "$@"; fi
+if [[ "$2" == "experiments" ]]; then echo '{"finished": true}'; exit 0; fi
+if [[ "$2" == "spectral.train" ]]; then
+  exec python3 -c 'import json, sys; a = sys.argv[1:]; o, e = a[a.index("--out") + 1], a[a.index("--env") + 1]
+import os; os.makedirs(o, exist_ok=True); open(f"{o}/{e}.json", "w").write(json.dumps({"steps": 5, "steps_requested": 10}))' "$@"
+fi
+if [[ "$2" == "spectral.policies" ]]; then exec python3 "$(dirname "$0")/table.py" "$4"; fi
+exit 0
+"""
+
+TABLE_PY = """import json, pathlib, sys
+rows = sorted(f"{j.parent.name} {json.loads(j.read_text())['steps']}" for j in pathlib.Path(sys.argv[1]).glob("*/*.json"))
+pathlib.Path("README.md").write_text("\\n".join(rows) + "\\n")
+"""
+
+
+@pytest.mark.skipif(shutil.which("bash") is None or shutil.which("git") is None or shutil.which("flock") is None,
+                    reason="needs bash, git and flock")
+def test_background_commits_each_agent_with_the_table_of_what_is_committed(tmp_path):
+    """COMMIT=1 in a scratch repository: each trained agent is committed with the README table
+    regenerated from the committed policy folders and its own, so another folder's uncommitted
+    checkpoint (here Ant-v5's) never reaches the committed table, and the two cores' commits do not
+    overwrite each other's rows."""
+    repo = tmp_path / "repo"
+    (repo / "scripts").mkdir(parents=True)
+    shutil.copy(os.path.join(ROOT, "scripts", "background.sh"), repo / "scripts" / "background.sh")
+    for folder, env_id, steps in (("Humanoid-v5-tqc", "Humanoid-v5", 10), ("Ant-v5", "Ant-v5", 1)):
+        (repo / "spectral" / "policies" / folder).mkdir(parents=True)
+        (repo / "spectral" / "policies" / folder / f"{env_id}.json").write_text(
+            json.dumps({"steps": steps, "steps_requested": steps}))
+    (repo / "README.md").write_text("table\n")
+    fake = tmp_path / "fakepy"
+    fake.write_text(COMMIT_PY)
+    fake.chmod(0o755)
+    (tmp_path / "table.py").write_text(TABLE_PY)
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run([*git, "add", "-A"], check=True)
+    subprocess.run([*git, "commit", "-qm", "start"], check=True)
+    (repo / "spectral" / "policies" / "Ant-v5" / "Ant-v5.json").write_text(json.dumps({"steps": 999}))
+    env = {**os.environ, "PY": str(fake), "COMMIT": "1", "LOG_DIR": str(tmp_path / "logs"),
+           "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    proc = subprocess.run(["bash", str(repo / "scripts" / "background.sh"), "30"], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    log = subprocess.run([*git, "log", "--format=%s"], capture_output=True, text=True, check=True).stdout
+    assert log.count("at the end of a session") == 3, log  # ppo, sac, td3: TQC was trained
+    committed = subprocess.run([*git, "show", "HEAD:README.md"], capture_output=True, text=True, check=True).stdout
+    assert committed.splitlines() == ["Ant-v5 1", "Ant-v5-sac-seed1 5", "Ant-v5-td3 5", "Humanoid-v5-ppo 5",
+                                      "Humanoid-v5-tqc 10"]
+    status = subprocess.run([*git, "status", "--porcelain"], capture_output=True, text=True, check=True).stdout
+    assert status.split() == ["M", "spectral/policies/Ant-v5/Ant-v5.json"]  # left as it was, uncommitted
