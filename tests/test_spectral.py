@@ -401,6 +401,14 @@ def test_several_agents_of_one_env_fit_side_by_side(tiny_sac, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         fit("mismatch", "--env", "Pendulum-v1", "--policy", str(root / "plain"), str(zoo_run))
     assert e.value.code == 2 and "one env per policy" in capsys.readouterr().err
+    from spectral.fit import run
+
+    with pytest.raises(ValueError, match="both empty"):
+        run(None, None, out=tmp_path / "none")
+    with pytest.raises(ValueError, match="neither env nor policy"):
+        run([None, None], [str(root / "plain"), None], out=tmp_path / "none")
+    with pytest.raises(ValueError, match="nperseg has 3 entries but there are 2 agents"):
+        run(None, [str(root / "plain"), str(zoo_run)], nperseg=[64, 64, 64], out=tmp_path / "none")
 
 
 def test_cli_log_root_with_algo(tiny_sac, tmp_path, capsys):
