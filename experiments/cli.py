@@ -87,6 +87,9 @@ def parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="render figures and Markdown tables of results folders")
     rep.add_argument("results", help="a study's results folder, or a folder of them")
     rep.add_argument("--out", metavar="DIR", help="report folder (default <results>/report)")
+    rep.add_argument("--partial", action="store_true",
+                     help="an unfinished gym/smoothness run: report the envs whose evaluation is complete, read from "
+                          "its storage without writing to it (needs --out, another folder than RESULTS)")
 
     rp = _folder_command(
         sub, "replay", "a gym or smoothness results folder",
@@ -171,10 +174,13 @@ def main(argv=None) -> int:
         _list()
         return 0
     if args.command == "report":
-        from experiments.report import render_report
+        from experiments.report import render_partial, render_report
 
+        if args.partial and not args.out:
+            print("error: --partial needs --out DIR (another folder than the run's)", file=sys.stderr)
+            return 2
         try:
-            paths = render_report(args.results, args.out)
+            paths = render_partial(args.results, args.out) if args.partial else render_report(args.results, args.out)
         except ValueError as err:  # no such folder, no results in it, unfinished run
             print(f"error: {err}", file=sys.stderr)
             return 2

@@ -15,7 +15,7 @@ from experiments.render import improvement_pct, markdown_table, pooled_returns, 
 from experiments.studies import get_study
 from experiments.studies.base import UnfinishedRun
 
-__all__ = ["render_report", "improvement_pct", "reward_grid", "markdown_table", "pooled_returns"]
+__all__ = ["render_report", "render_partial", "improvement_pct", "reward_grid", "markdown_table", "pooled_returns"]
 
 
 def _study_dirs(results_dir: str) -> list[str]:
@@ -65,4 +65,69 @@ def render_report(results_dir: str, out: str | None = None) -> list[str]:
             print(f"skipped: {err}", file=sys.stderr)  # a long run between slices
     with open(os.path.join(out, "README.md"), "w") as f:
         f.write("# Report\n\n" + "".join(f"- [{os.path.basename(p)}]({os.path.basename(p)})\n" for p in files))
+    return files
+
+
+def render_partial(results_dir: str, out: str) -> list[str]:
+    """Report of the envs of an unfinished gym or smoothness run whose evaluation is complete.
+
+    Reads the run's storage without writing to it (safe while its workers run), writes into
+    ``out`` the results of those envs (``results.csv``, ``tuning.csv``, a ``config.json`` whose
+    ``partial`` names the envs in and out) and renders them as the finished run's report would,
+    with a line saying it is partial. ``out`` must not be ``results_dir``: a ``results.csv`` there
+    marks the run finished.
+
+    Parameters
+    ----------
+    results_dir : str
+        The run's results folder (``config.json``; a gym or smoothness study).
+    out : str
+        The folder of the partial results and report.
+
+    Returns
+    -------
+    list of str
+        The written report files.
+    """
+    import datetime
+
+    from experiments.engine import open_storage
+    from experiments.studies.gym import TunedStudy
+
+    meta_path = os.path.join(results_dir, "config.json")
+    if not os.path.isfile(meta_path):
+        raise ValueError(f"results={results_dir!r} is not a results folder (no config.json in it)")
+    if os.path.abspath(out) == os.path.abspath(results_dir):
+        raise ValueError(f"out={out!r} is the run's own folder: a results.csv there would mark the run finished; "
+                         "pass another --out")
+    with open(meta_path) as f:
+        meta = json.load(f)
+    study = get_study(meta["study"])
+    if not isinstance(study, TunedStudy):
+        raise ValueError(f"--partial reports gym and smoothness runs; {results_dir} is a {meta['study']!r} run")
+    if "***" in meta["storage"]:
+        raise ValueError(f"{meta_path} records the storage with its password hidden ({meta['storage']})")
+    cfg = study.Config.from_dict(meta["config"])
+    storage = open_storage(meta["storage"], cfg.heartbeat_interval, cfg.grace_period)
+    envs = study.complete_envs(cfg, storage)
+    if not envs:
+        raise ValueError(f"no env of {results_dir} has finished its evaluation yet (envs: {', '.join(cfg.envs)})")
+    rest = [e for e in cfg.envs if e not in envs]
+    os.makedirs(out, exist_ok=True)
+    study.collect(cfg, storage, out, envs=envs)
+    date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    with open(os.path.join(out, "config.json"), "w") as f:
+        json.dump({**meta, "partial": {"of": results_dir, "envs": envs, "unfinished_envs": rest, "date": date}},
+                  f, indent=2)
+    name = os.path.basename(os.path.normpath(results_dir))
+    files = study.render(out, name, out)
+    note = (f"\n**Partial report** of `{results_dir}` on {date}: {', '.join(envs)} complete"
+            + (f"; {', '.join(rest)} still evaluating" if rest else "") + " (`python -m experiments report "
+            f"{results_dir} --partial --out {out}`).\n")
+    for path in files:
+        if path.endswith(".md"):
+            with open(path) as f:
+                title, body = f.read().split("\n", 1)
+            with open(path, "w") as f:
+                f.write(f"{title}\n{note}{body}")
     return files

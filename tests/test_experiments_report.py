@@ -252,3 +252,63 @@ def test_smoothness_ratio_is_a_dash_where_there_is_no_ratio():
     assert SmoothnessStudy._ratio(d, "LP-MPPI", "MPPI", "msgfd") == "-"  # the reference's mean is 0
     assert SmoothnessStudy._ratio(d, "LP-MPPI", "LP-MPPI", "mssd") == "-"
     assert SmoothnessStudy._ratio(d[d.seed != 1], "LP-MPPI", "MPPI", "mssd").startswith("6 [")  # 3 / 0.5
+
+
+def test_partial_report_of_the_envs_whose_evaluation_is_complete(tmp_path, capsys):
+    """``report --partial`` of a run whose second env lacks one episode: the first env's results and
+    report section are those of the finished run, the second env is left out and named, and the
+    run's folder gets no results.csv (which would mark it finished)."""
+    import shutil
+    import sqlite3
+
+    import pandas as pd
+
+    from experiments.cli import main
+    from experiments.runner import make_config
+    from experiments.studies.gym import eval_study_name
+
+    envs = ["Pendulum-torch", "Swimmer-v5"]
+    sets = ["--set", "tune_trials=2", "--set", "eval_seeds=1", "--set", "episode_steps=5"]
+    full = tmp_path / "full"
+    assert main(["run", "gym", "--preset", "smoke", "--env", *envs, "--out", str(full), "--no-progress", *sets]) == 0
+    run = tmp_path / "run"  # the same run with one Swimmer-v5 episode failed: unfinished
+    run.mkdir()
+    shutil.copy(full / "optuna.db", run / "optuna.db")
+    meta = json.loads((full / "config.json").read_text())
+    (run / "config.json").write_text(json.dumps({**meta, "storage": f"sqlite:///{run / 'optuna.db'}"}))
+    cfg = make_config("gym", "smoke", envs, overrides=dict(tune_trials=2, eval_seeds=1, episode_steps=5))
+
+    def fail_one(env):
+        with sqlite3.connect(run / "optuna.db") as con:
+            (tid,) = con.execute("select min(t.trial_id) from trials t join studies s using(study_id) where "
+                                 "s.study_name = ? and t.state = 'COMPLETE'",
+                                 (eval_study_name(cfg, "gym", env, "MPPI"),)).fetchone()
+            con.execute("update trials set state = 'FAIL' where trial_id = ?", (tid,))
+
+    fail_one("Swimmer-v5")
+    out = tmp_path / "partial"
+    capsys.readouterr()
+    assert main(["report", str(run), "--partial", "--out", str(out)]) == 0
+    assert not (run / "results.csv").exists()
+    whole = pd.read_csv(full / "results.csv")
+    pd.testing.assert_frame_equal(pd.read_csv(out / "results.csv"),
+                                  whole[whole.env == "Pendulum-torch"].reset_index(drop=True))
+    part = json.loads((out / "config.json").read_text())["partial"]
+    assert part["envs"] == ["Pendulum-torch"] and part["unfinished_envs"] == ["Swimmer-v5"]
+    text = (out / "run.md").read_text()
+    assert "**Partial report**" in text and "Swimmer-v5 still evaluating" in text and "## Swimmer-v5" not in text
+    assert main(["report", str(full), "--out", str(tmp_path / "report")]) == 0
+    whole_md = (tmp_path / "report" / "gym.md").read_text()
+
+    def section(md, env):
+        return md.split(f"\n## {env}\n", 1)[1].split("\n## ", 1)[0]
+
+    assert section(text, "Pendulum-torch") == section(whole_md, "Pendulum-torch")
+    # user errors: no --out, the run's own folder as --out, no env complete
+    capsys.readouterr()
+    assert main(["report", str(run), "--partial"]) == 2
+    assert main(["report", str(run), "--partial", "--out", str(run)]) == 2
+    fail_one("Pendulum-torch")
+    assert main(["report", str(run), "--partial", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "needs --out" in err and "would mark the run finished" in err and "no env of" in err

@@ -12,7 +12,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Annotated, Any, ClassVar
+from typing import Annotated, Any, ClassVar, Sequence
 
 import numpy as np
 
@@ -264,13 +264,25 @@ class TunedStudy(Study):
                 for env in cfg.envs for method in cfg.methods]
         return Plan(tune, grid)
 
-    def collect(self, cfg: GymConfig, storage, out_dir: str):
-        """Write ``results.csv`` (one row per episode), ``tuning.csv`` and, if stored, ``actions/*.npy``."""
+    def complete_envs(self, cfg: GymConfig, storage) -> list[str]:
+        """The envs of ``cfg`` whose every evaluation episode (every method, H, N and seed) is done."""
+        done = []
+        for env in cfg.envs:
+            keys = [k for k in cfg.grid_keys() if k["env"] == env]
+            have = {m: grid_trials(storage, eval_study_name(cfg, self.name, env, m)) for m in cfg.methods}
+            if all(key_string(k) in have[k["method"]] for k in keys):
+                done.append(env)
+        return done
+
+    def collect(self, cfg: GymConfig, storage, out_dir: str, envs: Sequence[str] | None = None):
+        """Write ``results.csv`` (one row per episode), ``tuning.csv`` and, if stored, ``actions/*.npy``;
+        ``envs`` limits them to those envs (default: every env of ``cfg``)."""
         import pandas as pd
 
-        trials = {(e, m): grid_trials(storage, eval_study_name(cfg, self.name, e, m)) for e in cfg.envs for m in cfg.methods}
+        envs = list(cfg.envs) if envs is None else [e for e in cfg.envs if e in envs]
+        trials = {(e, m): grid_trials(storage, eval_study_name(cfg, self.name, e, m)) for e in envs for m in cfg.methods}
         rows = []
-        for key in cfg.grid_keys():
+        for key in [k for k in cfg.grid_keys() if k["env"] in envs]:
             t = trials[(key["env"], key["method"])].get(key_string(key))
             if t is None:
                 raise RuntimeError(f"grid key {key} has no COMPLETE trial; rerun to finish the study")
@@ -290,7 +302,7 @@ class TunedStudy(Study):
         df.to_csv(os.path.join(out_dir, "results.csv"), index=False)
 
         tuning = []
-        for env in cfg.envs:
+        for env in envs:
             for method in cfg.methods:
                 if method in cfg.fixed_params:
                     tuning.append(dict(env=env, method=method, study_name="", trials=0, best_value=None,
