@@ -71,7 +71,8 @@ def render_report(results_dir: str, out: str | None = None) -> list[str]:
 def render_partial(results_dir: str, out: str) -> list[str]:
     """Report of the envs of an unfinished gym or smoothness run whose evaluation is complete.
 
-    Reads the run's storage without writing to it (safe while its workers run), writes into
+    Reads the run's storage without writing to it (safe while its workers run; a run whose sqlite
+    storage does not exist yet is an error, not a new empty file), writes into
     ``out`` the results of those envs (``results.csv``, ``tuning.csv``, a ``config.json`` whose
     ``partial`` names the envs in and out) and renders them as the finished run's report would,
     with a line saying it is partial. ``out`` must not be ``results_dir``: a ``results.csv`` there
@@ -91,24 +92,17 @@ def render_partial(results_dir: str, out: str) -> list[str]:
     """
     import datetime
 
-    from experiments.engine import open_storage
+    from experiments.status import read_run
     from experiments.studies.gym import TunedStudy
 
-    meta_path = os.path.join(results_dir, "config.json")
-    if not os.path.isfile(meta_path):
-        raise ValueError(f"results={results_dir!r} is not a results folder (no config.json in it)")
     if os.path.abspath(out) == os.path.abspath(results_dir):
         raise ValueError(f"out={out!r} is the run's own folder: a results.csv there would mark the run finished; "
                          "pass another --out")
-    with open(meta_path) as f:
-        meta = json.load(f)
-    study = get_study(meta["study"])
+    run = read_run(results_dir)
+    meta, study, cfg = run.meta, run.study, run.cfg
     if not isinstance(study, TunedStudy):
         raise ValueError(f"--partial reports gym and smoothness runs; {results_dir} is a {meta['study']!r} run")
-    if "***" in meta["storage"]:
-        raise ValueError(f"{meta_path} records the storage with its password hidden ({meta['storage']})")
-    cfg = study.Config.from_dict(meta["config"])
-    storage = open_storage(meta["storage"], cfg.heartbeat_interval, cfg.grace_period)
+    storage = run.open_storage()
     envs = study.complete_envs(cfg, storage)
     if not envs:
         raise ValueError(f"no env of {results_dir} has finished its evaluation yet (envs: {', '.join(cfg.envs)})")

@@ -20,7 +20,8 @@ from typing import Any, Sequence
 
 from experiments.engine import key_string, load_study, open_storage
 
-__all__ = ["StageStatus", "RunStatus", "run_status", "format_status", "status_json", "COST_FREE_FIELDS"]
+__all__ = ["StageStatus", "RunStatus", "RunFolder", "read_run", "run_status", "format_status", "status_json",
+           "COST_FREE_FIELDS"]
 
 #: Key fields that do not change what an evaluation episode costs (its estimate pools over them).
 COST_FREE_FIELDS = ("method", "seed")
@@ -115,6 +116,51 @@ def _sqlite_path(url: str) -> str | None:
     return parsed.database if parsed.get_backend_name() == "sqlite" else None
 
 
+@dataclass
+class RunFolder:
+    """A results folder's ``config.json`` read back: what a reader of its storage needs."""
+
+    meta: dict
+    """The ``config.json`` contents."""
+    study: Any
+    """The study that wrote the folder."""
+    cfg: Any
+    """``study.Config`` rebuilt from ``meta["config"]``."""
+    url: str
+    """The storage URL (``config.json``'s, or the one passed to :func:`read_run`)."""
+    missing_file: str | None
+    """The absolute path of a sqlite storage file that does not exist yet (the run has not started)."""
+
+    def open_storage(self):
+        """The run's storage; ValueError if its sqlite file does not exist (opening would create it)."""
+        if self.missing_file is not None:
+            raise ValueError(f"the run has not started: its storage {self.missing_file} does not exist")
+        return open_storage(self.url, self.cfg.heartbeat_interval, self.cfg.grace_period)
+
+
+def read_run(results: str, storage: str | None = None) -> RunFolder:
+    """Read the results folder ``results`` (its ``config.json``) without touching its storage.
+
+    ``storage`` replaces ``config.json``'s URL (needed when that one's password is hidden).
+    Raises ValueError for a folder without ``config.json`` or with a hidden password and no
+    ``storage``.
+    """
+    from experiments.studies import get_study
+
+    meta_path = os.path.join(results, "config.json")
+    if not os.path.isfile(meta_path):
+        raise ValueError(f"results={results!r} is not a results folder (no config.json in it)")
+    with open(meta_path) as f:
+        meta = json.load(f)
+    study = get_study(meta["study"])
+    url = storage or meta["storage"]
+    if storage is None and "***" in url:
+        raise ValueError(f"{meta_path} records the storage with its password hidden ({url}); pass --storage URL")
+    path = _sqlite_path(url)
+    missing = os.path.abspath(path) if path not in (None, "", ":memory:") and not os.path.exists(path) else None
+    return RunFolder(meta, study, study.Config.from_dict(meta["config"]), url, missing)
+
+
 def run_status(results: str, storage: str | None = None) -> RunStatus:
     """The progress of the run in the results folder ``results``.
 
@@ -131,28 +177,14 @@ def run_status(results: str, storage: str | None = None) -> RunStatus:
     """
     from optuna.trial import TrialState
 
-    from experiments.studies import build_plan, get_study
+    from experiments.studies import build_plan
 
-    meta_path = os.path.join(results, "config.json")
-    if not os.path.isfile(meta_path):
-        raise ValueError(f"results={results!r} is not a results folder (no config.json in it)")
-    with open(meta_path) as f:
-        meta = json.load(f)
-    study = get_study(meta["study"])
-    url = storage or meta["storage"]
-    if storage is None and "***" in url:
-        raise ValueError(f"{meta_path} records the storage with its password hidden ({url}); pass --storage URL")
-    plan = build_plan(study.name, meta["config"])
-    cfg = study.Config.from_dict(meta["config"])
-    status = RunStatus(results, study.name, meta.get("preset", "?"), url, [])
-
-    path = _sqlite_path(url)
-    if path is not None and path not in ("", ":memory:") and not os.path.exists(path):
-        status.missing_file = os.path.abspath(path)  # opening it would create an empty database
-        trials_of = {}
-    else:
-        st = open_storage(url, cfg.heartbeat_interval, cfg.grace_period)
-        trials_of = {}
+    run = read_run(results, storage)
+    plan = build_plan(run.study.name, run.meta["config"])
+    status = RunStatus(results, run.study.name, run.meta.get("preset", "?"), run.url, [], run.missing_file)
+    trials_of = {}
+    if run.missing_file is None:  # opening a missing sqlite file would create an empty database
+        st = run.open_storage()
         for name in [t.study_name for t in plan.tune] + [t.study_name for t in plan.grid]:
             try:
                 trials_of[name] = load_study(st, name).get_trials(deepcopy=False)

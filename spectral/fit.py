@@ -350,12 +350,11 @@ def verdicts(rows: list[dict]) -> list[dict[str, Any]]:
     Returns rows ``env, agent, norm, best, lowpass_vs_white, lowpass_vs_colored`` (ratios of
     residuals; below 1 means the low-pass spectrum fits better) and ``lowpass_is_white`` (its
     cutoff within 2 % of Nyquist, where the Butterworth spectrum is flat over the band: low-pass
-    then says nothing beyond white noise). A row without ``agent`` is the agent of its env.
+    then says nothing beyond white noise).
     """
     out = []
-    agent = [r.get("agent", r["env"]) for r in rows]
-    for key in dict.fromkeys((a, r["norm"]) for a, r in zip(agent, rows)):
-        by = {r["family"]: r for a, r in zip(agent, rows) if (a, r["norm"]) == key}
+    for key in dict.fromkeys((r["agent"], r["norm"]) for r in rows):
+        by = {r["family"]: r for r in rows if (r["agent"], r["norm"]) == key}
         lp_row = by["lowpass"]
         nyq = 0.5 / float(lp_row["dt"])
         out.append({"env": lp_row["env"], "agent": key[0], "norm": key[1],
@@ -404,7 +403,7 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
         return "" if v is None else format(v, spec)
 
     for r in rows:
-        lines.append(f"| {r['env']} | {r.get('agent', r['env'])} | {r['norm']} | {r['family']} | {r['sigma']:.3g} | "
+        lines.append(f"| {r['env']} | {r['agent']} | {r['norm']} | {r['family']} | {r['sigma']:.3g} | "
                      f"{fmt(r['beta'], '.2f')} | "
                      f"{fmt(r['cutoff_hz'], '.2f')} | {fmt(r['order'], 'd')} | {r['residual_rms']:.3f} | "
                      f"{r['residual_l2']:.3f} |")
@@ -430,7 +429,7 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
               "|---|---|---|---|---|---|---|---|"]
     seen = set()
     for r in rows:
-        agent = r.get("agent", r["env"])
+        agent = r["agent"]
         if agent in seen:
             continue
         seen.add(agent)
@@ -487,17 +486,18 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
         raise ValueError(f"nperseg has {len(npers)} entries but there are {len(envs)} agents")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    results, rows, spec_rows, agents = [], [], [], []
-    pols = []
+    results, rows, spec_rows, agents = [], [], [], []  # agents: the agent of each entry of results
+    pols, labels = [], []
     for env, path in zip(envs, policies):  # load all first: a bad policy fails before any roll-out
         pol = load_policy(packaged_policy_path(env) if path is None else path, algo=algo, env_id=env)
         name = agent_label(pol)
-        if name in [agent_label(q) for q in pols]:
+        if name in labels:
             raise ValueError(f"policies: two agents named {name!r} (the policy folder's name); "
                              "each agent needs a folder of its own")
         pols.append(pol)
-    for i, pol in enumerate(pols):
-        env, agent = pol.env_id, agent_label(pol)
+        labels.append(name)
+    for i, (pol, agent) in enumerate(zip(pols, labels)):
+        env = pol.env_id
         print(f"[fit] {env} {agent}: {pol.describe()}", flush=True)
         t0 = time.time()
         spec = policy_spectrum(pol, env, seeds=seeds, max_steps=max_steps, nperseg=npers[i], progress=progress)

@@ -312,3 +312,7 @@ def test_partial_report_of_the_envs_whose_evaluation_is_complete(tmp_path, capsy
     assert main(["report", str(run), "--partial", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "needs --out" in err and "would mark the run finished" in err and "no env of" in err
+    # a run not started (its sqlite storage missing) is an error, and no empty storage is created
+    (run / "optuna.db").unlink()
+    assert main(["report", str(run), "--partial", "--out", str(out)]) == 2
+    assert "has not started" in capsys.readouterr().err and not (run / "optuna.db").exists()
