@@ -266,13 +266,10 @@ class TunedStudy(Study):
 
     def complete_envs(self, cfg: GymConfig, storage) -> list[str]:
         """The envs of ``cfg`` whose every evaluation episode (every method, H, N and seed) is done."""
-        done = []
-        for env in cfg.envs:
-            keys = [k for k in cfg.grid_keys() if k["env"] == env]
-            have = {m: grid_trials(storage, eval_study_name(cfg, self.name, env, m)) for m in cfg.methods}
-            if all(key_string(k) in have[k["method"]] for k in keys):
-                done.append(env)
-        return done
+        keys = cfg.grid_keys()
+        have = {(e, m): grid_trials(storage, eval_study_name(cfg, self.name, e, m)) for e in cfg.envs for m in cfg.methods}
+        return [env for env in cfg.envs
+                if all(key_string(k) in have[(env, k["method"])] for k in keys if k["env"] == env)]
 
     def collect(self, cfg: GymConfig, storage, out_dir: str, envs: Sequence[str] | None = None):
         """Write ``results.csv`` (one row per episode), ``tuning.csv`` and, if stored, ``actions/*.npy``;
