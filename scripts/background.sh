@@ -15,14 +15,16 @@
 # Each job resumes where the last session stopped and saves on its wall-clock cap (training also
 # every CHECKPOINT_MINUTES, default 40: a Humanoid replay buffer checkpoint takes about a minute).
 # With COMMIT=1 (default) the long runs commit their folders after each slice, and each training
-# job, when it stops, commits its policy folder with the README's policies table regenerated
-# (`python -m spectral.policies table --readme README.md`, from the committed policy folders and
-# its own, one job at a time). Logs: LOG_DIR (default
+# job, when it stops, commits its policy folder with the README's policies table and evaluation
+# history and the learning-curve figure regenerated (`python -m spectral.policies table --readme
+# README.md` and `... curves --figure FIGURE --readme README.md`, from the committed policy folders
+# and its own, one job at a time). Logs: LOG_DIR (default
 # /tmp/torch-lpmppi-logs): tqc.log, long_runs.log, ppo-Humanoid-v5.log, sac-Ant-v5.log, td3-Ant-v5.log.
 #
 # Environment: PY (default .venv/bin/python), COMMIT (1), CHECKPOINT_MINUTES (40), LOG_DIR, RUNS
 # (the long runs, default gym-t100), SLICE (2400 s per long-run slice), POLICIES (the policy
-# folders' root, default spectral/policies).
+# folders' root, default spectral/policies), FIGURE (the learning curves, default
+# docs/figures/policies.png).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -38,6 +40,7 @@ LOG_DIR=${LOG_DIR:-/tmp/torch-lpmppi-logs}
 RUNS=${RUNS:-gym-t100}
 SLICE=${SLICE:-2400}
 POLICIES=${POLICIES:-spectral/policies}
+FIGURE=${FIGURE:-docs/figures/policies.png}
 END=$(( $(date +%s) + MINUTES * 60 ))
 mkdir -p "$LOG_DIR"
 CLAIMS="$LOG_DIR/claims.$$"  # one empty folder per cross-check agent a core has taken (mkdir is atomic)
@@ -62,20 +65,21 @@ train() {  # ALGO ENV OUT MINUTES [SEED]: resume the policy in OUT for MINUTES, 
   "$PY" -m spectral.train --algo "$algo" --env "$env" --seed "$seed" --resume --max-minutes "$minutes" \
     --checkpoint-minutes "$CHECKPOINT_MINUTES" --no-progress --out "$out" || { log "train $algo $env failed"; return 1; }
   [[ $COMMIT == 1 ]] || return 0
-  (  # one job at a time: the table is made from what is committed, so it matches the commit
+  (  # one job at a time: the tables are made from what is committed, so they match the commit
     flock 9
-    policies_table "$out"
-    git add -- "$out" README.md
-    commit "spectral: $algo $env at the end of a session (scripts/background.sh)" "$out" README.md
+    policies_readme "$out"
+    git add -- "$out" README.md "$FIGURE"
+    commit "spectral: $algo $env at the end of a session (scripts/background.sh)" "$out" README.md "$FIGURE"
   ) 9> "$LOG_DIR/commit.lock"
 }
 
-policies_table() {  # OUT: README's policies table from the committed policy folders, OUT as it is now
+policies_readme() {  # OUT: README's policies table and history, and FIGURE, from the committed policy folders, OUT as it is now
   local out=$1 tmp                  # (not from the working tree: another job's folder may hold an
   tmp=$(mktemp -d)                  # uncommitted checkpoint)
   git archive HEAD "$POLICIES" | tar -x -C "$tmp"
   rm -rf "${tmp:?}/$out" && mkdir -p "$tmp/$out" && cp -r "$out/." "$tmp/$out/"
   "$PY" -m spectral.policies table "$tmp/$POLICIES" --readme README.md >&2
+  "$PY" -m spectral.policies curves "$tmp/$POLICIES" --figure "$FIGURE" --readme README.md >&2
   rm -rf "$tmp"
 }
 

@@ -393,33 +393,54 @@ def _zoo_published() -> list[dict[str, Any]]:
     return json.loads(ZOO_PUBLISHED.read_text())["entries"]
 
 
+def zoo_result(algo: str, env_id: str) -> dict[str, Any] | None:
+    """The zoo's published result for ``algo`` on ``env_id``'s family (``Ant-v5`` -> ``Ant-v3``),
+    from ``zoo_published.json`` (keys ``env``, ``algo``, ``mean_reward``, ``std_reward``,
+    ``n_timesteps``), or None when it publishes none."""
+    family = env_id.split("-v")[0]
+    published = [z for z in _zoo_published() if z["algo"] == algo and z["env"].split("-v")[0] == family]
+    return published[0] if published else None
+
+
+def policy_records(root: str | Path) -> list[tuple[Path, dict[str, Any]]]:
+    """``(folder, record)`` for each policy folder under ``root``, in name order: a folder holding
+    exactly one ``<env>.json`` with its ``<env>.zip`` beside it (other folders are skipped).
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``root`` is not a folder.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"root={str(root)!r} is not a folder of policy folders")
+    out = []
+    for d in sorted(root.iterdir()):
+        metas = sorted(d.glob("*.json")) if d.is_dir() else []
+        metas = [m for m in metas if (d / f"{m.stem}.zip").is_file()]
+        if len(metas) == 1:
+            out.append((d, json.loads(metas[0].read_text())))
+    return out
+
+
 def policy_rows(root: str | Path) -> list[dict[str, Any]]:
-    """One row per policy folder under ``root`` (a folder with ``<env>.zip`` and ``<env>.json``).
+    """One row per policy folder under ``root`` (see :func:`policy_records`).
 
     Each row: ``policy`` (folder name), ``algo``, ``env_id``, ``steps``, ``steps_requested``,
     ``finished``, ``wall_time_s``, ``resumes``, ``refills`` (resumes whose replay buffer was
     refilled), ``hours_left`` (an unfinished run's steps left at its average rate so far, steps
     over wall time, else None), ``not_trained_further`` (why a record marked so, such as a snapshot,
     stays unfinished, else None), ``evaluation`` (the recorded evaluation at the model's current steps
-    with the most episodes, else None) and ``zoo`` (the zoo's published result for the same
-    algorithm and env family, from ``zoo_published.json``, else None).
+    with the most episodes, else None) and ``zoo`` (:func:`zoo_result`).
     """
     rows = []
-    zoo = _zoo_published()
-    for d in sorted(Path(root).iterdir()):
-        metas = sorted(d.glob("*.json")) if d.is_dir() else []
-        metas = [m for m in metas if (d / f"{m.stem}.zip").is_file()]
-        if len(metas) != 1:
-            continue
-        meta = json.loads(metas[0].read_text())
+    for d, meta in policy_records(root):
         steps = int(meta["steps"])
         evals = [e for e in meta.get("evaluations", []) if e["steps"] == steps]
         if not evals and "eval_return_mean" in meta and not meta.get("checkpoint"):
             evals = [{"steps": steps, "episodes": meta["eval_episodes"], "seed": meta.get("seed", 0),
                       "return_mean": meta["eval_return_mean"], "return_std": meta["eval_return_std"],
                       "length_mean": meta["eval_length_mean"], "by": "spectral.train"}]
-        family = meta["env_id"].split("-v")[0]
-        published = [z for z in zoo if z["algo"] == meta["algo"] and z["env"].split("-v")[0] == family]
         resumes = meta.get("resumes", [])
         wall, requested = float(meta.get("wall_time_s", 0.0)), int(meta["steps_requested"])
         frozen = meta.get("not_trained_further")
@@ -431,7 +452,7 @@ def policy_rows(root: str | Path) -> list[dict[str, Any]]:
             "wall_time_s": wall, "hours_left": hours_left, "not_trained_further": frozen, "resumes": len(resumes),
             "refills": sum("refill" in str(r.get("replay_buffer", "")) for r in resumes),
             "evaluation": max(evals, key=lambda e: e["episodes"]) if evals else None,
-            "zoo": published[0] if published else None})
+            "zoo": zoo_result(meta["algo"], meta["env_id"])})
     return rows
 
 
@@ -463,19 +484,30 @@ README_MARKERS = ("<!-- policies table: python -m spectral.policies table spectr
                   "<!-- /policies table -->")
 
 
-def update_readme(readme: str | Path, root: str | Path) -> bool:
-    """Replace the policies table between :data:`README_MARKERS` in ``readme``; True if it changed."""
-    p = Path(readme)
+def replace_between(path: str | Path, markers: tuple[str, str], block: str) -> bool:
+    """Put ``block`` between the two ``markers`` lines of the file ``path``; True if it changed.
+
+    Raises
+    ------
+    ValueError
+        If the file lacks either marker.
+    """
+    p = Path(path)
     text = p.read_text()
-    start, end = README_MARKERS
+    start, end = markers
     if start not in text or end not in text:
-        raise ValueError(f"readme={str(p)!r} has no policies table markers {start!r} ... {end!r}")
+        raise ValueError(f"readme={str(p)!r} has no markers {start!r} ... {end!r}")
     head, rest = text.split(start, 1)
     _, tail = rest.split(end, 1)
-    new = f"{head}{start}\n{policy_table(root)}{end}{tail}"
+    new = f"{head}{start}\n{block}{end}{tail}"
     if new != text:
         p.write_text(new)
     return new != text
+
+
+def update_readme(readme: str | Path, root: str | Path) -> bool:
+    """Replace the policies table between :data:`README_MARKERS` in ``readme``; True if it changed."""
+    return replace_between(readme, README_MARKERS, policy_table(root))
 
 
 DEFAULT_POLICIES = {"Humanoid-v5": "Humanoid-v5-tqc"}
@@ -562,7 +594,9 @@ def main(argv: list[str] | None = None) -> int:
     ``... evaluate PATH --episodes 10 [--record]`` (deterministic return, on the seeds of the
     evaluation that :mod:`spectral.train` runs at the end of each run, so its first episodes repeat
     that one's; ``--record`` keeps it in the policy's ``<env>.json``) or ``... table [ROOT]
-    [--readme README.md]`` (the policies, their recorded evaluations and the zoo's results)."""
+    [--readme README.md]`` (the policies, their recorded evaluations and the zoo's results) or
+    ``... curves [ROOT] [--figure PNG] [--readme README.md]`` (each run's evaluations over its
+    training, :mod:`spectral.curves`)."""
     import argparse
     import sys
 
@@ -593,7 +627,28 @@ def main(argv: list[str] | None = None) -> int:
                                      "evaluation at the current steps, the zoo's published return")
     t.add_argument("root", nargs="?", default=str(PACKAGE_POLICIES), help="folder of policy folders (default: %(default)s)")
     t.add_argument("--readme", default=None, help="write the table between the policies-table markers of this file")
+    c = sub.add_parser("curves", help="learning curves of the runs under ROOT from their recorded evaluations: "
+                                      "a Markdown history table, a figure, or both")
+    c.add_argument("root", nargs="?", default=str(PACKAGE_POLICIES), help="folder of policy folders (default: %(default)s)")
+    c.add_argument("--figure", default=None, help="write the curves as a PNG (one panel per run) to this path")
+    c.add_argument("--readme", default=None,
+                   help="write the history table between the evaluation-history markers of this file")
     a = p.parse_args(argv)
+    if a.cmd == "curves":
+        from . import curves
+
+        try:
+            if a.figure is not None:
+                curves.plot_learning_curves(curves.learning_curves(a.root), a.figure)
+                print(f"{a.figure}: written")
+            if a.readme is not None:
+                print(f"{a.readme}: {'updated' if curves.update_readme(a.readme, a.root) else 'already up to date'}")
+            if a.figure is None and a.readme is None:
+                print(curves.history_table(a.root), end="")
+        except (FileNotFoundError, ValueError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        return 0
     if a.cmd == "table":
         try:
             if a.readme is not None:

@@ -205,20 +205,24 @@ def test_background_cores_share_the_cross_checks_once_tqc_is_trained(tmp_path):
 
 COMMIT_PY = """#!/usr/bin/env bash
 # stands in for python in a scratch repository: spectral.train writes a checkpoint record into --out,
-# spectral.policies table writes "folder steps" of every record under ROOT into the README
+# spectral.policies table writes "folder steps" of every record under ROOT into the README, and
+# spectral.policies curves the same lines into its --figure
 if [[ "$1" == "-c" ]]; then exec python3 "$@"; fi
 if [[ "$2" == "experiments" ]]; then echo '{"finished": true}'; exit 0; fi
 if [[ "$2" == "spectral.train" ]]; then
   exec python3 -c 'import json, sys; a = sys.argv[1:]; o, e = a[a.index("--out") + 1], a[a.index("--env") + 1]
 import os; os.makedirs(o, exist_ok=True); open(f"{o}/{e}.json", "w").write(json.dumps({"steps": 5, "steps_requested": 10}))' "$@"
 fi
-if [[ "$2" == "spectral.policies" ]]; then exec python3 "$(dirname "$0")/table.py" "$4"; fi
+if [[ "$2" == "spectral.policies" && "$3" == "table" ]]; then exec python3 "$(dirname "$0")/table.py" "$4" README.md; fi
+if [[ "$2" == "spectral.policies" && "$3" == "curves" ]]; then exec python3 "$(dirname "$0")/table.py" "$4" "$6"; fi
 exit 0
 """
 
 TABLE_PY = """import json, pathlib, sys
 rows = sorted(f"{j.parent.name} {json.loads(j.read_text())['steps']}" for j in pathlib.Path(sys.argv[1]).glob("*/*.json"))
-pathlib.Path("README.md").write_text("\\n".join(rows) + "\\n")
+out = pathlib.Path(sys.argv[2])
+out.parent.mkdir(parents=True, exist_ok=True)
+out.write_text("\\n".join(rows) + "\\n")
 """
 
 
@@ -256,5 +260,9 @@ def test_background_commits_each_agent_with_the_table_of_what_is_committed(tmp_p
     committed = subprocess.run([*git, "show", "HEAD:README.md"], capture_output=True, text=True, check=True).stdout
     assert committed.splitlines() == ["Ant-v5 1", "Ant-v5-sac-seed1 5", "Ant-v5-td3 5", "Humanoid-v5-ppo 5",
                                       "Humanoid-v5-tqc 10"]
+    # the learning-curve figure is made from the same folders and committed with them
+    figure = subprocess.run([*git, "show", "HEAD:docs/figures/policies.png"], capture_output=True, text=True,
+                            check=True).stdout
+    assert figure == committed
     status = subprocess.run([*git, "status", "--porcelain"], capture_output=True, text=True, check=True).stdout
     assert status.split() == ["M", "spectral/policies/Ant-v5/Ant-v5.json"]  # left as it was, uncommitted

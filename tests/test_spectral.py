@@ -550,3 +550,84 @@ def test_readme_spectra_section_is_the_committed_fit():
     assert body.strip() in (root / "README.md").read_text()
     data = json.loads((root / "spectral" / "results" / "fits.json").read_text())
     assert (root / data["settings"]["figure"]).is_file()
+
+
+def _policy_folder(root, name, meta):
+    import json
+
+    d = root / name
+    d.mkdir()
+    (d / f"{meta['env_id']}.zip").write_bytes(b"")
+    (d / f"{meta['env_id']}.json").write_text(json.dumps(meta))
+    return d
+
+
+def test_learning_curves_take_each_step_counts_largest_evaluation_and_skip_snapshots(tmp_path, capsys):
+    import json
+
+    from spectral.curves import HISTORY_MARKERS, history_table, learning_curves, plot_learning_curves
+    from spectral.policies import ZOO_PUBLISHED, main
+
+    def ev(steps, episodes, mean, std):
+        return {"steps": steps, "episodes": episodes, "seed": 0, "return_mean": mean, "return_std": std}
+
+    _policy_folder(tmp_path, "a-sac", {
+        "algo": "sac", "env_id": "Ant-v5", "steps": 2_000_000, "steps_requested": 2_000_000,
+        "resumes": [{"at_steps": 60_000, "replay_buffer": "missing; refilled with 5 transitions"},
+                    {"at_steps": 80_000, "replay_buffer": "loaded (9 transitions)"}],
+        # unsorted, and at 2M a 5-episode and a 10-episode evaluation: the 10-episode one is the point
+        "evaluations": [ev(2_000_000, 5, 900.0, 10.0), ev(1_600, 5, 12.4, 3.6),
+                        {**ev(2_000_000, 10, 1000.4, 20.6), "length_mean": 999.6}]})
+    _policy_folder(tmp_path, "a-sac-1k", {"algo": "sac", "env_id": "Ant-v5", "steps": 1_600,
+                                          "steps_requested": 2_000_000, "not_trained_further": "a snapshot",
+                                          "evaluations": [ev(1_600, 5, 12.4, 3.6)]})
+    _policy_folder(tmp_path, "h-ppo", {"algo": "ppo", "env_id": "Humanoid-v5", "steps": 1_001_472,
+                                       "steps_requested": 10_000_000})
+    (tmp_path / "not-a-policy").mkdir()
+    curves = learning_curves(tmp_path)
+    assert [c["policy"] for c in curves] == ["a-sac", "h-ppo"]
+    a = curves[0]
+    assert [(p["steps"], p["episodes"], p["return_mean"], p["length_mean"]) for p in a["points"]] == \
+        [(1_600, 5, 12.4, None), (2_000_000, 10, 1000.4, 999.6)]
+    assert a["refills"] == [60_000]
+    zoo = {(z["algo"], z["env"]): z for z in json.loads(ZOO_PUBLISHED.read_text())["entries"]}["sac", "Ant-v3"]
+    assert a["zoo"] == zoo and curves[1]["zoo"] is None and curves[1]["points"] == []
+    lines = history_table(tmp_path).splitlines()
+    assert lines[2] == (f"| `a-sac` (SAC) | 2k: 12 +- 4 (5); 2M: 1000 +- 21 (10, 1000 steps) (replay buffer refilled at 60k) | "
+                        f"{zoo['mean_reward']:.0f} +- {zoo['std_reward']:.0f} at 1M (Ant-v3) |")
+    assert lines[3] == "| `h-ppo` (PPO) | not evaluated | none published |"
+
+    png = tmp_path / "fig" / "curves.png"
+    plot_learning_curves(curves, png)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    with pytest.raises(ValueError, match="curves is empty"):
+        plot_learning_curves([], png)
+    with pytest.raises(FileNotFoundError, match="root="):
+        learning_curves(tmp_path / "missing")
+
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{HISTORY_MARKERS[0]}\nold\n{HISTORY_MARKERS[1]}\noutro\n")
+    assert main(["curves", str(tmp_path), "--readme", str(readme)]) == 0
+    assert readme.read_text() == f"intro\n{HISTORY_MARKERS[0]}\n{history_table(tmp_path)}{HISTORY_MARKERS[1]}\noutro\n"
+    assert main(["curves", str(tmp_path), "--readme", str(readme)]) == 0
+    assert capsys.readouterr().out.endswith("already up to date\n")
+    readme.write_text("no markers\n")
+    assert main(["curves", str(tmp_path), "--readme", str(readme)]) == 2
+    assert "has no markers" in capsys.readouterr().err
+
+
+def test_readme_evaluation_history_is_the_committed_records():
+    """The README's evaluation history is what ``python -m spectral.policies curves`` makes of the
+    committed ``<env>.json`` files."""
+    import os
+
+    from spectral.curves import HISTORY_MARKERS, history_table
+    from spectral.policies import PACKAGE_POLICIES
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    text = open(os.path.join(root, "README.md")).read()
+    start, end = HISTORY_MARKERS
+    assert start in text and end in text, "README lacks the evaluation-history markers"
+    block = text.split(start, 1)[1].split(end, 1)[0]
+    assert block == "\n" + history_table(PACKAGE_POLICIES), \
+        "README evaluation history is stale: python -m spectral.policies curves spectral/policies --readme README.md"
