@@ -198,6 +198,13 @@ def normalize_range(name: str, rng: Any) -> tuple | list:
     return pair(rng)
 
 
+#: ``shift_fill`` of the MPPI family's planners in every study: "repeat", the library default when
+#: the committed results in ``docs/results`` were computed, so they reproduce. (The library now
+#: defaults to "zero" for MPPI, which only differs on unbounded problems; every study here is
+#: bounded.) Dial-MPC and its variants keep their own "zero" (:attr:`MethodSpec.shift_fill`).
+STUDY_SHIFT_FILL = "repeat"
+
+
 @dataclass(frozen=True)
 class MethodSpec:
     """A planner: its constructor and its parameters.
@@ -211,11 +218,21 @@ class MethodSpec:
         ``dt`` is the task's planner step.
     params : tuple of ParamSpec
         The parameters, named as the factory's keywords.
+    shift_fill : {"repeat", "zero"}
+        What :func:`build_controller` fills the receding horizon's last step with, unless the
+        caller passes ``shift_fill``: :data:`STUDY_SHIFT_FILL` for the MPPI family; "zero" for
+        Dial-MPC and its variants, as Dial-MPC's public code (``shift``: roll the controls, set
+        the last to zeros) and :class:`torch_lpmppi.DialMPC`'s default.
     """
 
     name: str
     factory: Callable[..., lp.MPPI]
     params: tuple[ParamSpec, ...]
+    shift_fill: str = STUDY_SHIFT_FILL
+
+    def __post_init__(self):
+        if self.shift_fill not in ("repeat", "zero"):
+            raise ValueError(f"shift_fill of {self.name!r} must be 'repeat' or 'zero', got {self.shift_fill!r}")
 
     def param(self, name: str) -> ParamSpec:
         """The :class:`ParamSpec` called ``name`` (ValueError naming the known ones)."""
@@ -292,13 +309,14 @@ _DIAL_SIGMA = ParamSpec("sigma", "float", 0.1, 3.0, log=True, default=1.0, valid
 _DIAL_TEMPERATURE = ParamSpec("temperature", "float", 1e-3, 10.0, log=True, default=0.05, tuned=False)
 for _m in (
     MethodSpec("Dial-MPC", _dial,
-               (_DIAL_SIGMA, ParamSpec("num_nodes", "int", 3, 9, default=5, cap="horizon_minus_1"), _DIAL_TEMPERATURE)),
+               (_DIAL_SIGMA, ParamSpec("num_nodes", "int", 3, 9, default=5, cap="horizon_minus_1"), _DIAL_TEMPERATURE),
+               shift_fill="zero"),
     MethodSpec("Colored Dial-MPC", _colored_dial,
-               (_DIAL_SIGMA, ParamSpec("beta", "float", 0.0, 4.0, default=1.0), _DIAL_TEMPERATURE)),
+               (_DIAL_SIGMA, ParamSpec("beta", "float", 0.0, 4.0, default=1.0), _DIAL_TEMPERATURE), shift_fill="zero"),
     MethodSpec("LP-Dial-MPC", _lp_dial,
                (ParamSpec("sigma", "float", 0.1, 3.0, log=True, default=1.0, tuned=False, valid=(1e-6, 1e6)),
                 ParamSpec("cutoff_hz", "float", 0.1, 10.0, log=True, default=3.0, cap="cutoff_max", tuned=False),
-                ParamSpec("order", "int", 1, 10, default=2, tuned=False), _DIAL_TEMPERATURE)),
+                ParamSpec("order", "int", 1, 10, default=2, tuned=False), _DIAL_TEMPERATURE), shift_fill="zero"),
 ):
     METHODS[_m.name] = _m
 del _m
@@ -442,12 +460,6 @@ def unflatten_params(flat: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-#: ``shift_fill`` of every study's planners: "repeat", the library default when the committed
-#: results in ``docs/results`` were computed, so they reproduce. (The library now defaults to
-#: "zero" for MPPI, which only differs on unbounded problems; every study here is bounded.)
-STUDY_SHIFT_FILL = "repeat"
-
-
 def build_controller(method: str, params: Mapping[str, Any] | None = None, *, model=None, dynamics=None,
                      running_cost=None, nu: int, horizon: int, num_samples: int, dt: float, u_min, u_max,
                      batch_size: int = 1, seed: int = 0, **extra) -> lp.MPPI:
@@ -465,10 +477,10 @@ def build_controller(method: str, params: Mapping[str, Any] | None = None, *, mo
         As in :class:`torch_lpmppi.MPPI`; ``dt`` is the env's control period.
     **extra
         Further :class:`torch_lpmppi.MPPI` keywords (``terminal_cost``, ``iterations``, ...).
-        ``shift_fill`` defaults to :data:`STUDY_SHIFT_FILL`.
+        ``shift_fill`` defaults to the method's :attr:`MethodSpec.shift_fill`.
     """
     spec = get_method(method)
-    extra.setdefault("shift_fill", STUDY_SHIFT_FILL)
+    extra.setdefault("shift_fill", spec.shift_fill)
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
     ctx = Context(float(dt), int(horizon))

@@ -2,9 +2,10 @@
 
 A regression guard for changes below the studies (controller defaults, samplers, the MuJoCo
 model, the episode runner): one episode per (env, method) of ``docs/results/gym/results.csv``,
-rebuilt from the row's own parameters, must give the committed return. (It caught the library's
-``shift_fill`` default moving from "repeat" to "zero": the studies pin
-``experiments.methods.STUDY_SHIFT_FILL``.)
+rebuilt from the row's own parameters, must give the committed return; likewise a rank-deficient
+low-pass cell of ``gym-t100`` and two Go2 episodes of the quadruped study. (They caught the
+library's ``shift_fill`` default moving from "repeat" to "zero", so the MPPI family's studies pin
+``experiments.methods.STUDY_SHIFT_FILL``, and that pin reaching Dial-MPC, whose own fill is zeros.)
 
 Bit-exact reproduction holds on the platform that ran the episode only (``experiments.platform``:
 on an AMD AVX2 machine, 4 of these 6 Intel AVX-512 episodes differ, and MuJoCo 4.1.0 changes a
@@ -49,3 +50,55 @@ def test_gym_cell_reproduces_committed_return(env, method):
         task.close()
     assert ep.steps == int(row.steps)
     assert ep.total_return == pytest.approx(float(row["return"]), rel=1e-9, abs=1e-9)
+
+
+RESULTS_T100 = Path(__file__).resolve().parents[1] / "docs" / "results" / "gym-t100" / "results.csv"
+
+
+def test_rank_deficient_low_pass_cell_reproduces_committed_return():
+    """A Hopper-v5 LP-MPPI cell of ``gym-t100`` whose tuned filter (order 10 at 0.40 Hz, dt 0.008 s)
+    has round-off-null eigen-directions at H=10: the default draw takes fewer than H normals
+    (``LowPass.draw_factor`` at rtol=0), and the committed episode depends on exactly that stream.
+    (The H=5, N=10 cells above are full rank.)"""
+    import torch_lpmppi as lp
+
+    rows = pd.read_csv(RESULTS_T100)
+    rows = rows[(rows.env == "Hopper-v5") & (rows.method == "LP-MPPI") & (rows.horizon == 10) & (rows.num_samples == 10)]
+    row = rows[rows.seed == rows.seed.min()].iloc[0]
+    params = json.loads(row["params"])
+    assert lp.LowPass(1.0, params["cutoff_hz"], params["order"], 0.008).draw_factor(10).shape[1] < 10
+    if row_platform(row) != platform_key():
+        pytest.skip(f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}")
+    task = make_task("Hopper-v5", mujoco_threads=1)
+    try:
+        ctrl = controller_for(task, "LP-MPPI", params, 10, 10, int(row.seed))
+        ep = run_episode(task, ctrl, 1000, int(row.seed))
+    finally:
+        task.close()
+    assert ep.steps == int(row.steps)
+    assert ep.total_return == pytest.approx(float(row["return"]), rel=1e-9, abs=1e-9)
+
+
+QUADRUPED = Path(__file__).resolve().parents[1] / "docs" / "results" / "quadruped" / "n64"
+
+
+@pytest.mark.parametrize("method,variant", [("Dial-MPC", "Dial-MPC"), ("LP-Dial-MPC", "LP-Dial-MPC 3 Hz / 2")])
+def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
+    """One committed Go2 episode of ``docs/results/quadruped/n64`` (seed 0), rebuilt from its row's
+    parameters and the run's config: regression guard for the Dial-MPC planners (it caught the
+    studies' "repeat" shift-fill pin reaching Dial-MPC, whose own fill is zeros: mean reward
+    -0.0908 instead of the committed -0.0700)."""
+    from experiments.studies.quadruped import QuadrupedConfig, _episode, _summary, _Tasks
+
+    cfg = QuadrupedConfig.from_dict(json.loads((QUADRUPED / "config.json").read_text())["config"])
+    rows = pd.read_csv(QUADRUPED / "results.csv")
+    row = rows[(rows.robot == "go2") & (rows.method == method) & (rows.variant == variant) & (rows.seed == 0)].iloc[0]
+    if row_platform(row) != platform_key():
+        pytest.skip(f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}")
+    tasks = _Tasks(1)
+    try:
+        s = _summary(_episode(cfg, tasks, "go2", method, json.loads(row["params"]), cfg.episode_steps, 0))
+    finally:
+        for t in tasks._made.values():
+            t.close()
+    assert s["mean_reward"] == pytest.approx(float(row["mean_reward"]), rel=1e-9, abs=1e-12)

@@ -171,3 +171,28 @@ def test_per_control_search_space_round_trip():
         search_space("MPPI", ctx, overrides={"sigma": [(0.0, 1.0), (0.5, 2.0)]})
     with pytest.raises(ValueError, match="indexed 0..1"):
         unflatten_params({"sigma[0]": 1.0, "sigma[2]": 2.0})
+
+
+@pytest.mark.parametrize("method", ["Dial-MPC", "Colored Dial-MPC", "LP-Dial-MPC"])
+def test_dial_methods_fill_the_shifted_horizon_with_zeros_as_dial_mpc_does(method):
+    """Regression: the studies' "repeat" pin (STUDY_SHIFT_FILL) once reached Dial-MPC too, whose
+    public code (and ``lp.DialMPC``'s default) fills the receding horizon's new last step with zeros;
+    the committed Go2 episodes, run with zeros, then no longer reproduced."""
+    import inspect
+
+    assert inspect.signature(lp.DialMPC.__init__).parameters["shift_fill"].default == "zero"
+    ctrl = build_controller(method, {}, dynamics=PEND.dynamics, running_cost=PEND.cost, nu=1, horizon=8,
+                            num_samples=16, dt=PEND.dt, u_min=-2.0, u_max=2.0, seed=0, iterations=1)
+    assert ctrl.shift_mode == "zero"
+    ctrl(torch.tensor([[2.5, 0.3]]))  # plans, returns the first control and shifts the plan by one step
+    assert torch.count_nonzero(ctrl.nominal[..., -1, :]) == 0
+    assert torch.count_nonzero(ctrl.nominal[..., :-1, :]) > 0
+    # an explicit shift_fill still wins, and the MPPI family keeps the studies' pin
+    assert build_controller(method, {}, dynamics=PEND.dynamics, running_cost=PEND.cost, nu=1, horizon=8,
+                            num_samples=16, dt=PEND.dt, u_min=-2.0, u_max=2.0, shift_fill="repeat").shift_mode == "repeat"
+    assert all(METHODS[m].shift_fill == STUDY_SHIFT_FILL for m in METHOD_NAMES)
+
+
+def test_method_spec_rejects_an_unknown_shift_fill():
+    with pytest.raises(ValueError, match="shift_fill of 'X' must be 'repeat' or 'zero', got 'last'"):
+        type(METHODS["MPPI"])("X", lambda **kw: None, (), shift_fill="last")

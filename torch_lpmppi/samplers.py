@@ -566,9 +566,9 @@ class LowPass(Sampler):
         Stationary start only: draw through the truncated eigen-factor (:meth:`draw_factor` at
         the controller dtype's epsilon), which takes fewer than H normals for steep filters
         (18 of 30 for order 4 at 1 Hz, dt 0.05 s) with a covariance error of at most
-        ``eps * ||C||_2``. Default False: the exact square root, whose draws are the same
-        numbers as without this option for the same generator state (so earlier results
-        reproduce).
+        ``eps * ||C||_2``. Default False: the exact factor, :meth:`draw_factor` at ``rtol=0``
+        (the symmetric square root, or for a covariance with round-off-null directions its
+        eigen-factor without them: the same covariance with fewer normals per draw).
     """
 
     def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary", *,
@@ -638,6 +638,14 @@ class LowPass(Sampler):
         the exact symmetric square root (:meth:`unit_matrix`). Low-pass noise has few effective
         degrees of freedom only for steep filters: at ``rtol`` = float32 epsilon, K = 30 of H = 30
         for order 2 at 3 Hz (dt 0.05 s), 18 for order 4 at 1 Hz, 12 of 15 for order 9 at 3.5 Hz.
+
+        At ``rtol=0`` (the default draw) the directions whose eigenvalue round-off puts at or below
+        zero (clipped to 0) are dropped: they carry no variance, so ``F F^T`` equals the symmetric
+        square root's ``C`` exactly, but a draw takes K < H normals and its numbers differ from
+        the symmetric square root's for the same generator state. Only very steep filters have
+        such directions, and how many is itself round-off (it moves with the last digits of the
+        cutoff and with the LAPACK build): order 5 at 0.19 Hz with dt 0.008 s (Hopper-v5) keeps
+        7 of H = 10, 9-10 of 15 and 15-22 of 30.
         """
         if self.init == "zero":
             return super().draw_factor(horizon, rtol)
