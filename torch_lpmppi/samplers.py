@@ -554,8 +554,8 @@ class LowPass(Sampler):
     dt : float
         Control period in seconds.
     init : {"stationary", "zero"}
-        Default ``"stationary"`` (it planned better in our comparison: README, "Low-pass
-        initial state"). ``"zero"`` (the paper's implementation): the filter starts at rest; one scalar gain
+        Default ``"stationary"``: every step explores with std sigma (it planned better in 4
+        of the 6 settings of our comparison: README, "Low-pass initial state"). ``"zero"`` (the paper's implementation): the filter starts at rest; one scalar gain
         ``c`` (analytic, from ``h``) makes the *mean* per-step std equal sigma (the mean
         per-step variance is then somewhat above sigma**2; normalising the variance instead
         planned worse: README, "Spline and zero-init low-pass normalisation"), so the first
