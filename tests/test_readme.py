@@ -27,3 +27,14 @@ def test_readme_quickstart_runs_and_drives_the_double_integrator_home():
     for _ in range(60):
         x = f(x, ctrl(x))
     assert torch.all(x.norm(dim=1) < 0.25 * start.max())
+
+
+def test_readme_links_and_images_point_to_files_in_the_repository():
+    """Every relative link and image of the README names a file of the checkout (a renamed report
+    or a removed figure leaves a broken image otherwise)."""
+    text = README.read_text()
+    targets = re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", text) + re.findall(r"(?<!!)\[[^\]]*\]\(([^)#\s]+)", text)
+    local = [t for t in targets if not re.match(r"[a-z]+://", t)]
+    assert local, "no relative links found: the pattern no longer matches the README"
+    missing = [t for t in local if not (README.parent / t).exists()]
+    assert not missing, f"README links to missing files: {missing}"
