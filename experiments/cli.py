@@ -86,7 +86,7 @@ def parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("report", help="render figures and Markdown tables of results folders")
     rep.add_argument("results", help="a study's results folder, or a folder of them")
-    rep.add_argument("--out", metavar="DIR", help="report folder (default <results>/report)")
+    rep.add_argument("--out", metavar="DIR", help="report folder (default <results>/report); a folder outside one results folder also gets its data (config.json, tables, stored controls; not the storage), so it renders again to the same report")
     rep.add_argument("--partial", action="store_true",
                      help="an unfinished gym/smoothness run: report the envs whose evaluation is complete, read from "
                           "its storage without writing to it (needs --out, another folder than RESULTS)")

@@ -18,6 +18,12 @@ from experiments.studies.base import UnfinishedRun
 __all__ = ["render_report", "render_partial", "improvement_pct", "reward_grid", "markdown_table", "pooled_returns"]
 
 
+def _inside(path: str, folder: str) -> bool:
+    """Whether ``path`` is ``folder`` or below it."""
+    path, folder = os.path.realpath(path), os.path.realpath(folder)
+    return os.path.commonpath([path, folder]) == folder
+
+
 def _study_dirs(results_dir: str) -> list[str]:
     if os.path.exists(os.path.join(results_dir, "config.json")):
         return [results_dir]
@@ -28,6 +34,31 @@ def _study_dirs(results_dir: str) -> list[str]:
     return subs
 
 
+def _is_storage(name: str) -> bool:
+    """The Optuna storage and its companions (``optuna.db``, ``.lock``, ``-journal``, ``-wal``)."""
+    return name.startswith("optuna.db")
+
+
+def copy_run_data(run_dir: str, out: str, skip=()) -> list[str]:
+    """Copy a finished run's data into the report folder ``out``: ``config.json``, its tables and
+    stored controls (every file and folder of ``run_dir`` but the Optuna storage, a ``report``
+    folder and the names in ``skip``, the report's own files), so ``out`` renders again to the
+    same report, as the committed folders of ``docs/results`` do. Returns the copied paths."""
+    import shutil
+
+    copied = []
+    for name in sorted(os.listdir(run_dir)):
+        src, dst = os.path.join(run_dir, name), os.path.join(out, name)
+        if _is_storage(name) or name == "report" or name in skip:
+            continue
+        if os.path.isdir(src):
+            shutil.copytree(src, dst, dirs_exist_ok=True)
+        else:
+            shutil.copy2(src, dst)
+        copied.append(dst)
+    return copied
+
+
 def render_report(results_dir: str, out: str | None = None) -> list[str]:
     """Render every study under ``results_dir`` into ``out`` (default ``<results_dir>/report``).
 
@@ -36,7 +67,9 @@ def render_report(results_dir: str, out: str | None = None) -> list[str]:
     results_dir : str
         A results folder (with ``config.json``) or a folder of them.
     out : str, optional
-        Report folder; also gets a ``README.md`` linking every file.
+        Report folder; also gets a ``README.md`` linking every file. For one results folder and
+        an ``out`` outside it, the run's data come along (:func:`copy_run_data`), so ``out`` is a
+        self-contained result that renders again to the same report.
 
     Returns
     -------
@@ -46,6 +79,7 @@ def render_report(results_dir: str, out: str | None = None) -> list[str]:
     if not os.path.isdir(results_dir):
         raise ValueError(f"results folder {results_dir!r} does not exist")
     dirs = _study_dirs(results_dir)
+    copy_data = out is not None and len(dirs) == 1 and not _inside(out, results_dir)
     out = out or os.path.join(results_dir, "report")
     os.makedirs(out, exist_ok=True)
     files = []
@@ -58,7 +92,10 @@ def render_report(results_dir: str, out: str | None = None) -> list[str]:
             raise ValueError(f"{d}: {err}") from None
         label = os.path.basename(os.path.normpath(d)) if len(dirs) > 1 else name
         try:
-            files += study.render(d, label, out)
+            rendered = study.render(d, label, out)  # UnfinishedRun before anything is copied
+            files += rendered
+            if copy_data:
+                copy_run_data(d, out, skip={os.path.basename(f) for f in rendered} | {"README.md"})
         except UnfinishedRun as err:
             if len(dirs) == 1:
                 raise

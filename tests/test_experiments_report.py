@@ -316,3 +316,31 @@ def test_partial_report_of_the_envs_whose_evaluation_is_complete(tmp_path, capsy
     (run / "optuna.db").unlink()
     assert main(["report", str(run), "--partial", "--out", str(out)]) == 2
     assert "has not started" in capsys.readouterr().err and not (run / "optuna.db").exists()
+
+
+def test_report_into_another_folder_brings_the_run_data_so_it_renders_again(tmp_path):
+    """``report RUN --out DIR`` copies the run's data (not its Optuna storage) into DIR, which then
+    renders to the same report: the committed folders under docs/results are such folders."""
+    run, out, again = tmp_path / "run", tmp_path / "out", tmp_path / "again"
+    _write(run, "gym", _gym_table())
+    (run / "optuna.db").write_bytes(b"storage")
+    (run / "optuna.db.lock").write_bytes(b"")
+    (run / "actions").mkdir()
+    (run / "actions" / "a.npy").write_bytes(b"x")
+    (run / "gym.md").write_text("an old report\n")  # rendered afresh, not copied over the new one
+    render_report(str(run), str(out))
+    assert sorted(os.listdir(out)) == ["README.md", "actions", "config.json", "gym.md", "gym_heatmaps.png",
+                                       "results.csv"]
+    assert (out / "results.csv").read_text() == (run / "results.csv").read_text()
+    assert (out / "actions" / "a.npy").read_bytes() == b"x"
+    assert (out / "gym.md").read_text() != "an old report\n"
+    render_report(str(out), str(again))
+    assert (again / "gym.md").read_text() == (out / "gym.md").read_text()
+    # into the run's own folder (the long runs) or a folder of runs: nothing is copied
+    render_report(str(run), str(run / "report"))
+    assert not (run / "report" / "results.csv").exists()
+    both = tmp_path / "both"
+    _write(both / "a", "gym", _gym_table())
+    _write(both / "b", "gym", _gym_table())
+    render_report(str(both), str(tmp_path / "both-out"))
+    assert not (tmp_path / "both-out" / "config.json").exists()
