@@ -18,6 +18,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from .records import policy_records, replace_between, zoo_result
+
 HISTORY_MARKERS = ("<!-- evaluation history: python -m spectral.policies curves spectral/policies --readme README.md -->",
                    "<!-- /evaluation history -->")
 
@@ -47,8 +49,6 @@ def learning_curves(root: str | Path) -> list[dict[str, Any]]:
     FileNotFoundError
         If ``root`` is not a folder.
     """
-    from .policies import policy_records, zoo_result
-
     curves = []
     for folder, meta in policy_records(root):
         if meta.get("not_trained_further"):
@@ -174,6 +174,4 @@ def update_readme(readme: str | Path, root: str | Path) -> bool:
     ValueError
         If ``readme`` lacks either marker.
     """
-    from .policies import replace_between
-
     return replace_between(readme, HISTORY_MARKERS, history_table(root))

@@ -29,6 +29,8 @@ from urllib.parse import urlparse
 
 import numpy as np
 
+from .records import ZOO_PUBLISHED, policy_records, replace_between, zoo_result  # noqa: F401 (re-exported)
+
 ALGOS = ("sac", "td3", "ppo", "a2c", "ddpg", "tqc", "trpo")
 _POLICY_MODULE = re.compile(r"stable_baselines3\.(\w+)\.policies|sb3_contrib\.(\w+)\.policies")
 PACKAGE_POLICIES = Path(__file__).resolve().parent / "policies"
@@ -315,9 +317,6 @@ def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
             "eval_returns": [float(r) for r in rets]}
 
 
-ZOO_PUBLISHED = Path(__file__).resolve().parent / "zoo_published.json"
-
-
 def read_evaluations(meta_json: str | Path) -> list[dict[str, Any]]:
     """The ``evaluations`` recorded in a policy's ``<env>.json`` ([] when none or no file)."""
     p = Path(meta_json)
@@ -389,40 +388,6 @@ def record_evaluation(meta_json: str | Path, result: dict[str, Any], steps: int,
     atomic_write(p, lambda tmp: tmp.write_text(json.dumps(meta, indent=2)))
 
 
-def _zoo_published() -> list[dict[str, Any]]:
-    return json.loads(ZOO_PUBLISHED.read_text())["entries"]
-
-
-def zoo_result(algo: str, env_id: str) -> dict[str, Any] | None:
-    """The zoo's published result for ``algo`` on ``env_id``'s family (``Ant-v5`` -> ``Ant-v3``),
-    from ``zoo_published.json`` (keys ``env``, ``algo``, ``mean_reward``, ``std_reward``,
-    ``n_timesteps``), or None when it publishes none."""
-    family = env_id.split("-v")[0]
-    published = [z for z in _zoo_published() if z["algo"] == algo and z["env"].split("-v")[0] == family]
-    return published[0] if published else None
-
-
-def policy_records(root: str | Path) -> list[tuple[Path, dict[str, Any]]]:
-    """``(folder, record)`` for each policy folder under ``root``, in name order: a folder holding
-    exactly one ``<env>.json`` with its ``<env>.zip`` beside it (other folders are skipped).
-
-    Raises
-    ------
-    FileNotFoundError
-        If ``root`` is not a folder.
-    """
-    root = Path(root)
-    if not root.is_dir():
-        raise FileNotFoundError(f"root={str(root)!r} is not a folder of policy folders")
-    out = []
-    for d in sorted(root.iterdir()):
-        metas = sorted(d.glob("*.json")) if d.is_dir() else []
-        metas = [m for m in metas if (d / f"{m.stem}.zip").is_file()]
-        if len(metas) == 1:
-            out.append((d, json.loads(metas[0].read_text())))
-    return out
-
-
 def policy_rows(root: str | Path) -> list[dict[str, Any]]:
     """One row per policy folder under ``root`` (see :func:`policy_records`).
 
@@ -482,27 +447,6 @@ def policy_table(root: str | Path) -> str:
 
 README_MARKERS = ("<!-- policies table: python -m spectral.policies table spectral/policies --readme README.md -->",
                   "<!-- /policies table -->")
-
-
-def replace_between(path: str | Path, markers: tuple[str, str], block: str) -> bool:
-    """Put ``block`` between the two ``markers`` lines of the file ``path``; True if it changed.
-
-    Raises
-    ------
-    ValueError
-        If the file lacks either marker.
-    """
-    p = Path(path)
-    text = p.read_text()
-    start, end = markers
-    if start not in text or end not in text:
-        raise ValueError(f"readme={str(p)!r} has no markers {start!r} ... {end!r}")
-    head, rest = text.split(start, 1)
-    _, tail = rest.split(end, 1)
-    new = f"{head}{start}\n{block}{end}{tail}"
-    if new != text:
-        p.write_text(new)
-    return new != text
 
 
 def update_readme(readme: str | Path, root: str | Path) -> bool:
