@@ -18,7 +18,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from .records import policy_records, replace_between, zoo_result
+from .records import best_evaluations, policy_records, refilled, replace_between, zoo_result
 
 HISTORY_MARKERS = ("<!-- evaluation history: python -m spectral.policies curves spectral/policies --readme README.md -->",
                    "<!-- /evaluation history -->")
@@ -53,17 +53,11 @@ def learning_curves(root: str | Path) -> list[dict[str, Any]]:
     for folder, meta in policy_records(root):
         if meta.get("not_trained_further"):
             continue
-        best: dict[int, dict[str, Any]] = {}
-        for e in meta.get("evaluations", []):
-            s = int(e["steps"])
-            if s not in best or e["episodes"] > best[s]["episodes"]:
-                best[s] = e
         points = [{"steps": s, "return_mean": float(e["return_mean"]), "return_std": float(e["return_std"]),
                    "episodes": int(e["episodes"]),
                    "length_mean": None if e.get("length_mean") is None else float(e["length_mean"])}
-                  for s, e in sorted(best.items())]
-        refills = [int(r["at_steps"]) for r in meta.get("resumes", [])
-                   if "refill" in str(r.get("replay_buffer", "")) and "at_steps" in r]
+                  for s, e in best_evaluations(meta).items()]
+        refills = [int(r["at_steps"]) for r in meta.get("resumes", []) if refilled(r) and "at_steps" in r]
         curves.append({"policy": folder.name, "algo": meta["algo"], "env_id": meta["env_id"],
                        "steps": int(meta["steps"]), "steps_requested": int(meta["steps_requested"]),
                        "points": points, "refills": refills, "zoo": zoo_result(meta["algo"], meta["env_id"])})

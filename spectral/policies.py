@@ -29,7 +29,8 @@ from urllib.parse import urlparse
 
 import numpy as np
 
-from .records import ZOO_PUBLISHED, policy_records, replace_between, zoo_result  # noqa: F401 (re-exported)
+from .records import (ZOO_PUBLISHED, best_evaluations, policy_records, refilled,  # noqa: F401 (re-exported)
+                      replace_between, zoo_result)
 
 ALGOS = ("sac", "td3", "ppo", "a2c", "ddpg", "tqc", "trpo")
 _POLICY_MODULE = re.compile(r"stable_baselines3\.(\w+)\.policies|sb3_contrib\.(\w+)\.policies")
@@ -401,11 +402,11 @@ def policy_rows(root: str | Path) -> list[dict[str, Any]]:
     rows = []
     for d, meta in policy_records(root):
         steps = int(meta["steps"])
-        evals = [e for e in meta.get("evaluations", []) if e["steps"] == steps]
-        if not evals and "eval_return_mean" in meta and not meta.get("checkpoint"):
-            evals = [{"steps": steps, "episodes": meta["eval_episodes"], "seed": meta.get("seed", 0),
-                      "return_mean": meta["eval_return_mean"], "return_std": meta["eval_return_std"],
-                      "length_mean": meta["eval_length_mean"], "by": "spectral.train"}]
+        evaluation = best_evaluations(meta).get(steps)
+        if evaluation is None and "eval_return_mean" in meta and not meta.get("checkpoint"):
+            evaluation = {"steps": steps, "episodes": meta["eval_episodes"], "seed": meta.get("seed", 0),
+                          "return_mean": meta["eval_return_mean"], "return_std": meta["eval_return_std"],
+                          "length_mean": meta["eval_length_mean"], "by": "spectral.train"}
         resumes = meta.get("resumes", [])
         wall, requested = float(meta.get("wall_time_s", 0.0)), int(meta["steps_requested"])
         frozen = meta.get("not_trained_further")
@@ -415,8 +416,7 @@ def policy_rows(root: str | Path) -> list[dict[str, Any]]:
             "policy": d.name, "algo": meta["algo"], "env_id": meta["env_id"], "steps": steps,
             "steps_requested": requested, "finished": steps >= requested,
             "wall_time_s": wall, "hours_left": hours_left, "not_trained_further": frozen, "resumes": len(resumes),
-            "refills": sum("refill" in str(r.get("replay_buffer", "")) for r in resumes),
-            "evaluation": max(evals, key=lambda e: e["episodes"]) if evals else None,
+            "refills": sum(refilled(r) for r in resumes), "evaluation": evaluation,
             "zoo": zoo_result(meta["algo"], meta["env_id"])})
     return rows
 

@@ -45,6 +45,22 @@ def policy_records(root: str | Path) -> list[tuple[Path, dict[str, Any]]]:
     return out
 
 
+def best_evaluations(meta: dict[str, Any]) -> dict[int, dict[str, Any]]:
+    """Training steps -> the evaluation of a record's ``evaluations`` at those steps with the most
+    episodes (the first of equals), in ascending steps."""
+    best: dict[int, dict[str, Any]] = {}
+    for e in meta.get("evaluations", []):
+        s = int(e["steps"])
+        if s not in best or e["episodes"] > best[s]["episodes"]:
+            best[s] = e
+    return dict(sorted(best.items()))
+
+
+def refilled(resume: dict[str, Any]) -> bool:
+    """Whether a record's ``resumes`` entry had to refill the replay buffer (it was missing)."""
+    return "refill" in str(resume.get("replay_buffer", ""))
+
+
 def replace_between(path: str | Path, markers: tuple[str, str], block: str) -> bool:
     """Put ``block`` between the two ``markers`` lines of the file ``path``; True if it changed.
 
@@ -57,7 +73,7 @@ def replace_between(path: str | Path, markers: tuple[str, str], block: str) -> b
     text = p.read_text()
     start, end = markers
     if start not in text or end not in text:
-        raise ValueError(f"readme={str(p)!r} has no markers {start!r} ... {end!r}")
+        raise ValueError(f"path={str(p)!r} has no markers {start!r} ... {end!r}")
     head, rest = text.split(start, 1)
     _, tail = rest.split(end, 1)
     new = f"{head}{start}\n{block}{end}{tail}"

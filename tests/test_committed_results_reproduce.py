@@ -88,17 +88,16 @@ def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
     parameters and the run's config: regression guard for the Dial-MPC planners (it caught the
     studies' "repeat" shift-fill pin reaching Dial-MPC, whose own fill is zeros: mean reward
     -0.0908 instead of the committed -0.0700)."""
-    from experiments.studies.quadruped import QuadrupedConfig, _episode, _summary, _Tasks
+    from experiments.studies.quadruped import QuadrupedConfig, _episode, _summary
 
     cfg = QuadrupedConfig.from_dict(json.loads((QUADRUPED / "config.json").read_text())["config"])
     rows = pd.read_csv(QUADRUPED / "results.csv")
     row = rows[(rows.robot == "go2") & (rows.method == method) & (rows.variant == variant) & (rows.seed == 0)].iloc[0]
     if row_platform(row) != platform_key():
         pytest.skip(f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}")
-    tasks = _Tasks(1)
+    task = make_task("go2", mujoco_threads=1)
     try:
-        s = _summary(_episode(cfg, tasks, "go2", method, json.loads(row["params"]), cfg.episode_steps, 0))
+        s = _summary(_episode(cfg, lambda robot: task, "go2", method, json.loads(row["params"]), cfg.episode_steps, 0))
     finally:
-        for t in tasks._made.values():
-            t.close()
+        task.close()
     assert s["mean_reward"] == pytest.approx(float(row["mean_reward"]), rel=1e-9, abs=1e-12)
