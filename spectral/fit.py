@@ -296,12 +296,18 @@ def fit_row(spec, fr: FitResult, band, meta: dict) -> dict[str, Any]:
 
 
 def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band=None,
-         agents: Sequence[str] | None = None) -> None:
+         agents: Sequence[str] | None = None, margin: float = 1.0) -> list[tuple[float, float]]:
     """Log-log figure, one panel per agent (rows) and norm (columns): policy PSD and the fitted spectra.
 
     ``results`` holds ``(spectrum, fits)`` per agent and norm; ``agents`` names the agent of each
-    (default: its env id).
+    (default: its env id). Each panel's vertical range is the policy's, widened by ``margin``
+    decades below its minimum and half a decade above the largest curve: a fit that falls far
+    below the policy (a high-order low-pass beyond its cutoff, which the linear norm hardly
+    penalises) leaves the panel at its lower edge instead of squashing the policy into a line.
+    Returns each panel's ``(bottom, top)`` limits, row by row.
     """
+    if not (np.isfinite(margin) and margin >= 0):
+        raise ValueError(f"margin must be a finite number of decades >= 0, got {margin!r}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -322,6 +328,7 @@ def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band
         inner = (spec.freqs > 0) & (spec.freqs < 0.5 / spec.dt * (1 - 1e-9))  # the bins the fit can use
         ax.loglog(spec.freqs[inner], spec.psd[inner], color="k", lw=2.0, label="policy")
         fin = spec.freqs[inner]
+        top = float(np.max(spec.psd[inner]))
         for name, fr in fits.items():
             c, ls = styles[name]
             p = fr.params
@@ -329,7 +336,10 @@ def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band
             lab = {"white": f"white {res}",
                    "colored": f"colored beta={p.get('beta', 0):.2f} {res}",
                    "lowpass": f"low-pass {p.get('cutoff_hz', 0):.2f} Hz, n={p.get('order')} {res}"}[name]
-            ax.loglog(fin, fr.psd(fin), color=c, ls=ls, lw=1.4, label=lab)
+            curve = fr.psd(fin)
+            top = max(top, float(np.max(curve)))
+            ax.loglog(fin, curve, color=c, ls=ls, lw=1.4, label=lab)
+        ax.set_ylim(float(np.min(spec.psd[inner])) / 10.0 ** margin, top * 10.0 ** 0.5)
         if band is not None:
             ax.axvspan(band[0], band[1], color="0.9", zorder=-1)
         name = agent if agent.startswith(spec.env_id) else f"{spec.env_id} {agent}"  # folders name their env
@@ -341,7 +351,9 @@ def plot(results: list[tuple[Any, dict[str, FitResult]]], path: str | Path, band
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
+    limits = [tuple(float(v) for v in ax.get_ylim()) for row in axes for ax in row]
     plt.close(fig)
+    return limits
 
 
 def verdicts(rows: list[dict]) -> list[dict[str, Any]]:

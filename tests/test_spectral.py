@@ -111,6 +111,29 @@ def test_norms_disagree_on_a_bump_over_a_floor():
         fit_white(f, p, DT, norm="l1")
 
 
+def test_figure_panels_keep_the_policy_spectrum_in_view(tmp_path):
+    """Regression: a high-order low-pass fit far below the policy past its cutoff (what the linear
+    norm picked for the 10M-step Humanoid PPO agent, 4 Hz order 10) set the panel's lower limit to
+    1e-48, squashing the policy spectrum into a line at the top."""
+    from spectral.fit import plot
+    from spectral.psd import PolicySpectrum
+
+    f = np.linspace(0, 0.5 / DT, 129)
+    p = lp.LowPass(1.0, cutoff_hz=2.0, order=4, dt=DT).psd(f, horizon=None) + 1e-2 * lp.White(1.0, dt=DT).psd(f)
+    fits = fit_all(f, p, DT, norm="linear", orders=[10])
+    inner = (f > 0) & (f < 0.5 / DT * (1 - 1e-9))
+    assert fits["lowpass"].psd(f[inner]).min() < 1e-20 * p[inner].min()  # the fit does fall away
+    spec = PolicySpectrum(env_id="Ant-v5", dt=DT, freqs=f, psd=p, psd_joint=p[:, None], seeds=[0],
+                          lengths=np.array([256]), skipped_seeds=[], returns=np.array([0.0]),
+                          nperseg=128, lengths_all=np.array([256]), returns_all=np.array([0.0]))
+    (bottom, top), = plot([(spec, fits)], tmp_path / "f.png")  # the default margin: one decade
+    assert (tmp_path / "f.png").is_file()
+    assert bottom == pytest.approx(p[inner].min() / 10, rel=1e-9)
+    assert top >= p[inner].max() and top <= 10 * max(p[inner].max(), *(r.psd(f[inner]).max() for r in fits.values()))
+    with pytest.raises(ValueError, match="margin must be"):
+        plot([(spec, fits)], tmp_path / "g.png", margin=-1.0)
+
+
 def test_fit_rejects_bad_input():
     f = np.linspace(0, 10, 129)
     p = np.ones_like(f)
