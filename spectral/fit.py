@@ -19,7 +19,8 @@ norm is dominated by the frequencies where the policy's power is, such as a bump
 Several agents of one env (other algorithms, seeds) are fitted side by side, so that a verdict
 does not rest on one training run: each policy is an *agent*, named by its folder, and every
 output is per agent; :func:`across_agents` counts, per env and norm, the agents each family fits
-best.
+best. The uncertainty of each verdict from the finite number of episodes is a bootstrap over
+them (:func:`bootstrap_verdict`: resample, average, refit; ``--bootstrap`` resamples).
 
 CLI::
 
@@ -130,6 +131,52 @@ def _profile(target: np.ndarray, unit_psd: np.ndarray, norm: str = "log") -> tup
     return float(np.sqrt(s2)), float(np.linalg.norm(s2 * unit_psd - target) / np.linalg.norm(target))
 
 
+class UnitSpectra:
+    """Memo of the unit-sigma model spectra at one fit's band frequencies.
+
+    A fit evaluates hundreds of model spectra, nearly all on fixed grids (``beta`` for colored
+    noise, the log-cutoff grid of every low-pass order); refitting resamples of one spectrum
+    (:func:`bootstrap_verdict`) reuses them instead of designing each Butterworth filter again.
+
+    Parameters
+    ----------
+    freqs : ndarray, shape (F,)
+        The band's frequencies [Hz] (``0 < f < Nyquist``).
+    dt : float
+        Sample period [s].
+    """
+
+    def __init__(self, freqs: np.ndarray, dt: float):
+        self.freqs = np.asarray(freqs, dtype=np.float64)
+        self.dt = float(dt)
+        self._memo: dict[tuple, np.ndarray] = {}
+
+    def check(self, freqs: np.ndarray, dt: float) -> "UnitSpectra":
+        """Raise ValueError unless this memo was made for ``freqs`` and ``dt``."""
+        if float(dt) != self.dt or not np.array_equal(np.asarray(freqs, dtype=np.float64), self.freqs):
+            raise ValueError(f"unit spectra memo was made for dt={self.dt} and {self.freqs.size} band frequencies, "
+                             f"not dt={dt} and these {np.size(freqs)}: one memo serves one band of one spectrum")
+        return self
+
+    def colored(self, beta: float) -> np.ndarray:
+        """``lp.Colored(1, beta, dt).psd(freqs)``, shape (F,)."""
+        import torch_lpmppi as lp
+
+        key = ("colored", float(beta))
+        if key not in self._memo:
+            self._memo[key] = lp.Colored(1.0, beta=float(beta), dt=self.dt).psd(self.freqs)
+        return self._memo[key]
+
+    def lowpass(self, cutoff_hz: float, order: int) -> np.ndarray:
+        """``lp.LowPass(1, cutoff_hz, order, dt).psd(freqs)``, shape (F,)."""
+        import torch_lpmppi as lp
+
+        key = ("lowpass", float(cutoff_hz), int(order))
+        if key not in self._memo:
+            self._memo[key] = lp.LowPass(1.0, cutoff_hz=float(cutoff_hz), order=int(order), dt=self.dt).psd(self.freqs)
+        return self._memo[key]
+
+
 def _refine(fun, grid: np.ndarray) -> tuple[float, float]:
     """Minimise ``fun`` over a 1-D grid, then refine between the best point's neighbours."""
     from scipy.optimize import minimize_scalar
@@ -175,10 +222,11 @@ def fit_white(freqs, psd, dt: float, band=None, norm: str = "log") -> FitResult:
 
 
 def fit_colored(freqs, psd, dt: float, band=None, beta_range: tuple[float, float] = (0.0, 6.0),
-                norm: str = "log") -> FitResult:
+                norm: str = "log", unit: UnitSpectra | None = None) -> FitResult:
     """Fit ``lp.Colored(sigma, beta, dt)``: level and exponent ``beta`` in ``beta_range``.
 
-    Arguments as :func:`fit_white`.
+    Arguments as :func:`fit_white`; ``unit`` is a :class:`UnitSpectra` of the band to reuse across
+    fits of resampled spectra (default: a new one).
     """
     import torch_lpmppi as lp
 
@@ -189,24 +237,25 @@ def fit_colored(freqs, psd, dt: float, band=None, beta_range: tuple[float, float
         raise ValueError(f"beta_range=({lo}, {hi}) must satisfy 0 <= lo < hi")
     m = band_mask(freqs, dt, band)
     f, tgt = freqs[m], psd[m]
+    unit = UnitSpectra(f, dt) if unit is None else unit.check(f, dt)
 
     def obj(beta):
-        return _profile(tgt, lp.Colored(1.0, beta=float(beta), dt=dt).psd(f), norm)[1]
+        return _profile(tgt, unit.colored(beta), norm)[1]
 
     beta, _ = _refine(obj, np.linspace(lo, hi, 61))
-    sigma, res = _profile(tgt, lp.Colored(1.0, beta=beta, dt=dt).psd(f), norm)
+    sigma, res = _profile(tgt, unit.colored(beta), norm)
     return FitResult("colored", {"sigma": sigma, "beta": beta}, res, _rms(res, m.sum(), norm), int(m.sum()),
                      lp.Colored(sigma, beta=beta, dt=dt), norm=norm)
 
 
 def fit_lowpass(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(1, 11),
                 cutoff_range: tuple[float, float] | None = None, grid_points: int = 48,
-                norm: str = "log") -> FitResult:
+                norm: str = "log", unit: UnitSpectra | None = None) -> FitResult:
     """Fit ``lp.LowPass(sigma, cutoff_hz, order, dt)``.
 
     For every integer ``order`` the cutoff is searched on a log grid over ``cutoff_range``
     (default: from a quarter of the lowest band frequency to 0.995 Nyquist) and refined; the order
-    with the smallest residual wins. Other arguments as :func:`fit_white`.
+    with the smallest residual wins. Other arguments as :func:`fit_white` and :func:`fit_colored`.
     """
     import torch_lpmppi as lp
 
@@ -217,6 +266,7 @@ def fit_lowpass(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(
         raise ValueError(f"orders={orders} must be integers >= 1")
     m = band_mask(freqs, dt, band)
     f, tgt = freqs[m], psd[m]
+    unit = UnitSpectra(f, dt) if unit is None else unit.check(f, dt)
     nyq = 0.5 / dt
     if cutoff_range is None:
         cutoff_range = (f[0] / 4, 0.995 * nyq)
@@ -227,25 +277,83 @@ def fit_lowpass(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(
     per_order: dict[int, tuple[float, float]] = {}
     for order in orders:
         def obj(logc, order=order):
-            return _profile(tgt, lp.LowPass(1.0, cutoff_hz=float(np.exp(logc)), order=order, dt=dt).psd(f),
-                            norm)[1]
+            return _profile(tgt, unit.lowpass(float(np.exp(logc)), order), norm)[1]
 
         logc, res = _refine(obj, grid)
         per_order[order] = (float(np.exp(logc)), float(res))
     order = min(per_order, key=lambda o: per_order[o][1])
     cutoff = per_order[order][0]
-    sigma, res = _profile(tgt, lp.LowPass(1.0, cutoff_hz=cutoff, order=order, dt=dt).psd(f), norm)
+    sigma, res = _profile(tgt, unit.lowpass(cutoff, order), norm)
     return FitResult("lowpass", {"sigma": sigma, "cutoff_hz": cutoff, "order": order}, res,
                      _rms(res, m.sum(), norm), int(m.sum()), lp.LowPass(sigma, cutoff_hz=cutoff, order=order, dt=dt),
                      per_order, norm=norm)
 
 
 def fit_all(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(1, 11),
-            norm: str = "log") -> dict[str, FitResult]:
+            norm: str = "log", unit: UnitSpectra | None = None) -> dict[str, FitResult]:
     """Fit the three families; returns ``{"white": ..., "colored": ..., "lowpass": ...}``."""
     return {"white": fit_white(freqs, psd, dt, band, norm=norm),
-            "colored": fit_colored(freqs, psd, dt, band, norm=norm),
-            "lowpass": fit_lowpass(freqs, psd, dt, band, orders=orders, norm=norm)}
+            "colored": fit_colored(freqs, psd, dt, band, norm=norm, unit=unit),
+            "lowpass": fit_lowpass(freqs, psd, dt, band, orders=orders, norm=norm, unit=unit)}
+
+
+def bootstrap_verdict(spec, norm: str = "log", n_boot: int = 100, seed: int = 0, band=None,
+                      orders: Iterable[int] = range(1, 11), progress: bool = False) -> dict[str, Any]:
+    """Uncertainty of a spectrum's verdict: refit resamples of its episodes.
+
+    Each of ``n_boot`` replicates draws ``E`` of the spectrum's ``E`` episodes with replacement,
+    averages their PSDs (``spec.psd_episodes``) and fits the three families as :func:`fit_all`
+    does; the residual ratios' 2.5 and 97.5 percentiles are the 95 % interval, and ``best_share``
+    is the share of replicates each family fits best.
+
+    Parameters
+    ----------
+    spec : PolicySpectrum
+        With ``psd_episodes`` of shape ``(E, F)``, ``E >= 2``.
+    norm : {"log", "linear"}
+    n_boot : int
+        Replicates, >= 1.
+    seed : int
+        Seed of the resampling (``numpy.random.default_rng``).
+    band, orders
+        As :func:`fit_all`.
+
+    Returns
+    -------
+    dict
+        ``n_boot, seed, episodes, lowpass_vs_colored_ci, lowpass_vs_white_ci`` (``[lo, hi]``) and
+        ``best_share`` (``{family: share}`` over :data:`FAMILIES`).
+    """
+    norm = _check_norm(norm)
+    per = np.asarray(getattr(spec, "psd_episodes", np.zeros((0, 0))), dtype=np.float64)
+    if per.ndim != 2 or per.shape[1] != np.size(spec.freqs) or per.shape[0] < 2:
+        raise ValueError(f"spec.psd_episodes has shape {per.shape}; a bootstrap over episodes needs (E, F) with "
+                         f"E >= 2 episodes and F = {np.size(spec.freqs)} frequencies")
+    if int(n_boot) != n_boot or n_boot < 1:
+        raise ValueError(f"n_boot={n_boot!r} must be an integer >= 1")
+    orders = list(orders)
+    freqs = np.asarray(spec.freqs, dtype=np.float64)
+    m = band_mask(freqs, spec.dt, band)
+    unit = UnitSpectra(freqs[m], spec.dt)
+    rng = np.random.default_rng(seed)
+    n_ep = per.shape[0]
+    ratios = np.empty((int(n_boot), 2))
+    best = {f: 0 for f in FAMILIES}
+    reps = range(int(n_boot))
+    if progress:
+        from torch_lpmppi._progress import progress as tqdm
+
+        reps = tqdm(reps, desc=f"bootstrap {spec.env_id} {norm}", unit="fit", mininterval=2.0)
+    for b in reps:
+        fits = fit_all(freqs, per[rng.integers(0, n_ep, n_ep)].mean(axis=0), spec.dt, band, orders, norm, unit)
+        res = {f: fits[f].residual_l2 for f in FAMILIES}
+        ratios[b] = res["lowpass"] / res["colored"], res["lowpass"] / res["white"]
+        best[min(res, key=res.get)] += 1
+    lo, hi = np.percentile(ratios, [2.5, 97.5], axis=0)
+    return {"n_boot": int(n_boot), "seed": int(seed), "episodes": n_ep,
+            "lowpass_vs_colored_ci": [float(lo[0]), float(hi[0])],
+            "lowpass_vs_white_ci": [float(lo[1]), float(hi[1])],
+            "best_share": {f: best[f] / int(n_boot) for f in FAMILIES}}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -395,8 +503,12 @@ def across_agents(verdict_rows: list[dict]) -> list[dict[str, Any]]:
     return out
 
 
-def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
-    """Markdown snippet: figure link, the residual table, the verdict per norm and the policies used."""
+def readme_section(rows: list[dict], figure: str, meta: dict, bootstrap: list[dict] | None = None) -> str:
+    """Markdown snippet: figure link, the residual table, the verdict per norm and the policies used.
+
+    ``bootstrap`` holds one :func:`bootstrap_verdict` result per (agent, norm) with its ``agent``
+    and ``norm``; when given, the verdict table shows its intervals and shares.
+    """
     algos = "/".join(sorted({str(r["algo"]).upper() for r in rows}))
     lines = ["### Policy action spectra", "",
              f"Deterministic roll-outs of {algos} agents ({meta['seeds']} seeds per agent, Welch PSD with "
@@ -420,12 +532,33 @@ def readme_section(rows: list[dict], figure: str, meta: dict) -> str:
                      f"{fmt(r['cutoff_hz'], '.2f')} | {fmt(r['order'], 'd')} | {r['residual_rms']:.3f} | "
                      f"{r['residual_l2']:.3f} |")
     vs = verdicts(rows)
-    lines += ["", "Best family per agent and norm (residual ratios below 1: low-pass fits better):", "",
-              "| env | agent | norm | best fit | low-pass / white | low-pass / colored | low-pass cutoff at Nyquist |",
-              "|---|---|---|---|---:|---:|---|"]
+    boot = {(b["agent"], b["norm"]): b for b in bootstrap or []}
+    head = "| env | agent | norm | best fit | low-pass / white | low-pass / colored | low-pass cutoff at Nyquist |"
+    rule = "|---|---|---|---|---:|---:|---|"
+    if boot:
+        b0 = next(iter(boot.values()))
+        lines += ["", "Best family per agent and norm (residual ratios below 1: low-pass fits better; in brackets "
+                  f"the 95 % interval over {b0['n_boot']} bootstrap resamples of the agent's episodes, each refitted, "
+                  "and the share of resamples each family fits best):", ""]
+        head += " best fit in resamples (white / colored / low-pass) |"
+        rule += "---|"
+    else:
+        lines += ["", "Best family per agent and norm (residual ratios below 1: low-pass fits better):", ""]
+    lines += [head, rule]
+
+    def ci(value, b, key):
+        return f"{value:.3f}" if b is None else f"{value:.3f} [{b[key][0]:.3f}, {b[key][1]:.3f}]"
+
     for v in vs:
-        lines.append(f"| {v['env']} | {v['agent']} | {v['norm']} | {v['best']} | {v['lowpass_vs_white']:.3f} | "
-                     f"{v['lowpass_vs_colored']:.3f} | {'yes (= white)' if v['lowpass_is_white'] else 'no'} |")
+        b = boot.get((v["agent"], v["norm"]))
+        line = (f"| {v['env']} | {v['agent']} | {v['norm']} | {v['best']} | "
+                f"{ci(v['lowpass_vs_white'], b, 'lowpass_vs_white_ci')} | "
+                f"{ci(v['lowpass_vs_colored'], b, 'lowpass_vs_colored_ci')} | "
+                f"{'yes (= white)' if v['lowpass_is_white'] else 'no'} |")
+        if boot:
+            line += (" " + " / ".join(f"{100 * b['best_share'][f]:.0f} %" for f in FAMILIES) + " |"
+                     if b is not None else "  |")
+        lines.append(line)
     summary = across_agents(vs)
     if any(a["agents"] > 1 for a in summary):
         lines += ["", "Across agents (how many agents of the env each family fits best):", "",
@@ -456,7 +589,8 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
         nperseg: int | str | Sequence[int | str] = "auto", band: Sequence[float] | None = None, orders: Sequence[int] = range(1, 11),
         out: str | Path = "spectral/results", figure: str | Path | None = "docs/figures/spectral.png",
         readme: str | Path | None = None, progress: bool = True, cli: str = "",
-        norms: Sequence[str] = NORMS, algo: str | None = None) -> list[dict[str, Any]]:
+        norms: Sequence[str] = NORMS, algo: str | None = None, bootstrap: int = 100,
+        bootstrap_seed: int = 0) -> list[dict[str, Any]]:
     """Roll out, fit under every norm in ``norms`` and write all outputs; returns the fit rows.
 
     Each entry of ``policies`` is one agent, fitted in ``envs``' entry of the same index: an env id,
@@ -468,6 +602,10 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
 
     ``nperseg`` is one Welch segment length for all agents or one per agent; "auto" picks the largest
     power of two <= 256 that 75% of the episodes reach (episodes shorter than ``nperseg`` are skipped).
+
+    ``bootstrap`` resamples of each agent's episodes are refitted per norm
+    (:func:`bootstrap_verdict`, seeded by ``bootstrap_seed``) for the verdicts' uncertainty; 0
+    skips it (also for an agent with a single usable episode).
     """
     import torch
 
@@ -487,6 +625,8 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
         raise ValueError("an entry with neither env nor policy: pass the env id or the policy")
     if seeds < 1:
         raise ValueError(f"seeds={seeds} must be >= 1")
+    if int(bootstrap) != bootstrap or bootstrap < 0:
+        raise ValueError(f"bootstrap={bootstrap!r} must be an integer >= 0 (0: no bootstrap)")
     norms = [_check_norm(n) for n in dict.fromkeys(norms)]
     if not norms:
         raise ValueError("norms is empty; allowed: " + ", ".join(NORMS))
@@ -499,6 +639,7 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results, rows, spec_rows, agents = [], [], [], []  # agents: the agent of each entry of results
+    boots = []  # one bootstrap_verdict per (agent, norm)
     pols, labels = [], []
     for env, path in zip(envs, policies):  # load all first: a bad policy fails before any roll-out
         pol = load_policy(packaged_policy_path(env) if path is None else path, algo=algo, env_id=env)
@@ -527,6 +668,11 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
             spec_rows += spectra_rows(spec, fits, with_policy=j == 0, agent=agent)
             results.append((spec, fits))
             agents.append(agent)
+            if bootstrap and len(spec.seeds) >= 2:
+                t0 = time.time()
+                b = bootstrap_verdict(spec, norm, n_boot=bootstrap, seed=bootstrap_seed, band=band, orders=orders,
+                                      progress=progress)
+                boots.append({"env": env, "agent": agent, "norm": norm, **b, "bootstrap_s": round(time.time() - t0, 1)})
             if progress:
                 print(f"[fit] {env} {agent} ({norm} norm): "
                       + ", ".join(f"{k} res={v.residual_rms:.3f}" for k, v in fits.items())
@@ -541,7 +687,9 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
     vs = verdicts(rows)
     with open(out / "fits.json", "w") as f:
         json.dump({"fits": rows, "verdicts": vs, "across_agents": across_agents(vs), "lowpass_per_order": per_order,
+                   "bootstrap": boots,
                    "settings": {"seeds": seeds, "max_steps": max_steps, "nperseg": npers,
+                                "bootstrap": bootstrap, "bootstrap_seed": bootstrap_seed,
                                 "nperseg_used": list(nperseg_used.values()),
                                 "band": band, "orders": list(orders), "norms": norms,
                                 "figure": None if figure is None else str(figure), "cli": cli}}, f, indent=2)
@@ -559,7 +707,7 @@ def section_from_fits(fits_json: str | Path) -> str:
     st = data["settings"]
     return readme_section(data["fits"], st.get("figure") or "",
                           {"seeds": st["seeds"], "nperseg": "/".join(str(n) for n in st["nperseg_used"]),
-                           "cli": st.get("cli", "")})
+                           "cli": st.get("cli", "")}, data.get("bootstrap"))
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
@@ -598,6 +746,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="spectral/results", help="folder for fits.csv, fits.json, spectra.csv")
     p.add_argument("--figure", default="docs/figures/spectral.png", help="log-log figure of the fits")
     p.add_argument("--readme", default=None, help="write the Markdown snippet here")
+    p.add_argument("--bootstrap", type=int, default=100,
+                   help="resamples of each agent's episodes refitted for the verdicts' 95%% intervals (0: none)")
+    p.add_argument("--bootstrap-seed", type=int, default=0, help="seed of the bootstrap resampling")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     a = p.parse_args(argv)
     try:
@@ -606,6 +757,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--nperseg {a.nperseg}: each value must be an integer or 'auto'")
     if a.max_order < 1:
         p.error(f"--max-order={a.max_order} must be >= 1")
+    if a.bootstrap < 0:
+        p.error(f"--bootstrap={a.bootstrap} must be >= 0 (0: no bootstrap)")
     if a.env is None and a.policy is None:
         p.error("pass --env, --policy or both")
     if a.env is not None and a.policy is not None and len(a.env) != len(a.policy):
@@ -623,7 +776,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rows = run(a.env, a.policy, seeds=a.seeds, max_steps=a.max_steps, nperseg=a.nperseg, band=a.band,
                    orders=range(1, a.max_order + 1), out=a.out, figure=a.figure, readme=a.readme,
-                   progress=not a.no_progress, cli=cli, norms=a.norm, algo=a.algo)
+                   progress=not a.no_progress, cli=cli, norms=a.norm, algo=a.algo, bootstrap=a.bootstrap,
+                   bootstrap_seed=a.bootstrap_seed)
     except (FileNotFoundError, ValueError) as e:  # user input: missing policy, unknown env, bad options
         print(f"error: {e}", file=sys.stderr)
         return 2

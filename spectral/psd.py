@@ -49,6 +49,8 @@ class PolicySpectrum:
         skipped_seeds: seeds whose episode was shorter than ``nperseg`` (not used).
         returns: ``(len(seeds),)`` episode returns.
         lengths_all, returns_all: length and return of every episode rolled out (skipped ones too).
+        psd_episodes: ``(len(seeds), F)`` each used episode's PSD, mean over joints; ``psd`` is
+            its mean over episodes (what a bootstrap over episodes resamples).
     """
 
     env_id: str
@@ -63,6 +65,7 @@ class PolicySpectrum:
     skipped_seeds: list[int] = field(default_factory=list)
     lengths_all: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     returns_all: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    psd_episodes: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | None = None,
@@ -183,4 +186,5 @@ def policy_spectrum(policy, env_id: str | None = None, seeds: int | Sequence[int
     pj = np.mean(per, axis=0)
     return PolicySpectrum(env_id=env_id, dt=dt, freqs=freqs, psd=pj.mean(axis=1), psd_joint=pj, seeds=used,
                           lengths=np.asarray(lengths), returns=np.asarray(used_rets), nperseg=nperseg,
-                          skipped_seeds=skipped, lengths_all=np.array([len(a) for a in acts]), returns_all=rets)
+                          skipped_seeds=skipped, lengths_all=np.array([len(a) for a in acts]), returns_all=rets,
+                          psd_episodes=np.asarray(per).mean(axis=2))

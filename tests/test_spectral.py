@@ -134,6 +134,63 @@ def test_figure_panels_keep_the_policy_spectrum_in_view(tmp_path):
         plot([(spec, fits)], tmp_path / "g.png", margin=-1.0)
 
 
+def _episode_spectrum(n_ep=12, cutoff=3.0, order=2, seed=0):
+    """A PolicySpectrum of ``n_ep`` episodes of scipy-filtered Butterworth noise (3 joints)."""
+    from spectral.psd import PolicySpectrum
+
+    rng = np.random.default_rng(seed)
+    sos = scipy.signal.butter(order, cutoff, fs=1 / DT, output="sos")
+    per = []
+    for _ in range(n_ep):
+        x = 0.3 * scipy.signal.sosfilt(sos, rng.standard_normal((1300, 3)), axis=0)[300:]
+        f, p = welch_psd(x, DT, 128)
+        per.append(p.mean(axis=1))
+    per = np.asarray(per)
+    return PolicySpectrum(env_id="Ant-v5", dt=DT, freqs=f, psd=per.mean(axis=0), psd_joint=per.mean(axis=0)[:, None],
+                          seeds=list(range(n_ep)), lengths=np.full(n_ep, 1000), returns=np.zeros(n_ep), nperseg=128,
+                          psd_episodes=per)
+
+
+@pytest.mark.parametrize("norm", ["log", "linear"])
+def test_bootstrap_verdict_is_the_refit_of_each_resample(norm):
+    """Against a plain loop: draw the episodes with numpy's generator, average, fit_all afresh (no
+    shared memo of unit spectra); the intervals are the percentiles of those ratios, and low-pass
+    noise fits Butterworth-filtered noise best in every resample."""
+    from spectral.fit import bootstrap_verdict
+
+    spec = _episode_spectrum()
+    b = bootstrap_verdict(spec, norm, n_boot=6, seed=5, orders=range(1, 5))
+    rng = np.random.default_rng(5)
+    ratios, best = [], []
+    for _ in range(6):
+        idx = rng.integers(0, 12, 12)
+        fits = fit_all(spec.freqs, spec.psd_episodes[idx].mean(axis=0), DT, orders=range(1, 5), norm=norm)
+        res = {k: v.residual_l2 for k, v in fits.items()}
+        ratios.append((res["lowpass"] / res["colored"], res["lowpass"] / res["white"]))
+        best.append(min(res, key=res.get))
+    lo, hi = np.percentile(np.asarray(ratios), [2.5, 97.5], axis=0)
+    assert b["lowpass_vs_colored_ci"] == pytest.approx([lo[0], hi[0]], rel=1e-12)
+    assert b["lowpass_vs_white_ci"] == pytest.approx([lo[1], hi[1]], rel=1e-12)
+    assert b["best_share"] == {f: best.count(f) / 6 for f in ("white", "colored", "lowpass")}
+    assert b["best_share"]["lowpass"] == 1.0 and b["lowpass_vs_colored_ci"][1] < 0.5
+    assert (b["n_boot"], b["seed"], b["episodes"]) == (6, 5, 12)
+
+
+def test_bootstrap_verdict_rejects_bad_input():
+    from spectral.fit import UnitSpectra, bootstrap_verdict, fit_lowpass
+
+    spec = _episode_spectrum(n_ep=2)
+    with pytest.raises(ValueError, match="n_boot=0 must be an integer >= 1"):
+        bootstrap_verdict(spec, n_boot=0)
+    spec.psd_episodes = spec.psd_episodes[:1]
+    with pytest.raises(ValueError, match="E >= 2 episodes"):
+        bootstrap_verdict(spec)
+    with pytest.raises(ValueError, match="norm='l1'"):
+        bootstrap_verdict(spec, norm="l1")
+    with pytest.raises(ValueError, match="one memo serves one band"):  # a memo of other frequencies
+        fit_lowpass(spec.freqs, spec.psd, DT, unit=UnitSpectra(spec.freqs[1:-1] * 2, DT))
+
+
 def test_fit_rejects_bad_input():
     f = np.linspace(0, 10, 129)
     p = np.ones_like(f)
@@ -350,7 +407,7 @@ def test_cli_end_to_end(tiny_sac, tmp_path):
     readme = tmp_path / "section.md"
     rc = fit_main(["--env", "Pendulum-v1", "--policy", str(root / "plain"), "--seeds", "3", "--max-steps", "128",
                    "--nperseg", "64", "--max-order", "4", "--out", str(out), "--figure", str(fig),
-                   "--readme", str(readme), "--no-progress"])
+                   "--readme", str(readme), "--bootstrap", "4", "--bootstrap-seed", "7", "--no-progress"])
     assert rc == 0
     with open(out / "fits.csv") as f:
         rows = list(csv.DictReader(f))
@@ -375,6 +432,19 @@ def test_cli_end_to_end(tiny_sac, tmp_path):
     text = readme.read_text()
     assert str(fig) in text and "| Pendulum-v1 | plain | log | lowpass |" in text
     assert "| Pendulum-v1 | plain | linear |" in text and "Across agents" not in text  # one agent: no summary
+    boot = data["bootstrap"]
+    assert [(b["agent"], b["norm"], b["n_boot"], b["seed"], b["episodes"]) for b in boot] == [
+        ("plain", n, 4, 7, 3) for n in ("log", "linear")]
+    for b in boot:
+        assert b["lowpass_vs_colored_ci"][0] <= b["lowpass_vs_colored_ci"][1]
+        assert sum(b["best_share"].values()) == pytest.approx(1.0)
+        v = next(v for v in data["verdicts"] if v["norm"] == b["norm"])
+        lo, hi = b["lowpass_vs_colored_ci"]
+        assert f"| {v['lowpass_vs_colored']:.3f} [{lo:.3f}, {hi:.3f}] |" in text
+    assert "4 bootstrap resamples" in text
+    with pytest.raises(SystemExit) as e:
+        fit_main(["--env", "Pendulum-v1", "--policy", str(root / "plain"), "--bootstrap", "-1"])
+    assert e.value.code == 2
 
 
 def test_several_agents_of_one_env_fit_side_by_side(tiny_sac, tmp_path, capsys):
@@ -386,7 +456,8 @@ def test_several_agents_of_one_env_fit_side_by_side(tiny_sac, tmp_path, capsys):
 
     root, _, _ = tiny_sac
     zoo_run = root / "zoo" / "sac" / "Pendulum-v1_1"
-    common = ["--seeds", "3", "--max-steps", "128", "--nperseg", "64", "--max-order", "3", "--no-progress"]
+    common = ["--seeds", "3", "--max-steps", "128", "--nperseg", "64", "--max-order", "3", "--bootstrap", "2",
+              "--no-progress"]
 
     def fit(name, *args):
         return fit_main([*args, *common, "--out", str(tmp_path / name), "--figure", str(tmp_path / f"{name}.png"),
@@ -439,7 +510,7 @@ def test_cli_log_root_with_algo(tiny_sac, tmp_path, capsys):
     root, _, _ = tiny_sac
     (root / "zoo" / "td3").mkdir(exist_ok=True)  # a second algorithm: --algo is needed
     common = ["--env", "Pendulum-v1", "--seeds", "2", "--max-steps", "64", "--nperseg", "32", "--max-order", "2",
-              "--out", str(tmp_path), "--figure", str(tmp_path / "f.png"), "--no-progress"]
+              "--out", str(tmp_path), "--figure", str(tmp_path / "f.png"), "--bootstrap", "0", "--no-progress"]
     assert fit_main([*common, "--policy", str(root / "zoo")]) == 2
     assert "pass algo= (--algo)" in capsys.readouterr().err
     assert fit_main([*common, "--policy", str(root / "zoo"), "--algo", "sac"]) == 0
@@ -474,7 +545,7 @@ def test_cli_on_packaged_policy(tmp_path):
     """Default policy lookup (no --policy): the committed Ant-v5 agent, 2 short episodes."""
     out = tmp_path / "res"
     assert fit_main(["--env", "Ant-v5", "--seeds", "2", "--max-steps", "64", "--nperseg", "32", "--max-order", "3",
-                     "--out", str(out), "--figure", str(tmp_path / "f.png"), "--no-progress"]) == 0
+                     "--out", str(out), "--figure", str(tmp_path / "f.png"), "--bootstrap", "0", "--no-progress"]) == 0
     rows = json.loads((out / "fits.json").read_text())["fits"]
     assert rows[0]["policy"].endswith("Ant-v5.zip") and rows[0]["train_steps"] > 10000
     assert rows[0]["episodes"] + rows[0]["skipped_episodes"] == 2 and rows[0]["nperseg"] == 32
