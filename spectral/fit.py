@@ -325,7 +325,7 @@ def bootstrap_verdict(spec, norm: str = "log", n_boot: int = 100, seed: int = 0,
         ``best_share`` (``{family: share}`` over :data:`FAMILIES`).
     """
     norm = _check_norm(norm)
-    per = np.asarray(getattr(spec, "psd_episodes", np.zeros((0, 0))), dtype=np.float64)
+    per = np.asarray(spec.psd_episodes, dtype=np.float64)
     if per.ndim != 2 or per.shape[1] != np.size(spec.freqs) or per.shape[0] < 2:
         raise ValueError(f"spec.psd_episodes has shape {per.shape}; a bootstrap over episodes needs (E, F) with "
                          f"E >= 2 episodes and F = {np.size(spec.freqs)} frequencies")

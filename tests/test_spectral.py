@@ -138,12 +138,9 @@ def _episode_spectrum(n_ep=12, cutoff=3.0, order=2, seed=0):
     """A PolicySpectrum of ``n_ep`` episodes of scipy-filtered Butterworth noise (3 joints)."""
     from spectral.psd import PolicySpectrum
 
-    rng = np.random.default_rng(seed)
-    sos = scipy.signal.butter(order, cutoff, fs=1 / DT, output="sos")
     per = []
-    for _ in range(n_ep):
-        x = 0.3 * scipy.signal.sosfilt(sos, rng.standard_normal((1300, 3)), axis=0)[300:]
-        f, p = welch_psd(x, DT, 128)
+    for e in range(n_ep):
+        f, p = welch_psd(_butter_noise(cutoff, order, n=3000, nu=3, seed=seed + e), DT, 128)
         per.append(p.mean(axis=1))
     per = np.asarray(per)
     return PolicySpectrum(env_id="Ant-v5", dt=DT, freqs=f, psd=per.mean(axis=0), psd_joint=per.mean(axis=0)[:, None],
