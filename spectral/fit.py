@@ -25,11 +25,13 @@ them (:func:`bootstrap_verdict`: resample, average, refit; ``--bootstrap`` resam
 CLI::
 
     python -m spectral.fit --env Ant-v5 Humanoid-v5 --seeds 100 --out spectral/results \
-        --figure docs/figures/spectral.png --readme spectral/README_section.md
-    python -m spectral.fit --policy spectral/policies/Ant-v5 spectral/policies/Ant-v5-ppo ...  # env from each policy
+        --figure docs/figures/spectral.png --readme section.md
+    python -m spectral.fit --policy spectral/policies/Ant-v5 spectral/policies/Ant-v5-ppo ... \
+        --readme README.md  # env from each policy; the snippet between the README's markers
 
 writes ``spectra.csv`` (tidy: env, agent, series, norm, joint, freq_hz, psd), ``fits.csv`` /
-``fits.json`` (parameters and residuals per agent and family), the figure and the README snippet.
+``fits.json`` (parameters and residuals per agent and family), the figure and the README snippet
+(:func:`write_readme`).
 """
 
 from __future__ import annotations
@@ -503,6 +505,14 @@ def across_agents(verdict_rows: list[dict]) -> list[dict[str, Any]]:
     return out
 
 
+README_HEADING = "### Policy action spectra"
+"""The first line of :func:`readme_section`'s snippet."""
+
+README_MARKERS = ("<!-- spectral fit: spectral/results/fits.json as rendered by python -m spectral.fit --readme -->",
+                  "<!-- /spectral fit -->")
+"""The lines between which ``--readme README.md`` puts the snippet (without its heading)."""
+
+
 def readme_section(rows: list[dict], figure: str, meta: dict, bootstrap: list[dict] | None = None) -> str:
     """Markdown snippet: figure link, the residual table, the verdict per norm and the policies used.
 
@@ -510,7 +520,7 @@ def readme_section(rows: list[dict], figure: str, meta: dict, bootstrap: list[di
     and ``norm``; when given, the verdict table shows its intervals and shares.
     """
     algos = "/".join(sorted({str(r["algo"]).upper() for r in rows}))
-    lines = ["### Policy action spectra", "",
+    lines = [README_HEADING, "",
              f"Deterministic roll-outs of {algos} agents ({meta['seeds']} seeds per agent, Welch PSD with "
              f"nperseg={meta['nperseg']}, fs = 1/env.dt, averaged over joints and seeds). Each noise family's "
              "analytic spectrum (`lp.White/lp.Colored/lp.LowPass(...).psd(f)`) is fitted under two norms: "
@@ -636,6 +646,8 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
         npers = npers * len(envs)
     if len(npers) != len(envs):
         raise ValueError(f"nperseg has {len(npers)} entries but there are {len(envs)} agents")
+    if readme is not None:
+        _check_readme(Path(readme))  # before the roll-outs, not after them
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results, rows, spec_rows, agents = [], [], [], []  # agents: the agent of each entry of results
@@ -696,8 +708,53 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
     if figure is not None:
         plot(results, figure, band=band, agents=agents)
     if readme is not None:
-        Path(readme).write_text(section_from_fits(out / "fits.json"))
+        write_readme(readme, out / "fits.json")
     return rows
+
+
+def write_readme(readme: str | Path, fits_json: str | Path) -> bool:
+    """Write the snippet of ``fits_json`` (:func:`section_from_fits`) into ``readme``; True if it changed.
+
+    A file with :data:`README_MARKERS` (the repository's README) gets the snippet without its
+    heading between them, the rest of the file untouched; any other path is written with the whole
+    snippet, unless it is an existing file that is neither marked nor an earlier snippet (it
+    starts with :data:`README_HEADING`), which is never overwritten.
+
+    Raises
+    ------
+    ValueError
+        If ``readme`` is such an existing file, or has only one of the markers.
+    """
+    from .records import replace_between
+
+    p = Path(readme)
+    marked = _check_readme(p)
+    snippet = section_from_fits(fits_json)
+    if marked:
+        return replace_between(p, README_MARKERS, snippet.split("\n", 2)[2])
+    old = p.read_text() if p.is_file() else None
+    p.write_text(snippet)
+    return snippet != old
+
+
+def _check_readme(p: Path) -> bool:
+    """Whether ``p`` has both :data:`README_MARKERS`; ValueError where :func:`write_readme` would refuse."""
+    if not p.is_file():
+        return False
+    text = p.read_text()
+    start, end = (text.find(m) for m in README_MARKERS)
+    if start >= 0 and text.find(README_MARKERS[1], start) >= 0:
+        return True
+    if start >= 0 or end >= 0:
+        raise ValueError(f"readme={str(p)!r} needs both markers, {README_MARKERS[0]!r} before "
+                         f"{README_MARKERS[1]!r}; found " + ("only the end" if start < 0 else
+                                                             "the end only before the start" if end >= 0 else
+                                                             "only the start"))
+    if not text.startswith(README_HEADING):
+        raise ValueError(f"readme={str(p)!r} exists, has no markers {README_MARKERS[0]!r} ... "
+                         f"{README_MARKERS[1]!r} and is not a snippet of an earlier fit (it does not start with "
+                         f"{README_HEADING!r}); add the markers where the snippet goes, or pass a new file")
+    return False
 
 
 def section_from_fits(fits_json: str | Path) -> str:
@@ -745,7 +802,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="norm(s) minimised by the fit: log10 spectra and/or linear spectra")
     p.add_argument("--out", default="spectral/results", help="folder for fits.csv, fits.json, spectra.csv")
     p.add_argument("--figure", default="docs/figures/spectral.png", help="log-log figure of the fits")
-    p.add_argument("--readme", default=None, help="write the Markdown snippet here")
+    p.add_argument("--readme", default=None,
+                   help="write the Markdown snippet here: between the spectral-fit markers of a file that has "
+                        "them (README.md), else as a file of its own")
     p.add_argument("--bootstrap", type=int, default=100,
                    help="resamples of each agent's episodes refitted for the verdicts' 95%% intervals (0: none)")
     p.add_argument("--bootstrap-seed", type=int, default=0, help="seed of the bootstrap resampling")
@@ -778,7 +837,7 @@ def main(argv: list[str] | None = None) -> int:
                    orders=range(1, a.max_order + 1), out=a.out, figure=a.figure, readme=a.readme,
                    progress=not a.no_progress, cli=cli, norms=a.norm, algo=a.algo, bootstrap=a.bootstrap,
                    bootstrap_seed=a.bootstrap_seed)
-    except (FileNotFoundError, ValueError) as e:  # user input: missing policy, unknown env, bad options
+    except (FileNotFoundError, ValueError) as e:  # user input: missing policy, unknown env, bad options, readme
         print(f"error: {e}", file=sys.stderr)
         return 2
     for r in rows:

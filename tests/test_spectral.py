@@ -627,18 +627,22 @@ def test_readme_policies_table_is_the_committed_records():
 
 
 def test_readme_spectra_section_is_the_committed_fit():
-    """``spectral/README_section.md`` is what the committed ``spectral/results/fits.json`` renders to,
-    and the README's "Policy action spectra" section carries it word for word (rerun the fit command
-    the section names, then paste the snippet, after changing the fit or its tables)."""
+    """The README's "Policy action spectra" section carries, between its markers, exactly what the
+    committed ``spectral/results/fits.json`` renders to (as does ``spectral/README_section.md`` while
+    it exists): rerun the fit command the section names after changing the fit or its tables."""
     import os
 
-    from spectral.fit import section_from_fits
+    from spectral.fit import README_MARKERS, section_from_fits
 
     root = Path(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    snippet = (root / "spectral" / "README_section.md").read_text()
-    assert snippet == section_from_fits(root / "spectral" / "results" / "fits.json")
-    body = snippet.split("\n", 2)[2]  # without its heading
-    assert body.strip() in (root / "README.md").read_text()
+    snippet = section_from_fits(root / "spectral" / "results" / "fits.json")
+    if (root / "spectral" / "README_section.md").is_file():
+        assert (root / "spectral" / "README_section.md").read_text() == snippet
+    start, end = README_MARKERS
+    text = (root / "README.md").read_text()
+    assert start in text and end in text, "README lacks the spectral-fit markers"
+    assert text.split(start, 1)[1].split(end, 1)[0] == "\n" + snippet.split("\n", 2)[2], \
+        "README spectral section is stale: rerun the spectral.fit command it names"
     data = json.loads((root / "spectral" / "results" / "fits.json").read_text())
     assert (root / data["settings"]["figure"]).is_file()
 
@@ -722,3 +726,41 @@ def test_readme_evaluation_history_is_the_committed_records():
     block = text.split(start, 1)[1].split(end, 1)[0]
     assert block == "\n" + history_table(PACKAGE_POLICIES), \
         "README evaluation history is stale: python -m spectral.policies curves spectral/policies --readme README.md"
+
+
+def test_write_readme_splices_between_markers_and_never_overwrites_a_foreign_file(tmp_path):
+    """``--readme`` puts the snippet between the markers of a marked file (the rest untouched), writes
+    a new file or an earlier snippet whole, and refuses an unmarked file of other text, or a file
+    with one marker, before any roll-out."""
+    import os
+
+    from spectral.fit import README_MARKERS, run, section_from_fits, write_readme
+
+    fits = Path(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))) / "spectral" / "results" / "fits.json"
+    snippet = section_from_fits(fits)
+    start, end = README_MARKERS
+    marked = tmp_path / "README.md"
+    marked.write_text(f"# title\n\n### Policy action spectra (`spectral`)\n\n{start}\nold table\n{end}\n\nprose\n")
+    assert write_readme(marked, fits) is True
+    assert marked.read_text() == (f"# title\n\n### Policy action spectra (`spectral`)\n\n{start}\n"
+                                  + snippet.split("\n", 2)[2] + f"{end}\n\nprose\n")
+    assert write_readme(marked, fits) is False  # unchanged the second time
+
+    new = tmp_path / "section.md"
+    assert write_readme(new, fits) is True and new.read_text() == snippet
+    new.write_text(snippet.replace("| log |", "| LOG |"))  # an earlier snippet is overwritten
+    assert write_readme(new, fits) is True and new.read_text() == snippet
+
+    foreign = tmp_path / "notes.md"
+    foreign.write_text("my notes\n")
+    with pytest.raises(ValueError, match="has no markers"):
+        write_readme(foreign, fits)
+    for text, what in [(f"a\n{start}\nb\n", "only the start"), (f"a\n{end}\nb\n", "only the end"),
+                       (f"{end}\nb\n{start}\n", "the end only before the start")]:
+        foreign.write_text(text)
+        with pytest.raises(ValueError, match=what):
+            write_readme(foreign, fits)
+        assert foreign.read_text() == text
+    # checked before the policies are loaded and rolled out (this policy does not exist)
+    with pytest.raises(ValueError, match="readme="):
+        run(["Pendulum-v1"], [str(tmp_path / "no-such-policy")], readme=foreign, figure=None, out=tmp_path / "o")
