@@ -363,14 +363,18 @@ def with_evaluation(evaluations: list[dict[str, Any]], result: dict[str, Any], s
     -------
     list of dict
         A new list sorted by steps; an earlier entry of the same steps, episodes and seed is
-        replaced (the evaluation is deterministic).
+        replaced (the evaluation is deterministic on one platform). Each entry names the
+        ``platform`` that ran it (:func:`experiments.platform.platform_key`): on another CPU's
+        kernels the episodes differ in their last bits, which MuJoCo's chaotic dynamics amplify.
     """
     import time
+
+    from experiments.platform import platform_key
 
     entry = {"steps": int(steps), "episodes": int(result["eval_episodes"]), "seed": int(seed),
              "return_mean": float(result["eval_return_mean"]), "return_std": float(result["eval_return_std"]),
              "length_mean": float(result["eval_length_mean"]), "returns": [float(r) for r in result["eval_returns"]],
-             "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "by": by}
+             "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "by": by, "platform": platform_key()}
     same = (entry["steps"], entry["episodes"], entry["seed"])
     kept = [e for e in evaluations if (e["steps"], e["episodes"], e["seed"]) != same]
     return sorted(kept + [entry], key=lambda e: (e["steps"], e["episodes"]))
@@ -560,7 +564,9 @@ def main(argv: list[str] | None = None) -> int:
                                         "final evaluation uses: reset seed SEED + 10000 + episode)")
     e.add_argument("path", help="model zip, folder with one, rl-zoo3 run folder, or log root (with --algo, --env)")
     e.add_argument("--episodes", type=int, default=10, help="episodes to roll out (default: %(default)s)")
-    e.add_argument("--seed", type=int, default=0, help="the training seed whose evaluation seeds to use (default: 0)")
+    e.add_argument("--seed", type=int, default=None,
+                   help="the training seed whose evaluation seeds to use (default: the seed of the agent's "
+                        "<env>.json, else 0)")
     e.add_argument("--algo", default=None, help="algorithm, for a log root with runs of several (default: inferred)")
     e.add_argument("--env", default=None, help="env the agent is used with (default: the model zip's name)")
     e.add_argument("--best", action="store_true", help="best_model.zip instead of the final model (default: final)")
@@ -619,14 +625,15 @@ def main(argv: list[str] | None = None) -> int:
         except (FileNotFoundError, ValueError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
-        res = evaluate(pol.model, pol.env_id, a.episodes, a.seed, vecnormalize=pol.vecnormalize)
+        seed = int(pol.meta.get("seed", 0)) if a.seed is None else a.seed  # the run's own evaluation seeds
+        res = evaluate(pol.model, pol.env_id, a.episodes, seed, vecnormalize=pol.vecnormalize)
         res = {"policy": str(pol.path), "algo": pol.algo, "env_id": pol.env_id,
-               "train_steps": int(pol.model.num_timesteps), **res}
+               "train_steps": int(pol.model.num_timesteps), "seed": seed, **res}
         if a.record:
             if pol.meta_path is None:
                 print(f"error: no <env>.json beside {pol.path} to record the evaluation in", file=sys.stderr)
                 return 2
-            record_evaluation(pol.meta_path, res, res["train_steps"], a.seed, by="spectral.policies evaluate")
+            record_evaluation(pol.meta_path, res, res["train_steps"], seed, by="spectral.policies evaluate")
         if a.json:
             print(json.dumps(res, indent=2))
         else:

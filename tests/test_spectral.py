@@ -552,23 +552,50 @@ def test_cli_on_packaged_policy(tmp_path):
         packaged_policy_path("Hopper-v5")
 
 
-def test_evaluate_cli_repeats_the_training_runs_own_evaluation(capsys):
-    """``spectral.policies evaluate`` on the committed PPO agent (zip + VecNormalize statistics, loaded
-    from disk) gives, episode for episode, the returns its training run recorded from the model in
-    memory at the end of training (``eval_returns`` in its json): the loader rebuilds the same agent."""
+def test_evaluate_cli_repeats_the_training_runs_own_evaluation(tmp_path, capsys):
+    """``spectral.policies evaluate`` on a PPO Ant agent (zip + VecNormalize statistics, loaded from
+    disk) gives, episode for episode, the returns its training run measured from the model in memory
+    at the end of training (``eval_returns`` in its json): the loader rebuilds the same agent. Both
+    run here, so this holds on any platform; the record names the platform it ran on."""
+    from experiments.platform import platform_key
+
+    meta = train("ppo", "Ant-v5", steps=64, seed=3, out=tmp_path / "ppo", eval_episodes=2, progress=False,
+                 overrides={"n_steps": 64, "batch_size": 64, "n_epochs": 1})
+    assert meta["evaluations"][-1]["platform"] == platform_key()
+    assert policies_main(["evaluate", str(tmp_path / "ppo"), "--episodes", "2", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["train_steps"] == meta["steps"] == 64 and res["eval_episodes"] == 2
+    # regression: --seed defaulted to 0, not the agent's training seed, so a seed-1 agent was evaluated on
+    # other episodes than its training run's (and recorded with seed 0)
+    assert res["seed"] == 3
+    np.testing.assert_allclose(res["eval_returns"], meta["eval_returns"], rtol=1e-9)
+    assert policies_main(["evaluate", str(tmp_path / "ppo"), "--episodes", "2", "--seed", "0", "--json"]) == 0
+    other = json.loads(capsys.readouterr().out)
+    assert other["seed"] == 0 and other["eval_returns"] != res["eval_returns"]
+
+
+def test_evaluate_cli_repeats_the_committed_ppo_record(capsys):
+    """The same on the committed PPO Ant agent at 1M steps, against its training run's record: an
+    evaluation reproduces only on the platform that recorded it, so this runs on that platform."""
+    from experiments.platform import platform_key
+
     folder = PACKAGE_POLICIES / "Ant-v5-ppo"
     meta = json.loads((folder / "Ant-v5.json").read_text())
     assert meta["algo"] == "ppo" and (folder / "vecnormalize.pkl").is_file()
     n = 2
-    assert policies_main(["evaluate", str(folder), "--episodes", str(n), "--json"]) == 0
-    res = json.loads(capsys.readouterr().out)
-    assert res["train_steps"] == meta["steps"] and res["eval_episodes"] == n
-    np.testing.assert_allclose(res["eval_returns"], meta["eval_returns"][:n], rtol=1e-9)
+    assert policies_main(["evaluate", str(folder / "missing.zip")]) == 2
+    assert capsys.readouterr().err.startswith("error: ")
     with pytest.raises(SystemExit):
         policies_main(["evaluate", str(folder), "--episodes", "0"])
     assert "--episodes=0 must be >= 1" in capsys.readouterr().err
-    assert policies_main(["evaluate", str(folder / "missing.zip")]) == 2
-    assert capsys.readouterr().err.startswith("error: ")
+    mine = [e for e in meta["evaluations"] if e.get("platform") == platform_key() and e["steps"] == meta["steps"]]
+    if not mine:
+        pytest.skip(f"the record's evaluations ran on {sorted({e.get('platform') for e in meta['evaluations']})}, "
+                    f"this machine is {platform_key()!r}")
+    assert policies_main(["evaluate", str(folder), "--episodes", str(n), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["train_steps"] == meta["steps"] and res["eval_episodes"] == n
+    np.testing.assert_allclose(res["eval_returns"], mine[0]["returns"][:n], rtol=1e-9)
 
 
 def test_policy_table_rows_from_the_json_records_and_the_zoo_results(tmp_path):
