@@ -3,8 +3,8 @@
 #
 #   nohup scripts/background.sh [MINUTES] > background.log 2>&1 &     # default 130 minutes
 #
-# core 1: Humanoid-v5 TQC training towards the zoo's 2M steps (the longest job: 1.38M steps, about
-#         17 hours, left on 2026-12-18 at 21.6 steps per second beside a planning worker), resumed,
+# core 1: Humanoid-v5 TQC training towards the zoo's 2M steps (the longest job: 0.61M steps, about
+#         7.6 hours, left on 2026-12-19 at 22.5 steps per second beside Ant SAC), resumed,
 #         stopped cleanly at MINUTES;
 # core 2: the unfinished long runs (scripts/long_runs.sh, 1 worker, TOTAL = MINUTES), and with the
 #         time left once they finish, the cross-check agents: Humanoid-v5 PPO towards the zoo's
