@@ -739,18 +739,13 @@ def write_readme(readme: str | Path, fits_json: str | Path) -> bool:
 
 def _check_readme(p: Path) -> bool:
     """Whether ``p`` has both :data:`README_MARKERS`; ValueError where :func:`write_readme` would refuse."""
+    from .records import has_markers
+
     if not p.is_file():
         return False
-    text = p.read_text()
-    start, end = (text.find(m) for m in README_MARKERS)
-    if start >= 0 and text.find(README_MARKERS[1], start) >= 0:
+    if has_markers(p, README_MARKERS):  # raises on a lone or misplaced marker
         return True
-    if start >= 0 or end >= 0:
-        raise ValueError(f"readme={str(p)!r} needs both markers, {README_MARKERS[0]!r} before "
-                         f"{README_MARKERS[1]!r}; found " + ("only the end" if start < 0 else
-                                                             "the end only before the start" if end >= 0 else
-                                                             "only the start"))
-    if not text.startswith(README_HEADING):
+    if not p.read_text().startswith(README_HEADING):
         raise ValueError(f"readme={str(p)!r} exists, has no markers {README_MARKERS[0]!r} ... "
                          f"{README_MARKERS[1]!r} and is not a snippet of an earlier fit (it does not start with "
                          f"{README_HEADING!r}); add the markers where the snippet goes, or pass a new file")

@@ -61,19 +61,39 @@ def refilled(resume: dict[str, Any]) -> bool:
     return "refill" in str(resume.get("replay_buffer", ""))
 
 
+def has_markers(path: str | Path, markers: tuple[str, str]) -> bool:
+    """Whether the file ``path`` has both ``markers``, the start before the end (False: neither).
+
+    Raises
+    ------
+    ValueError
+        If it has only one of them, or the end only before the start.
+    """
+    p = Path(path)
+    text = p.read_text()
+    start, end = (text.find(m) for m in markers)
+    if start >= 0 and text.find(markers[1], start) >= 0:
+        return True
+    if start >= 0 or end >= 0:
+        raise ValueError(f"path={str(p)!r} needs both markers, {markers[0]!r} before {markers[1]!r}; found "
+                         + ("only the end" if start < 0 else "the end only before the start" if end >= 0
+                            else "only the start"))
+    return False
+
+
 def replace_between(path: str | Path, markers: tuple[str, str], block: str) -> bool:
     """Put ``block`` between the two ``markers`` lines of the file ``path``; True if it changed.
 
     Raises
     ------
     ValueError
-        If the file lacks either marker.
+        If the file lacks either marker, or has the end only before the start.
     """
     p = Path(path)
-    text = p.read_text()
     start, end = markers
-    if start not in text or end not in text:
+    if not has_markers(p, markers):
         raise ValueError(f"path={str(p)!r} has no markers {start!r} ... {end!r}")
+    text = p.read_text()
     head, rest = text.split(start, 1)
     _, tail = rest.split(end, 1)
     new = f"{head}{start}\n{block}{end}{tail}"

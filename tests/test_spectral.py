@@ -789,5 +789,5 @@ def test_write_readme_splices_between_markers_and_never_overwrites_a_foreign_fil
             write_readme(foreign, fits)
         assert foreign.read_text() == text
     # checked before the policies are loaded and rolled out (this policy does not exist)
-    with pytest.raises(ValueError, match="readme="):
+    with pytest.raises(ValueError, match="the end only before the start"):
         run(["Pendulum-v1"], [str(tmp_path / "no-such-policy")], readme=foreign, figure=None, out=tmp_path / "o")
