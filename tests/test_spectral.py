@@ -12,7 +12,8 @@ import torch_lpmppi as lp  # noqa: E402
 pytest.importorskip("gymnasium")
 pytest.importorskip("stable_baselines3")
 
-from spectral.fit import band_mask, fit_all, fit_colored, fit_lowpass, fit_white, main as fit_main  # noqa: E402
+from spectral.families import band_mask, fit_all, fit_colored, fit_lowpass, fit_white  # noqa: E402
+from spectral.fit import main as fit_main  # noqa: E402
 from spectral.policies import (  # noqa: E402
     PACKAGE_POLICIES,
     HubUnavailableError,
@@ -32,6 +33,21 @@ def _butter_noise(cutoff, order, n=40000, nu=4, seed=0, scale=0.3):
     rng = np.random.default_rng(seed)
     sos = scipy.signal.butter(order, cutoff, fs=1 / DT, output="sos")
     return scale * scipy.signal.sosfilt(sos, rng.standard_normal((n, nu)), axis=0)[2000:]
+
+
+def test_fit_module_reexports_the_families_and_report_names():
+    """``spectral.fit`` was one module before the fits moved to ``spectral.families`` and the outputs
+    to ``spectral.report``: every name it exports is the very object of its new module."""
+    import spectral.families
+    import spectral.fit
+    import spectral.report
+
+    homes = {}
+    for mod in (spectral.families, spectral.report):
+        homes.update({k: getattr(mod, k) for k in vars(mod) if not k.startswith("_")})
+    moved = [n for n in spectral.fit.__all__ if n not in ("run", "main")]
+    assert moved and all(getattr(spectral.fit, n) is homes[n] for n in moved)
+    assert {"fit_all", "bootstrap_verdict", "UnitSpectra", "plot", "write_readme", "README_MARKERS"} <= set(moved)
 
 
 def test_lowpass_fit_recovers_cutoff_and_order():
@@ -115,7 +131,7 @@ def test_figure_panels_keep_the_policy_spectrum_in_view(tmp_path):
     """Regression: a high-order low-pass fit far below the policy past its cutoff (what the linear
     norm picked for the 10M-step Humanoid PPO agent, 4 Hz order 10) set the panel's lower limit to
     1e-48, squashing the policy spectrum into a line at the top."""
-    from spectral.fit import plot
+    from spectral.report import plot
     from spectral.psd import PolicySpectrum
 
     f = np.linspace(0, 0.5 / DT, 129)
@@ -153,7 +169,7 @@ def test_bootstrap_verdict_is_the_refit_of_each_resample(norm):
     """Against a plain loop: draw the episodes with numpy's generator, average, fit_all afresh (no
     shared memo of unit spectra); the intervals are the percentiles of those ratios, and low-pass
     noise fits Butterworth-filtered noise best in every resample."""
-    from spectral.fit import bootstrap_verdict
+    from spectral.families import bootstrap_verdict
 
     spec = _episode_spectrum()
     b = bootstrap_verdict(spec, norm, n_boot=6, seed=5, orders=range(1, 5))
@@ -174,7 +190,7 @@ def test_bootstrap_verdict_is_the_refit_of_each_resample(norm):
 
 
 def test_bootstrap_verdict_rejects_bad_input():
-    from spectral.fit import UnitSpectra, bootstrap_verdict, fit_lowpass
+    from spectral.families import UnitSpectra, bootstrap_verdict, fit_lowpass
 
     spec = _episode_spectrum(n_ep=2)
     with pytest.raises(ValueError, match="n_boot=0 must be an integer >= 1"):
@@ -659,7 +675,7 @@ def test_readme_spectra_section_is_the_committed_fit():
     it exists): rerun the fit command the section names after changing the fit or its tables."""
     import os
 
-    from spectral.fit import README_MARKERS, section_from_fits
+    from spectral.report import README_MARKERS, section_from_fits
 
     root = Path(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     snippet = section_from_fits(root / "spectral" / "results" / "fits.json")
@@ -761,7 +777,8 @@ def test_write_readme_splices_between_markers_and_never_overwrites_a_foreign_fil
     with one marker, before any roll-out."""
     import os
 
-    from spectral.fit import README_MARKERS, run, section_from_fits, write_readme
+    from spectral.fit import run
+    from spectral.report import README_MARKERS, section_from_fits, write_readme
 
     fits = Path(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))) / "spectral" / "results" / "fits.json"
     snippet = section_from_fits(fits)
