@@ -148,6 +148,8 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
         per_order.setdefault(agent, {})[fits["lowpass"].norm] = {
             str(o): {"cutoff_hz": c, "residual_l2": r} for o, (c, r) in fits["lowpass"].per_order.items()}
     vs = verdicts(rows)
+    from experiments.platform import platform_key  # the roll-outs' last digits depend on it
+
     with open(out / "fits.json", "w") as f:
         json.dump({"fits": rows, "verdicts": vs, "across_agents": across_agents(vs), "lowpass_per_order": per_order,
                    "bootstrap": boots,
@@ -155,7 +157,8 @@ def run(envs: Sequence[str | None] | None, policies: Sequence[str | None] | None
                                 "bootstrap": bootstrap, "bootstrap_seed": bootstrap_seed,
                                 "nperseg_used": list(nperseg_used.values()),
                                 "band": band, "orders": list(orders), "norms": norms,
-                                "figure": None if figure is None else str(figure), "cli": cli}}, f, indent=2)
+                                "figure": None if figure is None else str(figure), "cli": cli,
+                                "platform": platform_key(), "date": time.strftime("%Y-%m-%d")}}, f, indent=2)
     if figure is not None:
         plot(results, figure, band=band, agents=agents)
     if readme is not None:

@@ -173,7 +173,9 @@ README_MARKERS = ("<!-- spectral fit: spectral/results/fits.json as rendered by 
 def readme_section(rows: list[dict], figure: str, meta: dict, bootstrap: list[dict] | None = None) -> str:
     """Markdown snippet: figure link, the residual table, the verdict per norm and the policies used.
 
-    ``bootstrap`` holds one :func:`bootstrap_verdict` result per (agent, norm) with its ``agent``
+    ``meta`` holds the fit's ``seeds``, ``nperseg`` (as shown) and ``cli``, and the ``platform`` and
+    ``date`` of its roll-outs where the fit recorded them (fits before 2026-12-20 did not: no
+    sentence then). ``bootstrap`` holds one :func:`bootstrap_verdict` result per (agent, norm) with its ``agent``
     and ``norm``; when given, the verdict table shows its intervals and shares.
     """
     algos = "/".join(sorted({str(r["algo"]).upper() for r in rows}))
@@ -185,7 +187,10 @@ def readme_section(rows: list[dict], figure: str, meta: dict, bootstrap: list[di
              "decades RMS), and `linear`, the L2 norm of the spectra themselves (`res` = "
              "||S_fit - S_policy|| / ||S_policy||). `sigma` follows each sampler's convention: per-step "
              "std for white and low-pass noise, the level at Nyquist (equal to white noise of that sigma) "
-             "for colored noise. Reproduce with `python -m spectral.fit " + meta["cli"] + "`.", "",
+             "for colored noise. Reproduce with `python -m spectral.fit " + meta["cli"] + "`."
+             + (f" Rolled out on {meta['platform']} ({meta['date']}): on another CPU or simulator version the "
+                "roll-outs differ in the last digits of the physics, so a rerun there moves the numbers a little."
+                if meta.get("platform") else ""), "",
              f"![policy action spectra]({figure})", "",
              "| env | agent | norm | family | sigma | beta | cutoff [Hz] | order | res | L2 |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -298,7 +303,8 @@ def section_from_fits(fits_json: str | Path) -> str:
     st = data["settings"]
     return readme_section(data["fits"], st.get("figure") or "",
                           {"seeds": st["seeds"], "nperseg": "/".join(str(n) for n in st["nperseg_used"]),
-                           "cli": st.get("cli", "")}, data.get("bootstrap"))
+                           "cli": st.get("cli", ""), "platform": st.get("platform"), "date": st.get("date")},
+                          data.get("bootstrap"))
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:

@@ -434,6 +434,9 @@ def test_cli_end_to_end(tiny_sac, tmp_path):
     assert all(1 <= int(r["order"]) <= 4 for r in rows if r["family"] == "lowpass")
     data = json.loads((out / "fits.json").read_text())
     assert data["settings"]["seeds"] == 3 and data["settings"]["norms"] == ["log", "linear"]
+    from experiments.platform import platform_key
+
+    assert data["settings"]["platform"] == platform_key()  # a fit's roll-outs reproduce only on their platform
     assert {k: len(v) for k, v in data["lowpass_per_order"]["plain"].items()} == {"log": 4, "linear": 4}
     assert [(v["env"], v["agent"], v["norm"]) for v in data["verdicts"]] == [("Pendulum-v1", "plain", "log"),
                                                                             ("Pendulum-v1", "plain", "linear")]
@@ -455,6 +458,7 @@ def test_cli_end_to_end(tiny_sac, tmp_path):
         lo, hi = b["lowpass_vs_colored_ci"]
         assert f"| {v['lowpass_vs_colored']:.3f} [{lo:.3f}, {hi:.3f}] |" in text
     assert "4 bootstrap resamples" in text
+    assert f"Rolled out on {platform_key()} ({data['settings']['date']})" in text
     with pytest.raises(SystemExit) as e:
         fit_main(["--env", "Pendulum-v1", "--policy", str(root / "plain"), "--bootstrap", "-1"])
     assert e.value.code == 2
