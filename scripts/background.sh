@@ -3,14 +3,14 @@
 #
 #   nohup scripts/background.sh [MINUTES] > background.log 2>&1 &     # default 130 minutes
 #
-# core 1: Humanoid-v5 TQC training towards the zoo's 2M steps (the longest job: 0.61M steps, about
-#         7.6 hours, left on 2026-12-19 at 22.5 steps per second beside Ant SAC), resumed,
+# core 1: Humanoid-v5 TQC training towards the zoo's 2M steps (the longest job: 0.44M steps, about
+#         7.9 hours, left on 2026-12-20 at 15.4 steps per second beside Ant TD3), resumed,
 #         stopped cleanly at MINUTES;
 # core 2: the unfinished long runs (scripts/long_runs.sh, 1 worker, TOTAL = MINUTES), and with the
 #         time left once they finish, the cross-check agents: Humanoid-v5 PPO towards the zoo's
-#         10M steps, then a second Ant-v5 SAC run (seed 1, towards the zoo's 1M steps: the seed-0
-#         run was refilled three times and evaluates at 1184 against the zoo's 4616), then Ant-v5
-#         TD3 towards its 1M (each skipped once trained).
+#         10M steps, then a second Ant-v5 SAC run (seed 1, the zoo's 1M steps, reached on
+#         2026-12-20: the seed-0 run was refilled three times and evaluates at 1184 against the
+#         zoo's 4616), then Ant-v5 TD3 towards its 1M (each skipped once trained).
 # Once TQC is trained, core 1 takes cross-check agents too (each agent is claimed by one core).
 # Each job resumes where the last session stopped and saves on its wall-clock cap (training also
 # every CHECKPOINT_MINUTES, default 40: a Humanoid replay buffer checkpoint takes about a minute).
