@@ -175,8 +175,8 @@ def readme_section(rows: list[dict], figure: str, meta: dict, bootstrap: list[di
 
     ``meta`` holds the fit's ``seeds``, ``nperseg`` (as shown) and ``cli``, and the ``platform`` and
     ``date`` of its roll-outs where the fit recorded them (fits before 2026-12-20 did not: no
-    sentence then). ``bootstrap`` holds one :func:`bootstrap_verdict` result per (agent, norm) with its ``agent``
-    and ``norm``; when given, the verdict table shows its intervals and shares.
+    sentence then). ``bootstrap`` holds one :func:`bootstrap_verdict` result per (agent, norm) with
+    its ``agent`` and ``norm``; when given, the verdict table shows its intervals and shares.
     """
     algos = "/".join(sorted({str(r["algo"]).upper() for r in rows}))
     lines = [README_HEADING, "",
