@@ -3,9 +3,9 @@
 #
 #   nohup scripts/background.sh [MINUTES] > background.log 2>&1 &     # default 130 minutes
 #
-# core 1: Humanoid-v5 TQC training towards the zoo's 2M steps (9,528 steps, about 9 minutes, left
-#         on 2026-12-21 at 16.9 steps per second beside Ant TD3, whose 64,886 steps left take
-#         about 0.5 hours at 33.8), resumed, stopped cleanly at MINUTES;
+# core 1: Humanoid-v5 TQC training towards the zoo's 2M steps (reached on 2026-12-21; Ant TD3,
+#         the last job, had 43,466 steps, about 22 minutes at 32.3 steps per second, left then),
+#         resumed, stopped cleanly at MINUTES;
 # core 2: the unfinished long runs (scripts/long_runs.sh, 1 worker, TOTAL = MINUTES), and with the
 #         time left once they finish, the cross-check agents: Humanoid-v5 PPO towards the zoo's
 #         10M steps, then a second Ant-v5 SAC run (seed 1, the zoo's 1M steps, reached on
