@@ -3,8 +3,8 @@
 #
 #   nohup scripts/background.sh [MINUTES] > background.log 2>&1 &     # default 130 minutes
 #
-# core 1: Humanoid-v5 TQC training towards the zoo's 2M steps (reached on 2026-12-21; Ant TD3,
-#         the last job, had 43,466 steps, about 22 minutes at 32.3 steps per second, left then),
+# core 1: Humanoid-v5 TQC training towards the zoo's 2M steps (reached on 2026-12-21, as was
+#         Ant TD3's 1M, the last job: every agent is trained, so a run now only reports that),
 #         resumed, stopped cleanly at MINUTES;
 # core 2: the unfinished long runs (scripts/long_runs.sh, 1 worker, TOTAL = MINUTES), and with the
 #         time left once they finish, the cross-check agents: Humanoid-v5 PPO towards the zoo's
