@@ -109,9 +109,9 @@ def decomposition(pend, n, h, b, device):
         eps = pre.noise.sample_reused((b, n), pre.generator)
         return eps.copy_(pool[next(calls) % len(pool)])
 
-    pre._perturbations = precomputed
+    pre.sample_perturbations = precomputed
     x = initial_state(b, device)
-    return {"draw: white": white._perturbations, "draw: low-pass": low._perturbations,
+    return {"draw: white": white.sample_perturbations, "draw: low-pass": low.sample_perturbations,
             "MPPI + identity GEMM": lambda: (eye.reset(), eye(x)), "MPPI, precomputed low-pass noise": lambda: (pre.reset(), pre(x))}
 
 

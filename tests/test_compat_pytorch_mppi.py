@@ -58,7 +58,7 @@ def step_both(ref, ours, state, gen, shift=True, scale=1.0):
     ref._sample_noise = lambda shape, e=e: e.clone()
     batched = isinstance(ref, pm_module.MPPI_Batched)
     eps = e.unsqueeze(0).expand(ref.N, *e.shape) if batched else e.unsqueeze(0)
-    ours.controller._perturbations = lambda eps=eps: eps.clone()
+    ours.controller.sample_perturbations = lambda eps=eps: eps.clone()
     a = ref.command(state, shift_nominal_trajectory=shift) if not batched else ref.command(state, shift)
     b = ours.command(state, shift_nominal_trajectory=shift) if not batched else ours.command(state, shift)
     return a, b

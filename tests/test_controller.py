@@ -60,7 +60,7 @@ def test_update_equals_loop_based_algorithm1_with_fixed_noise(bounds, monkeypatc
                    temperature=0.7, u_min=bounds[0], u_max=bounds[1], u_init=0.1 if bounds[0] is None else 0.0,
                    dtype=torch.float64)
     nominal0 = ctrl.nominal.numpy().copy()
-    monkeypatch.setattr(ctrl, "_perturbations", lambda: torch.as_tensor(eps))
+    monkeypatch.setattr(ctrl, "sample_perturbations", lambda: torch.as_tensor(eps))
     res = ctrl.plan(torch.as_tensor(x0))
     lo = -np.inf if bounds[0] is None else bounds[0]
     hi = np.inf if bounds[1] is None else bounds[1]
@@ -398,7 +398,7 @@ def test_cuda_plan_matches_cpu_plan_for_the_same_noise(monkeypatch):
     for device in ("cpu", "cuda"):
         ctrl = lp.LPMPPI(pend.dynamics, pend.cost, sigma=1.0, cutoff_hz=3.0, order=2, dt=0.05, nu=1, horizon=20,
                          num_samples=64, batch_size=2, u_min=-2, u_max=2, dtype=torch.float64, device=device, seed=0)
-        monkeypatch.setattr(ctrl, "_perturbations", lambda d=device: eps.to(d))
+        monkeypatch.setattr(ctrl, "sample_perturbations", lambda d=device: eps.to(d))
         plans.append(ctrl.plan(torch.tensor([[3.0, 0.0], [1.0, 0.5]], dtype=torch.float64, device=device)).controls.cpu())
         assert ctrl(torch.zeros(2, 2, dtype=torch.float64, device=device)).device.type == "cuda" or device == "cpu"
     torch.testing.assert_close(plans[0], plans[1], rtol=1e-9, atol=1e-9)
@@ -470,3 +470,83 @@ def _autocovariance_from_sosfilt(sos, lags):
 
     h = scipy.signal.sosfilt(sos, np.r_[1.0, np.zeros(8191)])
     return np.array([h[: len(h) - k] @ h[k:] for k in range(lags)])
+
+
+# -- per-row reset ----------------------------------------------------------------------------
+def _tracking_model(state, U):
+    """Trajectory model ``J = sum_h (u_h - sin(0.4 h))**2``; rows and samples are independent."""
+    target = torch.sin(0.4 * torch.arange(U.shape[2], dtype=U.dtype))[:, None]
+    return ((U - target) ** 2).sum(dim=(2, 3))
+
+
+def _feed(ctrl, draws):
+    """Make ``ctrl`` use the given perturbations, one per round, in order."""
+    it = iter(draws)
+    ctrl.sample_perturbations = lambda: next(it).clone()
+
+
+ROW_KW = dict(model=_tracking_model, nu=1, horizon=6, num_samples=16, temperature=0.5, u_min=-1.0, u_max=1.0,
+              u_init=0.2, dtype=torch.float64)
+
+
+@pytest.mark.parametrize("cls", [lp.MPPI, lp.SMPPI])
+def test_per_row_reset_equals_a_fresh_row_and_keeps_the_other_rows_warm_start(cls):
+    kw = dict(ROW_KW, **({"dt": 0.5} if cls is lp.SMPPI else {}))
+    names = ("nominal", "actions") if cls is lp.SMPPI else ("nominal",)
+    ctrl = cls(batch_size=2, seed=0, **kw)
+    for _ in range(3):  # a warm start: plan and shift
+        ctrl(torch.zeros(2, 1))
+    warm = {n: getattr(ctrl, n)[0].clone() for n in names}
+    assert not torch.equal(ctrl.plan_controls()[1], ctrl.plan_init[1])
+    ctrl.reset(rows=[1])
+    torch.testing.assert_close(ctrl.plan_controls()[1], ctrl.plan_init[1], rtol=0, atol=0)
+    for n in names:
+        torch.testing.assert_close(getattr(ctrl, n)[0], warm[n], rtol=0, atol=0)
+    if cls is lp.SMPPI:
+        assert bool((ctrl.nominal[1] == 0).all())  # the derivative's warm start is gone too
+    eps = ctrl.noise.sample((2, 16), torch.Generator().manual_seed(5)).clone()
+    _feed(ctrl, [eps])
+    got = ctrl.plan(torch.zeros(2, 1))
+    # references: single-row controllers, one fresh and one carrying row 0's warm start
+    fresh, kept = cls(batch_size=1, **kw), cls(batch_size=1, **kw)
+    for n in names:
+        getattr(kept, n).copy_(warm[n][None])
+    for ref, row in ((fresh, 1), (kept, 0)):
+        _feed(ref, [eps[row: row + 1]])
+        want = ref.plan(torch.zeros(1, 1))
+        torch.testing.assert_close(got.controls[row], want.controls[0], rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(got.weights[row], want.weights[0], rtol=1e-12, atol=1e-12)
+
+
+def test_reset_rows_accepts_masks_and_indices_and_names_bad_input():
+    ctrl = lp.MPPI(batch_size=3, seed=0, **ROW_KW)
+    ctrl.plan(torch.zeros(3, 1))
+    planned = ctrl.nominal.clone()
+    outcomes = []
+    for rows in ([1], (-2,), np.array([1]), torch.tensor([1]), torch.tensor([False, True, False]), [False, True, False]):
+        ctrl.nominal.copy_(planned)
+        ctrl.reset(rows=rows)
+        outcomes.append(ctrl.nominal.clone())
+    assert all(torch.equal(o, outcomes[0]) for o in outcomes)
+    assert torch.equal(outcomes[0][[0, 2]], planned[[0, 2]]) and torch.equal(outcomes[0][1], ctrl.plan_init[1])
+    ctrl.nominal.copy_(planned)
+    ctrl.reset(rows=[])  # no row
+    assert torch.equal(ctrl.nominal, planned)
+    ctrl.reset()  # every row
+    assert torch.equal(ctrl.nominal, ctrl.plan_init)
+    for bad in ([3], [-4], [0.5], [[0, 1]], torch.tensor([True, False]), "all"):
+        with pytest.raises(ValueError, match="rows"):
+            ctrl.reset(rows=bad)
+    with pytest.raises(ValueError, match="seed"):
+        ctrl.reset(seed="1")
+
+
+def test_reset_seed_reseeds_one_generator_for_the_batch_whichever_rows_are_reset():
+    ctrl = lp.MPPI(batch_size=2, seed=0, **ROW_KW)
+    ctrl.plan(torch.zeros(2, 1))
+    ctrl.reset(seed=7, rows=[0])
+    first = ctrl.plan(torch.zeros(2, 1)).costs
+    other = lp.MPPI(batch_size=2, seed=1, **ROW_KW)
+    other.reset(seed=7)  # another history, every row reset: row 0 plans the same (same draws, same start)
+    second = other.plan(torch.zeros(2, 1)).costs
+    torch.testing.assert_close(first[0], second[0], rtol=0, atol=0)

@@ -117,7 +117,7 @@ def test_plan_equals_step_by_step_reference(kind):
         ctrl.shift()
         np.testing.assert_allclose(ctrl.nominal.numpy(), shifted, rtol=1e-10, atol=1e-12)
     ctrl.reset()
-    assert ctrl._fresh
+    assert bool(ctrl.fresh.all())
 
 
 def test_constructors_and_weights_are_scale_free():
@@ -129,7 +129,38 @@ def test_constructors_and_weights_are_scale_free():
     # std-normalised weights do not change when the costs are scaled and shifted
     c = torch.tensor([[3.0, 1.0, 2.0, float("inf")] + [5.0] * (N - 4)])
     d1 = DialMPC(model=m, nu=NU, horizon=H, num_samples=N)
-    _, w1, _ = d1._weights(c)
-    _, w2, _ = d1._weights(10.0 * c - 7.0)
+    _, w1, _ = d1.weights(c)
+    _, w2, _ = d1.weights(10.0 * c - 7.0)
     torch.testing.assert_close(w1, w2)
     assert w1[0, 3] == 0 and torch.isclose(w1.sum(), torch.tensor(1.0))
+
+
+def test_per_row_reset_reruns_first_iterations_on_that_row_only():
+    kw = dict(model=Quadratic(), sampler=lp.White(0.7), nu=NU, horizon=H, num_samples=N, iterations=2, first_iterations=3,
+              u_min=-1, u_max=1, dtype=torch.float64)
+    ctrl = DialMPC(batch_size=2, seed=1, **kw)
+    ctrl.plan(torch.zeros(2, 1))
+    ctrl.shift()
+    warm = ctrl.nominal[0].clone()
+    ctrl.reset(rows=torch.tensor([False, True]))
+    assert ctrl.fresh.tolist() == [False, True]
+    assert torch.equal(ctrl.nominal[1], ctrl.plan_init[1]) and torch.equal(ctrl.nominal[0], warm)
+    draws = []
+    for i in range(3):  # the rounds' annealed draws, as the controller makes them
+        ctrl._round = i
+        draws.append(ctrl.sample_perturbations().clone())
+    it = iter(draws)
+    ctrl.sample_perturbations = lambda: next(it).clone()
+    got = ctrl.plan(torch.zeros(2, 1), return_rollouts=True)
+    assert not bool(ctrl.fresh.any())
+    fresh, kept = DialMPC(batch_size=1, **kw), DialMPC(batch_size=1, **kw)
+    kept.nominal.copy_(warm[None])
+    kept.fresh.zero_()
+    for ref, row, rounds in ((fresh, 1, 3), (kept, 0, 2)):  # 3 rounds for the reset row, 2 for the warm one
+        it_ref = iter([d[row: row + 1] for d in draws[:rounds]])
+        ref.sample_perturbations = lambda it_ref=it_ref: next(it_ref).clone()
+        want = ref.plan(torch.zeros(1, 1), return_rollouts=True)
+        torch.testing.assert_close(got.controls[row], want.controls[0], rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(got.costs[row], want.costs[0], rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(got.weights[row], want.weights[0], rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(got.candidates[row], want.candidates[0], rtol=1e-12, atol=1e-12)

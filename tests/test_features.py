@@ -23,7 +23,7 @@ def fixed_noise_controller(sampler, monkeypatch, **kw):
     U0 = torch.as_tensor(rng.uniform(-0.5, 0.5, (B, H, NU)))
     ctrl = lp.MPPI(model=quad_model, nu=NU, horizon=H, num_samples=N, batch_size=B, sampler=sampler, U_init=U0,
                    temperature=0.7, dtype=torch.float64, **kw)
-    monkeypatch.setattr(ctrl, "_perturbations", lambda: eps.clone())
+    monkeypatch.setattr(ctrl, "sample_perturbations", lambda: eps.clone())
     return ctrl, eps, U0
 
 

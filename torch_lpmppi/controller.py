@@ -55,6 +55,19 @@ class PlanResult:
         return self.controls[:, 0]
 
 
+#: The private hooks of earlier versions and the public hooks that replace them.
+_RENAMED_HOOKS = {
+    "_perturbations": "sample_perturbations", "_candidates": "candidates", "_evaluate": "evaluate",
+    "_extra_cost": "extra_cost", "_sampled_perturbation": "sampled_perturbation", "_weights": "weights",
+    "_update": "update", "_shift": "shift_sequence", "_plan_controls": "plan_controls", "_plan_buffers": "plan_buffers",
+}
+
+
+def _refresh_after_load(module: "MPPI", incompatible_keys) -> None:
+    """``load_state_dict`` post hook: re-check and re-derive what the loaded buffers imply."""
+    module._refresh()
+
+
 class MPPI(nn.Module):
     """Model Predictive Path Integral control for B independent problems at once.
 
@@ -224,7 +237,8 @@ class MPPI(nn.Module):
                                      rollout_samples=rollout_samples, rollout_var_cost=rollout_var_cost,
                                      rollout_var_discount=rollout_var_discount)
             self.step_form = True
-        self._iteration = torch.compile(self._iterate, dynamic=False) if compile else self._iterate
+        self.compiled = bool(compile)
+        self._iteration = self._round_function()
 
         # -- bounds and buffers ----------------------------------------------------------
         lo = self._vector("u_min", -np.inf if u_min is None else u_min, dtype, device)
@@ -252,7 +266,7 @@ class MPPI(nn.Module):
         self.noise = sampler.bind(self.horizon, self.nu, dtype=dtype, device=device)
         self._workspace = Workspace()  # the candidates of the last eager round
         self._refresh()
-        self.register_load_state_dict_post_hook(lambda module, incompatible: module._refresh())
+        self.register_load_state_dict_post_hook(_refresh_after_load)  # module-level: the module pickles
 
         if generator is None:
             generator = torch.Generator(device=device)
@@ -263,6 +277,30 @@ class MPPI(nn.Module):
         elif torch.device(generator.device).type != device.type:
             raise ValueError(f"generator is on {generator.device} but the controller on {device}")
         self.generator = generator
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        old = sorted(set(vars(cls)) & set(_RENAMED_HOOKS))
+        if old:
+            raise TypeError(f"{cls.__name__} defines {old}: the planner hooks are public now, "
+                            f"override {[_RENAMED_HOOKS[n] for n in old]} instead (docs/guide/extending.md)")
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in _RENAMED_HOOKS:  # a patched old hook would silently never be called
+            raise AttributeError(f"{name} is no hook of {type(self).__name__} any more; set {_RENAMED_HOOKS[name]}")
+        super().__setattr__(name, value)
+
+    def _round_function(self) -> Callable:
+        return torch.compile(self._iterate, dynamic=False) if self.compiled else self._iterate
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_iteration"] = None  # a compiled round does not pickle; __setstate__ rebuilds it
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        super().__setstate__(state)
+        self._iteration = self._round_function()
 
     def _initial_plan(self, U_init, u_init: torch.Tensor, dtype, device) -> torch.Tensor:
         shape = (self.batch_size, self.horizon, self.nu)
@@ -340,7 +378,8 @@ class MPPI(nn.Module):
             raise ValueError(f"{name} must be finite, got {t.tolist()}")
         return t
 
-    def _get_generator(self) -> torch.Generator:
+    def get_generator(self) -> torch.Generator:
+        """The controller's random generator, on its device (after ``.to(device)``, a new one seeded from the old)."""
         dev = self.nominal.device
         if torch.device(self.generator.device).type != dev.type:
             # The module was moved with .to(): continue deterministically on the new device.
@@ -357,13 +396,77 @@ class MPPI(nn.Module):
         self.generator.set_state(state["generator_state"])
 
     # -- the algorithm ---------------------------------------------------------------------
-    def reset(self, seed: int | None = None) -> None:
-        """Reset the nominal sequence to the initial plan (``U_init``, else ``u_init``), and reseed
-        the generator if ``seed`` is given."""
+    def reset(self, seed: int | None = None, rows=None) -> None:
+        """Return the plan to the initial plan (``U_init``, else ``u_init``); reseed if ``seed`` is given.
+
+        Parameters
+        ----------
+        seed : int, optional
+            Reseed the controller's random generator. There is one generator for the whole
+            batch (the B problems draw from one stream), so a seed makes the next draws of every
+            row reproducible, whichever rows are reset.
+        rows : (B,) bool mask, or sequence / 1-D tensor of row indices, optional
+            Reset only these problems: their plan and warm start (every per-row ``(B, ...)``
+            state, see :meth:`reset_plan`) return to the initial plan; the other rows keep
+            theirs. Default: every row.
+
+        Raises
+        ------
+        ValueError
+            If ``rows`` is not a (B,) bool mask or indices in ``[-B, B)``, or ``seed`` is not an
+            integer.
+
+        Examples
+        --------
+        >>> import torch, torch_lpmppi as lp
+        >>> ctrl = lp.MPPI(lambda x, u: x + u, lambda x, u: (x ** 2).sum(-1), nu=1, horizon=5,
+        ...                num_samples=16, batch_size=2, seed=0)
+        >>> _ = ctrl.plan(torch.ones(2, 1))
+        >>> ctrl.reset(rows=[1])
+        >>> bool((ctrl.nominal[1] == 0).all()), bool((ctrl.nominal[0] != 0).any())
+        (True, True)
+        """
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+            raise ValueError(f"seed must be an int or None, got {seed!r}")
+        mask = self.row_mask(rows)
         with torch.no_grad():
-            self.nominal.copy_(self.plan_init)
+            self.reset_plan(mask)
         if seed is not None:
-            self._get_generator().manual_seed(int(seed))
+            self.get_generator().manual_seed(int(seed))
+
+    def row_mask(self, rows=None) -> torch.Tensor:
+        """``rows`` (None, a (B,) bool mask or row indices) as a ``(B,)`` bool tensor on the controller's device.
+
+        Raises ``ValueError`` naming ``rows`` for another shape, dtype or an index outside ``[-B, B)``.
+        """
+        b, device = self.batch_size, self.nominal.device
+        if rows is None:
+            return torch.ones(b, dtype=torch.bool, device=device)
+        try:
+            r = torch.as_tensor(rows if torch.is_tensor(rows) else np.asarray(rows))
+        except (TypeError, ValueError, RuntimeError) as err:
+            raise ValueError(f"rows must be a (B,) bool mask or a sequence of row indices, got {rows!r}") from err
+        if r.dtype == torch.bool:
+            if tuple(r.shape) != (b,):
+                raise ValueError(f"rows as a bool mask must have shape (B,) = ({b},), got {tuple(r.shape)}")
+            return r.to(device)
+        if r.ndim > 1 or (r.numel() and (r.is_floating_point() or r.is_complex())):
+            raise ValueError(f"rows must be a (B,) bool mask or a 1-D sequence of integer row indices, got {rows!r}")
+        r = r.reshape(-1).to(torch.long)
+        if r.numel() and bool(((r < -b) | (r >= b)).any()):
+            raise ValueError(f"rows must index the batch of B={b} problems (in [-{b}, {b})), got {r.tolist()}")
+        mask = torch.zeros(b, dtype=torch.bool)
+        mask[r] = True
+        return mask.to(device)
+
+    def reset_plan(self, mask: torch.Tensor) -> None:
+        """Hook of :meth:`reset`: return the rows where ``mask: (B,)`` is True to the initial plan.
+
+        Every per-row state buffer of a variant (a second plan, a warm start, a schedule's
+        position) is reset here; extend it, calling ``super().reset_plan(mask)``.
+        """
+        keep = mask[:, None, None]
+        self.nominal.copy_(torch.where(keep, self.plan_init, self.nominal))
 
     def _prepare_state(self, state: Any) -> Any:
         """Check ``state: (B, ...)`` and return it, numpy leaves as tensors in the step form.
@@ -404,14 +507,14 @@ class MPPI(nn.Module):
                 raise ValueError(f"state contains NaN or inf in problem row(s) {rows}; the controller cannot plan from it")
         return state
 
-    def _perturbations(self) -> torch.Tensor:
+    def sample_perturbations(self) -> torch.Tensor:
         """Draw (B, N, H, nu) perturbations; sample 0 is zero when ``include_nominal``."""
-        eps = self.noise.sample_reused((self.batch_size, self.num_samples), self._get_generator())
+        eps = self.noise.sample_reused((self.batch_size, self.num_samples), self.get_generator())
         if self.include_nominal:
             eps[:, 0] = 0.0
         return eps
 
-    def _candidates(self, eps: torch.Tensor) -> torch.Tensor:
+    def candidates(self, eps: torch.Tensor) -> torch.Tensor:
         """Perturbed, clipped control sequences (B, N, H, nu).
 
         Computed time-major (memory ``(H, B, N, nu)``, as :meth:`BoundSampler.sample` lays out ``eps``), so a
@@ -430,7 +533,7 @@ class MPPI(nn.Module):
                 u.clamp_(*self._bounds())
         return u.movedim(0, -2)
 
-    def _evaluate(self, state: Any, controls: torch.Tensor, record: bool = False):
+    def evaluate(self, state: Any, controls: torch.Tensor, record: bool = False):
         """Costs ``(B, N)`` of ``controls`` (and the simulated states when ``record``, step form)."""
         if self.step_form:
             out = self.model.rollout(state, controls, state_per_sample=self.state_per_sample, return_states=record)
@@ -444,7 +547,7 @@ class MPPI(nn.Module):
             raise ValueError(f"the model must return costs of shape (B, N) = {expected}, got {tuple(costs.shape)}")
         return costs.to(device=self.nominal.device, dtype=self.nominal.dtype), states
 
-    def _weights(self, costs: torch.Tensor):
+    def weights(self, costs: torch.Tensor):
         costs = torch.where(torch.isfinite(costs), costs, torch.full_like(costs, float("inf")))
         best = costs.min(dim=1, keepdim=True).values
         valid = torch.isfinite(best)  # (B, 1)
@@ -453,16 +556,16 @@ class MPPI(nn.Module):
         weights = torch.where(valid, weights, torch.zeros_like(weights))
         return costs, weights, valid.squeeze(1)
 
-    def _update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor, valid: torch.Tensor) -> None:
+    def update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor, valid: torch.Tensor) -> None:
         new = torch.einsum("bn,bnhd->bhd", weights, candidates)
         if self._bounded:  # a convex combination of in-box samples; clamp only absorbs rounding
             new = torch.clamp(new, *self._bounds())
         self.nominal.copy_(torch.where(valid[:, None, None], new, self.nominal))
 
-    def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
+    def extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
         return None
 
-    def _sampled_perturbation(self, eps: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
+    def sampled_perturbation(self, eps: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
         """The perturbation of the sampled variable after clipping, ``(B, N, H, nu)``."""
         return candidates - self.nominal.unsqueeze(1)
 
@@ -496,15 +599,15 @@ class MPPI(nn.Module):
         dynamics, weights and update) is one ``torch.compile``-d graph; only the random draw
         stays outside, so generators behave exactly as in eager mode.
         """
-        candidates = self._candidates(eps)
-        costs, states = self._evaluate(state, candidates, record)
-        extra = self._extra_cost(candidates)
+        candidates = self.candidates(eps)
+        costs, states = self.evaluate(state, candidates, record)
+        extra = self.extra_cost(candidates)
         if extra is not None:
             costs = costs + extra
         if self.control_cost is not None:
-            costs = costs + self.control_cost_term(self._sampled_perturbation(eps, candidates))
-        costs, weights, valid = self._weights(costs)
-        self._update(weights, candidates, eps, valid)
+            costs = costs + self.control_cost_term(self.sampled_perturbation(eps, candidates))
+        costs, weights, valid = self.weights(costs)
+        self.update(weights, candidates, eps, valid)
         return costs, weights, valid, (candidates if record else None), states
 
     @torch.no_grad()
@@ -537,13 +640,13 @@ class MPPI(nn.Module):
             self.noise.precision(self.control_cost_rcond)  # designed (and cached) outside a compiled round
         for i in range(self.iterations):
             record = return_rollouts and i == self.iterations - 1
-            costs, weights, valid, candidates, states = self._iteration(state, self._perturbations(), record)
+            costs, weights, valid, candidates, states = self._iteration(state, self.sample_perturbations(), record)
         ess = torch.where(valid, 1.0 / (weights**2).sum(dim=1).clamp_min(1e-30), torch.zeros_like(weights[:, 0]))
         if candidates is not None:  # eager, they live in memory the next round reuses
             candidates = candidates.clone()
-        return PlanResult(self._plan_controls().clone(), costs, weights, ess, ~valid, candidates, states)
+        return PlanResult(self.plan_controls().clone(), costs, weights, ess, ~valid, candidates, states)
 
-    def _plan_controls(self) -> torch.Tensor:
+    def plan_controls(self) -> torch.Tensor:
         return self.nominal
 
     @torch.no_grad()
@@ -581,7 +684,7 @@ class MPPI(nn.Module):
 
     def shift(self, steps: int = 1) -> None:
         """Receding horizon: drop the first ``steps`` steps, fill the end per ``shift_fill``."""
-        self._shift(self.nominal, self.shift_mode, steps)
+        self.shift_sequence(self.nominal, self.shift_mode, steps)
 
     def _fill(self, seq: torch.Tensor, mode: str, count: int) -> torch.Tensor:
         """``count`` steps ``(B, count, nu)`` to append to ``seq`` per ``mode``."""
@@ -593,7 +696,7 @@ class MPPI(nn.Module):
             row = self.shift_value.expand_as(seq[:, -1:])
         return row.expand(-1, count, -1)
 
-    def _shift(self, seq: torch.Tensor, mode: str, steps: int = 1) -> None:
+    def shift_sequence(self, seq: torch.Tensor, mode: str, steps: int = 1) -> None:
         if steps >= seq.shape[1]:
             seq.copy_(self._fill(seq, mode, seq.shape[1]).clone())
             return
@@ -605,7 +708,7 @@ class MPPI(nn.Module):
         else:
             seq[:, -steps:] = self.shift_value
 
-    def _plan_buffers(self) -> dict:
+    def plan_buffers(self) -> dict:
         """The (B, H, nu) buffers and how :meth:`change_horizon` extends each."""
         return {"nominal": self.shift_mode, "plan_init": self.shift_mode}
 
@@ -617,7 +720,7 @@ class MPPI(nn.Module):
         if self.u_per_command > horizon:
             raise ValueError(f"horizon must be >= u_per_command={self.u_per_command}, got {horizon}")
         noise = self.noise.spec.bind(horizon, self.nu, dtype=self.nominal.dtype, device=self.nominal.device)
-        for name, mode in self._plan_buffers().items():
+        for name, mode in self.plan_buffers().items():
             seq = getattr(self, name)
             if horizon <= seq.shape[1]:
                 new = seq[:, :horizon].clone()
@@ -682,29 +785,29 @@ class SMPPI(MPPI):
         self.register_buffer("actions", self.nominal.clone())
         self.nominal.zero_()
 
-    def reset(self, seed: int | None = None) -> None:
-        super().reset(seed)
-        with torch.no_grad():
-            self.actions.copy_(self.nominal)
-            self.nominal.zero_()
+    def reset_plan(self, mask: torch.Tensor) -> None:
+        """The reset rows' actions to the initial plan, their derivative to 0."""
+        keep = mask[:, None, None]
+        self.actions.copy_(torch.where(keep, self.plan_init, self.actions))
+        self.nominal.masked_fill_(keep, 0.0)
 
     def _derivatives(self, eps: torch.Tensor) -> torch.Tensor:
         v = self.nominal.transpose(0, 1).unsqueeze(2) + eps.movedim(-2, 0)  # time-major, see MPPI
         return torch.maximum(torch.minimum(v, self.dv_max), -self.dv_max).movedim(0, -2)
 
-    def _candidates(self, eps: torch.Tensor) -> torch.Tensor:
+    def candidates(self, eps: torch.Tensor) -> torch.Tensor:
         d = self._derivatives(eps).movedim(-2, 0)
         a = self.actions.transpose(0, 1).unsqueeze(2) + self.dt * d
         if self._bounded:
             a = torch.clamp(a, *self._bounds())
         return a.movedim(0, -2)
 
-    def _extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
+    def extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
         if self.smoothness_weight == 0:
             return None
         return self.smoothness_weight * (candidates.diff(dim=2) ** 2).sum(dim=(2, 3))
 
-    def _update(self, weights, candidates, eps, valid) -> None:
+    def update(self, weights, candidates, eps, valid) -> None:
         new_v = torch.einsum("bn,bnhd->bhd", weights, self._derivatives(eps))
         new_a = torch.einsum("bn,bnhd->bhd", weights, candidates)
         if self._bounded:
@@ -713,20 +816,20 @@ class SMPPI(MPPI):
         self.nominal.copy_(torch.where(keep, new_v, self.nominal))
         self.actions.copy_(torch.where(keep, new_a, self.actions))
 
-    def _plan_controls(self) -> torch.Tensor:
+    def plan_controls(self) -> torch.Tensor:
         return self.actions
 
-    def _sampled_perturbation(self, eps: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
+    def sampled_perturbation(self, eps: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
         return self._derivatives(eps) - self.nominal.unsqueeze(1)  # the derivative is what is sampled
 
-    def _plan_buffers(self) -> dict:
+    def plan_buffers(self) -> dict:
         return {"nominal": "zero", "plan_init": self.shift_mode, "actions": self.shift_mode}
 
     def shift(self, steps: int = 1) -> None:
         """Shift actions per ``shift_fill``; the new last derivatives are 0 (repeating them would
         keep the action drifting at the end of the horizon)."""
-        self._shift(self.actions, self.shift_mode, steps)
-        self._shift(self.nominal, "zero", steps)
+        self.shift_sequence(self.actions, self.shift_mode, steps)
+        self.shift_sequence(self.nominal, "zero", steps)
 
 
 def LPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float, init: str = "stationary", **kwargs) -> MPPI:

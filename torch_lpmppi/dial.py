@@ -38,9 +38,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.interpolate
 import torch
+from torch.utils import _pytree as pytree
 
 from ._validation import check_int_at_least
-from .controller import MPPI
+from .controller import MPPI, PlanResult
 from .samplers import Colored, LowPass, Sampler
 
 __all__ = ["NodeSpline", "annealing_scales", "DialMPC", "LPDialMPC", "ColoredDialMPC"]
@@ -150,56 +151,96 @@ class DialMPC(MPPI):
         self.first_iterations = first
         self.traj_factor = float(traj_factor)
         self.horizon_factor = float(horizon_factor)
-        dtype, device = self.nominal.dtype, self.nominal.device
-        h = self.horizon
-        base = np.eye(h) if self.sampler.is_identity else self.sampler.unit_matrix(h)
         self.on_nodes = isinstance(self.sampler, NodeSpline)
-        d = base.shape[1] if self.on_nodes else h
-        scales = annealing_scales(max(self.iterations, first), d, traj_factor, horizon_factor)
-        mixes = base[None] * scales[:, None, :] if self.on_nodes else scales[:, :, None] * base[None]
-        self.register_buffer("scales", torch.as_tensor(scales, dtype=dtype, device=device))
-        self.register_buffer("mixes", torch.as_tensor(mixes, dtype=dtype, device=device))  # (I, H, K)
-        proj = self.sampler.projection(h) if self.on_nodes else np.eye(h)
-        self.register_buffer("projection", torch.as_tensor(proj, dtype=dtype, device=device))
+        for name, value in self._schedule(self.horizon).items():
+            self.register_buffer(name, value)
+        # Rows whose next plan is their first after construction or reset (first_iterations).
+        self.register_buffer("fresh", torch.ones(self.batch_size, dtype=torch.bool, device=self.nominal.device))
         self._round = 0
-        self._fresh = True
+        self._frozen = None  # rows whose plan the current extra rounds must not move
 
-    def reset(self, seed: int | None = None) -> None:
-        super().reset(seed)
-        self._fresh = True
+    def _schedule(self, horizon: int) -> dict:
+        """The ``(I, D)`` annealing ``scales``, the ``(I, H, K)`` mixing matrices ``mixes`` and the
+        ``(H, H)`` post-shift ``projection`` for ``horizon``, in the controller's dtype and device."""
+        dtype, device = self.nominal.dtype, self.nominal.device
+        h = horizon
+        base = np.eye(h) if self.sampler.is_identity else self.sampler.unit_matrix(h)
+        d = base.shape[1] if self.on_nodes else h
+        scales = annealing_scales(max(self.iterations, self.first_iterations), d, self.traj_factor, self.horizon_factor)
+        mixes = base[None] * scales[:, None, :] if self.on_nodes else scales[:, :, None] * base[None]
+        proj = self.sampler.projection(h) if self.on_nodes else np.eye(h)
+        return {"scales": torch.as_tensor(scales, dtype=dtype, device=device),
+                "mixes": torch.as_tensor(mixes, dtype=dtype, device=device),  # (I, H, K)
+                "projection": torch.as_tensor(proj, dtype=dtype, device=device)}
 
     @torch.no_grad()
-    def plan(self, state):
-        """``first_iterations`` (first call after a reset) or ``iterations`` annealed updates; no shift."""
+    def change_horizon(self, horizon: int) -> None:
+        """:meth:`MPPI.change_horizon`, with the annealed mixing matrices and the node projection
+        designed for the new H."""
+        schedule = self._schedule(check_int_at_least("horizon", horizon, 2))  # validates before any change
+        super().change_horizon(horizon)
+        for name, value in schedule.items():
+            setattr(self, name, value)
+
+    def reset_plan(self, mask: torch.Tensor) -> None:
+        """The reset rows' plan to the initial plan; their next plan runs ``first_iterations``."""
+        super().reset_plan(mask)
+        self.fresh.logical_or_(mask)
+
+    @torch.no_grad()
+    def plan(self, state, return_rollouts: bool = False):
+        """``first_iterations`` (rows planning for the first time after construction or a reset)
+        or ``iterations`` annealed updates; no shift. See :meth:`MPPI.plan`.
+
+        When only some rows are fresh, all rows run the common rounds; the extra rounds move only
+        the rows that need them, and each row reports the costs, weights (and rollouts) of its
+        own last round.
+        """
+        fresh = self.fresh.clone()
+        n_fresh = int(fresh.sum())
         saved = self.iterations
-        self.iterations = self.first_iterations if self._fresh else saved
         self._round = 0
         try:
-            return super().plan(state)
+            if n_fresh in (0, self.batch_size) or self.first_iterations == saved:
+                self.iterations = self.first_iterations if n_fresh else saved
+                return super().plan(state, return_rollouts)
+            lo, hi = sorted((saved, self.first_iterations))
+            longer = fresh if self.first_iterations > saved else ~fresh
+            self.iterations = lo
+            common = super().plan(state, return_rollouts)
+            self.iterations, self._frozen = hi - lo, ~longer
+            extra = super().plan(state, return_rollouts)
+            return _merge_rows(longer, extra, common)
         finally:
             self.iterations = saved
-            self._fresh = False
+            self._frozen = None
+            self.fresh.zero_()
 
-    def _perturbations(self) -> torch.Tensor:
+    def update(self, weights, candidates, eps, valid) -> None:
+        if self._frozen is not None:  # the extra rounds of a plan where only some rows are fresh
+            valid = valid & ~self._frozen
+        super().update(weights, candidates, eps, valid)
+
+    def sample_perturbations(self) -> torch.Tensor:
         mix = self.mixes[self._round]  # (H, K): this iteration's annealed unit mixing matrix
         self._round += 1
         k = mix.shape[-1]
         shape = (self.batch_size, self.num_samples, self.nu)
-        z = torch.randn((k, *shape), generator=self._get_generator(), dtype=mix.dtype, device=mix.device)
+        z = torch.randn((k, *shape), generator=self.get_generator(), dtype=mix.dtype, device=mix.device)
         x = (mix @ z.reshape(k, -1)).reshape(self.horizon, *shape)  # time-major, as BoundSampler.sample
         eps = self.noise._across_dims(x).movedim(0, -2)  # (B, N, H, nu): scale, covariance, mean
         if self.include_nominal:
             eps[:, 0] = 0.0
         return eps
 
-    def _weights(self, costs: torch.Tensor):
+    def weights(self, costs: torch.Tensor):
         finite = torch.isfinite(costs)
         count = finite.sum(dim=1, keepdim=True).clamp_min(1)
         c = torch.where(finite, costs, torch.zeros_like(costs))
         mean = c.sum(dim=1, keepdim=True) / count
         var = (torch.where(finite, costs - mean, torch.zeros_like(costs)) ** 2).sum(dim=1, keepdim=True) / count
         std = var.sqrt().clamp_min(torch.finfo(costs.dtype).tiny ** 0.5)
-        _, weights, valid = super()._weights(costs / std)
+        _, weights, valid = super().weights(costs / std)
         return torch.where(finite, costs, torch.full_like(costs, float("inf"))), weights, valid
 
     def shift(self, steps: int = 1) -> None:
@@ -211,6 +252,18 @@ class DialMPC(MPPI):
     def extra_repr(self) -> str:
         return (f"{super().extra_repr()}, first_iterations={self.first_iterations}, traj_factor={self.traj_factor:g}, "
                 f"horizon_factor={self.horizon_factor:g}")
+
+
+def _merge_rows(rows: torch.Tensor, a, b):
+    """A :class:`PlanResult` with ``a``'s rows where ``rows: (B,)`` is True, ``b``'s elsewhere."""
+    def pick(x, y):
+        if not torch.is_tensor(x):
+            return x
+        return torch.where(rows.reshape(-1, *([1] * (x.ndim - 1))), x, y)
+    states = None if a.states is None else pytree.tree_map(pick, a.states, b.states)
+    candidates = None if a.candidates is None else pick(a.candidates, b.candidates)
+    return PlanResult(a.controls, pick(a.costs, b.costs), pick(a.weights, b.weights), pick(a.ess, b.ess),
+                      pick(a.all_invalid, b.all_invalid), candidates, states)
 
 
 def LPDialMPC(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float,

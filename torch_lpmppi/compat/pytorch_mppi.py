@@ -106,22 +106,22 @@ class _Compat:
     u_scale = 1.0
     last_states = last_actions = None
 
-    def _perturbations(self):
+    def sample_perturbations(self):
         if self.shared_noise:  # MPPI_Batched: one noise draw shared by all B problems
-            eps = self.noise.sample((1, self.num_samples), self._get_generator())
+            eps = self.noise.sample((1, self.num_samples), self.get_generator())
             return eps.expand(self.batch_size, *eps.shape[1:])
-        return super()._perturbations()
+        return super().sample_perturbations()
 
-    def _candidates(self, eps):
-        u = super()._candidates(eps)
+    def candidates(self, eps):
+        u = super().candidates(eps)
         if self.null_action:  # pytorch_mppi's null action is the all-zero sequence (clipped)
             u[:, 0] = torch.clamp(torch.zeros_like(u[:, 0]), self.u_min, self.u_max)
         return u
 
-    def _evaluate(self, state, controls, record=False):
+    def evaluate(self, state, controls, record=False):
         if self.terminal_traj is None:
-            return super()._evaluate(state, controls, record)
-        costs, states = super()._evaluate(state, controls, True)
+            return super().evaluate(state, controls, record)
+        costs, states = super().evaluate(state, controls, True)
         r = self.model.rollout_samples
         s = states[0] if r > 1 else states[0].unsqueeze(1)  # (K, M, T+1, nx)
         s = s[:, :, 1:].transpose(0, 1)  # (M, K, T, nx): the states after each step
@@ -141,18 +141,18 @@ class _SMPPICore(_Compat, _core.SMPPI):
     derivative ``(a - A) / dt`` after the action bounds (the derivative itself is unbounded, see
     :class:`SMPPI`)."""
 
-    def _sampled_perturbation(self, eps, candidates):
+    def sampled_perturbation(self, eps, candidates):
         return (candidates - self.actions.unsqueeze(1)) / self.dt - self.nominal.unsqueeze(1)
 
-    def _update(self, weights, candidates, eps, valid):
+    def update(self, weights, candidates, eps, valid):
         new_v = torch.einsum("bn,bnhd->bhd", weights, (candidates - self.actions.unsqueeze(1)) / self.dt)
         keep = valid[:, None, None]
         self.nominal.copy_(torch.where(keep, new_v, self.nominal))
         self.actions.copy_(torch.where(keep, self.actions + self.dt * self.nominal, self.actions))
 
     def shift(self, steps: int = 1):
-        self._shift(self.actions, "repeat", steps)
-        self._shift(self.nominal, "value", steps)  # the derivative's end gets u_init
+        self.shift_sequence(self.actions, "repeat", steps)
+        self.shift_sequence(self.nominal, "value", steps)  # the derivative's end gets u_init
 
 
 class _KMPPICore(_Compat, _core.MPPI):
@@ -174,7 +174,7 @@ class _KMPPICore(_Compat, _core.MPPI):
         self.register_buffer("theta", torch.zeros(self.batch_size, w.shape[1], self.nu, dtype=self.nominal.dtype,
                                                   device=self.nominal.device))
 
-    def _candidates(self, eps):
+    def candidates(self, eps):
         pts = torch.clamp(self.theta.unsqueeze(1) + eps, self.u_min, self.u_max)
         self._noise_theta = pts - self.theta.unsqueeze(1)
         u = torch.clamp(self.interp @ pts, self.u_min, self.u_max)
@@ -188,11 +188,15 @@ class _KMPPICore(_Compat, _core.MPPI):
         e = perturbation.abs() if self.control_cost == "abs" else perturbation
         return torch.einsum("bhd,bnhd->bn", w, e)
 
-    def _update(self, weights, candidates, eps, valid):
+    def update(self, weights, candidates, eps, valid):
         theta = self.theta + torch.einsum("bn,bnsd->bsd", weights, self._noise_theta)
         keep = valid[:, None, None]
         self.theta.copy_(torch.where(keep, theta, self.theta))
         self.nominal.copy_(torch.where(keep, self.interp @ self.theta, self.nominal))
+
+    def reset_plan(self, mask):
+        super().reset_plan(mask)
+        self.theta.masked_fill_(mask[:, None, None], 0.0)
 
     def shift(self, steps: int = 1):
         super().shift(steps)
