@@ -148,6 +148,21 @@ class MPPI(nn.Module):
         Step form only: compile each optimisation round (candidates, the horizon loop through
         the user's dynamics and cost, weights, update) with ``torch.compile``. The first call
         pays the compilation (seconds to a minute); later calls with the same shapes reuse it.
+
+    Notes
+    -----
+    The planner hooks, in the order one round calls them (a variant overrides some; see
+    docs/guide/extending.md for the contract):
+
+    * :meth:`sample_perturbations` ``() -> eps (B, N, H, nu)``: draw through ``self.noise``;
+    * :meth:`candidates` ``(eps) -> U (B, N, H, nu)``: perturb and clip the plan;
+    * :meth:`evaluate` ``(state, U, record) -> (costs (B, N), states)``: the model's costs;
+    * :meth:`extra_cost` ``(U) -> (B, N) or None``, :meth:`sampled_perturbation` ``(eps, U)``
+      (for ``control_cost``);
+    * :meth:`weights` ``(costs) -> (costs, weights (B, N), valid (B,))``;
+    * :meth:`update` ``(weights, U, eps, valid)``: move the plan in place;
+    * :meth:`shift` ``(steps)``, :meth:`reset_plan` ``(mask)``, :meth:`plan_controls`,
+      :meth:`plan_buffers`: between plans.
     """
 
     #: ``shift_fill`` when none is given.
@@ -360,6 +375,10 @@ class MPPI(nn.Module):
         N=10000, measured; the tensor bounds keep its fusion as it was)."""
         return (self.u_min, self.u_max) if torch.compiler.is_compiling() else self._clip
 
+    def clip(self, u: torch.Tensor) -> torch.Tensor:
+        """``u: (..., nu)`` clipped to ``[u_min, u_max]`` (new memory; ``u`` itself when unbounded)."""
+        return torch.clamp(u, *self._bounds()) if self._bounded else u
+
     # ------------------------------------------------------------------------------------
     def _vector(self, name, value, dtype, device, finite=False) -> torch.Tensor:
         if torch.is_tensor(value):
@@ -507,15 +526,21 @@ class MPPI(nn.Module):
                 raise ValueError(f"state contains NaN or inf in problem row(s) {rows}; the controller cannot plan from it")
         return state
 
+    # -- the planner hooks (docs/guide/extending.md); a variant overrides some of them --------
     def sample_perturbations(self) -> torch.Tensor:
-        """Draw (B, N, H, nu) perturbations; sample 0 is zero when ``include_nominal``."""
+        """Hook: this round's perturbations ``eps: (B, N, H, nu)``; sample 0 zero with ``include_nominal``.
+
+        Drawn by the bound sampler ``self.noise`` (its scale, mean and covariance) from
+        :meth:`get_generator`, into memory reused from round to round (clone to keep). Called
+        once per round, outside a compiled round.
+        """
         eps = self.noise.sample_reused((self.batch_size, self.num_samples), self.get_generator())
         if self.include_nominal:
             eps[:, 0] = 0.0
         return eps
 
     def candidates(self, eps: torch.Tensor) -> torch.Tensor:
-        """Perturbed, clipped control sequences (B, N, H, nu).
+        """Hook: the candidates, perturbed and clipped control sequences ``(B, N, H, nu)``, from ``eps``.
 
         Computed time-major (memory ``(H, B, N, nu)``, as :meth:`BoundSampler.sample` lays out ``eps``), so a
         step rollout reads each time step as one contiguous ``(M, nu)`` slice, without a copy.
@@ -534,7 +559,11 @@ class MPPI(nn.Module):
         return u.movedim(0, -2)
 
     def evaluate(self, state: Any, controls: torch.Tensor, record: bool = False):
-        """Costs ``(B, N)`` of ``controls`` (and the simulated states when ``record``, step form)."""
+        """Hook: ``(costs (B, N), states)`` of ``controls: (B, N, H, nu)``.
+
+        ``states`` are the simulated states when ``record`` (step form), else None. NaN/inf
+        costs mark invalid samples (weight 0 in :meth:`weights`).
+        """
         if self.step_form:
             out = self.model.rollout(state, controls, state_per_sample=self.state_per_sample, return_states=record)
             costs, states = out if record else (out, None)
@@ -548,6 +577,11 @@ class MPPI(nn.Module):
         return costs.to(device=self.nominal.device, dtype=self.nominal.dtype), states
 
     def weights(self, costs: torch.Tensor):
+        """Hook: ``(costs, weights, valid)`` from the costs ``(B, N)`` of one round.
+
+        ``costs`` with NaN/inf as +inf ``(B, N)``; ``weights (B, N)``, each valid row summing to 1:
+        ``softmax(-(J - min J) / temperature)``; ``valid (B,)`` False where every cost is +inf.
+        """
         costs = torch.where(torch.isfinite(costs), costs, torch.full_like(costs, float("inf")))
         best = costs.min(dim=1, keepdim=True).values
         valid = torch.isfinite(best)  # (B, 1)
@@ -557,16 +591,24 @@ class MPPI(nn.Module):
         return costs, weights, valid.squeeze(1)
 
     def update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor, valid: torch.Tensor) -> None:
+        """Hook: move the plan (in place) to the ``weights``-mean of the ``candidates``, rows ``valid`` only.
+
+        ``eps`` is the round's draw (for variants that average the perturbation instead).
+        """
         new = torch.einsum("bn,bnhd->bhd", weights, candidates)
         if self._bounded:  # a convex combination of in-box samples; clamp only absorbs rounding
             new = torch.clamp(new, *self._bounds())
         self.nominal.copy_(torch.where(valid[:, None, None], new, self.nominal))
 
     def extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
+        """Hook: a cost ``(B, N)`` added to the model's, or None (e.g. :class:`SMPPI`'s smoothness)."""
         return None
 
     def sampled_perturbation(self, eps: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
-        """The perturbation of the sampled variable after clipping, ``(B, N, H, nu)``."""
+        """Hook: the perturbation of the sampled variable after clipping, ``(B, N, H, nu)``.
+
+        What :meth:`control_cost_term` weighs (with ``control_cost=``).
+        """
         return candidates - self.nominal.unsqueeze(1)
 
     def control_cost_term(self, perturbation: torch.Tensor) -> torch.Tensor:
@@ -647,6 +689,7 @@ class MPPI(nn.Module):
         return PlanResult(self.plan_controls().clone(), costs, weights, ess, ~valid, candidates, states)
 
     def plan_controls(self) -> torch.Tensor:
+        """Hook: the planned controls ``(B, H, nu)`` that :meth:`plan` reports (the buffer itself)."""
         return self.nominal
 
     @torch.no_grad()
@@ -683,7 +726,7 @@ class MPPI(nn.Module):
         return states, costs
 
     def shift(self, steps: int = 1) -> None:
-        """Receding horizon: drop the first ``steps`` steps, fill the end per ``shift_fill``."""
+        """Hook: receding horizon: drop the first ``steps`` steps, fill the end per ``shift_fill``."""
         self.shift_sequence(self.nominal, self.shift_mode, steps)
 
     def _fill(self, seq: torch.Tensor, mode: str, count: int) -> torch.Tensor:
@@ -697,6 +740,8 @@ class MPPI(nn.Module):
         return row.expand(-1, count, -1)
 
     def shift_sequence(self, seq: torch.Tensor, mode: str, steps: int = 1) -> None:
+        """Shift the ``(B, H, nu)`` buffer ``seq`` in place by ``steps``, filling per ``mode``
+        (``"repeat"``, ``"zero"`` or ``"value"``: ``shift_fill``'s value)."""
         if steps >= seq.shape[1]:
             seq.copy_(self._fill(seq, mode, seq.shape[1]).clone())
             return
@@ -709,7 +754,7 @@ class MPPI(nn.Module):
             seq[:, -steps:] = self.shift_value
 
     def plan_buffers(self) -> dict:
-        """The (B, H, nu) buffers and how :meth:`change_horizon` extends each."""
+        """Hook: ``{name: mode}`` of the ``(B, H, nu)`` buffers and how :meth:`change_horizon` extends each."""
         return {"nominal": self.shift_mode, "plan_init": self.shift_mode}
 
     @torch.no_grad()

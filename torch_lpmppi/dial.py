@@ -222,13 +222,11 @@ class DialMPC(MPPI):
         super().update(weights, candidates, eps, valid)
 
     def sample_perturbations(self) -> torch.Tensor:
+        """This round's annealed draw ``(B, N, H, nu)`` (:meth:`BoundSampler.sample_mixed` with
+        ``mixes[i]``); sample 0 is zero with ``include_nominal``."""
         mix = self.mixes[self._round]  # (H, K): this iteration's annealed unit mixing matrix
         self._round += 1
-        k = mix.shape[-1]
-        shape = (self.batch_size, self.num_samples, self.nu)
-        z = torch.randn((k, *shape), generator=self.get_generator(), dtype=mix.dtype, device=mix.device)
-        x = (mix @ z.reshape(k, -1)).reshape(self.horizon, *shape)  # time-major, as BoundSampler.sample
-        eps = self.noise._across_dims(x).movedim(0, -2)  # (B, N, H, nu): scale, covariance, mean
+        eps = self.noise.sample_mixed(mix, (self.batch_size, self.num_samples), self.get_generator())
         if self.include_nominal:
             eps[:, 0] = 0.0
         return eps

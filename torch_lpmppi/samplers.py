@@ -456,16 +456,51 @@ class BoundSampler(nn.Module):
                 eps2d.mul_(s)
         return out if self.loc is None else out.add_(self.loc)
 
-    def _across_dims(self, x: torch.Tensor) -> torch.Tensor:
+    def across_dims(self, x: torch.Tensor) -> torch.Tensor:
+        """Give unit noise ``x: (..., nu)`` this sampler's scale, covariance and mean across dimensions.
+
+        ``x * scale`` (or ``x @ scale_tril.T`` for a full covariance), plus ``loc`` if the mean
+        is not zero: the step :meth:`sample` applies after mixing in time. New memory; the
+        layout of ``x`` is kept.
+        """
         x = x * self.scale if self.scale_tril is None else x @ self.scale_tril.mT
         return x if self.loc is None else x + self.loc
+
+    def sample_mixed(self, mix: torch.Tensor, batch_shape: Sequence[int] = (),
+                     generator: torch.Generator | None = None) -> torch.Tensor:
+        """Draw with another unit mixing matrix: ``eps = across_dims(mix @ z)``, ``z ~ N(0, I)``.
+
+        For variants that reshape the time structure of the noise from round to round (e.g.
+        Dial-MPC's annealing: ``mix = diag(s_i) M``), keeping this sampler's scale, covariance
+        and mean across dimensions.
+
+        Parameters
+        ----------
+        mix : (H', K) tensor
+            Unit mixing matrix, in this module's dtype and device; any K.
+        batch_shape : tuple of int
+            Leading shape, e.g. ``(B, N)``.
+        generator : torch.Generator, optional
+            Random source; ``z`` is ``torch.randn((K, *batch_shape, nu), generator=generator)``.
+
+        Returns
+        -------
+        (*batch_shape, H', nu) tensor
+            Time-major in memory, as :meth:`sample`.
+        """
+        if mix.ndim != 2:
+            raise ValueError(f"mix must be a (H, K) matrix, got shape {tuple(mix.shape)}")
+        k, shape = mix.shape[-1], (*tuple(batch_shape), self.nu)
+        z = torch.randn((k, *shape), generator=generator, dtype=mix.dtype, device=mix.device)
+        x = (mix @ z.reshape(k, -1)).reshape(mix.shape[0], *shape)
+        return self.across_dims(x).movedim(0, -2)
 
     def transform(self, z: torch.Tensor) -> torch.Tensor:
         """The deterministic half of :meth:`sample`: standard normal ``z: (..., K, nu)`` to ``(..., H, nu)``."""
         if z.shape[-2:] != (self.num_factors, self.nu):
             raise ValueError(f"z must have shape (..., K={self.num_factors}, nu={self.nu}), got {tuple(z.shape)}")
         z = z.to(dtype=self.scale.dtype, device=self.scale.device)
-        return self._across_dims(z if self.mix is None else torch.matmul(self.mix, z))
+        return self.across_dims(z if self.mix is None else torch.matmul(self.mix, z))
 
     def precision(self, rcond: float = 1e-2) -> tuple[torch.Tensor, torch.Tensor]:
         """Inverse covariance of the noise, as its two Kronecker factors.
