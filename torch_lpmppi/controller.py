@@ -60,12 +60,24 @@ _RENAMED_HOOKS = {
     "_perturbations": "sample_perturbations", "_candidates": "candidates", "_evaluate": "evaluate",
     "_extra_cost": "extra_cost", "_sampled_perturbation": "sampled_perturbation", "_weights": "weights",
     "_update": "update", "_shift": "shift_sequence", "_plan_controls": "plan_controls", "_plan_buffers": "plan_buffers",
+    "_refresh": "refresh",
 }
 
 
 def _refresh_after_load(module: "MPPI", incompatible_keys) -> None:
     """``load_state_dict`` post hook: re-check and re-derive what the loaded buffers imply."""
-    module._refresh()
+    module.refresh()
+
+
+def _global_generator(device: torch.device) -> torch.Generator:
+    if device.type == "cuda":
+        return torch.cuda.default_generators[device.index if device.index is not None else torch.cuda.current_device()]
+    return torch.default_generator
+
+
+def _is_global_generator(g: torch.Generator) -> bool:
+    cuda = torch.cuda.default_generators if torch.cuda.is_available() else ()
+    return g is torch.default_generator or any(g is d for d in cuda)
 
 
 class MPPI(nn.Module):
@@ -280,7 +292,7 @@ class MPPI(nn.Module):
         # the specification; loading another one rebinds it, see BoundSampler).
         self.noise = sampler.bind(self.horizon, self.nu, dtype=dtype, device=device)
         self._workspace = Workspace()  # the candidates of the last eager round
-        self._refresh()
+        self.refresh()
         self.register_load_state_dict_post_hook(_refresh_after_load)  # module-level: the module pickles
 
         if generator is None:
@@ -311,10 +323,14 @@ class MPPI(nn.Module):
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_iteration"] = None  # a compiled round does not pickle; __setstate__ rebuilds it
+        if _is_global_generator(self.generator):  # torch's global generator stays the global one
+            state["generator"] = ("global", str(self.generator.device))
         return state
 
     def __setstate__(self, state: dict) -> None:
         super().__setstate__(state)
+        if isinstance(self.generator, tuple):
+            self.generator = _global_generator(torch.device(self.generator[1]))
         self._iteration = self._round_function()
 
     def _initial_plan(self, U_init, u_init: torch.Tensor, dtype, device) -> torch.Tensor:
@@ -335,10 +351,10 @@ class MPPI(nn.Module):
         """The perturbation family in use (the bound sampler's specification, read-only)."""
         return self.noise.spec
 
-    def _refresh(self) -> None:
-        """Validate the buffers and recompute every flag derived from them.
+    def refresh(self) -> None:
+        """Hook: validate the buffers and recompute every flag and tensor derived from them.
 
-        Runs after construction and after :meth:`load_state_dict`, so loaded bounds switch
+        Runs after construction, ``.to(...)`` and :meth:`load_state_dict`, so loaded bounds switch
         clipping on (or off) exactly as if they had been passed to the constructor.
         """
         lo, hi = self.u_min, self.u_max
@@ -366,7 +382,7 @@ class MPPI(nn.Module):
 
     def _apply(self, fn, recurse=True):
         super()._apply(fn, recurse)
-        self._refresh()  # e.g. .half() can underflow the temperature
+        self.refresh()  # e.g. .half() can underflow the temperature
         return self
 
     def _bounds(self) -> tuple:

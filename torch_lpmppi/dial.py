@@ -173,6 +173,14 @@ class DialMPC(MPPI):
                 "mixes": torch.as_tensor(mixes, dtype=dtype, device=device),  # (I, H, K)
                 "projection": torch.as_tensor(proj, dtype=dtype, device=device)}
 
+    def refresh(self) -> None:
+        """:meth:`MPPI.refresh`; the schedule is re-designed in the (new) dtype and device, not
+        rounded from the old one."""
+        super().refresh()
+        if "mixes" in self._buffers:  # not while MPPI.__init__ runs
+            for name, value in self._schedule(self.horizon).items():
+                setattr(self, name, value)
+
     @torch.no_grad()
     def change_horizon(self, horizon: int) -> None:
         """:meth:`MPPI.change_horizon`, with the annealed mixing matrices and the node projection

@@ -85,10 +85,18 @@ def _global_generator(device: torch.device) -> torch.Generator:
     return torch.default_generator
 
 
+class _Scaled:
+    """``fn`` with its control scaled by ``u_scale`` (a class, not a closure, so controllers pickle)."""
+
+    def __init__(self, fn: Callable, u_scale):
+        self.fn, self.u_scale = fn, u_scale
+
+    def __call__(self, x, u, *t):
+        return self.fn(x, self.u_scale * u, *t)
+
+
 def _scaled(fn: Callable, u_scale, step_dependent: bool) -> Callable:
-    if step_dependent:
-        return lambda x, u, t: fn(x, u_scale * u, t)
-    return lambda x, u: fn(x, u_scale * u)
+    return _Scaled(fn, u_scale)
 
 
 def _draw(shape, cov: torch.Tensor, mu: torch.Tensor) -> torch.Tensor:
@@ -197,6 +205,9 @@ class _KMPPICore(_Compat, _core.MPPI):
     def reset_plan(self, mask):
         super().reset_plan(mask)
         self.theta.masked_fill_(mask[:, None, None], 0.0)
+
+    def change_horizon(self, horizon: int) -> None:
+        raise NotImplementedError("KMPPI.change_horizon: build a new KMPPI (the support points depend on the horizon)")
 
     def shift(self, steps: int = 1):
         super().shift(steps)
@@ -349,7 +360,7 @@ class MPPI:
     @lambda_.setter
     def lambda_(self, value: float) -> None:
         self.controller.temperature.fill_(float(value))
-        self.controller._refresh()
+        self.controller.refresh()
 
     def get_params(self) -> str:
         return (f"K={self.K} T={self.T} M={self.M} lambda={self.lambda_} noise_mu={self.noise_mu.cpu().numpy()} "
