@@ -491,8 +491,8 @@ class BoundSampler(nn.Module):
         dims : (nu, nu) tensor
             ``S^-1``.
         """
-        check_positive("rcond", rcond)
-        if rcond not in self._precisions:
+        if rcond not in self._precisions:  # a cache hit is traced by torch.compile without a break
+            check_positive("rcond", rcond)
             c = self.spec.covariance(self.horizon)
             w, v = np.linalg.eigh(c)
             keep = w > float(rcond) * w.max()

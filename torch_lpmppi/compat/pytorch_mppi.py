@@ -17,7 +17,13 @@ unchanged and plans the same in distribution:
   on ``|noise|``);
 * ``command(state)`` first shifts the plan, then optimises it and returns ``U[0]``
   (``U[:u_per_command]``); ``state`` may be ``(nx,)``, numpy, or ``(K, nx)`` start states;
-* sampling uses torch's *global* random generator (``torch.manual_seed`` seeds it).
+* sampling uses torch's *global* random generator (``torch.manual_seed`` seeds it);
+* ``specific_action_sampler=`` takes a :class:`SpecificActionSampler` (its action sequences
+  replace the first samples, its ``specific_dynamics`` post-processes every step), and
+  ``compile(**kwargs)`` compiles the planner's hot path with ``torch.compile``;
+* :class:`KMPPI` interpolates with any :class:`TimeKernel` (:class:`RBFKernel` by default) and
+  offers ``deparameterize_to_trajectory_single``/``_batch``; :class:`SMPPI` its
+  ``action_sequence``.
 
 What this layer adds: ``sampler=`` takes any :mod:`torch_lpmppi` sampler for the time structure
 of the noise (``noise_sigma`` still gives the covariance across control dimensions), e.g.
@@ -36,7 +42,7 @@ from .. import controller as _core
 from ..rollout import StepRollout
 from ..samplers import Kernel, Sampler, White
 
-__all__ = ["MPPI", "SMPPI", "KMPPI", "MPPI_Batched", "RBFKernel"]
+__all__ = ["MPPI", "SMPPI", "KMPPI", "MPPI_Batched", "RBFKernel", "TimeKernel", "SpecificActionSampler"]
 
 
 # -- helpers ----------------------------------------------------------------------------------
@@ -97,6 +103,104 @@ def _draw(shape, cov: torch.Tensor, mu: torch.Tensor) -> torch.Tensor:
     return z @ torch.linalg.cholesky(cov).mT + mu
 
 
+class SpecificActionSampler:
+    """Action sequences planned alongside the random samples: pytorch_mppi's
+    ``specific_action_sampler=`` (e.g. a braking manoeuvre, a previous plan, a demonstration).
+
+    Subclass it and implement :meth:`sample_trajectories`. Before each optimisation,
+    ``sample_trajectories(state, info)`` returns ``n`` action sequences (anything that reshapes to
+    ``(n, T, nu)``); they replace samples ``i .. i+n-1`` (``i = 1`` with ``sample_null_action``,
+    else 0), are clipped to the action bounds like every sample and are weighted by their cost
+    like every sample; :meth:`register_sample_start_end` records ``i`` and ``i + n`` first
+    (``start_idx``, ``end_idx``, ``slice``). :meth:`specific_dynamics` is applied after every
+    dynamics step of the planning rollouts (not of ``get_rollouts``), to all ``M x K`` rows.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from torch_lpmppi.compat.pytorch_mppi import MPPI, SpecificActionSampler
+    >>> class Coast(SpecificActionSampler):
+    ...     def sample_trajectories(self, state, info):
+    ...         return torch.zeros(2, 10, 1, dtype=torch.float64)  # two "do nothing" plans
+    >>> _ = torch.manual_seed(0)
+    >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+    ...             num_samples=50, horizon=10, specific_action_sampler=Coast())
+    >>> ctrl.command(torch.tensor([1.0], dtype=torch.float64)).shape
+    torch.Size([1])
+    >>> ctrl.specific_action_sampler.slice
+    slice(0, 2, None)
+    """
+
+    def __init__(self):
+        self.start_idx = 0
+        self.end_idx = 0
+        self.slice = slice(0, 0)
+
+    def sample_trajectories(self, state, info):
+        """``(n, T, nu)`` action sequences (or any shape of ``n * T * nu`` elements) to plan
+        with, given the ``state`` and ``info`` passed to ``command``."""
+        raise NotImplementedError(f"{type(self).__name__} must implement sample_trajectories(state, info)")
+
+    def specific_dynamics(self, next_state, state, action, t):
+        """Post-process a dynamics step, ``(M, K, nx) -> (M, K, nx)``; default: ``next_state``.
+
+        Arguments as pytorch_mppi 0.9 passes them: ``next_state`` after step ``t`` of all
+        ``M x K`` rollouts, ``action (M, K, nu)`` (scaled by ``u_scale``), and ``state``: with
+        ``rollout_samples=1`` the next state again, else the start states ``(M, K, nx)``.
+        """
+        return next_state
+
+    def register_sample_start_end(self, start_idx, end_idx):
+        """Record which samples hold this sampler's sequences (``start_idx <= k < end_idx``)."""
+        self.start_idx = start_idx
+        self.end_idx = end_idx
+        self.slice = slice(start_idx, end_idx)
+
+
+def _check_specific(sampler):
+    if sampler is None:
+        return None
+    need = ("sample_trajectories", "specific_dynamics", "register_sample_start_end")
+    missing = [m for m in need if not callable(getattr(sampler, m, None))]
+    if missing:
+        raise ValueError(
+            f"specific_action_sampler must be a SpecificActionSampler (methods {', '.join(need)}); "
+            f"{type(sampler).__name__} lacks {', '.join(missing)}"
+        )
+    return sampler
+
+
+class _SpecificDynamics:
+    """``f(x, u, t)`` that applies the user's dynamics (actions scaled by ``u_scale``), then the
+    specific action sampler's ``specific_dynamics`` on ``(M, K, nx)``, as pytorch_mppi does."""
+
+    def __init__(self, dynamics, u_scale, step_dependent, owner):
+        self.dynamics, self.u_scale, self.step_dependent, self.owner = dynamics, u_scale, step_dependent, owner
+
+    def __call__(self, x, u, t):
+        u = self.u_scale * u
+        nxt = self.dynamics(x, u, t) if self.step_dependent else self.dynamics(x, u)
+        o = self.owner
+        m, k = o.M, o.K
+        if m == 1:  # pytorch_mppi passes the next state as both next_state and state here
+            out = o.specific_action_sampler.specific_dynamics(nxt.unsqueeze(0), nxt.unsqueeze(0), u.unsqueeze(0), t)
+            return out.squeeze(0)
+        start = o.state if tuple(o.state.shape) == (k, o.nx) else o.state.reshape(1, -1).expand(k, -1)
+        out = o.specific_action_sampler.specific_dynamics(nxt.reshape(m, k, -1), start.repeat(m, 1, 1),
+                                                          u.reshape(m, k, -1), t)
+        return out.reshape(m * k, -1)
+
+
+class _IgnoreStep:
+    """``c(x, u, t)`` from ``c(x, u)``."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __call__(self, x, u, t):
+        return self.fn(x, u)
+
+
 class _Compat:
     """Overrides shared by the cores under the compat classes (mixed into torch_lpmppi controllers)."""
 
@@ -105,6 +209,16 @@ class _Compat:
     terminal_traj = None
     u_scale = 1.0
     last_states = last_actions = None
+    specific_actions = None  # (n, H, nu): a SpecificActionSampler's sequences for this round
+
+    def _insert_specific(self, u):
+        """Samples ``i .. i+n-1`` of ``u: (B, N, H, nu)`` become the (clipped) specific action
+        sequences, ``i = 1`` after a null action (pytorch_mppi's ``_sample_specific_actions``)."""
+        a = self.specific_actions
+        if a is not None:
+            i = int(self.null_action)
+            u[:, i : i + a.shape[0]] = torch.clamp(a, self.u_min, self.u_max)
+        return u
 
     def _perturbations(self):
         if self.shared_noise:  # MPPI_Batched: one noise draw shared by all B problems
@@ -116,6 +230,7 @@ class _Compat:
         u = super()._candidates(eps)
         if self.null_action:  # pytorch_mppi's null action is the all-zero sequence (clipped)
             u[:, 0] = torch.clamp(torch.zeros_like(u[:, 0]), self.u_min, self.u_max)
+        u = self._insert_specific(u)
         return u
 
     def _evaluate(self, state, controls, record=False):
@@ -180,6 +295,7 @@ class _KMPPICore(_Compat, _core.MPPI):
         u = torch.clamp(self.interp @ pts, self.u_min, self.u_max)
         if self.null_action:
             u[:, 0] = torch.clamp(torch.zeros_like(u[:, 0]), self.u_min, self.u_max)
+        u = self._insert_specific(u)
         return u
 
     def control_cost_term(self, perturbation):
@@ -254,8 +370,7 @@ class MPPI:
                  u_scale=1, u_per_command=1, step_dependent_dynamics=False, rollout_samples=1, rollout_var_cost=0,
                  rollout_var_discount=0.95, sample_null_action=False, specific_action_sampler=None,
                  noise_abs_cost=False, sampler: Sampler | None = None, **core_kwargs):
-        if specific_action_sampler is not None:
-            raise ValueError("specific_action_sampler is not supported by torch_lpmppi.compat.pytorch_mppi")
+        self.specific_action_sampler = _check_specific(specific_action_sampler)
         self.d = torch.device(device)
         cov = _covariance(noise_sigma).to(self.d)
         self.dtype = cov.dtype
@@ -279,8 +394,13 @@ class MPPI:
                   device=self.d)
         kw.update(self._core_kwargs())
         kw.update(core_kwargs)
-        self.controller = self._core_class(_scaled(dynamics, u_scale, self.step_dependency),
-                                           _scaled(running_cost, u_scale, self.step_dependency), **kw)
+        step = _scaled(dynamics, u_scale, self.step_dependency)
+        cost = _scaled(running_cost, u_scale, self.step_dependency)
+        if self.specific_action_sampler is not None:  # specific_dynamics needs the step index
+            step = _SpecificDynamics(dynamics, u_scale, self.step_dependency, self)
+            cost = cost if self.step_dependency else _IgnoreStep(cost)
+            kw["step_dependent"] = True
+        self.controller = self._core_class(step, cost, **kw)
         c = self.controller
         c.u_scale = u_scale
         c.null_action = self.sample_null_action
@@ -383,11 +503,58 @@ class MPPI:
     def _command(self, state):
         c = self.controller
         c.state_per_sample = state.ndim == 2 and state.shape == (self.K, self.nx)
+        c.specific_actions = self._specific_actions(state)
         res = c.plan(state.unsqueeze(0) if c.state_per_sample else state.reshape(1, -1))
         self.cost_total, self.omega = res.costs[0], res.weights[0]
         self.states, self.actions = c.last_states, c.last_actions
         action = self.get_action_sequence()[: self.u_per_command]
         return action[0] if self.u_per_command == 1 else action
+
+    def _specific_actions(self, state):
+        """The specific action sampler's ``(n, T, nu)`` sequences for this command (or None)."""
+        sampler = self.specific_action_sampler
+        if sampler is None:
+            return None
+        a = torch.as_tensor(sampler.sample_trajectories(state, self.info), dtype=self.dtype, device=self.d)
+        per = self.T * self.nu
+        if a.numel() % per:
+            raise ValueError(f"specific_action_sampler.sample_trajectories must return (n, T, nu) = (n, {self.T}, "
+                             f"{self.nu}) action sequences, got shape {tuple(a.shape)}")
+        a = a.reshape(-1, self.T, self.nu)
+        start = int(self.sample_null_action)
+        if start + a.shape[0] > self.K:
+            raise ValueError(f"specific_action_sampler returned {a.shape[0]} sequences, but only {self.K - start} of "
+                             f"num_samples={self.K} samples are free" + (" (sample 0 is the null action)" if start else ""))
+        sampler.register_sample_start_end(start, start + a.shape[0])
+        return a
+
+    def compile(self, **kwargs) -> None:
+        """Compile the planner's hot path with ``torch.compile`` (pytorch_mppi's ``compile``).
+
+        Each optimisation round (candidates, the horizon loop through ``dynamics`` and
+        ``running_cost``, the costs, weights and update) becomes one compiled graph; the random
+        draw stays outside, so the global generator gives the same samples as before. The first
+        ``command`` pays the compilation. The functions must be traceable by ``torch.compile``
+        (graph breaks only cost speed).
+
+        Parameters
+        ----------
+        **kwargs
+            Passed to :func:`torch.compile` (``mode``, ``backend``, ``fullgraph``, ...);
+            ``dynamic`` defaults to False (every shape is fixed by the constructor).
+
+        Examples
+        --------
+        >>> import torch
+        >>> from torch_lpmppi.compat.pytorch_mppi import MPPI
+        >>> _ = torch.manual_seed(0)
+        >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        ...             num_samples=64, horizon=8)
+        >>> ctrl.compile(backend="eager")  # the default backend (inductor) needs a C++ compiler
+        >>> ctrl.command(torch.tensor([1.0], dtype=torch.float64)).shape
+        torch.Size([1])
+        """
+        _compile(self.controller, kwargs)
 
     def change_horizon(self, horizon: int) -> None:
         """Truncate the plan, or extend it with ``u_init``."""
@@ -460,21 +627,100 @@ class SMPPI(MPPI):
             a = torch.zeros_like(c.actions[0]) if U_init is None else torch.as_tensor(U_init, dtype=self.dtype, device=self.d)
             c.actions.copy_(a.reshape(c.actions.shape))
 
+    def change_horizon(self, horizon: int) -> None:
+        """Truncate both plans, or extend the action sequence with its last action and ``U``
+        (the derivative) with ``u_init``, as pytorch_mppi does."""
+        old = self.T
+        super().change_horizon(horizon)
+        c = self.controller
+        if self.T > old:
+            with torch.no_grad():
+                c.actions[:, old:] = c.actions[:, old - 1 : old]
+                c.nominal[:, old:] = c.shift_value
+
     def reset(self) -> None:
         """Both plans back to 0."""
         with torch.no_grad():
             self.controller.nominal.zero_()
             self.controller.actions.zero_()
 
+    @property
+    def action_sequence(self) -> torch.Tensor:
+        """The nominal action sequence ``(T, nu)``, the integral of ``U``.
+
+        A view of the planner's plan (the same tensor object until the horizon changes), as
+        ``get_action_sequence()`` returns it; assigning copies into it.
+
+        Examples
+        --------
+        >>> import torch
+        >>> from torch_lpmppi.compat.pytorch_mppi import SMPPI
+        >>> ctrl = SMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        ...              num_samples=32, horizon=6, delta_t=0.5)
+        >>> ctrl.action_sequence = torch.linspace(0, 1, 6, dtype=torch.float64)[:, None]
+        >>> ctrl.get_action_sequence() is ctrl.action_sequence
+        True
+        >>> ctrl.action_sequence[:, 0]
+        tensor([0.0000, 0.2000, 0.4000, 0.6000, 0.8000, 1.0000], dtype=torch.float64)
+        """
+        buf = self.controller.actions
+        view = getattr(self, "_action_view", None)
+        if view is None or view._base is not buf:
+            view = self._action_view = buf[0]
+        return view
+
+    @action_sequence.setter
+    def action_sequence(self, value) -> None:
+        a = torch.as_tensor(value, dtype=self.dtype, device=self.d)
+        if a.numel() != self.T * self.nu:
+            raise ValueError(f"action_sequence must have shape (T, nu) = ({self.T}, {self.nu}), got {tuple(a.shape)}")
+        with torch.no_grad():
+            self.controller.actions[0] = a.reshape(self.T, self.nu)
+
     def get_action_sequence(self) -> torch.Tensor:
-        return self.controller.actions[0]
+        return self.action_sequence
 
     def get_params(self) -> str:
         return f"{super().get_params()} w={self.w_action_seq_cost} t={self.delta_t}"
 
 
-class RBFKernel:
-    """pytorch_mppi's RBF time kernel ``exp(-|t - t'|^2 / (2 sigma^2))`` (sigma in steps)."""
+class TimeKernel:
+    """A kernel on the time axis, ``k(t: (n, d), tk: (m, d)) -> (n, m)``, for :class:`KMPPI`'s
+    interpolation between support points (pytorch_mppi's ``TimeKernel``): subclass it and
+    implement ``__call__``.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from torch_lpmppi.compat.pytorch_mppi import TimeKernel
+    >>> class Laplace(TimeKernel):
+    ...     def __call__(self, t, tk):
+    ...         return torch.exp(-torch.cdist(t, tk, p=1) / 2.0)
+    >>> Laplace()(torch.zeros(1, 1), torch.tensor([[0.0], [2.0]]))
+    tensor([[1.0000, 0.3679]])
+    """
+
+    def __call__(self, t: torch.Tensor, tk: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError(f"{type(self).__name__} must implement __call__(t, tk)")
+
+
+class RBFKernel(TimeKernel):
+    r"""pytorch_mppi's RBF time kernel, ``k(t, t') = exp(-|t - t'|^2 / (1e-8 + 2 sigma^2))``.
+
+    Parameters
+    ----------
+    sigma : float
+        Length scale in steps (the ``1e-8`` keeps ``sigma = 0`` finite, as in pytorch_mppi).
+
+    Examples
+    --------
+    >>> import torch
+    >>> from torch_lpmppi.compat.pytorch_mppi import RBFKernel
+    >>> t = torch.tensor([[0.0], [1.0]], dtype=torch.float64)
+    >>> RBFKernel(sigma=1.0)(t, t)  # exp(-1/2) off the diagonal
+    tensor([[1.0000, 0.6065],
+            [0.6065, 1.0000]], dtype=torch.float64)
+    """
 
     def __init__(self, sigma=1):
         self.sigma = sigma
@@ -482,15 +728,69 @@ class RBFKernel:
     def __repr__(self) -> str:
         return f"RBFKernel(sigma={self.sigma})"
 
+    def __call__(self, t: torch.Tensor, tk: torch.Tensor) -> torch.Tensor:
+        """``(n, m)`` kernel values between the rows of ``t: (n, d)`` and ``tk: (m, d)``."""
+        sq = ((t[:, None] - tk) ** 2).sum(dim=-1)
+        return torch.exp(-sq / (1e-8 + 2 * self.sigma**2))
+
+
+class _KernelInterpolation:
+    """A :class:`TimeKernel` seen as ``_KMPPICore.setup`` reads a kernel (support times,
+    kernel matrices and the ``(H, S)`` interpolation ``W = K(t, t_s) K(t_s, t_s)^-1``), in
+    float64."""
+
+    def __init__(self, kernel, num_support: int):
+        self.kernel, self.num_support = kernel, num_support
+
+    def support(self, horizon: int) -> np.ndarray:
+        return np.linspace(0.0, horizon - 1.0, self.num_support)
+
+    def _rbf(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        k = self.kernel(torch.as_tensor(a, dtype=torch.float64)[:, None], torch.as_tensor(b, dtype=torch.float64)[:, None])
+        k = torch.as_tensor(k, dtype=torch.float64)
+        if tuple(k.shape) != (len(a), len(b)):
+            raise ValueError(f"kernel {self.kernel!r} must return (n, m) = ({len(a)}, {len(b)}) values for "
+                             f"t: ({len(a)}, 1) and tk: ({len(b)}, 1), got shape {tuple(k.shape)}")
+        return k.detach().cpu().numpy()
+
+    def unit_matrix(self, horizon: int) -> np.ndarray:
+        tk = self.support(horizon)
+        kss = self._rbf(tk, tk)
+        cond = np.linalg.cond(kss)
+        if not np.isfinite(cond) or cond > 1e10:
+            raise ValueError(
+                f"the kernel matrix of num_support_pts={len(tk)} support points over {horizon} steps with "
+                f"kernel={self.kernel!r} is ill-conditioned (condition number {cond:.3g} > 1e10); use fewer "
+                "support points or a shorter length scale"
+            )
+        return np.linalg.solve(kss, self._rbf(np.arange(horizon, dtype=np.float64), tk).T).T
+
 
 class KMPPI(MPPI):
     """pytorch_mppi's ``KMPPI``: MPPI over ``num_support_pts`` support points of the plan,
-    interpolated with an RBF kernel (:class:`torch_lpmppi.Kernel` gives the interpolation)."""
+    interpolated with a time kernel.
+
+    The plan is ``U = W theta``: ``theta (S, nu)`` at the support times ``Tk`` (S evenly spaced
+    over ``[0, T-1]``), ``W = K(t, t_s) K(t_s, t_s)^-1`` (``kernel``, default
+    :class:`RBFKernel`).
+
+    Parameters
+    ----------
+    num_support_pts : int, optional
+        S, ``2 <= S <= T``; default ``T // 2``.
+    kernel : TimeKernel, optional
+        Any ``k(t (n, 1), tk (m, 1)) -> (n, m)``; default ``RBFKernel(sigma=1)``.
+    *args, **kwargs
+        As :class:`MPPI` (``sampler=`` excepted: the support points are sampled white).
+    """
 
     _core_class = _KMPPICore
 
-    def __init__(self, *args, num_support_pts=None, kernel: RBFKernel | None = None, **kwargs):
-        self._kmppi = (num_support_pts, RBFKernel() if kernel is None else kernel)
+    def __init__(self, *args, num_support_pts=None, kernel: TimeKernel | None = None, **kwargs):
+        kernel = RBFKernel() if kernel is None else kernel
+        if not callable(kernel):
+            raise ValueError(f"kernel must be a TimeKernel, callable as kernel(t, tk), got {type(kernel).__name__}")
+        self._kmppi = (num_support_pts, kernel)
         super().__init__(*args, **kwargs)
 
     def _sampler(self, cov, noise_mu, sampler):
@@ -502,14 +802,104 @@ class KMPPI(MPPI):
         c = self.controller
         n_support, kernel = self._kmppi
         self.num_support_pts = int(n_support or self.T // 2)
+        if not 2 <= self.num_support_pts <= self.T:
+            raise ValueError(f"num_support_pts must be an integer in [2, horizon={self.T}], got {n_support!r}")
         self.interpolation_kernel = kernel
-        c.setup(Kernel(1.0, num_support=self.num_support_pts, length_scale=float(kernel.sigma)))
+        c.setup(_KernelInterpolation(kernel, self.num_support_pts))
+        # pytorch_mppi's support and step times, (K, S) and (K, T); K(Hs, Tk) for deparameterize
+        tk = torch.linspace(0, self.T - 1, self.num_support_pts, dtype=self.dtype, device=self.d)
+        hs = torch.linspace(0, self.T - 1, self.T, dtype=self.dtype, device=self.d)
+        self.Tk, self.Hs = tk.expand(self.K, -1), hs.expand(self.K, -1)
+        self._k_hs_tk = torch.as_tensor(kernel(hs[:, None], tk[:, None]), dtype=self.dtype, device=self.d)
         # the core's noise samples the S support points
         c.noise = c.noise.spec.bind(self.num_support_pts, self.nu, dtype=self.dtype, device=self.d)
 
     @property
     def theta(self) -> torch.Tensor:
         return self.controller.theta[0]
+
+    def _support_values(self, theta, shape: tuple) -> torch.Tensor:
+        theta = torch.as_tensor(theta, dtype=self.dtype, device=self.d)
+        if tuple(theta.shape) != shape:
+            raise ValueError(f"theta must have shape {shape} (num_support_pts={self.num_support_pts}, nu={self.nu}"
+                             + (f", num_samples={self.K}" if len(shape) == 3 else "") + f"), got {tuple(theta.shape)}")
+        return theta
+
+    def deparameterize_to_trajectory_single(self, theta):
+        """The control sequence of support values ``theta``: ``U = W theta`` with the
+        interpolation ``W = K(t, t_s) K(t_s, t_s)^-1`` the planner uses.
+
+        Parameters
+        ----------
+        theta : (num_support_pts, nu) tensor
+
+        Returns
+        -------
+        U : (T, nu) tensor
+        K : (T, num_support_pts) tensor
+            The kernel matrix ``K(t, t_s)`` between the steps and the support times.
+
+        Examples
+        --------
+        >>> import torch
+        >>> from torch_lpmppi.compat.pytorch_mppi import KMPPI
+        >>> _ = torch.manual_seed(0)
+        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        ...              num_samples=32, horizon=9, num_support_pts=3)
+        >>> _ = ctrl.command(torch.tensor([1.0], dtype=torch.float64))
+        >>> U, K = ctrl.deparameterize_to_trajectory_single(ctrl.theta)
+        >>> U.shape, K.shape, bool(torch.allclose(U, ctrl.U))
+        (torch.Size([9, 1]), torch.Size([9, 3]), True)
+        """
+        theta = self._support_values(theta, (self.num_support_pts, self.nu))
+        return self.controller.interp @ theta, self._k_hs_tk.clone()
+
+    def deparameterize_to_trajectory_batch(self, theta):
+        """:meth:`deparameterize_to_trajectory_single` for the K samples' support values.
+
+        Parameters
+        ----------
+        theta : (K, num_support_pts, nu) tensor
+            K = ``num_samples``.
+
+        Returns
+        -------
+        U : (K, T, nu) tensor
+        K : (K, T, num_support_pts) tensor
+            The kernel matrix ``K(t, t_s)`` once per sample.
+
+        Examples
+        --------
+        >>> import torch
+        >>> from torch_lpmppi.compat.pytorch_mppi import KMPPI
+        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        ...              num_samples=32, horizon=9, num_support_pts=3)
+        >>> U, K = ctrl.deparameterize_to_trajectory_batch(torch.ones(32, 3, 1, dtype=torch.float64))
+        >>> U.shape, K.shape
+        (torch.Size([32, 9, 1]), torch.Size([32, 9, 3]))
+        """
+        theta = self._support_values(theta, (self.K, self.num_support_pts, self.nu))
+        return self.controller.interp @ theta, self._k_hs_tk.expand(self.K, -1, -1).clone()
+
+    def do_kernel_interpolation(self, t, tk, c):
+        """Kernel interpolation of values ``c: (..., m, nu)`` at times ``tk: (m,)`` to times
+        ``t: (n,)``: ``K(t, tk) K(tk, tk)^-1 c`` with this controller's kernel; returns it and
+        ``K(t, tk)`` (pytorch_mppi's ``do_kernel_interpolation``).
+
+        Examples
+        --------
+        >>> import torch
+        >>> from torch_lpmppi.compat.pytorch_mppi import KMPPI
+        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        ...              num_samples=8, horizon=9, num_support_pts=3)
+        >>> tk = torch.tensor([0.0, 4.0, 8.0], dtype=torch.float64)
+        >>> u, _ = ctrl.do_kernel_interpolation(tk, tk, torch.tensor([[1.0], [2.0], [3.0]], dtype=torch.float64))
+        >>> [round(v, 9) for v in u.flatten().tolist()]  # it passes through the support values
+        [1.0, 2.0, 3.0]
+        """
+        k = self.interpolation_kernel(t.unsqueeze(-1), tk.unsqueeze(-1))
+        kss = self.interpolation_kernel(tk.unsqueeze(-1), tk.unsqueeze(-1))
+        return torch.linalg.solve(kss, k, left=False) @ c, k
 
     def reset(self) -> None:
         super().reset()
@@ -582,6 +972,22 @@ class MPPI_Batched:
         with torch.no_grad():
             self.controller.nominal.copy_(_draw((self.N, self.T), self.noise_sigma, self.noise_mu))
 
+    def compile(self, **kwargs) -> None:
+        """Compile the hot path with ``torch.compile``: as :meth:`MPPI.compile`, one graph for
+        the round of all ``num_envs`` problems.
+
+        Examples
+        --------
+        >>> import torch
+        >>> from torch_lpmppi.compat.pytorch_mppi import MPPI_Batched
+        >>> ctrl = MPPI_Batched(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        ...                     num_envs=3, num_samples=16, horizon=5)
+        >>> ctrl.compile(backend="eager")
+        >>> ctrl.command(torch.ones(3, 1, dtype=torch.float64)).shape
+        torch.Size([3, 1])
+        """
+        _compile(self.controller, kwargs)
+
     def command(self, states, shift_nominal_trajectory=True):
         """``(N, nu)`` actions (``(N, u_per_command, nu)``) for ``states: (N, nx)``."""
         states = torch.as_tensor(np.asarray(states) if not torch.is_tensor(states) else states).to(dtype=self.dtype, device=self.d)
@@ -592,6 +998,12 @@ class MPPI_Batched:
         self.omega = res.weights
         action = self.U[:, : self.u_per_command]
         return action[:, 0] if self.u_per_command == 1 else action
+
+
+def _compile(core, kwargs: dict) -> None:
+    """Compile ``core``'s optimisation round, as its ``compile=True`` does."""
+    kwargs = {"dynamic": False, **kwargs}
+    core._iteration = torch.compile(core._iterate, **kwargs)
 
 
 def _cpu(v):
