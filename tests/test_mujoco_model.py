@@ -83,12 +83,15 @@ def test_rollout_is_minus_the_episode_return(model):
     U32 = torch.from_numpy(rng.uniform(model.u_low, model.u_high, (2, 4, 12, model.nu))).float()
     J = model.rollout(np.stack(states), U32)  # float32 controls, as the controller passes them
     U = U32.double().numpy()
-    assert J.shape == (2, 4) and J.dtype == torch.float64
+    assert J.shape == (2, 4) and J.dtype == torch.float32  # the costs follow U's dtype
+    J64 = model.rollout(np.stack(states), torch.from_numpy(U))
+    assert J64.dtype == torch.float64
+    torch.testing.assert_close(J, J64.float(), rtol=0, atol=0)  # float64 work, one rounding at the end
     for b, seed in enumerate((0, 1)):
         for i in range(4):
             r, _ = _replay(model, env, seed, [], U[b, i])
             refs.append(-r.sum())
-    np.testing.assert_allclose(J.numpy().ravel(), np.array(refs), rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(J64.numpy().ravel(), np.array(refs), rtol=1e-6, atol=1e-8)
     env.close()
 
 

@@ -126,7 +126,7 @@ def test_empty_batches_give_empty_results_instead_of_a_segfault(tmp_path):
                 states = np.repeat(s[None], B, axis=0)
                 J = m.rollout(states, torch.zeros(B, N, H, m.nu))
                 r, t = m.step_rewards(states, torch.zeros(B, N, H, m.nu))
-                assert J.shape == (B, N) and J.dtype == torch.float64, (env_id, B, N, J.shape)
+                assert J.shape == (B, N) and J.dtype == torch.float32, (env_id, B, N, J.shape)  # U's dtype
                 assert r.shape == t.shape == (B, N, H) and t.dtype == torch.bool, (env_id, B, N)
             bad = s.copy(); bad[1] = np.nan
             J = m.rollout(np.stack([s, bad]), torch.zeros(2, 3, 0, m.nu))

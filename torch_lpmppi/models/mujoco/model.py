@@ -9,6 +9,11 @@ the per-step rewards and termination flags equal what ``env.step`` returns for t
 
 How the trajectory is simulated
 -------------------------------
+The simulation, the input checks, the detection of invalid samples and the conversion of the
+results to ``U``'s device and dtype are the shared
+:class:`~torch_lpmppi.models.mujoco.engine.RolloutEngine`'s (:attr:`MujocoModel.engine`); the
+model adds Gymnasium's rewards.
+
 ``env.step(a)`` sets ``data.ctrl = a`` (Gymnasium does not clip; MuJoCo clamps the control to
 ``ctrlrange`` inside the physics because these models are ``ctrllimited``), calls ``mj_step``
 ``frame_skip`` times and then ``mj_rnePostConstraint``, and reads the new state's ``qpos``/``qvel``
@@ -32,12 +37,14 @@ MuJoCo warns when a control is NaN (a huge one is clamped to ``ctrlrange`` first
 position, velocity or acceleration is NaN or huge (and then resets the simulation, zeroing
 ``ctrl`` for the rest of ``env.step``'s substeps), or when a buffer overflows. ``env.step``
 carries on; ``mujoco.rollout`` and ``Batch.rollout`` stop the simulation and repeat its last
-state. The model does not imitate MuJoCo's reset; it detects:
+state. The model does not imitate MuJoCo's reset; the engine detects
+(:mod:`~torch_lpmppi.models.mujoco.engine`, "Invalid samples"):
 
 * a stopped ``mujoco.rollout`` simulation by a record whose time did not advance;
 * a warning in the ``Batch`` substeps by the batch's per-simulation warning counters (zeroed
   before each call);
-* a reset in the last substep by the zeroed ``ctrl`` of the new state.
+* a reset in the last substep by the zeroed ``ctrl`` of the new state;
+* a new state with a NaN or infinite entry.
 
 The environment step that contains such an event and every later step of that sample are
 *invalid*: their reward is NaN and their ``terminated`` flag False, so the cost of a sample still
@@ -76,50 +83,22 @@ import torch
 
 from ..._validation import check_int_at_least
 from ..gym_env import gym_make
+from .engine import RolloutEngine, RolloutInputs, _as_float64, trajectory_costs
 from .rewards import SUPPORTED_ENVS, RewardTerms, terms_for
 
 __all__ = ["MujocoModel"]
 
 
 def _import_mujoco():
-    """``(gymnasium, mujoco, mujoco.rollout)``, or an ImportError that names the extra to install."""
+    """``(gymnasium, mujoco)``, or an ImportError that names the extra to install."""
     try:
         import gymnasium
         import mujoco
-        from mujoco import rollout as mj_rollout
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise ImportError(
             "torch_lpmppi.models.mujoco needs gymnasium and mujoco: pip install 'torch-lpmppi[gym]'"
         ) from exc
-    return gymnasium, mujoco, mj_rollout
-
-
-def _component_index(m, within: int, want: int, mujoco) -> np.ndarray:
-    """Indices of the state components ``want`` inside a state vector of spec ``within``.
-
-    Returns
-    -------
-    (mj_stateSize(m, want),) intp ndarray
-    """
-    idx, offset = [], 0
-    for bit in range(int(mujoco.mjtState.mjNSTATE)):
-        flag = 1 << bit
-        if not within & flag:
-            continue
-        size = int(mujoco.mj_stateSize(m, flag))
-        if want & flag:
-            idx.extend(range(offset, offset + size))
-        offset += size
-    if offset != mujoco.mj_stateSize(m, within):  # pragma: no cover - guards the layout assumption
-        raise RuntimeError("unexpected MuJoCo state layout")
-    return np.asarray(idx, dtype=np.intp)
-
-
-def _as_float64(x) -> np.ndarray:
-    """A float64 NumPy array (on the CPU) of an array-like or tensor."""
-    if torch.is_tensor(x):
-        return x.detach().to("cpu", torch.float64).numpy()
-    return np.asarray(x, dtype=np.float64)
+    return gymnasium, mujoco
 
 
 class MujocoModel:
@@ -156,15 +135,21 @@ class MujocoModel:
         The action box of ``env.action_space``.
     mj_model : mujoco.MjModel
         The compiled model the rollouts use (the internal environment's).
+    engine : RolloutEngine
+        The threaded simulation (:class:`~torch_lpmppi.models.mujoco.engine.RolloutEngine`);
+        e.g. ``engine.run`` is the bare ``mujoco.rollout`` call, a floor for benchmarks.
 
     Notes
     -----
-    A model is not safe to call from several Python threads at once (it owns its pools and
-    scratch data); use one model per thread. :meth:`close` releases every thread it started.
+    A :class:`~torch_lpmppi.models.TrajectoryModel`: :meth:`rollout` returns the costs ``(B, N)``
+    on ``U``'s device and in ``U``'s dtype (computed in float64, rounded once). A model is not
+    safe to call from several Python threads at once (it owns its pools and scratch data); use
+    one model per thread. :meth:`close` releases every thread it started.
     """
 
-    def __init__(self, env_id: str, num_threads: int | None = None, terminal_cost: Callable | None = None, **env_kwargs):
-        gym, mujoco, mj_rollout = _import_mujoco()
+    def __init__(self, env_id: str, num_threads: int | None = None,
+                 terminal_cost: Callable | None = None, **env_kwargs):
+        gym, mujoco = _import_mujoco()
         from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
         self._mujoco = mujoco
@@ -176,16 +161,20 @@ class MujocoModel:
         if "frame_skip" in env_kwargs:
             check_int_at_least("frame_skip", env_kwargs["frame_skip"], 1)
         if terminal_cost is not None and not callable(terminal_cost):
-            raise ValueError(f"terminal_cost must be callable phi(final_states (B, N, nstate)) -> (B, N), got {type(terminal_cost).__name__}")
+            raise ValueError("terminal_cost must be callable phi(final_states (B, N, nstate)) "
+                             f"-> (B, N), got {type(terminal_cost).__name__}")
         try:
             env = gym_make(env_id, **env_kwargs)
         except gym.error.Error as exc:
-            raise ValueError(f"env_id={env_id!r} is not a registered Gymnasium environment ({exc}); supported: {', '.join(SUPPORTED_ENVS)}") from exc
+            raise ValueError(f"env_id={env_id!r} is not a registered Gymnasium environment "
+                             f"({exc}); supported: {', '.join(SUPPORTED_ENVS)}") from exc
         except TypeError as exc:
-            raise ValueError(f"env_kwargs={env_kwargs!r} are not accepted by {env_id!r}: {exc}") from exc
+            raise ValueError(f"env_kwargs={env_kwargs!r} are not accepted by {env_id!r}: "
+                             f"{exc}") from exc
         try:
             if not isinstance(env.unwrapped, MujocoEnv):
-                raise ValueError(f"env_id={env_id!r} is not a MuJoCo environment; supported: {', '.join(SUPPORTED_ENVS)}")
+                raise ValueError(f"env_id={env_id!r} is not a MuJoCo environment; "
+                                 f"supported: {', '.join(SUPPORTED_ENVS)}")
             self.terms: RewardTerms = terms_for(env)
         except ValueError:
             env.close()
@@ -203,24 +192,11 @@ class MujocoModel:
         self.nu = int(m.nu)
         self.u_low = np.asarray(env.action_space.low, dtype=np.float64).copy()
         self.u_high = np.asarray(env.action_space.high, dtype=np.float64).copy()
-        self._spec_state = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        self.nstate = int(mujoco.mj_stateSize(m, self._spec_state))
-        self._qpos0 = int(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME))  # time is component 0
-        self._qvel0 = self._qpos0 + m.nq
+        self.engine = RolloutEngine(m, num_threads)
+        self._spec_state = self.engine.spec
+        self.nstate = self.engine.nstate
+        self._qpos0, self._qvel0 = self.engine.qpos0, self.engine.qvel0
         self._nq, self._nv = int(m.nq), int(m.nv)
-
-        self._pool = mj_rollout.Rollout(nthread=0 if num_threads == 1 else num_threads)
-        self._datas = [mujoco.MjData(m) for _ in range(num_threads)]
-        self._data = mujoco.MjData(m)  # the calling thread's scratch data (start-state kinematics, Batch rows)
-        self._default_state = np.empty(self.nstate)  # stands in for invalid start states (never reported)
-        mujoco.mj_getState(m, self._data, self._default_state, self._spec_state)
-        self._batch = None  # mujoco.batch.Batch for the derived-field families, made on first use
-        self._threads = None  # ThreadPoolExecutor for their last substeps, made on first use
-        self._views = [[getattr(d, f) for f in self.terms.derived] for d in self._datas]  # live views, made once
-        integ = int(mujoco.mjtState.mjSTATE_INTEGRATION)
-        self._full_in_integ = _component_index(m, integ, int(self._spec_state), mujoco)
-        self._ctrl_in_integ = _component_index(m, integ, int(mujoco.mjtState.mjSTATE_CTRL), mujoco)
-        self._closed = False
 
     # -- environment helpers --------------------------------------------------------------
     def make_env(self, **kw):
@@ -234,7 +210,8 @@ class MujocoModel:
         Returns
         -------
         gymnasium.Env
-            ``gym_make(env_id, **env_kwargs, **kw)`` (see :func:`~torch_lpmppi.models.gym_env.gym_make`).
+            ``gym_make(env_id, **env_kwargs, **kw)``
+            (see :func:`~torch_lpmppi.models.gym_env.gym_make`).
         """
         return gym_make(self.env_id, **{**self.env_kwargs, **kw})
 
@@ -261,7 +238,8 @@ class MujocoModel:
             ``mjSTATE_FULLPHYSICS`` (:meth:`get_state`).
         """
         u = env.unwrapped
-        self._mujoco.mj_setState(u.model, u.data, np.asarray(state, dtype=np.float64), self._spec_state)
+        state = np.asarray(state, dtype=np.float64)
+        self._mujoco.mj_setState(u.model, u.data, state, self._spec_state)
         self._mujoco.mj_forward(u.model, u.data)
 
     def get_warmstart(self, env) -> np.ndarray:
@@ -295,14 +273,7 @@ class MujocoModel:
         Calling :meth:`rollout` or :meth:`step_rewards` afterwards raises ``RuntimeError``;
         closing twice is harmless.
         """
-        self._closed = True
-        if self._pool is not None:
-            self._pool.close()
-            self._pool = None
-        if self._threads is not None:
-            self._threads.shutdown(wait=True)
-            self._threads = None
-        self._batch = None  # its threads stop when it is freed
+        self.engine.close()
         if self._env is not None:
             self._env.close()
             self._env = None
@@ -314,63 +285,38 @@ class MujocoModel:
             pass
 
     def __repr__(self) -> str:
-        return f"MujocoModel({self.env_id!r}, nu={self.nu}, dt={self.dt:g}, frame_skip={self.frame_skip}, num_threads={self.num_threads})"
+        return (f"MujocoModel({self.env_id!r}, nu={self.nu}, dt={self.dt:g}, "
+                f"frame_skip={self.frame_skip}, num_threads={self.num_threads})")
 
     # -- input handling ------------------------------------------------------------------
-    def _inputs(self, state, U, start_x, warmstart):
+    def _inputs(self, state, U, start_x, warmstart) -> tuple[RolloutInputs, np.ndarray]:
         """Validate and convert the inputs of :meth:`rollout` / :meth:`step_rewards`.
 
         Returns
         -------
-        s0 : (B, nstate) ndarray
-        u : (B, N, H, nu) ndarray
+        inputs : RolloutInputs
+            :meth:`RolloutEngine.inputs <torch_lpmppi.models.mujoco.engine.RolloutEngine.inputs>`.
         x0 : (B,) ndarray
             Reference positions of the first step.
-        warm : (B, nv) ndarray or None
-        bad : (B,) bool ndarray
-            Start states (or warm-starts) with a NaN or infinite entry.
-        device : torch.device
-            U's device (the outputs go there).
         """
-        if self._closed:
-            raise RuntimeError("MujocoModel was closed")
-        device = U.device if torch.is_tensor(U) else torch.device("cpu")
-        u = _as_float64(U)
-        if u.ndim != 4 or u.shape[-1] != self.nu:
-            raise ValueError(f"U must have shape (B, N, H, nu) with nu={self.nu}, got {tuple(u.shape)}")
-        b = u.shape[0]
-        s = _as_float64(state)
-        if s.ndim == 1:
-            s = s[None]
-        if s.shape != (b, self.nstate):
-            raise ValueError(f"state must have shape (B, nstate) = ({b}, {self.nstate}), got {tuple(s.shape)}")
-        bad = ~np.isfinite(s).all(axis=1)
-        warm = None
-        if warmstart is not None:
-            warm = _as_float64(warmstart)
-            warm = warm.reshape(1, -1) if warm.ndim == 1 else warm
-            if warm.shape != (b, self._nv):
-                raise ValueError(f"warmstart must have shape (B, nv) = ({b}, {self._nv}), got {warm.shape}")
-            bad |= ~np.isfinite(warm).all(axis=1)
-        if bad.any():  # simulate a harmless stand-in: the sample is reported invalid anyway
-            s = np.where(bad[:, None], self._default_state, s)
-            if warm is not None:
-                warm = np.where(bad[:, None], 0.0, warm)
+        x = self.engine.inputs(state, U, self.nu, warmstart)
+        b = x.U.shape[0]
         if start_x is not None:
             x0 = _as_float64(start_x).reshape(-1)
             if x0.shape != (b,):
                 raise ValueError(f"start_x must have shape (B,) = ({b},), got {x0.shape}")
         else:
-            x0 = self._positions_of_states(s)
-        return s, u, x0, warm, bad, device
+            x0 = self._positions_of_states(x.state)
+        return x, x0
 
     def _positions_of_states(self, states: np.ndarray) -> np.ndarray:
-        """Reference positions ``(B,)`` of states ``(B, nstate)`` from their own kinematics, as after ``reset``."""
+        """Reference positions ``(B,)`` of states ``(B, nstate)``: their own kinematics (as after
+        ``reset``)."""
         qpos = states[:, self._qpos0 : self._qpos0 + self._nq]
         derived = self.terms.derived
         if not derived:
             return self.terms.position(qpos, {})
-        mj, m, d = self._mujoco, self.mj_model, self._data
+        mj, m, d = self._mujoco, self.mj_model, self.engine.data
         fields = {f: np.empty((len(states), *getattr(d, f).shape)) for f in derived}
         for i, s in enumerate(states):
             mj.mj_setState(m, d, s, self._spec_state)
@@ -380,140 +326,29 @@ class MujocoModel:
         return self.terms.position(qpos, fields)
 
     # -- simulation ------------------------------------------------------------------------
-    def _simulate(self, s0: np.ndarray, u: np.ndarray, warm0: np.ndarray | None):
-        """Simulate the ``M = B * N`` control sequences.
-
-        Parameters
-        ----------
-        s0 : (B, nstate) ndarray
-        u : (B, N, H, nu) ndarray
-        warm0 : (B, nv) ndarray or None
-
-        Returns
-        -------
-        ends : (M, H, nstate) ndarray
-            State after each environment step.
-        derived : dict from str to (M, H, nbody, 3 or 6) ndarray
-            The family's derived fields as each step's last ``mj_step`` left them (empty dict
-            for families without).
-        real : (M, H) bool ndarray
-            False for a step in which MuJoCo stopped or reset the simulation (module docstring,
-            "Invalid samples").
-        """
-        if self.terms.derived:
-            return self._simulate_split(s0, u, warm0)
-        b, n, h, nu = u.shape
-        m_rows, fs = b * n, self.frame_skip
-        start = np.ascontiguousarray(np.repeat(s0, n, axis=0))
-        control = np.ascontiguousarray(np.repeat(u.reshape(m_rows, h, nu), fs, axis=1))
-        states = np.empty((m_rows, h * fs, self.nstate))
-        warm = None if warm0 is None else np.ascontiguousarray(np.repeat(warm0, n, axis=0))
-        self._pool.rollout(
-            [self.mj_model] * m_rows, self._datas, start, control,
-            control_spec=self._mujoco.mjtState.mjSTATE_CTRL.value, skip_checks=True, nstep=h * fs,
-            initial_warmstart=warm, state=states,
-        )
-        times = states[:, :, 0]
-        advanced = times != np.concatenate([start[:, :1], times[:, :-1]], axis=1)  # (M, H * fs)
-        return states[:, fs - 1 :: fs], {}, advanced.reshape(m_rows, h, fs).all(axis=-1)
-
-    def _simulate_split(self, s0: np.ndarray, u: np.ndarray, warm0: np.ndarray | None):
-        """:meth:`_simulate` for families that read derived fields: per environment step,
-        ``frame_skip - 1`` substeps on the threaded ``mujoco.batch`` pool, then the last substep
-        on an ``MjData`` whose derived fields (RK4 stage X3 of that substep) are read exactly as
-        Gymnasium reads them."""
-        b, n, h, nu = u.shape
-        m_rows, fs = b * n, self.frame_skip
-        mj, m, d = self._mujoco, self.mj_model, self._data
-        integ = mj.mjtState.mjSTATE_INTEGRATION
-        ctrl = u.reshape(m_rows, h, nu)
-        batch = self._batch_for(m_rows)
-        rows = batch.state  # live (M, n_integration) view
-        first = np.empty((b, rows.shape[1]))
-        for j in range(b):
-            mj.mj_resetData(m, d)
-            mj.mj_setState(m, d, s0[j], self._spec_state)
-            if warm0 is not None:
-                d.qacc_warmstart[:] = warm0[j]
-            mj.mj_getState(m, d, first[j], integ)
-        rows[:] = np.repeat(first, n, axis=0)
-        ends = np.empty((m_rows, h, self.nstate))
-        by_step = {f: np.empty((h, m_rows, *getattr(d, f).shape)) for f in self.terms.derived}  # (H, M, ...)
-        outs = list(by_step.values())
-        real = np.ones((m_rows, h), dtype=bool)
-        warnings = batch.warning  # live (M, mjNWARNING, 2) counters (lastinfo, number)
-
-        def last_substep(k: int, lo: int, hi: int, c: int) -> None:
-            # mj_step releases the GIL, so the worker threads run this loop in parallel
-            d = self._datas[c]
-            pairs = list(zip([out[k] for out in outs], self._views[c]))  # (M, ...) destination, live source
-            for i in range(lo, hi):
-                row = rows[i]
-                mj.mj_setState(m, d, row, integ)  # includes ctrl = U[:, k]
-                mj.mj_step(m, d)
-                mj.mj_rnePostConstraint(m, d)
-                mj.mj_getState(m, d, row, integ)
-                for dst, src in pairs:
-                    dst[i] = src
-
-        nchunk = min(self.num_threads, m_rows)
-        bounds = np.linspace(0, m_rows, nchunk + 1).astype(int)
-        for k in range(h):
-            if fs > 1:
-                warnings[:] = 0  # so that any warning is a rise, which stops the simulation
-                batch.rollout(fs - 1, control=np.repeat(ctrl[:, k, None], fs - 1, axis=1), record=())
-                real[:, k] = ~warnings[:, :, 1].any(axis=1)
-            rows[:, self._ctrl_in_integ] = ctrl[:, k]
-            if nchunk == 1:
-                last_substep(k, 0, m_rows, 0)
-            else:
-                futures = [self._executor().submit(last_substep, k, bounds[c], bounds[c + 1], c) for c in range(nchunk)]
-                for f in futures:
-                    f.result()
-            # MuJoCo's reset zeroes ctrl (and a NaN control is unequal to itself): env.step's
-            # reward of this step may then differ (Humanoid's control cost reads data.ctrl)
-            real[:, k] &= (rows[:, self._ctrl_in_integ] == ctrl[:, k]).all(axis=1)
-            ends[:, k] = rows[:, self._full_in_integ]
-        return ends, {f: np.swapaxes(a, 0, 1) for f, a in by_step.items()}, real
-
-    def _executor(self):
-        """The thread pool of the last substeps (``num_threads`` workers), made on first use."""
-        if self._threads is None:
-            from concurrent.futures import ThreadPoolExecutor
-
-            self._threads = ThreadPoolExecutor(max_workers=self.num_threads, thread_name_prefix="lpmppi-mujoco")
-        return self._threads
-
-    def _batch_for(self, nsim: int):
-        """The cached ``mujoco.batch.Batch`` of ``nsim`` simulations (rebuilt when nsim changes)."""
-        if self._batch is None or self._batch.nsim != nsim:
-            try:
-                from mujoco import batch as mj_batch
-            except ImportError as exc:  # pragma: no cover - depends on the installation
-                raise ImportError(
-                    f"{self.env_id} needs mujoco.batch (MuJoCo >= 4.0) to carry the solver warm-start "
-                    f"exactly; installed: mujoco {getattr(self._mujoco, '__version__', '?')}"
-                ) from exc
-
-            self._batch = None  # free the old pool's threads before starting the new one
-            self._batch = mj_batch.Batch(self.mj_model, nsim=nsim, nthread=self.num_threads)
-        return self._batch
-
-    def _step_rewards_np(self, s0, u, x0, warm, bad):
-        """Rewards ``(B, N, H)``, termination flags ``(B, N, H)`` and end states ``(B, N, H, nstate)``."""
+    def _step_rewards_np(self, x: RolloutInputs, x0: np.ndarray):
+        """Rewards ``(B, N, H)`` (NaN for invalid steps), termination flags ``(B, N, H)`` and
+        end states ``(B, N, H, nstate)``."""
+        u = x.U
         b, n, h, nu = u.shape
         if b * n * h == 0:
-            return np.empty((b, n, h)), np.zeros((b, n, h), dtype=bool), np.empty((b, n, h, self.nstate))
-        ends, derived, real = self._simulate(s0, u, warm)
+            empty = np.empty((b, n, h))
+            return empty, np.zeros((b, n, h), dtype=bool), np.empty((b, n, h, self.nstate))
+        actions = u.reshape(b * n, h, nu)
+        sim = self.engine.simulate(x.state, actions, self.frame_skip, x.warmstart,
+                                   derived=self.terms.derived)
+        ends, derived = sim.ends, sim.derived
         qpos = ends[..., self._qpos0 : self._qpos0 + self._nq]
         qvel = ends[..., self._qvel0 : self._qvel0 + self._nv]
-        x = self.terms.position(qpos, derived)
-        x_prev = np.concatenate([np.repeat(x0, n)[:, None], x[:, :-1]], axis=1)
-        reward, terminated = self.terms.step_rewards(x_prev, x, self.dt, u.reshape(b * n, h, nu), qpos, qvel, derived)
-        valid = np.logical_and.accumulate(real, axis=1) & ~np.repeat(bad, n)[:, None]
+        pos = self.terms.position(qpos, derived)
+        x_prev = np.concatenate([np.repeat(x0, n)[:, None], pos[:, :-1]], axis=1)
+        reward, terminated = self.terms.step_rewards(x_prev, pos, self.dt, actions, qpos, qvel,
+                                                     derived)
+        valid = self.engine.valid_steps(sim.real, x.bad, n)
         reward[~valid] = np.nan
         terminated &= valid
-        return reward.reshape(b, n, h), terminated.reshape(b, n, h), ends.reshape(b, n, h, self.nstate)
+        ends = ends.reshape(b, n, h, self.nstate)
+        return reward.reshape(b, n, h), terminated.reshape(b, n, h), ends
 
     # -- public API ------------------------------------------------------------------------
     @torch.no_grad()
@@ -536,7 +371,7 @@ class MujocoModel:
 
         Returns
         -------
-        rewards : (B, N, H) float64 tensor on U's device
+        rewards : (B, N, H) tensor on U's device, in U's dtype (float64 for a NumPy U)
             What ``env.step`` would return for each step if stepping continued after
             termination; NaN for invalid steps (module docstring, "Invalid samples").
         terminated : (B, N, H) bool tensor on U's device
@@ -549,9 +384,9 @@ class MujocoModel:
         RuntimeError
             After :meth:`close`.
         """
-        s0, u, x0, warm, bad, device = self._inputs(state, U, start_x, warmstart)
-        r, t, _ = self._step_rewards_np(s0, u, x0, warm, bad)
-        return torch.from_numpy(r).to(device), torch.from_numpy(t).to(device)
+        x, x0 = self._inputs(state, U, start_x, warmstart)
+        r, t, _ = self._step_rewards_np(x, x0)
+        return self.engine.output(r, x), self.engine.output(t, x)
 
     @torch.no_grad()
     def rollout(self, state, U, start_x=None, warmstart=None) -> torch.Tensor:
@@ -564,25 +399,26 @@ class MujocoModel:
 
         Returns
         -------
-        J : (B, N) float64 tensor on U's device
+        J : (B, N) tensor on U's device, in U's dtype (float64 for a NumPy U)
             ``alive_k`` is False after the first terminated step (that step's own reward still
             counts, as in an episode). NaN for a sample with an invalid step while alive.
+            Computed in float64 and converted once.
         """
-        s0, u, x0, warm, bad, device = self._inputs(state, U, start_x, warmstart)
-        b, n, h, _ = u.shape
-        r, t, ends = self._step_rewards_np(s0, u, x0, warm, bad)
-        done_before = np.concatenate([np.zeros_like(t[..., :1]), np.cumsum(t, axis=-1)[..., :-1] > 0], axis=-1)
-        J = -np.where(done_before, 0.0, r).sum(-1)
+        x, x0 = self._inputs(state, U, start_x, warmstart)
+        b, n, h, _ = x.U.shape
+        r, t, ends = self._step_rewards_np(x, x0)
+        J = trajectory_costs(r, t)
         if h == 0:
-            J = np.where(bad[:, None], np.nan, J)
+            J = np.where(x.bad[:, None], np.nan, J)
         J = torch.from_numpy(J)
         if self.terminal_cost is not None and b * n > 0:
-            final = ends[:, :, -1] if h > 0 else np.repeat(s0[:, None], n, axis=1)
+            final = ends[:, :, -1] if h > 0 else np.repeat(x.state[:, None], n, axis=1)
             phi = self.terminal_cost(torch.from_numpy(np.ascontiguousarray(final)))
             phi = torch.as_tensor(phi, dtype=torch.float64)
             if phi.shape != J.shape:
-                raise ValueError(f"terminal_cost must return shape (B, N) = {tuple(J.shape)}, got {tuple(phi.shape)}")
+                raise ValueError(f"terminal_cost must return shape (B, N) = {tuple(J.shape)}, "
+                                 f"got {tuple(phi.shape)}")
             J = J + phi.cpu()
-        return J.to(device)
+        return self.engine.output(J.numpy(), x)
 
     __call__ = rollout
