@@ -77,3 +77,118 @@ def test_a_changed_task_gets_new_study_names(monkeypatch):
     assert tune_study_name(cfg, "go2", "Dial-MPC") == go2
     monkeypatch.setitem(Q.TASKS, "aliengo", replace(Q.TASKS["aliengo"], kp=80.0, description="other words"))
     assert tune_study_name(cfg, "aliengo", "Dial-MPC") == after[0]  # the description is not the task
+
+
+@pytest.mark.parametrize("override,match", [
+    (dict(schedules=["ramp"]), "schedules must be"),
+    (dict(tuned_params={"Dial-MPC": ["cutoff_hz"]}), r"tuned_params\['Dial-MPC'\]"),
+    (dict(tuned_params={"MPPI": ["sigma"]}), "tuned_params must map"),
+])
+def test_bad_protocol_config(override, match):
+    with pytest.raises(ValueError, match=match):
+        make_config("quadruped", "smoke-ab", overrides=override)
+
+
+def test_protocol_budgets_are_stated():
+    a, b = make_config("quadruped", "paper-a"), make_config("quadruped", "paper-b")
+    # (a): Dial-MPC + Colored x 3 schedules + LP 3 x 3 cells x 3 schedules; tuned: nodes, beta x 3
+    assert a.budget()["evaluation_episodes"] == (1 + 3 + 27) * 10 and a.budget()["tuning_episodes"] == 4 * 30
+    assert a.tuned_of("Dial-MPC") == ["num_nodes"] and a.tuned_of("LP-Dial-MPC") == []
+    # (b): every sigma tuned, LP's once per grid cell
+    assert b.budget()["evaluation_episodes"] == 11 * 10 and b.budget()["tuning_episodes"] == (2 + 9) * 30
+    assert b.tune_steps == b.episode_steps == 400 and b.num_samples == 256
+
+
+def test_legacy_study_names_unchanged():
+    """Regression: the config of the committed N = 64 folder gives the study names it gave before
+    the protocol fields (tuned_params, schedules) and the plant option existed, so that folder's
+    storage is still the one its config names."""
+    from experiments.studies.quadruped import QuadrupedConfig, eval_study_name, tune_study_name
+
+    root = os.path.join(os.path.dirname(__file__), "..", "docs", "results", "quadruped", "n64")
+    cfg = QuadrupedConfig.from_dict(json.load(open(os.path.join(root, "config.json")))["config"])
+    assert tune_study_name(cfg, "go2", "Dial-MPC") == "quadruped|tune|go2|Dial-MPC|c9c6e76006"
+    assert tune_study_name(cfg, "go2", "Colored Dial-MPC") == "quadruped|tune|go2|Colored Dial-MPC|df30f2cdf9"
+    assert eval_study_name(cfg, "go2", "Dial-MPC") == "quadruped|eval|go2|Dial-MPC|0faeb0b70c"
+    assert eval_study_name(cfg, "go2", "LP-Dial-MPC") == "quadruped|eval|go2|LP-Dial-MPC|b7098f562c"
+    assert "schedule" not in cfg.grid_keys()[-1]
+
+
+def test_horizon_profiles_against_dial_mpcs_own_noise():
+    """per-step is 0.9**(H-1-h); time-matched has, step by step, the standard deviation of
+    Dial-MPC's own node noise (measured on DialMPC's perturbations, 20000 draws), and a
+    full-resolution planner given it through set_horizon_profile draws with that std."""
+    import torch_lpmppi as lp
+    from experiments.studies.quadruped import horizon_profile, set_horizon_profile
+
+    h = 16
+    np.testing.assert_allclose(horizon_profile("per-step", h)[[1, 2, 3, 8, 15]], [0.229, 0.254, 0.282, 0.478, 1.0],
+                               atol=1e-3)
+    flat = horizon_profile("flat", h)
+    assert flat[0] == 0 and (flat[1:] == 1).all()
+
+    def std(ctrl):
+        ctrl._round = 0
+        return ctrl._perturbations()[0, 1:].std(dim=(0, 2)).numpy()
+
+    kw = dict(nu=2, horizon=h, num_samples=10001, u_min=-9, u_max=9, seed=0, dynamics=lambda x, u: x,
+              running_cost=lambda x, u: (u ** 2).sum(-1))
+    dial = std(lp.DialMPC(**kw))
+    matched = horizon_profile("time-matched", h)
+    np.testing.assert_allclose(matched[1:], dial[1:], rtol=0.04)
+    lpc = lp.LPDialMPC(cutoff_hz=3.0, order=2, dt=0.02, **kw)
+    set_horizon_profile(lpc, matched)
+    np.testing.assert_allclose(std(lpc)[1:], matched[1:], rtol=0.04)
+    assert lpc.scales[1, 5].item() == pytest.approx(0.5 * matched[5])  # the iteration factor stays
+    with pytest.raises(ValueError, match="full-resolution"):
+        set_horizon_profile(lp.DialMPC(**kw), matched)
+
+
+def test_build_planner_per_step_is_the_registrys_planner():
+    """build_planner's LP (the library constructor) plans what the registry's LP-Dial-MPC plans."""
+    import torch
+
+    from experiments.studies.base import controller_for
+    from experiments.studies.quadruped import build_planner
+
+    class Model:
+        def rollout(self, state, U):
+            return ((U - 0.3) ** 2).sum(dim=(2, 3)) + state.sum(dim=1, keepdim=True)
+
+    class Task:
+        model, dt, nu, u_min, u_max = Model(), 0.02, 3, [-1.0] * 3, [1.0] * 3
+
+        def controller_kwargs(self):
+            return {"model": self.model}
+
+    kw = dict(horizon=8, num_samples=16, temperature=0.05, iterations=2, first_iterations=3, traj_factor=0.5,
+              horizon_factor=0.9)
+    params = dict(sigma=0.7, cutoff_hz=4.0, order=3)
+    a = build_planner(Task(), "LP-Dial-MPC", params, "per-step", 5, **kw)
+    kw2 = {k: v for k, v in kw.items() if k not in ("horizon", "num_samples", "temperature")}
+    b = controller_for(Task(), "LP-Dial-MPC", {**params, "temperature": 0.05}, 8, 16, 5, **kw2)
+    x = torch.zeros(1, 2)
+    for _ in range(3):
+        ua, ub = a.plan(x).controls, b.plan(x).controls
+        torch.testing.assert_close(ua, ub, rtol=0, atol=0)
+        a.shift()
+        b.shift()
+    with pytest.raises(ValueError, match="schedule"):
+        build_planner(Task(), "Dial-MPC", {}, "flat", 0, **kw)
+
+
+@pytest.mark.slow
+def test_quadruped_protocol_smoke_end_to_end_and_resume(tmp_path):
+    """Both protocols' machinery at toy size: schedules for LP and Colored, node-count, beta and
+    LP-sigma tuning, Dial-MPC's plant; a rerun redoes nothing."""
+    out, df = run_study("quadruped", "smoke-ab", out=str(tmp_path), progress=False)
+    assert set(df.schedule) == {"per-step", "time-matched", "flat"} and set(df.robot) == {"go2-dial"}
+    assert set(df[df.method == "Dial-MPC"].schedule) == {"per-step"} and len(df) == 7
+    dial = json.loads(df[df.method == "Dial-MPC"].params.iloc[0])
+    assert dial["sigma"] == 1.0 and 3 <= dial["num_nodes"] <= 9  # protocol (a): nodes tuned at sigma 1
+    lp_rows = df[df.method == "LP-Dial-MPC"]
+    assert len({json.loads(p)["sigma"] for p in lp_rows.params}) >= 2  # LP's sigma tuned per variant
+    tuning = open(os.path.join(out, "tuning.csv")).read()
+    assert "Colored Dial-MPC, time-matched" in tuning and "LP-Dial-MPC 3 Hz / 2, flat" in tuning
+    _, again = run_study("quadruped", "smoke-ab", out=str(tmp_path), progress=False)
+    assert list(again.trial) == list(df.trial)
