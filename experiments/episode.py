@@ -1,34 +1,25 @@
 """The one closed-loop episode runner: any task, any MPPI-family controller, batched where the task allows.
 
-:func:`run_episodes` resets the controller and the task, then alternates ``u = controller(state)``
-and ``task.step(state, u)`` for up to ``steps`` steps, and returns one :class:`Episode` per row of
-the batch, with the smoothness metrics of :mod:`torch_lpmppi.metrics` (:func:`smoothness`).
+:func:`run_episodes` drives a task with :class:`torch_lpmppi.gym.Agent` and the library's episode
+loop :func:`torch_lpmppi.gym.run_episodes`: the task becomes a batched env without autoreset
+(:class:`TaskEnv`), the agent plans from the task's states as given. It returns one
+:class:`Episode` per row of the batch, with the smoothness metrics of :mod:`torch_lpmppi.metrics`
+(:func:`smoothness`).
 """
 
 from __future__ import annotations
 
-import math
-import time
 from dataclasses import dataclass, field
 from typing import Annotated
 
 import numpy as np
+import torch
 
 import torch_lpmppi as lp
 from experiments.config import Range, check_value
+from torch_lpmppi.gym import smoothness
 
-__all__ = ["Episode", "run_episodes", "run_episode", "smoothness"]
-
-
-def smoothness(actions) -> tuple[float, float]:
-    """``(MSSD with dt = 1, MSGFD)`` of an applied control signal ``(T, nu)``.
-
-    NaN where the signal is too short for the metric (MSSD needs 3 steps, MSGFD its window of 11).
-    """
-    a = np.asarray(actions, dtype=np.float64)
-    mssd = lp.metrics.mssd(a, dt=1.0) if len(a) >= 3 else math.nan
-    msgfd = lp.metrics.msgfd(a) if len(a) >= 11 else math.nan
-    return mssd, msgfd
+__all__ = ["Episode", "TaskEnv", "run_episodes", "run_episode", "smoothness"]
 
 
 @dataclass
@@ -76,6 +67,35 @@ class Episode:
     info: dict = field(default_factory=dict)
 
 
+class TaskEnv:
+    """A task as a batched env in Gymnasium's vector API, without autoreset.
+
+    ``reset(seed=s)`` is ``task.reset(batch, s)``; ``step(actions)`` applies ``actions (batch, nu)``
+    (as a tensor of ``dtype`` and ``device``) with ``task.step`` and returns
+    ``(state, reward, terminated, truncated, info)``: ``terminated`` is ``info["terminated"]``
+    (False where the task records none), ``truncated`` the rest of the task's ``done``. A row
+    that is done keeps being stepped (its results are not recorded): ``autoreset_mode`` is
+    ``"Disabled"``. The "observation" is the task's state, which the agent plans from as given.
+    """
+
+    metadata = {"autoreset_mode": "Disabled"}
+
+    def __init__(self, task, batch: int, dtype: torch.dtype = torch.float32, device=None):
+        self.task, self.num_envs, self.dtype, self.device = task, int(batch), dtype, device
+        self.state = None
+
+    def reset(self, seed=None, options=None):
+        self.state = self.task.reset(self.num_envs, seed)
+        return self.state, {}
+
+    def step(self, actions):
+        u = torch.as_tensor(actions, dtype=self.dtype, device=self.device)
+        self.state, r, d, info = self.task.step(self.state, u)
+        done = np.asarray(d, dtype=bool).reshape(self.num_envs)
+        term = np.asarray(info.get("terminated", np.zeros(self.num_envs, dtype=bool)), dtype=bool).reshape(self.num_envs)
+        return self.state, r, term, done & ~term, info
+
+
 def run_episodes(task, controller, steps: int, seed: int, batch: int = 1, progress: bool = False) -> list[Episode]:
     """Run ``batch`` episodes of ``task`` together with one controller.
 
@@ -103,51 +123,15 @@ def run_episodes(task, controller, steps: int, seed: int, batch: int = 1, progre
     batch = task.check_batch(batch)
     if getattr(controller, "batch_size", batch) != batch:
         raise ValueError(f"controller.batch_size must equal batch={batch}, got {controller.batch_size}")
-    controller.reset(seed)
-    state = task.reset(batch, seed)
-    rewards, actions, plan_ms, infos = [], [], [], []
-    length = np.full(batch, steps)
-    done = np.zeros(batch, dtype=bool)
-    bar = None
-    if progress:
-        from torch_lpmppi._progress import progress as tqdm
-
-        bar = tqdm(total=steps, desc=f"{task.name} seed={seed}", leave=False)
-    try:
-        for t in range(steps):
-            t0 = time.perf_counter()
-            u = controller(state)
-            plan_ms.append((time.perf_counter() - t0) * 1e3)
-            state, r, d, info = task.step(state, u)
-            rewards.append(np.asarray(r, dtype=np.float64))
-            actions.append(u.detach().to("cpu").double().numpy().reshape(batch, -1))
-            infos.append(info)
-            newly = np.asarray(d, dtype=bool) & ~done
-            length[newly] = t + 1
-            done |= newly
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(ret=f"{float(np.sum(rewards, axis=0).mean()):.1f}", ms=f"{plan_ms[-1]:.0f}")
-            if done.all():
-                break
-    finally:
-        if bar is not None:
-            bar.close()
-    R = np.stack(rewards)  # (T, batch)
-    A = np.stack(actions)  # (T, batch, nu)
-    ms = np.asarray(plan_ms, dtype=np.float64)
-    keys = infos[0].keys() if infos else ()
-    out = []
-    for b in range(batch):
-        n = int(length[b])
-        a = np.ascontiguousarray(A[:n, b])
-        r = np.ascontiguousarray(R[:n, b])
-        info = {k: np.asarray([np.asarray(i[k])[b] for i in infos[:n]]) for k in keys}
-        mssd, msgfd = smoothness(a)
-        out.append(Episode(task=task.name, seed=int(seed), run=b, steps=n, total_return=float(np.sum(r)),
-                           rewards=r, actions=a, plan_ms=ms[:n], mssd=mssd, msgfd=msgfd,
-                           terminated=bool(info["terminated"].any()) if "terminated" in info else False, info=info))
-    return out
+    nominal = getattr(controller, "nominal", None)
+    env = TaskEnv(task, batch, nominal.dtype if nominal is not None else torch.float32,
+                  nominal.device if nominal is not None else None)
+    agent = lp.gym.Agent(controller)
+    episodes = lp.gym.run_episodes(agent, env, seed=seed, max_steps=steps, progress=progress,
+                                   desc=f"{task.name} seed={seed}")
+    return [Episode(task=task.name, seed=int(seed), run=e.env_index, steps=e.steps, total_return=e.total_return,
+                    rewards=e.rewards, actions=e.actions, plan_ms=e.plan_ms, mssd=e.mssd, msgfd=e.msgfd,
+                    terminated=e.terminated, info=e.info) for e in episodes]
 
 
 def run_episode(task, controller, steps: int, seed: int, progress: bool = False) -> Episode:

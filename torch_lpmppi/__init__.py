@@ -13,10 +13,11 @@ from .controller import MPPI, SMPPI, ColoredMPPI, LPMPPI, PlanResult, SCPMPPI
 from .dial import ColoredDialMPC, DialMPC, LPDialMPC, NodeSpline
 from .rollout import StepRollout
 from .samplers import BoundSampler, Colored, Kernel, LowPass, Sampler, Spline, White
+from . import gym  # noqa: E402  (after the controllers it builds on)
 
 __all__ = [
     "MPPI", "SMPPI", "LPMPPI", "ColoredMPPI", "SCPMPPI", "PlanResult", "StepRollout",
     "Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline", "Kernel", "metrics", "models",
-    "DialMPC", "LPDialMPC", "ColoredDialMPC", "NodeSpline",
+    "DialMPC", "LPDialMPC", "ColoredDialMPC", "NodeSpline", "gym",
 ]
 __version__ = "0.1.0"
