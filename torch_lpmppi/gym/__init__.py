@@ -18,7 +18,7 @@ Importing this package needs neither gymnasium nor mujoco; making an agent for a
 >>> obs, _ = env.reset(seed=0)
 >>> action = agent.act(obs)
 >>> action.shape, bool(env.action_space.contains(action.astype("float32")))
-((1,), True)
+((2,), True)
 >>> agent.close(); env.close()
 """
 

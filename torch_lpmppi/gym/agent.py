@@ -175,10 +175,18 @@ class Agent:
 
     Examples
     --------
+    A controller built by hand on the env's exact model:
+
     >>> import gymnasium as gym, torch_lpmppi as lp
     >>> env = gym.make("Swimmer-v5")
-    >>> agent = lp.gym.Agent.from_env(env, "lpmppi", horizon=10, num_samples=16, cutoff_hz=3.0,
-    ...                               seed=0, num_threads=1)  # doctest: +SKIP
+    >>> model = lp.models.MujocoModel("Swimmer-v5", num_threads=1)
+    >>> ctrl = lp.MPPI(model=model, nu=2, horizon=10, num_samples=16, u_min=-1, u_max=1, seed=0,
+    ...                sampler=lp.LowPass(0.5, cutoff_hz=3.0, order=2, dt=model.dt))
+    >>> agent = lp.gym.Agent(ctrl, env)
+    >>> obs, _ = env.reset(seed=0)
+    >>> agent.exact, agent.act(obs).shape
+    (True, (2,))
+    >>> model.close(); env.close()
     """
 
     def __init__(self, controller, env=None, *, check_wrappers: bool = True):
@@ -279,7 +287,7 @@ class Agent:
         ...                               seed=0, num_threads=1)
         >>> obs, _ = env.reset(seed=0)
         >>> agent.act(obs).shape
-        (1,)
+        (2,)
         >>> agent.close(); env.close()
         """
         ctrl_cls, sampler_cls = cls._planner(planner)

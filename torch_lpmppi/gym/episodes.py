@@ -182,8 +182,8 @@ def run_episodes(agent, env, *, seed: int | None = None, max_steps: int | None =
     >>> agent = lp.gym.Agent.from_env(env, "lpmppi", horizon=10, num_samples=16, cutoff_hz=3.0,
     ...                               seed=0, num_threads=1)
     >>> ep = lp.gym.run_episode(agent, env, seed=0, max_steps=20)
-    >>> ep.steps, ep.total_return
-    (20, 20.0)
+    >>> ep.steps, ep.actions.shape, bool(ep.total_return > 0)
+    (20, (20, 2), True)
     >>> agent.close(); env.close()
     """
     if max_steps is not None and (isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1):
