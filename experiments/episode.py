@@ -1,4 +1,5 @@
-"""The one closed-loop episode runner: any task, any MPPI-family controller, batched where the task allows.
+"""The one closed-loop episode runner: any task, any MPPI-family controller, batched where the
+task allows.
 
 :func:`run_episodes` drives a task with :class:`torch_lpmppi.gym.Agent` and the library's episode
 loop :func:`torch_lpmppi.gym.run_episodes`: the task becomes a batched env without autoreset
@@ -44,7 +45,8 @@ class Episode:
     plan_ms : (T,) float64
         Wall-clock time of each ``controller(state)`` call in milliseconds (the whole batch's call).
     mssd : float
-        Mean squared second difference of the actions (``lp.metrics.mssd`` with dt = 1); NaN if T < 3.
+        Mean squared second difference of the actions (``lp.metrics.mssd`` with dt = 1); NaN if
+        T < 3.
     msgfd : float
         Mean Savitzky-Golay filter deviation (``lp.metrics.msgfd``, window 11); NaN if T < 11.
     terminated : bool
@@ -92,11 +94,15 @@ class TaskEnv:
         u = torch.as_tensor(actions, dtype=self.dtype, device=self.device)
         self.state, r, d, info = self.task.step(self.state, u)
         done = np.asarray(d, dtype=bool).reshape(self.num_envs)
-        term = np.asarray(info.get("terminated", np.zeros(self.num_envs, dtype=bool)), dtype=bool).reshape(self.num_envs)
+        term = np.asarray(
+            info.get("terminated", np.zeros(self.num_envs, dtype=bool)), dtype=bool
+        ).reshape(self.num_envs)
         return self.state, r, term, done & ~term, info
 
 
-def run_episodes(task, controller, steps: int, seed: int, batch: int = 1, progress: bool = False) -> list[Episode]:
+def run_episodes(
+    task, controller, steps: int, seed: int, batch: int = 1, progress: bool = False
+) -> list[Episode]:
     """Run ``batch`` episodes of ``task`` together with one controller.
 
     Parameters
@@ -122,16 +128,37 @@ def run_episodes(task, controller, steps: int, seed: int, batch: int = 1, progre
     steps = check_value("steps", steps, Annotated[int, Range(1)])
     batch = task.check_batch(batch)
     if getattr(controller, "batch_size", batch) != batch:
-        raise ValueError(f"controller.batch_size must equal batch={batch}, got {controller.batch_size}")
+        raise ValueError(
+            f"controller.batch_size must equal batch={batch}, got {controller.batch_size}"
+        )
     nominal = getattr(controller, "nominal", None)
-    env = TaskEnv(task, batch, nominal.dtype if nominal is not None else torch.float32,
-                  nominal.device if nominal is not None else None)
+    env = TaskEnv(
+        task,
+        batch,
+        nominal.dtype if nominal is not None else torch.float32,
+        nominal.device if nominal is not None else None,
+    )
     agent = lp.gym.Agent(controller)
-    episodes = lp.gym.run_episodes(agent, env, seed=seed, max_steps=steps, progress=progress,
-                                   desc=f"{task.name} seed={seed}")
-    return [Episode(task=task.name, seed=int(seed), run=e.env_index, steps=e.steps, total_return=e.total_return,
-                    rewards=e.rewards, actions=e.actions, plan_ms=e.plan_ms, mssd=e.mssd, msgfd=e.msgfd,
-                    terminated=e.terminated, info=e.info) for e in episodes]
+    episodes = lp.gym.run_episodes(
+        agent, env, seed=seed, max_steps=steps, progress=progress, desc=f"{task.name} seed={seed}"
+    )
+    return [
+        Episode(
+            task=task.name,
+            seed=int(seed),
+            run=e.env_index,
+            steps=e.steps,
+            total_return=e.total_return,
+            rewards=e.rewards,
+            actions=e.actions,
+            plan_ms=e.plan_ms,
+            mssd=e.mssd,
+            msgfd=e.msgfd,
+            terminated=e.terminated,
+            info=e.info,
+        )
+        for e in episodes
+    ]
 
 
 def run_episode(task, controller, steps: int, seed: int, progress: bool = False) -> Episode:

@@ -35,7 +35,9 @@ def _replay(env_id, seed, actions, **kw):
 # -- two lines, exact model -----------------------------------------------------------------------
 def test_two_line_agent_plans_a_swimmer_episode_from_the_simulator_state():
     env = _swimmer()
-    agent = lp.gym.Agent.from_env(env, "lpmppi", cutoff_hz=3.0, sigma=0.8, temperature=0.05, seed=0, **SMALL)
+    agent = lp.gym.Agent.from_env(
+        env, "lpmppi", cutoff_hz=3.0, sigma=0.8, temperature=0.05, seed=0, **SMALL
+    )
     assert agent.exact and isinstance(agent.controller.sampler, lp.LowPass)
     assert agent.controller.sampler.dt == env.unwrapped.dt and agent.controller.num_samples == 16
     # the user's loop: act from observations
@@ -44,7 +46,11 @@ def test_two_line_agent_plans_a_swimmer_episode_from_the_simulator_state():
     actions, rewards = [], []
     for _ in range(25):
         a = agent.act(obs)
-        assert a.shape == (2,) and a.dtype == np.float64 and env.action_space.contains(a.astype(np.float32))
+        assert (
+            a.shape == (2,)
+            and a.dtype == np.float64
+            and env.action_space.contains(a.astype(np.float32))
+        )
         obs, r, *_ = env.step(a)
         actions.append(a)
         rewards.append(r)
@@ -89,27 +95,45 @@ def test_every_planner_name_builds_and_acts():
         with lp.gym.Agent.from_env(env, name, seed=0, **SMALL) as agent:
             assert type(agent.controller) is cls and type(agent.controller.sampler) is sampler, name
             assert agent.act(obs).shape == (2,)
-    with lp.gym.Agent.from_env(env, lp.SMPPI, sampler=lp.Colored(0.5, beta=2.0), smoothness_weight=0.1, seed=0,
-                               **SMALL) as agent:
+    with lp.gym.Agent.from_env(
+        env, lp.SMPPI, sampler=lp.Colored(0.5, beta=2.0), smoothness_weight=0.1, seed=0, **SMALL
+    ) as agent:
         assert agent.controller.dt == env.unwrapped.dt and agent.act(obs).shape == (2,)
     env.close()
 
 
 # -- the studies' episodes -----------------------------------------------------------------------
 #: study method -> (planner name of from_env, controller keywords the study adds)
-STUDY_PLANNERS = {"MPPI": ("mppi", {}), "LP-MPPI": ("lpmppi", {}), "ColoredMPPI": ("colored", {}),
-                  "SCP-MPPI": ("scp", {}), "SMPPI": ("smppi", {"dv_max": 1e9})}
+STUDY_PLANNERS = {
+    "MPPI": ("mppi", {}),
+    "LP-MPPI": ("lpmppi", {}),
+    "ColoredMPPI": ("colored", {}),
+    "SCP-MPPI": ("scp", {}),
+    "SMPPI": ("smppi", {"dv_max": 1e9}),
+}
 
 
 def _study_agent(env, method, params, horizon, num_samples, seed):
     from experiments.methods import STUDY_SHIFT_FILL
 
     name, extra = STUDY_PLANNERS[method]
-    return lp.gym.Agent.from_env(env, name, horizon=horizon, num_samples=num_samples, seed=seed, num_threads=1,
-                                 shift_fill=STUDY_SHIFT_FILL, **params, **extra)
+    return lp.gym.Agent.from_env(
+        env,
+        name,
+        horizon=horizon,
+        num_samples=num_samples,
+        seed=seed,
+        num_threads=1,
+        shift_fill=STUDY_SHIFT_FILL,
+        **params,
+        **extra,
+    )
 
 
-@pytest.mark.parametrize("env_id,method", [("HalfCheetah-v5", "LP-MPPI"), ("Hopper-v5", "SMPPI"), ("Ant-v5", "ColoredMPPI")])
+@pytest.mark.parametrize(
+    "env_id,method",
+    [("HalfCheetah-v5", "LP-MPPI"), ("Hopper-v5", "SMPPI"), ("Ant-v5", "ColoredMPPI")],
+)
 def test_agent_episode_equals_the_studies_episode_runner(env_id, method):
     """The same parameters through ``experiments.episode.run_episode`` (a study's episode) and
     through an agent built in two lines on a plain ``gymnasium.make`` env: the same episode."""
@@ -117,8 +141,12 @@ def test_agent_episode_equals_the_studies_episode_runner(env_id, method):
     from experiments.studies.base import controller_for
     from experiments.tasks import make_task
 
-    params = {"MPPI": {"sigma": 0.7}, "LP-MPPI": {"sigma": 0.6, "cutoff_hz": 2.5, "order": 3},
-              "SMPPI": {"sigma": 4.0, "smoothness_weight": 0.01}, "ColoredMPPI": {"sigma": 0.5, "beta": 2.0}}[method]
+    params = {
+        "MPPI": {"sigma": 0.7},
+        "LP-MPPI": {"sigma": 0.6, "cutoff_hz": 2.5, "order": 3},
+        "SMPPI": {"sigma": 4.0, "smoothness_weight": 0.01},
+        "ColoredMPPI": {"sigma": 0.5, "beta": 2.0},
+    }[method]
     params = {**params, "temperature": 0.01}
     task = make_task(env_id, mujoco_threads=1)
     try:
@@ -144,15 +172,26 @@ def _skip_other_platform(row):
     from experiments.replay import row_platform
 
     if row_platform(row) != platform_key():
-        pytest.skip(f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}: last bits differ")
+        pytest.skip(
+            f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}: "
+            "last bits differ"
+        )
 
 
-@pytest.mark.parametrize("env_id,method", [(e, m) for e in ("HalfCheetah-v5", "Hopper-v5") for m in ("MPPI", "LP-MPPI", "SMPPI")])
+@pytest.mark.parametrize(
+    "env_id,method",
+    [(e, m) for e in ("HalfCheetah-v5", "Hopper-v5") for m in ("MPPI", "LP-MPPI", "SMPPI")],
+)
 def test_agent_reproduces_the_committed_gym_study_return(env_id, method):
     """``docs/results/gym``: the H=5, N=10 cell of the first seed, rebuilt in two lines from the
     row's recorded parameters, gives the committed return (on the platform that ran it)."""
     rows = _committed_rows("gym")
-    rows = rows[(rows.env == env_id) & (rows.method == method) & (rows.horizon == 5) & (rows.num_samples == 10)]
+    rows = rows[
+        (rows.env == env_id)
+        & (rows.method == method)
+        & (rows.horizon == 5)
+        & (rows.num_samples == 10)
+    ]
     row = rows[rows.seed == rows.seed.min()].iloc[0]
     _skip_other_platform(row)
     env = gym.make(env_id)
@@ -169,15 +208,30 @@ def _smoothness_row(method, seed=0):
 
 
 def _smoothness_agent(env, row):
-    return _study_agent(env, row.method, json.loads(row["params"]), int(row.horizon), int(row.num_samples), int(row.seed))
+    return _study_agent(
+        env,
+        row.method,
+        json.loads(row["params"]),
+        int(row.horizon),
+        int(row.num_samples),
+        int(row.seed),
+    )
 
 
 def test_agent_reproduces_the_first_controls_of_a_committed_smoothness_episode():
     """``docs/results/smoothness``: the first 8 controls of the committed Ant-v5 LP-MPPI episode
-    (H=15, N=100, seed 0; its stored ``actions/*.npy``), from an agent built on the row's parameters."""
+    (H=15, N=100, seed 0; its stored ``actions/*.npy``), from an agent built on the row's
+    parameters."""
     row = _smoothness_row("LP-MPPI")
     _skip_other_platform(row)
-    stored = np.load(ROOT / "docs" / "results" / "smoothness" / "actions" / "Ant-v5__LP-MPPI__H15__N100__seed0.npy")
+    stored = np.load(
+        ROOT
+        / "docs"
+        / "results"
+        / "smoothness"
+        / "actions"
+        / "Ant-v5__LP-MPPI__H15__N100__seed0.npy"
+    )
     env = gym.make("Ant-v5")
     with _smoothness_agent(env, row) as agent:
         ep = lp.gym.run_episode(agent, env, seed=int(row.seed), max_steps=8)
@@ -191,7 +245,14 @@ def test_agent_reproduces_a_committed_smoothness_episode(method):
     """The whole 200-step episode (about 2 minutes): the committed return and every control."""
     row = _smoothness_row(method)
     _skip_other_platform(row)
-    stored = np.load(ROOT / "docs" / "results" / "smoothness" / "actions" / f"Ant-v5__{method}__H15__N100__seed0.npy")
+    stored = np.load(
+        ROOT
+        / "docs"
+        / "results"
+        / "smoothness"
+        / "actions"
+        / f"Ant-v5__{method}__H15__N100__seed0.npy"
+    )
     env = gym.make("Ant-v5")
     with _smoothness_agent(env, row) as agent:
         ep = lp.gym.run_episode(agent, env, seed=int(row.seed), max_steps=int(row.steps))
@@ -205,6 +266,7 @@ def test_agent_reproduces_a_committed_smoothness_episode(method):
 def _per_row_draws(ctrl, generators):
     """Make ``ctrl`` draw row b's perturbations from ``generators[b]`` (so that a batched
     controller and B single-row controllers see the same noise)."""
+
     def draw():
         return torch.cat([ctrl.noise.sample((1, ctrl.num_samples), g) for g in generators])
 
@@ -224,7 +286,9 @@ def test_vector_env_per_row_reset_equals_independent_single_env_agents(mode):
 
     steps, length, seed = 11, 4, 7
     kw = dict(cutoff_hz=3.0, sigma=0.8, temperature=0.05, **SMALL)
-    envs = SyncVectorEnv([lambda: _swimmer(max_episode_steps=length)] * 2, autoreset_mode=AutoresetMode(mode))
+    envs = SyncVectorEnv(
+        [lambda: _swimmer(max_episode_steps=length)] * 2, autoreset_mode=AutoresetMode(mode)
+    )
     with lp.gym.Agent.from_env(envs, "lpmppi", seed=0, **kw) as agent:
         assert agent.num_envs == 2 and agent.controller.batch_size == 2 and agent.exact
         _per_row_draws(agent.controller, _generators([11, 12]))
@@ -237,7 +301,7 @@ def test_vector_env_per_row_reset_equals_independent_single_env_agents(mode):
         with lp.gym.Agent.from_env(env, "lpmppi", seed=0, **kw) as single:
             _per_row_draws(single.controller, [gen])
             obs, _ = env.reset(seed=seed + b)
-            taken, actions, rewards, start, t = 0, [], [], 0, 0
+            actions, rewards, start, t = [], [], 0, 0
             while t < steps:
                 a = single.act(obs)
                 obs, r, term, trunc, _ = env.step(a)
@@ -247,7 +311,9 @@ def test_vector_env_per_row_reset_equals_independent_single_env_agents(mode):
                 if term or trunc:
                     ref.append((b, start, np.stack(actions), np.asarray(rewards), bool(trunc)))
                     actions, rewards = [], []
-                    if mode == "NextStep":  # the vector env's reset step: a plan is made, its action ignored
+                    if (
+                        mode == "NextStep"
+                    ):  # the vector env's reset step: a plan is made, its action ignored
                         if t < steps:
                             single.act(obs)
                             t += 1
@@ -257,7 +323,9 @@ def test_vector_env_per_row_reset_equals_independent_single_env_agents(mode):
             if actions:
                 ref.append((b, start, np.stack(actions), np.asarray(rewards), False))
         env.close()
-    assert [(e.env_index, e.start, e.steps) for e in episodes] == [(b, s, len(r)) for b, s, _, r, _ in ref]
+    assert [(e.env_index, e.start, e.steps) for e in episodes] == [
+        (b, s, len(r)) for b, s, _, r, _ in ref
+    ]
     for e, (_, _, actions, rewards, trunc) in zip(episodes, ref):
         np.testing.assert_array_equal(e.actions, actions)
         np.testing.assert_array_equal(e.rewards, rewards)
@@ -274,11 +342,15 @@ def test_vector_env_row_reset_only_touches_that_row():
         agent.reset(seed=0)
         agent.act(obs)
         before = agent.controller.nominal.clone()
-        agent.act(obs, reset_rows=np.array([False, True, False]))  # row 1 starts afresh, then all plan
+        agent.act(
+            obs, reset_rows=np.array([False, True, False])
+        )  # row 1 starts afresh, then all plan
         after_plan = agent.controller.nominal.clone()
         agent.reset(rows=[0])
         assert torch.equal(agent.controller.nominal[0], agent.controller.plan_init[0])
-        assert torch.equal(agent.controller.nominal[1:], after_plan[1:]) and not torch.equal(before, after_plan)
+        assert torch.equal(agent.controller.nominal[1:], after_plan[1:]) and not torch.equal(
+            before, after_plan
+        )
         with pytest.raises(ValueError, match="rows"):
             agent.reset(rows=np.array([True, False]))
     envs.close()
@@ -304,8 +376,17 @@ class PendulumObsModel:
 def test_user_torch_model_plans_a_non_mujoco_env_from_observations():
     env = gym.make("Pendulum-v1")
     m = PendulumObsModel()
-    with lp.gym.Agent.from_env(env, "lpmppi", dynamics=m.dynamics, running_cost=m.cost, horizon=20, num_samples=64,
-                               sigma=1.5, cutoff_hz=2.0, seed=0) as agent:
+    with lp.gym.Agent.from_env(
+        env,
+        "lpmppi",
+        dynamics=m.dynamics,
+        running_cost=m.cost,
+        horizon=20,
+        num_samples=64,
+        sigma=1.5,
+        cutoff_hz=2.0,
+        seed=0,
+    ) as agent:
         assert not agent.exact and agent.controller.step_form
         ep = lp.gym.run_episode(agent, env, seed=1, max_steps=120)
     env.close()
@@ -318,8 +399,16 @@ def test_user_model_drives_a_vector_env_and_u_per_command_queues_controls():
     envs = gym.vector.SyncVectorEnv([lambda: gym.make("Pendulum-v1")] * 2)
     m = PendulumObsModel()
     calls = []
-    with lp.gym.Agent.from_env(envs, "mppi", dynamics=m.dynamics, running_cost=m.cost, horizon=10, num_samples=16,
-                               seed=0, u_per_command=2) as agent:
+    with lp.gym.Agent.from_env(
+        envs,
+        "mppi",
+        dynamics=m.dynamics,
+        running_cost=m.cost,
+        horizon=10,
+        num_samples=16,
+        seed=0,
+        u_per_command=2,
+    ) as agent:
         forward = agent.controller.forward
         agent.controller.forward = lambda s: calls.append(s.shape) or forward(s)
         eps = lp.gym.run_episodes(agent, envs, seed=0, max_steps=6)
@@ -329,17 +418,22 @@ def test_user_model_drives_a_vector_env_and_u_per_command_queues_controls():
 
 
 # -- bad input -------------------------------------------------------------------------------------
-@pytest.mark.parametrize("wrap,name", [
-    (lambda e: gym.wrappers.ClipAction(e), "ClipAction"),
-    (lambda e: gym.wrappers.RescaleAction(e, -0.5, 0.5), "RescaleAction"),
-    (lambda e: gym.wrappers.TransformReward(e, lambda r: 2 * r), "TransformReward"),
-    (lambda e: gym.wrappers.NormalizeReward(e), "NormalizeReward"),
-])
+@pytest.mark.parametrize(
+    "wrap,name",
+    [
+        (lambda e: gym.wrappers.ClipAction(e), "ClipAction"),
+        (lambda e: gym.wrappers.RescaleAction(e, -0.5, 0.5), "RescaleAction"),
+        (lambda e: gym.wrappers.TransformReward(e, lambda r: 2 * r), "TransformReward"),
+        (lambda e: gym.wrappers.NormalizeReward(e), "NormalizeReward"),
+    ],
+)
 def test_wrappers_that_change_actions_or_rewards_are_refused(wrap, name):
     env = wrap(_swimmer())
     with pytest.raises(ValueError, match=f"wrapped in {name}.*check_wrappers=False"):
         lp.gym.Agent.from_env(env, "mppi", **SMALL)
-    with lp.gym.Agent.from_env(env, "mppi", check_wrappers=False, **SMALL) as agent:  # the user's call
+    with lp.gym.Agent.from_env(
+        env, "mppi", check_wrappers=False, **SMALL
+    ) as agent:  # the user's call
         assert agent.exact
     env.close()
 
@@ -386,21 +480,30 @@ def test_bad_envs_models_and_observations():
 def test_exact_model_kwargs_follow_the_env():
     env = _swimmer(ctrl_cost_weight=0.5, render_mode="rgb_array")
     with lp.gym.Agent.from_env(env, "mppi", **SMALL) as agent:
-        assert agent.model.terms.ctrl_cost_weight == 0.5 and "render_mode" not in agent.model.env_kwargs
+        assert (
+            agent.model.terms.ctrl_cost_weight == 0.5
+            and "render_mode" not in agent.model.env_kwargs
+        )
         ep = lp.gym.run_episode(agent, env, seed=0, max_steps=4)
-    np.testing.assert_allclose(_replay("Swimmer-v5", 0, ep.actions, ctrl_cost_weight=0.5), ep.rewards, atol=1e-12)
+    np.testing.assert_allclose(
+        _replay("Swimmer-v5", 0, ep.actions, ctrl_cost_weight=0.5), ep.rewards, atol=1e-12
+    )
     env.close()
 
 
 # -- devices ---------------------------------------------------------------------------------------
 def test_dtype_and_device_reach_controller_sampler_and_costs():
     env = _swimmer()
-    with lp.gym.Agent.from_env(env, "lpmppi", dtype=torch.float64, device="cpu", seed=0, **SMALL) as agent:
+    with lp.gym.Agent.from_env(
+        env, "lpmppi", dtype=torch.float64, device="cpu", seed=0, **SMALL
+    ) as agent:
         c = agent.controller
         assert c.nominal.dtype == torch.float64 and c.noise.dtype == torch.float64
         obs, _ = env.reset(seed=0)
         state = agent.state(obs)
-        assert state.dtype == torch.float64 and state.device.type == "cpu"  # the simulator state stays float64 CPU
+        assert (
+            state.dtype == torch.float64 and state.device.type == "cpu"
+        )  # the simulator state stays float64 CPU
         assert agent.act(obs).dtype == np.float64
     env.close()
 
@@ -409,7 +512,10 @@ def test_dtype_and_device_reach_controller_sampler_and_costs():
 def test_cuda_agent_with_exact_model_and_a_torch_module():
     env = _swimmer()
     with lp.gym.Agent.from_env(env, "lpmppi", device="cuda", seed=0, **SMALL) as agent:
-        assert agent.controller.nominal.device.type == "cuda" and agent.controller.noise.device.type == "cuda"
+        assert (
+            agent.controller.nominal.device.type == "cuda"
+            and agent.controller.noise.device.type == "cuda"
+        )
         obs, _ = env.reset(seed=0)
         res = agent.controller.plan(agent.state(obs))
         assert res.costs.device.type == "cuda"
@@ -427,7 +533,9 @@ def test_cuda_agent_with_exact_model_and_a_torch_module():
 
     env = gym.make("Pendulum-v1")
     net = Net()
-    with lp.gym.Agent.from_env(env, "mppi", model=net, device="cuda", seed=0, horizon=5, num_samples=8) as agent:
+    with lp.gym.Agent.from_env(
+        env, "mppi", model=net, device="cuda", seed=0, horizon=5, num_samples=8
+    ) as agent:
         assert net.w.device.type == "cuda"
         obs, _ = env.reset(seed=0)
         assert agent.state(obs).device.type == "cuda" and agent.act(obs).shape == (1,)
@@ -436,8 +544,28 @@ def test_cuda_agent_with_exact_model_and_a_torch_module():
 
 # -- command line ----------------------------------------------------------------------------------
 def test_cli_writes_the_plot_and_reports(tmp_path, capsys):
-    rc = main(["Swimmer-v5", "--planner", "lpmppi", "--steps", "12", "--horizon", "6", "--samples", "8",
-               "--threads", "1", "--param", "cutoff_hz=3", "--param", "sigma=0.5", "--out", str(tmp_path), "--no-video"])
+    rc = main(
+        [
+            "Swimmer-v5",
+            "--planner",
+            "lpmppi",
+            "--steps",
+            "12",
+            "--horizon",
+            "6",
+            "--samples",
+            "8",
+            "--threads",
+            "1",
+            "--param",
+            "cutoff_hz=3",
+            "--param",
+            "sigma=0.5",
+            "--out",
+            str(tmp_path),
+            "--no-video",
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0 and "return" in out and "MSSD" in out
     png = tmp_path / "Swimmer-v5_lpmppi_seed0.png"
@@ -466,15 +594,36 @@ def test_render_episode_writes_a_video_or_says_why_not(tmp_path):
 
 @pytest.mark.slow
 def test_cli_video_or_a_clear_message(tmp_path):
-    """The command in a fresh process with MUJOCO_GL=egl (about 30 s on a loaded machine: imports)."""
+    """The command in a fresh process with MUJOCO_GL=egl (about 30 s on a loaded machine:
+    imports)."""
     import os
     import subprocess
     import sys
 
     env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
-    p = subprocess.run([sys.executable, "-m", "torch_lpmppi.gym", "Swimmer-v5", "--steps", "6", "--horizon", "4",
-                        "--samples", "4", "--threads", "1", "--out", str(tmp_path)], capture_output=True, text=True,
-                       env=env, cwd=ROOT, timeout=300)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torch_lpmppi.gym",
+            "Swimmer-v5",
+            "--steps",
+            "6",
+            "--horizon",
+            "4",
+            "--samples",
+            "4",
+            "--threads",
+            "1",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     videos = list(tmp_path.glob("Swimmer-v5_lpmppi_seed0.*[4f]"))
     assert videos or "no video: MuJoCo cannot render here" in p.stdout, p.stdout

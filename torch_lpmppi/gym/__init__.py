@@ -14,7 +14,8 @@ Importing this package needs neither gymnasium nor mujoco; making an agent for a
 
 >>> import gymnasium as gym, torch_lpmppi as lp
 >>> env = gym.make("Swimmer-v5")
->>> agent = lp.gym.Agent.from_env(env, "lpmppi", horizon=10, num_samples=16, cutoff_hz=3.0, seed=0, num_threads=1)
+>>> agent = lp.gym.Agent.from_env(env, "lpmppi", horizon=10, num_samples=16, cutoff_hz=3.0,
+...                               seed=0, num_threads=1)
 >>> obs, _ = env.reset(seed=0)
 >>> action = agent.act(obs)
 >>> action.shape, bool(env.action_space.contains(action.astype("float32")))
@@ -25,4 +26,12 @@ Importing this package needs neither gymnasium nor mujoco; making an agent for a
 from .agent import PLANNERS, Agent, check_wrappers
 from .episodes import Episode, run_episode, run_episodes, smoothness
 
-__all__ = ["Agent", "PLANNERS", "check_wrappers", "Episode", "run_episode", "run_episodes", "smoothness"]
+__all__ = [
+    "Agent",
+    "PLANNERS",
+    "check_wrappers",
+    "Episode",
+    "run_episode",
+    "run_episodes",
+    "smoothness",
+]

@@ -1,4 +1,4 @@
-"""The agent: a planner of the library acting in a Gymnasium environment (``act(obs) -> action``)."""
+"""The agent: a planner of the library acting in a Gymnasium environment, ``act(obs) -> action``."""
 
 from __future__ import annotations
 
@@ -28,15 +28,39 @@ PLANNERS: dict[str, tuple[type, type]] = {
     "lp-dial": (DialMPC, LowPass),
     "colored-dial": (DialMPC, Colored),
 }
-_ALIASES = {"lp-mppi": "lpmppi", "coloredmppi": "colored", "colored-mppi": "colored", "scp-mppi": "scp",
-            "scpmppi": "scp", "dial-mpc": "dial", "lp-dial-mpc": "lp-dial", "colored-dial-mpc": "colored-dial"}
+_ALIASES = {
+    "lp-mppi": "lpmppi",
+    "coloredmppi": "colored",
+    "colored-mppi": "colored",
+    "scp-mppi": "scp",
+    "scpmppi": "scp",
+    "dial-mpc": "dial",
+    "lp-dial-mpc": "lp-dial",
+    "colored-dial-mpc": "colored-dial",
+}
 
 #: Wrappers that change neither the actions the simulator receives nor the rewards it returns.
-_NEUTRAL_WRAPPERS = {"TimeLimit", "OrderEnforcing", "PassiveEnvChecker", "RecordEpisodeStatistics", "RecordVideo",
-                     "RenderCollection", "HumanRendering", "FrameStackObservation"}
+_NEUTRAL_WRAPPERS = {
+    "TimeLimit",
+    "OrderEnforcing",
+    "PassiveEnvChecker",
+    "RecordEpisodeStatistics",
+    "RecordVideo",
+    "RenderCollection",
+    "HumanRendering",
+    "FrameStackObservation",
+}
 #: ``gymnasium.make`` kwargs that only concern rendering (the exact model does not render).
-_RENDER_KWARGS = {"render_mode", "width", "height", "camera_id", "camera_name", "default_camera_config",
-                  "max_geom", "visual_options"}
+_RENDER_KWARGS = {
+    "render_mode",
+    "width",
+    "height",
+    "camera_id",
+    "camera_name",
+    "default_camera_config",
+    "max_geom",
+    "visual_options",
+}
 
 
 def _wrapper_chain(env) -> list:
@@ -65,59 +89,89 @@ def check_wrappers(env) -> None:
 
     for w in _wrapper_chain(env):
         name = type(w).__name__
-        if isinstance(w, gym.ObservationWrapper) or (name in _NEUTRAL_WRAPPERS and type(w).__module__.startswith("gymnasium")):
+        if isinstance(w, gym.ObservationWrapper) or (
+            name in _NEUTRAL_WRAPPERS and type(w).__module__.startswith("gymnasium")
+        ):
             continue
         if isinstance(w, gym.ActionWrapper):
             why = "changes the actions"
         elif isinstance(w, gym.RewardWrapper):
             why = "changes the rewards"
-        elif "step" in {k for c in type(w).__mro__ if c is not gym.Wrapper and issubclass(c, gym.Wrapper) for k in vars(c)}:
+        elif any(
+            "step" in vars(c)
+            for c in type(w).__mro__
+            if c is not gym.Wrapper and issubclass(c, gym.Wrapper)
+        ):
             why = "overrides step (it may change the actions or rewards)"
         else:
             continue
+        u = env.unwrapped
+        env_name = u.spec.id if u.spec is not None else type(u).__name__
         raise ValueError(
-            f"env is wrapped in {name}, which {why}; the exact model simulates the unwrapped environment "
-            f"{env.unwrapped.spec.id if env.unwrapped.spec else type(env.unwrapped).__name__} and cannot plan "
-            f"for it. Plan in the env without that wrapper, or pass check_wrappers=False if it changes neither "
+            f"env is wrapped in {name}, which {why}; the exact model simulates the unwrapped "
+            f"environment {env_name} and cannot plan for it. Plan in the env without that "
+            f"wrapper, or pass check_wrappers=False if it changes neither "
             f"(wrappers: {env})"
         )
 
 
-_check_wrappers = check_wrappers  # the name the methods use (their keyword check_wrappers shadows it)
+#: The name the methods use (their keyword ``check_wrappers`` shadows the function).
+_check_wrappers = check_wrappers
 
 
 def _exact_model_for(env, num_threads):
-    """A :class:`~torch_lpmppi.models.mujoco.MujocoModel` of the (single) env ``env``, or ValueError."""
+    """The exact :class:`~torch_lpmppi.models.mujoco.MujocoModel` of a single env, or ValueError."""
     from ..models.mujoco import MujocoModel
 
     spec = env.spec if env.spec is not None else env.unwrapped.spec
     if spec is None:
-        raise ValueError(f"env {type(env.unwrapped).__name__} was not made by gymnasium.make (no env.spec), so the "
-                         "exact model cannot be made with its kwargs; make it with gymnasium.make(id, **kwargs)")
+        raise ValueError(
+            f"env {type(env.unwrapped).__name__} was not made by gymnasium.make (no env.spec), "
+            "so the "
+            "exact model cannot be made with its kwargs; make it with gymnasium.make(id, **kwargs)"
+        )
     kwargs = {k: v for k, v in dict(spec.kwargs).items() if k not in _RENDER_KWARGS}
     try:
         return MujocoModel(spec.id, num_threads=num_threads, **kwargs)
     except ValueError as exc:
-        raise ValueError(f"env {spec.id!r} has no exact model ({exc}); pass model= (a trajectory model "
-                         f"rollout(state, U) -> costs of the observations) or dynamics= and running_cost=") from exc
+        raise ValueError(
+            f"env {spec.id!r} has no exact model ({exc}); pass model= (a trajectory model "
+            f"rollout(state, U) -> costs of the observations) or dynamics= and running_cost="
+        ) from exc
 
 
 def _check_model_matches(model, env) -> None:
-    """The exact model simulates what ``env`` simulates (reward terms, frame skip, timestep, sizes)."""
+    """The exact model simulates what ``env`` does (reward terms, frame skip, timestep, sizes)."""
     from ..models.mujoco import MujocoModel, terms_for
 
     if not isinstance(model, MujocoModel):
         return
     u = env.unwrapped
-    mine = (model.terms, model.frame_skip, float(model.mj_model.opt.timestep), model.mj_model.nq, model.mj_model.nv,
-            model.nu)
+    mine = (
+        model.terms,
+        model.frame_skip,
+        float(model.mj_model.opt.timestep),
+        model.mj_model.nq,
+        model.mj_model.nv,
+        model.nu,
+    )
     try:
-        theirs = (terms_for(env), int(u.frame_skip), float(u.model.opt.timestep), u.model.nq, u.model.nv, u.model.nu)
+        theirs = (
+            terms_for(env),
+            int(u.frame_skip),
+            float(u.model.opt.timestep),
+            u.model.nq,
+            u.model.nv,
+            u.model.nu,
+        )
     except (ValueError, AttributeError) as exc:
         raise ValueError(f"the model {model!r} cannot run env {env}: {exc}") from exc
     if mine != theirs:
-        raise ValueError(f"the model {model!r} simulates another environment than env {env}: (reward terms, frame_skip, "
-                         f"timestep, nq, nv, nu) = {mine} vs {theirs}; make the model with the env's gymnasium.make kwargs")
+        raise ValueError(
+            f"the model {model!r} simulates another environment than env {env}: (reward terms, "
+            f"frame_skip, timestep, nq, nv, nu) = {mine} vs {theirs}; make the model with "
+            "the env's gymnasium.make kwargs"
+        )
 
 
 def _unwrapped_dt(env):
@@ -203,13 +257,20 @@ class Agent:
             return
         n = int(env.num_envs) if self.vector else 1
         if self.num_envs != n:
-            raise ValueError(f"controller.batch_size must equal the number of envs {n}, got {self.num_envs}")
+            raise ValueError(
+                f"controller.batch_size must equal the number of envs {n}, got {self.num_envs}"
+            )
         space = env.single_action_space if self.vector else env.action_space
         if not (hasattr(space, "low") and hasattr(space, "shape") and len(space.shape) == 1):
-            raise ValueError(f"the planners act in a continuous Box action space of shape (nu,), env.action_space is {space}")
+            raise ValueError(
+                "the planners act in a continuous Box action space of shape (nu,), "
+                f"env.action_space is {space}"
+            )
         nu = getattr(controller, "nu", space.shape[0])
         if space.shape != (nu,):
-            raise ValueError(f"env actions have shape {space.shape} but the controller plans nu={nu}")
+            raise ValueError(
+                f"env actions have shape {space.shape} but the controller plans nu={nu}"
+            )
         self.nu = int(nu)
         obs_space = env.single_observation_space if self.vector else env.observation_space
         self._obs_shape = getattr(obs_space, "shape", None)
@@ -217,8 +278,10 @@ class Agent:
             self._obs_shape = (n, *self._obs_shape)
         if self.exact:
             if self.vector and not hasattr(env, "envs"):
-                raise ValueError(f"the exact model plans from each sub-environment's simulator state, which "
-                                 f"{type(env).__name__} does not expose; use gymnasium.vector.SyncVectorEnv")
+                raise ValueError(
+                    f"the exact model plans from each sub-environment's simulator state, which "
+                    f"{type(env).__name__} does not expose; use gymnasium.vector.SyncVectorEnv"
+                )
             for sub in self.sub_envs:
                 if check_wrappers:
                     _check_wrappers(sub)
@@ -226,11 +289,25 @@ class Agent:
 
     # -- construction ------------------------------------------------------------------------
     @classmethod
-    def from_env(cls, env, planner: str | type = "lpmppi", *, model: Any = None, dynamics=None, running_cost=None,
-                 sampler: Sampler | None = None, horizon: int = 15, num_samples: int = 100, seed: int | None = None,
-                 device=None, dtype: torch.dtype = torch.float32, num_threads: int | None = None,
-                 check_wrappers: bool = True, **kwargs) -> "Agent":
-        """An agent for ``env`` planning with ``planner`` through the env's exact model or a given one.
+    def from_env(
+        cls,
+        env,
+        planner: str | type = "lpmppi",
+        *,
+        model: Any = None,
+        dynamics=None,
+        running_cost=None,
+        sampler: Sampler | None = None,
+        horizon: int = 15,
+        num_samples: int = 100,
+        seed: int | None = None,
+        device=None,
+        dtype: torch.dtype = torch.float32,
+        num_threads: int | None = None,
+        check_wrappers: bool = True,
+        **kwargs,
+    ) -> "Agent":
+        """An agent for ``env`` planning with ``planner`` through its exact model or a given one.
 
         Parameters
         ----------
@@ -295,38 +372,70 @@ class Agent:
         batch = int(env.num_envs) if vector else 1
         space = env.single_action_space if vector else env.action_space
         if not (hasattr(space, "low") and len(getattr(space, "shape", ())) == 1):
-            raise ValueError(f"the planners act in a continuous Box action space of shape (nu,), env.action_space is {space}")
+            raise ValueError(
+                "the planners act in a continuous Box action space of shape (nu,), "
+                f"env.action_space is {space}"
+            )
         nu = int(space.shape[0])
         owned = None
         if model is None and dynamics is None and running_cost is None:
             first = env.envs[0] if vector and hasattr(env, "envs") else env
             if vector and not hasattr(env, "envs"):
-                raise ValueError(f"the exact model needs the sub-environments' simulator states, which {type(env).__name__} "
-                                 "does not expose; use gymnasium.vector.SyncVectorEnv or pass model=")
+                raise ValueError(
+                    "the exact model needs the sub-environments' simulator states, which "
+                    f"{type(env).__name__} "
+                    "does not expose; use gymnasium.vector.SyncVectorEnv or pass model="
+                )
             if check_wrappers:
                 _check_wrappers(first)
             model = owned = _exact_model_for(first, num_threads)
         elif model is not None and (dynamics is not None or running_cost is not None):
-            raise ValueError("give either model= (trajectory form) or dynamics= and running_cost= (step form), not both")
+            raise ValueError(
+                "give either model= (trajectory form) or dynamics= and running_cost= (step form), "
+                "not both"
+            )
         try:
             dt = kwargs.pop("dt", None) or _unwrapped_dt(env)
             if sampler is None and sampler_cls is not None:
                 sampler = cls._sampler(sampler_cls, kwargs, dt)
-            lo, hi = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
+            lo, hi = (
+                np.asarray(space.low, dtype=np.float64),
+                np.asarray(space.high, dtype=np.float64),
+            )
             kwargs.setdefault("u_min", lo.tolist() if np.isfinite(lo).any() else None)
             kwargs.setdefault("u_max", hi.tolist() if np.isfinite(hi).any() else None)
             if "dt" in inspect.signature(ctrl_cls).parameters:
                 if dt is None:
-                    raise ValueError(f"{ctrl_cls.__name__} needs dt: the env has no dt attribute, pass dt= (seconds per step)")
+                    raise ValueError(
+                        f"{ctrl_cls.__name__} needs dt: the env has no dt attribute, "
+                        "pass dt= (seconds per step)"
+                    )
                 kwargs["dt"] = dt
             if isinstance(model, torch.nn.Module) and device is not None:
                 model = model.to(device)
-            form = dict(model=model) if model is not None else dict(dynamics=dynamics, running_cost=running_cost)
+            form = (
+                dict(model=model)
+                if model is not None
+                else dict(dynamics=dynamics, running_cost=running_cost)
+            )
             try:
-                ctrl = ctrl_cls(**form, nu=nu, horizon=horizon, num_samples=num_samples, sampler=sampler,
-                                batch_size=batch, seed=seed, device=device, dtype=dtype, **kwargs)
+                ctrl = ctrl_cls(
+                    **form,
+                    nu=nu,
+                    horizon=horizon,
+                    num_samples=num_samples,
+                    sampler=sampler,
+                    batch_size=batch,
+                    seed=seed,
+                    device=device,
+                    dtype=dtype,
+                    **kwargs,
+                )
             except TypeError as exc:
-                raise ValueError(f"{ctrl_cls.__name__} with sampler {sampler!r} does not take these parameters: {exc}") from exc
+                raise ValueError(
+                    f"{ctrl_cls.__name__} with sampler {sampler!r} does not take these "
+                    f"parameters: {exc}"
+                ) from exc
             agent = cls(ctrl, env, check_wrappers=check_wrappers)
         except BaseException:
             if owned is not None:
@@ -341,33 +450,41 @@ class Agent:
         if isinstance(planner, str):
             key = _ALIASES.get(planner.lower(), planner.lower())
             if key not in PLANNERS:
-                raise ValueError(f"unknown planner {planner!r}; known: {', '.join(PLANNERS)} or a controller class")
+                raise ValueError(
+                    f"unknown planner {planner!r}; known: {', '.join(PLANNERS)} or a controller "
+                    "class"
+                )
             return PLANNERS[key]
         if isinstance(planner, type) and issubclass(planner, MPPI):
             return planner, None
-        raise ValueError(f"planner must be a name ({', '.join(PLANNERS)}) or an MPPI subclass, got {planner!r}")
+        raise ValueError(
+            f"planner must be a name ({', '.join(PLANNERS)}) or an MPPI subclass, got {planner!r}"
+        )
 
     @staticmethod
     def _sampler(sampler_cls: type, kwargs: dict, dt: float | None) -> Sampler:
-        """The sampler of a planner name from the sampler's own keywords in ``kwargs`` (removed there)."""
+        """A planner name's sampler from its own keywords in ``kwargs`` (removed there)."""
         names = [p for p in inspect.signature(sampler_cls).parameters if p not in ("self", "dt")]
         own = {k: kwargs.pop(k) for k in names if k in kwargs}
         if dt is not None:
             own["dt"] = dt
         elif sampler_cls in (LowPass,):
-            raise ValueError(f"{sampler_cls.__name__} needs dt: the env has no dt attribute, pass dt= (seconds per step)")
+            raise ValueError(
+                f"{sampler_cls.__name__} needs dt: the env has no dt attribute, "
+                "pass dt= (seconds per step)"
+            )
         return sampler_cls(**own)
 
     # -- the episode interface ----------------------------------------------------------------
     @property
     def sub_envs(self) -> list:
-        """The environments whose states an exact model reads: ``[env]``, or a SyncVectorEnv's ``envs``."""
+        """The envs whose states an exact model reads: ``[env]``, or a SyncVectorEnv's ``envs``."""
         if self.env is None:
             return []
         return list(self.env.envs) if self.vector else [self.env]
 
     def reset(self, seed: int | None = None, rows=None) -> None:
-        """Start a new episode: the plan back to its initial value, the random stream reseeded with ``seed``.
+        """Start a new episode: the plan back to its initial value, the random stream reseeded.
 
         Parameters
         ----------
@@ -384,19 +501,25 @@ class Agent:
         mask = np.asarray(rows)
         if mask.dtype == bool:
             if mask.shape != (self.num_envs,):
-                raise ValueError(f"rows as a mask must have shape (B,) = ({self.num_envs},), got {mask.shape}")
+                raise ValueError(
+                    f"rows as a mask must have shape (B,) = ({self.num_envs},), got {mask.shape}"
+                )
             if not mask.any():
                 return
         elif mask.size == 0:
             return
         if self._queue:
-            raise ValueError("reset(rows=...) needs u_per_command=1: the queued controls of the other rows "
-                             "would be misaligned with their shifted plans")
+            raise ValueError(
+                "reset(rows=...) needs u_per_command=1: the queued controls of the other rows "
+                "would be misaligned with their shifted plans"
+            )
         try:
             self.controller.reset(seed, rows=torch.as_tensor(mask))
         except TypeError as exc:
-            raise ValueError(f"{type(self.controller).__name__}.reset takes no rows=: per-row reset needs "
-                             "MPPI.reset(seed, rows)") from exc
+            raise ValueError(
+                f"{type(self.controller).__name__}.reset takes no rows=: per-row reset needs "
+                "MPPI.reset(seed, rows)"
+            ) from exc
 
     def state(self, obs) -> Any:
         """The planner's state for ``obs``: the simulator states ``(B, nstate)`` of the env with an
@@ -405,11 +528,16 @@ class Agent:
         if obs is not None and self.env is not None and self._obs_shape is not None:
             shape = tuple(np.shape(obs))
             if shape != tuple(self._obs_shape):
-                raise ValueError(f"obs must have shape {tuple(self._obs_shape)} (the env's observation space), got {shape}")
+                raise ValueError(
+                    f"obs must have shape {tuple(self._obs_shape)} (the env's observation space), "
+                    f"got {shape}"
+                )
         if self.exact:
             return torch.from_numpy(np.stack([self.model.get_state(e) for e in self.sub_envs]))
         if obs is None:
-            raise ValueError("obs is None: without an exact simulator model the agent plans from the observation")
+            raise ValueError(
+                "obs is None: without an exact simulator model the agent plans from the observation"
+            )
         if self.env is None:
             return obs
         nominal = getattr(self.controller, "nominal", None)
@@ -417,7 +545,9 @@ class Agent:
         device = nominal.device if nominal is not None else None
 
         def tensor(v):
-            return torch.as_tensor(np.asarray(v) if not torch.is_tensor(v) else v, dtype=dtype, device=device)
+            return torch.as_tensor(
+                np.asarray(v) if not torch.is_tensor(v) else v, dtype=dtype, device=device
+            )
 
         state = pytree.tree_map(tensor, obs)
         if not self.vector:
@@ -477,5 +607,10 @@ class Agent:
         self.close()
 
     def __repr__(self) -> str:
-        env = None if self.env is None else (self.env.spec.id if getattr(self.env, "spec", None) else type(self.env).__name__)
-        return f"Agent({type(self.controller).__name__}, env={env!r}, num_envs={self.num_envs}, exact={self.exact})"
+        env = (
+            None
+            if self.env is None
+            else (self.env.spec.id if getattr(self.env, "spec", None) else type(self.env).__name__)
+        )
+        name = type(self.controller).__name__
+        return f"Agent({name}, env={env!r}, num_envs={self.num_envs}, exact={self.exact})"

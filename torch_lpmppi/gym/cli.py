@@ -1,8 +1,8 @@
-"""``python -m torch_lpmppi.gym ENV``: one episode of a planner in a Gymnasium env, a plot and a video.
+"""``python -m torch_lpmppi.gym ENV``: one episode of a planner in a Gymnasium env, a plot, a video.
 
 Examples::
 
-    python -m torch_lpmppi.gym Swimmer-v5 --planner lpmppi --steps 200 --param cutoff_hz=3 --param sigma=0.5
+    python -m torch_lpmppi.gym Swimmer-v5 --planner lpmppi --steps 200 --param cutoff_hz=3
     MUJOCO_GL=egl python -m torch_lpmppi.gym HalfCheetah-v5 --planner mppi --samples 64 --out runs/
 
 Writes ``<out>/<env>_<planner>_seed<seed>.png`` (controls and reward over time) and, where
@@ -25,7 +25,9 @@ __all__ = ["main", "plot_episode", "render_episode"]
 
 def _param(text: str) -> tuple[str, object]:
     if "=" not in text:
-        raise argparse.ArgumentTypeError(f"--param takes NAME=VALUE (e.g. cutoff_hz=3), got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"--param takes NAME=VALUE (e.g. cutoff_hz=3), got {text!r}"
+        )
     name, value = text.split("=", 1)
     try:
         return name.strip(), ast.literal_eval(value.strip())
@@ -36,21 +38,47 @@ def _param(text: str) -> tuple[str, object]:
 def _parser() -> argparse.ArgumentParser:
     from .agent import PLANNERS
 
-    p = argparse.ArgumentParser(prog="python -m torch_lpmppi.gym", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("env", help="Gymnasium id with an exact model (Ant-v5, HalfCheetah-v5, Hopper-v5, Humanoid-v5, "
-                               "Swimmer-v5, Walker2d-v5)")
-    p.add_argument("--planner", default="lpmppi", choices=sorted(PLANNERS), help="default: %(default)s")
-    p.add_argument("--horizon", type=int, default=15, help="planning horizon H (default: %(default)s)")
-    p.add_argument("--samples", type=int, default=100, help="samples N per plan (default: %(default)s)")
-    p.add_argument("--temperature", type=float, default=0.01, help="MPPI temperature (default: %(default)s)")
+    p = argparse.ArgumentParser(
+        prog="python -m torch_lpmppi.gym",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "env",
+        help="Gymnasium id with an exact model (Ant-v5, HalfCheetah-v5, Hopper-v5, Humanoid-v5, "
+        "Swimmer-v5, Walker2d-v5)",
+    )
+    p.add_argument(
+        "--planner", default="lpmppi", choices=sorted(PLANNERS), help="default: %(default)s"
+    )
+    p.add_argument(
+        "--horizon", type=int, default=15, help="planning horizon H (default: %(default)s)"
+    )
+    p.add_argument(
+        "--samples", type=int, default=100, help="samples N per plan (default: %(default)s)"
+    )
+    p.add_argument(
+        "--temperature", type=float, default=0.01, help="MPPI temperature (default: %(default)s)"
+    )
     p.add_argument("--steps", type=int, default=200, help="most env steps (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the env and the planner (default: %(default)s)")
-    p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
-                   help="a planner or sampler parameter, repeatable (sigma=0.5, cutoff_hz=3, order=2, beta=1, ...)")
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the env and the planner (default: %(default)s)"
+    )
+    p.add_argument(
+        "--param",
+        type=_param,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a planner or sampler parameter, repeatable (sigma=0.5, cutoff_hz=3, order=2, ...)",
+    )
     p.add_argument("--device", default=None, help="torch device of the planner (default: cpu)")
-    p.add_argument("--threads", type=int, default=None, help="MuJoCo rollout threads (default: all CPUs)")
-    p.add_argument("--out", default=".", help="folder of the plot and the video (default: %(default)s)")
+    p.add_argument(
+        "--threads", type=int, default=None, help="MuJoCo rollout threads (default: all CPUs)"
+    )
+    p.add_argument(
+        "--out", default=".", help="folder of the plot and the video (default: %(default)s)"
+    )
     p.add_argument("--no-video", action="store_true", help="do not render a video")
     return p
 
@@ -86,8 +114,12 @@ def plot_episode(episode, dt: float, path, title: str = "") -> Path:
     ax_r.plot(t, episode.rewards, lw=1, color="k")
     ax_r.set_ylabel("reward")
     ax_r.set_xlabel("time [s]")
-    ax_u.set_title(f"{title}\nreturn {episode.total_return:.1f} in {episode.steps} steps, MSSD {episode.mssd:.3g}, "
-                   f"MSGFD {episode.msgfd:.3g}", fontsize=9)
+    ax_u.set_title(
+        f"{title}\nreturn {episode.total_return:.1f} in {episode.steps} steps, "
+        f"MSSD {episode.mssd:.3g}, "
+        f"MSGFD {episode.msgfd:.3g}",
+        fontsize=9,
+    )
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
@@ -96,7 +128,7 @@ def plot_episode(episode, dt: float, path, title: str = "") -> Path:
 
 
 def render_episode(env_id: str, env_kwargs: dict, episode, path, size=(240, 320)) -> Path:
-    """Replay an episode's actions in a fresh env with ``render_mode="rgb_array"`` and write a video.
+    """Replay an episode's actions in a fresh ``render_mode="rgb_array"`` env; write a video.
 
     The MuJoCo physics is deterministic, so the replay from ``env.reset(seed=episode.seed)`` is
     the episode (checked: the replayed rewards must equal the recorded ones).
@@ -129,17 +161,23 @@ def render_episode(env_id: str, env_kwargs: dict, episode, path, size=(240, 320)
     gl = os.environ.get("MUJOCO_GL", "").lower()
     if sys.platform.startswith("linux") and gl in ("", "glfw") and not os.environ.get("DISPLAY"):
         # GLFW without a display aborts the interpreter inside MuJoCo: refuse before trying
-        raise RuntimeError(f"MuJoCo cannot render here (MUJOCO_GL={gl or 'unset'} needs a display, and there is "
-                           "none); set MUJOCO_GL=egl or MUJOCO_GL=osmesa before mujoco is imported")
+        raise RuntimeError(
+            f"MuJoCo cannot render here (MUJOCO_GL={gl or 'unset'} needs a display, and there is "
+            "none); set MUJOCO_GL=egl or MUJOCO_GL=osmesa before mujoco is imported"
+        )
     kw = {k: v for k, v in env_kwargs.items() if k not in ("render_mode", "width", "height")}
     env = gym_make(env_id, render_mode="rgb_array", height=size[0], width=size[1], **kw)
     try:
         env.reset(seed=episode.seed)
         try:
             frames = [env.render()]
-        except Exception as exc:  # OpenGL contexts fail in many ways (AttributeError, FatalError, ...)
-            raise RuntimeError(f"MuJoCo cannot render here (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {exc}); "
-                               "set MUJOCO_GL=egl or MUJOCO_GL=osmesa") from exc
+        except (
+            Exception
+        ) as exc:  # OpenGL contexts fail in many ways (AttributeError, FatalError, ...)
+            raise RuntimeError(
+                f"MuJoCo cannot render here (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {exc}); "
+                "set MUJOCO_GL=egl or MUJOCO_GL=osmesa"
+            ) from exc
         rewards = []
         for a in episode.actions:
             rewards.append(env.step(a)[1])
@@ -161,9 +199,15 @@ def render_episode(env_id: str, env_kwargs: dict, episode, path, size=(240, 320)
 def main(argv=None) -> int:
     """Run the command line; returns the exit status."""
     args = _parser().parse_args(argv)
-    if not args.no_video and sys.platform.startswith("linux") and not os.environ.get("DISPLAY") \
-            and "mujoco" not in sys.modules:
-        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must be set before mujoco is imported
+    if (
+        not args.no_video
+        and sys.platform.startswith("linux")
+        and not os.environ.get("DISPLAY")
+        and "mujoco" not in sys.modules
+    ):
+        os.environ.setdefault(
+            "MUJOCO_GL", "egl"
+        )  # offscreen; must be set before mujoco is imported
     import torch_lpmppi as lp
     from ..models.gym_env import gym_make
 
@@ -175,16 +219,30 @@ def main(argv=None) -> int:
     params = dict(args.param)
     params.setdefault("temperature", args.temperature)
     try:
-        agent = lp.gym.Agent.from_env(env, args.planner, horizon=args.horizon, num_samples=args.samples, seed=args.seed,
-                                      device=args.device, num_threads=args.threads, **params)
+        agent = lp.gym.Agent.from_env(
+            env,
+            args.planner,
+            horizon=args.horizon,
+            num_samples=args.samples,
+            seed=args.seed,
+            device=args.device,
+            num_threads=args.threads,
+            **params,
+        )
     except ValueError as exc:
         env.close()
         print(f"error: {exc}", file=sys.stderr)
         return 2
     dt = float(env.unwrapped.dt)
     try:
-        ep = lp.gym.run_episode(agent, env, seed=args.seed, max_steps=args.steps, progress=True,
-                                desc=f"{args.env} {args.planner}")
+        ep = lp.gym.run_episode(
+            agent,
+            env,
+            seed=args.seed,
+            max_steps=args.steps,
+            progress=True,
+            desc=f"{args.env} {args.planner}",
+        )
     finally:
         agent.close()
         env.close()
@@ -192,10 +250,14 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     stem = f"{args.env}_{args.planner}_seed{args.seed}"
     end = "terminated" if ep.terminated else "truncated" if ep.truncated else "step limit"
-    print(f"{args.env} {args.planner}: return {ep.total_return:.2f} in {ep.steps} steps ({end}), MSSD {ep.mssd:.4g}, "
-          f"MSGFD {ep.msgfd:.4g}, {np.mean(ep.plan_ms):.1f} ms per plan")
+    print(
+        f"{args.env} {args.planner}: return {ep.total_return:.2f} in {ep.steps} steps ({end}), "
+        f"MSSD {ep.mssd:.4g}, "
+        f"MSGFD {ep.msgfd:.4g}, {np.mean(ep.plan_ms):.1f} ms per plan"
+    )
+    title = f"{args.env}, {args.planner}, H={args.horizon}, N={args.samples}"
     try:
-        print(f"plot: {plot_episode(ep, dt, out / f'{stem}.png', f'{args.env}, {args.planner}, H={args.horizon}, N={args.samples}')}")
+        print(f"plot: {plot_episode(ep, dt, out / f'{stem}.png', title)}")
     except ImportError:
         print("no plot: matplotlib is not installed (pip install matplotlib)")
     if args.no_video:
@@ -203,7 +265,10 @@ def main(argv=None) -> int:
     try:
         print(f"video: {render_episode(args.env, dict(env.spec.kwargs), ep, out / f'{stem}.mp4')}")
     except ImportError as exc:
-        print(f"no video: {exc.name or 'imageio'} is not installed (pip install imageio imageio-ffmpeg)")
+        print(
+            f"no video: {exc.name or 'imageio'} is not installed "
+            "(pip install imageio imageio-ffmpeg)"
+        )
     except RuntimeError as exc:
         print(f"no video: {exc}")
     return 0

@@ -106,8 +106,21 @@ class _Recorder:
         actions = np.stack(self.actions) if n else np.empty((0, 0))
         mssd, msgfd = smoothness(actions)
         info = {k: np.asarray(v) for k, v in self.info.items() if len(v) == n}
-        return Episode(self.row, seed, self.start, n, float(np.sum(self.rewards)), np.asarray(self.rewards, dtype=np.float64),
-                       actions, np.asarray(self.plan_ms, dtype=np.float64), mssd, msgfd, bool(terminated), bool(truncated), info)
+        return Episode(
+            self.row,
+            seed,
+            self.start,
+            n,
+            float(np.sum(self.rewards)),
+            np.asarray(self.rewards, dtype=np.float64),
+            actions,
+            np.asarray(self.plan_ms, dtype=np.float64),
+            mssd,
+            msgfd,
+            bool(terminated),
+            bool(truncated),
+            info,
+        )
 
 
 def _autoreset_mode(env) -> str | None:
@@ -140,8 +153,15 @@ def _row_info(info: dict, batch: int, vector: bool) -> list[dict]:
     return rows
 
 
-def run_episodes(agent, env, *, seed: int | None = None, max_steps: int | None = None, progress: bool = False,
-                 desc: str | None = None) -> list[Episode]:
+def run_episodes(
+    agent,
+    env,
+    *,
+    seed: int | None = None,
+    max_steps: int | None = None,
+    progress: bool = False,
+    desc: str | None = None,
+) -> list[Episode]:
     """Run ``agent`` in ``env`` from ``agent.reset(seed)`` and ``env.reset(seed=seed)``.
 
     A single env runs one episode (until it ends, or ``max_steps``). A vector env steps all its
@@ -160,7 +180,7 @@ def run_episodes(agent, env, *, seed: int | None = None, max_steps: int | None =
     ----------
     agent : Agent
     env : gymnasium.Env or gymnasium.vector.VectorEnv
-        The env the agent acts in (its ``reset(seed=...)`` and ``step(actions)`` are all that is used).
+        The env the agent acts in (only its ``reset(seed=...)`` and ``step(actions)`` are used).
     seed : int, optional
         Seeds the agent and the env's reset.
     max_steps : int, optional
@@ -186,7 +206,9 @@ def run_episodes(agent, env, *, seed: int | None = None, max_steps: int | None =
     (20, (20, 2), True)
     >>> agent.close(); env.close()
     """
-    if max_steps is not None and (isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1):
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1
+    ):
         raise ValueError(f"max_steps must be an integer >= 1 or None, got {max_steps!r}")
     mode = _autoreset_mode(env)
     vector = mode is not None
@@ -194,7 +216,9 @@ def run_episodes(agent, env, *, seed: int | None = None, max_steps: int | None =
         raise ValueError(f"max_steps is needed: a vector env with autoreset_mode={mode} never ends")
     batch = int(env.num_envs) if vector else 1
     if agent.num_envs != batch:
-        raise ValueError(f"agent.num_envs must equal the env's number of envs {batch}, got {agent.num_envs}")
+        raise ValueError(
+            f"agent.num_envs must equal the env's number of envs {batch}, got {agent.num_envs}"
+        )
     agent.reset(seed)
     obs, _ = env.reset(seed=seed)
     live = [_Recorder(b, 0) for b in range(batch)]
@@ -206,7 +230,11 @@ def run_episodes(agent, env, *, seed: int | None = None, max_steps: int | None =
     if progress:
         from .._progress import progress as tqdm
 
-        total = max_steps if max_steps is not None else getattr(getattr(env, "spec", None), "max_episode_steps", None)
+        total = (
+            max_steps
+            if max_steps is not None
+            else getattr(getattr(env, "spec", None), "max_episode_steps", None)
+        )
         bar = tqdm(total=total, desc=desc, leave=False)
     step = 0
     try:
@@ -227,7 +255,9 @@ def run_episodes(agent, env, *, seed: int | None = None, max_steps: int | None =
                 live[b] = _Recorder(b, step + (1 if mode == "NextStep" else 0))
             if bar is not None:
                 bar.update(1)
-                running = [np.sum(x.rewards) for x in live if x.rewards] or [out[-1].total_return if out else 0.0]
+                running = [np.sum(x.rewards) for x in live if x.rewards] or [
+                    out[-1].total_return if out else 0.0
+                ]
                 bar.set_postfix(ret=f"{float(np.mean(running)):.1f}", ms=f"{ms:.0f}")
             if mode == "NextStep":
                 starts, resetting = (resetting if resetting.any() else None), ended
@@ -253,8 +283,15 @@ def _is_gymnasium_vector(env) -> bool:
     return gym is not None and isinstance(env, gym.vector.VectorEnv)
 
 
-def run_episode(agent, env, *, seed: int | None = None, max_steps: int | None = None, progress: bool = False,
-                desc: str | None = None) -> Episode:
+def run_episode(
+    agent,
+    env,
+    *,
+    seed: int | None = None,
+    max_steps: int | None = None,
+    progress: bool = False,
+    desc: str | None = None,
+) -> Episode:
     """One episode of a single env (:func:`run_episodes`)."""
     if hasattr(env, "num_envs"):
         raise ValueError("run_episode runs a single env; use run_episodes for a vector env")
