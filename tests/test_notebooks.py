@@ -1,7 +1,6 @@
 """Execute the notebooks top to bottom (small settings) in a kernel running this interpreter."""
 
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -40,11 +39,11 @@ def test_notebook_runs(name, tmp_path, monkeypatch):
     for key, value in NOTEBOOKS[name].items():
         monkeypatch.setenv(key, value)
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
+    monkeypatch.delenv("PYTHONPATH", raising=False)  # started from notebooks/, as Jupyter starts: each finds the root
     nb = nbformat.read(ROOT / "notebooks" / name, as_version=4)
     assert all(c.get("outputs", []) == [] for c in nb.cells if c.cell_type == "code"), "outputs must be stripped in git"
     client = nbclient.NotebookClient(nb, km=_kernel_manager(tmp_path), timeout=300,
-                                     resources={"metadata": {"path": str(ROOT)}})
+                                     resources={"metadata": {"path": str(ROOT / "notebooks")}})
     client.execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors

@@ -38,3 +38,41 @@ def test_readme_links_and_images_point_to_files_in_the_repository():
     assert local, "no relative links found: the pattern no longer matches the README"
     missing = [t for t in local if not (README.parent / t).exists()]
     assert not missing, f"README links to missing files: {missing}"
+
+
+def test_readme_is_short_and_points_to_the_documentation():
+    text = README.read_text()
+    assert len(text.splitlines()) <= 200
+    for target in ("docs/reproduction.md", "docs/guide/coming_from_pytorch_mppi.md", "CONTRIBUTING.md",
+                   "CITATION.cff", "LICENSE", "git clone --depth 1"):
+        assert target in text, target
+
+
+def test_readme_names_the_platform_of_the_main_job_table():
+    """The demo's numbers are deterministic per platform only: the table names the CPU that made it."""
+    text = README.read_text()
+    section = text.split("## Main job", 1)[1].split("\n## ", 1)[0]
+    assert re.search(r"Measured on an? (AMD|Intel) \w+", section)
+    assert "per platform" in section
+
+
+def _verdict(cell: str) -> str:
+    return re.sub(r"[\[\]]", "", cell).split("(")[0].strip().split()[0]
+
+
+def test_readme_claims_verdicts_are_those_of_the_generated_reproduction_page():
+    """Each row of the README's compact claims table carries the verdict the generated claims
+    table (docs/reproduction.md, computed from the committed data) gives the same claim."""
+    text = README.read_text()
+    rows = [ln for ln in text.split("## Results", 1)[1].split("\n## ", 1)[0].splitlines()
+            if ln.startswith("| ") and not ln.startswith("| claim")]
+    full = (README.parent / "docs" / "reproduction.md").read_text()
+    full_rows = [ln for ln in full.splitlines() if ln.startswith("| ") and not ln.startswith("| paper's claim")]
+    full_rows = [r for r in full_rows if "not a paper claim" not in r.split("|")[1]]
+    assert len(rows) == len(full_rows) >= 8  # one row per paper claim, in the same order
+    for row, want in zip(rows, full_rows):
+        claim, _, verdict = [c.strip() for c in row.strip("|").split("|")]
+        want_verdict = want.strip("|").split("|")[4]
+        assert _verdict(verdict) == _verdict(want_verdict), claim
+        page = re.search(r"\]\(docs/([^)]+)\)", verdict).group(1)
+        assert f"]({page})" in want_verdict, claim
