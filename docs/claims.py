@@ -62,7 +62,10 @@ def gym_comparisons(n_boot: int = 10_000) -> dict:
     from experiments.stats import compare, paired_cells
 
     out = {}
-    for folder, envs in (("gym-ant-t100", ("Ant-v5",)), ("gym-t100", ("HalfCheetah-v5", "Hopper-v5"))):
+    for folder, envs in (
+        ("gym-ant-t100", ("Ant-v5",)),
+        ("gym-t100", ("HalfCheetah-v5", "Hopper-v5")),
+    ):
         df = _read(folder)
         for env in envs:
             out[env] = {}
@@ -75,7 +78,10 @@ def gym_comparisons(n_boot: int = 10_000) -> dict:
 def best_cell_improvement() -> dict:
     """LP-MPPI's best (H, N) cell against the best baseline's best cell, per env (mean returns over seeds)."""
     out = {}
-    for folder, envs in (("gym-ant-t100", ("Ant-v5",)), ("gym-t100", ("HalfCheetah-v5", "Hopper-v5"))):
+    for folder, envs in (
+        ("gym-ant-t100", ("Ant-v5",)),
+        ("gym-t100", ("HalfCheetah-v5", "Hopper-v5")),
+    ):
         df = _read(folder)
         for env in envs:
             cells = df[df.env == env].groupby(["method", "horizon", "num_samples"])["return"].mean()
@@ -83,9 +89,13 @@ def best_cell_improvement() -> dict:
             ref = float(best[REF])
             base_name = max(BASELINES, key=lambda m: best[m])
             colored = float(best["ColoredMPPI"])
-            out[env] = {"ref": ref, "best_baseline": base_name, "best_baseline_return": float(best[base_name]),
-                        "pct": 100.0 * (ref - float(best[base_name])) / abs(float(best[base_name])),
-                        "pct_colored": 100.0 * (ref - colored) / abs(colored)}
+            out[env] = {
+                "ref": ref,
+                "best_baseline": base_name,
+                "best_baseline_return": float(best[base_name]),
+                "pct": 100.0 * (ref - float(best[base_name])) / abs(float(best[base_name])),
+                "pct_colored": 100.0 * (ref - colored) / abs(colored),
+            }
     return out
 
 
@@ -96,12 +106,17 @@ def _short(env: str) -> str:
 def _gym_rows(n_boot: int) -> list[Claim]:
     comp = gym_comparisons(n_boot)
     envs = ("Ant-v5", "HalfCheetah-v5", "Hopper-v5")
-    budget = ("100 TPE trials per method; 12 (H, N) cells x 10 seeds; Ant 300 steps, HalfCheetah and "
-              "Hopper 1000 steps (paper: 100 trials, 100 x 1000 steps)")
+    budget = (
+        "100 TPE trials per method; 12 (H, N) cells x 10 seeds; Ant 300 steps, HalfCheetah and "
+        "Hopper 1000 steps (paper: 100 trials, 100 x 1000 steps)"
+    )
 
     def per_env(base, wins=True):
-        return ", ".join(f"{_short(e)} {_pct(comp[e][base].pooled_pct)}"
-                         + (f" ({comp[e][base].wins}/{comp[e][base].cells} cells)" if wins else "") for e in envs)
+        return ", ".join(
+            f"{_short(e)} {_pct(comp[e][base].pooled_pct)}"
+            + (f" ({comp[e][base].wins}/{comp[e][base].cells} cells)" if wins else "")
+            for e in envs
+        )
 
     def cis(base):
         return ", ".join(f"{_short(e)} {_ci(comp[e][base].pooled_pct_ci)} %" for e in envs)
@@ -112,48 +127,89 @@ def _gym_rows(n_boot: int) -> list[Claim]:
     all_four = np.mean([pooled[e][b] for e in envs for b in BASELINES])
     no_smppi = np.mean([pooled[e][b] for e in envs for b in BASELINES if b != "SMPPI"])
     smppi_ant = pooled["Ant-v5"]["SMPPI"]
-    rows = [Claim(
-        "gym-average", "Gym: LP-MPPI improves on the baselines by 24 % on average (HalfCheetah, Hopper, Ant)",
-        f"pooled, vs MPPI only: {per_env('MPPI')}; their mean {_pct(vs_mppi)} (mean of cells "
-        f"{_pct(cells_mppi)}). Over all four baselines, as the paper averages: mean of the 12 pooled "
-        f"improvements {_pct(all_four)}, driven by SMPPI on Ant ({_pct(smppi_ant, 0)}); without SMPPI "
-        f"{_pct(no_smppi)}",
-        budget, f"95 % paired bootstrap, pooled vs MPPI: {cis('MPPI')}",
-        "partly (Ant and Hopper yes, HalfCheetah not; the average depends on which baselines it takes)",
-        "results/gym.md")]
+    rows = [
+        Claim(
+            "gym-average",
+            "Gym: LP-MPPI improves on the baselines by 24 % on average (HalfCheetah, Hopper, Ant)",
+            f"pooled, vs MPPI only: {per_env('MPPI')}; their mean {_pct(vs_mppi)} (mean of cells "
+            f"{_pct(cells_mppi)}). Over all four baselines, as the paper averages: mean of the 12 pooled "
+            f"improvements {_pct(all_four)}, driven by SMPPI on Ant ({_pct(smppi_ant, 0)}); without SMPPI "
+            f"{_pct(no_smppi)}",
+            budget,
+            f"95 % paired bootstrap, pooled vs MPPI: {cis('MPPI')}",
+            "partly (Ant and Hopper yes, HalfCheetah not; the average depends on which baselines it takes)",
+            "results/gym.md",
+        )
+    ]
     col = {e: pooled[e]["ColoredMPPI"] for e in envs}
     best = {e: min(BASELINES, key=lambda b: pooled[e][b]) for e in envs}
-    rows.append(Claim(
-        "gym-colored", "Gym: about 10 % better than ColoredMPPI, the best baseline",
-        f"pooled vs ColoredMPPI: {per_env('ColoredMPPI')}; the best baseline (highest pooled return) is "
-        + ", ".join(f"{best[e]} on {_short(e)} ({_pct(pooled[e][best[e]])})" for e in envs),
-        budget, f"vs ColoredMPPI: {cis('ColoredMPPI')}",
-        "partly (LP-MPPI beats ColoredMPPI on all three envs, by more than 10 %, but ColoredMPPI is not "
-        "the best baseline here)" if all(v > 0 for v in col.values()) else "partly", "results/gym.md"))
+    rows.append(
+        Claim(
+            "gym-colored",
+            "Gym: about 10 % better than ColoredMPPI, the best baseline",
+            f"pooled vs ColoredMPPI: {per_env('ColoredMPPI')}; the best baseline (highest pooled return) is "
+            + ", ".join(f"{best[e]} on {_short(e)} ({_pct(pooled[e][best[e]])})" for e in envs),
+            budget,
+            f"vs ColoredMPPI: {cis('ColoredMPPI')}",
+            "partly (LP-MPPI beats ColoredMPPI on all three envs, by more than 10 %, but ColoredMPPI is not "
+            "the best baseline here)"
+            if all(v > 0 for v in col.values())
+            else "partly",
+            "results/gym.md",
+        )
+    )
     sm = [pooled[e]["SMPPI"] for e in envs]
     sm_sig = [comp[e]["SMPPI"].pooled_pct_ci[0] > 0 for e in envs]
-    rows.append(Claim(
-        "gym-smppi", "Gym: +26 % over SMPPI on average", f"pooled: {per_env('SMPPI')}; mean {_pct(np.mean(sm))}",
-        budget, cis("SMPPI"),
-        "yes" if all(sm_sig) else f"partly ({sum(sm_sig)} of 3 envs beyond the interval; the mean is "
-        "far above 26 % because SMPPI fails on Ant)", "results/gym.md"))
+    rows.append(
+        Claim(
+            "gym-smppi",
+            "Gym: +26 % over SMPPI on average",
+            f"pooled: {per_env('SMPPI')}; mean {_pct(np.mean(sm))}",
+            budget,
+            cis("SMPPI"),
+            "yes"
+            if all(sm_sig)
+            else f"partly ({sum(sm_sig)} of 3 envs beyond the interval; the mean is "
+            "far above 26 % because SMPPI fails on Ant)",
+            "results/gym.md",
+        )
+    )
     scp = [pooled[e]["SCP-MPPI"] for e in envs]
-    rows.append(Claim(
-        "gym-scp", "Gym: +36 % over SCP-MPPI on average", f"pooled: {per_env('SCP-MPPI')}; mean {_pct(np.mean(scp))}",
-        budget, cis("SCP-MPPI"),
-        "not (LP-MPPI is ahead on Ant and Hopper, level on HalfCheetah, by far less than 36 %)"
-        if max(scp) < 36 else "partly", "results/gym.md"))
+    rows.append(
+        Claim(
+            "gym-scp",
+            "Gym: +36 % over SCP-MPPI on average",
+            f"pooled: {per_env('SCP-MPPI')}; mean {_pct(np.mean(scp))}",
+            budget,
+            cis("SCP-MPPI"),
+            "not (LP-MPPI is ahead on Ant and Hopper, level on HalfCheetah, by far less than 36 %)"
+            if max(scp) < 36
+            else "partly",
+            "results/gym.md",
+        )
+    )
     bc = best_cell_improvement()
     mean_best = np.mean([bc[e]["pct"] for e in envs])
     mean_col = np.mean([bc[e]["pct_colored"] for e in envs])
-    rows.append(Claim(
-        "gym-best-cell", "Gym: at the best (H, N) pair LP-MPPI outperforms the best baseline by 8.46 % on average",
-        "each method's best cell (mean over 10 seeds), LP-MPPI vs the best baseline's best: "
-        + ", ".join(f"{_short(e)} {_pct(bc[e]['pct'])} ({bc[e]['best_baseline']})" for e in envs)
-        + f"; mean {_pct(mean_best)} (vs ColoredMPPI's best cell: mean {_pct(mean_col)})",
-        budget, "a maximum over 12 cells of 10-seed means (no interval)",
-        "yes" if mean_best >= 8.46 * 0.5 and all(bc[e]["pct"] > 0 for e in envs)
-        else "partly" if mean_best > 0 else "not", "results/gym.md"))
+    rows.append(
+        Claim(
+            "gym-best-cell",
+            "Gym: at the best (H, N) pair LP-MPPI outperforms the best baseline by 8.46 % on average",
+            "each method's best cell (mean over 10 seeds), LP-MPPI vs the best baseline's best: "
+            + ", ".join(
+                f"{_short(e)} {_pct(bc[e]['pct'])} ({bc[e]['best_baseline']})" for e in envs
+            )
+            + f"; mean {_pct(mean_best)} (vs ColoredMPPI's best cell: mean {_pct(mean_col)})",
+            budget,
+            "a maximum over 12 cells of 10-seed means (no interval)",
+            "yes"
+            if mean_best >= 8.46 * 0.5 and all(bc[e]["pct"] > 0 for e in envs)
+            else "partly"
+            if mean_best > 0
+            else "not",
+            "results/gym.md",
+        )
+    )
     return rows
 
 
@@ -164,12 +220,17 @@ def _humanoid_row(n_boot: int) -> Claim:
     env = "Humanoid-v5"
     comp = {b: compare(*paired_cells(df, env, REF, b)[1:3], n_boot=n_boot) for b in BASELINES}
     return Claim(
-        "gym-humanoid", "(not a paper claim) the gym lead carried to Humanoid-v5",
-        "pooled: " + ", ".join(f"vs {b} {_pct(c.pooled_pct)} ({c.wins}/{c.cells} cells)" for b, c in comp.items()),
+        "gym-humanoid",
+        "(not a paper claim) the gym lead carried to Humanoid-v5",
+        "pooled: "
+        + ", ".join(
+            f"vs {b} {_pct(c.pooled_pct)} ({c.wins}/{c.cells} cells)" for b, c in comp.items()
+        ),
         "100 TPE trials; H {10, 15} x N {30, 100} x 10 seeds x 300 steps",
         ", ".join(f"{b} {_ci(c.pooled_pct_ci)} %" for b, c in comp.items()),
         "not" if comp["MPPI"].pooled_pct_ci[1] > 0 > comp["MPPI"].pooled_pct else "partly",
-        "results/gym.md")
+        "results/gym.md",
+    )
 
 
 def smoothness_ratios(folder: str, env: str, n_boot: int = 10_000) -> dict:
@@ -181,7 +242,11 @@ def smoothness_ratios(folder: str, env: str, n_boot: int = 10_000) -> dict:
     ref = d[d.method == REF].sort_values("seed")
     out = {REF: (float(ref.mssd.mean()), 1.0, (1.0, 1.0))}
     for m in BASELINES:
-        b = d[d.method == m].merge(ref[["seed", "mssd"]], on="seed", suffixes=("", "_ref")).sort_values("seed")
+        b = (
+            d[d.method == m]
+            .merge(ref[["seed", "mssd"]], on="seed", suffixes=("", "_ref"))
+            .sort_values("seed")
+        )
         ratio, ci = paired_ratio(b.mssd_ref.to_numpy(), b.mssd.to_numpy(), n_boot=n_boot)
         out[m] = (float(b.mssd.mean()), ratio, ci)
     return out
@@ -191,23 +256,37 @@ def _smoothness_rows(n_boot: int) -> list[Claim]:
     ant = smoothness_ratios("smoothness-ant-t100", "Ant-v5", n_boot)
     hum = smoothness_ratios("smoothness-humanoid-t100", "Humanoid-v5", n_boot)
     smoothest = min(ant, key=lambda m: ant[m][0])
-    rows = [Claim(
-        "smoothness", "Smoothness (Ant): LP-MPPI MSSD 0.409 vs MPPI 2.144 (5.2x), ColoredMPPI 0.805",
-        f"LP-MPPI {ant[REF][0]:.3f}; " + ", ".join(f"{m} {ant[m][0]:.3f} ({ant[m][1]:.2f}x)" for m in BASELINES)
-        + f"; smoothest: {smoothest}",
-        "100 TPE trials, 10 episodes x 1000 steps (the paper's length), H = 15, N = 100",
-        "95 % paired bootstrap of the ratio: " + ", ".join(f"{m} [{ant[m][2][0]:.2f}, {ant[m][2][1]:.2f}]x"
-                                                          for m in BASELINES),
-        "partly (the MPPI ratio and the ColoredMPPI order reproduce; SMPPI and SCP-MPPI are rougher than "
-        "the paper's)" if smoothest == REF else "partly", "results/smoothness.md")]
+    rows = [
+        Claim(
+            "smoothness",
+            "Smoothness (Ant): LP-MPPI MSSD 0.409 vs MPPI 2.144 (5.2x), ColoredMPPI 0.805",
+            f"LP-MPPI {ant[REF][0]:.3f}; "
+            + ", ".join(f"{m} {ant[m][0]:.3f} ({ant[m][1]:.2f}x)" for m in BASELINES)
+            + f"; smoothest: {smoothest}",
+            "100 TPE trials, 10 episodes x 1000 steps (the paper's length), H = 15, N = 100",
+            "95 % paired bootstrap of the ratio: "
+            + ", ".join(f"{m} [{ant[m][2][0]:.2f}, {ant[m][2][1]:.2f}]x" for m in BASELINES),
+            "partly (the MPPI ratio and the ColoredMPPI order reproduce; SMPPI and SCP-MPPI are rougher than "
+            "the paper's)"
+            if smoothest == REF
+            else "partly",
+            "results/smoothness.md",
+        )
+    ]
     smoothest = min(hum, key=lambda m: hum[m][0])
-    rows.append(Claim(
-        "smoothness-humanoid", "(not a paper claim) smoothness on Humanoid-v5",
-        f"LP-MPPI {hum[REF][0]:.3f}; " + ", ".join(f"{m} {hum[m][1]:.2f}x" for m in BASELINES)
-        + f"; smoothest: {smoothest}",
-        "100 TPE trials, 10 episodes (each ends in a fall)",
-        ", ".join(f"{m} [{hum[m][2][0]:.3f}, {hum[m][2][1]:.3f}]x" for m in BASELINES),
-        "yes" if smoothest == REF else "not", "results/smoothness.md"))
+    rows.append(
+        Claim(
+            "smoothness-humanoid",
+            "(not a paper claim) smoothness on Humanoid-v5",
+            f"LP-MPPI {hum[REF][0]:.3f}; "
+            + ", ".join(f"{m} {hum[m][1]:.2f}x" for m in BASELINES)
+            + f"; smoothest: {smoothest}",
+            "100 TPE trials, 10 episodes (each ends in a fall)",
+            ", ".join(f"{m} [{hum[m][2][0]:.3f}, {hum[m][2][1]:.3f}]x" for m in BASELINES),
+            "yes" if smoothest == REF else "not",
+            "results/smoothness.md",
+        )
+    )
     return rows
 
 
@@ -218,12 +297,18 @@ def _overhead_row() -> Claim:
     lp = s[s.method == REF].set_index("env")["relative_pct"]
     cfg = s[s.method == REF].set_index("env")
     return Claim(
-        "overhead", "Overhead vs MPPI: LP-MPPI +2.41 % (F1TENTH), -1.62 % (Ant)",
-        ", ".join(f"{e} (H={int(cfg.horizon[e])}, N={int(cfg.num_samples[e])}) {_pct(lp[e])}" for e in lp.index)
+        "overhead",
+        "Overhead vs MPPI: LP-MPPI +2.41 % (F1TENTH), -1.62 % (Ant)",
+        ", ".join(
+            f"{e} (H={int(cfg.horizon[e])}, N={int(cfg.num_samples[e])}) {_pct(lp[e])}"
+            for e in lp.index
+        )
         + " (median planning time per control step)",
         f"{int(cfg.calls.iloc[0])} timed calls per method and problem",
-        "repeated runs move by 1-3 points", "yes (within a few percent, as the paper)"
-        if lp.abs().max() < 5 else "partly", "results/overhead.md")
+        "repeated runs move by 1-3 points",
+        "yes (within a few percent, as the paper)" if lp.abs().max() < 5 else "partly",
+        "results/overhead.md",
+    )
 
 
 def _spectral_row() -> Claim:
@@ -244,14 +329,20 @@ def _spectral_row() -> Claim:
         return s
 
     return Claim(
-        "spectra", "Spectra: low-pass noise matches the RL agents' action spectra best (Ant, Humanoid)",
+        "spectra",
+        "Spectra: low-pass noise matches the RL agents' action spectra best (Ant, Humanoid)",
         f"linear norm (the one the paper's figure matches): low-pass best for {lin_lp} of {len(lin)} agents; "
         f"log norm: for {log_lp} of {len(log)}",
         f"{len(lin)} agents (SB3 zoo hyperparameters, trained to the zoo's steps); up to 100 episodes each",
         "low-pass / colored residual (linear norm), 95 % bootstrap over episodes, each resample refitted: "
         + "; ".join(ratio(v) for v in lin),
-        "partly (linear norm yes for most agents; log norm not)" if lin_lp > len(lin) / 2 > log_lp else
-        "yes" if lin_lp == len(lin) and log_lp == len(log) else "partly", "results/spectral.md")
+        "partly (linear norm yes for most agents; log norm not)"
+        if lin_lp > len(lin) / 2 > log_lp
+        else "yes"
+        if lin_lp == len(lin) and log_lp == len(log)
+        else "partly",
+        "results/spectral.md",
+    )
 
 
 def quadruped_changes(folder: str) -> dict:
@@ -268,29 +359,40 @@ def quadruped_changes(folder: str) -> dict:
             return 100.0 * (v - base) / abs(base)
 
         lp = d[d.method == "LP-Dial-MPC"]
-        out[robot] = {"pooled": pct(float(lp.mean_reward.mean())),
-                      "best": pct(float(lp.groupby("variant").mean_reward.mean().max())),
-                      "colored": pct(float(d[d.method == "Colored Dial-MPC"].mean_reward.mean())),
-                      "episodes": int(len(d[d.method == "Dial-MPC"]))}
+        out[robot] = {
+            "pooled": pct(float(lp.mean_reward.mean())),
+            "best": pct(float(lp.groupby("variant").mean_reward.mean().max())),
+            "colored": pct(float(d[d.method == "Colored Dial-MPC"].mean_reward.mean())),
+            "episodes": int(len(d[d.method == "Dial-MPC"])),
+        }
     return out
 
 
 def _quadruped_row() -> Claim:
-    runs = {"N=64": quadruped_changes("n64"), "N=256": quadruped_changes("n256"),
-            "Aliengo, N=64": quadruped_changes("aliengo-n64")}
+    runs = {
+        "N=64": quadruped_changes("n64"),
+        "N=256": quadruped_changes("n256"),
+        "Aliengo, N=64": quadruped_changes("aliengo-n64"),
+    }
     parts = []
     for label, res in runs.items():
         for robot, r in res.items():
             if label.startswith("Aliengo") != (robot != "go2"):
                 continue
-            parts.append(f"{robot} {label.replace('Aliengo, ', '')}: LP {_pct(r['pooled'])} pooled, best variant "
-                         f"{_pct(r['best'])}, Colored {_pct(r['colored'])}")
+            parts.append(
+                f"{robot} {label.replace('Aliengo, ', '')}: LP {_pct(r['pooled'])} pooled, best variant "
+                f"{_pct(r['best'])}, Colored {_pct(r['colored'])}"
+            )
     best = max(r["best"] for res in runs.values() for r in res.values())
     return Claim(
-        "quadruped", "Quadruped: LP-Dial-MPC +24 % (Go2) and +41 % (Badger) over Dial-MPC; colored about half of LP",
+        "quadruped",
+        "Quadruped: LP-Dial-MPC +24 % (Go2) and +41 % (Badger) over Dial-MPC; colored about half of LP",
         "; ".join(parts) + " (the Aliengo stands in for the Silver Badger)",
         "N = 64 (Go2 also 256), 2-3 seeds x 100 steps, 6-10 tuning trials; paper: N = 256",
-        "standard errors on the results page", "not" if best < 24 else "partly", "results/locomotion.md")
+        "standard errors on the results page",
+        "not" if best < 24 else "partly",
+        "results/locomotion.md",
+    )
 
 
 def racing_summary(folder: str = "racing-t50", n_boot: int = 10_000) -> dict:
@@ -307,12 +409,19 @@ def racing_summary(folder: str = "racing-t50", n_boot: int = 10_000) -> dict:
         for m, g in d.groupby("method", sort=False):
             g = g.sort_values("run")
             scored = np.where(g.off_track_steps > 0, 0.0, g.distance_m)
-            per[m] = {"median": float(g.distance_m.median()), "off_runs": int((g.off_track_steps > 0).sum()),
-                      "off_steps": int(g.off_track_steps.sum()), "scored_median": float(np.median(scored)),
-                      "runs": int(len(g)), "d": g.distance_m.to_numpy()}
+            per[m] = {
+                "median": float(g.distance_m.median()),
+                "off_runs": int((g.off_track_steps > 0).sum()),
+                "off_steps": int(g.off_track_steps.sum()),
+                "scored_median": float(np.median(scored)),
+                "runs": int(len(g)),
+                "d": g.distance_m.to_numpy(),
+            }
         for m in per:
             if m != REF:
-                per[m]["lp_minus"] = paired_median_difference(per[REF]["d"], per[m]["d"], n_boot=n_boot)
+                per[m]["lp_minus"] = paired_median_difference(
+                    per[REF]["d"], per[m]["d"], n_boot=n_boot
+                )
         out[int(n)] = per
     return out
 
@@ -327,38 +436,58 @@ def _racing_row(n_boot: int) -> Claim:
         lp = per[REF]
         if first == REF:
             diff, ci = per[second]["lp_minus"]
-            parts.append(f"N={n}: LP-MPPI highest median ({lp['median']:.1f} m, {diff:+.2f} m over {second}); "
-                         f"{lp['off_runs']} of its {lp['runs']} runs left the track ({lp['off_steps']} off-track "
-                         f"steps; {second} {per[second]['off_runs']}); scored as tuning scores runs (off track = "
-                         f"0 m) its median is {lp['scored_median']:.1f} m, {second}'s {per[second]['scored_median']:.2f} m")
+            parts.append(
+                f"N={n}: LP-MPPI highest median ({lp['median']:.1f} m, {diff:+.2f} m over {second}); "
+                f"{lp['off_runs']} of its {lp['runs']} runs left the track ({lp['off_steps']} off-track "
+                f"steps; {second} {per[second]['off_runs']}); scored as tuning scores runs (off track = "
+                f"0 m) its median is {lp['scored_median']:.1f} m, {second}'s {per[second]['scored_median']:.2f} m"
+            )
             cis.append(f"N={n} vs {second} [{ci[0]:+.2f}, {ci[1]:+.2f}] m")
             verdicts.append(f"N={n} within the noise" if ci[0] < 0 < ci[1] else f"N={n} yes")
         else:
-            parts.append(f"N={n}: LP-MPPI ranks {rank} ({lp['median']:.1f} m; {first} {per[first]['median']:.1f} m)")
+            parts.append(
+                f"N={n}: LP-MPPI ranks {rank} ({lp['median']:.1f} m; {first} {per[first]['median']:.1f} m)"
+            )
             diff, ci = per[first]["lp_minus"]
             cis.append(f"N={n} vs {first} [{ci[0]:+.2f}, {ci[1]:+.2f}] m")
             verdicts.append(f"N={n} not")
     return Claim(
-        "racing", "Racing: LP-MPPI has the highest median distance at N=10 and N=50",
-        "; ".join(parts), "15 runs x 30 s per method and N; 50 Optuna trials per method and N (the paper's)",
+        "racing",
+        "Racing: LP-MPPI has the highest median distance at N=10 and N=50",
+        "; ".join(parts),
+        "15 runs x 30 s per method and N; 50 Optuna trials per method and N (the paper's)",
         "paired bootstrap of the median difference: " + "; ".join(cis),
-        ("partly (" if any("not" not in v for v in verdicts) else "not (") + "; ".join(verdicts) + ")",
-        "results/racing.md")
+        ("partly (" if any("not" not in v for v in verdicts) else "not (")
+        + "; ".join(verdicts)
+        + ")",
+        "results/racing.md",
+    )
 
 
 def claims(n_boot: int = 10_000) -> list[Claim]:
     """Every row of the claims table, computed from the committed data."""
-    return [*_gym_rows(n_boot), _humanoid_row(n_boot), *_smoothness_rows(n_boot), _overhead_row(),
-            _spectral_row(), _quadruped_row(), _racing_row(n_boot)]
+    return [
+        *_gym_rows(n_boot),
+        _humanoid_row(n_boot),
+        *_smoothness_rows(n_boot),
+        _overhead_row(),
+        _spectral_row(),
+        _quadruped_row(),
+        _racing_row(n_boot),
+    ]
 
 
 def claims_table(rows: list[Claim]) -> str:
     """The full Markdown claims table (every column)."""
-    lines = ["| paper's claim | ours (committed results) | budget | uncertainty | verdict |",
-             "|---|---|---|---|---|"]
+    lines = [
+        "| paper's claim | ours (committed results) | budget | uncertainty | verdict |",
+        "|---|---|---|---|---|",
+    ]
     for c in rows:
-        lines.append(f"| {c.claim} | {c.ours} | {c.budget} | {c.uncertainty} | {c.verdict} "
-                     f"([data]({c.page})) |")
+        lines.append(
+            f"| {c.claim} | {c.ours} | {c.budget} | {c.uncertainty} | {c.verdict} "
+            f"([data]({c.page})) |"
+        )
     return "\n".join(lines) + "\n"
 
 

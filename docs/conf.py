@@ -23,7 +23,7 @@ copyright = "the torch-lpmppi authors, MIT license"
 release = version = torch_lpmppi.__version__
 
 extensions = [
-    "myst_nb",                 # Markdown pages (myst-parser) and executed notebooks
+    "myst_nb",  # Markdown pages (myst-parser) and executed notebooks
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "numpydoc",
@@ -34,9 +34,16 @@ source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb", ".rst": "restructuredtex
 root_doc = "index"
 # A results folder's own report files (README.md, <study>.md) are data of its generated page
 exclude_patterns = [
-    "_build", "results/notes", "**/README.md", "results/*/gym.md", "results/*/smoothness.md",
-    "results/*/overhead.md", "results/*/racing.md", "results/quadruped/*/quadruped.md",
-    "**.ipynb_checkpoints", "tutorials/.gitignore",
+    "_build",
+    "results/notes",
+    "**/README.md",
+    "results/*/gym.md",
+    "results/*/smoothness.md",
+    "results/*/overhead.md",
+    "results/*/racing.md",
+    "results/quadruped/*/quadruped.md",
+    "**.ipynb_checkpoints",
+    "tutorials/.gitignore",
 ]
 
 # Markdown
@@ -47,7 +54,7 @@ myst_heading_anchors = 3
 autosummary_generate = True
 autosummary_imported_members = True
 autodoc_default_options = {"members": True, "inherited-members": False, "show-inheritance": True}
-autodoc_typehints = "none"           # numpydoc's Parameters section states the types and shapes
+autodoc_typehints = "none"  # numpydoc's Parameters section states the types and shapes
 numpydoc_show_class_members = False  # autosummary lists the members
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
@@ -63,9 +70,15 @@ nb_execution_cache_path = str(DOCS / "_build" / ".jupyter_cache")
 nb_execution_timeout = 600
 nb_execution_raise_on_error = True
 nb_execution_show_tb = True
-for key, value in {"LPMPPI_NB_STEPS": "100", "LPMPPI_NB_SAMPLES": "64", "LPMPPI_NB_DURATION": "5.0",
-                   "LPMPPI_NB_SEEDS": "6", "LPMPPI_NB_MAX_STEPS": "300", "MPLBACKEND": "Agg",
-                   "OMP_NUM_THREADS": "1"}.items():
+for key, value in {
+    "LPMPPI_NB_STEPS": "100",
+    "LPMPPI_NB_SAMPLES": "64",
+    "LPMPPI_NB_DURATION": "5.0",
+    "LPMPPI_NB_SEEDS": "6",
+    "LPMPPI_NB_MAX_STEPS": "300",
+    "MPLBACKEND": "Agg",
+    "OMP_NUM_THREADS": "1",
+}.items():
     os.environ.setdefault(key, value)
 os.environ.pop("PYTHONPATH", None)  # the notebooks find the checkout themselves
 

@@ -1,7 +1,7 @@
 """Fit white, colored and low-pass noise spectra to policy action spectra: roll-outs, fits, outputs.
 
 The fits are :mod:`spectral.families` (the norms, the closed-form levels and the searches, the
-bootstrap over episodes); the rows, verdicts, figure and README snippet are :mod:`spectral.report`.
+bootstrap over episodes); the rows, verdicts, figure and Markdown section are :mod:`spectral.report`.
 This module ties them to the policies: it rolls each agent out (:func:`spectral.psd.policy_spectrum`),
 fits it under every norm and writes every output (:func:`run`, the CLI). The names of both modules
 are importable from here as well.
@@ -14,12 +14,13 @@ CLI::
 
     python -m spectral.fit --env Ant-v5 Humanoid-v5 --seeds 100 --out spectral/results \
         --figure docs/figures/spectral.png --readme section.md
-    python -m spectral.fit --policy spectral/policies/Ant-v5 spectral/policies/Ant-v5-ppo ... \
-        --readme README.md  # env from each policy; the snippet between the README's markers
+    python -m spectral.fit --policy spectral/policies/Ant-v5 spectral/policies/Ant-v5-ppo ...
+    python docs/generate.py    # the documentation's spectral page from the new fits.json
 
 writes ``spectra.csv`` (tidy: env, agent, series, norm, joint, freq_hz, psd), ``fits.csv`` /
-``fits.json`` (parameters and residuals per agent and family), the figure and the README snippet
-(:func:`spectral.report.write_readme`).
+``fits.json`` (parameters and residuals per agent and family), the figure and, with ``--readme
+FILE``, the Markdown section (:func:`spectral.report.write_readme`; the documentation's spectral
+page is generated from ``fits.json`` by ``docs/generate.py``).
 """
 
 from __future__ import annotations
@@ -190,8 +191,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="spectral/results", help="folder for fits.csv, fits.json, spectra.csv")
     p.add_argument("--figure", default="docs/figures/spectral.png", help="log-log figure of the fits")
     p.add_argument("--readme", default=None,
-                   help="write the Markdown snippet here: between the spectral-fit markers of a file that has "
-                        "them (README.md), else as a file of its own")
+                   help="write the Markdown section here: between the spectral-fit markers of a file that has "
+                        "them, else as a file of its own (the docs page: python docs/generate.py)")
     p.add_argument("--bootstrap", type=int, default=100,
                    help="resamples of each agent's episodes refitted for the verdicts' 95%% intervals (0: none)")
     p.add_argument("--bootstrap-seed", type=int, default=0, help="seed of the bootstrap resampling")

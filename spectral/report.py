@@ -1,4 +1,4 @@
-"""The outputs of a spectral fit: tidy rows, verdicts, the figure and the README snippet.
+"""The outputs of a spectral fit: tidy rows, verdicts, the figure and the Markdown section.
 
 Everything here works from fit results (:class:`spectral.families.FitResult`) or from the rows
 they become, so a committed ``fits.json`` renders again without any roll-out

@@ -658,38 +658,36 @@ def test_policy_table_rows_from_the_json_records_and_the_zoo_results(tmp_path):
         record_evaluation(tmp_path / "none.json", res, steps=1, seed=0, by="test")
 
 
-def test_readme_policies_table_is_the_committed_records():
-    """The README's table of trained policies is what ``python -m spectral.policies table`` makes of
-    the committed ``<env>.json`` files (regenerate with ``--readme README.md`` after a checkpoint)."""
+def test_spectral_page_policies_table_is_the_committed_records():
+    """The spectral results page's table of trained policies is what ``python -m spectral.policies
+    table`` makes of the committed ``<env>.json`` files (regenerate with ``python docs/generate.py``
+    after a checkpoint)."""
     import os
 
-    from spectral.policies import PACKAGE_POLICIES, README_MARKERS, policy_table
+    from spectral.policies import PACKAGE_POLICIES, policy_table
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    text = open(os.path.join(root, "README.md")).read()
-    start, end = README_MARKERS
-    block = text.split(start, 1)[1].split(end, 1)[0]
-    assert block == "\n" + policy_table(PACKAGE_POLICIES), \
-        "README policies table is stale: python -m spectral.policies table spectral/policies --readme README.md"
+    text = open(os.path.join(root, "docs", "results", "spectral.md")).read()
+    assert "## The policies\n\n" + policy_table(PACKAGE_POLICIES) in text, \
+        "docs/results/spectral.md is stale: python docs/generate.py"
 
 
-def test_readme_spectra_section_is_the_committed_fit():
-    """The README's "Policy action spectra" section carries, between its markers, exactly what the
-    committed ``spectral/results/fits.json`` renders to (as does ``spectral/README_section.md`` while
-    it exists): rerun the fit command the section names after changing the fit or its tables."""
+def test_spectral_page_carries_the_committed_fit():
+    """The spectral results page carries exactly what the committed ``spectral/results/fits.json``
+    renders to (:func:`spectral.report.section_from_fits`): rerun the fit command it names after
+    changing the fit, then ``python docs/generate.py``."""
     import os
 
-    from spectral.report import README_MARKERS, section_from_fits
+    from spectral.report import section_from_fits
 
     root = Path(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    snippet = section_from_fits(root / "spectral" / "results" / "fits.json")
-    if (root / "spectral" / "README_section.md").is_file():
-        assert (root / "spectral" / "README_section.md").read_text() == snippet
-    start, end = README_MARKERS
-    text = (root / "README.md").read_text()
-    assert start in text and end in text, "README lacks the spectral-fit markers"
-    assert text.split(start, 1)[1].split(end, 1)[0] == "\n" + snippet.split("\n", 2)[2], \
-        "README spectral section is stale: rerun the spectral.fit command it names"
+    snippet = section_from_fits(root / "spectral" / "results" / "fits.json").split("\n", 2)[2]
+    text = (root / "docs" / "results" / "spectral.md").read_text()
+    body = snippet.replace("](docs/figures/", "](../figures/").strip("\n")
+    assert body.split("\n", 1)[0] in text and body.rsplit("\n", 1)[-1] in text
+    for line in body.splitlines():
+        if line.startswith("| "):
+            assert line in text, f"docs/results/spectral.md is stale: python docs/generate.py ({line[:60]})"
     data = json.loads((root / "spectral" / "results" / "fits.json").read_text())
     assert (root / data["settings"]["figure"]).is_file()
 

@@ -31,6 +31,16 @@ def mssd(controls, dt: float = 1.0) -> float:
         Control period in seconds. ``dt=1`` gives the mean squared second *difference*
         (per-sample units), the scale of the paper's Table (its values, about 0.4 to 2 for
         Ant-v5 controls in [-1, 1], match second differences, not derivatives in 1/s**2).
+
+    Examples
+    --------
+    A control alternating between 0 and 1 has second differences of +-2:
+
+    >>> from torch_lpmppi.metrics import mssd
+    >>> mssd([0.0, 1.0, 0.0, 1.0, 0.0])
+    4.0
+    >>> mssd([0.0, 1.0, 0.0, 1.0, 0.0], dt=0.5)  # second derivative: (2 / 0.5**2)**2
+    64.0
     """
     if not dt > 0:
         raise ValueError(f"dt must be > 0, got {dt!r}")
@@ -52,6 +62,17 @@ def msgfd(controls, window_length: int = 11, polyorder: int = 3) -> float:
     Parameters
     ----------
     controls : (T,) or (T, nu) array or tensor, T >= window_length
+
+    Examples
+    --------
+    A cubic is its own cubic Savitzky-Golay fit; noise is not:
+
+    >>> import numpy as np
+    >>> from torch_lpmppi.metrics import msgfd
+    >>> msgfd(np.arange(20.0) ** 3) < 1e-12
+    True
+    >>> msgfd(np.random.default_rng(0).normal(size=(200, 2))) > 0.5
+    True
     """
     a = _as_array(controls)
     if window_length % 2 == 0 or window_length <= polyorder:

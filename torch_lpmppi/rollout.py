@@ -62,6 +62,17 @@ class StepRollout(nn.Module):
         the step cost across the R rollouts).
     rollout_var_cost, rollout_var_discount : float
         Weight (>= 0) and per-step discount (in (0, 1]) of that variance penalty.
+
+    Examples
+    --------
+    A single integrator from 0 under the control 1 for H = 4 steps costs 0 + 1 + 4 + 9:
+
+    >>> import torch
+    >>> from torch_lpmppi import StepRollout
+    >>> model = StepRollout(lambda x, u: x + u, lambda x, u: (x ** 2).sum(1))
+    >>> model(torch.zeros(2, 1), torch.ones(2, 3, 4, 1))  # state (B, nx), controls (B, N, H, nu)
+    tensor([[14., 14., 14.],
+            [14., 14., 14.]])
     """
 
     def __init__(

@@ -165,6 +165,18 @@ class SingleTrackCar:
         7 and 2.
     u_min, u_max : list of float
         Control bounds ``[steer_min, -a_max]`` and ``[steer_max, a_max]``.
+
+    Examples
+    --------
+    At 2 m/s straight ahead, full throttle for one 50 ms step:
+
+    >>> import torch
+    >>> from torch_lpmppi.models import SingleTrackCar
+    >>> car = SingleTrackCar()
+    >>> x = torch.zeros(1, 7)
+    >>> x[0, 3] = 2.0  # vx
+    >>> car.dynamics(x, torch.tensor([[0.0, 1.0]]))  # steering rate 0, acceleration 1 m/s^2
+    tensor([[0.1010, 0.0000, 0.0000, 2.0500, 0.0000, 0.0000, 0.0000]])
     """
 
     nx = 7

@@ -16,6 +16,20 @@ class Pendulum:
     ``u: (M, 1)`` is the torque, clipped to ``[-2, 2]``; the speed is clipped to ``[-8, 8]``.
     The cost of a step is Gymnasium's negative reward
     ``angle_normalize(theta)**2 + 0.1 theta_dot**2 + 0.001 u**2``, on the state before the step.
+
+    Examples
+    --------
+    Hanging down (theta = pi) costs pi**2; at rest upright with full torque the pole starts to turn:
+
+    >>> import torch
+    >>> from torch_lpmppi.models import Pendulum
+    >>> p = Pendulum()
+    >>> x = torch.tensor([[torch.pi, 0.0], [0.0, 0.0]])
+    >>> u = torch.tensor([[0.0], [2.0]])
+    >>> p.cost(x, u)
+    tensor([9.8696e+00, 4.0000e-03])
+    >>> p.dynamics(x, u)[1]
+    tensor([0.0150, 0.3000])
     """
 
     g = 10.0

@@ -33,6 +33,19 @@ class OvalTrack:
         ``S = (length - 2 pi radius) / 2 > 0``.
     width : float
         Track width ``T_w`` [m] (default 1.0); must be < 2 radius.
+
+    Examples
+    --------
+    The paper's 14.2 m oval: a point 0.3 m inside the bottom straight's middle, in Frenet coordinates:
+
+    >>> import torch
+    >>> from torch_lpmppi.models import OvalTrack
+    >>> track = OvalTrack()
+    >>> s, n, theta = track.to_frenet(torch.tensor([0.0]), torch.tensor([-1.2]))
+    >>> round(float(s), 4), round(float(n), 4)
+    (1.1938, 0.3)
+    >>> track.progress(torch.tensor([14.0]), torch.tensor([0.2]))  # across the finish line
+    tensor([0.4000])
     """
 
     def __init__(self, length: float = 14.2, radius: float = 1.5, width: float = 1.0):
