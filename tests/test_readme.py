@@ -43,13 +43,13 @@ def test_readme_links_and_images_point_to_files_in_the_repository():
 def test_readme_is_short_and_points_to_the_documentation():
     text = README.read_text()
     assert len(text.splitlines()) <= 200
-    for target in ("docs/reproduction.md", "docs/guide/coming_from_pytorch_mppi.md", "CONTRIBUTING.md",
-                   "CITATION.cff", "LICENSE", "git clone --depth 1"):
+    for target in ("docs/reproduction.md", "docs/guide/coming_from_pytorch_mppi.md",
+                   "CONTRIBUTING.md", "CITATION.cff", "LICENSE", "git clone --depth 1"):
         assert target in text, target
 
 
 def test_readme_names_the_platform_of_the_main_job_table():
-    """The demo's numbers are deterministic per platform only: the table names the CPU that made it."""
+    """The demo's numbers are deterministic per platform only: the table names its CPU."""
     text = README.read_text()
     section = text.split("## Main job", 1)[1].split("\n## ", 1)[0]
     assert re.search(r"Measured on an? (AMD|Intel) \w+", section)
@@ -67,7 +67,8 @@ def test_readme_claims_verdicts_are_those_of_the_generated_reproduction_page():
     rows = [ln for ln in text.split("## Results", 1)[1].split("\n## ", 1)[0].splitlines()
             if ln.startswith("| ") and not ln.startswith("| claim")]
     full = (README.parent / "docs" / "reproduction.md").read_text()
-    full_rows = [ln for ln in full.splitlines() if ln.startswith("| ") and not ln.startswith("| paper's claim")]
+    full_rows = [ln for ln in full.splitlines()
+                 if ln.startswith("| ") and not ln.startswith("| paper's claim")]
     full_rows = [r for r in full_rows if "not a paper claim" not in r.split("|")[1]]
     assert len(rows) == len(full_rows) >= 8  # one row per paper claim, in the same order
     for row, want in zip(rows, full_rows):
