@@ -162,8 +162,9 @@ def test_planner_without_warm_start_starts_afresh():
 
 
 def test_policy_in_collector_resets_rows_at_episode_starts():
-    """A collector over two envs whose episodes end at different steps: the policy's actions equal
-    a hand-written loop that resets exactly the rows whose episode (re)starts."""
+    """A collector over two envs whose episodes end at different steps: at every step, the rows
+    whose ``is_init`` is set plan from the initial plan, the others from their shifted warm start
+    (also after the collector's own build-time call of the policy)."""
     def make(max_steps):
         return lambda: TransformedEnv(LinearEnv(), StepCounter(max_steps=max_steps))
 
@@ -171,28 +172,42 @@ def test_policy_in_collector_resets_rows_at_episode_starts():
     env.set_seed(0)
     ctrl = lp.LPMPPI(step, cost, nu=1, horizon=10, num_samples=32, sigma=0.5, cutoff_hz=1.0, dt=DT, batch_size=2,
                      u_min=-1.0, u_max=1.0, seed=7)
-    policy = ControllerPolicy(ctrl)
-    collector = Collector(env, policy, frames_per_batch=24, total_frames=24)
+    entry, after, plan = [], [], ctrl.plan
+
+    def recording_plan(state, **kwargs):
+        entry.append(ctrl.nominal.clone())
+        result = plan(state, **kwargs)
+        after.append(result.controls.clone())  # the plan before the shift
+        return result
+
+    ctrl.plan = recording_plan
+    collector = Collector(env, ControllerPolicy(ctrl), frames_per_batch=24, total_frames=24)
     data = next(iter(collector))
     collector.shutdown()
-    obs, is_init, actions = data["observation"], data["is_init"], data["action"]  # (2, 12, ...)
-    assert is_init[0].sum() >= 3 and is_init[1].sum() >= 2  # both envs restarted, at different steps
-
-    ref = lp.LPMPPI(step, cost, nu=1, horizon=10, num_samples=32, sigma=0.5, cutoff_hz=1.0, dt=DT, batch_size=2,
-                    u_min=-1.0, u_max=1.0, seed=7)
-    ref.load_state_dict(policy_state_at_build(ctrl, seed=7))
-    for t in range(obs.shape[1]):
-        rows = is_init[:, t].reshape(2)
-        if bool(rows.all()):
-            ref.reset()
-        elif bool(rows.any()):
-            ref.reset(rows=rows)
-        torch.testing.assert_close(actions[:, t], ref(obs[:, t]), rtol=1e-6, atol=1e-6)
+    is_init = data["is_init"].reshape(2, -1)  # (2 envs, 12 steps)
+    assert is_init[0].sum() >= 3 and is_init[1].sum() >= 2 and not torch.equal(is_init[0], is_init[1])
+    T = is_init.shape[1]
+    entry, after = entry[-T:], after[-(T + 1):]  # the frames are the last T calls
+    for t in range(T):
+        shifted = torch.cat([after[t][:, 1:], torch.zeros_like(after[t][:, :1])], dim=1)  # shift_fill "zero"
+        for b in range(2):
+            expected = ctrl.plan_init[b] if is_init[b, t] else shifted[b]
+            torch.testing.assert_close(entry[t][b], expected)
 
 
-def policy_state_at_build(ctrl, seed):
-    """The reference starts where the collector's first real step started: the collector calls the
-    policy once at build time, which consumed draws; replay that by one plan from any state."""
-    ref = lp.LPMPPI(step, cost, nu=1, horizon=10, num_samples=32, sigma=0.5, cutoff_hz=1.0, dt=DT, batch_size=2,
-                    u_min=-1.0, u_max=1.0, seed=seed)
-    return ref.state_dict()
+def test_benchmark_reports_every_planner_and_the_floor(tmp_path):
+    from benchmarks import torchrl_planner
+
+    out = tmp_path / "torchrl.json"
+    rows = torchrl_planner.main(["--num-candidates", "8", "--horizon", "4", "--reps", "2", "--episodes", "1",
+                                 "--steps", "3", "--no-progress", "--json", str(out)])
+    names = {r["planner"] for r in rows}
+    assert names == {"torchrl MPPIPlanner", "LPMPPIPlanner, white", "LPMPPIPlanner, low-pass",
+                     "bare env _step loop (floor)"}
+    for r in rows:
+        assert r["ms"] > 0 and r["vs_torchrl"] > 0
+        if r["planner"] != "bare env _step loop (floor)":
+            assert len(r["returns"]) == 1 and r["return_mean"] < 0  # pendulum rewards are <= 0
+    assert "torchrl" in out.read_text()
+    with pytest.raises(ValueError, match="num-candidates"):
+        torchrl_planner.main(["--num-candidates", "1", "--no-progress"])

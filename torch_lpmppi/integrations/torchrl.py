@@ -289,7 +289,8 @@ class ControllerPolicy(TensorDictModuleBase):
     >>> c = lambda x, u: x[:, 0] ** 2 + 0.01 * u[:, 0] ** 2
     >>> ctrl = lp.MPPI(f, c, nu=1, horizon=10, num_samples=32, batch_size=2, seed=0)
     >>> policy = ControllerPolicy(ctrl)
-    >>> td = policy(TensorDict({"observation": torch.ones(2, 2)}, batch_size=[2]))
+    >>> td = TensorDict({"observation": torch.ones(2, 2), "is_init": torch.ones(2, 1, dtype=torch.bool)}, [2])
+    >>> td = policy(td)
     >>> td["action"].shape
     torch.Size([2, 1])
     """
