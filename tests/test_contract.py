@@ -1,7 +1,8 @@
 """The controller contract, checked for every controller class the library ships.
 
 Each case builds a controller on a small double integrator (module-level dynamics and cost, so
-the whole module pickles) and checks what a user may rely on whatever the variant: ``plan`` with
+the whole module pickles) and checks what a user may rely on whatever the variant (including the
+one built in docs/guide/extending.md): ``plan`` with
 ``return_rollouts``, ``change_horizon``, ``state_dict`` into a fresh instance, ``torch.save`` /
 ``torch.load`` and ``deepcopy`` of the whole module, ``.to(torch.float64)``, independent rows of
 a batch, ``reset(seed)`` and the per-row reset, ``compile=True`` (slow tier) and CUDA.
@@ -13,6 +14,10 @@ MPPI, SMPPI and KMPPI plan one problem, so only ``MPPI_Batched`` is checked with
 
 import copy
 import io
+import re
+import sys
+import types
+from pathlib import Path
 
 import pytest
 import torch
@@ -39,32 +44,79 @@ def _core(**kw):
     return dict(nu=NU, horizon=H, num_samples=N, u_min=-1.0, u_max=1.0, temperature=0.5, **kw)
 
 
+def _docs_variant():
+    """The ``EliteMPPI`` of docs/guide/extending.md, run as written (as a module, so it pickles)."""
+    name = "extending_example"
+    if name not in sys.modules:
+        page = Path(__file__).resolve().parents[1] / "docs" / "guide" / "extending.md"
+        code = next(
+            b
+            for b in re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.S)
+            if "class EliteMPPI" in b
+        )
+        module = types.ModuleType(name)
+        exec(compile(code, str(page), "exec"), module.__dict__)
+        sys.modules[name] = module
+    return sys.modules[name].EliteMPPI
+
+
 CORE = {
-    "MPPI-White": lambda **kw: lp.MPPI(dynamics, running_cost, sampler=lp.White(0.5), **_core(**kw)),
-    "MPPI-LowPass": lambda **kw: lp.MPPI(dynamics, running_cost, sampler=lp.LowPass(0.5, 2.0, 2, DT), **_core(**kw)),
-    "MPPI-Colored": lambda **kw: lp.MPPI(dynamics, running_cost, sampler=lp.Colored(0.5, 1.0), **_core(**kw)),
-    "MPPI-Spline": lambda **kw: lp.MPPI(dynamics, running_cost, sampler=lp.Spline(0.5, 4), **_core(**kw)),
-    "MPPI-Kernel": lambda **kw: lp.MPPI(dynamics, running_cost, sampler=lp.Kernel(0.5, 4), **_core(**kw)),
+    "MPPI-White": lambda **kw: lp.MPPI(
+        dynamics, running_cost, sampler=lp.White(0.5), **_core(**kw)
+    ),
+    "MPPI-LowPass": lambda **kw: lp.MPPI(
+        dynamics, running_cost, sampler=lp.LowPass(0.5, 2.0, 2, DT), **_core(**kw)
+    ),
+    "MPPI-Colored": lambda **kw: lp.MPPI(
+        dynamics, running_cost, sampler=lp.Colored(0.5, 1.0), **_core(**kw)
+    ),
+    "MPPI-Spline": lambda **kw: lp.MPPI(
+        dynamics, running_cost, sampler=lp.Spline(0.5, 4), **_core(**kw)
+    ),
+    "MPPI-Kernel": lambda **kw: lp.MPPI(
+        dynamics, running_cost, sampler=lp.Kernel(0.5, 4), **_core(**kw)
+    ),
     "SMPPI": lambda **kw: lp.SMPPI(dynamics, running_cost, dt=DT, **_core(**kw)),
     "DialMPC": lambda **kw: DialMPC(dynamics, running_cost, first_iterations=3, **_core(**kw)),
-    "LPDialMPC": lambda **kw: LPDialMPC(dynamics, running_cost, cutoff_hz=2.0, dt=DT, first_iterations=3, **_core(**kw)),
-    "ColoredDialMPC": lambda **kw: ColoredDialMPC(dynamics, running_cost, beta=1.0, first_iterations=3, **_core(**kw)),
+    "LPDialMPC": lambda **kw: LPDialMPC(
+        dynamics, running_cost, cutoff_hz=2.0, dt=DT, first_iterations=3, **_core(**kw)
+    ),
+    "ColoredDialMPC": lambda **kw: ColoredDialMPC(
+        dynamics, running_cost, beta=1.0, first_iterations=3, **_core(**kw)
+    ),
+    "EliteMPPI (docs)": lambda **kw: _docs_variant()(
+        dynamics, running_cost, sampler=lp.LowPass(0.5, 2.0, 2, DT), num_elites=4, **_core(**kw)
+    ),
 }
 
 
 def _compat(cls, batch_size=1, seed=0, dtype=torch.float32, device="cpu"):
     torch.manual_seed(seed)  # pytorch_mppi's classes draw from torch's global generator
-    kw = dict(nx=NX, noise_sigma=0.25 * torch.eye(NU, dtype=dtype), num_samples=N, horizon=H, device=device,
-              u_min=torch.tensor([-1.0], dtype=dtype), u_max=torch.tensor([1.0], dtype=dtype), lambda_=0.5)
+    kw = dict(
+        nx=NX,
+        noise_sigma=0.25 * torch.eye(NU, dtype=dtype),
+        num_samples=N,
+        horizon=H,
+        device=device,
+        u_min=torch.tensor([-1.0], dtype=dtype),
+        u_max=torch.tensor([1.0], dtype=dtype),
+        lambda_=0.5,
+    )
     if cls is compat.MPPI_Batched:
         return compat.MPPI_Batched(dynamics, running_cost, num_envs=batch_size, **kw)
     if batch_size != 1:
-        pytest.skip("pytorch_mppi's MPPI, SMPPI and KMPPI plan one problem (MPPI_Batched is the batched one)")
+        pytest.skip(
+            "pytorch_mppi's MPPI, SMPPI and KMPPI plan one problem (MPPI_Batched: many)"
+        )
     return cls(dynamics, running_cost, **kw)
 
 
-COMPAT = {"compat.MPPI": compat.MPPI, "compat.SMPPI": compat.SMPPI, "compat.KMPPI": compat.KMPPI,
-          "compat.MPPI_Batched": compat.MPPI_Batched}
+COMPAT = {
+    "compat.MPPI": compat.MPPI,
+    "compat.SMPPI": compat.SMPPI,
+    "compat.KMPPI": compat.KMPPI,
+    "compat.MPPI_Batched": compat.MPPI_Batched,
+}
 CASES = list(CORE) + list(COMPAT)
 
 
@@ -77,7 +129,9 @@ def build(case, batch_size=1, seed=0, dtype=torch.float32, device="cpu"):
 
 
 def start(batch_size=1, dtype=torch.float32, device="cpu"):
-    return torch.tensor([[1.0, 0.0], [-0.5, 0.3], [0.2, -0.4]][:batch_size], dtype=dtype, device=device)
+    return torch.tensor(
+        [[1.0, 0.0], [-0.5, 0.3], [0.2, -0.4]][:batch_size], dtype=dtype, device=device
+    )
 
 
 def warm_up(ctrl, x, steps=2):
@@ -87,8 +141,16 @@ def warm_up(ctrl, x, steps=2):
 
 def rows_buffers(ctrl):
     """The per-row state: every buffer whose leading dimension is the batch."""
-    return {n: b for n, b in ctrl.named_buffers() if b.ndim >= 1 and b.shape[0] == ctrl.batch_size and n != "u_min"
-            and n != "u_max" and n != "u_init" and n != "shift_value"}
+    return {
+        n: b
+        for n, b in ctrl.named_buffers()
+        if b.ndim >= 1
+        and b.shape[0] == ctrl.batch_size
+        and n != "u_min"
+        and n != "u_max"
+        and n != "u_init"
+        and n != "shift_value"
+    }
 
 
 def same_plan(a, b, x, exact=True):
@@ -110,15 +172,23 @@ def test_plan_returns_its_rollouts(case):
     ctrl, _ = build(case)
     x = start()
     res = ctrl.plan(x, return_rollouts=True)
-    assert res.candidates.shape == (1, N, H, NU) and res.costs.shape == (1, N) and res.weights.shape == (1, N)
-    assert bool(((res.candidates >= ctrl.u_min) & (res.candidates <= ctrl.u_max)).all())  # in the box
+    assert (
+        res.candidates.shape == (1, N, H, NU)
+        and res.costs.shape == (1, N)
+        and res.weights.shape == (1, N)
+    )
+    assert bool(
+        ((res.candidates >= ctrl.u_min) & (res.candidates <= ctrl.u_max)).all()
+    )  # in the box
     torch.testing.assert_close(res.controls, ctrl.plan_controls())
     # the reported states are those of the reported candidates, start state first
     states, costs = ctrl.rollouts(x, res.candidates)
     assert res.states.shape == (1, N, H + 1, NX)
     torch.testing.assert_close(res.states, states)
     torch.testing.assert_close(res.states[:, :, 0], x[:, None].expand(1, N, NX))
-    assert res.candidates.data_ptr() != ctrl.plan(x, return_rollouts=True).candidates.data_ptr()  # kept, not reused
+    assert (
+        res.candidates.data_ptr() != ctrl.plan(x, return_rollouts=True).candidates.data_ptr()
+    )  # kept, not reused
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -208,7 +278,9 @@ def test_to_float64_plans_in_float64(case):
     assert bool(torch.isfinite(res.controls).all())
     with pytest.raises(ValueError, match="dtype"):
         ctrl.plan(x)
-    if case in CORE:  # converted equals built in float64: the derived tensors are re-designed, not rounded
+    if (
+        case in CORE
+    ):  # converted equals built in float64: the derived tensors are re-designed, not rounded
         a, _ = build(case, dtype=torch.float64)
         b, _ = build(case)
         b.to(torch.float64)
@@ -234,10 +306,10 @@ def test_rows_of_a_batch_plan_as_single_problems(case):
     for row in range(3):
         one, _ = build(case, batch_size=1)
         for name, buf in initial.items():  # the same start (compat draws a random initial plan)
-            getattr(one, name).copy_(buf[row: row + 1])
-        it = iter([d[row: row + 1] for d in draws])
+            getattr(one, name).copy_(buf[row : row + 1])
+        it = iter([d[row : row + 1] for d in draws])
         one.sample_perturbations = lambda it=it: next(it).clone()
-        want = one.plan(x[row: row + 1])
+        want = one.plan(x[row : row + 1])
         torch.testing.assert_close(got.controls[row], want.controls[0], rtol=1e-5, atol=1e-6)
         torch.testing.assert_close(got.weights[row], want.weights[0], rtol=1e-5, atol=1e-6)
 
@@ -266,10 +338,12 @@ def test_per_row_reset(case):
     initial.reset()  # the initial plan, every per-row buffer as after a reset
     ctrl.reset(rows=[1])
     for name, buf in rows_buffers(ctrl).items():
-        torch.testing.assert_close(buf[0], before[name][0], rtol=0, atol=0, msg=name)  # row 0 keeps its warm start
+        torch.testing.assert_close(
+            buf[0], before[name][0], rtol=0, atol=0, msg=name
+        )  # row 0 keeps its warm start
         torch.testing.assert_close(buf[1], getattr(initial, name)[1], rtol=0, atol=0, msg=name)
-    assert not torch.equal(before["nominal"][1], ctrl.nominal[1]) or not torch.equal(
-        ctrl.plan_controls()[1], before.get("actions", before["nominal"])[1])
+    changed = [n for n, b in rows_buffers(ctrl).items() if not torch.equal(before[n][1], b[1])]
+    assert changed  # the warm start of row 1 was not its initial plan
     res = ctrl.plan(x)
     assert bool(torch.isfinite(res.controls).all())
     with pytest.raises(ValueError, match="rows"):

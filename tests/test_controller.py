@@ -485,8 +485,8 @@ def _feed(ctrl, draws):
     ctrl.sample_perturbations = lambda: next(it).clone()
 
 
-ROW_KW = dict(model=_tracking_model, nu=1, horizon=6, num_samples=16, temperature=0.5, u_min=-1.0, u_max=1.0,
-              u_init=0.2, dtype=torch.float64)
+ROW_KW = dict(model=_tracking_model, nu=1, horizon=6, num_samples=16, temperature=0.5,
+              u_min=-1.0, u_max=1.0, u_init=0.2, dtype=torch.float64)
 
 
 @pytest.mark.parametrize("cls", [lp.MPPI, lp.SMPPI])
@@ -523,12 +523,14 @@ def test_reset_rows_accepts_masks_and_indices_and_names_bad_input():
     ctrl.plan(torch.zeros(3, 1))
     planned = ctrl.nominal.clone()
     outcomes = []
-    for rows in ([1], (-2,), np.array([1]), torch.tensor([1]), torch.tensor([False, True, False]), [False, True, False]):
+    masks = (torch.tensor([False, True, False]), [False, True, False])
+    for rows in ([1], (-2,), np.array([1]), torch.tensor([1]), *masks):
         ctrl.nominal.copy_(planned)
         ctrl.reset(rows=rows)
         outcomes.append(ctrl.nominal.clone())
     assert all(torch.equal(o, outcomes[0]) for o in outcomes)
-    assert torch.equal(outcomes[0][[0, 2]], planned[[0, 2]]) and torch.equal(outcomes[0][1], ctrl.plan_init[1])
+    assert torch.equal(outcomes[0][[0, 2]], planned[[0, 2]])
+    assert torch.equal(outcomes[0][1], ctrl.plan_init[1])
     ctrl.nominal.copy_(planned)
     ctrl.reset(rows=[])  # no row
     assert torch.equal(ctrl.nominal, planned)
@@ -547,6 +549,6 @@ def test_reset_seed_reseeds_one_generator_for_the_batch_whichever_rows_are_reset
     ctrl.reset(seed=7, rows=[0])
     first = ctrl.plan(torch.zeros(2, 1)).costs
     other = lp.MPPI(batch_size=2, seed=1, **ROW_KW)
-    other.reset(seed=7)  # another history, every row reset: row 0 plans the same (same draws, same start)
+    other.reset(seed=7)  # another history, every row reset: row 0 plans the same
     second = other.plan(torch.zeros(2, 1)).costs
     torch.testing.assert_close(first[0], second[0], rtol=0, atol=0)

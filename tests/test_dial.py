@@ -136,8 +136,8 @@ def test_constructors_and_weights_are_scale_free():
 
 
 def test_per_row_reset_reruns_first_iterations_on_that_row_only():
-    kw = dict(model=Quadratic(), sampler=lp.White(0.7), nu=NU, horizon=H, num_samples=N, iterations=2, first_iterations=3,
-              u_min=-1, u_max=1, dtype=torch.float64)
+    kw = dict(model=Quadratic(), sampler=lp.White(0.7), nu=NU, horizon=H, num_samples=N,
+              iterations=2, first_iterations=3, u_min=-1, u_max=1, dtype=torch.float64)
     ctrl = DialMPC(batch_size=2, seed=1, **kw)
     ctrl.plan(torch.zeros(2, 1))
     ctrl.shift()
@@ -156,7 +156,7 @@ def test_per_row_reset_reruns_first_iterations_on_that_row_only():
     fresh, kept = DialMPC(batch_size=1, **kw), DialMPC(batch_size=1, **kw)
     kept.nominal.copy_(warm[None])
     kept.fresh.zero_()
-    for ref, row, rounds in ((fresh, 1, 3), (kept, 0, 2)):  # 3 rounds for the reset row, 2 for the warm one
+    for ref, row, rounds in ((fresh, 1, 3), (kept, 0, 2)):  # 3 rounds when reset, 2 when warm
         it_ref = iter([d[row: row + 1] for d in draws[:rounds]])
         ref.sample_perturbations = lambda it_ref=it_ref: next(it_ref).clone()
         want = ref.plan(torch.zeros(1, 1), return_rollouts=True)

@@ -58,9 +58,9 @@ class PlanResult:
 #: The private hooks of earlier versions and the public hooks that replace them.
 _RENAMED_HOOKS = {
     "_perturbations": "sample_perturbations", "_candidates": "candidates", "_evaluate": "evaluate",
-    "_extra_cost": "extra_cost", "_sampled_perturbation": "sampled_perturbation", "_weights": "weights",
-    "_update": "update", "_shift": "shift_sequence", "_plan_controls": "plan_controls", "_plan_buffers": "plan_buffers",
-    "_refresh": "refresh",
+    "_extra_cost": "extra_cost", "_sampled_perturbation": "sampled_perturbation",
+    "_weights": "weights", "_update": "update", "_shift": "shift_sequence",
+    "_plan_controls": "plan_controls", "_plan_buffers": "plan_buffers", "_refresh": "refresh",
 }
 
 
@@ -71,7 +71,8 @@ def _refresh_after_load(module: "MPPI", incompatible_keys) -> None:
 
 def _global_generator(device: torch.device) -> torch.Generator:
     if device.type == "cuda":
-        return torch.cuda.default_generators[device.index if device.index is not None else torch.cuda.current_device()]
+        index = device.index if device.index is not None else torch.cuda.current_device()
+        return torch.cuda.default_generators[index]
     return torch.default_generator
 
 
@@ -293,7 +294,7 @@ class MPPI(nn.Module):
         self.noise = sampler.bind(self.horizon, self.nu, dtype=dtype, device=device)
         self._workspace = Workspace()  # the candidates of the last eager round
         self.refresh()
-        self.register_load_state_dict_post_hook(_refresh_after_load)  # module-level: the module pickles
+        self.register_load_state_dict_post_hook(_refresh_after_load)  # module-level: it pickles
 
         if generator is None:
             generator = torch.Generator(device=device)
@@ -309,12 +310,14 @@ class MPPI(nn.Module):
         super().__init_subclass__(**kwargs)
         old = sorted(set(vars(cls)) & set(_RENAMED_HOOKS))
         if old:
+            new = [_RENAMED_HOOKS[n] for n in old]
             raise TypeError(f"{cls.__name__} defines {old}: the planner hooks are public now, "
-                            f"override {[_RENAMED_HOOKS[n] for n in old]} instead (docs/guide/extending.md)")
+                            f"override {new} instead (docs/guide/extending.md)")
 
     def __setattr__(self, name: str, value) -> None:
         if name in _RENAMED_HOOKS:  # a patched old hook would silently never be called
-            raise AttributeError(f"{name} is no hook of {type(self).__name__} any more; set {_RENAMED_HOOKS[name]}")
+            raise AttributeError(f"{name} is no hook of {type(self).__name__} any more; "
+                                 f"set {_RENAMED_HOOKS[name]}")
         super().__setattr__(name, value)
 
     def _round_function(self) -> Callable:
@@ -392,7 +395,7 @@ class MPPI(nn.Module):
         return (self.u_min, self.u_max) if torch.compiler.is_compiling() else self._clip
 
     def clip(self, u: torch.Tensor) -> torch.Tensor:
-        """``u: (..., nu)`` clipped to ``[u_min, u_max]`` (new memory; ``u`` itself when unbounded)."""
+        """``u: (..., nu)`` clipped to ``[u_min, u_max]`` (new memory; ``u`` when unbounded)."""
         return torch.clamp(u, *self._bounds()) if self._bounded else u
 
     # ------------------------------------------------------------------------------------
@@ -414,7 +417,10 @@ class MPPI(nn.Module):
         return t
 
     def get_generator(self) -> torch.Generator:
-        """The controller's random generator, on its device (after ``.to(device)``, a new one seeded from the old)."""
+        """The controller's random generator, on its device.
+
+        After ``.to(device)`` to another device type, a new generator there, seeded from the old.
+        """
         dev = self.nominal.device
         if torch.device(self.generator.device).type != dev.type:
             # The module was moved with .to(): continue deterministically on the new device.
@@ -432,7 +438,7 @@ class MPPI(nn.Module):
 
     # -- the algorithm ---------------------------------------------------------------------
     def reset(self, seed: int | None = None, rows=None) -> None:
-        """Return the plan to the initial plan (``U_init``, else ``u_init``); reseed if ``seed`` is given.
+        """Return the plan to the initial plan (``U_init``, else ``u_init``); reseed if ``seed``.
 
         Parameters
         ----------
@@ -470,9 +476,10 @@ class MPPI(nn.Module):
             self.get_generator().manual_seed(int(seed))
 
     def row_mask(self, rows=None) -> torch.Tensor:
-        """``rows`` (None, a (B,) bool mask or row indices) as a ``(B,)`` bool tensor on the controller's device.
+        """``rows`` (None, a (B,) bool mask or row indices) as a ``(B,)`` bool tensor.
 
-        Raises ``ValueError`` naming ``rows`` for another shape, dtype or an index outside ``[-B, B)``.
+        On the controller's device. Raises ``ValueError`` naming ``rows`` for another shape or
+        dtype, or an index outside ``[-B, B)``.
         """
         b, device = self.batch_size, self.nominal.device
         if rows is None:
@@ -480,16 +487,24 @@ class MPPI(nn.Module):
         try:
             r = torch.as_tensor(rows if torch.is_tensor(rows) else np.asarray(rows))
         except (TypeError, ValueError, RuntimeError) as err:
-            raise ValueError(f"rows must be a (B,) bool mask or a sequence of row indices, got {rows!r}") from err
+            raise ValueError(
+                f"rows must be a (B,) bool mask or a sequence of row indices, got {rows!r}"
+            ) from err
         if r.dtype == torch.bool:
             if tuple(r.shape) != (b,):
-                raise ValueError(f"rows as a bool mask must have shape (B,) = ({b},), got {tuple(r.shape)}")
+                raise ValueError(
+                    f"rows as a bool mask must have shape (B,) = ({b},), got {tuple(r.shape)}"
+                )
             return r.to(device)
         if r.ndim > 1 or (r.numel() and (r.is_floating_point() or r.is_complex())):
-            raise ValueError(f"rows must be a (B,) bool mask or a 1-D sequence of integer row indices, got {rows!r}")
+            raise ValueError(
+                f"rows must be a (B,) bool mask or a 1-D sequence of integer indices, got {rows!r}"
+            )
         r = r.reshape(-1).to(torch.long)
         if r.numel() and bool(((r < -b) | (r >= b)).any()):
-            raise ValueError(f"rows must index the batch of B={b} problems (in [-{b}, {b})), got {r.tolist()}")
+            raise ValueError(
+                f"rows must index the batch of B={b} problems (in [-{b}, {b})), got {r.tolist()}"
+            )
         mask = torch.zeros(b, dtype=torch.bool)
         mask[r] = True
         return mask.to(device)
@@ -544,7 +559,9 @@ class MPPI(nn.Module):
 
     # -- the planner hooks (docs/guide/extending.md); a variant overrides some of them --------
     def sample_perturbations(self) -> torch.Tensor:
-        """Hook: this round's perturbations ``eps: (B, N, H, nu)``; sample 0 zero with ``include_nominal``.
+        """Hook: this round's perturbations ``eps: (B, N, H, nu)``.
+
+        Sample 0 is zero with ``include_nominal``.
 
         Drawn by the bound sampler ``self.noise`` (its scale, mean and covariance) from
         :meth:`get_generator`, into memory reused from round to round (clone to keep). Called
@@ -556,7 +573,7 @@ class MPPI(nn.Module):
         return eps
 
     def candidates(self, eps: torch.Tensor) -> torch.Tensor:
-        """Hook: the candidates, perturbed and clipped control sequences ``(B, N, H, nu)``, from ``eps``.
+        """Hook: the candidates ``(B, N, H, nu)``, the plan perturbed by ``eps`` and clipped.
 
         Computed time-major (memory ``(H, B, N, nu)``, as :meth:`BoundSampler.sample` lays out ``eps``), so a
         step rollout reads each time step as one contiguous ``(M, nu)`` slice, without a copy.
@@ -606,8 +623,9 @@ class MPPI(nn.Module):
         weights = torch.where(valid, weights, torch.zeros_like(weights))
         return costs, weights, valid.squeeze(1)
 
-    def update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor, valid: torch.Tensor) -> None:
-        """Hook: move the plan (in place) to the ``weights``-mean of the ``candidates``, rows ``valid`` only.
+    def update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor,
+               valid: torch.Tensor) -> None:
+        """Hook: move the plan in place to the ``weights``-mean of the candidates (``valid`` rows).
 
         ``eps`` is the round's draw (for variants that average the perturbation instead).
         """
@@ -617,7 +635,7 @@ class MPPI(nn.Module):
         self.nominal.copy_(torch.where(valid[:, None, None], new, self.nominal))
 
     def extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
-        """Hook: a cost ``(B, N)`` added to the model's, or None (e.g. :class:`SMPPI`'s smoothness)."""
+        """Hook: a cost ``(B, N)`` added to the model's, or None (:class:`SMPPI`: smoothness)."""
         return None
 
     def sampled_perturbation(self, eps: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
@@ -698,14 +716,16 @@ class MPPI(nn.Module):
             self.noise.precision(self.control_cost_rcond)  # designed (and cached) outside a compiled round
         for i in range(self.iterations):
             record = return_rollouts and i == self.iterations - 1
-            costs, weights, valid, candidates, states = self._iteration(state, self.sample_perturbations(), record)
+            eps = self.sample_perturbations()
+            costs, weights, valid, candidates, states = self._iteration(state, eps, record)
         ess = torch.where(valid, 1.0 / (weights**2).sum(dim=1).clamp_min(1e-30), torch.zeros_like(weights[:, 0]))
         if candidates is not None:  # eager, they live in memory the next round reuses
             candidates = candidates.clone()
-        return PlanResult(self.plan_controls().clone(), costs, weights, ess, ~valid, candidates, states)
+        controls = self.plan_controls().clone()
+        return PlanResult(controls, costs, weights, ess, ~valid, candidates, states)
 
     def plan_controls(self) -> torch.Tensor:
-        """Hook: the planned controls ``(B, H, nu)`` that :meth:`plan` reports (the buffer itself)."""
+        """Hook: the planned controls ``(B, H, nu)`` that :meth:`plan` reports (the buffer)."""
         return self.nominal
 
     @torch.no_grad()
@@ -742,7 +762,7 @@ class MPPI(nn.Module):
         return states, costs
 
     def shift(self, steps: int = 1) -> None:
-        """Hook: receding horizon: drop the first ``steps`` steps, fill the end per ``shift_fill``."""
+        """Hook: receding horizon: drop the first ``steps`` steps, fill per ``shift_fill``."""
         self.shift_sequence(self.nominal, self.shift_mode, steps)
 
     def _fill(self, seq: torch.Tensor, mode: str, count: int) -> torch.Tensor:
@@ -770,7 +790,8 @@ class MPPI(nn.Module):
             seq[:, -steps:] = self.shift_value
 
     def plan_buffers(self) -> dict:
-        """Hook: ``{name: mode}`` of the ``(B, H, nu)`` buffers and how :meth:`change_horizon` extends each."""
+        """Hook: ``{name: mode}``, the ``(B, H, nu)`` buffers and how :meth:`change_horizon`
+        extends each."""
         return {"nominal": self.shift_mode, "plan_init": self.shift_mode}
 
     @torch.no_grad()

@@ -155,18 +155,20 @@ class DialMPC(MPPI):
         for name, value in self._schedule(self.horizon).items():
             self.register_buffer(name, value)
         # Rows whose next plan is their first after construction or reset (first_iterations).
-        self.register_buffer("fresh", torch.ones(self.batch_size, dtype=torch.bool, device=self.nominal.device))
+        fresh = torch.ones(self.batch_size, dtype=torch.bool, device=self.nominal.device)
+        self.register_buffer("fresh", fresh)
         self._round = 0
         self._frozen = None  # rows whose plan the current extra rounds must not move
 
     def _schedule(self, horizon: int) -> dict:
         """The ``(I, D)`` annealing ``scales``, the ``(I, H, K)`` mixing matrices ``mixes`` and the
-        ``(H, H)`` post-shift ``projection`` for ``horizon``, in the controller's dtype and device."""
+        ``(H, H)`` post-shift ``projection`` for ``horizon``, in the controller's dtype, device."""
         dtype, device = self.nominal.dtype, self.nominal.device
         h = horizon
         base = np.eye(h) if self.sampler.is_identity else self.sampler.unit_matrix(h)
         d = base.shape[1] if self.on_nodes else h
-        scales = annealing_scales(max(self.iterations, self.first_iterations), d, self.traj_factor, self.horizon_factor)
+        rounds = max(self.iterations, self.first_iterations)
+        scales = annealing_scales(rounds, d, self.traj_factor, self.horizon_factor)
         mixes = base[None] * scales[:, None, :] if self.on_nodes else scales[:, :, None] * base[None]
         proj = self.sampler.projection(h) if self.on_nodes else np.eye(h)
         return {"scales": torch.as_tensor(scales, dtype=dtype, device=device),
@@ -185,7 +187,7 @@ class DialMPC(MPPI):
     def change_horizon(self, horizon: int) -> None:
         """:meth:`MPPI.change_horizon`, with the annealed mixing matrices and the node projection
         designed for the new H."""
-        schedule = self._schedule(check_int_at_least("horizon", horizon, 2))  # validates before any change
+        schedule = self._schedule(check_int_at_least("horizon", horizon, 2))  # validates first
         super().change_horizon(horizon)
         for name, value in schedule.items():
             setattr(self, name, value)
@@ -234,7 +236,8 @@ class DialMPC(MPPI):
         ``mixes[i]``); sample 0 is zero with ``include_nominal``."""
         mix = self.mixes[self._round]  # (H, K): this iteration's annealed unit mixing matrix
         self._round += 1
-        eps = self.noise.sample_mixed(mix, (self.batch_size, self.num_samples), self.get_generator())
+        shape = (self.batch_size, self.num_samples)
+        eps = self.noise.sample_mixed(mix, shape, self.get_generator())
         if self.include_nominal:
             eps[:, 0] = 0.0
         return eps
@@ -268,8 +271,8 @@ def _merge_rows(rows: torch.Tensor, a, b):
         return torch.where(rows.reshape(-1, *([1] * (x.ndim - 1))), x, y)
     states = None if a.states is None else pytree.tree_map(pick, a.states, b.states)
     candidates = None if a.candidates is None else pick(a.candidates, b.candidates)
-    return PlanResult(a.controls, pick(a.costs, b.costs), pick(a.weights, b.weights), pick(a.ess, b.ess),
-                      pick(a.all_invalid, b.all_invalid), candidates, states)
+    return PlanResult(a.controls, pick(a.costs, b.costs), pick(a.weights, b.weights),
+                      pick(a.ess, b.ess), pick(a.all_invalid, b.all_invalid), candidates, states)
 
 
 def LPDialMPC(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float,

@@ -457,7 +457,7 @@ class BoundSampler(nn.Module):
         return out if self.loc is None else out.add_(self.loc)
 
     def across_dims(self, x: torch.Tensor) -> torch.Tensor:
-        """Give unit noise ``x: (..., nu)`` this sampler's scale, covariance and mean across dimensions.
+        """Give unit noise ``x: (..., nu)`` this sampler's scale, covariance and mean (across dims).
 
         ``x * scale`` (or ``x @ scale_tril.T`` for a full covariance), plus ``loc`` if the mean
         is not zero: the step :meth:`sample` applies after mixing in time. New memory; the

@@ -86,7 +86,7 @@ def _global_generator(device: torch.device) -> torch.Generator:
 
 
 class _Scaled:
-    """``fn`` with its control scaled by ``u_scale`` (a class, not a closure, so controllers pickle)."""
+    """``fn`` with its control scaled by ``u_scale`` (a class, not a closure: it pickles)."""
 
     def __init__(self, fn: Callable, u_scale):
         self.fn, self.u_scale = fn, u_scale
@@ -207,7 +207,9 @@ class _KMPPICore(_Compat, _core.MPPI):
         self.theta.masked_fill_(mask[:, None, None], 0.0)
 
     def change_horizon(self, horizon: int) -> None:
-        raise NotImplementedError("KMPPI.change_horizon: build a new KMPPI (the support points depend on the horizon)")
+        raise NotImplementedError(
+            "KMPPI.change_horizon: build a new KMPPI (the support points depend on the horizon)"
+        )
 
     def shift(self, steps: int = 1):
         super().shift(steps)
@@ -531,7 +533,9 @@ class KMPPI(MPPI):
         self.controller.theta.zero_()
 
     def change_horizon(self, horizon: int) -> None:
-        raise NotImplementedError("KMPPI.change_horizon: build a new KMPPI (the support points depend on the horizon)")
+        raise NotImplementedError(
+            "KMPPI.change_horizon: build a new KMPPI (the support points depend on the horizon)"
+        )
 
     def get_params(self) -> str:
         return f"{super().get_params()} num_support_pts={self.num_support_pts} kernel={self.interpolation_kernel}"
