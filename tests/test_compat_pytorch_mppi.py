@@ -1,4 +1,4 @@
-"""torch_lpmppi.compat.pytorch_mppi against the real pytorch_mppi package (issue 10, section 2).
+"""torch_lpmppi.compat.pytorch_mppi against the real pytorch_mppi package.
 
 For each feature both get the *same sampled noise* (injected into both) and must compute the same
 weights ``omega`` and the same updated plan; then both run closed loop on a pendulum swing-up and
@@ -51,7 +51,7 @@ def noise_shape(ref):
     return (ref.K, ref.T, ref.nu)
 
 
-def step_both(ref, ours, state, gen, shift=True, scale=1.0):
+def step_both(ref, ours, state, gen, shift=True, scale=1.0, info=None):
     """One command of each with the same injected noise; returns both actions."""
     e = scale * torch.randn(noise_shape(ref), generator=gen, dtype=ref.dtype) @ torch.linalg.cholesky(ref.noise_sigma).T
     e = e + ref.noise_mu
@@ -59,8 +59,8 @@ def step_both(ref, ours, state, gen, shift=True, scale=1.0):
     batched = isinstance(ref, pm_module.MPPI_Batched)
     eps = e.unsqueeze(0).expand(ref.N, *e.shape) if batched else e.unsqueeze(0)
     ours.controller._perturbations = lambda eps=eps: eps.clone()
-    a = ref.command(state, shift_nominal_trajectory=shift) if not batched else ref.command(state, shift)
-    b = ours.command(state, shift_nominal_trajectory=shift) if not batched else ours.command(state, shift)
+    a = ref.command(state, shift_nominal_trajectory=shift, info=info) if not batched else ref.command(state, shift)
+    b = ours.command(state, shift_nominal_trajectory=shift, info=info) if not batched else ours.command(state, shift)
     return a, b
 
 
@@ -159,9 +159,9 @@ def test_kmppi_same_noise_same_weights_and_plan():
     x = torch.tensor([2.5, 0.3], dtype=torch.float64)
     for _ in range(4):
         a, b = step_both(ref, ours, x, gen, scale=2.0)
-        torch.testing.assert_close(b, a, rtol=1e-6, atol=1e-7)  # the reference kernel adds 1e-8 to 2 sigma^2
-        torch.testing.assert_close(ours.omega, ref.omega, rtol=1e-5, atol=1e-8)
-        torch.testing.assert_close(ours.theta, ref.theta, rtol=1e-6, atol=1e-7)
+        torch.testing.assert_close(b, a, rtol=1e-9, atol=1e-9)
+        torch.testing.assert_close(ours.omega, ref.omega, rtol=1e-8, atol=1e-12)
+        torch.testing.assert_close(ours.theta, ref.theta, rtol=1e-9, atol=1e-9)
         x = PEND.dynamics(x[None], a[None])[0]
 
 
@@ -229,3 +229,284 @@ def test_closed_loop_quality_equals_pytorch_mppi_over_seeds(problem):
     # One added argument gives LP-MPPI; it must solve the task as well.
     lpm = np.array([closed_loop(compat, "MPPI", problem, s, lowpass=True) for s in seeds])
     assert lpm.mean() < 1.2 * ref.mean()
+
+
+# -- the rest of pytorch_mppi 0.9's API: action_sequence, kernels, specific actions, compile ----
+def test_smppi_action_sequence_is_pytorch_mppis():
+    kw = base(action_max=torch.tensor([1.0], dtype=torch.float64), w_action_seq_cost=0.3, delta_t=0.2,
+              u_init=torch.tensor([0.2], dtype=torch.float64),
+              U_init=torch.linspace(-0.5, 0.5, T, dtype=torch.float64)[:, None])
+    ref, ours = make_pair("SMPPI", pend_dyn, pend_cost, **kw)
+    torch.testing.assert_close(ours.action_sequence, ref.action_sequence)
+    assert ours.get_action_sequence() is ours.action_sequence  # as in pytorch_mppi: one tensor
+    gen = torch.Generator().manual_seed(6)
+    x = torch.tensor([2.5, 0.3], dtype=torch.float64)
+
+    def step(shift=True):
+        a, b = step_both(ref, ours, x, gen, shift=shift, scale=2.0)
+        torch.testing.assert_close(b, a, rtol=1e-9, atol=1e-9)
+        torch.testing.assert_close(ours.action_sequence, ref.action_sequence, rtol=1e-9, atol=1e-9)
+        torch.testing.assert_close(ours.U, ref.U, rtol=1e-9, atol=1e-9)
+
+    for i in range(3):
+        step(shift=i != 1)
+    # assigning it: both continue from the same new action sequence
+    new = torch.linspace(0.8, -0.8, T, dtype=torch.float64)[:, None]
+    ref.action_sequence, ours.action_sequence = new.clone(), new
+    torch.testing.assert_close(ours.get_action_sequence(), new)
+    step()
+    # a horizon change keeps them equal (the extension repeats the last action, U gets u_init)
+    for horizon in (5, 11):
+        ref.change_horizon(horizon)
+        ours.change_horizon(horizon)
+        torch.testing.assert_close(ours.action_sequence, ref.action_sequence)
+        torch.testing.assert_close(ours.U, ref.U)
+        step()
+    assert ours.get_action_sequence() is ours.action_sequence and ours.action_sequence.shape == (11, 1)
+    ref.shift_nominal_trajectory()
+    ours.shift_nominal_trajectory()
+    torch.testing.assert_close(ours.action_sequence, ref.action_sequence)
+    with pytest.raises(ValueError, match=r"action_sequence must have shape \(T, nu\) = \(11, 1\)"):
+        ours.action_sequence = torch.zeros(3, 1)
+
+
+def sampler_class(base_cls, record=True):
+    """A specific action sampler (subclass of ``base_cls``): two sequences from the state and the
+    command's info, one beyond the bounds; its ``specific_dynamics`` uses every argument (and
+    records its calls, unless ``record=False``: a growing list would recompile a compiled round)."""
+
+    class Scripted(base_cls):
+        def __init__(self):
+            super().__init__()
+            self.infos, self.calls = [], []
+
+        def sample_trajectories(self, state, info):
+            self.infos.append(info)
+            x0 = float(state.reshape(-1)[0])
+            first = torch.full((T, 1), -0.3 * x0 + info["bias"], dtype=torch.float64)
+            return torch.stack([first, torch.linspace(-3.0, 3.0, T, dtype=torch.float64)[:, None]])
+
+        def specific_dynamics(self, next_state, state, action, t):
+            if record:
+                self.calls.append((tuple(next_state.shape), tuple(state.shape), tuple(action.shape), t))
+            out = next_state.clone()
+            s = self.slice
+            out[:, s, 1] = 0.9 * out[:, s, 1] + 0.01 * state[:, s, 0] + 0.001 * t * action[:, s, 0]
+            return out
+
+    return Scripted
+
+
+SPECIFIC = {
+    "MPPI": ("MPPI", dict(u_max=torch.tensor([2.0], dtype=torch.float64))),
+    "MPPI null action, M=3, terminal": ("MPPI", dict(u_max=torch.tensor([2.0], dtype=torch.float64), sample_null_action=True,
+                                                     rollout_samples=3, rollout_var_cost=0.5,
+                                                     terminal_state_cost=lambda s, a: (s[..., -1, 1] ** 2))),
+    "MPPI step-dependent, u_scale": ("MPPI", dict(step_dependent_dynamics=True, u_scale=0.5,
+                                                  u_max=torch.tensor([3.0], dtype=torch.float64))),
+    "SMPPI null action": ("SMPPI", dict(action_max=torch.tensor([1.0], dtype=torch.float64), delta_t=0.1,
+                                        sample_null_action=True)),
+    "KMPPI": ("KMPPI", dict(u_max=torch.tensor([2.0], dtype=torch.float64), num_support_pts=4)),
+}
+
+
+@pytest.mark.parametrize("case", list(SPECIFIC))
+def test_specific_action_sampler_plans_as_pytorch_mppi(case):
+    cls, kw = SPECIFIC[case]
+    dyn, cost = (stepdep_dyn, stepdep_cost) if kw.get("step_dependent_dynamics") else (pend_dyn, pend_cost)
+    if kw.get("rollout_samples", 1) > 1:
+        dyn = noisy_dyn
+    theirs, mine = sampler_class(pm_module.SpecificActionSampler)(), sampler_class(compat.SpecificActionSampler)()
+    torch.manual_seed(0)
+    ref = getattr(pm_module, cls)(dyn, cost, specific_action_sampler=theirs, **base(**kw))
+    torch.manual_seed(0)
+    ours = getattr(compat, cls)(dyn, cost, specific_action_sampler=mine, **base(**kw))
+    assert ours.specific_action_sampler is mine
+    gen = torch.Generator().manual_seed(7)
+    x = torch.tensor([2.5, 0.3], dtype=torch.float64)
+    for i in range(3):
+        a, b = step_both(ref, ours, x, gen, shift=i != 1, scale=2.0, info={"bias": 0.1 * i})
+        assert_same(ref, ours, a, b)
+        assert (mine.start_idx, mine.end_idx, mine.slice) == (theirs.start_idx, theirs.end_idx, theirs.slice)
+        x = PEND.dynamics(x[None], (kw.get("u_scale", 1.0) * a)[None])[0]
+    assert mine.infos == theirs.infos == [{"bias": 0.0}, {"bias": 0.1}, {"bias": 0.2}]
+    assert mine.calls == theirs.calls and len(mine.calls) == 3 * T
+    if "terminal_state_cost" in kw:
+        torch.testing.assert_close(ours.states, ref.states)
+    start = int(kw.get("sample_null_action", False))
+    assert mine.slice == slice(start, start + 2)
+
+
+def test_specific_action_sampler_errors():
+    class Fixed(compat.SpecificActionSampler):
+        def __init__(self, actions):
+            super().__init__()
+            self.actions = actions
+
+        def sample_trajectories(self, state, info):
+            return self.actions
+
+    x = torch.zeros(2, dtype=torch.float64)
+    ctrl = compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=Fixed(torch.zeros(2, T + 1, 1)), **base())
+    with pytest.raises(ValueError, match=r"must return \(n, T, nu\) = \(n, 8, 1\) .* got shape \(2, 9, 1\)"):
+        ctrl.command(x)
+    ctrl = compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=Fixed(torch.zeros(K, T, 1)), sample_null_action=True,
+                       **base())
+    with pytest.raises(ValueError, match="returned 24 sequences, but only 23 of num_samples=24"):
+        ctrl.command(x)
+    fits = compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=Fixed(torch.zeros(K * T)), **base())
+    fits.command(x)  # K sequences fill every sample (as in pytorch_mppi, reshaped to (n, T, nu))
+    assert fits.specific_action_sampler.slice == slice(0, K)
+    with pytest.raises(ValueError, match="lacks sample_trajectories, specific_dynamics, register_sample_start_end"):
+        compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=object(), **base())
+    with pytest.raises(NotImplementedError, match="sample_trajectories"):
+        compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=compat.SpecificActionSampler(), **base()).command(x)
+    # pytorch_mppi's own SpecificActionSampler subclasses are accepted as they are
+    compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=pm_module.SpecificActionSampler(), **base())
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.7, 1, 3.0])
+def test_rbf_kernel_is_callable_as_in_pytorch_mppi(sigma):
+    gen = torch.Generator().manual_seed(8)
+    t, tk = torch.randn(6, 2, generator=gen, dtype=torch.float64), torch.randn(4, 2, generator=gen, dtype=torch.float64)
+    k = compat.RBFKernel(sigma=sigma)(t, tk)
+    torch.testing.assert_close(k, pm_module.RBFKernel(sigma=sigma)(t, tk), rtol=1e-15, atol=0)
+    loop = [[math.exp(-float(((t[i] - tk[j]) ** 2).sum()) / (1e-8 + 2 * sigma**2)) for j in range(4)] for i in range(6)]
+    torch.testing.assert_close(k, torch.tensor(loop, dtype=torch.float64), rtol=1e-13, atol=0)
+    assert isinstance(compat.RBFKernel(), compat.TimeKernel)
+    with pytest.raises(NotImplementedError):
+        compat.TimeKernel()(t, tk)
+
+
+def test_kmppi_deparameterize_matches_pytorch_mppi():
+    kw = base(u_max=torch.tensor([2.0], dtype=torch.float64), num_support_pts=3)
+    torch.manual_seed(0)
+    ref = pm_module.KMPPI(pend_dyn, pend_cost, kernel=pm_module.RBFKernel(sigma=2.0), **kw)
+    torch.manual_seed(0)
+    ours = compat.KMPPI(pend_dyn, pend_cost, kernel=compat.RBFKernel(sigma=2.0), **kw)
+    torch.testing.assert_close(ours.Tk, ref.Tk)
+    torch.testing.assert_close(ours.Hs, ref.Hs)
+    gen = torch.Generator().manual_seed(9)
+    theta = torch.randn(3, 1, generator=gen, dtype=torch.float64)
+    for got, want in zip(ours.deparameterize_to_trajectory_single(theta), ref.deparameterize_to_trajectory_single(theta)):
+        torch.testing.assert_close(got, want, rtol=1e-10, atol=1e-12)
+    thetas = torch.randn(K, 3, 1, generator=gen, dtype=torch.float64)
+    (u, k), (u_ref, k_ref) = ours.deparameterize_to_trajectory_batch(thetas), ref.deparameterize_to_trajectory_batch(thetas)
+    assert u.shape == (K, T, 1) and k.shape == (K, T, 3)
+    torch.testing.assert_close(u, u_ref, rtol=1e-10, atol=1e-12)
+    torch.testing.assert_close(k, k_ref, rtol=1e-12, atol=0)
+    t = torch.linspace(0, T - 1, 15, dtype=torch.float64)
+    for got, want in zip(ours.do_kernel_interpolation(t, ours.Tk[0], theta), ref.do_kernel_interpolation(t, ref.Tk[0], theta)):
+        torch.testing.assert_close(got, want, rtol=1e-10, atol=1e-12)
+    with pytest.raises(ValueError, match=r"theta must have shape \(3, 1\)"):
+        ours.deparameterize_to_trajectory_single(torch.zeros(4, 1))
+    with pytest.raises(ValueError, match=r"theta must have shape \(24, 3, 1\)"):
+        ours.deparameterize_to_trajectory_batch(theta)
+    # after planning, the plan is the deparameterized support values (as in pytorch_mppi)
+    x = torch.tensor([2.5, 0.3], dtype=torch.float64)
+    for _ in range(2):
+        a, b = step_both(ref, ours, x, gen, scale=2.0)
+        torch.testing.assert_close(b, a, rtol=1e-9, atol=1e-9)
+    torch.testing.assert_close(ours.deparameterize_to_trajectory_single(ours.theta)[0], ours.U, rtol=0, atol=0)
+    torch.testing.assert_close(ours.U, ref.U, rtol=1e-9, atol=1e-9)
+
+
+class Laplace(pm_module.TimeKernel):
+    """A kernel a pytorch_mppi user wrote: ``exp(-|t - t'| / 2)``."""
+
+    def __call__(self, t, tk):
+        return torch.exp(-torch.cdist(t, tk, p=1) / 2.0)
+
+
+class OurLaplace(compat.TimeKernel):
+    def __call__(self, t, tk):
+        return torch.exp(-(t[:, None] - tk).abs().sum(-1) / 2.0)
+
+
+def test_kmppi_plans_with_a_users_time_kernel():
+    kw = base(u_max=torch.tensor([2.0], dtype=torch.float64), num_support_pts=4)
+    for kernel in (Laplace(), OurLaplace()):
+        torch.manual_seed(0)
+        ref = pm_module.KMPPI(pend_dyn, pend_cost, kernel=Laplace(), **kw)
+        torch.manual_seed(0)
+        ours = compat.KMPPI(pend_dyn, pend_cost, kernel=kernel, **kw)
+        gen = torch.Generator().manual_seed(10)
+        x = torch.tensor([2.5, 0.3], dtype=torch.float64)
+        for _ in range(3):
+            a, b = step_both(ref, ours, x, gen, scale=2.0)
+            torch.testing.assert_close(b, a, rtol=1e-9, atol=1e-9)
+            torch.testing.assert_close(ours.omega, ref.omega, rtol=1e-8, atol=1e-12)
+            torch.testing.assert_close(ours.theta, ref.theta, rtol=1e-9, atol=1e-9)
+            x = PEND.dynamics(x[None], a[None])[0]
+    with pytest.raises(ValueError, match="kernel must be a TimeKernel"):
+        compat.KMPPI(pend_dyn, pend_cost, kernel="rbf", **kw)
+    with pytest.raises(ValueError, match=r"num_support_pts must be an integer in \[2, horizon=8\], got 1"):
+        compat.KMPPI(pend_dyn, pend_cost, **base(num_support_pts=1))
+    with pytest.raises(ValueError, match="ill-conditioned"):
+        compat.KMPPI(pend_dyn, pend_cost, kernel=compat.RBFKernel(sigma=8.0), **base(num_support_pts=8))
+
+
+class GraphCount:
+    """A ``torch.compile`` backend that counts the graphs it is given (and runs them eagerly)."""
+
+    def __init__(self):
+        self.graphs = 0
+
+    def __call__(self, gm, example_inputs):
+        self.graphs += 1
+        return gm.forward
+
+
+COMPILE = {
+    "MPPI": ("MPPI", base(u_max=torch.tensor([2.0], dtype=torch.float64), sample_null_action=True,
+                          terminal_state_cost=lambda s, a: 5.0 * (s[..., -1, 0] ** 2))),
+    "MPPI specific actions": ("MPPI", base(u_max=torch.tensor([2.0], dtype=torch.float64))),
+    "SMPPI": ("SMPPI", base(action_max=torch.tensor([1.0], dtype=torch.float64), delta_t=0.1)),
+    "KMPPI": ("KMPPI", base(u_max=torch.tensor([2.0], dtype=torch.float64), num_support_pts=4)),
+    "MPPI_Batched": ("MPPI_Batched", base(num_envs=3, u_max=torch.tensor([2.0], dtype=torch.float64))),
+}
+
+
+@pytest.mark.parametrize("case", list(COMPILE))
+def test_compile_plans_as_pytorch_mppi_in_one_graph(case):
+    cls, kw = COMPILE[case]
+    ref_kw, our_kw = dict(kw), dict(kw)
+    if case == "MPPI specific actions":
+        ref_kw["specific_action_sampler"] = sampler_class(pm_module.SpecificActionSampler, record=False)()
+        our_kw["specific_action_sampler"] = sampler_class(compat.SpecificActionSampler, record=False)()
+    torch.manual_seed(0)
+    ref = getattr(pm_module, cls)(pend_dyn, pend_cost, **ref_kw)
+    torch.manual_seed(0)
+    ours = getattr(compat, cls)(pend_dyn, pend_cost, **our_kw)
+    ref.compile(backend="eager")
+    counter = GraphCount()
+    ours.compile(backend=counter, fullgraph=True)  # fullgraph: a graph break raises
+    gen = torch.Generator().manual_seed(11)
+    batched = cls == "MPPI_Batched"
+    x = torch.tensor([[2.5, 0.3], [0.1, 0.0], [-3.0, 1.0]], dtype=torch.float64) if batched else \
+        torch.tensor([2.5, 0.3], dtype=torch.float64)
+    for i in range(3):
+        info = None if batched else {"bias": 0.1 * i}
+        a, b = step_both(ref, ours, x, gen, shift=i != 1, info=info)
+        assert_same(ref, ours, a, b)
+    assert counter.graphs == 1  # one graph for the whole round, no recompilation
+
+
+@pytest.mark.slow
+def test_compile_with_inductor_plans_as_pytorch_mppi():
+    ref, ours = make_pair("MPPI", pend_dyn, pend_cost, **base(u_max=torch.tensor([2.0], dtype=torch.float64)))
+    ref.compile()
+    ours.compile()
+    gen = torch.Generator().manual_seed(12)
+    x = torch.tensor([2.5, 0.3], dtype=torch.float64)
+    for _ in range(3):
+        a, b = step_both(ref, ours, x, gen)
+        torch.testing.assert_close(b, a, rtol=1e-7, atol=1e-9)
+        torch.testing.assert_close(ours.U, ref.U, rtol=1e-7, atol=1e-9)
+
+
+def test_docstring_examples_run():
+    import doctest
+
+    result = doctest.testmod(compat, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.failed == 0 and result.attempted >= 30, result

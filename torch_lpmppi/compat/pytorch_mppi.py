@@ -209,12 +209,11 @@ class _Compat:
     terminal_traj = None
     u_scale = 1.0
     last_states = last_actions = None
-    specific_actions = None  # (n, H, nu): a SpecificActionSampler's sequences for this round
-
     def _insert_specific(self, u):
         """Samples ``i .. i+n-1`` of ``u: (B, N, H, nu)`` become the (clipped) specific action
-        sequences, ``i = 1`` after a null action (pytorch_mppi's ``_sample_specific_actions``)."""
-        a = self.specific_actions
+        sequences, ``i = 1`` after a null action (pytorch_mppi's ``_sample_specific_actions``):
+        the buffer ``specific_actions (n, H, nu)``, refilled before each plan."""
+        a = self._buffers.get("specific_actions")
         if a is not None:
             i = int(self.null_action)
             u[:, i : i + a.shape[0]] = torch.clamp(a, self.u_min, self.u_max)
@@ -503,7 +502,7 @@ class MPPI:
     def _command(self, state):
         c = self.controller
         c.state_per_sample = state.ndim == 2 and state.shape == (self.K, self.nx)
-        c.specific_actions = self._specific_actions(state)
+        self._load_specific_actions(self._specific_actions(state))
         res = c.plan(state.unsqueeze(0) if c.state_per_sample else state.reshape(1, -1))
         self.cost_total, self.omega = res.costs[0], res.weights[0]
         self.states, self.actions = c.last_states, c.last_actions
@@ -527,6 +526,15 @@ class MPPI:
                              f"num_samples={self.K} samples are free" + (" (sample 0 is the null action)" if start else ""))
         sampler.register_sample_start_end(start, start + a.shape[0])
         return a
+
+    def _load_specific_actions(self, a) -> None:
+        """Into the core's buffer: refilled in place, so a compiled round is not recompiled."""
+        c = self.controller
+        old = c._buffers.get("specific_actions")
+        if a is not None and old is not None and old.shape == a.shape:
+            old.copy_(a)
+        elif a is not None or old is not None:
+            c.register_buffer("specific_actions", a, persistent=False)
 
     def compile(self, **kwargs) -> None:
         """Compile the planner's hot path with ``torch.compile`` (pytorch_mppi's ``compile``).
