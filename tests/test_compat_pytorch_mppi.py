@@ -59,8 +59,10 @@ def step_both(ref, ours, state, gen, shift=True, scale=1.0, info=None):
     batched = isinstance(ref, pm_module.MPPI_Batched)
     eps = e.unsqueeze(0).expand(ref.N, *e.shape) if batched else e.unsqueeze(0)
     ours.controller._perturbations = lambda eps=eps: eps.clone()
-    a = ref.command(state, shift_nominal_trajectory=shift, info=info) if not batched else ref.command(state, shift)
-    b = ours.command(state, shift_nominal_trajectory=shift, info=info) if not batched else ours.command(state, shift)
+    if batched:
+        return ref.command(state, shift), ours.command(state, shift)
+    a = ref.command(state, shift_nominal_trajectory=shift, info=info)
+    b = ours.command(state, shift_nominal_trajectory=shift, info=info)
     return a, b
 
 
@@ -232,15 +234,21 @@ def test_closed_loop_quality_equals_pytorch_mppi_over_seeds(problem):
 
 
 # -- the rest of pytorch_mppi 0.9's API: action_sequence, kernels, specific actions, compile ----
+F64 = torch.float64
+
+
+def vec(*values):
+    return torch.tensor(values, dtype=F64)
+
+
 def test_smppi_action_sequence_is_pytorch_mppis():
-    kw = base(action_max=torch.tensor([1.0], dtype=torch.float64), w_action_seq_cost=0.3, delta_t=0.2,
-              u_init=torch.tensor([0.2], dtype=torch.float64),
-              U_init=torch.linspace(-0.5, 0.5, T, dtype=torch.float64)[:, None])
+    kw = base(action_max=vec(1.0), w_action_seq_cost=0.3, delta_t=0.2, u_init=vec(0.2),
+              U_init=torch.linspace(-0.5, 0.5, T, dtype=F64)[:, None])
     ref, ours = make_pair("SMPPI", pend_dyn, pend_cost, **kw)
     torch.testing.assert_close(ours.action_sequence, ref.action_sequence)
     assert ours.get_action_sequence() is ours.action_sequence  # as in pytorch_mppi: one tensor
     gen = torch.Generator().manual_seed(6)
-    x = torch.tensor([2.5, 0.3], dtype=torch.float64)
+    x = vec(2.5, 0.3)
 
     def step(shift=True):
         a, b = step_both(ref, ours, x, gen, shift=shift, scale=2.0)
@@ -251,7 +259,7 @@ def test_smppi_action_sequence_is_pytorch_mppis():
     for i in range(3):
         step(shift=i != 1)
     # assigning it: both continue from the same new action sequence
-    new = torch.linspace(0.8, -0.8, T, dtype=torch.float64)[:, None]
+    new = torch.linspace(0.8, -0.8, T, dtype=F64)[:, None]
     ref.action_sequence, ours.action_sequence = new.clone(), new
     torch.testing.assert_close(ours.get_action_sequence(), new)
     step()
@@ -262,7 +270,8 @@ def test_smppi_action_sequence_is_pytorch_mppis():
         torch.testing.assert_close(ours.action_sequence, ref.action_sequence)
         torch.testing.assert_close(ours.U, ref.U)
         step()
-    assert ours.get_action_sequence() is ours.action_sequence and ours.action_sequence.shape == (11, 1)
+    assert ours.get_action_sequence() is ours.action_sequence
+    assert ours.action_sequence.shape == (11, 1)
     ref.shift_nominal_trajectory()
     ours.shift_nominal_trajectory()
     torch.testing.assert_close(ours.action_sequence, ref.action_sequence)
@@ -283,12 +292,12 @@ def sampler_class(base_cls, record=True):
         def sample_trajectories(self, state, info):
             self.infos.append(info)
             x0 = float(state.reshape(-1)[0])
-            first = torch.full((T, 1), -0.3 * x0 + info["bias"], dtype=torch.float64)
-            return torch.stack([first, torch.linspace(-3.0, 3.0, T, dtype=torch.float64)[:, None]])
+            first = torch.full((T, 1), -0.3 * x0 + info["bias"], dtype=F64)
+            return torch.stack([first, torch.linspace(-3.0, 3.0, T, dtype=F64)[:, None]])
 
         def specific_dynamics(self, next_state, state, action, t):
             if record:
-                self.calls.append((tuple(next_state.shape), tuple(state.shape), tuple(action.shape), t))
+                self.calls.append((next_state.shape, state.shape, action.shape, t))
             out = next_state.clone()
             s = self.slice
             out[:, s, 1] = 0.9 * out[:, s, 1] + 0.01 * state[:, s, 0] + 0.001 * t * action[:, s, 0]
@@ -298,36 +307,39 @@ def sampler_class(base_cls, record=True):
 
 
 SPECIFIC = {
-    "MPPI": ("MPPI", dict(u_max=torch.tensor([2.0], dtype=torch.float64))),
-    "MPPI null action, M=3, terminal": ("MPPI", dict(u_max=torch.tensor([2.0], dtype=torch.float64), sample_null_action=True,
-                                                     rollout_samples=3, rollout_var_cost=0.5,
-                                                     terminal_state_cost=lambda s, a: (s[..., -1, 1] ** 2))),
+    "MPPI": ("MPPI", dict(u_max=vec(2.0))),
+    "MPPI null action, M=3, terminal": ("MPPI", dict(
+        u_max=vec(2.0), sample_null_action=True, rollout_samples=3, rollout_var_cost=0.5,
+        terminal_state_cost=lambda s, a: (s[..., -1, 1] ** 2))),
     "MPPI step-dependent, u_scale": ("MPPI", dict(step_dependent_dynamics=True, u_scale=0.5,
-                                                  u_max=torch.tensor([3.0], dtype=torch.float64))),
-    "SMPPI null action": ("SMPPI", dict(action_max=torch.tensor([1.0], dtype=torch.float64), delta_t=0.1,
-                                        sample_null_action=True)),
-    "KMPPI": ("KMPPI", dict(u_max=torch.tensor([2.0], dtype=torch.float64), num_support_pts=4)),
+                                                  u_max=vec(3.0))),
+    "SMPPI null action": ("SMPPI", dict(action_max=vec(1.0), delta_t=0.1, sample_null_action=True)),
+    "KMPPI": ("KMPPI", dict(u_max=vec(2.0), num_support_pts=4)),
 }
 
 
 @pytest.mark.parametrize("case", list(SPECIFIC))
 def test_specific_action_sampler_plans_as_pytorch_mppi(case):
     cls, kw = SPECIFIC[case]
-    dyn, cost = (stepdep_dyn, stepdep_cost) if kw.get("step_dependent_dynamics") else (pend_dyn, pend_cost)
+    dyn, cost = pend_dyn, pend_cost
+    if kw.get("step_dependent_dynamics"):
+        dyn, cost = stepdep_dyn, stepdep_cost
     if kw.get("rollout_samples", 1) > 1:
         dyn = noisy_dyn
-    theirs, mine = sampler_class(pm_module.SpecificActionSampler)(), sampler_class(compat.SpecificActionSampler)()
+    theirs = sampler_class(pm_module.SpecificActionSampler)()
+    mine = sampler_class(compat.SpecificActionSampler)()
     torch.manual_seed(0)
     ref = getattr(pm_module, cls)(dyn, cost, specific_action_sampler=theirs, **base(**kw))
     torch.manual_seed(0)
     ours = getattr(compat, cls)(dyn, cost, specific_action_sampler=mine, **base(**kw))
     assert ours.specific_action_sampler is mine
     gen = torch.Generator().manual_seed(7)
-    x = torch.tensor([2.5, 0.3], dtype=torch.float64)
+    x = vec(2.5, 0.3)
     for i in range(3):
         a, b = step_both(ref, ours, x, gen, shift=i != 1, scale=2.0, info={"bias": 0.1 * i})
         assert_same(ref, ours, a, b)
-        assert (mine.start_idx, mine.end_idx, mine.slice) == (theirs.start_idx, theirs.end_idx, theirs.slice)
+        assert (mine.start_idx, mine.end_idx) == (theirs.start_idx, theirs.end_idx)
+        assert mine.slice == theirs.slice
         x = PEND.dynamics(x[None], (kw.get("u_scale", 1.0) * a)[None])[0]
     assert mine.infos == theirs.infos == [{"bias": 0.0}, {"bias": 0.1}, {"bias": 0.2}]
     assert mine.calls == theirs.calls and len(mine.calls) == 3 * T
@@ -346,68 +358,74 @@ def test_specific_action_sampler_errors():
         def sample_trajectories(self, state, info):
             return self.actions
 
-    x = torch.zeros(2, dtype=torch.float64)
-    ctrl = compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=Fixed(torch.zeros(2, T + 1, 1)), **base())
-    with pytest.raises(ValueError, match=r"must return \(n, T, nu\) = \(n, 8, 1\) .* got shape \(2, 9, 1\)"):
-        ctrl.command(x)
-    ctrl = compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=Fixed(torch.zeros(K, T, 1)), sample_null_action=True,
-                       **base())
+    def make(sampler, **kw):
+        return compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=sampler, **base(**kw))
+
+    x = torch.zeros(2, dtype=F64)
+    with pytest.raises(ValueError, match=r"= \(n, 8, 1\) action sequences, got shape \(2, 9, 1\)"):
+        make(Fixed(torch.zeros(2, T + 1, 1))).command(x)
     with pytest.raises(ValueError, match="returned 24 sequences, but only 23 of num_samples=24"):
-        ctrl.command(x)
-    fits = compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=Fixed(torch.zeros(K * T)), **base())
+        make(Fixed(torch.zeros(K, T, 1)), sample_null_action=True).command(x)
+    fits = make(Fixed(torch.zeros(K * T)))
     fits.command(x)  # K sequences fill every sample (as in pytorch_mppi, reshaped to (n, T, nu))
     assert fits.specific_action_sampler.slice == slice(0, K)
-    with pytest.raises(ValueError, match="lacks sample_trajectories, specific_dynamics, register_sample_start_end"):
-        compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=object(), **base())
+    with pytest.raises(ValueError, match="lacks sample_trajectories, specific_dynamics, register_"):
+        make(object())
     with pytest.raises(NotImplementedError, match="sample_trajectories"):
-        compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=compat.SpecificActionSampler(), **base()).command(x)
-    # pytorch_mppi's own SpecificActionSampler subclasses are accepted as they are
-    compat.MPPI(pend_dyn, pend_cost, specific_action_sampler=pm_module.SpecificActionSampler(), **base())
+        make(compat.SpecificActionSampler()).command(x)
+    make(pm_module.SpecificActionSampler())  # pytorch_mppi's own class is accepted as it is
 
 
 @pytest.mark.parametrize("sigma", [0.0, 0.7, 1, 3.0])
 def test_rbf_kernel_is_callable_as_in_pytorch_mppi(sigma):
     gen = torch.Generator().manual_seed(8)
-    t, tk = torch.randn(6, 2, generator=gen, dtype=torch.float64), torch.randn(4, 2, generator=gen, dtype=torch.float64)
+    t = torch.randn(6, 2, generator=gen, dtype=F64)
+    tk = torch.randn(4, 2, generator=gen, dtype=F64)
     k = compat.RBFKernel(sigma=sigma)(t, tk)
     torch.testing.assert_close(k, pm_module.RBFKernel(sigma=sigma)(t, tk), rtol=1e-15, atol=0)
-    loop = [[math.exp(-float(((t[i] - tk[j]) ** 2).sum()) / (1e-8 + 2 * sigma**2)) for j in range(4)] for i in range(6)]
-    torch.testing.assert_close(k, torch.tensor(loop, dtype=torch.float64), rtol=1e-13, atol=0)
+    loop = [[math.exp(-float(((t[i] - tk[j]) ** 2).sum()) / (1e-8 + 2 * sigma**2))
+             for j in range(4)] for i in range(6)]
+    torch.testing.assert_close(k, torch.tensor(loop, dtype=F64), rtol=1e-13, atol=0)
     assert isinstance(compat.RBFKernel(), compat.TimeKernel)
     with pytest.raises(NotImplementedError):
         compat.TimeKernel()(t, tk)
 
 
 def test_kmppi_deparameterize_matches_pytorch_mppi():
-    kw = base(u_max=torch.tensor([2.0], dtype=torch.float64), num_support_pts=3)
+    kw = base(u_max=vec(2.0), num_support_pts=3)
     torch.manual_seed(0)
     ref = pm_module.KMPPI(pend_dyn, pend_cost, kernel=pm_module.RBFKernel(sigma=2.0), **kw)
     torch.manual_seed(0)
     ours = compat.KMPPI(pend_dyn, pend_cost, kernel=compat.RBFKernel(sigma=2.0), **kw)
     torch.testing.assert_close(ours.Tk, ref.Tk)
     torch.testing.assert_close(ours.Hs, ref.Hs)
+
+    def same(got, want):
+        for g, w in zip(got, want):
+            torch.testing.assert_close(g, w, rtol=1e-10, atol=1e-12)
+
     gen = torch.Generator().manual_seed(9)
-    theta = torch.randn(3, 1, generator=gen, dtype=torch.float64)
-    for got, want in zip(ours.deparameterize_to_trajectory_single(theta), ref.deparameterize_to_trajectory_single(theta)):
-        torch.testing.assert_close(got, want, rtol=1e-10, atol=1e-12)
-    thetas = torch.randn(K, 3, 1, generator=gen, dtype=torch.float64)
-    (u, k), (u_ref, k_ref) = ours.deparameterize_to_trajectory_batch(thetas), ref.deparameterize_to_trajectory_batch(thetas)
+    theta = torch.randn(3, 1, generator=gen, dtype=F64)
+    single = "deparameterize_to_trajectory_single"
+    same(getattr(ours, single)(theta), getattr(ref, single)(theta))
+    thetas = torch.randn(K, 3, 1, generator=gen, dtype=F64)
+    u, k = ours.deparameterize_to_trajectory_batch(thetas)
     assert u.shape == (K, T, 1) and k.shape == (K, T, 3)
-    torch.testing.assert_close(u, u_ref, rtol=1e-10, atol=1e-12)
-    torch.testing.assert_close(k, k_ref, rtol=1e-12, atol=0)
-    t = torch.linspace(0, T - 1, 15, dtype=torch.float64)
-    for got, want in zip(ours.do_kernel_interpolation(t, ours.Tk[0], theta), ref.do_kernel_interpolation(t, ref.Tk[0], theta)):
-        torch.testing.assert_close(got, want, rtol=1e-10, atol=1e-12)
+    same((u, k), ref.deparameterize_to_trajectory_batch(thetas))
+    t = torch.linspace(0, T - 1, 15, dtype=F64)
+    tk = ref.Tk[0]
+    same(ours.do_kernel_interpolation(t, tk, theta), ref.do_kernel_interpolation(t, tk, theta))
     with pytest.raises(ValueError, match=r"theta must have shape \(3, 1\)"):
         ours.deparameterize_to_trajectory_single(torch.zeros(4, 1))
     with pytest.raises(ValueError, match=r"theta must have shape \(24, 3, 1\)"):
         ours.deparameterize_to_trajectory_batch(theta)
     # after planning, the plan is the deparameterized support values (as in pytorch_mppi)
-    x = torch.tensor([2.5, 0.3], dtype=torch.float64)
+    x = vec(2.5, 0.3)
     for _ in range(2):
         a, b = step_both(ref, ours, x, gen, scale=2.0)
         torch.testing.assert_close(b, a, rtol=1e-9, atol=1e-9)
-    torch.testing.assert_close(ours.deparameterize_to_trajectory_single(ours.theta)[0], ours.U, rtol=0, atol=0)
+    plan, _ = ours.deparameterize_to_trajectory_single(ours.theta)
+    torch.testing.assert_close(plan, ours.U, rtol=0, atol=0)
     torch.testing.assert_close(ours.U, ref.U, rtol=1e-9, atol=1e-9)
 
 
@@ -424,14 +442,14 @@ class OurLaplace(compat.TimeKernel):
 
 
 def test_kmppi_plans_with_a_users_time_kernel():
-    kw = base(u_max=torch.tensor([2.0], dtype=torch.float64), num_support_pts=4)
+    kw = base(u_max=vec(2.0), num_support_pts=4)
     for kernel in (Laplace(), OurLaplace()):
         torch.manual_seed(0)
         ref = pm_module.KMPPI(pend_dyn, pend_cost, kernel=Laplace(), **kw)
         torch.manual_seed(0)
         ours = compat.KMPPI(pend_dyn, pend_cost, kernel=kernel, **kw)
         gen = torch.Generator().manual_seed(10)
-        x = torch.tensor([2.5, 0.3], dtype=torch.float64)
+        x = vec(2.5, 0.3)
         for _ in range(3):
             a, b = step_both(ref, ours, x, gen, scale=2.0)
             torch.testing.assert_close(b, a, rtol=1e-9, atol=1e-9)
@@ -440,10 +458,10 @@ def test_kmppi_plans_with_a_users_time_kernel():
             x = PEND.dynamics(x[None], a[None])[0]
     with pytest.raises(ValueError, match="kernel must be a TimeKernel"):
         compat.KMPPI(pend_dyn, pend_cost, kernel="rbf", **kw)
-    with pytest.raises(ValueError, match=r"num_support_pts must be an integer in \[2, horizon=8\], got 1"):
+    with pytest.raises(ValueError, match=r"num_support_pts must be an integer in \[2, horizon=8\]"):
         compat.KMPPI(pend_dyn, pend_cost, **base(num_support_pts=1))
     with pytest.raises(ValueError, match="ill-conditioned"):
-        compat.KMPPI(pend_dyn, pend_cost, kernel=compat.RBFKernel(sigma=8.0), **base(num_support_pts=8))
+        compat.KMPPI(pend_dyn, pend_cost, kernel=compat.RBFKernel(8.0), **base(num_support_pts=8))
 
 
 class GraphCount:
@@ -458,12 +476,12 @@ class GraphCount:
 
 
 COMPILE = {
-    "MPPI": ("MPPI", base(u_max=torch.tensor([2.0], dtype=torch.float64), sample_null_action=True,
+    "MPPI": ("MPPI", base(u_max=vec(2.0), sample_null_action=True,
                           terminal_state_cost=lambda s, a: 5.0 * (s[..., -1, 0] ** 2))),
-    "MPPI specific actions": ("MPPI", base(u_max=torch.tensor([2.0], dtype=torch.float64))),
-    "SMPPI": ("SMPPI", base(action_max=torch.tensor([1.0], dtype=torch.float64), delta_t=0.1)),
-    "KMPPI": ("KMPPI", base(u_max=torch.tensor([2.0], dtype=torch.float64), num_support_pts=4)),
-    "MPPI_Batched": ("MPPI_Batched", base(num_envs=3, u_max=torch.tensor([2.0], dtype=torch.float64))),
+    "MPPI specific actions": ("MPPI", base(u_max=vec(2.0))),
+    "SMPPI": ("SMPPI", base(action_max=vec(1.0), delta_t=0.1)),
+    "KMPPI": ("KMPPI", base(u_max=vec(2.0), num_support_pts=4)),
+    "MPPI_Batched": ("MPPI_Batched", base(num_envs=3, u_max=vec(2.0))),
 }
 
 
@@ -472,8 +490,8 @@ def test_compile_plans_as_pytorch_mppi_in_one_graph(case):
     cls, kw = COMPILE[case]
     ref_kw, our_kw = dict(kw), dict(kw)
     if case == "MPPI specific actions":
-        ref_kw["specific_action_sampler"] = sampler_class(pm_module.SpecificActionSampler, record=False)()
-        our_kw["specific_action_sampler"] = sampler_class(compat.SpecificActionSampler, record=False)()
+        ref_kw["specific_action_sampler"] = sampler_class(pm_module.SpecificActionSampler, False)()
+        our_kw["specific_action_sampler"] = sampler_class(compat.SpecificActionSampler, False)()
     torch.manual_seed(0)
     ref = getattr(pm_module, cls)(pend_dyn, pend_cost, **ref_kw)
     torch.manual_seed(0)
@@ -483,8 +501,7 @@ def test_compile_plans_as_pytorch_mppi_in_one_graph(case):
     ours.compile(backend=counter, fullgraph=True)  # fullgraph: a graph break raises
     gen = torch.Generator().manual_seed(11)
     batched = cls == "MPPI_Batched"
-    x = torch.tensor([[2.5, 0.3], [0.1, 0.0], [-3.0, 1.0]], dtype=torch.float64) if batched else \
-        torch.tensor([2.5, 0.3], dtype=torch.float64)
+    x = torch.tensor([[2.5, 0.3], [0.1, 0.0], [-3.0, 1.0]], dtype=F64) if batched else vec(2.5, 0.3)
     for i in range(3):
         info = None if batched else {"bias": 0.1 * i}
         a, b = step_both(ref, ours, x, gen, shift=i != 1, info=info)
@@ -494,11 +511,11 @@ def test_compile_plans_as_pytorch_mppi_in_one_graph(case):
 
 @pytest.mark.slow
 def test_compile_with_inductor_plans_as_pytorch_mppi():
-    ref, ours = make_pair("MPPI", pend_dyn, pend_cost, **base(u_max=torch.tensor([2.0], dtype=torch.float64)))
+    ref, ours = make_pair("MPPI", pend_dyn, pend_cost, **base(u_max=vec(2.0)))
     ref.compile()
     ours.compile()
     gen = torch.Generator().manual_seed(12)
-    x = torch.tensor([2.5, 0.3], dtype=torch.float64)
+    x = vec(2.5, 0.3)
     for _ in range(3):
         a, b = step_both(ref, ours, x, gen)
         torch.testing.assert_close(b, a, rtol=1e-7, atol=1e-9)

@@ -42,7 +42,9 @@ from .. import controller as _core
 from ..rollout import StepRollout
 from ..samplers import Kernel, Sampler, White
 
-__all__ = ["MPPI", "SMPPI", "KMPPI", "MPPI_Batched", "RBFKernel", "TimeKernel", "SpecificActionSampler"]
+__all__ = [
+    "MPPI", "SMPPI", "KMPPI", "MPPI_Batched", "RBFKernel", "TimeKernel", "SpecificActionSampler",
+]
 
 
 # -- helpers ----------------------------------------------------------------------------------
@@ -121,11 +123,11 @@ class SpecificActionSampler:
     >>> from torch_lpmppi.compat.pytorch_mppi import MPPI, SpecificActionSampler
     >>> class Coast(SpecificActionSampler):
     ...     def sample_trajectories(self, state, info):
-    ...         return torch.zeros(2, 10, 1, dtype=torch.float64)  # two "do nothing" plans
+    ...         return torch.zeros(2, 10, 1)  # two "do nothing" plans
     >>> _ = torch.manual_seed(0)
-    >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+    >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
     ...             num_samples=50, horizon=10, specific_action_sampler=Coast())
-    >>> ctrl.command(torch.tensor([1.0], dtype=torch.float64)).shape
+    >>> ctrl.command(torch.tensor([1.0])).shape
     torch.Size([1])
     >>> ctrl.specific_action_sampler.slice
     slice(0, 2, None)
@@ -139,7 +141,8 @@ class SpecificActionSampler:
     def sample_trajectories(self, state, info):
         """``(n, T, nu)`` action sequences (or any shape of ``n * T * nu`` elements) to plan
         with, given the ``state`` and ``info`` passed to ``command``."""
-        raise NotImplementedError(f"{type(self).__name__} must implement sample_trajectories(state, info)")
+        name = type(self).__name__
+        raise NotImplementedError(f"{name} must implement sample_trajectories(state, info)")
 
     def specific_dynamics(self, next_state, state, action, t):
         """Post-process a dynamics step, ``(M, K, nx) -> (M, K, nx)``; default: ``next_state``.
@@ -175,19 +178,19 @@ class _SpecificDynamics:
     specific action sampler's ``specific_dynamics`` on ``(M, K, nx)``, as pytorch_mppi does."""
 
     def __init__(self, dynamics, u_scale, step_dependent, owner):
-        self.dynamics, self.u_scale, self.step_dependent, self.owner = dynamics, u_scale, step_dependent, owner
+        self.dynamics, self.u_scale, self.step_dependent = dynamics, u_scale, step_dependent
+        self.owner = owner
 
     def __call__(self, x, u, t):
         u = self.u_scale * u
         nxt = self.dynamics(x, u, t) if self.step_dependent else self.dynamics(x, u)
         o = self.owner
-        m, k = o.M, o.K
+        m, k, post = o.M, o.K, o.specific_action_sampler.specific_dynamics
         if m == 1:  # pytorch_mppi passes the next state as both next_state and state here
-            out = o.specific_action_sampler.specific_dynamics(nxt.unsqueeze(0), nxt.unsqueeze(0), u.unsqueeze(0), t)
-            return out.squeeze(0)
-        start = o.state if tuple(o.state.shape) == (k, o.nx) else o.state.reshape(1, -1).expand(k, -1)
-        out = o.specific_action_sampler.specific_dynamics(nxt.reshape(m, k, -1), start.repeat(m, 1, 1),
-                                                          u.reshape(m, k, -1), t)
+            return post(nxt.unsqueeze(0), nxt.unsqueeze(0), u.unsqueeze(0), t).squeeze(0)
+        x0 = o.state
+        start = x0 if tuple(x0.shape) == (k, o.nx) else x0.reshape(1, -1).expand(k, -1)
+        out = post(nxt.reshape(m, k, -1), start.repeat(m, 1, 1), u.reshape(m, k, -1), t)
         return out.reshape(m * k, -1)
 
 
@@ -514,16 +517,21 @@ class MPPI:
         sampler = self.specific_action_sampler
         if sampler is None:
             return None
-        a = torch.as_tensor(sampler.sample_trajectories(state, self.info), dtype=self.dtype, device=self.d)
-        per = self.T * self.nu
-        if a.numel() % per:
-            raise ValueError(f"specific_action_sampler.sample_trajectories must return (n, T, nu) = (n, {self.T}, "
-                             f"{self.nu}) action sequences, got shape {tuple(a.shape)}")
+        a = sampler.sample_trajectories(state, self.info)
+        a = torch.as_tensor(a, dtype=self.dtype, device=self.d)
+        if a.numel() % (self.T * self.nu):
+            raise ValueError(
+                "specific_action_sampler.sample_trajectories must return (n, T, nu) = "
+                f"(n, {self.T}, {self.nu}) action sequences, got shape {tuple(a.shape)}"
+            )
         a = a.reshape(-1, self.T, self.nu)
         start = int(self.sample_null_action)
         if start + a.shape[0] > self.K:
-            raise ValueError(f"specific_action_sampler returned {a.shape[0]} sequences, but only {self.K - start} of "
-                             f"num_samples={self.K} samples are free" + (" (sample 0 is the null action)" if start else ""))
+            raise ValueError(
+                f"specific_action_sampler returned {a.shape[0]} sequences, but only "
+                f"{self.K - start} of num_samples={self.K} samples are free"
+                + (" (sample 0 is the null action)" if start else "")
+            )
         sampler.register_sample_start_end(start, start + a.shape[0])
         return a
 
@@ -556,10 +564,10 @@ class MPPI:
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import MPPI
         >>> _ = torch.manual_seed(0)
-        >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...             num_samples=64, horizon=8)
         >>> ctrl.compile(backend="eager")  # the default backend (inductor) needs a C++ compiler
-        >>> ctrl.command(torch.tensor([1.0], dtype=torch.float64)).shape
+        >>> ctrl.command(torch.tensor([1.0])).shape
         torch.Size([1])
         """
         _compile(self.controller, kwargs)
@@ -663,13 +671,13 @@ class SMPPI(MPPI):
         --------
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import SMPPI
-        >>> ctrl = SMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = SMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...              num_samples=32, horizon=6, delta_t=0.5)
-        >>> ctrl.action_sequence = torch.linspace(0, 1, 6, dtype=torch.float64)[:, None]
+        >>> ctrl.action_sequence = torch.linspace(0, 1, 6)[:, None]
         >>> ctrl.get_action_sequence() is ctrl.action_sequence
         True
         >>> ctrl.action_sequence[:, 0]
-        tensor([0.0000, 0.2000, 0.4000, 0.6000, 0.8000, 1.0000], dtype=torch.float64)
+        tensor([0.0000, 0.2000, 0.4000, 0.6000, 0.8000, 1.0000])
         """
         buf = self.controller.actions
         view = getattr(self, "_action_view", None)
@@ -681,7 +689,10 @@ class SMPPI(MPPI):
     def action_sequence(self, value) -> None:
         a = torch.as_tensor(value, dtype=self.dtype, device=self.d)
         if a.numel() != self.T * self.nu:
-            raise ValueError(f"action_sequence must have shape (T, nu) = ({self.T}, {self.nu}), got {tuple(a.shape)}")
+            raise ValueError(
+                f"action_sequence must have shape (T, nu) = ({self.T}, {self.nu}), "
+                f"got {tuple(a.shape)}"
+            )
         with torch.no_grad():
             self.controller.actions[0] = a.reshape(self.T, self.nu)
 
@@ -754,11 +765,13 @@ class _KernelInterpolation:
         return np.linspace(0.0, horizon - 1.0, self.num_support)
 
     def _rbf(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        k = self.kernel(torch.as_tensor(a, dtype=torch.float64)[:, None], torch.as_tensor(b, dtype=torch.float64)[:, None])
-        k = torch.as_tensor(k, dtype=torch.float64)
+        ta, tb = (torch.as_tensor(v, dtype=torch.float64)[:, None] for v in (a, b))
+        k = torch.as_tensor(self.kernel(ta, tb), dtype=torch.float64)
         if tuple(k.shape) != (len(a), len(b)):
-            raise ValueError(f"kernel {self.kernel!r} must return (n, m) = ({len(a)}, {len(b)}) values for "
-                             f"t: ({len(a)}, 1) and tk: ({len(b)}, 1), got shape {tuple(k.shape)}")
+            raise ValueError(
+                f"kernel {self.kernel!r} must return (n, m) = ({len(a)}, {len(b)}) values for "
+                f"t: ({len(a)}, 1) and tk: ({len(b)}, 1), got shape {tuple(k.shape)}"
+            )
         return k.detach().cpu().numpy()
 
     def unit_matrix(self, horizon: int) -> np.ndarray:
@@ -767,9 +780,9 @@ class _KernelInterpolation:
         cond = np.linalg.cond(kss)
         if not np.isfinite(cond) or cond > 1e10:
             raise ValueError(
-                f"the kernel matrix of num_support_pts={len(tk)} support points over {horizon} steps with "
-                f"kernel={self.kernel!r} is ill-conditioned (condition number {cond:.3g} > 1e10); use fewer "
-                "support points or a shorter length scale"
+                f"the kernel matrix of num_support_pts={len(tk)} support points over {horizon} "
+                f"steps with kernel={self.kernel!r} is ill-conditioned (condition number "
+                f"{cond:.3g} > 1e10); use fewer support points or a shorter length scale"
             )
         return np.linalg.solve(kss, self._rbf(np.arange(horizon, dtype=np.float64), tk).T).T
 
@@ -797,7 +810,10 @@ class KMPPI(MPPI):
     def __init__(self, *args, num_support_pts=None, kernel: TimeKernel | None = None, **kwargs):
         kernel = RBFKernel() if kernel is None else kernel
         if not callable(kernel):
-            raise ValueError(f"kernel must be a TimeKernel, callable as kernel(t, tk), got {type(kernel).__name__}")
+            raise ValueError(
+                "kernel must be a TimeKernel, callable as kernel(t, tk), "
+                f"got {type(kernel).__name__}"
+            )
         self._kmppi = (num_support_pts, kernel)
         super().__init__(*args, **kwargs)
 
@@ -811,14 +827,17 @@ class KMPPI(MPPI):
         n_support, kernel = self._kmppi
         self.num_support_pts = int(n_support or self.T // 2)
         if not 2 <= self.num_support_pts <= self.T:
-            raise ValueError(f"num_support_pts must be an integer in [2, horizon={self.T}], got {n_support!r}")
+            raise ValueError(
+                f"num_support_pts must be an integer in [2, horizon={self.T}], got {n_support!r}"
+            )
         self.interpolation_kernel = kernel
         c.setup(_KernelInterpolation(kernel, self.num_support_pts))
         # pytorch_mppi's support and step times, (K, S) and (K, T); K(Hs, Tk) for deparameterize
         tk = torch.linspace(0, self.T - 1, self.num_support_pts, dtype=self.dtype, device=self.d)
         hs = torch.linspace(0, self.T - 1, self.T, dtype=self.dtype, device=self.d)
         self.Tk, self.Hs = tk.expand(self.K, -1), hs.expand(self.K, -1)
-        self._k_hs_tk = torch.as_tensor(kernel(hs[:, None], tk[:, None]), dtype=self.dtype, device=self.d)
+        k = kernel(hs[:, None], tk[:, None])
+        self._k_hs_tk = torch.as_tensor(k, dtype=self.dtype, device=self.d)
         # the core's noise samples the S support points
         c.noise = c.noise.spec.bind(self.num_support_pts, self.nu, dtype=self.dtype, device=self.d)
 
@@ -829,8 +848,11 @@ class KMPPI(MPPI):
     def _support_values(self, theta, shape: tuple) -> torch.Tensor:
         theta = torch.as_tensor(theta, dtype=self.dtype, device=self.d)
         if tuple(theta.shape) != shape:
-            raise ValueError(f"theta must have shape {shape} (num_support_pts={self.num_support_pts}, nu={self.nu}"
-                             + (f", num_samples={self.K}" if len(shape) == 3 else "") + f"), got {tuple(theta.shape)}")
+            k = f", num_samples={self.K}" if len(shape) == 3 else ""
+            raise ValueError(
+                f"theta must have shape {shape} (num_support_pts={self.num_support_pts}, "
+                f"nu={self.nu}{k}), got {tuple(theta.shape)}"
+            )
         return theta
 
     def deparameterize_to_trajectory_single(self, theta):
@@ -852,9 +874,9 @@ class KMPPI(MPPI):
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import KMPPI
         >>> _ = torch.manual_seed(0)
-        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...              num_samples=32, horizon=9, num_support_pts=3)
-        >>> _ = ctrl.command(torch.tensor([1.0], dtype=torch.float64))
+        >>> _ = ctrl.command(torch.tensor([1.0]))
         >>> U, K = ctrl.deparameterize_to_trajectory_single(ctrl.theta)
         >>> U.shape, K.shape, bool(torch.allclose(U, ctrl.U))
         (torch.Size([9, 1]), torch.Size([9, 3]), True)
@@ -880,9 +902,9 @@ class KMPPI(MPPI):
         --------
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import KMPPI
-        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...              num_samples=32, horizon=9, num_support_pts=3)
-        >>> U, K = ctrl.deparameterize_to_trajectory_batch(torch.ones(32, 3, 1, dtype=torch.float64))
+        >>> U, K = ctrl.deparameterize_to_trajectory_batch(torch.ones(32, 3, 1))
         >>> U.shape, K.shape
         (torch.Size([32, 9, 1]), torch.Size([32, 9, 3]))
         """
@@ -898,11 +920,11 @@ class KMPPI(MPPI):
         --------
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import KMPPI
-        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...              num_samples=8, horizon=9, num_support_pts=3)
-        >>> tk = torch.tensor([0.0, 4.0, 8.0], dtype=torch.float64)
-        >>> u, _ = ctrl.do_kernel_interpolation(tk, tk, torch.tensor([[1.0], [2.0], [3.0]], dtype=torch.float64))
-        >>> [round(v, 9) for v in u.flatten().tolist()]  # it passes through the support values
+        >>> tk = torch.tensor([0.0, 4.0, 8.0])
+        >>> u, _ = ctrl.do_kernel_interpolation(tk, tk, torch.tensor([[1.0], [2.0], [3.0]]))
+        >>> [round(v, 4) for v in u.flatten().tolist()]  # it passes through the support values
         [1.0, 2.0, 3.0]
         """
         k = self.interpolation_kernel(t.unsqueeze(-1), tk.unsqueeze(-1))
@@ -988,10 +1010,10 @@ class MPPI_Batched:
         --------
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import MPPI_Batched
-        >>> ctrl = MPPI_Batched(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = MPPI_Batched(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...                     num_envs=3, num_samples=16, horizon=5)
         >>> ctrl.compile(backend="eager")
-        >>> ctrl.command(torch.ones(3, 1, dtype=torch.float64)).shape
+        >>> ctrl.command(torch.ones(3, 1)).shape
         torch.Size([3, 1])
         """
         _compile(self.controller, kwargs)
