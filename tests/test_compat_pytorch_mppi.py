@@ -6,6 +6,7 @@ a 2-D goal-reaching problem over several seeds and must reach the same quality.
 """
 
 import math
+import types
 
 import numpy as np
 import pytest
@@ -349,6 +350,25 @@ def test_specific_action_sampler_plans_as_pytorch_mppi(case):
     assert mine.slice == slice(start, start + 2)
 
 
+def test_specific_action_sampler_with_per_sample_start_states():
+    # rollout_samples > 1: pytorch_mppi passes the start states as specific_dynamics' ``state``
+    kw = base(u_max=vec(2.0), rollout_samples=3, rollout_var_cost=0.3,
+              terminal_state_cost=lambda s, a: s[..., -1, 0] ** 2)
+    theirs = sampler_class(pm_module.SpecificActionSampler)()
+    mine = sampler_class(compat.SpecificActionSampler)()
+    torch.manual_seed(0)
+    ref = pm_module.MPPI(noisy_dyn, pend_cost, specific_action_sampler=theirs, **kw)
+    torch.manual_seed(0)
+    ours = compat.MPPI(noisy_dyn, pend_cost, specific_action_sampler=mine, **kw)
+    gen = torch.Generator().manual_seed(13)
+    starts = torch.randn(K, 2, generator=gen, dtype=F64)
+    for i in range(3):
+        a, b = step_both(ref, ours, starts, gen, info={"bias": 0.0})
+        assert_same(ref, ours, a, b)
+    torch.testing.assert_close(ours.states, ref.states)
+    assert mine.calls == theirs.calls and mine.calls[0][:2] == ((3, K, 2), (3, K, 2))
+
+
 def test_specific_action_sampler_errors():
     class Fixed(compat.SpecificActionSampler):
         def __init__(self, actions):
@@ -462,6 +482,49 @@ def test_kmppi_plans_with_a_users_time_kernel():
         compat.KMPPI(pend_dyn, pend_cost, **base(num_support_pts=1))
     with pytest.raises(ValueError, match="ill-conditioned"):
         compat.KMPPI(pend_dyn, pend_cost, kernel=compat.RBFKernel(8.0), **base(num_support_pts=8))
+
+
+class Pendulum:
+    """A gym-style pendulum (``unwrapped.state``, ``step``, ``render``) that records its renders."""
+
+    def __init__(self):
+        self.unwrapped = types.SimpleNamespace(state=np.array([math.pi, 0.0]))
+        self.renders = 0
+
+    def step(self, u):
+        x = torch.as_tensor(self.unwrapped.state)[None]
+        u = torch.as_tensor(u, dtype=x.dtype)[None]
+        self.unwrapped.state = PEND.dynamics(x, u)[0].numpy()
+        return self.unwrapped.state, -float(PEND.cost(x, u)[0]), False, {}
+
+    def render(self):
+        self.renders += 1
+
+
+def test_run_mppi_is_pytorch_mppis():
+    runs = []
+    for mod in (pm_module, compat):
+        torch.manual_seed(3)
+        ctrl = mod.MPPI(pend_dyn, pend_cost, **base(u_max=vec(2.0)))
+        gen = torch.Generator().manual_seed(14)  # the same noise for both, command by command
+
+        def noise(gen=gen):
+            return torch.randn(K, T, 1, generator=gen, dtype=F64)
+
+        if mod is pm_module:
+            ctrl._sample_noise = lambda shape: noise()
+        else:
+            ctrl.controller._perturbations = lambda: noise().unsqueeze(0)
+        env, fits = Pendulum(), []
+        refit = lambda d, fits=fits: fits.append(d.clone())  # noqa: E731
+        total, data = mod.run_mppi(ctrl, env, refit, retrain_after_iter=6, iter=15)
+        runs.append((total, data, fits, env.renders))
+    (total_ref, data_ref, fits_ref, renders_ref), (total, data, fits, renders) = runs
+    assert math.isclose(total, total_ref, rel_tol=1e-9) and renders == renders_ref == 15
+    torch.testing.assert_close(data, data_ref)
+    assert len(fits) == len(fits_ref) == 2
+    for got, want in zip(fits, fits_ref):
+        torch.testing.assert_close(got, want)
 
 
 class GraphCount:

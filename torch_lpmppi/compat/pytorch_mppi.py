@@ -23,7 +23,7 @@ unchanged and plans the same in distribution:
   ``compile(**kwargs)`` compiles the planner's hot path with ``torch.compile``;
 * :class:`KMPPI` interpolates with any :class:`TimeKernel` (:class:`RBFKernel` by default) and
   offers ``deparameterize_to_trajectory_single``/``_batch``; :class:`SMPPI` its
-  ``action_sequence``.
+  ``action_sequence``; :func:`run_mppi` runs a gym-style closed loop that refits a model.
 
 What this layer adds: ``sampler=`` takes any :mod:`torch_lpmppi` sampler for the time structure
 of the noise (``noise_sigma`` still gives the covariance across control dimensions), e.g.
@@ -33,6 +33,8 @@ underneath is public as ``.controller`` (a :class:`torch_lpmppi.MPPI`).
 
 from __future__ import annotations
 
+import logging
+import time
 from typing import Callable
 
 import numpy as np
@@ -44,7 +46,10 @@ from ..samplers import Kernel, Sampler, White
 
 __all__ = [
     "MPPI", "SMPPI", "KMPPI", "MPPI_Batched", "RBFKernel", "TimeKernel", "SpecificActionSampler",
+    "run_mppi",
 ]
+
+_log = logging.getLogger(__name__)
 
 
 # -- helpers ----------------------------------------------------------------------------------
@@ -358,6 +363,9 @@ class MPPI:
         M rollouts per sample (stochastic dynamics), the weight and discount of the variance cost.
     sample_null_action : bool
         Make sample 0 the all-zero action sequence.
+    specific_action_sampler : SpecificActionSampler, optional
+        Action sequences to plan with besides the random samples (they take the samples after
+        the null action), and a post-processing of every dynamics step.
     noise_abs_cost : bool
         Control cost on ``|noise|``.
     sampler : torch_lpmppi Sampler, optional
@@ -1028,6 +1036,74 @@ class MPPI_Batched:
         self.omega = res.weights
         action = self.U[:, : self.u_per_command]
         return action[:, 0] if self.u_per_command == 1 else action
+
+
+def run_mppi(mppi, env, retrain_dynamics, retrain_after_iter=50, iter=1000, render=True):
+    """Closed loop with a gym-style environment, collecting data to refit a learned model:
+    pytorch_mppi's ``run_mppi``.
+
+    Each of ``iter`` steps reads ``env.unwrapped.state``, plans ``mppi.command(state)``, steps
+    the environment with the action (as numpy) and sums its reward; the (state, action) pairs fill
+    a ``(retrain_after_iter, nx + nu)`` dataset, and every ``retrain_after_iter`` steps (not at
+    step 0) ``retrain_dynamics(dataset)`` is called before the dataset is overwritten.
+
+    Parameters
+    ----------
+    mppi : MPPI, SMPPI or KMPPI
+    env : gym environment
+        ``env.unwrapped.state`` (a numpy array) and ``env.step(action)`` returning
+        ``(observation, reward, ...)``; ``env.render()`` if ``render``.
+    retrain_dynamics : callable
+        ``retrain_dynamics(dataset)`` with ``dataset: (retrain_after_iter, nx + nu)``.
+    retrain_after_iter, iter : int
+    render : bool
+
+    Returns
+    -------
+    total_reward : float
+    dataset : (retrain_after_iter, nx + nu) tensor
+        The last (partly overwritten) window of state-action pairs.
+
+    Examples
+    --------
+    >>> import numpy as np, torch
+    >>> from types import SimpleNamespace
+    >>> from torch_lpmppi.compat.pytorch_mppi import MPPI, run_mppi
+    >>> class Integrator:  # x' = x + u, reward -x^2
+    ...     unwrapped = SimpleNamespace(state=np.array([1.0]))
+    ...     def step(self, u):
+    ...         self.unwrapped.state = self.unwrapped.state + u
+    ...         return self.unwrapped.state, -float(self.unwrapped.state[0] ** 2), False, {}
+    >>> _ = torch.manual_seed(0)
+    >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
+    ...             num_samples=64, horizon=5)
+    >>> fits = []
+    >>> total, data = run_mppi(ctrl, Integrator(), fits.append, retrain_after_iter=4, iter=9,
+    ...                        render=False)
+    >>> len(fits), tuple(data.shape)
+    (2, (4, 2))
+    """
+    dtype = mppi.U.dtype
+    dataset = torch.zeros((retrain_after_iter, mppi.nx + mppi.nu), dtype=dtype, device=mppi.d)
+    total_reward = 0
+    for i in range(iter):
+        state = env.unwrapped.state.copy()
+        start = time.perf_counter()
+        action = mppi.command(state)
+        elapsed = time.perf_counter() - start
+        out = env.step(action.cpu().numpy())
+        reward = out[1]
+        total_reward += reward
+        _log.debug("action %s, cost %.4f, planned in %.5f s", action, -reward, elapsed)
+        if render:
+            env.render()
+        row = i % retrain_after_iter
+        if row == 0 and i > 0:
+            retrain_dynamics(dataset)
+            dataset.zero_()
+        dataset[row, : mppi.nx] = torch.as_tensor(state, dtype=dtype)
+        dataset[row, mppi.nx :] = action
+    return total_reward, dataset
 
 
 def _compile(core, kwargs: dict) -> None:
