@@ -23,7 +23,7 @@ unchanged and plans the same in distribution:
   ``compile(**kwargs)`` compiles the planner's hot path with ``torch.compile``;
 * :class:`KMPPI` interpolates with any :class:`TimeKernel` (:class:`RBFKernel` by default) and
   offers ``deparameterize_to_trajectory_single``/``_batch``; :class:`SMPPI` its
-  ``action_sequence``.
+  ``action_sequence``; :func:`run_mppi` runs a gym-style closed loop that refits a model.
 
 What this layer adds: ``sampler=`` takes any :mod:`torch_lpmppi` sampler for the time structure
 of the noise (``noise_sigma`` still gives the covariance across control dimensions), e.g.
@@ -33,6 +33,8 @@ underneath is public as ``.controller`` (a :class:`torch_lpmppi.MPPI`).
 
 from __future__ import annotations
 
+import logging
+import time
 from typing import Callable
 
 import numpy as np
@@ -42,7 +44,12 @@ from .. import controller as _core
 from ..rollout import StepRollout
 from ..samplers import Kernel, Sampler, White
 
-__all__ = ["MPPI", "SMPPI", "KMPPI", "MPPI_Batched", "RBFKernel", "TimeKernel", "SpecificActionSampler"]
+__all__ = [
+    "MPPI", "SMPPI", "KMPPI", "MPPI_Batched", "RBFKernel", "TimeKernel", "SpecificActionSampler",
+    "run_mppi",
+]
+
+_log = logging.getLogger(__name__)
 
 
 # -- helpers ----------------------------------------------------------------------------------
@@ -129,11 +136,11 @@ class SpecificActionSampler:
     >>> from torch_lpmppi.compat.pytorch_mppi import MPPI, SpecificActionSampler
     >>> class Coast(SpecificActionSampler):
     ...     def sample_trajectories(self, state, info):
-    ...         return torch.zeros(2, 10, 1, dtype=torch.float64)  # two "do nothing" plans
+    ...         return torch.zeros(2, 10, 1)  # two "do nothing" plans
     >>> _ = torch.manual_seed(0)
-    >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+    >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
     ...             num_samples=50, horizon=10, specific_action_sampler=Coast())
-    >>> ctrl.command(torch.tensor([1.0], dtype=torch.float64)).shape
+    >>> ctrl.command(torch.tensor([1.0])).shape
     torch.Size([1])
     >>> ctrl.specific_action_sampler.slice
     slice(0, 2, None)
@@ -147,7 +154,8 @@ class SpecificActionSampler:
     def sample_trajectories(self, state, info):
         """``(n, T, nu)`` action sequences (or any shape of ``n * T * nu`` elements) to plan
         with, given the ``state`` and ``info`` passed to ``command``."""
-        raise NotImplementedError(f"{type(self).__name__} must implement sample_trajectories(state, info)")
+        name = type(self).__name__
+        raise NotImplementedError(f"{name} must implement sample_trajectories(state, info)")
 
     def specific_dynamics(self, next_state, state, action, t):
         """Post-process a dynamics step, ``(M, K, nx) -> (M, K, nx)``; default: ``next_state``.
@@ -183,19 +191,19 @@ class _SpecificDynamics:
     specific action sampler's ``specific_dynamics`` on ``(M, K, nx)``, as pytorch_mppi does."""
 
     def __init__(self, dynamics, u_scale, step_dependent, owner):
-        self.dynamics, self.u_scale, self.step_dependent, self.owner = dynamics, u_scale, step_dependent, owner
+        self.dynamics, self.u_scale, self.step_dependent = dynamics, u_scale, step_dependent
+        self.owner = owner
 
     def __call__(self, x, u, t):
         u = self.u_scale * u
         nxt = self.dynamics(x, u, t) if self.step_dependent else self.dynamics(x, u)
         o = self.owner
-        m, k = o.M, o.K
+        m, k, post = o.M, o.K, o.specific_action_sampler.specific_dynamics
         if m == 1:  # pytorch_mppi passes the next state as both next_state and state here
-            out = o.specific_action_sampler.specific_dynamics(nxt.unsqueeze(0), nxt.unsqueeze(0), u.unsqueeze(0), t)
-            return out.squeeze(0)
-        start = o.state if tuple(o.state.shape) == (k, o.nx) else o.state.reshape(1, -1).expand(k, -1)
-        out = o.specific_action_sampler.specific_dynamics(nxt.reshape(m, k, -1), start.repeat(m, 1, 1),
-                                                          u.reshape(m, k, -1), t)
+            return post(nxt.unsqueeze(0), nxt.unsqueeze(0), u.unsqueeze(0), t).squeeze(0)
+        x0 = o.state
+        start = x0 if tuple(x0.shape) == (k, o.nx) else x0.reshape(1, -1).expand(k, -1)
+        out = post(nxt.reshape(m, k, -1), start.repeat(m, 1, 1), u.reshape(m, k, -1), t)
         return out.reshape(m * k, -1)
 
 
@@ -217,12 +225,11 @@ class _Compat:
     terminal_traj = None
     u_scale = 1.0
     last_states = last_actions = None
-    specific_actions = None  # (n, H, nu): a SpecificActionSampler's sequences for this round
-
     def _insert_specific(self, u):
         """Samples ``i .. i+n-1`` of ``u: (B, N, H, nu)`` become the (clipped) specific action
-        sequences, ``i = 1`` after a null action (pytorch_mppi's ``_sample_specific_actions``)."""
-        a = self.specific_actions
+        sequences, ``i = 1`` after a null action (pytorch_mppi's ``_sample_specific_actions``):
+        the buffer ``specific_actions (n, H, nu)``, refilled before each plan."""
+        a = self._buffers.get("specific_actions")
         if a is not None:
             i = int(self.null_action)
             u[:, i : i + a.shape[0]] = torch.clamp(a, self.u_min, self.u_max)
@@ -373,6 +380,9 @@ class MPPI:
         M rollouts per sample (stochastic dynamics), the weight and discount of the variance cost.
     sample_null_action : bool
         Make sample 0 the all-zero action sequence.
+    specific_action_sampler : SpecificActionSampler, optional
+        Action sequences to plan with besides the random samples (they take the samples after
+        the null action), and a post-processing of every dynamics step.
     noise_abs_cost : bool
         Control cost on ``|noise|``.
     sampler : torch_lpmppi Sampler, optional
@@ -520,7 +530,7 @@ class MPPI:
     def _command(self, state):
         c = self.controller
         c.state_per_sample = state.ndim == 2 and state.shape == (self.K, self.nx)
-        c.specific_actions = self._specific_actions(state)
+        self._load_specific_actions(self._specific_actions(state))
         res = c.plan(state.unsqueeze(0) if c.state_per_sample else state.reshape(1, -1))
         self.cost_total, self.omega = res.costs[0], res.weights[0]
         self.states, self.actions = c.last_states, c.last_actions
@@ -532,18 +542,32 @@ class MPPI:
         sampler = self.specific_action_sampler
         if sampler is None:
             return None
-        a = torch.as_tensor(sampler.sample_trajectories(state, self.info), dtype=self.dtype, device=self.d)
-        per = self.T * self.nu
-        if a.numel() % per:
-            raise ValueError(f"specific_action_sampler.sample_trajectories must return (n, T, nu) = (n, {self.T}, "
-                             f"{self.nu}) action sequences, got shape {tuple(a.shape)}")
+        a = sampler.sample_trajectories(state, self.info)
+        a = torch.as_tensor(a, dtype=self.dtype, device=self.d)
+        if a.numel() % (self.T * self.nu):
+            raise ValueError(
+                "specific_action_sampler.sample_trajectories must return (n, T, nu) = "
+                f"(n, {self.T}, {self.nu}) action sequences, got shape {tuple(a.shape)}"
+            )
         a = a.reshape(-1, self.T, self.nu)
         start = int(self.sample_null_action)
         if start + a.shape[0] > self.K:
-            raise ValueError(f"specific_action_sampler returned {a.shape[0]} sequences, but only {self.K - start} of "
-                             f"num_samples={self.K} samples are free" + (" (sample 0 is the null action)" if start else ""))
+            raise ValueError(
+                f"specific_action_sampler returned {a.shape[0]} sequences, but only "
+                f"{self.K - start} of num_samples={self.K} samples are free"
+                + (" (sample 0 is the null action)" if start else "")
+            )
         sampler.register_sample_start_end(start, start + a.shape[0])
         return a
+
+    def _load_specific_actions(self, a) -> None:
+        """Into the core's buffer: refilled in place, so a compiled round is not recompiled."""
+        c = self.controller
+        old = c._buffers.get("specific_actions")
+        if a is not None and old is not None and old.shape == a.shape:
+            old.copy_(a)
+        elif a is not None or old is not None:
+            c.register_buffer("specific_actions", a, persistent=False)
 
     def compile(self, **kwargs) -> None:
         """Compile the planner's hot path with ``torch.compile`` (pytorch_mppi's ``compile``).
@@ -565,10 +589,10 @@ class MPPI:
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import MPPI
         >>> _ = torch.manual_seed(0)
-        >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...             num_samples=64, horizon=8)
         >>> ctrl.compile(backend="eager")  # the default backend (inductor) needs a C++ compiler
-        >>> ctrl.command(torch.tensor([1.0], dtype=torch.float64)).shape
+        >>> ctrl.command(torch.tensor([1.0])).shape
         torch.Size([1])
         """
         _compile(self.controller, kwargs)
@@ -672,13 +696,13 @@ class SMPPI(MPPI):
         --------
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import SMPPI
-        >>> ctrl = SMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = SMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...              num_samples=32, horizon=6, delta_t=0.5)
-        >>> ctrl.action_sequence = torch.linspace(0, 1, 6, dtype=torch.float64)[:, None]
+        >>> ctrl.action_sequence = torch.linspace(0, 1, 6)[:, None]
         >>> ctrl.get_action_sequence() is ctrl.action_sequence
         True
         >>> ctrl.action_sequence[:, 0]
-        tensor([0.0000, 0.2000, 0.4000, 0.6000, 0.8000, 1.0000], dtype=torch.float64)
+        tensor([0.0000, 0.2000, 0.4000, 0.6000, 0.8000, 1.0000])
         """
         buf = self.controller.actions
         view = getattr(self, "_action_view", None)
@@ -690,7 +714,10 @@ class SMPPI(MPPI):
     def action_sequence(self, value) -> None:
         a = torch.as_tensor(value, dtype=self.dtype, device=self.d)
         if a.numel() != self.T * self.nu:
-            raise ValueError(f"action_sequence must have shape (T, nu) = ({self.T}, {self.nu}), got {tuple(a.shape)}")
+            raise ValueError(
+                f"action_sequence must have shape (T, nu) = ({self.T}, {self.nu}), "
+                f"got {tuple(a.shape)}"
+            )
         with torch.no_grad():
             self.controller.actions[0] = a.reshape(self.T, self.nu)
 
@@ -763,11 +790,13 @@ class _KernelInterpolation:
         return np.linspace(0.0, horizon - 1.0, self.num_support)
 
     def _rbf(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        k = self.kernel(torch.as_tensor(a, dtype=torch.float64)[:, None], torch.as_tensor(b, dtype=torch.float64)[:, None])
-        k = torch.as_tensor(k, dtype=torch.float64)
+        ta, tb = (torch.as_tensor(v, dtype=torch.float64)[:, None] for v in (a, b))
+        k = torch.as_tensor(self.kernel(ta, tb), dtype=torch.float64)
         if tuple(k.shape) != (len(a), len(b)):
-            raise ValueError(f"kernel {self.kernel!r} must return (n, m) = ({len(a)}, {len(b)}) values for "
-                             f"t: ({len(a)}, 1) and tk: ({len(b)}, 1), got shape {tuple(k.shape)}")
+            raise ValueError(
+                f"kernel {self.kernel!r} must return (n, m) = ({len(a)}, {len(b)}) values for "
+                f"t: ({len(a)}, 1) and tk: ({len(b)}, 1), got shape {tuple(k.shape)}"
+            )
         return k.detach().cpu().numpy()
 
     def unit_matrix(self, horizon: int) -> np.ndarray:
@@ -776,9 +805,9 @@ class _KernelInterpolation:
         cond = np.linalg.cond(kss)
         if not np.isfinite(cond) or cond > 1e10:
             raise ValueError(
-                f"the kernel matrix of num_support_pts={len(tk)} support points over {horizon} steps with "
-                f"kernel={self.kernel!r} is ill-conditioned (condition number {cond:.3g} > 1e10); use fewer "
-                "support points or a shorter length scale"
+                f"the kernel matrix of num_support_pts={len(tk)} support points over {horizon} "
+                f"steps with kernel={self.kernel!r} is ill-conditioned (condition number "
+                f"{cond:.3g} > 1e10); use fewer support points or a shorter length scale"
             )
         return np.linalg.solve(kss, self._rbf(np.arange(horizon, dtype=np.float64), tk).T).T
 
@@ -806,7 +835,10 @@ class KMPPI(MPPI):
     def __init__(self, *args, num_support_pts=None, kernel: TimeKernel | None = None, **kwargs):
         kernel = RBFKernel() if kernel is None else kernel
         if not callable(kernel):
-            raise ValueError(f"kernel must be a TimeKernel, callable as kernel(t, tk), got {type(kernel).__name__}")
+            raise ValueError(
+                "kernel must be a TimeKernel, callable as kernel(t, tk), "
+                f"got {type(kernel).__name__}"
+            )
         self._kmppi = (num_support_pts, kernel)
         super().__init__(*args, **kwargs)
 
@@ -820,14 +852,17 @@ class KMPPI(MPPI):
         n_support, kernel = self._kmppi
         self.num_support_pts = int(n_support or self.T // 2)
         if not 2 <= self.num_support_pts <= self.T:
-            raise ValueError(f"num_support_pts must be an integer in [2, horizon={self.T}], got {n_support!r}")
+            raise ValueError(
+                f"num_support_pts must be an integer in [2, horizon={self.T}], got {n_support!r}"
+            )
         self.interpolation_kernel = kernel
         c.setup(_KernelInterpolation(kernel, self.num_support_pts))
         # pytorch_mppi's support and step times, (K, S) and (K, T); K(Hs, Tk) for deparameterize
         tk = torch.linspace(0, self.T - 1, self.num_support_pts, dtype=self.dtype, device=self.d)
         hs = torch.linspace(0, self.T - 1, self.T, dtype=self.dtype, device=self.d)
         self.Tk, self.Hs = tk.expand(self.K, -1), hs.expand(self.K, -1)
-        self._k_hs_tk = torch.as_tensor(kernel(hs[:, None], tk[:, None]), dtype=self.dtype, device=self.d)
+        k = kernel(hs[:, None], tk[:, None])
+        self._k_hs_tk = torch.as_tensor(k, dtype=self.dtype, device=self.d)
         # the core's noise samples the S support points
         c.noise = c.noise.spec.bind(self.num_support_pts, self.nu, dtype=self.dtype, device=self.d)
 
@@ -838,8 +873,11 @@ class KMPPI(MPPI):
     def _support_values(self, theta, shape: tuple) -> torch.Tensor:
         theta = torch.as_tensor(theta, dtype=self.dtype, device=self.d)
         if tuple(theta.shape) != shape:
-            raise ValueError(f"theta must have shape {shape} (num_support_pts={self.num_support_pts}, nu={self.nu}"
-                             + (f", num_samples={self.K}" if len(shape) == 3 else "") + f"), got {tuple(theta.shape)}")
+            k = f", num_samples={self.K}" if len(shape) == 3 else ""
+            raise ValueError(
+                f"theta must have shape {shape} (num_support_pts={self.num_support_pts}, "
+                f"nu={self.nu}{k}), got {tuple(theta.shape)}"
+            )
         return theta
 
     def deparameterize_to_trajectory_single(self, theta):
@@ -861,9 +899,9 @@ class KMPPI(MPPI):
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import KMPPI
         >>> _ = torch.manual_seed(0)
-        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...              num_samples=32, horizon=9, num_support_pts=3)
-        >>> _ = ctrl.command(torch.tensor([1.0], dtype=torch.float64))
+        >>> _ = ctrl.command(torch.tensor([1.0]))
         >>> U, K = ctrl.deparameterize_to_trajectory_single(ctrl.theta)
         >>> U.shape, K.shape, bool(torch.allclose(U, ctrl.U))
         (torch.Size([9, 1]), torch.Size([9, 3]), True)
@@ -889,9 +927,9 @@ class KMPPI(MPPI):
         --------
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import KMPPI
-        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...              num_samples=32, horizon=9, num_support_pts=3)
-        >>> U, K = ctrl.deparameterize_to_trajectory_batch(torch.ones(32, 3, 1, dtype=torch.float64))
+        >>> U, K = ctrl.deparameterize_to_trajectory_batch(torch.ones(32, 3, 1))
         >>> U.shape, K.shape
         (torch.Size([32, 9, 1]), torch.Size([32, 9, 3]))
         """
@@ -907,11 +945,11 @@ class KMPPI(MPPI):
         --------
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import KMPPI
-        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = KMPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...              num_samples=8, horizon=9, num_support_pts=3)
-        >>> tk = torch.tensor([0.0, 4.0, 8.0], dtype=torch.float64)
-        >>> u, _ = ctrl.do_kernel_interpolation(tk, tk, torch.tensor([[1.0], [2.0], [3.0]], dtype=torch.float64))
-        >>> [round(v, 9) for v in u.flatten().tolist()]  # it passes through the support values
+        >>> tk = torch.tensor([0.0, 4.0, 8.0])
+        >>> u, _ = ctrl.do_kernel_interpolation(tk, tk, torch.tensor([[1.0], [2.0], [3.0]]))
+        >>> [round(v, 4) for v in u.flatten().tolist()]  # it passes through the support values
         [1.0, 2.0, 3.0]
         """
         k = self.interpolation_kernel(t.unsqueeze(-1), tk.unsqueeze(-1))
@@ -999,10 +1037,10 @@ class MPPI_Batched:
         --------
         >>> import torch
         >>> from torch_lpmppi.compat.pytorch_mppi import MPPI_Batched
-        >>> ctrl = MPPI_Batched(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1, dtype=torch.float64),
+        >>> ctrl = MPPI_Batched(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
         ...                     num_envs=3, num_samples=16, horizon=5)
         >>> ctrl.compile(backend="eager")
-        >>> ctrl.command(torch.ones(3, 1, dtype=torch.float64)).shape
+        >>> ctrl.command(torch.ones(3, 1)).shape
         torch.Size([3, 1])
         """
         _compile(self.controller, kwargs)
@@ -1017,6 +1055,74 @@ class MPPI_Batched:
         self.omega = res.weights
         action = self.U[:, : self.u_per_command]
         return action[:, 0] if self.u_per_command == 1 else action
+
+
+def run_mppi(mppi, env, retrain_dynamics, retrain_after_iter=50, iter=1000, render=True):
+    """Closed loop with a gym-style environment, collecting data to refit a learned model:
+    pytorch_mppi's ``run_mppi``.
+
+    Each of ``iter`` steps reads ``env.unwrapped.state``, plans ``mppi.command(state)``, steps
+    the environment with the action (as numpy) and sums its reward; the (state, action) pairs fill
+    a ``(retrain_after_iter, nx + nu)`` dataset, and every ``retrain_after_iter`` steps (not at
+    step 0) ``retrain_dynamics(dataset)`` is called before the dataset is overwritten.
+
+    Parameters
+    ----------
+    mppi : MPPI, SMPPI or KMPPI
+    env : gym environment
+        ``env.unwrapped.state`` (a numpy array) and ``env.step(action)`` returning
+        ``(observation, reward, ...)``; ``env.render()`` if ``render``.
+    retrain_dynamics : callable
+        ``retrain_dynamics(dataset)`` with ``dataset: (retrain_after_iter, nx + nu)``.
+    retrain_after_iter, iter : int
+    render : bool
+
+    Returns
+    -------
+    total_reward : float
+    dataset : (retrain_after_iter, nx + nu) tensor
+        The last (partly overwritten) window of state-action pairs.
+
+    Examples
+    --------
+    >>> import numpy as np, torch
+    >>> from types import SimpleNamespace
+    >>> from torch_lpmppi.compat.pytorch_mppi import MPPI, run_mppi
+    >>> class Integrator:  # x' = x + u, reward -x^2
+    ...     unwrapped = SimpleNamespace(state=np.array([1.0]))
+    ...     def step(self, u):
+    ...         self.unwrapped.state = self.unwrapped.state + u
+    ...         return self.unwrapped.state, -float(self.unwrapped.state[0] ** 2), False, {}
+    >>> _ = torch.manual_seed(0)
+    >>> ctrl = MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), 1, torch.eye(1),
+    ...             num_samples=64, horizon=5)
+    >>> fits = []
+    >>> total, data = run_mppi(ctrl, Integrator(), fits.append, retrain_after_iter=4, iter=9,
+    ...                        render=False)
+    >>> len(fits), tuple(data.shape)
+    (2, (4, 2))
+    """
+    dtype = mppi.U.dtype
+    dataset = torch.zeros((retrain_after_iter, mppi.nx + mppi.nu), dtype=dtype, device=mppi.d)
+    total_reward = 0
+    for i in range(iter):
+        state = env.unwrapped.state.copy()
+        start = time.perf_counter()
+        action = mppi.command(state)
+        elapsed = time.perf_counter() - start
+        out = env.step(action.cpu().numpy())
+        reward = out[1]
+        total_reward += reward
+        _log.debug("action %s, cost %.4f, planned in %.5f s", action, -reward, elapsed)
+        if render:
+            env.render()
+        row = i % retrain_after_iter
+        if row == 0 and i > 0:
+            retrain_dynamics(dataset)
+            dataset.zero_()
+        dataset[row, : mppi.nx] = torch.as_tensor(state, dtype=dtype)
+        dataset[row, mppi.nx :] = action
+    return total_reward, dataset
 
 
 def _compile(core, kwargs: dict) -> None:
