@@ -24,12 +24,12 @@ MuJoCo warns when a control is NaN, when a position, velocity or acceleration is
 marks a control step *not real* when
 
 * a substep of it did not advance the simulation time (a stopped ``mujoco.rollout``; a reset
-  one starts again from time 0, which only a start state at time 0 hides),
+  one starts again from time 0: only a reset in the first substep from time 0 looks normal),
 * its control has a NaN or infinite entry, or one beyond ``mjMAXVAL`` on an actuator without
   ``ctrlrange`` (MuJoCo simulates that substep with zero control before it stops),
 * a substep on the ``Batch`` pool raised a warning counter (zeroed before each call),
 * the last substep on an ``MjData`` ended with a ``ctrl`` other than the one given (MuJoCo's
-  reset zeroes it; a NaN control is unequal to itself), or
+  reset zeroes it; a NaN control is unequal to itself; MuJoCo carries on after it), or
 * the state after it has a NaN or infinite entry.
 
 :meth:`RolloutEngine.valid_steps` turns that into the steps whose reward may be used: the ones
@@ -484,7 +484,7 @@ class RolloutEngine:
             # MuJoCo's reset zeroes ctrl (and a NaN control is unequal to itself)
             real[:, k] &= (rows[:, self._ctrl_in_integ] == ctrl[:, k]).all(axis=1)
             ends[:, k] = rows[:, self._full_in_integ]
-        real &= np.isfinite(ends).all(axis=-1)
+        real &= np.isfinite(ends).all(axis=-1) & ~self._bad_control(ctrl)
         return Simulation(ends, real, None, {f: np.swapaxes(a, 0, 1) for f, a in by_step.items()})
 
     def _executor(self):

@@ -145,6 +145,23 @@ class MujocoModel:
     on ``U``'s device and in ``U``'s dtype (computed in float64, rounded once). A model is not
     safe to call from several Python threads at once (it owns its pools and scratch data); use
     one model per thread. :meth:`close` releases every thread it started.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from torch_lpmppi.models import MujocoModel, TrajectoryModel
+    >>> model = MujocoModel("HalfCheetah-v5", num_threads=1)
+    >>> env = model.make_env()
+    >>> _ = env.reset(seed=0)
+    >>> state = model.get_state(env)[None]  # (B=1, nstate)
+    >>> J = model.rollout(state, torch.zeros(1, 4, 10, model.nu))  # N=4 sequences, H=10 steps
+    >>> J.shape, J.dtype, isinstance(model, TrajectoryModel)
+    (torch.Size([1, 4]), torch.float32, True)
+    >>> U = torch.zeros(1, 1, 10, model.nu, dtype=torch.float64)
+    >>> U[0, 0, 3, 0] = float("nan")  # MuJoCo rejects it: the cost says so
+    >>> torch.isnan(model.rollout(state, U)).item()
+    True
+    >>> model.close(); env.close()
     """
 
     def __init__(self, env_id: str, num_threads: int | None = None,

@@ -14,8 +14,8 @@ The families differ only in
   x of a body's ``xpos`` (Ant) or of the mass-weighted centre of mass of ``xipos`` (Humanoid);
 * the **health conditions** (none for HalfCheetah and Swimmer);
 * the **contact cost** (Ant and Humanoid, from ``cfrc_ext``);
-* which **derived quantities** of ``MjData`` they read after ``mj_step`` (:attr:`RewardTerms.derived`:
-  ``xpos``, ``xipos``, ``cfrc_ext``), which tells the simulation in
+* which **derived quantities** of ``MjData`` they read after ``mj_step``
+  (:attr:`RewardTerms.derived`: ``xpos``, ``xipos``, ``cfrc_ext``), which tells the simulation in
   :class:`~torch_lpmppi.models.mujoco.MujocoModel` what it has to record.
 
 Each class below states those facts for one family (read from Gymnasium's v5 sources) and reads
@@ -95,12 +95,13 @@ class RewardTerms:
             The terms with the environment's weights and ranges.
         """
         u = env.unwrapped
-        kwargs = {f.name: _CONVERT[f.type](getattr(u, "_" + f.name)) for f in fields(cls) if f.type in _CONVERT}
+        kwargs = {f.name: _CONVERT[f.type](getattr(u, "_" + f.name))
+                  for f in fields(cls) if f.type in _CONVERT}
         return cls(**kwargs, **cls._from_model(u))
 
     @classmethod
     def _from_model(cls, u) -> dict:
-        """Fields that are not ``gymnasium.make`` kwargs, read from the unwrapped env (none here)."""
+        """Fields that are not ``gymnasium.make`` kwargs, read from the unwrapped env (none)."""
         return {}
 
     # -- the reward ------------------------------------------------------------------------
@@ -234,10 +235,12 @@ class HopperTerms(_HealthTerms):
     env_class: ClassVar[tuple[str, str]] = ("hopper_v5", "HopperEnv")
 
     def healthy(self, qpos, qvel):
-        (zlo, zhi), (alo, ahi), (slo, shi) = self.healthy_z_range, self.healthy_angle_range, self.healthy_state_range
+        (zlo, zhi), (alo, ahi) = self.healthy_z_range, self.healthy_angle_range
+        slo, shi = self.healthy_state_range
         z, angle = qpos[..., 1], qpos[..., 2]
         rest = np.concatenate([qpos[..., 2:], qvel], axis=-1)
-        return (zlo < z) & (z < zhi) & (alo < angle) & (angle < ahi) & ((slo < rest) & (rest < shi)).all(-1)
+        in_range = ((slo < rest) & (rest < shi)).all(-1)
+        return (zlo < z) & (z < zhi) & (alo < angle) & (angle < ahi) & in_range
 
 
 @dataclass(frozen=True)
@@ -293,7 +296,8 @@ class AntTerms(_HealthTerms):
 
     def contact_cost(self, derived):
         lo, hi = self.contact_force_range
-        return self.contact_cost_weight * np.sum(np.square(np.clip(derived["cfrc_ext"], lo, hi)), axis=(-2, -1))
+        forces = np.clip(derived["cfrc_ext"], lo, hi)
+        return self.contact_cost_weight * np.sum(np.square(forces), axis=(-2, -1))
 
 
 @dataclass(frozen=True)
@@ -334,7 +338,8 @@ class HumanoidTerms(_HealthTerms):
 
     def contact_cost(self, derived):
         lo, hi = self.contact_cost_range
-        return np.clip(self.contact_cost_weight * np.sum(np.square(derived["cfrc_ext"]), axis=(-2, -1)), lo, hi)
+        cost = self.contact_cost_weight * np.sum(np.square(derived["cfrc_ext"]), axis=(-2, -1))
+        return np.clip(cost, lo, hi)
 
 
 #: The supported families, one per Gymnasium v5 environment class.
@@ -374,8 +379,9 @@ def terms_for(env) -> RewardTerms:
         parent = terms.gym_class()
         if issubclass(cls, parent):
             raise ValueError(
-                f"env class {name} subclasses Gymnasium's {parent.__name__} ({terms.env_id}) and may compute "
-                f"another reward, so MujocoModel does not model it; supported are the exact classes of "
+                f"env class {name} subclasses Gymnasium's {parent.__name__} ({terms.env_id}) and "
+                f"may compute another reward, so MujocoModel does not model it; supported are the "
+                f"exact classes of "
                 f"{', '.join(SUPPORTED_ENVS)} (with any gymnasium.make kwargs)"
             )
     raise ValueError(
