@@ -8,7 +8,8 @@ device and dtype; they equal the *sum* of the per-step costs of an independent s
 while the other samples of the batch keep their exact costs.
 
 A model joins with one entry in ``CASES``: an :class:`EnvStepCase` for a MuJoCo model with an
-environment whose ``step`` is the reference, or a subclass of :class:`Case`.
+environment whose ``step`` is the reference (``EnvStepCase("name", make_model, make_env)`` when
+the env has ``get_state()`` and ``set_state(state)``), or a subclass of :class:`Case`.
 """
 
 from __future__ import annotations
@@ -149,18 +150,22 @@ class EnvStepCase(Case):
     id : str
     make_model, make_env : callable
         ``() -> model``, ``() -> env`` (``env.step(a) -> (obs, reward, terminated, ...)``).
-    get_state : callable
-        ``(model, env) -> (nstate,)`` full physics state of ``env``.
-    set_state : callable
+    get_state : callable, optional
+        ``(model, env) -> (nstate,)`` full physics state of ``env``; default ``env.get_state()``.
+    set_state : callable, optional
         ``(model, env, state (nstate,))``: put ``env`` in that state, so that its next ``step``
-        continues from it (e.g. ``mj_setState`` + ``mj_forward`` and any step counter).
+        continues from it (``mj_setState`` + ``mj_forward`` and any step counter); default
+        ``env.set_state(state)``.
     cut_at_termination : bool
         Whether the model's cost stops after a terminating step (Gymnasium's convention).
     """
 
-    def __init__(self, id, make_model, make_env, get_state, set_state, cut_at_termination=True):
+    def __init__(self, id, make_model, make_env, get_state=None, set_state=None,
+                 cut_at_termination=True):
         self.id, self._make_model, self._make_env = id, make_model, make_env
-        self._get, self._set, self.cut = get_state, set_state, cut_at_termination
+        self._get = get_state or (lambda model, env: env.get_state())
+        self._set = set_state or (lambda model, env, state: env.set_state(state))
+        self.cut = cut_at_termination
 
     def make(self):
         pytest.importorskip("mujoco")
