@@ -44,7 +44,7 @@ state. The model does not imitate MuJoCo's reset; the engine detects
 * a warning in the ``Batch`` substeps by the batch's per-simulation warning counters (zeroed
   before each call);
 * a reset in the last substep by the zeroed ``ctrl`` of the new state;
-* a new state with a NaN or infinite entry.
+* a control MuJoCo rejects (NaN or infinite), and a new state with a NaN or infinite entry.
 
 The environment step that contains such an event and every later step of that sample are
 *invalid*: their reward is NaN and their ``terminated`` flag False, so the cost of a sample still
