@@ -4,6 +4,7 @@
     python -m experiments.quadruped --robot go2-dial --method LP-Dial-MPC --schedule time-matched
     MUJOCO_GL=egl python -m experiments.quadruped --robot aliengo --frames walk.png   # + a frame strip (or .gif)
     nice -n 19 python -m experiments.quadruped paper --workers 2   # the long runs; the same command resumes
+    python -m experiments.quadruped figure   # the bar figure over the finished blocks
 
 One episode: the task is :class:`experiments.tasks.quadruped.QuadrupedTask`, the planner
 :func:`experiments.studies.quadruped.build_planner` with the settings of the study's config
@@ -81,10 +82,25 @@ def _paper_main(argv) -> int:
     return 0
 
 
+def _figure_main(argv) -> int:
+    from experiments.studies.quadruped import paper_figure
+
+    p = argparse.ArgumentParser(prog="python -m experiments.quadruped figure",
+                                description="the paper's bar figure over the finished blocks")
+    p.add_argument("--root", default=PAPER_ROOT, help=f"folder of the blocks' results (default {PAPER_ROOT})")
+    args = p.parse_args(argv)
+    folders = {name: os.path.join(args.root, name) for name, *_ in PAPER_BLOCKS}
+    path = paper_figure(folders, os.path.join(args.root, "quadruped_paper_bars.png"))
+    print(f"figure: {path}" if path else f"no block under {args.root} has finished (no results.csv yet)")
+    return 0
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["paper"]:
         return _paper_main(argv[1:])
+    if argv[:1] == ["figure"]:
+        return _figure_main(argv[1:])
     from experiments.methods import DIAL_METHOD_NAMES
     from experiments.studies.quadruped import SCHEDULES, QuadrupedConfig
     from torch_lpmppi.models.quadruped import TASKS

@@ -192,3 +192,24 @@ def test_quadruped_protocol_smoke_end_to_end_and_resume(tmp_path):
     assert "Colored Dial-MPC, time-matched" in tuning and "LP-Dial-MPC 3 Hz / 2, flat" in tuning
     _, again = run_study("quadruped", "smoke-ab", out=str(tmp_path), progress=False)
     assert list(again.trial) == list(df.trial)
+
+
+def test_paired_change_and_reward_floor():
+    """The paired bootstrap against a step-by-step loop over the resamples, its interval around
+    the point estimate; the floor: feet on the ground in stance cost (r / 0.05)**2 each."""
+    from experiments.studies.quadruped import foot_radius, paired_change, reward_floor
+
+    rng = np.random.default_rng(1)
+    ref, other = -0.06 + 0.004 * rng.standard_normal(10), -0.055 + 0.004 * rng.standard_normal(10)
+    point, lo, hi = paired_change(ref, other, floor=-0.03, resamples=2000, seed=3)
+    idx = np.random.default_rng(3).integers(0, 10, (2000, 10))
+    boot = [100 * (other[i].mean() - ref[i].mean()) / abs(ref[i].mean() + 0.03) for i in idx]
+    assert (lo, hi) == pytest.approx(tuple(np.quantile(boot, [0.025, 0.975])), rel=1e-12)
+    assert point == pytest.approx(100 * (other.mean() - ref.mean()) / abs(ref.mean() + 0.03))
+    assert lo < point < hi and paired_change(ref, ref) == (0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="paired"):
+        paired_change(ref, other[:5])
+    r = foot_radius("go2-dial")
+    assert r == pytest.approx(0.0175) and foot_radius("go2") == pytest.approx(0.022)
+    floor = reward_floor("go2-dial", [[0.0, 0.0, 0.0, 0.0], [0.08, 0.08, 0.0, 0.0]])
+    np.testing.assert_allclose(floor, [-0.1 * 4 * (r / 0.05) ** 2, -0.1 * 2 * (r / 0.05) ** 2])

@@ -45,7 +45,8 @@ from experiments.studies.base import Study, StudyConfig, UnfinishedRun, controll
 from experiments.tasks import make_task
 
 __all__ = ["QuadrupedConfig", "QuadrupedStudy", "variant_label", "tune_study_name", "eval_study_name", "SCHEDULES",
-           "horizon_profile", "set_horizon_profile", "build_planner"]
+           "horizon_profile", "set_horizon_profile", "build_planner", "paired_change", "reward_floor",
+           "paper_figure"]
 
 TUNE_SEED_OFFSET = 10_000
 ROBOTS = ("go2", "aliengo")
@@ -80,8 +81,8 @@ def horizon_profile(schedule: str, horizon: int, horizon_factor: float = 0.9) ->
 
     Examples
     --------
-    >>> horizon_profile("time-matched", 16)[[0, 1, 15]].round(2)
-    array([0.  , 0.4 , 1.  ])
+    >>> horizon_profile("time-matched", 16)[[0, 1, 2, 15]].round(2).tolist()
+    [0.0, 0.4, 0.64, 1.0]
     """
     from torch_lpmppi.dial import NodeSpline, annealing_scales
 
@@ -562,6 +563,16 @@ class QuadrupedStudy(Study):
             md.append("\n## Tuned parameters (best Optuna trial)\n\n")
             md.append(markdown_table(["robot", "variant", "best tuning reward", "params"],
                                      [[r.robot, getattr(r, "variant", r.method), r.best_value, r.params] for r in t.itertuples()]))
+        if cfg.get("tuned_params") or list(cfg.get("schedules", ["per-step"])) != ["per-step"]:
+            md.append("\n## Reading: change vs Dial-MPC, raw and net of the reward floor\n\n"
+                      "Brackets: 95 % paired bootstrap interval over the seeds (10000 resamples). Net: the "
+                      "change in % of Dial-MPC's reward above the floor that no planner can remove (the gait "
+                      "term's cost of feet that cannot go below their radius, per step, from Dial-MPC's "
+                      "episodes).\n")
+            for robot in dict.fromkeys(df.robot):
+                md.append(f"\n### {ROBOT_TITLES.get(robot, robot)}\n\n")
+                md.append(markdown_table(["variant", "change (raw)", "change (net of floor)", "floor per step",
+                                          "paired seeds"], reading_rows(df, traces, robot)))
         md.append(f"\n![reward box plot]({os.path.basename(files[0])})\n")
         if gait:
             md.append(f"\n![gait]({os.path.basename(gait)})\n")
@@ -570,6 +581,137 @@ class QuadrupedStudy(Study):
         with open(p, "w") as f:
             f.write("".join(md))
         return [p] + files
+
+
+# -- reading ------------------------------------------------------------------------------------
+def foot_radius(robot: str) -> float:
+    """Radius [m] of the robot's foot spheres on its plant (the ``FL`` geom of the built model)."""
+    from torch_lpmppi.models.quadruped import build_model, get_task
+
+    model, _ = build_model(get_task(robot))
+    return float(model.geom_size[model.geom("FL").id][0])
+
+
+def reward_floor(robot: str, feet_target) -> np.ndarray:
+    """Per-step reward floor ``(T,)`` (<= 0) of the gait term: a foot centre cannot go below its
+    radius r, so a target ``z* < r`` costs at least ``w_gait ((r - z*) / 0.05)**2`` whatever the
+    planner does (``feet_target (T, 4)``). A soft plant's feet sink a little below r, so there the
+    floor is approximate."""
+    from torch_lpmppi.models.quadruped import get_task
+
+    r = foot_radius(robot)
+    zt = np.asarray(feet_target, dtype=np.float64)
+    return -get_task(robot).w_gait * np.sum((np.maximum(r - zt, 0.0) / 0.05) ** 2, axis=-1)
+
+
+def paired_change(ref, other, floor: float = 0.0, resamples: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
+    """Change of ``other`` against ``ref`` in % of ``|mean(ref) - floor|`` and its 95 % paired
+    bootstrap interval over seeds (the same seeds resampled for both).
+
+    Parameters
+    ----------
+    ref, other : (S,) arrays
+        Mean rewards per seed, seed s of one paired with seed s of the other.
+    floor : float
+        Reward floor (<= 0) taken off the reference: 0 gives the raw change.
+
+    Returns
+    -------
+    change, low, high : float
+        ``100 (mean(other) - mean(ref)) / |mean(ref) - floor|`` and the 2.5 / 97.5 % quantiles of
+        the same over ``resamples`` bootstrap resamples of the seeds.
+
+    Examples
+    --------
+    >>> paired_change([-2.0, -2.0], [-1.0, -1.0])
+    (50.0, 50.0, 50.0)
+    """
+    a, b = np.asarray(ref, dtype=np.float64), np.asarray(other, dtype=np.float64)
+    if a.shape != b.shape or a.ndim != 1 or len(a) < 1:
+        raise ValueError(f"ref and other must be paired (S,) arrays, got shapes {a.shape} and {b.shape}")
+    idx = np.random.default_rng(seed).integers(0, len(a), (int(resamples), len(a)))
+    ra, rb = a[idx].mean(axis=1), b[idx].mean(axis=1)
+    boot = 100.0 * (rb - ra) / np.abs(ra - floor)
+    point = 100.0 * (b.mean() - a.mean()) / abs(a.mean() - floor)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return float(point), float(lo), float(hi)
+
+
+def reading_rows(df, traces: dict, robot: str) -> list[list]:
+    """Per variant against Dial-MPC: change raw and net of the reward floor with their 95 % paired
+    bootstrap intervals, the floor per step, seeds paired."""
+    d = df[df.robot == robot]
+    ref = d[d.variant == "Dial-MPC"].set_index("seed").mean_reward
+    floors = []
+    for seed in ref.index:
+        key = f"{robot}|Dial-MPC|{seed}|feet_target"
+        if key in traces:
+            floors.append(reward_floor(robot, traces[key]).mean())
+    floor = float(np.mean(floors)) if floors else 0.0
+    rows = []
+    for v in _order(d):
+        if v == "Dial-MPC":
+            continue
+        other = d[d.variant == v].set_index("seed").mean_reward
+        seeds = sorted(set(ref.index) & set(other.index))
+        if not seeds:
+            continue
+        raw = paired_change(ref[seeds].values, other[seeds].values)
+        net = paired_change(ref[seeds].values, other[seeds].values, floor)
+        rows.append([v, f"{raw[0]:+.1f} % [{raw[1]:+.1f}, {raw[2]:+.1f}]", f"{net[0]:+.1f} % [{net[1]:+.1f}, {net[2]:+.1f}]",
+                     f"{floor:.4f}", len(seeds)])
+    return rows
+
+
+def paper_figure(folders: dict, path: str) -> str | None:
+    """The paper's figure over finished result folders: per folder (block) and robot one panel of
+    bars, the change of every variant against Dial-MPC in % (raw; 95 % paired bootstrap interval
+    as error bar). ``folders``: ``{title: results folder}``; folders without ``results.csv`` are
+    left out. Returns ``path``, or None when no folder has finished."""
+    import pandas as pd
+
+    from experiments.render import figure
+
+    panels = []
+    for title, folder in folders.items():
+        csv = os.path.join(folder, "results.csv")
+        if not os.path.exists(csv):
+            continue
+        df = pd.read_csv(csv)
+        for robot in dict.fromkeys(df.robot):
+            d = df[df.robot == robot]
+            ref = d[d.variant == "Dial-MPC"].set_index("seed").mean_reward
+            bars = []
+            for v in _order(d):
+                if v == "Dial-MPC":
+                    continue
+                other = d[d.variant == v].set_index("seed").mean_reward
+                seeds = sorted(set(ref.index) & set(other.index))
+                if seeds:
+                    bars.append((v, *paired_change(ref[seeds].values, other[seeds].values)))
+            if bars:
+                panels.append((f"{title}: {ROBOT_TITLES.get(robot, robot)}", bars))
+    if not panels:
+        return None
+    plt = figure()
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 3.2 * len(panels)), squeeze=False)
+    for ax, (title, bars) in zip(axes[:, 0], panels):
+        x = np.arange(len(bars))
+        mid = np.array([b[1] for b in bars])
+        err = np.array([[b[1] - b[2] for b in bars], [b[3] - b[1] for b in bars]])
+        colors = ["#d62728" if b[0].startswith("Colored") else "#1f77b4" for b in bars]
+        ax.bar(x, mid, yerr=err, color=colors, alpha=0.7, capsize=2)
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_xticks(x)
+        ax.set_xticklabels([b[0].replace("LP-Dial-MPC ", "LP ").replace("Colored Dial-MPC", "Colored") for b in bars],
+                           rotation=60, ha="right", fontsize=7)
+        ax.set_ylabel("change vs Dial-MPC [%]", fontsize=8)
+        ax.set_title(title, fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
 
 
 # -- rendering ----------------------------------------------------------------------------------
