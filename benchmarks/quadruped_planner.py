@@ -39,17 +39,9 @@ class _Recorder:
 
 
 def _bare(model, state: np.ndarray, U: np.ndarray, outputs) -> None:
-    """The floor: one threaded ``mujoco.rollout`` of ``U (1, N, H, 12)`` mapped to joint targets."""
-    from torch_lpmppi.models.quadruped import _action_to_targets
-
-    mj = model._mj
-    b, n, h, nu = U.shape
-    targets = np.ascontiguousarray(np.repeat(_action_to_targets(model.task, U.reshape(b * n, h, nu), model.layout.jrange),
-                                             model.task.substeps, axis=1))
-    start = np.ascontiguousarray(np.repeat(state, n, axis=0))
-    states, sens = outputs
-    model._pool.rollout([model.mj_model] * (b * n), model._datas, start, targets, control_spec=mj.mjtState.mjSTATE_CTRL.value,
-                        skip_checks=True, nstep=targets.shape[1], state=states, sensordata=sens)
+    """The floor: one threaded ``mujoco.rollout`` of ``U (1, N, H, 12)`` mapped to joint targets
+    (:meth:`QuadrupedModel.simulate`, into preallocated ``outputs``)."""
+    model.simulate(state, U, out=outputs)
 
 
 def main(argv=None) -> list[dict]:

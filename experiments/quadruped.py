@@ -103,12 +103,12 @@ def main(argv=None) -> int:
         return _figure_main(argv[1:])
     from experiments.methods import DIAL_METHOD_NAMES
     from experiments.studies.quadruped import SCHEDULES, QuadrupedConfig
-    from torch_lpmppi.models.quadruped import TASKS
+    from torch_lpmppi.models.quadruped import TROT_TASKS
 
     defaults = QuadrupedConfig()
     p = argparse.ArgumentParser(prog="python -m experiments.quadruped", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--robot", default="go2-dial", choices=list(TASKS))
+    p.add_argument("--robot", default="go2-dial", choices=list(TROT_TASKS))
     p.add_argument("--method", default="LP-Dial-MPC", choices=list(DIAL_METHOD_NAMES))
     p.add_argument("--schedule", default="per-step", choices=list(SCHEDULES),
                    help="annealing transfer of LP / Colored (default per-step)")

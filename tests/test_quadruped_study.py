@@ -71,11 +71,11 @@ def test_a_changed_task_gets_new_study_names(monkeypatch):
     cfg = make_config("quadruped", "smoke")
     before = tune_study_name(cfg, "aliengo", "Dial-MPC"), eval_study_name(cfg, "aliengo", "LP-Dial-MPC")
     go2 = tune_study_name(cfg, "go2", "Dial-MPC")
-    monkeypatch.setitem(Q.TASKS, "aliengo", replace(Q.TASKS["aliengo"], kp=80.0))
+    monkeypatch.setitem(Q.TROT_TASKS, "aliengo", replace(Q.TROT_TASKS["aliengo"], kp=80.0))
     after = tune_study_name(cfg, "aliengo", "Dial-MPC"), eval_study_name(cfg, "aliengo", "LP-Dial-MPC")
     assert before[0] != after[0] and before[1] != after[1]
     assert tune_study_name(cfg, "go2", "Dial-MPC") == go2
-    monkeypatch.setitem(Q.TASKS, "aliengo", replace(Q.TASKS["aliengo"], kp=80.0, description="other words"))
+    monkeypatch.setitem(Q.TROT_TASKS, "aliengo", replace(Q.TROT_TASKS["aliengo"], kp=80.0, description="other words"))
     assert tune_study_name(cfg, "aliengo", "Dial-MPC") == after[0]  # the description is not the task
 
 

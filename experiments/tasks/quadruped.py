@@ -28,7 +28,7 @@ class QuadrupedTask(Task):
 
     Parameters
     ----------
-    robot : {"go2", "aliengo"}
+    robot : {"go2-dial", "go2", "aliengo"}
     num_threads : int, optional
         Threads of the model's rollout pool (default 1).
     """
@@ -36,9 +36,9 @@ class QuadrupedTask(Task):
     batched = False
 
     def __init__(self, robot: str, num_threads: int | None = 1):
-        from torch_lpmppi.models.quadruped import QuadrupedEnv, QuadrupedModel, get_task
+        from torch_lpmppi.models.quadruped import QuadrupedEnv, QuadrupedModel, trot_task
 
-        self.spec = get_task(robot)
+        self.spec = trot_task(robot)
         self.name = robot
         self.model = QuadrupedModel(self.spec, num_threads=num_threads or 1)
         self.env = QuadrupedEnv(self.spec)
