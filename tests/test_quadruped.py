@@ -125,7 +125,7 @@ def test_model_equals_env_on_random_sequences_across_a_termination(task):
     assert any(0 < k < 15 for k in first), "at least one sequence must terminate mid-horizon (compared before and after)"
     J = model.rollout(env.get_state()[None], U, warmstart=env.get_warmstart()[None])
     r, _ = model.step_rewards(env.get_state()[None], U, warmstart=env.get_warmstart()[None])
-    np.testing.assert_allclose(J.numpy(), -r.mean(dim=2).numpy(), rtol=1e-12)
+    np.testing.assert_allclose(J.numpy(), -r.sum(dim=2).numpy(), rtol=1e-12)
     model.close()
 
 
@@ -238,3 +238,51 @@ def test_dial_plant_pd_home_pose_settles_upright_on_its_feet():
         assert np.hypot(obs[0], obs[1]) < 0.2, f"{name}: in place (the base sits back as it pitches)"
         heights[name] = obs[2]
     assert 0.12 < heights["go2-dial"] < heights["go2"] < 0.27
+
+
+def test_model_meets_the_trajectory_model_protocol():
+    """Sum over the horizon, output on U's dtype, NaN for an invalid sample only (a NaN action, a
+    non-finite start state), never a different finite number."""
+    from torch_lpmppi.models import TrajectoryModel
+
+    model = Q.QuadrupedModel("go2-dial", num_threads=1)
+    assert isinstance(model, TrajectoryModel)
+    env, _ = _env_after_warmup("go2-dial")
+    s = torch.from_numpy(np.stack([env.get_state(), env.get_state()]))
+    U = torch.from_numpy(np.random.default_rng(2).uniform(-1, 1, (2, 3, 8, 12)))
+    U[0, 1, 4, 7] = float("nan")
+    s[1, 5] = float("inf")
+    J = model.rollout(s, U.float())
+    assert J.dtype == torch.float32 and J.shape == (2, 3)
+    bad = torch.isnan(J)
+    assert bad.tolist() == [[False, True, False], [True, True, True]]
+    r, _ = model.step_rewards(s[:1], U[:1])
+    assert torch.isnan(r[0, 1, 4:]).all() and torch.isfinite(r[0, 1, :4]).all()
+    torch.testing.assert_close(J[0, [0, 2]], -r[0, [0, 2]].sum(dim=1).float())
+    model.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        model.rollout(s, U)
+
+
+def test_sum_and_mean_costs_plan_the_same_at_a_power_of_two_horizon():
+    """Dial-MPC normalises the costs by their standard deviation over the samples, so minus the sum
+    (the protocol) and minus the mean (the public code's objective, and this model's before it
+    moved onto the shared engine) give bit-identical plans at H = 16: the committed results stand."""
+    from torch_lpmppi.dial import DialMPC, LPDialMPC
+
+    model = Q.QuadrupedModel("go2", num_threads=1)
+    env, _ = _env_after_warmup("go2")
+    state = torch.from_numpy(env.get_state()[None])
+
+    def mean_model(s, U):
+        return model.rollout(s, U) / U.shape[2]
+
+    for make in (lambda m: DialMPC(model=m, nu=12, horizon=16, num_samples=16, u_min=-1, u_max=1, seed=4),
+                 lambda m: LPDialMPC(model=m, nu=12, horizon=16, num_samples=16, u_min=-1, u_max=1, seed=4,
+                                     cutoff_hz=3.0, dt=0.02)):
+        a, b = make(model), make(mean_model)
+        for _ in range(2):
+            torch.testing.assert_close(a.plan(state).controls, b.plan(state).controls, rtol=0, atol=0)
+            a.shift()
+            b.shift()
+    model.close()

@@ -213,3 +213,18 @@ def test_paired_change_and_reward_floor():
     assert r == pytest.approx(0.0175) and foot_radius("go2") == pytest.approx(0.022)
     floor = reward_floor("go2-dial", [[0.0, 0.0, 0.0, 0.0], [0.08, 0.08, 0.0, 0.0]])
     np.testing.assert_allclose(floor, [-0.1 * 4 * (r / 0.05) ** 2, -0.1 * 2 * (r / 0.05) ** 2])
+
+
+def test_paper_a_study_names_unchanged():
+    """Regression: the names of protocol (a)'s studies on Dial-MPC's plant, those of the long run's
+    storage, so that the same command keeps resuming it."""
+    from experiments.studies.quadruped import eval_study_name, tune_study_name
+
+    cfg = make_config("quadruped", "paper-a")
+    names = sorted([tune_study_name(cfg, r, v["method"], v) for r, v in cfg.tune_units()]
+                   + [eval_study_name(cfg, "go2-dial", m) for m in cfg.methods])
+    assert names == ["quadruped|eval|go2-dial|Colored Dial-MPC|5022f64bc1", "quadruped|eval|go2-dial|Dial-MPC|f1f7b7481b",
+                     "quadruped|eval|go2-dial|LP-Dial-MPC|2eabf581f8",
+                     "quadruped|tune|go2-dial|Colored Dial-MPC, flat|f69ac6a1fb",
+                     "quadruped|tune|go2-dial|Colored Dial-MPC, time-matched|00d53c2914",
+                     "quadruped|tune|go2-dial|Colored Dial-MPC|dc68c1f518", "quadruped|tune|go2-dial|Dial-MPC|cb9cf72d5a"]
