@@ -71,11 +71,11 @@ def test_a_changed_task_gets_new_study_names(monkeypatch):
     cfg = make_config("quadruped", "smoke")
     before = tune_study_name(cfg, "aliengo", "Dial-MPC"), eval_study_name(cfg, "aliengo", "LP-Dial-MPC")
     go2 = tune_study_name(cfg, "go2", "Dial-MPC")
-    monkeypatch.setitem(Q.TASKS, "aliengo", replace(Q.TASKS["aliengo"], kp=80.0))
+    monkeypatch.setitem(Q.TROT_TASKS, "aliengo", replace(Q.TROT_TASKS["aliengo"], kp=80.0))
     after = tune_study_name(cfg, "aliengo", "Dial-MPC"), eval_study_name(cfg, "aliengo", "LP-Dial-MPC")
     assert before[0] != after[0] and before[1] != after[1]
     assert tune_study_name(cfg, "go2", "Dial-MPC") == go2
-    monkeypatch.setitem(Q.TASKS, "aliengo", replace(Q.TASKS["aliengo"], kp=80.0, description="other words"))
+    monkeypatch.setitem(Q.TROT_TASKS, "aliengo", replace(Q.TROT_TASKS["aliengo"], kp=80.0, description="other words"))
     assert tune_study_name(cfg, "aliengo", "Dial-MPC") == after[0]  # the description is not the task
 
 
@@ -192,3 +192,39 @@ def test_quadruped_protocol_smoke_end_to_end_and_resume(tmp_path):
     assert "Colored Dial-MPC, time-matched" in tuning and "LP-Dial-MPC 3 Hz / 2, flat" in tuning
     _, again = run_study("quadruped", "smoke-ab", out=str(tmp_path), progress=False)
     assert list(again.trial) == list(df.trial)
+
+
+def test_paired_change_and_reward_floor():
+    """The paired bootstrap against a step-by-step loop over the resamples, its interval around
+    the point estimate; the floor: feet on the ground in stance cost (r / 0.05)**2 each."""
+    from experiments.studies.quadruped import foot_radius, paired_change, reward_floor
+
+    rng = np.random.default_rng(1)
+    ref, other = -0.06 + 0.004 * rng.standard_normal(10), -0.055 + 0.004 * rng.standard_normal(10)
+    point, lo, hi = paired_change(ref, other, floor=-0.03, resamples=2000, seed=3)
+    idx = np.random.default_rng(3).integers(0, 10, (2000, 10))
+    boot = [100 * (other[i].mean() - ref[i].mean()) / abs(ref[i].mean() + 0.03) for i in idx]
+    assert (lo, hi) == pytest.approx(tuple(np.quantile(boot, [0.025, 0.975])), rel=1e-12)
+    assert point == pytest.approx(100 * (other.mean() - ref.mean()) / abs(ref.mean() + 0.03))
+    assert lo < point < hi and paired_change(ref, ref) == (0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="paired"):
+        paired_change(ref, other[:5])
+    r = foot_radius("go2-dial")
+    assert r == pytest.approx(0.0175) and foot_radius("go2") == pytest.approx(0.022)
+    floor = reward_floor("go2-dial", [[0.0, 0.0, 0.0, 0.0], [0.08, 0.08, 0.0, 0.0]])
+    np.testing.assert_allclose(floor, [-0.1 * 4 * (r / 0.05) ** 2, -0.1 * 2 * (r / 0.05) ** 2])
+
+
+def test_paper_a_study_names_unchanged():
+    """Regression: the names of protocol (a)'s studies on Dial-MPC's plant, those of the long run's
+    storage, so that the same command keeps resuming it."""
+    from experiments.studies.quadruped import eval_study_name, tune_study_name
+
+    cfg = make_config("quadruped", "paper-a")
+    names = sorted([tune_study_name(cfg, r, v["method"], v) for r, v in cfg.tune_units()]
+                   + [eval_study_name(cfg, "go2-dial", m) for m in cfg.methods])
+    assert names == ["quadruped|eval|go2-dial|Colored Dial-MPC|5022f64bc1", "quadruped|eval|go2-dial|Dial-MPC|f1f7b7481b",
+                     "quadruped|eval|go2-dial|LP-Dial-MPC|2eabf581f8",
+                     "quadruped|tune|go2-dial|Colored Dial-MPC, flat|f69ac6a1fb",
+                     "quadruped|tune|go2-dial|Colored Dial-MPC, time-matched|00d53c2914",
+                     "quadruped|tune|go2-dial|Colored Dial-MPC|dc68c1f518", "quadruped|tune|go2-dial|Dial-MPC|cb9cf72d5a"]
