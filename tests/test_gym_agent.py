@@ -77,14 +77,20 @@ def test_reset_seed_reproduces_and_warm_start_matters():
         a = lp.gym.run_episode(agent, env, seed=5, max_steps=6)
         b = lp.gym.run_episode(agent, env, seed=5, max_steps=6)
         np.testing.assert_array_equal(a.actions, b.actions)
+    ref = lp.gym.Agent.from_env(env, "mppi", sigma=0.5, seed=1, **SMALL)
     with lp.gym.Agent.from_env(env, "mppi", sigma=0.5, seed=1, **SMALL) as agent:
         obs, _ = env.reset(seed=5)
         agent.reset(seed=5)
-        agent.act(obs)
-        # the plan was shifted, not discarded: its first H-1 steps are the last plan's 2..H
-        assert not torch.equal(agent.controller.nominal, agent.controller.plan_init)
+        ref.reset(seed=5)
+        plan = ref.controller.plan(ref.state(obs)).controls  # the same plan, by hand
+        a = agent.act(obs)
+        np.testing.assert_array_equal(a, plan[0, 0].double().numpy())
+        # the plan is shifted, not discarded: the next plan starts from its steps 1..H-1
+        assert torch.equal(agent.controller.nominal[:, :-1], plan[:, 1:])
+        assert bool((agent.controller.nominal[:, -1] == 0).all())  # shift_fill "zero"
         agent.reset()
         assert torch.equal(agent.controller.nominal, agent.controller.plan_init)
+    ref.close()
     env.close()
 
 

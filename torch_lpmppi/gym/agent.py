@@ -84,6 +84,20 @@ def check_wrappers(env) -> None:
     Parameters
     ----------
     env : gymnasium.Env
+
+    Raises
+    ------
+    ValueError
+        Naming the wrapper, what it changes and the way out.
+
+    Examples
+    --------
+    >>> import gymnasium as gym, torch_lpmppi as lp
+    >>> lp.gym.check_wrappers(gym.wrappers.NormalizeObservation(gym.make("Swimmer-v5")))
+    >>> lp.gym.check_wrappers(gym.wrappers.ClipAction(gym.make("Swimmer-v5")))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: env is wrapped in ClipAction, which changes the actions; the exact model ...
     """
     import gymnasium as gym
 
