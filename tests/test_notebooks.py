@@ -17,6 +17,8 @@ NOTEBOOKS = {
     "quickstart.ipynb": {"LPMPPI_NB_STEPS": "40", "LPMPPI_NB_SAMPLES": "64"},
     "racing.ipynb": {"LPMPPI_NB_DURATION": "2.0", "LPMPPI_NB_SAMPLES": "20"},
     "spectral.ipynb": {"LPMPPI_NB_SEEDS": "4", "LPMPPI_NB_MAX_STEPS": "200"},
+    "world_model.ipynb": {"LPMPPI_NB_RANDOM_EPISODES": "3", "LPMPPI_NB_DATA_STEPS": "100",
+                          "LPMPPI_NB_EPOCHS": "5", "LPMPPI_NB_HIDDEN": "32", "LPMPPI_NB_STEPS": "30"},
 }
 
 
