@@ -21,7 +21,6 @@ from pathlib import Path
 
 import pytest
 import torch
-from torch.utils import _pytree as pytree
 
 import torch_lpmppi as lp
 from torch_lpmppi.compat import pytorch_mppi as compat
@@ -139,17 +138,15 @@ def warm_up(ctrl, x, steps=2):
         ctrl(x)
 
 
+PER_DIMENSION = {"u_min", "u_max", "u_init", "shift_value", "dv_max"}  # (nu,), not per row
+
+
 def rows_buffers(ctrl):
-    """The per-row state: every buffer whose leading dimension is the batch."""
+    """The per-row state: the controller's own buffers whose leading dimension is the batch."""
     return {
         n: b
-        for n, b in ctrl.named_buffers()
-        if b.ndim >= 1
-        and b.shape[0] == ctrl.batch_size
-        and n != "u_min"
-        and n != "u_max"
-        and n != "u_init"
-        and n != "shift_value"
+        for n, b in ctrl.named_buffers(recurse=False)
+        if b.ndim >= 1 and b.shape[0] == ctrl.batch_size and n not in PER_DIMENSION
     }
 
 
@@ -373,11 +370,13 @@ def test_compiled_rounds_plan_as_eager_and_pickle(case):
 @pytest.mark.parametrize("case", CASES)
 def test_cuda_plans_as_cpu_for_the_same_draws(case):
     cpu, _ = build(case, dtype=torch.float64)
+    moved = copy.deepcopy(cpu)
     gpu, _ = build(case, dtype=torch.float64, device="cuda")
     for name, buf in rows_buffers(cpu).items():
         getattr(gpu, name).copy_(buf)
-    draws = [cpu.sample_perturbations().clone() for _ in range(4)]
-    cpu._round = gpu._round = 0
+    rounds = getattr(cpu, "first_iterations", cpu.iterations)
+    draws = [cpu.sample_perturbations().clone() for _ in range(rounds)]
+    cpu._round = gpu._round = 0  # (DialMPC's schedule position)
     for ctrl, dev in ((cpu, "cpu"), (gpu, "cuda")):
         it = iter([d.to(dev) for d in draws])
         ctrl.sample_perturbations = lambda it=it: next(it).clone()
@@ -385,9 +384,42 @@ def test_cuda_plans_as_cpu_for_the_same_draws(case):
     a, b = cpu.plan(x, return_rollouts=True), gpu.plan(x.cuda(), return_rollouts=True)
     assert b.controls.device.type == "cuda" and b.candidates.device.type == "cuda"
     torch.testing.assert_close(b.controls.cpu(), a.controls, rtol=1e-9, atol=1e-10)
-    moved = copy.deepcopy(cpu)
-    del moved.sample_perturbations
+    torch.testing.assert_close(b.weights.cpu(), a.weights, rtol=1e-9, atol=1e-10)
     moved.to("cuda")  # a module moved after construction plans on the device
-    res = moved.plan(x.cuda())
-    assert res.controls.device.type == "cuda"
-    assert pytree.tree_leaves(res.controls)[0].is_cuda
+    res = moved.plan(x.cuda(), return_rollouts=True)
+    assert res.controls.device.type == "cuda" and res.states.device.type == "cuda"
+    assert moved.get_generator().device.type == "cuda"
+    warm_up(moved, x.cuda())
+    moved.reset(seed=3, rows=[0])
+    assert torch.equal(moved.plan_controls()[0], moved.plan_init[0])
+
+
+# -- the hooks are the extension surface ---------------------------------------------------------
+def _all_subclasses(cls):
+    for sub in cls.__subclasses__():
+        yield sub
+        yield from _all_subclasses(sub)
+
+
+def test_no_variant_outside_the_controller_module_overrides_a_private_method_of_mppi():
+    private = {n for n in vars(lp.MPPI) if n.startswith("_") and not n.endswith("__")}
+    private |= {n for n in vars(torch.nn.Module) if n.startswith("_") and not n.endswith("__")}
+    variants = [c for c in _all_subclasses(lp.MPPI) if c.__module__.startswith("torch_lpmppi")]
+    assert {"DialMPC", "_MPPICore", "_SMPPICore", "_KMPPICore"} <= {c.__name__ for c in variants}
+    for cls in variants:
+        for klass in cls.__mro__[: cls.__mro__.index(lp.MPPI)]:
+            if klass.__module__ == "torch_lpmppi.controller":
+                continue
+            assert not private & set(vars(klass)), f"{klass.__qualname__} overrides {private & set(vars(klass))}"
+
+
+def test_an_old_private_hook_name_is_refused_not_silently_skipped():
+    with pytest.raises(TypeError, match=r"override \['update'\]"):
+
+        class Old(lp.MPPI):
+            def _update(self, weights, candidates, eps, valid):
+                pass
+
+    ctrl, _ = build("MPPI-White")
+    with pytest.raises(AttributeError, match="sample_perturbations"):
+        ctrl._perturbations = lambda: None
