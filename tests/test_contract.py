@@ -420,6 +420,15 @@ def test_an_old_private_hook_name_is_refused_not_silently_skipped():
             def _update(self, weights, candidates, eps, valid):
                 pass
 
+    class Mixin:
+        def _weights(self, costs):
+            pass
+
+    with pytest.raises(TypeError, match=r"override \['weights'\]"):  # in a mixin too
+
+        class Mixed(Mixin, lp.MPPI):
+            pass
+
     ctrl, _ = build("MPPI-White")
     with pytest.raises(AttributeError, match="sample_perturbations"):
         ctrl._perturbations = lambda: None

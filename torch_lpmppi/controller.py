@@ -308,7 +308,8 @@ class MPPI(nn.Module):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        old = sorted(set(vars(cls)) & set(_RENAMED_HOOKS))
+        mro = cls.__mro__[: cls.__mro__.index(MPPI)]  # the class and its mixins, up to MPPI
+        old = sorted(set().union(*(vars(k) for k in mro)) & set(_RENAMED_HOOKS))
         if old:
             new = [_RENAMED_HOOKS[n] for n in old]
             raise TypeError(f"{cls.__name__} defines {old}: the planner hooks are public now, "
