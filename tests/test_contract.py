@@ -358,12 +358,19 @@ def test_compiled_rounds_plan_as_eager_and_pickle(case):
     for _ in range(2):
         torch.testing.assert_close(compiled(x), eager(x), rtol=1e-5, atol=1e-6)
     b = copy.deepcopy(compiled)
-    assert b.compiled
+    assert b.compiled and b.compile_options == {"dynamic": False}
     same_plan(compiled, b, x, exact=False)
     buf = io.BytesIO()
     torch.save(compiled, buf)
     buf.seek(0)
     same_plan(compiled, torch.load(buf, weights_only=False), x, exact=False)
+    late, _ = build(case)  # compiled after construction, as compat's compile() does
+    late.compile_rounds(backend="eager")
+    assert copy.deepcopy(late).compile_options == {"dynamic": False, "backend": "eager"}
+    torch.testing.assert_close(late(x), build(case)[0](x), rtol=1e-5, atol=1e-6)
+    model_form = lp.MPPI(model=lambda s, u: (u**2).sum((2, 3)), **_core())
+    with pytest.raises(ValueError, match="step form"):
+        model_form.compile_rounds()
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
@@ -410,7 +417,8 @@ def test_no_variant_outside_the_controller_module_overrides_a_private_method_of_
         for klass in cls.__mro__[: cls.__mro__.index(lp.MPPI)]:
             if klass.__module__ == "torch_lpmppi.controller":
                 continue
-            assert not private & set(vars(klass)), f"{klass.__qualname__} overrides {private & set(vars(klass))}"
+            overridden = private & set(vars(klass))
+            assert not overridden, f"{klass.__qualname__} overrides {overridden}"
 
 
 def test_an_old_private_hook_name_is_refused_not_silently_skipped():

@@ -164,3 +164,19 @@ def test_per_row_reset_reruns_first_iterations_on_that_row_only():
         torch.testing.assert_close(got.costs[row], want.costs[0], rtol=1e-12, atol=1e-12)
         torch.testing.assert_close(got.weights[row], want.weights[0], rtol=1e-12, atol=1e-12)
         torch.testing.assert_close(got.candidates[row], want.candidates[0], rtol=1e-12, atol=1e-12)
+
+
+def test_bound_sampler_sample_mixed_is_transform_of_the_same_normals():
+    """The public draw Dial-MPC uses: ``across_dims(mix @ z)`` with ``z`` from the generator."""
+    cov = torch.tensor([[0.5, 0.2], [0.2, 0.3]], dtype=torch.float64)
+    noise = lp.LowPass(1.0, 3.0, 2, 0.02, cov=cov, mu=[0.1, -0.2]).bind(H, NU, dtype=torch.float64)
+    eps = noise.sample_mixed(noise.mix, (B, N), torch.Generator().manual_seed(8))
+    g = torch.Generator().manual_seed(8)
+    z = torch.randn((noise.num_factors, B, N, NU), generator=g, dtype=torch.float64)
+    torch.testing.assert_close(eps, noise.transform(z.movedim(0, -2)), rtol=1e-12, atol=1e-12)
+    tril = np.linalg.cholesky(cov.numpy())
+    want = np.einsum("hk,kbnd->bnhd", noise.mix.numpy(), z.numpy()) @ tril.T
+    np.testing.assert_allclose(eps.numpy(), want + np.array([0.1, -0.2]), rtol=1e-12, atol=1e-12)
+    assert eps.shape == (B, N, H, NU) and eps.movedim(-2, 0).is_contiguous()  # time-major
+    with pytest.raises(ValueError, match="mix"):
+        noise.sample_mixed(noise.mix[0], (B, N))

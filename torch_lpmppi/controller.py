@@ -265,7 +265,7 @@ class MPPI(nn.Module):
                                      rollout_samples=rollout_samples, rollout_var_cost=rollout_var_cost,
                                      rollout_var_discount=rollout_var_discount)
             self.step_form = True
-        self.compiled = bool(compile)
+        self.compile_options = {"dynamic": False} if compile else None
         self._iteration = self._round_function()
 
         # -- bounds and buffers ----------------------------------------------------------
@@ -321,8 +321,31 @@ class MPPI(nn.Module):
                                  f"set {_RENAMED_HOOKS[name]}")
         super().__setattr__(name, value)
 
+    @property
+    def compiled(self) -> bool:
+        """Whether each round runs compiled (``compile=True`` or :meth:`compile_rounds`)."""
+        return self.compile_options is not None
+
+    def compile_rounds(self, **options) -> None:
+        """Compile each optimisation round with ``torch.compile(**options)`` from now on.
+
+        What ``compile=True`` does (``dynamic=False`` unless given), after construction; the
+        options are kept, so a pickled or deep-copied controller compiles the same way.
+
+        Raises
+        ------
+        ValueError
+            In the trajectory form (``model=``): the round calls an external model.
+        """
+        if not self.step_form:
+            raise ValueError("compile_rounds applies to the step form (dynamics, running_cost)")
+        self.compile_options = {"dynamic": False, **options}
+        self._iteration = self._round_function()
+
     def _round_function(self) -> Callable:
-        return torch.compile(self._iterate, dynamic=False) if self.compiled else self._iterate
+        if self.compile_options is None:
+            return self._iterate
+        return torch.compile(self._iterate, **self.compile_options)
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
