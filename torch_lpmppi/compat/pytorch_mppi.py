@@ -217,6 +217,7 @@ class _Compat:
     terminal_traj = None
     u_scale = 1.0
     last_states = last_actions = None
+
     def _insert_specific(self, u):
         """Samples ``i .. i+n-1`` of ``u: (B, N, H, nu)`` become the (clipped) specific action
         sequences, ``i = 1`` after a null action (pytorch_mppi's ``_sample_specific_actions``):
