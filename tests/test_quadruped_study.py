@@ -129,7 +129,7 @@ def test_horizon_profiles_against_dial_mpcs_own_noise():
 
     def std(ctrl):
         ctrl._round = 0
-        return ctrl._perturbations()[0, 1:].std(dim=(0, 2)).numpy()
+        return ctrl.sample_perturbations()[0, 1:].std(dim=(0, 2)).numpy()
 
     kw = dict(nu=2, horizon=h, num_samples=10001, u_min=-9, u_max=9, seed=0, dynamics=lambda x, u: x,
               running_cost=lambda x, u: (u ** 2).sum(-1))

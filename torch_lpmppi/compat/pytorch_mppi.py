@@ -1127,9 +1127,8 @@ def run_mppi(mppi, env, retrain_dynamics, retrain_after_iter=50, iter=1000, rend
 
 
 def _compile(core, kwargs: dict) -> None:
-    """Compile ``core``'s optimisation round, as its ``compile=True`` does."""
-    kwargs = {"dynamic": False, **kwargs}
-    core._iteration = torch.compile(core._iterate, **kwargs)
+    """Compile ``core``'s optimisation round, as its ``compile=True`` does (kept when pickled)."""
+    core.compile_rounds(**kwargs)
 
 
 def _cpu(v):
