@@ -76,7 +76,8 @@ def gym_comparisons(n_boot: int = 10_000) -> dict:
 
 
 def best_cell_improvement() -> dict:
-    """LP-MPPI's best (H, N) cell against the best baseline's best cell, per env (mean returns over seeds)."""
+    """LP-MPPI's best (H, N) cell against the best baseline's best cell, per env (mean returns
+    over seeds)."""
     out = {}
     for folder, envs in (
         ("gym-ant-t100", ("Ant-v5",)),
@@ -132,12 +133,15 @@ def _gym_rows(n_boot: int) -> list[Claim]:
             "gym-average",
             "Gym: LP-MPPI improves on the baselines by 24 % on average (HalfCheetah, Hopper, Ant)",
             f"pooled, vs MPPI only: {per_env('MPPI')}; their mean {_pct(vs_mppi)} (mean of cells "
-            f"{_pct(cells_mppi)}). Over all four baselines, as the paper averages: mean of the 12 pooled "
-            f"improvements {_pct(all_four)}, driven by SMPPI on Ant ({_pct(smppi_ant, 0)}); without SMPPI "
+            f"{_pct(cells_mppi)}). Over all four baselines, as the paper averages: mean of the 12 "
+            "pooled "
+            f"improvements {_pct(all_four)}, driven by SMPPI on Ant ({_pct(smppi_ant, 0)}); "
+            "without SMPPI "
             f"{_pct(no_smppi)}",
             budget,
             f"95 % paired bootstrap, pooled vs MPPI: {cis('MPPI')}",
-            "partly (Ant and Hopper yes, HalfCheetah not; the average depends on which baselines it takes)",
+            "partly (Ant and Hopper yes, HalfCheetah not; the average depends on which baselines "
+            "it takes)",
             "results/gym.md",
         )
     ]
@@ -147,11 +151,13 @@ def _gym_rows(n_boot: int) -> list[Claim]:
         Claim(
             "gym-colored",
             "Gym: about 10 % better than ColoredMPPI, the best baseline",
-            f"pooled vs ColoredMPPI: {per_env('ColoredMPPI')}; the best baseline (highest pooled return) is "
+            f"pooled vs ColoredMPPI: {per_env('ColoredMPPI')}; the best baseline (highest pooled "
+            "return) is "
             + ", ".join(f"{best[e]} on {_short(e)} ({_pct(pooled[e][best[e]])})" for e in envs),
             budget,
             f"vs ColoredMPPI: {cis('ColoredMPPI')}",
-            "partly (LP-MPPI beats ColoredMPPI on all three envs, by more than 10 %, but ColoredMPPI is not "
+            "partly (LP-MPPI beats ColoredMPPI on all three envs, by more than 10 %, but "
+            "ColoredMPPI is not "
             "the best baseline here)"
             if all(v > 0 for v in col.values())
             else "partly",
@@ -194,7 +200,8 @@ def _gym_rows(n_boot: int) -> list[Claim]:
     rows.append(
         Claim(
             "gym-best-cell",
-            "Gym: at the best (H, N) pair LP-MPPI outperforms the best baseline by 8.46 % on average",
+            "Gym: at the best (H, N) pair LP-MPPI outperforms the best baseline by 8.46 % on "
+            "average",
             "each method's best cell (mean over 10 seeds), LP-MPPI vs the best baseline's best: "
             + ", ".join(
                 f"{_short(e)} {_pct(bc[e]['pct'])} ({bc[e]['best_baseline']})" for e in envs
@@ -234,7 +241,8 @@ def _humanoid_row(n_boot: int) -> Claim:
 
 
 def smoothness_ratios(folder: str, env: str, n_boot: int = 10_000) -> dict:
-    """``{method: (MSSD, ratio to LP-MPPI's, interval)}`` over the episodes both ran (same seeds)."""
+    """``{method: (MSSD, ratio to LP-MPPI's, interval)}`` over the episodes both ran (same
+    seeds)."""
     from experiments.stats import paired_ratio
 
     df = _read(folder)
@@ -266,7 +274,8 @@ def _smoothness_rows(n_boot: int) -> list[Claim]:
             "100 TPE trials, 10 episodes x 1000 steps (the paper's length), H = 15, N = 100",
             "95 % paired bootstrap of the ratio: "
             + ", ".join(f"{m} [{ant[m][2][0]:.2f}, {ant[m][2][1]:.2f}]x" for m in BASELINES),
-            "partly (the MPPI ratio and the ColoredMPPI order reproduce; SMPPI and SCP-MPPI are rougher than "
+            "partly (the MPPI ratio and the ColoredMPPI order reproduce; SMPPI and SCP-MPPI are "
+            "rougher than "
             "the paper's)"
             if smoothest == REF
             else "partly",
@@ -331,10 +340,13 @@ def _spectral_row() -> Claim:
     return Claim(
         "spectra",
         "Spectra: low-pass noise matches the RL agents' action spectra best (Ant, Humanoid)",
-        f"linear norm (the one the paper's figure matches): low-pass best for {lin_lp} of {len(lin)} agents; "
+        f"linear norm (the one the paper's figure matches): low-pass best for {lin_lp} of "
+        f"{len(lin)} agents; "
         f"log norm: for {log_lp} of {len(log)}",
-        f"{len(lin)} agents (SB3 zoo hyperparameters, trained to the zoo's steps); up to 100 episodes each",
-        "low-pass / colored residual (linear norm), 95 % bootstrap over episodes, each resample refitted: "
+        f"{len(lin)} agents (SB3 zoo hyperparameters, trained to the zoo's steps); up to 100 "
+        "episodes each",
+        "low-pass / colored residual (linear norm), 95 % bootstrap over episodes, each resample "
+        "refitted: "
         + "; ".join(ratio(v) for v in lin),
         "partly (linear norm yes for most agents; log norm not)"
         if lin_lp > len(lin) / 2 > log_lp
@@ -380,13 +392,15 @@ def _quadruped_row() -> Claim:
             if label.startswith("Aliengo") != (robot != "go2"):
                 continue
             parts.append(
-                f"{robot} {label.replace('Aliengo, ', '')}: LP {_pct(r['pooled'])} pooled, best variant "
+                f"{robot} {label.replace('Aliengo, ', '')}: LP {_pct(r['pooled'])} pooled, best "
+                "variant "
                 f"{_pct(r['best'])}, Colored {_pct(r['colored'])}"
             )
     best = max(r["best"] for res in runs.values() for r in res.values())
     return Claim(
         "quadruped",
-        "Quadruped: LP-Dial-MPC +24 % (Go2) and +41 % (Badger) over Dial-MPC; colored about half of LP",
+        "Quadruped: LP-Dial-MPC +24 % (Go2) and +41 % (Badger) over Dial-MPC; colored about half "
+        "of LP",
         "; ".join(parts) + " (the Aliengo stands in for the Silver Badger)",
         "N = 64 (Go2 also 256), 2-3 seeds x 100 steps, 6-10 tuning trials; paper: N = 256",
         "standard errors on the results page",
@@ -397,7 +411,8 @@ def _quadruped_row() -> Claim:
 
 def racing_summary(folder: str = "racing-t50", n_boot: int = 10_000) -> dict:
     """Per N: median distance per method, off-track runs and steps, the median scored as tuning
-    scores runs (an off-track run counts 0 m), and LP-MPPI's paired median difference to the others."""
+    scores runs (an off-track run counts 0 m), and LP-MPPI's paired median difference to the
+    others."""
     import pandas as pd
 
     from experiments.stats import paired_median_difference
@@ -437,16 +452,21 @@ def _racing_row(n_boot: int) -> Claim:
         if first == REF:
             diff, ci = per[second]["lp_minus"]
             parts.append(
-                f"N={n}: LP-MPPI highest median ({lp['median']:.1f} m, {diff:+.2f} m over {second}); "
-                f"{lp['off_runs']} of its {lp['runs']} runs left the track ({lp['off_steps']} off-track "
-                f"steps; {second} {per[second]['off_runs']}); scored as tuning scores runs (off track = "
-                f"0 m) its median is {lp['scored_median']:.1f} m, {second}'s {per[second]['scored_median']:.2f} m"
+                f"N={n}: LP-MPPI highest median ({lp['median']:.1f} m, {diff:+.2f} m over "
+                f"{second}); "
+                f"{lp['off_runs']} of its {lp['runs']} runs left the track ({lp['off_steps']} "
+                "off-track "
+                f"steps; {second} {per[second]['off_runs']}); scored as tuning scores runs (off "
+                "track = "
+                f"0 m) its median is {lp['scored_median']:.1f} m, {second}'s "
+                f"{per[second]['scored_median']:.2f} m"
             )
             cis.append(f"N={n} vs {second} [{ci[0]:+.2f}, {ci[1]:+.2f}] m")
             verdicts.append(f"N={n} within the noise" if ci[0] < 0 < ci[1] else f"N={n} yes")
         else:
             parts.append(
-                f"N={n}: LP-MPPI ranks {rank} ({lp['median']:.1f} m; {first} {per[first]['median']:.1f} m)"
+                f"N={n}: LP-MPPI ranks {rank} ({lp['median']:.1f} m; {first} "
+                f"{per[first]['median']:.1f} m)"
             )
             diff, ci = per[first]["lp_minus"]
             cis.append(f"N={n} vs {first} [{ci[0]:+.2f}, {ci[1]:+.2f}] m")

@@ -28,9 +28,12 @@ extensions = [
     "sphinx.ext.autosummary",
     "numpydoc",
     "sphinx.ext.mathjax",
-    "sphinx.ext.intersphinx",
 ]
-source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb", ".rst": "restructuredtext"}
+source_suffix = {  # .rst first: autosummary writes its stub pages with the first suffix
+    ".rst": "restructuredtext",
+    ".md": "myst-nb",
+    ".ipynb": "myst-nb",
+}
 root_doc = "index"
 # A results folder's own report files (README.md, <study>.md) are data of its generated page
 exclude_patterns = [
@@ -58,11 +61,6 @@ autodoc_typehints = "none"  # numpydoc's Parameters section states the types and
 numpydoc_show_class_members = False  # autosummary lists the members
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
-intersphinx_mapping = {
-    "python": ("https://docs.python.org/3", None),
-}
-intersphinx_disabled_reftypes = ["*"]
-intersphinx_timeout = 1
 
 # Notebooks: executed once, cached; the small settings keep a cold build within minutes on 2 cores
 nb_execution_mode = os.environ.get("LPMPPI_DOCS_EXECUTE", "cache")
@@ -76,11 +74,11 @@ for key, value in {
     "LPMPPI_NB_DURATION": "5.0",
     "LPMPPI_NB_SEEDS": "6",
     "LPMPPI_NB_MAX_STEPS": "300",
-    "MPLBACKEND": "Agg",
     "OMP_NUM_THREADS": "1",
 }.items():
     os.environ.setdefault(key, value)
 os.environ.pop("PYTHONPATH", None)  # the notebooks find the checkout themselves
+os.environ.pop("MPLBACKEND", None)  # the kernel's inline backend puts the plots into the pages
 
 # HTML
 html_theme = "furo"
@@ -90,7 +88,7 @@ suppress_warnings = ["myst.xref_missing"] if os.environ.get("LPMPPI_DOCS_LAX") e
 
 
 def _copy_notebooks(app):
-    """The repository's notebooks become the tutorials (copied, so ``notebooks/`` stays the source)."""
+    """The repository's notebooks become the tutorials (copied: ``notebooks/`` stays the source)."""
     out = DOCS / "tutorials"
     out.mkdir(exist_ok=True)
     for nb in sorted((ROOT / "notebooks").glob("*.ipynb")):

@@ -1,7 +1,7 @@
 """Regenerate the documentation's results pages and claims table from the committed data.
 
     python docs/generate.py            # writes docs/results/<study>.md and docs/reproduction.md
-    python docs/generate.py --check    # writes nothing; exit status 1 where a committed page differs
+    python docs/generate.py --check    # writes nothing; exit 1 where a committed page differs
 
 One page per study (``docs/results/gym.md``, ``smoothness.md``, ``overhead.md``, ``racing.md``,
 ``spectral.md``, ``locomotion.md``): the study's notes (``docs/results/notes/<study>.md``, written
@@ -211,7 +211,8 @@ def reproduction_page(n_boot: int = 10_000) -> str:
     from claims import claims, claims_table
 
     intro = (NOTES / "reproduction.md").read_text().strip("\n") + "\n\n"
-    return f"# Reproducing the paper\n\n{GENERATED}\n\n{intro}## Claims\n\n{claims_table(claims(n_boot))}"
+    table = claims_table(claims(n_boot))
+    return f"# Reproducing the paper\n\n{GENERATED}\n\n{intro}## Claims\n\n{table}"
 
 
 def pages() -> dict[Path, str]:

@@ -139,6 +139,7 @@ def _built_site(tmp: str) -> Path:
     out = Path(tmp) / "html"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     env.pop("PYTHONPATH", None)
+    env.pop("MPLBACKEND", None)
     r = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
                         str(DOCS), str(out)], cwd=ROOT, env=env, capture_output=True, text=True,
                        timeout=1500)
@@ -163,6 +164,9 @@ def test_site_builds_warning_free_with_every_page(site):
                  "tutorials/quickstart.html", "tutorials/racing.html", "tutorials/spectral.html",
                  "search.html", "api/generated/torch_lpmppi.LowPass.html"):
         assert (site / page).is_file(), page
+    api = (site / "api/generated/torch_lpmppi.LowPass.html").read_text()
+    assert 'class="sig' in api and "autoclass::" not in api, "the API page is not rendered"
+    assert "Examples" in (site / "api/generated/torch_lpmppi.models.Pendulum.html").read_text()
     for nb in ("quickstart", "racing", "spectral"):  # executed: the plots are in the pages
         html = (site / "tutorials" / f"{nb}.html").read_text()
         assert re.search(r'<img [^>]*src="[^"]*\.png"', html), f"tutorial {nb} shows no plot"
@@ -212,7 +216,8 @@ def test_site_in_a_browser(site, tmp_path):
                                   f"{base}/{page}"],
                                  capture_output=True, text=True, timeout=180, check=False).stdout
             assert shot.is_file() and shot.stat().st_size > 10_000, f"{name}: no screenshot"
-            failed = [(p, code) for p, code in _Log.requests if str(code) not in ("200", "304")]
+            failed = [(p, code) for p, code in _Log.requests  # the browser's own favicon probe aside
+                      if str(code) not in ("200", "304") and p != "/favicon.ico"]
             assert not failed, f"{name}: requests that failed: {failed}"
             loaded = {p.split("?")[0] for p, _ in _Log.requests}
             assert any(p.endswith(".css") for p in loaded), f"{name}: no stylesheet loaded"

@@ -410,7 +410,7 @@ class BoundSampler(nn.Module):
 
         Returns
         -------
-        (*batch_shape, H, nu) tensor
+        ``(*batch_shape, H, nu)`` tensor
             A time-major view (memory laid out as ``(H, *batch_shape, nu)``), so that a rollout
             reading one time step at a time gets contiguous slices, and the time mixing is a
             single ``(H, K) @ (K, prod(batch_shape) * nu)`` matrix product.
