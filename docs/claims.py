@@ -462,7 +462,10 @@ def _racing_row(n_boot: int) -> Claim:
                 f"{per[second]['scored_median']:.2f} m"
             )
             cis.append(f"N={n} vs {second} [{ci[0]:+.2f}, {ci[1]:+.2f}] m")
-            verdicts.append(f"N={n} within the noise" if ci[0] < 0 < ci[1] else f"N={n} yes")
+            v = f"N={n} within the noise" if ci[0] < 0 < ci[1] else f"N={n} yes"
+            if lp["scored_median"] < per[second]["scored_median"]:
+                v += f", and below {second} when off-track runs score 0 m as in tuning"
+            verdicts.append(v)
         else:
             parts.append(
                 f"N={n}: LP-MPPI ranks {rank} ({lp['median']:.1f} m; {first} "
