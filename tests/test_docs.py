@@ -216,7 +216,7 @@ def test_site_in_a_browser(site, tmp_path):
                                   f"{base}/{page}"],
                                  capture_output=True, text=True, timeout=180, check=False).stdout
             assert shot.is_file() and shot.stat().st_size > 10_000, f"{name}: no screenshot"
-            failed = [(p, code) for p, code in _Log.requests  # the browser's own favicon probe aside
+            failed = [(p, code) for p, code in _Log.requests  # not the favicon probe
                       if str(code) not in ("200", "304") and p != "/favicon.ico"]
             assert not failed, f"{name}: requests that failed: {failed}"
             loaded = {p.split("?")[0] for p, _ in _Log.requests}
@@ -230,3 +230,31 @@ def test_site_in_a_browser(site, tmp_path):
                 assert "LowPass" in dom
     finally:
         server.shutdown()
+
+
+#: Guide pages whose Python blocks are complete programs, run top to bottom in one namespace.
+RUNNABLE_PAGES = ["getting_started.md", "guide/samplers.md", "guide/saving.md", "guide/models.md",
+                  "guide/dial.md"]
+
+
+@pytest.mark.parametrize("page", RUNNABLE_PAGES)
+def test_guide_code_runs(page, tmp_path, monkeypatch):
+    """The code a reader copies from the guide runs as written (the quadruped episode shortened)."""
+    text = (DOCS / page).read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert blocks, page
+    if "MujocoModel" in text:
+        pytest.importorskip("mujoco")
+    if "QuadrupedEnv" in text:
+        pytest.importorskip("mujoco")
+        try:
+            from torch_lpmppi.models.quadruped import robot_model_dir
+
+            robot_model_dir("go2")
+        except ImportError as e:
+            pytest.skip(str(e))
+    monkeypatch.chdir(tmp_path)  # saving.md writes planner.pt
+    ns: dict = {}
+    for i, code in enumerate(blocks):
+        code = code.replace("for _ in range(100):\n    action", "for _ in range(2):\n    action")
+        exec(compile(code, f"{page} block {i}", "exec"), ns)
