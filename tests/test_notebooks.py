@@ -39,7 +39,7 @@ def test_notebook_runs(name, tmp_path, monkeypatch):
     for key, value in NOTEBOOKS[name].items():
         monkeypatch.setenv(key, value)
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    monkeypatch.delenv("PYTHONPATH", raising=False)  # started from notebooks/, as Jupyter starts: each finds the root
+    monkeypatch.delenv("PYTHONPATH", raising=False)  # run from notebooks/: each finds the root
     nb = nbformat.read(ROOT / "notebooks" / name, as_version=4)
     assert all(c.get("outputs", []) == [] for c in nb.cells if c.cell_type == "code"), "outputs must be stripped in git"
     client = nbclient.NotebookClient(nb, km=_kernel_manager(tmp_path), timeout=300,
