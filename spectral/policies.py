@@ -328,7 +328,7 @@ def read_evaluations(meta_json: str | Path) -> list[dict[str, Any]]:
 
 def atomic_write(path: str | Path, write) -> None:
     """``write(tmp)`` to ``<stem>.partial<suffix>`` beside ``path``, then rename it over ``path``:
-    a process killed while saving (a session's hard stop during a minute-long replay-buffer dump)
+    a process killed while saving (a hard stop during a minute-long replay-buffer dump)
     leaves the previous file whole instead of a truncated one that nothing can load."""
     import os
 
