@@ -339,6 +339,30 @@ def test_vector_env_per_row_reset_equals_independent_single_env_agents(mode):
     assert sum(e.done for e in episodes) == 4  # two finished episodes per env, one cut by max_steps
 
 
+def test_vector_env_without_autoreset_runs_one_episode_per_env():
+    """``autoreset_mode=Disabled``: one episode per env (3 and 5 steps), each equal to a single-env
+    agent's with the same noise; the finished env is reset with ``reset_mask`` so that the other
+    can go on (Gymnasium refuses to step a finished env)."""
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    kw = dict(sigma=0.6, temperature=0.05, **SMALL)
+    fns = [lambda: _swimmer(max_episode_steps=3), lambda: _swimmer(max_episode_steps=5)]
+    envs = SyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED)
+    with lp.gym.Agent.from_env(envs, "mppi", seed=0, **kw) as agent:
+        _per_row_draws(agent.controller, _generators([21, 22]))
+        episodes = lp.gym.run_episodes(agent, envs, seed=2)
+    envs.close()
+    assert [(e.env_index, e.steps, e.truncated) for e in episodes] == [(0, 3, True), (1, 5, True)]
+    for b, (fn, gen) in enumerate(zip(fns, _generators([21, 22]))):
+        env = fn()
+        with lp.gym.Agent.from_env(env, "mppi", seed=0, **kw) as single:
+            _per_row_draws(single.controller, [gen])
+            ref = lp.gym.run_episode(single, env, seed=2 + b)
+        env.close()
+        np.testing.assert_array_equal(episodes[b].actions, ref.actions)
+        np.testing.assert_array_equal(episodes[b].rewards, ref.rewards)
+
+
 def test_vector_env_row_reset_only_touches_that_row():
     from gymnasium.vector import SyncVectorEnv
 

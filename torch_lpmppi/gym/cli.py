@@ -105,19 +105,23 @@ def plot_episode(episode, dt: float, path, title: str = "") -> Path:
     import matplotlib.pyplot as plt
 
     t = np.arange(episode.steps) * dt
-    fig, (ax_u, ax_r) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, height_ratios=[2, 1])
-    for d in range(episode.actions.shape[1]):
-        ax_u.plot(t, episode.actions[:, d], lw=1, label=f"u[{d}]")
-    ax_u.set_ylabel("control")
-    if episode.actions.shape[1] <= 8:
-        ax_u.legend(loc="upper right", fontsize=7, ncol=4)
-    ax_r.plot(t, episode.rewards, lw=1, color="k")
-    ax_r.set_ylabel("reward")
-    ax_r.set_xlabel("time [s]")
-    ax_u.set_title(
+    nu = episode.actions.shape[1]
+    rows = nu if nu <= 8 else 1  # one panel per control, or all in one for large nu
+    fig, axes = plt.subplots(rows + 1, 1, figsize=(8, 1.6 + 0.9 * (rows + 1)), sharex=True,
+                             height_ratios=[1] * rows + [1.3], squeeze=False)
+    axes = axes[:, 0]
+    for d in range(nu):
+        ax = axes[d if rows > 1 else 0]
+        ax.plot(t, episode.actions[:, d], lw=0.9, color=f"C{d % 10}")
+        ax.set_ylabel(f"u[{d}]" if rows > 1 else "controls", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[-1].plot(t, episode.rewards, lw=0.9, color="k")
+    axes[-1].set_ylabel("reward", fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    axes[-1].tick_params(labelsize=7)
+    axes[0].set_title(
         f"{title}\nreturn {episode.total_return:.1f} in {episode.steps} steps, "
-        f"MSSD {episode.mssd:.3g}, "
-        f"MSGFD {episode.msgfd:.3g}",
+        f"MSSD {episode.mssd:.3g}, MSGFD {episode.msgfd:.3g}",
         fontsize=9,
     )
     fig.tight_layout()
