@@ -76,15 +76,15 @@ class WorldModelConfig:
     env_id: str = "HalfCheetah-v5"
     # data
     random_episodes: int = 10
-    exact_episodes: int = 6
-    rounds: int = 2
-    round_episodes: int = 2
+    exact_episodes: int = 2
+    rounds: int = 1
+    round_episodes: int = 1
     data_steps: int = 200
     # ensemble
     members: int = 5
     hidden: int = 200
     depth: int = 3
-    epochs: int = 80
+    epochs: int = 40
     batch_size: int = 256
     lr: float = 1e-3
     weight_decay: float = 1e-5
@@ -548,7 +548,7 @@ def run_study(
     finally:
         if exact is not None:
             exact.close()
-    report(out, work=work)
+    report(out)
     return out
 
 
@@ -625,10 +625,9 @@ def _mean_ci(v: np.ndarray, n_boot: int = 10_000, seed: int = 0) -> tuple[float,
     return float(v.mean()), float(lo), float(hi)
 
 
-def report(out: str | Path, work: str | Path | None = None) -> dict:
-    """``summary.csv``, ``world_model.md`` and ``world_model.png`` of a results folder, from its raw
-    ``episodes.csv`` (and ``training.csv``, ``config.json``); the action traces of the figure come
-    from ``work`` when given and present.
+def report(out: str | Path) -> dict:
+    """``summary.csv``, ``world_model.md``, ``world_model.png`` and ``README.md`` of a results
+    folder, from its raw ``episodes.csv`` (and ``training.csv``, ``config.json``).
 
     Returns
     -------
@@ -678,18 +677,18 @@ def report(out: str | Path, work: str | Path | None = None) -> dict:
         w.writeheader()
         w.writerows(summary)
     training = _read_rows(out / "training.csv")
-    _figure(out, complete, col, training, Path(work) if work else None)
+    _figure(out, complete, col, training, drops)
     _markdown(out, conf, summary, drops, complete, training, rows)
     return {"drops": drops, "summary": summary}
 
 
-def _figure(out: Path, seeds, col, training, work: Path | None) -> None:
+def _figure(out: Path, seeds, col, training, drops: dict) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    fig, axes = plt.subplots(1, 4, figsize=(18, 4))
     colors = {"MPPI": "tab:blue", "LP-MPPI": "tab:orange"}
     ax = axes[0]
     for i, method in enumerate(METHODS):
@@ -748,6 +747,19 @@ def _figure(out: Path, seeds, col, training, work: Path | None) -> None:
         ax.set_ylabel("held-out MSE of the next observation")
         ax.set_title("ensemble training")
         ax.legend(fontsize=8)
+    ax = axes[3]
+    names = [*METHODS, "difference"]
+    labels = ["MPPI", "LP-MPPI", "MPPI minus\nLP-MPPI"]
+    for i, name in enumerate(names):
+        v, lo, hi = drops[name]
+        ax.errorbar(
+            i, v, yerr=[[v - lo], [hi - v]], fmt="o", capsize=6, color=colors.get(name, "k")
+        )
+    ax.axhline(0.0, color="gray", lw=0.8)
+    ax.set_xticks(range(len(names)), labels)
+    ax.set_xlim(-0.5, len(names) - 0.5)
+    ax.set_ylabel("relative drop of the return, 1 - learned / exact")
+    ax.set_title("loss to model error (95% paired bootstrap CI)")
     fig.tight_layout()
     fig.savefig(out / "world_model.png", dpi=110)
     plt.close(fig)
@@ -837,6 +849,11 @@ def _markdown(out: Path, conf: dict, summary, drops, seeds, training, rows) -> N
         "",
     ]
     (out / "world_model.md").write_text("\n".join(lines))
+    (out / "README.md").write_text(
+        "# Report\n\n- [world_model.md](world_model.md)\n- [world_model.png](world_model.png)\n"
+        "- raw: [episodes.csv](episodes.csv), [training.csv](training.csv), "
+        "[config.json](config.json); derived: [summary.csv](summary.csv)\n"
+    )
 
 
 # -- CLI -------------------------------------------------------------------------------------
@@ -870,10 +887,9 @@ def main(argv=None) -> int:
         "report", help="write the tables and figure of a results folder from its raw data"
     )
     rep.add_argument("out")
-    rep.add_argument("--work", default=None)
     args = p.parse_args(argv)
     if args.cmd == "report":
-        result = report(args.out, work=args.work)
+        result = report(args.out)
         print(json.dumps(result["drops"], indent=2))
         return 0
     if args.config:
