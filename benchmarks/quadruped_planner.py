@@ -1,4 +1,5 @@
-"""Planning-step time of Dial-MPC / LP-Dial-MPC on the Go2 against the bare threaded rollout of the same controls.
+"""Planning-step time of Dial-MPC / LP-Dial-MPC on the Go2 against the bare threaded rollout of
+the same controls.
 
 For each planner (N = 256, H = 16, 2 iterations, B = 1 by default):
 
@@ -12,7 +13,8 @@ Both are measured interleaved, repetition by repetition, in one run, so load fro
 hits them alike; the table reports medians, the ratio planner / bare and the control rate
 ``1000 / planner ms`` [Hz] the planner reaches on this machine.
 
-    python -m benchmarks.quadruped_planner [--robot go2] [--reps 7] [--threads 2] [--num-samples 256]
+    python -m benchmarks.quadruped_planner [--robot go2] [--reps 7] [--threads 2] \
+        [--num-samples 256]
 """
 
 from __future__ import annotations
@@ -45,15 +47,23 @@ def _bare(model, state: np.ndarray, U: np.ndarray, outputs) -> None:
 
 
 def main(argv=None) -> list[dict]:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.quadruped_planner", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.quadruped_planner",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--robot", default="go2")
     p.add_argument("--methods", nargs="+", default=["Dial-MPC", "LP-Dial-MPC"])
     p.add_argument("--num-samples", type=int, default=256)
     p.add_argument("--horizon", type=int, default=16)
     p.add_argument("--iterations", type=int, default=2)
     p.add_argument("--reps", type=int, default=7)
-    p.add_argument("--warmup", type=int, default=2, help="planning steps walked before timing (from the home pose)")
+    p.add_argument(
+        "--warmup",
+        type=int,
+        default=2,
+        help="planning steps walked before timing (from the home pose)",
+    )
     p.add_argument("--threads", type=int, default=2)
     args = p.parse_args(argv)
     torch.set_num_threads(1)
@@ -64,11 +74,28 @@ def main(argv=None) -> list[dict]:
     model = QuadrupedModel(args.robot, num_threads=args.threads)
     rec = _Recorder(model)
     env = QuadrupedEnv(args.robot)
-    ctrls = {m: build_controller(m, {}, model=rec, nu=12, horizon=args.horizon, num_samples=args.num_samples, dt=model.dt,
-                                 u_min=-1.0, u_max=1.0, seed=0, iterations=args.iterations,
-                                 first_iterations=args.iterations) for m in args.methods}
+    ctrls = {
+        m: build_controller(
+            m,
+            {},
+            model=rec,
+            nu=12,
+            horizon=args.horizon,
+            num_samples=args.num_samples,
+            dt=model.dt,
+            u_min=-1.0,
+            u_max=1.0,
+            seed=0,
+            iterations=args.iterations,
+            first_iterations=args.iterations,
+        )
+        for m in args.methods
+    }
     rows_h = args.horizon * model.task.substeps
-    outputs = (np.empty((args.num_samples, rows_h, model.nstate)), np.empty((args.num_samples, rows_h, model.mj_model.nsensordata)))
+    outputs = (
+        np.empty((args.num_samples, rows_h, model.nstate)),
+        np.empty((args.num_samples, rows_h, model.mj_model.nsensordata)),
+    )
     times = {m: {"planner": [], "bare": []} for m in args.methods}
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     env.reset()
@@ -88,14 +115,30 @@ def main(argv=None) -> list[dict]:
                 _bare(model, state, U, outputs)
             times[m]["bare"].append(time.perf_counter() - t0)
     rows = []
-    print(f"{args.robot}: N={args.num_samples}, H={args.horizon}, {args.iterations} iterations, B=1, {args.threads} MuJoCo "
-          f"threads, {os.cpu_count()} CPUs, load average at start {load:.1f} (shared machine: absolute times vary, ratios less)")
+    print(
+        f"{args.robot}: N={args.num_samples}, H={args.horizon}, {args.iterations} iterations, B=1, "
+        f"{args.threads} MuJoCo "
+        f"threads, {os.cpu_count()} CPUs, load average at start {load:.1f} "
+        "(shared machine: absolute times vary, ratios less)"
+    )
     print(f"{'planner':<14}{'planner ms':>12}{'bare ms':>10}{'ratio':>8}{'rate Hz':>9}")
     for m in args.methods:
         pl, bare = 1e3 * np.median(times[m]["planner"]), 1e3 * np.median(times[m]["bare"])
         paired = float(np.median(np.asarray(times[m]["planner"]) / np.asarray(times[m]["bare"])))
-        rows.append(dict(method=m, planner_ms=pl, bare_ms=bare, ratio=pl / bare, paired_ratio=paired, rate_hz=1e3 / pl))
-        print(f"{m:<14}{pl:>12.1f}{bare:>10.1f}{pl / bare:>8.3f}{1e3 / pl:>9.2f}   (paired ratio {paired:.3f})")
+        rows.append(
+            dict(
+                method=m,
+                planner_ms=pl,
+                bare_ms=bare,
+                ratio=pl / bare,
+                paired_ratio=paired,
+                rate_hz=1e3 / pl,
+            )
+        )
+        print(
+            f"{m:<14}{pl:>12.1f}{bare:>10.1f}{pl / bare:>8.3f}{1e3 / pl:>9.2f}"
+            f"   (paired ratio {paired:.3f})"
+        )
     model.close()
     return rows
 

@@ -1,4 +1,5 @@
-"""The quadruped study's smoke preset end to end (engine, storage, resume, report) and its config checks."""
+"""The quadruped study's smoke presets end to end (engine, storage, resume, report), its config
+checks, the annealing transfers and the reading."""
 
 import json
 import os
@@ -24,8 +25,15 @@ def test_quadruped_smoke_end_to_end_and_resume(tmp_path):
     cfg = make_config("quadruped", "smoke")
     assert len(df) == len(cfg.grid_keys()) == 6
     assert set(df.robot) == {"go2", "aliengo"}
-    assert set(df.variant) >= {"Dial-MPC", "Colored Dial-MPC", "LP-Dial-MPC 3 Hz / 2", "LP-Dial-MPC 4 Hz / 2"}
-    assert np.isfinite(df.mean_reward).all() and (df.mean_reward < 0).all()  # every term is a penalty
+    assert set(df.variant) >= {
+        "Dial-MPC",
+        "Colored Dial-MPC",
+        "LP-Dial-MPC 3 Hz / 2",
+        "LP-Dial-MPC 4 Hz / 2",
+    }
+    assert (
+        np.isfinite(df.mean_reward).all() and (df.mean_reward < 0).all()
+    )  # every term is a penalty
     params = {json.loads(p).get("cutoff_hz") for p in df[df.method == "LP-Dial-MPC"].params}
     assert params == {3.0, 4.0}
     tuned = json.loads(df[(df.robot == "go2") & (df.method == "Dial-MPC")].params.iloc[0])
@@ -44,12 +52,15 @@ def test_quadruped_smoke_end_to_end_and_resume(tmp_path):
     assert "Unitree Go2" in md and "stand-in for the MAB Silver Badger" in md
 
 
-@pytest.mark.parametrize("override,match", [
-    (dict(robots=["badger"]), "robots must be"),
-    (dict(methods=["MPPI"]), "methods must be"),
-    (dict(lp_cutoffs={"go2": [30.0], "aliengo": [3.0]}), r"lp_cutoffs\['go2'\]"),
-    (dict(num_samples=1), "num_samples"),
-])
+@pytest.mark.parametrize(
+    "override,match",
+    [
+        (dict(robots=["badger"]), "robots must be"),
+        (dict(methods=["MPPI"]), "methods must be"),
+        (dict(lp_cutoffs={"go2": [30.0], "aliengo": [3.0]}), r"lp_cutoffs\['go2'\]"),
+        (dict(num_samples=1), "num_samples"),
+    ],
+)
 def test_bad_quadruped_config(override, match):
     with pytest.raises(ValueError, match=match):
         make_config("quadruped", "smoke", overrides=override)
@@ -69,21 +80,36 @@ def test_a_changed_task_gets_new_study_names(monkeypatch):
     from experiments.studies.quadruped import eval_study_name, tune_study_name
 
     cfg = make_config("quadruped", "smoke")
-    before = tune_study_name(cfg, "aliengo", "Dial-MPC"), eval_study_name(cfg, "aliengo", "LP-Dial-MPC")
+    before = (
+        tune_study_name(cfg, "aliengo", "Dial-MPC"),
+        eval_study_name(cfg, "aliengo", "LP-Dial-MPC"),
+    )
     go2 = tune_study_name(cfg, "go2", "Dial-MPC")
     monkeypatch.setitem(Q.TROT_TASKS, "aliengo", replace(Q.TROT_TASKS["aliengo"], kp=80.0))
-    after = tune_study_name(cfg, "aliengo", "Dial-MPC"), eval_study_name(cfg, "aliengo", "LP-Dial-MPC")
+    after = (
+        tune_study_name(cfg, "aliengo", "Dial-MPC"),
+        eval_study_name(cfg, "aliengo", "LP-Dial-MPC"),
+    )
     assert before[0] != after[0] and before[1] != after[1]
     assert tune_study_name(cfg, "go2", "Dial-MPC") == go2
-    monkeypatch.setitem(Q.TROT_TASKS, "aliengo", replace(Q.TROT_TASKS["aliengo"], kp=80.0, description="other words"))
-    assert tune_study_name(cfg, "aliengo", "Dial-MPC") == after[0]  # the description is not the task
+    monkeypatch.setitem(
+        Q.TROT_TASKS,
+        "aliengo",
+        replace(Q.TROT_TASKS["aliengo"], kp=80.0, description="other words"),
+    )
+    assert (
+        tune_study_name(cfg, "aliengo", "Dial-MPC") == after[0]
+    )  # the description is not the task
 
 
-@pytest.mark.parametrize("override,match", [
-    (dict(schedules=["ramp"]), "schedules must be"),
-    (dict(tuned_params={"Dial-MPC": ["cutoff_hz"]}), r"tuned_params\['Dial-MPC'\]"),
-    (dict(tuned_params={"MPPI": ["sigma"]}), "tuned_params must map"),
-])
+@pytest.mark.parametrize(
+    "override,match",
+    [
+        (dict(schedules=["ramp"]), "schedules must be"),
+        (dict(tuned_params={"Dial-MPC": ["cutoff_hz"]}), r"tuned_params\['Dial-MPC'\]"),
+        (dict(tuned_params={"MPPI": ["sigma"]}), "tuned_params must map"),
+    ],
+)
 def test_bad_protocol_config(override, match):
     with pytest.raises(ValueError, match=match):
         make_config("quadruped", "smoke-ab", overrides=override)
@@ -92,10 +118,16 @@ def test_bad_protocol_config(override, match):
 def test_protocol_budgets_are_stated():
     a, b = make_config("quadruped", "paper-a"), make_config("quadruped", "paper-b")
     # (a): Dial-MPC + Colored x 3 schedules + LP 3 x 3 cells x 3 schedules; tuned: nodes, beta x 3
-    assert a.budget()["evaluation_episodes"] == (1 + 3 + 27) * 10 and a.budget()["tuning_episodes"] == 4 * 30
+    assert (
+        a.budget()["evaluation_episodes"] == (1 + 3 + 27) * 10
+        and a.budget()["tuning_episodes"] == 4 * 30
+    )
     assert a.tuned_of("Dial-MPC") == ["num_nodes"] and a.tuned_of("LP-Dial-MPC") == []
     # (b): every sigma tuned, LP's once per grid cell
-    assert b.budget()["evaluation_episodes"] == 11 * 10 and b.budget()["tuning_episodes"] == (2 + 9) * 30
+    assert (
+        b.budget()["evaluation_episodes"] == 11 * 10
+        and b.budget()["tuning_episodes"] == (2 + 9) * 30
+    )
     assert b.tune_steps == b.episode_steps == 400 and b.num_samples == 256
 
 
@@ -108,7 +140,10 @@ def test_legacy_study_names_unchanged():
     root = os.path.join(os.path.dirname(__file__), "..", "docs", "results", "quadruped", "n64")
     cfg = QuadrupedConfig.from_dict(json.load(open(os.path.join(root, "config.json")))["config"])
     assert tune_study_name(cfg, "go2", "Dial-MPC") == "quadruped|tune|go2|Dial-MPC|c9c6e76006"
-    assert tune_study_name(cfg, "go2", "Colored Dial-MPC") == "quadruped|tune|go2|Colored Dial-MPC|df30f2cdf9"
+    assert (
+        tune_study_name(cfg, "go2", "Colored Dial-MPC")
+        == "quadruped|tune|go2|Colored Dial-MPC|df30f2cdf9"
+    )
     assert eval_study_name(cfg, "go2", "Dial-MPC") == "quadruped|eval|go2|Dial-MPC|0faeb0b70c"
     assert eval_study_name(cfg, "go2", "LP-Dial-MPC") == "quadruped|eval|go2|LP-Dial-MPC|b7098f562c"
     assert "schedule" not in cfg.grid_keys()[-1]
@@ -122,8 +157,11 @@ def test_horizon_profiles_against_dial_mpcs_own_noise():
     from experiments.studies.quadruped import horizon_profile, set_horizon_profile
 
     h = 16
-    np.testing.assert_allclose(horizon_profile("per-step", h)[[1, 2, 3, 8, 15]], [0.229, 0.254, 0.282, 0.478, 1.0],
-                               atol=1e-3)
+    np.testing.assert_allclose(
+        horizon_profile("per-step", h)[[1, 2, 3, 8, 15]],
+        [0.229, 0.254, 0.282, 0.478, 1.0],
+        atol=1e-3,
+    )
     flat = horizon_profile("flat", h)
     assert flat[0] == 0 and (flat[1:] == 1).all()
 
@@ -131,8 +169,16 @@ def test_horizon_profiles_against_dial_mpcs_own_noise():
         ctrl._round = 0
         return ctrl._perturbations()[0, 1:].std(dim=(0, 2)).numpy()
 
-    kw = dict(nu=2, horizon=h, num_samples=10001, u_min=-9, u_max=9, seed=0, dynamics=lambda x, u: x,
-              running_cost=lambda x, u: (u ** 2).sum(-1))
+    kw = dict(
+        nu=2,
+        horizon=h,
+        num_samples=10001,
+        u_min=-9,
+        u_max=9,
+        seed=0,
+        dynamics=lambda x, u: x,
+        running_cost=lambda x, u: (u**2).sum(-1),
+    )
     dial = std(lp.DialMPC(**kw))
     matched = horizon_profile("time-matched", h)
     np.testing.assert_allclose(matched[1:], dial[1:], rtol=0.04)
@@ -161,8 +207,15 @@ def test_build_planner_per_step_is_the_registrys_planner():
         def controller_kwargs(self):
             return {"model": self.model}
 
-    kw = dict(horizon=8, num_samples=16, temperature=0.05, iterations=2, first_iterations=3, traj_factor=0.5,
-              horizon_factor=0.9)
+    kw = dict(
+        horizon=8,
+        num_samples=16,
+        temperature=0.05,
+        iterations=2,
+        first_iterations=3,
+        traj_factor=0.5,
+        horizon_factor=0.9,
+    )
     params = dict(sigma=0.7, cutoff_hz=4.0, order=3)
     a = build_planner(Task(), "LP-Dial-MPC", params, "per-step", 5, **kw)
     kw2 = {k: v for k, v in kw.items() if k not in ("horizon", "num_samples", "temperature")}
@@ -182,12 +235,18 @@ def test_quadruped_protocol_smoke_end_to_end_and_resume(tmp_path):
     """Both protocols' machinery at toy size: schedules for LP and Colored, node-count, beta and
     LP-sigma tuning, Dial-MPC's plant; a rerun redoes nothing."""
     out, df = run_study("quadruped", "smoke-ab", out=str(tmp_path), progress=False)
-    assert set(df.schedule) == {"per-step", "time-matched", "flat"} and set(df.robot) == {"go2-dial"}
+    assert set(df.schedule) == {"per-step", "time-matched", "flat"} and set(df.robot) == {
+        "go2-dial"
+    }
     assert set(df[df.method == "Dial-MPC"].schedule) == {"per-step"} and len(df) == 7
     dial = json.loads(df[df.method == "Dial-MPC"].params.iloc[0])
-    assert dial["sigma"] == 1.0 and 3 <= dial["num_nodes"] <= 9  # protocol (a): nodes tuned at sigma 1
+    assert (
+        dial["sigma"] == 1.0 and 3 <= dial["num_nodes"] <= 9
+    )  # protocol (a): nodes tuned at sigma 1
     lp_rows = df[df.method == "LP-Dial-MPC"]
-    assert len({json.loads(p)["sigma"] for p in lp_rows.params}) >= 2  # LP's sigma tuned per variant
+    assert (
+        len({json.loads(p)["sigma"] for p in lp_rows.params}) >= 2
+    )  # LP's sigma tuned per variant
     tuning = open(os.path.join(out, "tuning.csv")).read()
     assert "Colored Dial-MPC, time-matched" in tuning and "LP-Dial-MPC 3 Hz / 2, flat" in tuning
     _, again = run_study("quadruped", "smoke-ab", out=str(tmp_path), progress=False)
@@ -221,10 +280,16 @@ def test_paper_a_study_names_unchanged():
     from experiments.studies.quadruped import eval_study_name, tune_study_name
 
     cfg = make_config("quadruped", "paper-a")
-    names = sorted([tune_study_name(cfg, r, v["method"], v) for r, v in cfg.tune_units()]
-                   + [eval_study_name(cfg, "go2-dial", m) for m in cfg.methods])
-    assert names == ["quadruped|eval|go2-dial|Colored Dial-MPC|5022f64bc1", "quadruped|eval|go2-dial|Dial-MPC|f1f7b7481b",
-                     "quadruped|eval|go2-dial|LP-Dial-MPC|2eabf581f8",
-                     "quadruped|tune|go2-dial|Colored Dial-MPC, flat|f69ac6a1fb",
-                     "quadruped|tune|go2-dial|Colored Dial-MPC, time-matched|00d53c2914",
-                     "quadruped|tune|go2-dial|Colored Dial-MPC|dc68c1f518", "quadruped|tune|go2-dial|Dial-MPC|cb9cf72d5a"]
+    names = sorted(
+        [tune_study_name(cfg, r, v["method"], v) for r, v in cfg.tune_units()]
+        + [eval_study_name(cfg, "go2-dial", m) for m in cfg.methods]
+    )
+    assert names == [
+        "quadruped|eval|go2-dial|Colored Dial-MPC|5022f64bc1",
+        "quadruped|eval|go2-dial|Dial-MPC|f1f7b7481b",
+        "quadruped|eval|go2-dial|LP-Dial-MPC|2eabf581f8",
+        "quadruped|tune|go2-dial|Colored Dial-MPC, flat|f69ac6a1fb",
+        "quadruped|tune|go2-dial|Colored Dial-MPC, time-matched|00d53c2914",
+        "quadruped|tune|go2-dial|Colored Dial-MPC|dc68c1f518",
+        "quadruped|tune|go2-dial|Dial-MPC|cb9cf72d5a",
+    ]

@@ -61,15 +61,21 @@ class QuadrupedTask(Task):
     def step(self, state, u):
         a = u[0].detach().to("cpu", torch.float64).numpy().copy()
         obs, r, term, _, info = self.env.step(a)
-        rec = {"fallen": np.array([bool(term)]), "feet_z": info["feet_z"][None], "feet_target": info["feet_target"][None],
-               "base": obs[None, :3]}
+        rec = {
+            "fallen": np.array([bool(term)]),
+            "feet_z": info["feet_z"][None],
+            "feet_target": info["feet_target"][None],
+            "base": obs[None, :3],
+        }
         return self._state(), np.array([float(r)]), np.array([False]), rec
 
     def close(self) -> None:
         self.model.close()
 
 
-def render_frames(robot: str, actions: np.ndarray, every: int = 10, size=(240, 320)) -> list[np.ndarray]:
+def render_frames(
+    robot: str, actions: np.ndarray, every: int = 10, size=(240, 320)
+) -> list[np.ndarray]:
     """Replay ``actions (T, 12)`` in a fresh env (the physics is deterministic) and render every
     ``every``-th step from the side, the camera following the base. Needs an OpenGL context:
     ``MUJOCO_GL=egl`` works with Debian's Mesa (software rendering) here."""
@@ -101,7 +107,9 @@ def save_strip(frames: list[np.ndarray], path: str, dt_frame: float, title: str 
         from PIL import Image
 
         imgs = [Image.fromarray(f) for f in frames]
-        imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=int(1000 * dt_frame), loop=0)
+        imgs[0].save(
+            path, save_all=True, append_images=imgs[1:], duration=int(1000 * dt_frame), loop=0
+        )
         return
     from experiments.render import figure
 

@@ -1,4 +1,5 @@
-"""Quadruped trot (Dial-MPC's Unitree Go2 task) as a Gymnasium-style env and an exact trajectory model.
+"""Quadruped trot (Dial-MPC's Unitree Go2 task) as a Gymnasium-style env and an exact trajectory
+model.
 
 The package, like :mod:`torch_lpmppi.models.mujoco`, keeps one concern per module:
 
@@ -27,5 +28,18 @@ from .model import QuadrupedModel
 from .robots import DIAL_MPC_PLANT, FEET, INSTALL_HINT, PLANTS, build_model, robot_model_dir
 from .task import TROT_TASKS, TrotTask, reward_terms, trot_targets, trot_task
 
-__all__ = ["TrotTask", "TROT_TASKS", "trot_task", "trot_targets", "reward_terms", "PLANTS", "DIAL_MPC_PLANT",
-           "FEET", "INSTALL_HINT", "robot_model_dir", "build_model", "QuadrupedEnv", "QuadrupedModel"]
+__all__ = [
+    "TrotTask",
+    "TROT_TASKS",
+    "trot_task",
+    "trot_targets",
+    "reward_terms",
+    "PLANTS",
+    "DIAL_MPC_PLANT",
+    "FEET",
+    "INSTALL_HINT",
+    "robot_model_dir",
+    "build_model",
+    "QuadrupedEnv",
+    "QuadrupedModel",
+]

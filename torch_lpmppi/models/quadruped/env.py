@@ -32,19 +32,26 @@ class _Layout:
         adr = model.sensor_adr
         self.feet = np.array([adr[model.sensor(f"{leg}_foot_pos").id] + 2 for leg in FEET])
         self.calves = np.array([adr[model.sensor(f"{leg}_calf_pos").id] + 2 for leg in FEET])
-        self.tau = np.array([adr[model.sensor(f"{model.actuator(i).name}_frc").id] for i in range(model.nu)])
+        self.tau = np.array(
+            [adr[model.sensor(f"{model.actuator(i).name}_frc").id] for i in range(model.nu)]
+        )
         joints = model.actuator_trnid[:, 0]
         self.jrange = np.array(model.jnt_range[joints], dtype=np.float64)
         self.jrange[~model.jnt_limited[joints].astype(bool)] = (-np.inf, np.inf)
         # the ranges whose violation terminates
-        self.limits = np.asarray(task.joint_targets, dtype=np.float64) if task.terminate_outside == "targets" else self.jrange
+        self.limits = (
+            np.asarray(task.joint_targets, dtype=np.float64)
+            if task.terminate_outside == "targets"
+            else self.jrange
+        )
 
     def steps_of(self, time: np.ndarray) -> np.ndarray:
         return np.rint(np.asarray(time) / self.task.dt).astype(np.int64)
 
 
 class QuadrupedEnv:
-    """Gymnasium-style env of a :class:`TrotTask` (the reference and the closed loop's "real" robot).
+    """Gymnasium-style env of a :class:`TrotTask` (the reference and the closed loop's "real"
+    robot).
 
     ``reset(seed=None) -> (obs, info)``, ``step(action) -> (obs, reward, terminated, truncated,
     info)``, ``action_space`` / ``observation_space`` (``gymnasium.spaces.Box``). The observation is
@@ -65,7 +72,9 @@ class QuadrupedEnv:
 
     metadata = {"render_modes": []}
 
-    def __init__(self, task: str | TrotTask = "go2", max_steps: int = 1000, actuation: str = "position"):
+    def __init__(
+        self, task: str | TrotTask = "go2", max_steps: int = 1000, actuation: str = "position"
+    ):
         import gymnasium
         import mujoco
 
@@ -81,7 +90,9 @@ class QuadrupedEnv:
         self._scratch = mujoco.MjData(self.model)
         self.dt = self.task.dt
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (12,), np.float64)
-        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (self.model.nq + self.model.nv,), np.float64)
+        self.observation_space = gymnasium.spaces.Box(
+            -np.inf, np.inf, (self.model.nq + self.model.nv,), np.float64
+        )
         self.home = np.array(self.model.key("home").qpos, dtype=np.float64)
         self._step = 0
 
@@ -112,7 +123,11 @@ class QuadrupedEnv:
                 d.ctrl[:] = target
             else:
                 q, qd = d.qpos[7:], d.qvel[6:]
-                d.ctrl[:] = np.clip(task.kp * (target - q) - task.kd * qd, self.torque_range[:, 0], self.torque_range[:, 1])
+                d.ctrl[:] = np.clip(
+                    task.kp * (target - q) - task.kd * qd,
+                    self.torque_range[:, 0],
+                    self.torque_range[:, 1],
+                )
             self._mj.mj_step(m, d)
         tau = np.array(d.actuator_force)
         s = self._scratch
@@ -120,14 +135,23 @@ class QuadrupedEnv:
         self._mj.mj_kinematics(m, s)
         feet_z = np.array([s.xpos[m.body(f"{leg}_foot").id, 2] for leg in FEET])
         calf_z = np.array([s.xpos[m.body(f"{leg}_calf").id, 2] for leg in FEET])
-        terms, reward, done = reward_terms(task, d.qpos, d.qvel, feet_z, calf_z, tau, self._step, self.layout.limits)
-        info = {"step": self._step, "feet_z": feet_z, "feet_target": trot_targets(task, self._step * task.dt),
-                "terms": {k: float(v) for k, v in terms.items()}, "tau": tau, "targets": target}
+        terms, reward, done = reward_terms(
+            task, d.qpos, d.qvel, feet_z, calf_z, tau, self._step, self.layout.limits
+        )
+        info = {
+            "step": self._step,
+            "feet_z": feet_z,
+            "feet_target": trot_targets(task, self._step * task.dt),
+            "terms": {k: float(v) for k, v in terms.items()},
+            "tau": tau,
+            "targets": target,
+        }
         self._step += 1
         return self._obs(), float(reward), bool(done), self._step >= self.max_steps, info
 
     def get_state(self) -> np.ndarray:
-        """Full physics state ``(nstate,)`` (``mjSTATE_FULLPHYSICS``; its time gives the step count)."""
+        """Full physics state ``(nstate,)`` (``mjSTATE_FULLPHYSICS``; its time gives the step
+        count)."""
         s = np.empty(self.layout.nstate)
         self._mj.mj_getState(self.model, self.data, s, self.layout.spec)
         return s

@@ -52,7 +52,11 @@ class QuadrupedModel:
         self.task = trot_task(task)
         if num_threads is None:
             num_threads = os.cpu_count() or 1
-        if isinstance(num_threads, bool) or not float(num_threads).is_integer() or int(num_threads) < 1:
+        if (
+            isinstance(num_threads, bool)
+            or not float(num_threads).is_integer()
+            or int(num_threads) < 1
+        ):
             raise ValueError(f"num_threads must be an integer >= 1, got {num_threads!r}")
         self.num_threads = int(num_threads)
         self.mj_model, self.torque_range = build_model(self.task, "position")
@@ -113,24 +117,39 @@ class QuadrupedModel:
         rows, sub = b * n, self.task.substeps
         control = np.ascontiguousarray(np.repeat(self._targets(x.U), sub, axis=1))
         if out is None:
-            out = (np.empty((rows, h * sub, self.nstate)), np.empty((rows, h * sub, self.mj_model.nsensordata)))
+            out = (
+                np.empty((rows, h * sub, self.nstate)),
+                np.empty((rows, h * sub, self.mj_model.nsensordata)),
+            )
         w = None if x.warmstart is None else np.ascontiguousarray(np.repeat(x.warmstart, n, axis=0))
-        self.engine.run(np.ascontiguousarray(np.repeat(x.state, n, axis=0)), control, warmstart=w, state=out[0],
-                        sensordata=out[1])
+        self.engine.run(
+            np.ascontiguousarray(np.repeat(x.state, n, axis=0)),
+            control,
+            warmstart=w,
+            state=out[0],
+            sensordata=out[1],
+        )
         return out
 
     def _step_rewards_np(self, x):
         b, n, h, _ = x.U.shape
         rows, sub, lay, m = b * n, self.task.substeps, self.layout, self.mj_model
-        sim = self.engine.simulate(x.state, self._targets(x.U), substeps=sub, warmstart=x.warmstart, sensordata=True)
-        ends, sens = sim.ends, sim.sensordata  # ends (rows, h, nstate): the state after each control step
+        sim = self.engine.simulate(
+            x.state, self._targets(x.U), substeps=sub, warmstart=x.warmstart, sensordata=True
+        )
+        ends, sens = (
+            sim.ends,
+            sim.sensordata,
+        )  # ends (rows, h, nstate): the state after each control step
         qpos = ends[..., lay.qpos0 : lay.qpos0 + m.nq]
         qvel = ends[..., lay.qvel0 : lay.qvel0 + m.nv]
         tau = sens[:, sub - 1 :: sub][..., lay.tau]
         feet = np.empty((rows, h, 4))
         calf = np.empty((rows, h, 4))
         if h > 1:
-            nxt = sens[:, sub::sub]  # sensors of the first substep of steps 1..h-1: positions of the ends of steps 0..h-2
+            nxt = sens[
+                :, sub::sub
+            ]  # sensors of the first substep of steps 1..h-1: positions of the ends of steps 0..h-2
             feet[:, :-1] = nxt[..., lay.feet]
             calf[:, :-1] = nxt[..., lay.calves]
         d = self._data
@@ -142,7 +161,9 @@ class QuadrupedModel:
         k0 = lay.steps_of(x.state[:, lay.time0])
         steps = np.repeat(k0, n)[:, None] + np.arange(h)[None, :]
         with np.errstate(invalid="ignore", over="ignore"):
-            _, reward, done = reward_terms(self.task, qpos, qvel, feet, calf, tau, steps, lay.limits)
+            _, reward, done = reward_terms(
+                self.task, qpos, qvel, feet, calf, tau, steps, lay.limits
+            )
         valid = self.engine.valid_steps(sim.real, x.bad, n)
         reward = np.where(valid, reward, np.nan)  # never a silently different finite number
         return reward.reshape(b, n, h), done.reshape(b, n, h), feet.reshape(b, n, h, 4)
@@ -165,4 +186,6 @@ class QuadrupedModel:
 
         x = self._inputs(state, U, warmstart)
         r, _, _ = self._step_rewards_np(x)
-        return self.engine.output(trajectory_costs(r.reshape(-1, r.shape[-1])).reshape(r.shape[:2]), x)
+        return self.engine.output(
+            trajectory_costs(r.reshape(-1, r.shape[-1])).reshape(r.shape[:2]), x
+        )

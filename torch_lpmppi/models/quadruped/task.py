@@ -7,8 +7,8 @@ The task (facts from the public code of Dial-MPC, ``LeCAR-Lab/dial-mpc``: ``unit
   ``q* = lo + (a + 1) / 2 (hi - lo)`` in per-joint target ranges (hip ``[-0.5, 0.5]``, thigh
   ``[0.4, 1.4]``, calf ``[-2.3, -0.85]`` front and ``[-2.3, -1.3]`` rear), clipped to the joints'
   physical ranges.
-* PD torque ``tau = kp (q* - q) - kd qd`` with ``kp = 30``, ``kd = 0``, clipped to the motor's torque
-  range. It lives *inside* the model: the motors become MuJoCo position actuators with gain
+* PD torque ``tau = kp (q* - q) - kd qd`` with ``kp = 30``, ``kd = 0``, clipped to the motor's
+  torque range. It lives *inside* the model: the motors become MuJoCo position actuators with gain
   ``kp``, damping ``kd``, ``ctrlrange`` = the physical joint range and ``forcerange`` = the torque
   range, so the controls of a rollout are the joint targets. (The public code computes the PD
   torque once per control period with one 0.02 s physics step; with ``substeps = 1``, the default
@@ -66,7 +66,11 @@ from .robots import PLANTS
 
 __all__ = ["TrotTask", "TROT_TASKS", "trot_task", "trot_targets", "reward_terms"]
 
-_GO2_TARGETS = ((-0.5, 0.5), (0.4, 1.4), (-2.3, -0.85)) * 2 + ((-0.5, 0.5), (0.4, 1.4), (-2.3, -1.3)) * 2
+_GO2_TARGETS = ((-0.5, 0.5), (0.4, 1.4), (-2.3, -0.85)) * 2 + (
+    (-0.5, 0.5),
+    (0.4, 1.4),
+    (-2.3, -1.3),
+) * 2
 
 
 @dataclass(frozen=True)
@@ -138,34 +142,60 @@ class TrotTask:
     description: str = field(default="", compare=False)
 
     def __post_init__(self):
-        if len(self.joint_targets) != 12 or any(len(r) != 2 or not r[0] < r[1] for r in self.joint_targets):
-            raise ValueError(f"joint_targets must be 12 (lo, hi) pairs with lo < hi, got {self.joint_targets!r}")
+        if len(self.joint_targets) != 12 or any(
+            len(r) != 2 or not r[0] < r[1] for r in self.joint_targets
+        ):
+            raise ValueError(
+                f"joint_targets must be 12 (lo, hi) pairs with lo < hi, got {self.joint_targets!r}"
+            )
         for name in ("dt", "kp", "ramp_time", "cadence"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1:
+        if (
+            isinstance(self.substeps, bool)
+            or not isinstance(self.substeps, int)
+            or self.substeps < 1
+        ):
             raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
         if not 0.0 < self.duty_ratio < 1.0:
             raise ValueError(f"duty_ratio must lie in (0, 1), got {self.duty_ratio!r}")
         if self.kd < 0:
             raise ValueError(f"kd must be >= 0, got {self.kd!r}")
         if self.terminate_outside not in ("targets", "joint_limits"):
-            raise ValueError(f"terminate_outside must be 'targets' or 'joint_limits', got {self.terminate_outside!r}")
+            raise ValueError(
+                "terminate_outside must be 'targets' or 'joint_limits', "
+                f"got {self.terminate_outside!r}"
+            )
         if self.plant not in PLANTS:
             raise ValueError(f"plant must be one of {list(PLANTS)}, got {self.plant!r}")
         if self.plant == "dial-mpc" and self.robot != "go2":
-            raise ValueError(f"plant 'dial-mpc' is Dial-MPC's Go2; robot must be 'go2', got {self.robot!r}")
+            raise ValueError(
+                f"plant 'dial-mpc' is Dial-MPC's Go2; robot must be 'go2', got {self.robot!r}"
+            )
 
 
 TROT_TASKS = {
-    "go2-dial": TrotTask("go2-dial", "go2", plant="dial-mpc",
-                         description="Unitree Go2 on Dial-MPC's plant (its damping, mass, solver, soft feet)"),
+    "go2-dial": TrotTask(
+        "go2-dial",
+        "go2",
+        plant="dial-mpc",
+        description="Unitree Go2 on Dial-MPC's plant (its damping, mass, solver, soft feet)",
+    ),
     "go2": TrotTask("go2", "go2", description="Unitree Go2, Dial-MPC's trot task"),
     "aliengo": TrotTask(
-        "aliengo", "aliengo", kp=150.0, kd=2.0, height_target=0.36, min_height=0.22, w_energy=0.01, w_calf=1.0,
-        calf_min_height=0.12, terminate_outside="joint_limits",
-        description="Unitree Aliengo, stand-in for the MAB Silver Badger: the Go2 task + energy and minimum calf height",
+        "aliengo",
+        "aliengo",
+        kp=150.0,
+        kd=2.0,
+        height_target=0.36,
+        min_height=0.22,
+        w_energy=0.01,
+        w_calf=1.0,
+        calf_min_height=0.12,
+        terminate_outside="joint_limits",
+        description="Unitree Aliengo, stand-in for the MAB Silver Badger: the Go2 task + energy "
+        "and minimum calf height",
     ),
 }
 
@@ -192,7 +222,9 @@ def trot_targets(task: TrotTask, time) -> np.ndarray:
     return task.amplitude * np.where(value >= 1e-6, value, 0.0)
 
 
-def reward_terms(task: TrotTask, qpos, qvel, feet_z, calf_z, tau, step, limits=None) -> tuple[dict, np.ndarray, np.ndarray]:
+def reward_terms(
+    task: TrotTask, qpos, qvel, feet_z, calf_z, tau, step, limits=None
+) -> tuple[dict, np.ndarray, np.ndarray]:
     """Reward of the states after a step, vectorised over leading dims.
 
     Parameters
@@ -227,7 +259,7 @@ def reward_terms(task: TrotTask, qpos, qvel, feet_z, calf_z, tau, step, limits=N
     terms = {
         "gait": -np.sum(((zt - feet_z) / 0.05) ** 2, axis=-1),
         "upright": -(r02**2 + r12**2 + (r22 - 1.0) ** 2),
-        "yaw": -np.arctan2(np.sin(yaw), np.cos(yaw)) ** 2,
+        "yaw": -(np.arctan2(np.sin(yaw), np.cos(yaw)) ** 2),
         "vel": -((vbx - vtar) ** 2 + vby**2),
         "yaw_rate": -((qvel[..., 5] * task.yaw_rate_scale) ** 2),
         "height": -((qpos[..., 2] - task.height_target) ** 2),
@@ -237,5 +269,10 @@ def reward_terms(task: TrotTask, qpos, qvel, feet_z, calf_z, tau, step, limits=N
     reward = sum(getattr(task, f"w_{name}") * value for name, value in terms.items())
     ranges = np.asarray(task.joint_targets) if limits is None else np.asarray(limits)
     q = qpos[..., 7:]
-    done = (r22 < 0) | np.any(q < ranges[:, 0], axis=-1) | np.any(q > ranges[:, 1], axis=-1) | (qpos[..., 2] < task.min_height)
+    done = (
+        (r22 < 0)
+        | np.any(q < ranges[:, 0], axis=-1)
+        | np.any(q > ranges[:, 1], axis=-1)
+        | (qpos[..., 2] < task.min_height)
+    )
     return terms, reward, done
