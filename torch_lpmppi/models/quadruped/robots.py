@@ -176,12 +176,16 @@ def _apply_dial_plant(spec) -> None:
     opt = spec.option
     opt.iterations = p["solver_iterations"]
     opt.ls_iterations = p["ls_iterations"]
-    opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.cone = {
+        "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
+        "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC,
+    }[p["cone"]]
     opt.impratio = p["impratio"]
-    opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
+    if not p["eulerdamp"]:
+        opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
     for joint in spec.joints:
         if joint.type == mujoco.mjtJoint.mjJNT_HINGE:
-            # linear damping; MuJoCo >= 3.4 stores (linear, higher-order terms): those stay zero
+            # linear damping; newer MuJoCo also stores higher-order terms, which stay zero
             joint.damping = (
                 [p["joint_damping"], 0.0, 0.0] if np.ndim(joint.damping) else p["joint_damping"]
             )
