@@ -47,6 +47,9 @@ def _bare(model, state: np.ndarray, U: np.ndarray, outputs) -> None:
 
 
 def main(argv=None) -> list[dict]:
+    from experiments.studies.quadruped import QuadrupedConfig
+
+    cfg = QuadrupedConfig()  # the quadruped planners' settings live in the study's config
     p = argparse.ArgumentParser(
         prog="python -m benchmarks.quadruped_planner",
         description=__doc__,
@@ -54,9 +57,9 @@ def main(argv=None) -> list[dict]:
     )
     p.add_argument("--robot", default="go2")
     p.add_argument("--methods", nargs="+", default=["Dial-MPC", "LP-Dial-MPC"])
-    p.add_argument("--num-samples", type=int, default=256)
-    p.add_argument("--horizon", type=int, default=16)
-    p.add_argument("--iterations", type=int, default=2)
+    p.add_argument("--num-samples", type=int, default=cfg.num_samples)
+    p.add_argument("--horizon", type=int, default=cfg.horizon)
+    p.add_argument("--iterations", type=int, default=cfg.iterations)
     p.add_argument("--reps", type=int, default=7)
     p.add_argument(
         "--warmup",
@@ -77,7 +80,7 @@ def main(argv=None) -> list[dict]:
     ctrls = {
         m: build_controller(
             m,
-            {},
+            {"temperature": cfg.temperature},
             model=rec,
             nu=12,
             horizon=args.horizon,
@@ -88,6 +91,8 @@ def main(argv=None) -> list[dict]:
             seed=0,
             iterations=args.iterations,
             first_iterations=args.iterations,
+            traj_factor=cfg.traj_factor,
+            horizon_factor=cfg.horizon_factor,
         )
         for m in args.methods
     }
