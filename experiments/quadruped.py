@@ -50,10 +50,15 @@ def _stamp() -> str:
 
 
 def run_paper(
-    root: str = PAPER_ROOT, workers: int = 1, blocks=None, progress: bool = True
+    root: str = PAPER_ROOT,
+    workers: int = 1,
+    blocks=None,
+    progress: bool = True,
+    fail_running: bool = False,
 ) -> list[str]:
     """Run (or resume) the :data:`PAPER_BLOCKS` named in ``blocks`` (default all) in order;
-    returns the folders of the blocks that finished."""
+    returns the folders of the blocks that finished. ``fail_running``: redo at once the trials a
+    killed run left RUNNING (only when no other process works on the same folders)."""
     from experiments.runner import run_study
 
     names = [b[0] for b in PAPER_BLOCKS]
@@ -80,6 +85,7 @@ def run_paper(
             out=out,
             workers=workers,
             progress=progress,
+            fail_running=fail_running,
         )
         print(
             f"[{_stamp()}] block {name} finished: {len(table)} episodes in {out}/results.csv",
@@ -106,8 +112,14 @@ def _paper_main(argv) -> int:
         help="only these blocks (default all, in order)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--fail-running",
+        action="store_true",
+        help="after a killed run: redo its trials in flight at once, not after their grace period "
+        "(only when no other process uses the folders)",
+    )
     args = p.parse_args(argv)
-    run_paper(args.root, args.workers, args.blocks, progress=not args.no_progress)
+    run_paper(args.root, args.workers, args.blocks, not args.no_progress, args.fail_running)
     return 0
 
 

@@ -293,3 +293,21 @@ def test_paper_a_study_names_unchanged():
         "quadruped|tune|go2-dial|Colored Dial-MPC|dc68c1f518",
         "quadruped|tune|go2-dial|Dial-MPC|cb9cf72d5a",
     ]
+
+
+def test_paper_blocks_are_valid_configs_in_the_issue_order():
+    """The paper-settings runner's blocks: valid configs, Dial-MPC's plant first (protocol (a)
+    with the three annealing transfers, then (b)), then the other plant and the second robot."""
+    from experiments.quadruped import PAPER_BLOCKS, run_paper
+
+    cfgs = [
+        make_config("quadruped", preset, envs=robots, overrides=ov)
+        for _, preset, robots, ov in PAPER_BLOCKS
+    ]
+    assert [c.robots for c in cfgs] == [("go2-dial",), ("go2-dial",), ("go2",), ("aliengo",)]
+    assert cfgs[0].schedules == ("per-step", "time-matched", "flat") and cfgs[1].tuned_of(
+        "LP-Dial-MPC"
+    ) == ["sigma"]
+    assert all(c.num_samples == 256 and c.episode_steps == 400 and c.eval_seeds == 10 for c in cfgs)
+    with pytest.raises(ValueError, match="blocks must be among"):
+        run_paper(blocks=["go2-dial-c"])
