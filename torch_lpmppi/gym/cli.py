@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .agent import _RENDER_KWARGS
+
 __all__ = ["main", "plot_episode", "render_episode"]
 
 
@@ -126,13 +128,13 @@ def plot_episode(episode, dt: float, path, title: str = "") -> Path:
     )
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
 
 
 def render_episode(env_id: str, env_kwargs: dict, episode, path, size=(240, 320)) -> Path:
-    """Replay an episode's actions in a fresh ``render_mode="rgb_array"`` env; write a video.
+    """Replay an episode's actions in a fresh env, render it offscreen and write a video.
 
     The MuJoCo physics is deterministic, so the replay from ``env.reset(seed=episode.seed)`` is
     the episode (checked: the replayed rewards must equal the recorded ones).
@@ -169,28 +171,41 @@ def render_episode(env_id: str, env_kwargs: dict, episode, path, size=(240, 320)
             f"MuJoCo cannot render here (MUJOCO_GL={gl or 'unset'} needs a display, and there is "
             "none); set MUJOCO_GL=egl or MUJOCO_GL=osmesa before mujoco is imported"
         )
-    kw = {k: v for k, v in env_kwargs.items() if k not in ("render_mode", "width", "height")}
-    env = gym_make(env_id, render_mode="rgb_array", height=size[0], width=size[1], **kw)
+    import mujoco
+
+    kw = {k: v for k, v in env_kwargs.items() if k not in _RENDER_KWARGS}
+    env = gym_make(env_id, **kw)
+    u = env.unwrapped
+    renderer = None
     try:
-        env.reset(seed=episode.seed)
         try:
-            frames = [env.render()]
-        except (
-            Exception
-        ) as exc:  # OpenGL contexts fail in many ways (AttributeError, FatalError, ...)
+            renderer = mujoco.Renderer(u.model, *size)
+        except Exception as exc:  # OpenGL contexts fail in many ways (FatalError, RuntimeError)
             raise RuntimeError(
                 f"MuJoCo cannot render here (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {exc}); "
                 "set MUJOCO_GL=egl or MUJOCO_GL=osmesa"
             ) from exc
-        rewards = []
+        cam = mujoco.MjvCamera()  # follows the robot's root body, from the side and above
+        cam.type, cam.trackbodyid = mujoco.mjtCamera.mjCAMERA_TRACKING, 1
+        own = getattr(getattr(u, "mujoco_renderer", None), "default_cam_config", None) or {}
+        cam.distance, cam.elevation, cam.azimuth = float(own.get("distance", 4.0)), -20.0, 90.0
+        env.reset(seed=episode.seed)
+
+        def frame():
+            renderer.update_scene(u.data, camera=cam)
+            return renderer.render().copy()
+
+        frames, rewards = [frame()], []
         for a in episode.actions:
             rewards.append(env.step(a)[1])
-            frames.append(env.render())
+            frames.append(frame())
     finally:
+        if renderer is not None:
+            renderer.close()
         env.close()
     if not np.allclose(rewards, episode.rewards, rtol=0, atol=1e-9):
         raise RuntimeError("the replayed episode differs from the recorded one; no video written")
-    fps = env.metadata.get("render_fps") or 30
+    fps = round(1.0 / float(u.dt))
     path = Path(path)
     try:
         imageio.mimsave(path, frames, fps=fps, macro_block_size=1)

@@ -253,12 +253,11 @@ def run_episodes(
             for b in np.flatnonzero(ended):
                 out.append(live[b].episode(seed, term[b], trunc[b]))
                 live[b] = _Recorder(b, step + (1 if mode == "NextStep" else 0))
-            if bar is not None:
+            if bar is not None:  # postfix without a redraw (a log file gets one line per interval)
+                running = [np.sum(x.rewards) for x in live if x.rewards]
+                running = running or [out[-1].total_return if out else 0.0]
+                bar.set_postfix(ret=f"{float(np.mean(running)):.1f}", ms=f"{ms:.0f}", refresh=False)
                 bar.update(1)
-                running = [np.sum(x.rewards) for x in live if x.rewards] or [
-                    out[-1].total_return if out else 0.0
-                ]
-                bar.set_postfix(ret=f"{float(np.mean(running)):.1f}", ms=f"{ms:.0f}")
             if mode == "NextStep":
                 starts, resetting = (resetting if resetting.any() else None), ended
             elif mode == "SameStep":
