@@ -136,8 +136,8 @@ def test_constructors_and_weights_are_scale_free():
 
 
 def test_per_row_reset_reruns_first_iterations_on_that_row_only():
-    kw = dict(model=Quadratic(), sampler=lp.White(0.7), nu=NU, horizon=H, num_samples=N, iterations=2, first_iterations=3,
-              u_min=-1, u_max=1, dtype=torch.float64)
+    kw = dict(model=Quadratic(), sampler=lp.White(0.7), nu=NU, horizon=H, num_samples=N,
+              iterations=2, first_iterations=3, u_min=-1, u_max=1, dtype=torch.float64)
     ctrl = DialMPC(batch_size=2, seed=1, **kw)
     ctrl.plan(torch.zeros(2, 1))
     ctrl.shift()
@@ -156,7 +156,7 @@ def test_per_row_reset_reruns_first_iterations_on_that_row_only():
     fresh, kept = DialMPC(batch_size=1, **kw), DialMPC(batch_size=1, **kw)
     kept.nominal.copy_(warm[None])
     kept.fresh.zero_()
-    for ref, row, rounds in ((fresh, 1, 3), (kept, 0, 2)):  # 3 rounds for the reset row, 2 for the warm one
+    for ref, row, rounds in ((fresh, 1, 3), (kept, 0, 2)):  # 3 rounds when reset, 2 when warm
         it_ref = iter([d[row: row + 1] for d in draws[:rounds]])
         ref.sample_perturbations = lambda it_ref=it_ref: next(it_ref).clone()
         want = ref.plan(torch.zeros(1, 1), return_rollouts=True)
@@ -164,3 +164,19 @@ def test_per_row_reset_reruns_first_iterations_on_that_row_only():
         torch.testing.assert_close(got.costs[row], want.costs[0], rtol=1e-12, atol=1e-12)
         torch.testing.assert_close(got.weights[row], want.weights[0], rtol=1e-12, atol=1e-12)
         torch.testing.assert_close(got.candidates[row], want.candidates[0], rtol=1e-12, atol=1e-12)
+
+
+def test_bound_sampler_sample_mixed_is_transform_of_the_same_normals():
+    """The public draw Dial-MPC uses: ``across_dims(mix @ z)`` with ``z`` from the generator."""
+    cov = torch.tensor([[0.5, 0.2], [0.2, 0.3]], dtype=torch.float64)
+    noise = lp.LowPass(1.0, 3.0, 2, 0.02, cov=cov, mu=[0.1, -0.2]).bind(H, NU, dtype=torch.float64)
+    eps = noise.sample_mixed(noise.mix, (B, N), torch.Generator().manual_seed(8))
+    g = torch.Generator().manual_seed(8)
+    z = torch.randn((noise.num_factors, B, N, NU), generator=g, dtype=torch.float64)
+    torch.testing.assert_close(eps, noise.transform(z.movedim(0, -2)), rtol=1e-12, atol=1e-12)
+    tril = np.linalg.cholesky(cov.numpy())
+    want = np.einsum("hk,kbnd->bnhd", noise.mix.numpy(), z.numpy()) @ tril.T
+    np.testing.assert_allclose(eps.numpy(), want + np.array([0.1, -0.2]), rtol=1e-12, atol=1e-12)
+    assert eps.shape == (B, N, H, NU) and eps.movedim(-2, 0).is_contiguous()  # time-major
+    with pytest.raises(ValueError, match="mix"):
+        noise.sample_mixed(noise.mix[0], (B, N))

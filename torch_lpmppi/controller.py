@@ -58,14 +58,27 @@ class PlanResult:
 #: The private hooks of earlier versions and the public hooks that replace them.
 _RENAMED_HOOKS = {
     "_perturbations": "sample_perturbations", "_candidates": "candidates", "_evaluate": "evaluate",
-    "_extra_cost": "extra_cost", "_sampled_perturbation": "sampled_perturbation", "_weights": "weights",
-    "_update": "update", "_shift": "shift_sequence", "_plan_controls": "plan_controls", "_plan_buffers": "plan_buffers",
+    "_extra_cost": "extra_cost", "_sampled_perturbation": "sampled_perturbation",
+    "_weights": "weights", "_update": "update", "_shift": "shift_sequence",
+    "_plan_controls": "plan_controls", "_plan_buffers": "plan_buffers", "_refresh": "refresh",
 }
 
 
 def _refresh_after_load(module: "MPPI", incompatible_keys) -> None:
     """``load_state_dict`` post hook: re-check and re-derive what the loaded buffers imply."""
-    module._refresh()
+    module.refresh()
+
+
+def _global_generator(device: torch.device) -> torch.Generator:
+    if device.type == "cuda":
+        index = device.index if device.index is not None else torch.cuda.current_device()
+        return torch.cuda.default_generators[index]
+    return torch.default_generator
+
+
+def _is_global_generator(g: torch.Generator) -> bool:
+    cuda = torch.cuda.default_generators if torch.cuda.is_available() else ()
+    return g is torch.default_generator or any(g is d for d in cuda)
 
 
 class MPPI(nn.Module):
@@ -148,6 +161,21 @@ class MPPI(nn.Module):
         Step form only: compile each optimisation round (candidates, the horizon loop through
         the user's dynamics and cost, weights, update) with ``torch.compile``. The first call
         pays the compilation (seconds to a minute); later calls with the same shapes reuse it.
+
+    Notes
+    -----
+    The planner hooks, in the order one round calls them (a variant overrides some; see
+    docs/guide/extending.md for the contract):
+
+    * :meth:`sample_perturbations` ``() -> eps (B, N, H, nu)``: draw through ``self.noise``;
+    * :meth:`candidates` ``(eps) -> U (B, N, H, nu)``: perturb and clip the plan;
+    * :meth:`evaluate` ``(state, U, record) -> (costs (B, N), states)``: the model's costs;
+    * :meth:`extra_cost` ``(U) -> (B, N) or None``, :meth:`sampled_perturbation` ``(eps, U)``
+      (for ``control_cost``);
+    * :meth:`weights` ``(costs) -> (costs, weights (B, N), valid (B,))``;
+    * :meth:`update` ``(weights, U, eps, valid)``: move the plan in place;
+    * :meth:`shift` ``(steps)``, :meth:`reset_plan` ``(mask)``, :meth:`plan_controls`,
+      :meth:`plan_buffers`: between plans.
     """
 
     #: ``shift_fill`` when none is given.
@@ -237,7 +265,7 @@ class MPPI(nn.Module):
                                      rollout_samples=rollout_samples, rollout_var_cost=rollout_var_cost,
                                      rollout_var_discount=rollout_var_discount)
             self.step_form = True
-        self.compiled = bool(compile)
+        self.compile_options = {"dynamic": False} if compile else None
         self._iteration = self._round_function()
 
         # -- bounds and buffers ----------------------------------------------------------
@@ -265,8 +293,8 @@ class MPPI(nn.Module):
         # the specification; loading another one rebinds it, see BoundSampler).
         self.noise = sampler.bind(self.horizon, self.nu, dtype=dtype, device=device)
         self._workspace = Workspace()  # the candidates of the last eager round
-        self._refresh()
-        self.register_load_state_dict_post_hook(_refresh_after_load)  # module-level: the module pickles
+        self.refresh()
+        self.register_load_state_dict_post_hook(_refresh_after_load)  # module-level: it pickles
 
         if generator is None:
             generator = torch.Generator(device=device)
@@ -280,26 +308,56 @@ class MPPI(nn.Module):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        old = sorted(set(vars(cls)) & set(_RENAMED_HOOKS))
+        mro = cls.__mro__[: cls.__mro__.index(MPPI)]  # the class and its mixins, up to MPPI
+        old = sorted(set().union(*(vars(k) for k in mro)) & set(_RENAMED_HOOKS))
         if old:
+            new = [_RENAMED_HOOKS[n] for n in old]
             raise TypeError(f"{cls.__name__} defines {old}: the planner hooks are public now, "
-                            f"override {[_RENAMED_HOOKS[n] for n in old]} instead (docs/guide/extending.md)")
+                            f"override {new} instead (docs/guide/extending.md)")
 
     def __setattr__(self, name: str, value) -> None:
         if name in _RENAMED_HOOKS:  # a patched old hook would silently never be called
-            raise AttributeError(f"{name} is no hook of {type(self).__name__} any more; set {_RENAMED_HOOKS[name]}")
+            raise AttributeError(f"{name} is no hook of {type(self).__name__} any more; "
+                                 f"set {_RENAMED_HOOKS[name]}")
         super().__setattr__(name, value)
 
+    @property
+    def compiled(self) -> bool:
+        """Whether each round runs compiled (``compile=True`` or :meth:`compile_rounds`)."""
+        return self.compile_options is not None
+
+    def compile_rounds(self, **options) -> None:
+        """Compile each optimisation round with ``torch.compile(**options)`` from now on.
+
+        What ``compile=True`` does (``dynamic=False`` unless given), after construction; the
+        options are kept, so a pickled or deep-copied controller compiles the same way.
+
+        Raises
+        ------
+        ValueError
+            In the trajectory form (``model=``): the round calls an external model.
+        """
+        if not self.step_form:
+            raise ValueError("compile_rounds applies to the step form (dynamics, running_cost)")
+        self.compile_options = {"dynamic": False, **options}
+        self._iteration = self._round_function()
+
     def _round_function(self) -> Callable:
-        return torch.compile(self._iterate, dynamic=False) if self.compiled else self._iterate
+        if self.compile_options is None:
+            return self._iterate
+        return torch.compile(self._iterate, **self.compile_options)
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_iteration"] = None  # a compiled round does not pickle; __setstate__ rebuilds it
+        if _is_global_generator(self.generator):  # torch's global generator stays the global one
+            state["generator"] = ("global", str(self.generator.device))
         return state
 
     def __setstate__(self, state: dict) -> None:
         super().__setstate__(state)
+        if isinstance(self.generator, tuple):
+            self.generator = _global_generator(torch.device(self.generator[1]))
         self._iteration = self._round_function()
 
     def _initial_plan(self, U_init, u_init: torch.Tensor, dtype, device) -> torch.Tensor:
@@ -320,10 +378,10 @@ class MPPI(nn.Module):
         """The perturbation family in use (the bound sampler's specification, read-only)."""
         return self.noise.spec
 
-    def _refresh(self) -> None:
-        """Validate the buffers and recompute every flag derived from them.
+    def refresh(self) -> None:
+        """Hook: validate the buffers and recompute every flag and tensor derived from them.
 
-        Runs after construction and after :meth:`load_state_dict`, so loaded bounds switch
+        Runs after construction, ``.to(...)`` and :meth:`load_state_dict`, so loaded bounds switch
         clipping on (or off) exactly as if they had been passed to the constructor.
         """
         lo, hi = self.u_min, self.u_max
@@ -351,7 +409,7 @@ class MPPI(nn.Module):
 
     def _apply(self, fn, recurse=True):
         super()._apply(fn, recurse)
-        self._refresh()  # e.g. .half() can underflow the temperature
+        self.refresh()  # e.g. .half() can underflow the temperature
         return self
 
     def _bounds(self) -> tuple:
@@ -359,6 +417,10 @@ class MPPI(nn.Module):
         a compiled round (there scalar bounds made inductor's pendulum round 1.6x slower at
         N=10000, measured; the tensor bounds keep its fusion as it was)."""
         return (self.u_min, self.u_max) if torch.compiler.is_compiling() else self._clip
+
+    def clip(self, u: torch.Tensor) -> torch.Tensor:
+        """``u: (..., nu)`` clipped to ``[u_min, u_max]`` (new memory; ``u`` when unbounded)."""
+        return torch.clamp(u, *self._bounds()) if self._bounded else u
 
     # ------------------------------------------------------------------------------------
     def _vector(self, name, value, dtype, device, finite=False) -> torch.Tensor:
@@ -379,7 +441,10 @@ class MPPI(nn.Module):
         return t
 
     def get_generator(self) -> torch.Generator:
-        """The controller's random generator, on its device (after ``.to(device)``, a new one seeded from the old)."""
+        """The controller's random generator, on its device.
+
+        After ``.to(device)`` to another device type, a new generator there, seeded from the old.
+        """
         dev = self.nominal.device
         if torch.device(self.generator.device).type != dev.type:
             # The module was moved with .to(): continue deterministically on the new device.
@@ -397,7 +462,7 @@ class MPPI(nn.Module):
 
     # -- the algorithm ---------------------------------------------------------------------
     def reset(self, seed: int | None = None, rows=None) -> None:
-        """Return the plan to the initial plan (``U_init``, else ``u_init``); reseed if ``seed`` is given.
+        """Return the plan to the initial plan (``U_init``, else ``u_init``); reseed if ``seed``.
 
         Parameters
         ----------
@@ -435,9 +500,10 @@ class MPPI(nn.Module):
             self.get_generator().manual_seed(int(seed))
 
     def row_mask(self, rows=None) -> torch.Tensor:
-        """``rows`` (None, a (B,) bool mask or row indices) as a ``(B,)`` bool tensor on the controller's device.
+        """``rows`` (None, a (B,) bool mask or row indices) as a ``(B,)`` bool tensor.
 
-        Raises ``ValueError`` naming ``rows`` for another shape, dtype or an index outside ``[-B, B)``.
+        On the controller's device. Raises ``ValueError`` naming ``rows`` for another shape or
+        dtype, or an index outside ``[-B, B)``.
         """
         b, device = self.batch_size, self.nominal.device
         if rows is None:
@@ -445,16 +511,24 @@ class MPPI(nn.Module):
         try:
             r = torch.as_tensor(rows if torch.is_tensor(rows) else np.asarray(rows))
         except (TypeError, ValueError, RuntimeError) as err:
-            raise ValueError(f"rows must be a (B,) bool mask or a sequence of row indices, got {rows!r}") from err
+            raise ValueError(
+                f"rows must be a (B,) bool mask or a sequence of row indices, got {rows!r}"
+            ) from err
         if r.dtype == torch.bool:
             if tuple(r.shape) != (b,):
-                raise ValueError(f"rows as a bool mask must have shape (B,) = ({b},), got {tuple(r.shape)}")
+                raise ValueError(
+                    f"rows as a bool mask must have shape (B,) = ({b},), got {tuple(r.shape)}"
+                )
             return r.to(device)
         if r.ndim > 1 or (r.numel() and (r.is_floating_point() or r.is_complex())):
-            raise ValueError(f"rows must be a (B,) bool mask or a 1-D sequence of integer row indices, got {rows!r}")
+            raise ValueError(
+                f"rows must be a (B,) bool mask or a 1-D sequence of integer indices, got {rows!r}"
+            )
         r = r.reshape(-1).to(torch.long)
         if r.numel() and bool(((r < -b) | (r >= b)).any()):
-            raise ValueError(f"rows must index the batch of B={b} problems (in [-{b}, {b})), got {r.tolist()}")
+            raise ValueError(
+                f"rows must index the batch of B={b} problems (in [-{b}, {b})), got {r.tolist()}"
+            )
         mask = torch.zeros(b, dtype=torch.bool)
         mask[r] = True
         return mask.to(device)
@@ -507,15 +581,23 @@ class MPPI(nn.Module):
                 raise ValueError(f"state contains NaN or inf in problem row(s) {rows}; the controller cannot plan from it")
         return state
 
+    # -- the planner hooks (docs/guide/extending.md); a variant overrides some of them --------
     def sample_perturbations(self) -> torch.Tensor:
-        """Draw (B, N, H, nu) perturbations; sample 0 is zero when ``include_nominal``."""
+        """Hook: this round's perturbations ``eps: (B, N, H, nu)``.
+
+        Sample 0 is zero with ``include_nominal``.
+
+        Drawn by the bound sampler ``self.noise`` (its scale, mean and covariance) from
+        :meth:`get_generator`, into memory reused from round to round (clone to keep). Called
+        once per round, outside a compiled round.
+        """
         eps = self.noise.sample_reused((self.batch_size, self.num_samples), self.get_generator())
         if self.include_nominal:
             eps[:, 0] = 0.0
         return eps
 
     def candidates(self, eps: torch.Tensor) -> torch.Tensor:
-        """Perturbed, clipped control sequences (B, N, H, nu).
+        """Hook: the candidates ``(B, N, H, nu)``, the plan perturbed by ``eps`` and clipped.
 
         Computed time-major (memory ``(H, B, N, nu)``, as :meth:`BoundSampler.sample` lays out ``eps``), so a
         step rollout reads each time step as one contiguous ``(M, nu)`` slice, without a copy.
@@ -534,7 +616,11 @@ class MPPI(nn.Module):
         return u.movedim(0, -2)
 
     def evaluate(self, state: Any, controls: torch.Tensor, record: bool = False):
-        """Costs ``(B, N)`` of ``controls`` (and the simulated states when ``record``, step form)."""
+        """Hook: ``(costs (B, N), states)`` of ``controls: (B, N, H, nu)``.
+
+        ``states`` are the simulated states when ``record`` (step form), else None. NaN/inf
+        costs mark invalid samples (weight 0 in :meth:`weights`).
+        """
         if self.step_form:
             out = self.model.rollout(state, controls, state_per_sample=self.state_per_sample, return_states=record)
             costs, states = out if record else (out, None)
@@ -548,6 +634,11 @@ class MPPI(nn.Module):
         return costs.to(device=self.nominal.device, dtype=self.nominal.dtype), states
 
     def weights(self, costs: torch.Tensor):
+        """Hook: ``(costs, weights, valid)`` from the costs ``(B, N)`` of one round.
+
+        ``costs`` with NaN/inf as +inf ``(B, N)``; ``weights (B, N)``, each valid row summing to 1:
+        ``softmax(-(J - min J) / temperature)``; ``valid (B,)`` False where every cost is +inf.
+        """
         costs = torch.where(torch.isfinite(costs), costs, torch.full_like(costs, float("inf")))
         best = costs.min(dim=1, keepdim=True).values
         valid = torch.isfinite(best)  # (B, 1)
@@ -556,17 +647,26 @@ class MPPI(nn.Module):
         weights = torch.where(valid, weights, torch.zeros_like(weights))
         return costs, weights, valid.squeeze(1)
 
-    def update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor, valid: torch.Tensor) -> None:
+    def update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor,
+               valid: torch.Tensor) -> None:
+        """Hook: move the plan in place to the ``weights``-mean of the candidates (``valid`` rows).
+
+        ``eps`` is the round's draw (for variants that average the perturbation instead).
+        """
         new = torch.einsum("bn,bnhd->bhd", weights, candidates)
         if self._bounded:  # a convex combination of in-box samples; clamp only absorbs rounding
             new = torch.clamp(new, *self._bounds())
         self.nominal.copy_(torch.where(valid[:, None, None], new, self.nominal))
 
     def extra_cost(self, candidates: torch.Tensor) -> torch.Tensor | None:
+        """Hook: a cost ``(B, N)`` added to the model's, or None (:class:`SMPPI`: smoothness)."""
         return None
 
     def sampled_perturbation(self, eps: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
-        """The perturbation of the sampled variable after clipping, ``(B, N, H, nu)``."""
+        """Hook: the perturbation of the sampled variable after clipping, ``(B, N, H, nu)``.
+
+        What :meth:`control_cost_term` weighs (with ``control_cost=``).
+        """
         return candidates - self.nominal.unsqueeze(1)
 
     def control_cost_term(self, perturbation: torch.Tensor) -> torch.Tensor:
@@ -640,13 +740,16 @@ class MPPI(nn.Module):
             self.noise.precision(self.control_cost_rcond)  # designed (and cached) outside a compiled round
         for i in range(self.iterations):
             record = return_rollouts and i == self.iterations - 1
-            costs, weights, valid, candidates, states = self._iteration(state, self.sample_perturbations(), record)
+            eps = self.sample_perturbations()
+            costs, weights, valid, candidates, states = self._iteration(state, eps, record)
         ess = torch.where(valid, 1.0 / (weights**2).sum(dim=1).clamp_min(1e-30), torch.zeros_like(weights[:, 0]))
         if candidates is not None:  # eager, they live in memory the next round reuses
             candidates = candidates.clone()
-        return PlanResult(self.plan_controls().clone(), costs, weights, ess, ~valid, candidates, states)
+        controls = self.plan_controls().clone()
+        return PlanResult(controls, costs, weights, ess, ~valid, candidates, states)
 
     def plan_controls(self) -> torch.Tensor:
+        """Hook: the planned controls ``(B, H, nu)`` that :meth:`plan` reports (the buffer)."""
         return self.nominal
 
     @torch.no_grad()
@@ -683,7 +786,7 @@ class MPPI(nn.Module):
         return states, costs
 
     def shift(self, steps: int = 1) -> None:
-        """Receding horizon: drop the first ``steps`` steps, fill the end per ``shift_fill``."""
+        """Hook: receding horizon: drop the first ``steps`` steps, fill per ``shift_fill``."""
         self.shift_sequence(self.nominal, self.shift_mode, steps)
 
     def _fill(self, seq: torch.Tensor, mode: str, count: int) -> torch.Tensor:
@@ -697,6 +800,8 @@ class MPPI(nn.Module):
         return row.expand(-1, count, -1)
 
     def shift_sequence(self, seq: torch.Tensor, mode: str, steps: int = 1) -> None:
+        """Shift the ``(B, H, nu)`` buffer ``seq`` in place by ``steps``, filling per ``mode``
+        (``"repeat"``, ``"zero"`` or ``"value"``: ``shift_fill``'s value)."""
         if steps >= seq.shape[1]:
             seq.copy_(self._fill(seq, mode, seq.shape[1]).clone())
             return
@@ -709,7 +814,8 @@ class MPPI(nn.Module):
             seq[:, -steps:] = self.shift_value
 
     def plan_buffers(self) -> dict:
-        """The (B, H, nu) buffers and how :meth:`change_horizon` extends each."""
+        """Hook: ``{name: mode}``, the ``(B, H, nu)`` buffers and how :meth:`change_horizon`
+        extends each."""
         return {"nominal": self.shift_mode, "plan_init": self.shift_mode}
 
     @torch.no_grad()
