@@ -24,6 +24,7 @@ Every finished episode is appended to ``episodes.csv`` in the results folder and
 rerun (the data and models of each round are cached in ``--work``), so a killed run resumes.
 ``report`` turns the raw ``episodes.csv`` into ``summary.csv``, ``world_model.md`` and
 ``world_model.png``: return and smoothness (:func:`torch_lpmppi.metrics.mssd`, ``msgfd``) per arm,
+the distance travelled and the control cost paid (the return's two parts),
 and the relative drop ``1 - mean(learned) / mean(exact)`` of each method's return with a paired
 bootstrap CI over seeds, and the difference of the drops (MPPI minus LP-MPPI: positive means
 LP-MPPI lost less to model error).
@@ -57,6 +58,8 @@ EPISODE_FIELDS = (
     "seed",
     "steps",
     "return",
+    "distance",
+    "ctrl_cost",
     "mssd",
     "msgfd",
     "ms_per_step",
@@ -505,6 +508,11 @@ def run_study(
         for meth in METHODS
         if (m, meth, s) not in done
     ]
+    from torch_lpmppi.models.mujoco import terms_for
+
+    probe = _make_env(cfg)
+    ctrl_weight = terms_for(probe).ctrl_cost_weight  # the control cost of the recorded actions
+    probe.close()
     exact = (
         MujocoModel(cfg.env_id, num_threads=cfg.mujoco_threads)
         if any(t[0] == "exact" for t in todo)
@@ -539,6 +547,8 @@ def run_study(
                     "seed": seed,
                     "steps": len(ep["rewards"]),
                     "return": float(ep["rewards"].sum()),
+                    "distance": float(ep["obs"][-1, 0] - ep["obs"][0, 0]),
+                    "ctrl_cost": float(ctrl_weight * np.sum(ep["actions"] ** 2)),
                     "mssd": mssd,
                     "msgfd": msgfd,
                     "ms_per_step": float(ep["plan_ms"].mean()),
@@ -663,6 +673,8 @@ def report(out: str | Path) -> dict:
                     "return_std": float(col(model, method, "return").std(ddof=1))
                     if len(complete) > 1
                     else math.nan,
+                    "distance_mean": float(col(model, method, "distance").mean()),
+                    "ctrl_cost_mean": float(col(model, method, "ctrl_cost").mean()),
                     "mssd_mean": float(col(model, method, "mssd").mean()),
                     "msgfd_mean": float(col(model, method, "msgfd").mean()),
                     "ms_per_step": float(col(model, method, "ms_per_step").mean()),
@@ -783,14 +795,16 @@ def _markdown(out: Path, conf: dict, summary, drops, seeds, training, rows) -> N
         f"{c['lp_cutoff_hz']:.3g} Hz, order {c['lp_order']}. Seed s fixes the start state and the "
         "controller's noise of all four arms.",
         "",
-        "| model | method | return (mean, 95% CI) | std | MSSD | MSGFD | ms / step |",
-        "|---|---|---|---|---|---|---|",
+        "| model | method | return (mean, 95% CI) | std | distance (m) | control cost | MSSD | "
+        "MSGFD | ms / step |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in summary:
         ci = f"{r['return_mean']:.1f} [{r['return_lo']:.1f}, {r['return_hi']:.1f}]"
         lines.append(
             f"| {r['model']} | {r['method']} | {ci} | {r['return_std']:.1f} | "
-            f"{r['mssd_mean']:.3f} | {r['msgfd_mean']:.4f} | {r['ms_per_step']:.1f} |"
+            f"{r['distance_mean']:.2f} | {r['ctrl_cost_mean']:.1f} | {r['mssd_mean']:.3f} | "
+            f"{r['msgfd_mean']:.4f} | {r['ms_per_step']:.1f} |"
         )
     d = drops["difference"]
     lines += [

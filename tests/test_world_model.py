@@ -90,6 +90,9 @@ def test_the_whole_study_runs_resumes_and_reports_at_a_smoke_size(tmp_path):
         (m, meth, s) for m in wm.MODELS for meth in wm.METHODS for s in range(cfg.eval_seeds)
     }
     assert all(int(r["steps"]) == cfg.eval_steps for r in rows)
+    for r in rows:  # env.step's return is forward progress / dt minus the control cost
+        progress = float(r["distance"]) / 0.05 - float(r["ctrl_cost"])
+        assert float(r["return"]) == pytest.approx(progress, rel=1e-6, abs=1e-6)
     # the summary is the raw table's means; the figure and the page exist
     summary = list(csv.DictReader(open(out / "summary.csv")))
     for s in summary:
