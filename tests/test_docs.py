@@ -36,14 +36,24 @@ def _public():
     """``{qualified module: [names]}`` of every public name of torch_lpmppi."""
     import torch_lpmppi
     import torch_lpmppi.compat.pytorch_mppi as compat
+    import torch_lpmppi.gym as gym
+    import torch_lpmppi.models.ensemble as ensemble
 
     top = [n for n in torch_lpmppi.__all__ if not inspect.ismodule(getattr(torch_lpmppi, n))]
-    return {
+    public = {
         "torch_lpmppi": top,
         "torch_lpmppi.metrics": list(torch_lpmppi.metrics.__all__),
         "torch_lpmppi.models": list(torch_lpmppi.models.__all__),
+        "torch_lpmppi.models.ensemble": list(ensemble.__all__),
+        "torch_lpmppi.gym": [n for n in gym.__all__ if callable(getattr(gym, n))],
         "torch_lpmppi.compat.pytorch_mppi": list(compat.__all__),
     }
+    try:
+        import torch_lpmppi.integrations.torchrl as torchrl
+    except ImportError:  # the torchrl extra is not installed
+        return public
+    public["torch_lpmppi.integrations.torchrl"] = list(torchrl.__all__)
+    return public
 
 
 def test_api_reference_lists_every_public_name():
