@@ -28,39 +28,16 @@ PLANNERS: dict[str, tuple[type, type]] = {
     "lp-dial": (DialMPC, LowPass),
     "colored-dial": (DialMPC, Colored),
 }
-_ALIASES = {
-    "lp-mppi": "lpmppi",
-    "coloredmppi": "colored",
-    "colored-mppi": "colored",
-    "scp-mppi": "scp",
-    "scpmppi": "scp",
-    "dial-mpc": "dial",
-    "lp-dial-mpc": "lp-dial",
-    "colored-dial-mpc": "colored-dial",
-}
+_ALIASES = {"lp-mppi": "lpmppi", "coloredmppi": "colored", "colored-mppi": "colored",
+            "scp-mppi": "scp", "scpmppi": "scp", "dial-mpc": "dial", "lp-dial-mpc": "lp-dial",
+            "colored-dial-mpc": "colored-dial"}
 
 #: Wrappers that change neither the actions the simulator receives nor the rewards it returns.
-_NEUTRAL_WRAPPERS = {
-    "TimeLimit",
-    "OrderEnforcing",
-    "PassiveEnvChecker",
-    "RecordEpisodeStatistics",
-    "RecordVideo",
-    "RenderCollection",
-    "HumanRendering",
-    "FrameStackObservation",
-}
+_NEUTRAL_WRAPPERS = {"TimeLimit", "OrderEnforcing", "PassiveEnvChecker", "RecordEpisodeStatistics",
+                     "RecordVideo", "RenderCollection", "HumanRendering", "FrameStackObservation"}
 #: ``gymnasium.make`` kwargs that only concern rendering (the exact model does not render).
-_RENDER_KWARGS = {
-    "render_mode",
-    "width",
-    "height",
-    "camera_id",
-    "camera_name",
-    "default_camera_config",
-    "max_geom",
-    "visual_options",
-}
+_RENDER_KWARGS = {"render_mode", "width", "height", "camera_id", "camera_name",
+                  "default_camera_config", "max_geom", "visual_options"}
 
 
 def _wrapper_chain(env) -> list:

@@ -91,7 +91,7 @@ class _Recorder:
     """One row's episode in the making."""
 
     def __init__(self, row: int, start: int):
-        self.row, self.start = row, start
+        self.row, self.start = int(row), int(start)
         self.rewards, self.actions, self.plan_ms, self.info = [], [], [], {}
 
     def add(self, reward, action, ms, info: dict) -> None:
