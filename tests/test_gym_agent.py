@@ -574,6 +574,7 @@ def test_cuda_agent_with_exact_model_and_a_torch_module():
 
 # -- command line ----------------------------------------------------------------------------------
 def test_cli_writes_the_plot_and_reports(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
     rc = main(
         [
             "Swimmer-v5",
