@@ -435,6 +435,7 @@ def run_study(
             )
     else:
         conf.update(
+            dt=_env_dt(cfg),
             platform=platform_key(),
             cpu=_cpu(),
             torch=torch.__version__,
@@ -562,6 +563,14 @@ def run_study(
     return out
 
 
+def _env_dt(cfg: WorldModelConfig) -> float:
+    env = _make_env(cfg)
+    try:
+        return float(env.unwrapped.dt)
+    finally:
+        env.close()
+
+
 def _cpu() -> str:
     from torch_lpmppi._sysinfo import cpu_field
 
@@ -684,14 +693,18 @@ def report(out: str | Path) -> dict:
         {m: col("exact", m, "return") for m in METHODS},
         {m: col("learned", m, "return") for m in METHODS},
     )
+    distance_drops = relative_drops(
+        {m: col("exact", m, "distance") for m in METHODS},
+        {m: col("learned", m, "distance") for m in METHODS},
+    )
     with open(out / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(summary[0]))
         w.writeheader()
         w.writerows(summary)
     training = _read_rows(out / "training.csv")
     _figure(out, complete, col, training, drops)
-    _markdown(out, conf, summary, drops, complete, training, rows)
-    return {"drops": drops, "summary": summary}
+    _markdown(out, conf, summary, drops, distance_drops, complete, training, rows)
+    return {"drops": drops, "distance_drops": distance_drops, "summary": summary}
 
 
 def _figure(out: Path, seeds, col, training, drops: dict) -> None:
@@ -777,7 +790,7 @@ def _figure(out: Path, seeds, col, training, drops: dict) -> None:
     plt.close(fig)
 
 
-def _markdown(out: Path, conf: dict, summary, drops, seeds, training, rows) -> None:
+def _markdown(out: Path, conf: dict, summary, drops, distance_drops, seeds, training, rows) -> None:
     c = conf["config"]
     ts = "sampling" if c["ts_sample"] else "means"
     lines = [
@@ -809,32 +822,63 @@ def _markdown(out: Path, conf: dict, summary, drops, seeds, training, rows) -> N
     d = drops["difference"]
     lines += [
         "",
-        "Relative drop of the mean return from the exact to the learned model "
-        "(`1 - learned / exact`), 95% paired bootstrap CI over seeds:",
+        "Relative drop of the mean return and of the mean distance travelled from the exact to "
+        "the learned model (`1 - learned / exact`; above 1 where the learned mean is negative), "
+        "95% paired bootstrap CI over seeds:",
         "",
-        "| method | relative drop |",
-        "|---|---|",
+        "| method | relative drop of the return | relative drop of the distance |",
+        "|---|---|---|",
     ]
     for m in METHODS:
-        v, lo, hi = drops[m]
-        lines.append(f"| {m} | {v:.3f} [{lo:.3f}, {hi:.3f}] |")
-    lines.append(f"| MPPI minus LP-MPPI | {d[0]:+.3f} [{d[1]:+.3f}, {d[2]:+.3f}] |")
-    if d[1] > 0:
-        verdict = (
-            "LP-MPPI loses significantly less of its return to model error than MPPI "
-            "(the CI of the difference of the drops is above 0)."
+        (v, lo, hi), (w, wlo, whi) = drops[m], distance_drops[m]
+        lines.append(f"| {m} | {v:.3f} [{lo:.3f}, {hi:.3f}] | {w:.3f} [{wlo:.3f}, {whi:.3f}] |")
+    e = distance_drops["difference"]
+    lines.append(
+        f"| MPPI minus LP-MPPI | {d[0]:+.3f} [{d[1]:+.3f}, {d[2]:+.3f}] | "
+        f"{e[0]:+.3f} [{e[1]:+.3f}, {e[2]:+.3f}] |"
+    )
+
+    def verdict(diff, what):
+        if diff[1] > 0:
+            return (
+                f"LP-MPPI loses significantly less of its {what} to model error than MPPI (the "
+                "CI of the difference of the drops is above 0)."
+            )
+        if diff[2] < 0:
+            return (
+                f"LP-MPPI loses significantly more of its {what} to model error than MPPI (the "
+                "CI of the difference of the drops is below 0)."
+            )
+        return (
+            f"The data do not show a difference in how much of the {what} the two methods "
+            "lose to model error: the CI of the difference of the drops contains 0."
         )
-    elif d[2] < 0:
-        verdict = (
-            "LP-MPPI loses significantly more of its return to model error than MPPI "
-            "(the CI of the difference of the drops is below 0)."
-        )
-    else:
-        verdict = (
-            "The data do not show a difference in robustness to model error: the CI of "
-            "the difference of the drops contains 0."
-        )
-    lines += ["", f"**Answer.** {verdict}", ""]
+
+    lines += [
+        "",
+        f"**Answer.** {verdict(d, 'return')} Distance travelled: {verdict(e, 'distance')}",
+        "",
+    ]
+    arm = {(r["model"], r["method"]): r for r in summary}
+    seconds = c["eval_steps"] * float(conf.get("dt", 0.05))  # HalfCheetah's dt where unrecorded
+    lo_cost, hi_cost = (f(r["ctrl_cost_mean"] for r in summary) for f in (min, max))
+    paid = (
+        f"about {lo_cost:.0f}"
+        if f"{lo_cost:.0f}" == f"{hi_cost:.0f}"
+        else f"{lo_cost:.0f} to {hi_cost:.0f}"
+    )
+    lines += [
+        f"In {seconds:g} s the cheetah travels {arm[('exact', 'MPPI')]['distance_mean']:.1f} m "
+        f"(MPPI) and {arm[('exact', 'LP-MPPI')]['distance_mean']:.1f} m (LP-MPPI) planned through "
+        f"the exact model, {arm[('learned', 'MPPI')]['distance_mean']:.1f} m and "
+        f"{arm[('learned', 'LP-MPPI')]['distance_mean']:.1f} m through the learned one, while "
+        f"every arm pays a control cost of {paid}. LP-MPPI's MSSD is "
+        f"{arm[('exact', 'LP-MPPI')]['mssd_mean'] / arm[('exact', 'MPPI')]['mssd_mean']:.3f} x "
+        f"MPPI's through the exact model and "
+        f"{arm[('learned', 'LP-MPPI')]['mssd_mean'] / arm[('learned', 'MPPI')]['mssd_mean']:.3f} x "
+        "through the learned one.",
+        "",
+    ]
     kept = {int(r["round"]): r for r in training if r["best"] == "1"}
     if kept:
         lines += [
