@@ -703,7 +703,13 @@ def report(out: str | Path) -> dict:
         w.writerows(summary)
     training = _read_rows(out / "training.csv")
     _figure(out, complete, col, training, drops)
-    _markdown(out, conf, summary, drops, distance_drops, complete, training, rows)
+    variants = {}
+    for sub in sorted(p for p in out.iterdir() if (p / "episodes.csv").exists()):
+        variants[sub.name] = {
+            **report(sub),
+            "config": json.loads((sub / "config.json").read_text()),
+        }
+    _markdown(out, conf, summary, drops, distance_drops, complete, training, rows, variants)
     return {"drops": drops, "distance_drops": distance_drops, "summary": summary}
 
 
@@ -790,7 +796,9 @@ def _figure(out: Path, seeds, col, training, drops: dict) -> None:
     plt.close(fig)
 
 
-def _markdown(out: Path, conf: dict, summary, drops, distance_drops, seeds, training, rows) -> None:
+def _markdown(
+    out: Path, conf: dict, summary, drops, distance_drops, seeds, training, rows, variants=None
+) -> None:
     c = conf["config"]
     ts = "sampling" if c["ts_sample"] else "means"
     lines = [
@@ -894,6 +902,8 @@ def _markdown(out: Path, conf: dict, summary, drops, distance_drops, seeds, trai
                 f"{float(r['holdout_nll']):.3f} |"
             )
         lines.append("")
+    if variants:
+        lines += _variants_table(conf, summary, drops, variants)
     platforms = sorted({r["platform"] for r in rows})
     command = conf.get("command", "python -m experiments.world_model run")
     lines += [
@@ -907,11 +917,65 @@ def _markdown(out: Path, conf: dict, summary, drops, distance_drops, seeds, trai
         "",
     ]
     (out / "world_model.md").write_text("\n".join(lines))
+    links = "".join(f"- variant [{name}]({name}/world_model.md)\n" for name in variants or {})
     (out / "README.md").write_text(
         "# Report\n\n- [world_model.md](world_model.md)\n- [world_model.png](world_model.png)\n"
         "- raw: [episodes.csv](episodes.csv), [training.csv](training.csv), "
-        "[config.json](config.json); derived: [summary.csv](summary.csv)\n"
+        "[config.json](config.json); derived: [summary.csv](summary.csv)\n" + links
     )
+
+
+def _variants_table(conf: dict, summary, drops, variants: dict) -> list[str]:
+    """Rows comparing this folder's learned model with those of its variant subfolders."""
+
+    def row(name, cfg, summ, dr):
+        arm = {(r["model"], r["method"]): r for r in summ}
+        diff = dr["difference"]
+        changed = (
+            ", ".join(f"{k}={v}" for k, v in cfg.get("defaults_differ", {}).items()) or "defaults"
+        )
+        return (
+            f"| {name} | {changed} | {arm[('learned', 'MPPI')]['return_mean']:.1f} | "
+            f"{arm[('learned', 'LP-MPPI')]['return_mean']:.1f} | "
+            f"{arm[('learned', 'MPPI')]['distance_mean']:.2f} | "
+            f"{arm[('learned', 'LP-MPPI')]['distance_mean']:.2f} | "
+            f"{diff[0]:+.3f} [{diff[1]:+.3f}, {diff[2]:+.3f}] |"
+        )
+
+    lines = [
+        "Other learned models (subfolders; the same evaluation seeds and exact-model episodes, "
+        "other data): learned-model returns and distances, and the difference of the relative "
+        "drops of the return (MPPI minus LP-MPPI, 95% paired bootstrap CI).",
+        "",
+        "| folder | settings | MPPI return | LP-MPPI return | MPPI distance (m) | "
+        "LP-MPPI distance (m) | MPPI minus LP-MPPI |",
+        "|---|---|---|---|---|---|---|",
+        row("this one", conf, summary, drops),
+    ]
+    for name, v in variants.items():
+        lines.append(row(f"[{name}]({name}/world_model.md)", v["config"], v["summary"], v["drops"]))
+    diffs = [drops["difference"]] + [v["drops"]["difference"] for v in variants.values()]
+    below = sum(d[2] < 0 for d in diffs)
+    above = sum(d[1] > 0 for d in diffs)
+    lines += [
+        "",
+        f"Across these {len(diffs)} learned models the difference of the drops ranges from "
+        f"{min(d[0] for d in diffs):+.3f} to {max(d[0] for d in diffs):+.3f}; its CI lies above 0 "
+        f"(LP-MPPI more robust) for {above}, below 0 (LP-MPPI less robust) for {below} and "
+        f"contains 0 for {len(diffs) - above - below}.",
+    ]
+    summaries = [summary] + [v["summary"] for v in variants.values()]
+    ratios = []
+    for summ in summaries:
+        arm = {(r["model"], r["method"]): r for r in summ}
+        for m in METHODS:
+            ratios.append(arm[("learned", m)]["distance_mean"] / arm[("exact", m)]["distance_mean"])
+    lines.append(
+        f"Planned through any of them, the cheetah covers at most {max(ratios):.1%} of the "
+        "distance it covers through the exact model with the same method and budget: the "
+        "comparison is made where the model error is large."
+    )
+    return [*lines, ""]
 
 
 # -- CLI -------------------------------------------------------------------------------------
