@@ -69,7 +69,7 @@ EPISODE_FIELDS = (
 
 @dataclass
 class WorldModelConfig:
-    """Every setting of the study (``config.json`` records it; ``run --config FILE`` replays it).
+    """Every setting of the study (``study.json`` records it; ``run --config FILE`` replays it).
 
     The planner's parameters default to the gym study's tuned HalfCheetah-v5 values
     (``docs/results/gym/tuning.csv``: MPPI sigma 9.47; LP-MPPI sigma 9.43, cutoff 4.08 Hz, order 7;
@@ -399,7 +399,7 @@ def run_study(
     ----------
     cfg : WorldModelConfig
     out : path
-        Results folder: ``config.json``, ``episodes.csv``, ``training.csv`` (raw) and the report.
+        Results folder: ``study.json``, ``episodes.csv``, ``training.csv`` (raw) and the report.
     work : path
         Cache of data and models per round (not results; a rerun reuses it).
     device : str
@@ -426,7 +426,7 @@ def run_study(
             k: v for k, v in dataclasses.asdict(cfg).items() if v != getattr(WorldModelConfig(), k)
         },
     }
-    cfg_path = out / "config.json"
+    cfg_path = out / "study.json"
     if cfg_path.exists():
         old = json.loads(cfg_path.read_text())["config"]
         if old != conf["config"]:
@@ -646,7 +646,7 @@ def _mean_ci(v: np.ndarray, n_boot: int = 10_000, seed: int = 0) -> tuple[float,
 
 def report(out: str | Path) -> dict:
     """``summary.csv``, ``world_model.md``, ``world_model.png`` and ``README.md`` of a results
-    folder, from its raw ``episodes.csv`` (and ``training.csv``, ``config.json``).
+    folder, from its raw ``episodes.csv`` (and ``training.csv``, ``study.json``).
 
     Returns
     -------
@@ -655,7 +655,7 @@ def report(out: str | Path) -> dict:
     """
     out = Path(out)
     rows = _read_rows(out / "episodes.csv")
-    conf = json.loads((out / "config.json").read_text())
+    conf = json.loads((out / "study.json").read_text())
     if not rows:
         raise ValueError(f"{out / 'episodes.csv'} has no episodes yet")
     seeds = sorted({int(r["seed"]) for r in rows})
@@ -707,7 +707,7 @@ def report(out: str | Path) -> dict:
     for sub in sorted(p for p in out.iterdir() if (p / "episodes.csv").exists()):
         variants[sub.name] = {
             **report(sub),
-            "config": json.loads((sub / "config.json").read_text()),
+            "config": json.loads((sub / "study.json").read_text()),
         }
     _markdown(out, conf, summary, drops, distance_drops, complete, training, rows, variants)
     return {"drops": drops, "distance_drops": distance_drops, "summary": summary}
@@ -910,7 +910,7 @@ def _markdown(
         "![returns, smoothness and training](world_model.png)",
         "",
         f"Platform: {conf.get('cpu', '?')} ({', '.join(platforms)}); started "
-        f"{conf.get('started', '?')}. Command: `{command}` with the settings of `config.json` "
+        f"{conf.get('started', '?')}. Command: `{command}` with the settings of `study.json` "
         "(`defaults_differ`: what differs from the study's defaults). Tables regenerated from "
         "the raw `episodes.csv` and `training.csv` by "
         "`python -m experiments.world_model report DIR`.",
@@ -921,7 +921,7 @@ def _markdown(
     (out / "README.md").write_text(
         "# Report\n\n- [world_model.md](world_model.md)\n- [world_model.png](world_model.png)\n"
         "- raw: [episodes.csv](episodes.csv), [training.csv](training.csv), "
-        "[config.json](config.json); derived: [summary.csv](summary.csv)\n" + links
+        "[study.json](study.json); derived: [summary.csv](summary.csv)\n" + links
     )
 
 
@@ -988,7 +988,7 @@ def main(argv=None) -> int:
     r = sub.add_parser("run", help="run or resume the study, then write its report")
     r.add_argument("--preset", choices=sorted(PRESETS), default="smoke")
     r.add_argument(
-        "--config", help="a config.json to replay (its 'config' entry), instead of --preset"
+        "--config", help="a study.json to replay (its 'config' entry), instead of --preset"
     )
     r.add_argument(
         "--set",

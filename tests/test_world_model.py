@@ -111,7 +111,7 @@ def test_the_whole_study_runs_resumes_and_reports_at_a_smoke_size(tmp_path):
     assert (out / "world_model.png").stat().st_size > 10_000
     training = list(csv.DictReader(open(out / "training.csv")))
     assert {int(r["round"]) for r in training} == {0, 1}
-    conf = json.loads((out / "config.json").read_text())
+    conf = json.loads((out / "study.json").read_text())
     assert conf["config"] == dataclasses.asdict(cfg)
     assert conf["defaults_differ"]["num_samples"] == 4
     # the data episodes hold what the model was trained on: random, exact-planner, learned-planner
@@ -138,3 +138,23 @@ def test_bad_configs_are_named():
         wm.WorldModelConfig(ts_mode="ts2").validate()
     with pytest.raises(ValueError, match="random_episodes"):
         wm.WorldModelConfig(random_episodes=0, exact_episodes=0).validate()
+
+
+def test_the_committed_results_render_to_the_committed_tables(tmp_path):
+    """docs/results/world_model (and its variants) come out of ``report`` as committed."""
+    import shutil
+    from pathlib import Path
+
+    committed = Path(__file__).resolve().parents[1] / "docs" / "results" / "world_model"
+    copy = tmp_path / "world_model"
+    shutil.copytree(committed, copy)
+    derived = ("summary.csv", "world_model.md", "README.md")
+    for folder in [copy, *[p for p in copy.iterdir() if p.is_dir()]]:
+        for name in derived + ("world_model.png",):
+            (folder / name).unlink()
+    wm.report(copy)
+    for folder in [committed, *[p for p in committed.iterdir() if p.is_dir()]]:
+        rel = folder.relative_to(committed)
+        for name in derived:
+            assert (copy / rel / name).read_text() == (folder / name).read_text(), rel / name
+        assert (copy / rel / "world_model.png").exists()
