@@ -51,6 +51,8 @@ import torch
 __all__ = ["WorldModelConfig", "PRESETS", "run_study", "report", "relative_drops", "main"]
 
 METHODS = ("MPPI", "LP-MPPI")
+#: Settings that change no round's data or model (the work cache is shared across them).
+_NOT_IN_CACHE = ("rounds", "eval_seeds", "eval_steps", "mujoco_threads")
 MODELS = ("exact", "learned")
 EPISODE_FIELDS = (
     "model",
@@ -445,6 +447,13 @@ def run_study(
         cfg_path.write_text(json.dumps(conf, indent=2) + "\n")
 
     # -- data and models, round by round (cached) -----------------------------------------
+    # Round k's data and model depend on every setting but the number of rounds and the
+    # evaluation's; a cache made with other such settings is refused, not silently reused.
+    cache_key = {k: v for k, v in conf["config"].items() if k not in _NOT_IN_CACHE}
+    key_path = work / "cache.json"
+    if key_path.exists() and json.loads(key_path.read_text()) != cache_key:
+        raise ValueError(f"{work} caches data and models of other settings; use another --work")
+    key_path.write_text(json.dumps(cache_key, indent=2) + "\n")
     data_path = work / "data_round0.npz"
     if data_path.exists():
         episodes = _load_episodes(data_path)

@@ -129,6 +129,8 @@ def test_the_whole_study_runs_resumes_and_reports_at_a_smoke_size(tmp_path):
     assert (out / "summary.csv").read_text() == before
     with pytest.raises(ValueError, match="another config"):
         wm.run_study(dataclasses.replace(cfg, horizon=4), out, work, progress=False)
+    with pytest.raises(ValueError, match="other settings"):
+        wm.run_study(dataclasses.replace(cfg, horizon=4), tmp_path / "out2", work, progress=False)
 
 
 def test_bad_configs_are_named():
