@@ -51,6 +51,8 @@ import torch
 __all__ = ["WorldModelConfig", "PRESETS", "run_study", "report", "relative_drops", "main"]
 
 METHODS = ("MPPI", "LP-MPPI")
+#: Settings that change no round's data or model (the work cache is shared across them).
+_NOT_IN_CACHE = ("rounds", "eval_seeds", "eval_steps", "mujoco_threads")
 MODELS = ("exact", "learned")
 EPISODE_FIELDS = (
     "model",
@@ -69,7 +71,7 @@ EPISODE_FIELDS = (
 
 @dataclass
 class WorldModelConfig:
-    """Every setting of the study (``config.json`` records it; ``run --config FILE`` replays it).
+    """Every setting of the study (``study.json`` records it; ``run --config FILE`` replays it).
 
     The planner's parameters default to the gym study's tuned HalfCheetah-v5 values
     (``docs/results/gym/tuning.csv``: MPPI sigma 9.47; LP-MPPI sigma 9.43, cutoff 4.08 Hz, order 7;
@@ -399,7 +401,7 @@ def run_study(
     ----------
     cfg : WorldModelConfig
     out : path
-        Results folder: ``config.json``, ``episodes.csv``, ``training.csv`` (raw) and the report.
+        Results folder: ``study.json``, ``episodes.csv``, ``training.csv`` (raw) and the report.
     work : path
         Cache of data and models per round (not results; a rerun reuses it).
     device : str
@@ -426,7 +428,7 @@ def run_study(
             k: v for k, v in dataclasses.asdict(cfg).items() if v != getattr(WorldModelConfig(), k)
         },
     }
-    cfg_path = out / "config.json"
+    cfg_path = out / "study.json"
     if cfg_path.exists():
         old = json.loads(cfg_path.read_text())["config"]
         if old != conf["config"]:
@@ -435,6 +437,7 @@ def run_study(
             )
     else:
         conf.update(
+            dt=_env_dt(cfg),
             platform=platform_key(),
             cpu=_cpu(),
             torch=torch.__version__,
@@ -444,6 +447,13 @@ def run_study(
         cfg_path.write_text(json.dumps(conf, indent=2) + "\n")
 
     # -- data and models, round by round (cached) -----------------------------------------
+    # Round k's data and model depend on every setting but the number of rounds and the
+    # evaluation's; a cache made with other such settings is refused, not silently reused.
+    cache_key = {k: v for k, v in conf["config"].items() if k not in _NOT_IN_CACHE}
+    key_path = work / "cache.json"
+    if key_path.exists() and json.loads(key_path.read_text()) != cache_key:
+        raise ValueError(f"{work} caches data and models of other settings; use another --work")
+    key_path.write_text(json.dumps(cache_key, indent=2) + "\n")
     data_path = work / "data_round0.npz"
     if data_path.exists():
         episodes = _load_episodes(data_path)
@@ -562,6 +572,14 @@ def run_study(
     return out
 
 
+def _env_dt(cfg: WorldModelConfig) -> float:
+    env = _make_env(cfg)
+    try:
+        return float(env.unwrapped.dt)
+    finally:
+        env.close()
+
+
 def _cpu() -> str:
     from torch_lpmppi._sysinfo import cpu_field
 
@@ -637,7 +655,7 @@ def _mean_ci(v: np.ndarray, n_boot: int = 10_000, seed: int = 0) -> tuple[float,
 
 def report(out: str | Path) -> dict:
     """``summary.csv``, ``world_model.md``, ``world_model.png`` and ``README.md`` of a results
-    folder, from its raw ``episodes.csv`` (and ``training.csv``, ``config.json``).
+    folder, from its raw ``episodes.csv`` (and ``training.csv``, ``study.json``).
 
     Returns
     -------
@@ -646,7 +664,7 @@ def report(out: str | Path) -> dict:
     """
     out = Path(out)
     rows = _read_rows(out / "episodes.csv")
-    conf = json.loads((out / "config.json").read_text())
+    conf = json.loads((out / "study.json").read_text())
     if not rows:
         raise ValueError(f"{out / 'episodes.csv'} has no episodes yet")
     seeds = sorted({int(r["seed"]) for r in rows})
@@ -684,14 +702,24 @@ def report(out: str | Path) -> dict:
         {m: col("exact", m, "return") for m in METHODS},
         {m: col("learned", m, "return") for m in METHODS},
     )
+    distance_drops = relative_drops(
+        {m: col("exact", m, "distance") for m in METHODS},
+        {m: col("learned", m, "distance") for m in METHODS},
+    )
     with open(out / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(summary[0]))
         w.writeheader()
         w.writerows(summary)
     training = _read_rows(out / "training.csv")
     _figure(out, complete, col, training, drops)
-    _markdown(out, conf, summary, drops, complete, training, rows)
-    return {"drops": drops, "summary": summary}
+    variants = {}
+    for sub in sorted(p for p in out.iterdir() if (p / "episodes.csv").exists()):
+        variants[sub.name] = {
+            **report(sub),
+            "config": json.loads((sub / "study.json").read_text()),
+        }
+    _markdown(out, conf, summary, drops, distance_drops, complete, training, rows, variants)
+    return {"drops": drops, "distance_drops": distance_drops, "summary": summary}
 
 
 def _figure(out: Path, seeds, col, training, drops: dict) -> None:
@@ -777,7 +805,9 @@ def _figure(out: Path, seeds, col, training, drops: dict) -> None:
     plt.close(fig)
 
 
-def _markdown(out: Path, conf: dict, summary, drops, seeds, training, rows) -> None:
+def _markdown(
+    out: Path, conf: dict, summary, drops, distance_drops, seeds, training, rows, variants=None
+) -> None:
     c = conf["config"]
     ts = "sampling" if c["ts_sample"] else "means"
     lines = [
@@ -809,32 +839,63 @@ def _markdown(out: Path, conf: dict, summary, drops, seeds, training, rows) -> N
     d = drops["difference"]
     lines += [
         "",
-        "Relative drop of the mean return from the exact to the learned model "
-        "(`1 - learned / exact`), 95% paired bootstrap CI over seeds:",
+        "Relative drop of the mean return and of the mean distance travelled from the exact to "
+        "the learned model (`1 - learned / exact`; above 1 where the learned mean is negative), "
+        "95% paired bootstrap CI over seeds:",
         "",
-        "| method | relative drop |",
-        "|---|---|",
+        "| method | relative drop of the return | relative drop of the distance |",
+        "|---|---|---|",
     ]
     for m in METHODS:
-        v, lo, hi = drops[m]
-        lines.append(f"| {m} | {v:.3f} [{lo:.3f}, {hi:.3f}] |")
-    lines.append(f"| MPPI minus LP-MPPI | {d[0]:+.3f} [{d[1]:+.3f}, {d[2]:+.3f}] |")
-    if d[1] > 0:
-        verdict = (
-            "LP-MPPI loses significantly less of its return to model error than MPPI "
-            "(the CI of the difference of the drops is above 0)."
+        (v, lo, hi), (w, wlo, whi) = drops[m], distance_drops[m]
+        lines.append(f"| {m} | {v:.3f} [{lo:.3f}, {hi:.3f}] | {w:.3f} [{wlo:.3f}, {whi:.3f}] |")
+    e = distance_drops["difference"]
+    lines.append(
+        f"| MPPI minus LP-MPPI | {d[0]:+.3f} [{d[1]:+.3f}, {d[2]:+.3f}] | "
+        f"{e[0]:+.3f} [{e[1]:+.3f}, {e[2]:+.3f}] |"
+    )
+
+    def verdict(diff, what):
+        if diff[1] > 0:
+            return (
+                f"LP-MPPI loses significantly less of its {what} to model error than MPPI (the "
+                "CI of the difference of the drops is above 0)."
+            )
+        if diff[2] < 0:
+            return (
+                f"LP-MPPI loses significantly more of its {what} to model error than MPPI (the "
+                "CI of the difference of the drops is below 0)."
+            )
+        return (
+            f"The data do not show a difference in how much of the {what} the two methods "
+            "lose to model error: the CI of the difference of the drops contains 0."
         )
-    elif d[2] < 0:
-        verdict = (
-            "LP-MPPI loses significantly more of its return to model error than MPPI "
-            "(the CI of the difference of the drops is below 0)."
-        )
-    else:
-        verdict = (
-            "The data do not show a difference in robustness to model error: the CI of "
-            "the difference of the drops contains 0."
-        )
-    lines += ["", f"**Answer.** {verdict}", ""]
+
+    lines += [
+        "",
+        f"**Answer.** {verdict(d, 'return')} Distance travelled: {verdict(e, 'distance')}",
+        "",
+    ]
+    arm = {(r["model"], r["method"]): r for r in summary}
+    seconds = c["eval_steps"] * float(conf.get("dt", 0.05))  # HalfCheetah's dt where unrecorded
+    lo_cost, hi_cost = (f(r["ctrl_cost_mean"] for r in summary) for f in (min, max))
+    paid = (
+        f"about {lo_cost:.0f}"
+        if f"{lo_cost:.0f}" == f"{hi_cost:.0f}"
+        else f"{lo_cost:.0f} to {hi_cost:.0f}"
+    )
+    lines += [
+        f"In {seconds:g} s the cheetah travels {arm[('exact', 'MPPI')]['distance_mean']:.1f} m "
+        f"(MPPI) and {arm[('exact', 'LP-MPPI')]['distance_mean']:.1f} m (LP-MPPI) planned through "
+        f"the exact model, {arm[('learned', 'MPPI')]['distance_mean']:.1f} m and "
+        f"{arm[('learned', 'LP-MPPI')]['distance_mean']:.1f} m through the learned one, while "
+        f"every arm pays a control cost of {paid}. LP-MPPI's MSSD is "
+        f"{arm[('exact', 'LP-MPPI')]['mssd_mean'] / arm[('exact', 'MPPI')]['mssd_mean']:.3f} x "
+        f"MPPI's through the exact model and "
+        f"{arm[('learned', 'LP-MPPI')]['mssd_mean'] / arm[('learned', 'MPPI')]['mssd_mean']:.3f} x "
+        "through the learned one.",
+        "",
+    ]
     kept = {int(r["round"]): r for r in training if r["best"] == "1"}
     if kept:
         lines += [
@@ -850,24 +911,80 @@ def _markdown(out: Path, conf: dict, summary, drops, seeds, training, rows) -> N
                 f"{float(r['holdout_nll']):.3f} |"
             )
         lines.append("")
+    if variants:
+        lines += _variants_table(conf, summary, drops, variants)
     platforms = sorted({r["platform"] for r in rows})
     command = conf.get("command", "python -m experiments.world_model run")
     lines += [
         "![returns, smoothness and training](world_model.png)",
         "",
         f"Platform: {conf.get('cpu', '?')} ({', '.join(platforms)}); started "
-        f"{conf.get('started', '?')}. Command: `{command}` with the settings of `config.json` "
+        f"{conf.get('started', '?')}. Command: `{command}` with the settings of `study.json` "
         "(`defaults_differ`: what differs from the study's defaults). Tables regenerated from "
         "the raw `episodes.csv` and `training.csv` by "
         "`python -m experiments.world_model report DIR`.",
         "",
     ]
     (out / "world_model.md").write_text("\n".join(lines))
+    links = "".join(f"- variant [{name}]({name}/world_model.md)\n" for name in variants or {})
     (out / "README.md").write_text(
         "# Report\n\n- [world_model.md](world_model.md)\n- [world_model.png](world_model.png)\n"
         "- raw: [episodes.csv](episodes.csv), [training.csv](training.csv), "
-        "[config.json](config.json); derived: [summary.csv](summary.csv)\n"
+        "[study.json](study.json); derived: [summary.csv](summary.csv)\n" + links
     )
+
+
+def _variants_table(conf: dict, summary, drops, variants: dict) -> list[str]:
+    """Rows comparing this folder's learned model with those of its variant subfolders."""
+
+    def row(name, cfg, summ, dr):
+        arm = {(r["model"], r["method"]): r for r in summ}
+        diff = dr["difference"]
+        changed = (
+            ", ".join(f"{k}={v}" for k, v in cfg.get("defaults_differ", {}).items()) or "defaults"
+        )
+        return (
+            f"| {name} | {changed} | {arm[('learned', 'MPPI')]['return_mean']:.1f} | "
+            f"{arm[('learned', 'LP-MPPI')]['return_mean']:.1f} | "
+            f"{arm[('learned', 'MPPI')]['distance_mean']:.2f} | "
+            f"{arm[('learned', 'LP-MPPI')]['distance_mean']:.2f} | "
+            f"{diff[0]:+.3f} [{diff[1]:+.3f}, {diff[2]:+.3f}] |"
+        )
+
+    lines = [
+        "Other learned models (subfolders; the same evaluation seeds and exact-model episodes, "
+        "other data): learned-model returns and distances, and the difference of the relative "
+        "drops of the return (MPPI minus LP-MPPI, 95% paired bootstrap CI).",
+        "",
+        "| folder | settings | MPPI return | LP-MPPI return | MPPI distance (m) | "
+        "LP-MPPI distance (m) | MPPI minus LP-MPPI |",
+        "|---|---|---|---|---|---|---|",
+        row("this one", conf, summary, drops),
+    ]
+    for name, v in variants.items():
+        lines.append(row(f"[{name}]({name}/world_model.md)", v["config"], v["summary"], v["drops"]))
+    diffs = [drops["difference"]] + [v["drops"]["difference"] for v in variants.values()]
+    below = sum(d[2] < 0 for d in diffs)
+    above = sum(d[1] > 0 for d in diffs)
+    lines += [
+        "",
+        f"Across these {len(diffs)} learned models the difference of the drops ranges from "
+        f"{min(d[0] for d in diffs):+.3f} to {max(d[0] for d in diffs):+.3f}; its CI lies above 0 "
+        f"(LP-MPPI more robust) for {above}, below 0 (LP-MPPI less robust) for {below} and "
+        f"contains 0 for {len(diffs) - above - below}.",
+    ]
+    summaries = [summary] + [v["summary"] for v in variants.values()]
+    ratios = []
+    for summ in summaries:
+        arm = {(r["model"], r["method"]): r for r in summ}
+        for m in METHODS:
+            ratios.append(arm[("learned", m)]["distance_mean"] / arm[("exact", m)]["distance_mean"])
+    lines.append(
+        f"Planned through any of them, the cheetah covers at most {max(ratios):.1%} of the "
+        "distance it covers through the exact model with the same method and budget: the "
+        "comparison is made where the model error is large."
+    )
+    return [*lines, ""]
 
 
 # -- CLI -------------------------------------------------------------------------------------
@@ -880,7 +997,7 @@ def main(argv=None) -> int:
     r = sub.add_parser("run", help="run or resume the study, then write its report")
     r.add_argument("--preset", choices=sorted(PRESETS), default="smoke")
     r.add_argument(
-        "--config", help="a config.json to replay (its 'config' entry), instead of --preset"
+        "--config", help="a study.json to replay (its 'config' entry), instead of --preset"
     )
     r.add_argument(
         "--set",
