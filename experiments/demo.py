@@ -32,7 +32,7 @@ import numpy as np
 
 from experiments.config import Config, Positive, Range, Unique, add_config_arguments, cli_overrides
 
-__all__ = ["DemoConfig", "tuned_params", "run_demo", "summarize", "format_table", "main"]
+__all__ = ["DemoConfig", "tuned_params", "tuned_settings", "run_demo", "summarize", "format_table", "main"]
 
 METHODS = ("MPPI", "LP-MPPI")
 #: Default source of the tuned parameters, inside a checkout.
@@ -92,12 +92,22 @@ def tuned_params(folder: str | os.PathLike, env: str, methods=METHODS) -> dict[s
     return {m: found[m] for m in methods}
 
 
+def tuned_settings(folder: str | os.PathLike) -> dict[str, dict]:
+    """The planner settings ``{method: {...}}`` the study in ``folder`` ran with (its recorded
+    ``planner_settings``; :data:`experiments.methods.LEGACY_SETTINGS` for a study recorded before
+    the field existed), so the demo's planners are the study's."""
+    from experiments.studies import get_study
+
+    meta = json.loads((Path(folder) / "config.json").read_text())
+    return get_study(meta["study"]).Config.from_record(meta["config"]).planner_settings
+
+
 # -- episodes ------------------------------------------------------------------------------------
 _TASK = None
 
 
 def _episode(job):
-    """One episode ``(env, method, params, seed, steps, horizon, num_samples)`` in this process."""
+    """One episode ``(env, method, params, seed, steps, horizon, num_samples, settings)`` in this process."""
     global _TASK
     import torch
 
@@ -105,13 +115,14 @@ def _episode(job):
     from experiments.methods import build_controller
     from experiments.tasks import make_task
 
-    env, method, params, seed, steps, horizon, num_samples = job
+    env, method, params, seed, steps, horizon, num_samples, settings = job
     torch.set_num_threads(1)
     if _TASK is None or _TASK.name != env:
         _TASK = make_task(env, mujoco_threads=1)
     task = _TASK
     ctrl = build_controller(method, params, nu=task.nu, horizon=horizon, num_samples=num_samples, dt=task.dt,
-                            u_min=task.u_min, u_max=task.u_max, seed=seed, **task.controller_kwargs())
+                            u_min=task.u_min, u_max=task.u_max, seed=seed, settings=settings,
+                            **task.controller_kwargs())
     res = run_episode(task, ctrl, steps, seed)
     return {"method": method, "seed": seed, "steps": int(res.steps), "return": float(res.total_return),
             "mssd": float(res.mssd), "msgfd": float(res.msgfd), "plan_ms": float(np.mean(res.plan_ms)),
@@ -122,8 +133,8 @@ def run_demo(cfg: DemoConfig, progress: bool = True) -> tuple[list[dict], dict[s
     """Run every (method, seed) episode; returns ``(episodes, params)``."""
     from torch_lpmppi._progress import progress as bar
 
-    params = tuned_params(cfg.tuned, cfg.env)
-    jobs = [(cfg.env, m, params[m], s, cfg.steps, cfg.horizon, cfg.num_samples) for s in range(cfg.seeds)
+    params, settings = tuned_params(cfg.tuned, cfg.env), tuned_settings(cfg.tuned)
+    jobs = [(cfg.env, m, params[m], s, cfg.steps, cfg.horizon, cfg.num_samples, settings.get(m)) for s in range(cfg.seeds)
             for m in METHODS]
     with bar(total=len(jobs), desc="episodes", disable=not progress, unit="ep") as b:
         if cfg.workers == 1:

@@ -1,7 +1,8 @@
 """The compared planners and their tunable parameters, as data.
 
-Each method is a :class:`MethodSpec`: a constructor from :mod:`torch_lpmppi` and a tuple of
-:class:`ParamSpec` (name, type, range, log scale, default, tuned or fixed). Ranges that depend on
+Each method is a :class:`MethodSpec`: a planner class and a sampler class of :mod:`torch_lpmppi`
+and a tuple of :class:`ParamSpec` (name, type, range, log scale, default, tuned or fixed); the
+library's own defaults apply to everything else. Ranges that depend on
 the problem are *capped* by a named bound of a :class:`Context` (``"cutoff_max"`` = 0.95 x Nyquist
 of the env's dt, ``"horizon_minus_1"`` = H - 1), so the search space is data and there is no code
 branch per method.
@@ -11,6 +12,11 @@ value per control dimension (``sigma=[0.1, 2.0]`` for a car's [steer, accel]); a
 override that is a list of ``[low, high]`` pairs, one per control, tunes it per dimension as
 ``sigma[0], sigma[1], ...`` (see :func:`search_space` and :func:`unflatten_params`).
 
+A study that needs a planner setting other than the library's default (a ``shift_fill``, a
+sampler's draw option) records it in its config (``planner_settings``, :func:`check_settings`),
+so its results replay from its ``config.json`` whatever the library's defaults become; results
+recorded before that field existed ran with :data:`LEGACY_SETTINGS`.
+
 >>> ctx = Context(dt=0.05, horizon=15)
 >>> [round(b, 6) for b in METHODS["LP-MPPI"].param("cutoff_hz").bounds(ctx)]
 [0.1, 9.5]
@@ -18,14 +24,17 @@ override that is a list of ``[low, high]`` pairs, one per control, tunes it per 
 
 from __future__ import annotations
 
+import inspect
+import json
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import torch_lpmppi as lp
 
-__all__ = ["ParamSpec", "MethodSpec", "Context", "METHODS", "METHOD_NAMES", "DIAL_METHOD_NAMES", "build_controller", "get_method",
-           "resolve_params", "search_space", "adapt_params", "unflatten_params", "normalize_range"]
+__all__ = ["ParamSpec", "MethodSpec", "Context", "METHODS", "METHOD_NAMES", "DIAL_METHOD_NAMES", "build_controller",
+           "get_method", "resolve_params", "search_space", "adapt_params", "unflatten_params", "normalize_range",
+           "LEGACY_SETTINGS", "legacy_settings", "check_settings", "settings_identity"]
 
 
 @dataclass(frozen=True)
@@ -198,41 +207,38 @@ def normalize_range(name: str, rng: Any) -> tuple | list:
     return pair(rng)
 
 
-#: ``shift_fill`` of the MPPI family's planners in every study: "repeat", the library default when
-#: the committed results in ``docs/results`` were computed, so they reproduce. (The library now
-#: defaults to "zero" for MPPI, which only differs on unbounded problems; every study here is
-#: bounded.) Dial-MPC and its variants keep their own "zero" (:attr:`MethodSpec.shift_fill`).
-STUDY_SHIFT_FILL = "repeat"
+#: The planner settings of every study recorded before ``config.json`` held ``planner_settings``
+#: (until 2026-12-21): the MPPI family filled the receding horizon's new last step by repeating the
+#: last control (``shift_fill="repeat"``, the library's default when those results were computed;
+#: it now defaults to ``"zero"``); Dial-MPC and its variants used the library's defaults. A
+#: recorded config without the field replays with these (:func:`legacy_settings`).
+LEGACY_SETTINGS: dict[str, dict[str, Any]] = {
+    m: {"shift_fill": "repeat"} for m in ("MPPI", "LP-MPPI", "ColoredMPPI", "SMPPI", "SCP-MPPI")}
 
 
 @dataclass(frozen=True)
 class MethodSpec:
-    """A planner: its constructor and its parameters.
+    """A planner: the library classes that build it and its parameters.
 
     Attributes
     ----------
     name : str
         Registry name (``"LP-MPPI"``).
-    factory : callable
-        ``factory(dynamics, running_cost, *, dt, **params, **controller_kwargs) -> lp.MPPI``;
-        ``dt`` is the task's planner step.
+    planner : type
+        The controller class (:class:`torch_lpmppi.MPPI`, :class:`~torch_lpmppi.SMPPI`,
+        :class:`~torch_lpmppi.DialMPC`).
+    sampler : type
+        The perturbation family (:class:`torch_lpmppi.LowPass`, ...), built with the parameters
+        its constructor takes (and ``dt``) and passed as ``sampler=``; every other parameter
+        (``temperature``, ``smoothness_weight``) goes to ``planner``.
     params : tuple of ParamSpec
-        The parameters, named as the factory's keywords.
-    shift_fill : {"repeat", "zero"}
-        What :func:`build_controller` fills the receding horizon's last step with, unless the
-        caller passes ``shift_fill``: :data:`STUDY_SHIFT_FILL` for the MPPI family; "zero" for
-        Dial-MPC and its variants, as Dial-MPC's public code (``shift``: roll the controls, set
-        the last to zeros) and :class:`torch_lpmppi.DialMPC`'s default.
+        The parameters, named as the constructors' keywords.
     """
 
     name: str
-    factory: Callable[..., lp.MPPI]
+    planner: type
+    sampler: type
     params: tuple[ParamSpec, ...]
-    shift_fill: str = STUDY_SHIFT_FILL
-
-    def __post_init__(self):
-        if self.shift_fill not in ("repeat", "zero"):
-            raise ValueError(f"shift_fill of {self.name!r} must be 'repeat' or 'zero', got {self.shift_fill!r}")
 
     def param(self, name: str) -> ParamSpec:
         """The :class:`ParamSpec` called ``name`` (ValueError naming the known ones)."""
@@ -241,16 +247,18 @@ class MethodSpec:
                 return p
         raise ValueError(f"{self.name} has no parameter {name!r}; known: {[p.name for p in self.params]}")
 
+    def sampler_keywords(self) -> set[str]:
+        """Keywords of :attr:`sampler`'s constructor."""
+        return set(inspect.signature(self.sampler).parameters)
 
-def _mppi(dynamics=None, running_cost=None, *, sigma, dt, **kw):
-    return lp.MPPI(dynamics, running_cost, sampler=lp.White(sigma, dt=dt), **kw)
-
-
-def _smppi(dynamics=None, running_cost=None, *, sigma, smoothness_weight, dt, dv_max=1e9, **kw):
-    # dv_max: lp.SMPPI's default (None -> inf) is rejected by its own check, so "unbounded" is
-    # passed as a large finite bound on the control derivative.
-    return lp.SMPPI(dynamics, running_cost, dt=dt, smoothness_weight=smoothness_weight, dv_max=dv_max,
-                    sampler=lp.White(sigma, dt=dt), **kw)
+    def planner_keywords(self) -> set[str]:
+        """Keywords of :attr:`planner`'s constructor and of the :class:`torch_lpmppi.MPPI` it extends."""
+        names: set[str] = set()
+        for cls in self.planner.__mro__:
+            if isinstance(cls, type) and issubclass(cls, lp.MPPI):
+                names |= {k for k, p in inspect.signature(cls.__init__).parameters.items()
+                          if p.kind is not p.VAR_KEYWORD and k != "self"}
+        return names
 
 
 # sigma is in the units of the control (its derivative's per second for SMPPI): searched in
@@ -262,26 +270,26 @@ _TEMPERATURE = ParamSpec("temperature", "float", 1e-3, 10.0, log=True, default=1
 METHODS: dict[str, MethodSpec] = {
     m.name: m
     for m in (
-        MethodSpec("MPPI", _mppi, (_SIGMA, _TEMPERATURE)),
+        MethodSpec("MPPI", lp.MPPI, lp.White, (_SIGMA, _TEMPERATURE)),
         MethodSpec(
-            "LP-MPPI", lp.LPMPPI,
+            "LP-MPPI", lp.MPPI, lp.LowPass,
             (_SIGMA,
              ParamSpec("cutoff_hz", "float", 0.1, 10.0, log=True, default=3.0, cap="cutoff_max"),
              ParamSpec("order", "int", 1, 10, default=2),
              _TEMPERATURE),
         ),
         MethodSpec(
-            "ColoredMPPI", lp.ColoredMPPI,
+            "ColoredMPPI", lp.MPPI, lp.Colored,
             (_SIGMA, ParamSpec("beta", "float", 0.1, 10.0, default=1.0), _TEMPERATURE),
         ),
         MethodSpec(
-            "SMPPI", _smppi,
+            "SMPPI", lp.SMPPI, lp.White,
             (_SIGMA,  # of the control derivative, per second
              ParamSpec("smoothness_weight", "float", 1e-3, 10.0, log=True, default=1.0),
              _TEMPERATURE),
         ),
         MethodSpec(
-            "SCP-MPPI", lp.SCPMPPI,
+            "SCP-MPPI", lp.MPPI, lp.Spline,
             (_SIGMA, ParamSpec("num_knots", "int", 4, 1000, default=4, cap="horizon_minus_1"), _TEMPERATURE),
         ),
     )
@@ -289,39 +297,77 @@ METHODS: dict[str, MethodSpec] = {
 #: The MPPI family of the gym, smoothness and overhead studies.
 METHOD_NAMES: tuple[str, ...] = tuple(METHODS)
 
-
-def _dial(dynamics=None, running_cost=None, *, sigma, num_nodes, dt, **kw):
-    return lp.DialMPC(dynamics, running_cost, sampler=lp.NodeSpline(sigma, num_nodes=num_nodes, degree=2, dt=dt), **kw)
-
-
-def _lp_dial(dynamics=None, running_cost=None, *, sigma, cutoff_hz, order, dt, **kw):
-    return lp.DialMPC(dynamics, running_cost, sampler=lp.LowPass(sigma, cutoff_hz, order, dt), **kw)
-
-
-def _colored_dial(dynamics=None, running_cost=None, *, sigma, beta, dt, **kw):
-    return lp.DialMPC(dynamics, running_cost, sampler=lp.Colored(sigma, beta, dt=dt), **kw)
-
-
 # Dial-MPC's noise is in action units of [-1, 1] (the public code's scale 1); temperature in units
 # of the costs' standard deviation (0.05, the paper's). The annealing (iterations, factors) is
-# passed by the study as controller keywords.
+# passed by the study as controller keywords. Dial-MPC's own sampler: quadratic splines through
+# num_nodes nodes (lp.NodeSpline's default degree 2).
 _DIAL_SIGMA = ParamSpec("sigma", "float", 0.1, 3.0, log=True, default=1.0, valid=(1e-6, 1e6))
 _DIAL_TEMPERATURE = ParamSpec("temperature", "float", 1e-3, 10.0, log=True, default=0.05, tuned=False)
 for _m in (
-    MethodSpec("Dial-MPC", _dial,
-               (_DIAL_SIGMA, ParamSpec("num_nodes", "int", 3, 9, default=5, cap="horizon_minus_1"), _DIAL_TEMPERATURE),
-               shift_fill="zero"),
-    MethodSpec("Colored Dial-MPC", _colored_dial,
-               (_DIAL_SIGMA, ParamSpec("beta", "float", 0.0, 4.0, default=1.0), _DIAL_TEMPERATURE), shift_fill="zero"),
-    MethodSpec("LP-Dial-MPC", _lp_dial,
+    MethodSpec("Dial-MPC", lp.DialMPC, lp.NodeSpline,
+               (_DIAL_SIGMA, ParamSpec("num_nodes", "int", 3, 9, default=5, cap="horizon_minus_1"), _DIAL_TEMPERATURE)),
+    MethodSpec("Colored Dial-MPC", lp.DialMPC, lp.Colored,
+               (_DIAL_SIGMA, ParamSpec("beta", "float", 0.0, 4.0, default=1.0), _DIAL_TEMPERATURE)),
+    MethodSpec("LP-Dial-MPC", lp.DialMPC, lp.LowPass,
                (ParamSpec("sigma", "float", 0.1, 3.0, log=True, default=1.0, tuned=False, valid=(1e-6, 1e6)),
                 ParamSpec("cutoff_hz", "float", 0.1, 10.0, log=True, default=3.0, cap="cutoff_max", tuned=False),
-                ParamSpec("order", "int", 1, 10, default=2, tuned=False), _DIAL_TEMPERATURE), shift_fill="zero"),
+                ParamSpec("order", "int", 1, 10, default=2, tuned=False), _DIAL_TEMPERATURE)),
 ):
     METHODS[_m.name] = _m
 del _m
 #: Dial-MPC and its variants (the quadruped study; :class:`torch_lpmppi.DialMPC`).
 DIAL_METHOD_NAMES: tuple[str, ...] = ("Dial-MPC", "Colored Dial-MPC", "LP-Dial-MPC")
+
+#: Keywords a study sets itself, never through ``planner_settings``.
+_STUDY_KEYWORDS = frozenset({"dynamics", "running_cost", "model", "terminal_cost", "nu", "horizon", "num_samples",
+                             "sampler", "u_min", "u_max", "batch_size", "seed", "generator", "dt", "dtype", "device"})
+
+
+def legacy_settings(methods) -> dict[str, dict[str, Any]]:
+    """The :data:`LEGACY_SETTINGS` of ``methods``: what a study recorded without
+    ``planner_settings`` ran with."""
+    return {m: dict(LEGACY_SETTINGS[m]) for m in methods if m in LEGACY_SETTINGS}
+
+
+def check_settings(settings: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Planner settings ``{method: {keyword: value, "sampler": {keyword: value}}}`` checked against
+    the constructors' keywords (ValueError naming the method, the keyword and the allowed ones).
+
+    A method's top-level keywords go to its planner class (``shift_fill``, ``include_nominal``,
+    ...), those under ``"sampler"`` to its sampler class (``init``, ``truncate``, ...); neither may
+    name a tuned parameter (``sigma``, ...) or what a study sets itself (``horizon``, ``dt``, ...).
+
+    >>> check_settings({"LP-MPPI": {"shift_fill": "repeat", "sampler": {"truncate": True}}})
+    {'LP-MPPI': {'shift_fill': 'repeat', 'sampler': {'truncate': True}}}
+    """
+    if not isinstance(settings, Mapping):
+        raise ValueError(f"planner_settings must be a mapping {{method: {{keyword: value}}}}, got {settings!r}")
+    out = {}
+    for method, kw in settings.items():
+        spec = get_method(method)
+        if not isinstance(kw, Mapping):
+            raise ValueError(f"planner_settings[{method!r}] must be a mapping {{keyword: value}}, got {kw!r}")
+        params = {p.name for p in spec.params}
+        sampler = kw.get("sampler", {})
+        if not isinstance(sampler, Mapping):
+            raise ValueError(f"planner_settings[{method!r}]['sampler'] must be a mapping {{keyword: value}}, got {sampler!r}")
+        for where, given, allowed in (
+                (spec.planner.__name__, set(kw) - {"sampler"}, spec.planner_keywords() - params - _STUDY_KEYWORDS),
+                (spec.sampler.__name__, set(sampler), spec.sampler_keywords() - params - _STUDY_KEYWORDS)):
+            bad = sorted(given - allowed)
+            if bad:
+                raise ValueError(f"planner_settings[{method!r}]: {bad} are no settings of {where}; "
+                                 f"allowed: {sorted(allowed)}")
+        out[method] = json.loads(json.dumps(dict(kw)))
+    return out
+
+
+def settings_identity(settings: Mapping[str, Any], method: str) -> dict[str, Any]:
+    """What ``method``'s planner settings add to the identity (name) of a study: nothing when they
+    are its :data:`LEGACY_SETTINGS` (the names of studies from before settings were recorded stay
+    what they were), else ``{"planner_settings": settings of method}``."""
+    mine = dict(settings.get(method, {}))
+    return {} if mine == LEGACY_SETTINGS.get(method, {}) else {"planner_settings": mine}
 
 
 def get_method(method: str) -> MethodSpec:
@@ -462,12 +508,17 @@ def unflatten_params(flat: Mapping[str, Any]) -> dict[str, Any]:
 
 def build_controller(method: str, params: Mapping[str, Any] | None = None, *, model=None, dynamics=None,
                      running_cost=None, nu: int, horizon: int, num_samples: int, dt: float, u_min, u_max,
-                     batch_size: int = 1, seed: int = 0, **extra) -> lp.MPPI:
+                     batch_size: int = 1, seed: int = 0, settings: Mapping[str, Any] | None = None,
+                     **extra) -> lp.MPPI:
     """Build the planner ``method`` with ``params`` (missing ones take their defaults).
+
+    ``MethodSpec.planner(..., sampler=MethodSpec.sampler(<its params>, dt=dt, **settings["sampler"]),
+    <other params>, **settings, **extra)``: the library's constructors, with the library's
+    defaults for everything not given.
 
     Parameters
     ----------
-    method : one of :data:`METHOD_NAMES`
+    method : a key of :data:`METHODS`
     params : mapping
         Values of the method's :class:`ParamSpec` s, checked against their ranges for
         ``Context(dt, horizon)`` (ValueError outside, e.g. a cutoff at or above 0.95 x Nyquist).
@@ -475,18 +526,30 @@ def build_controller(method: str, params: Mapping[str, Any] | None = None, *, mo
     dynamics, running_cost : step form ``f(x: (M, nx), u: (M, nu))``, ``c(x, u) -> (M,)``.
     nu, horizon, num_samples, dt, u_min, u_max, batch_size, seed
         As in :class:`torch_lpmppi.MPPI`; ``dt`` is the env's control period.
+    settings : mapping, optional
+        This method's planner settings that differ from the library's defaults (a study's
+        ``planner_settings[method]``, see :func:`check_settings`): planner keywords, and sampler
+        keywords under ``"sampler"``.
     **extra
-        Further :class:`torch_lpmppi.MPPI` keywords (``terminal_cost``, ``iterations``, ...).
-        ``shift_fill`` defaults to the method's :attr:`MethodSpec.shift_fill`.
+        Further planner keywords the caller sets (``terminal_cost``, ``iterations``, ...); a
+        keyword both here and in ``settings`` is a ValueError.
     """
     spec = get_method(method)
-    extra.setdefault("shift_fill", spec.shift_fill)
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
-    ctx = Context(float(dt), int(horizon))
-    kw = resolve_params(method, params, ctx)
-    kw["dt"] = float(dt)
+    settings = dict(check_settings({method: settings or {}})[method])
+    sampler_settings = settings.pop("sampler", {})
+    both = sorted(set(settings) & set(extra))
+    if both:
+        raise ValueError(f"{both} given both as planner settings of {method} and by the caller")
+    kw = resolve_params(method, params, Context(float(dt), int(horizon)))
+    takes = spec.sampler_keywords()
+    sampler = spec.sampler(**{k: v for k, v in kw.items() if k in takes}, dt=float(dt), **sampler_settings)
+    planner_kw = {k: v for k, v in kw.items() if k not in takes}
+    if "dt" in spec.planner_keywords():
+        planner_kw["dt"] = float(dt)  # SMPPI integrates its lifted input with it
     if model is not None:
-        kw["model"] = model
-    return spec.factory(dynamics, running_cost, nu=nu, horizon=horizon, num_samples=num_samples,
-                        u_min=u_min, u_max=u_max, batch_size=batch_size, seed=seed, **kw, **extra)
+        planner_kw["model"] = model
+    return spec.planner(dynamics, running_cost, sampler=sampler, nu=nu, horizon=horizon, num_samples=num_samples,
+                        u_min=u_min, u_max=u_max, batch_size=batch_size, seed=seed, **planner_kw, **settings,
+                        **extra)

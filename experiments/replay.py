@@ -74,7 +74,7 @@ def _read(results_dir: str):
                              f"(gym, smoothness), whose rows record every parameter of their episode")
         if study is not None and "config" in meta:
             try:
-                cfg = study.Config.from_dict(meta["config"])
+                cfg = study.Config.from_record(meta["config"])
             except ValueError:  # a config of an older code version: the rows' own lengths are used
                 cfg = None
     df = pd.read_csv(fp)
@@ -142,6 +142,7 @@ def replay_folder(results_dir: str, select: str = "lowest-seed", envs=None, meth
     from torch_lpmppi._progress import progress as bar
 
     from experiments.episode import run_episode
+    from experiments.methods import METHODS, legacy_settings
     from experiments.studies.base import controller_for
     from experiments.platform import platform_key
     from experiments.studies.gym import actions_file
@@ -162,7 +163,10 @@ def replay_folder(results_dir: str, select: str = "lowest-seed", envs=None, meth
                 tasks[env] = make_task(env, mujoco_threads=mujoco_threads)
             task = tasks[env]
             h, n, seed = int(row.horizon), int(row.num_samples), int(row.seed)
-            ctrl = controller_for(task, str(row.method), json.loads(row["params"]), h, n, seed)
+            # The study's planner settings (a folder without a readable config: the legacy ones).
+            settings = cfg.planner_settings if cfg is not None else legacy_settings(METHODS)
+            ctrl = controller_for(task, str(row.method), json.loads(row["params"]), h, n, seed,
+                                  planner_settings=settings)
             # The study's episode length (a committed episode that terminated early must do so again).
             ep = run_episode(task, ctrl, int(row.steps) if cfg is None else cfg.steps(env), seed)
             committed, got = float(row["return"]), float(ep.total_return)

@@ -78,15 +78,21 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
     if os.path.exists(meta_path):
         with open(meta_path) as f:
             old = json.load(f)
-        same = old.get("study") == study
+        same, differ = old.get("study") == study, []
         if same:
             try:
-                same = s.Config.from_dict(old["config"]).identity() == cfg.identity()
+                recorded = s.Config.from_record(old["config"]).identity()
             except ValueError:
                 same = False
+            else:
+                mine = cfg.identity()
+                differ = sorted(k for k in set(recorded) | set(mine) if recorded.get(k) != mine.get(k))
+                same = not differ
         if not same:
-            raise ValueError(f"{out} holds results of a different config ({old.get('study')}, preset {old.get('preset')}); "
-                             "pass another --out to start a new study, or the same settings to resume")
+            fields = f"; fields that differ: {', '.join(differ)}" if differ else ""
+            raise ValueError(f"{out} holds results of a different config ({old.get('study')}, preset {old.get('preset')}"
+                             f"{fields}); pass another --out to start a new study, or the settings of its config.json "
+                             "to resume")
     url = storage or default_storage_url(out)
     if storage is not None:  # a server that cannot be reached is a StorageError before anything is written
         open_storage(url, cfg.heartbeat_interval, cfg.grace_period)

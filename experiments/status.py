@@ -158,7 +158,7 @@ def read_run(results: str, storage: str | None = None) -> RunFolder:
         raise ValueError(f"{meta_path} records the storage with its password hidden ({url}); pass --storage URL")
     path = _sqlite_path(url)
     missing = os.path.abspath(path) if path not in (None, "", ":memory:") and not os.path.exists(path) else None
-    return RunFolder(meta, study, study.Config.from_dict(meta["config"]), url, missing)
+    return RunFolder(meta, study, study.Config.from_record(meta["config"]), url, missing)
 
 
 def run_status(results: str, storage: str | None = None) -> RunStatus:

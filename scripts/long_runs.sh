@@ -45,6 +45,9 @@ START=$(date +%s)
 # tuning studies on one storage): 100 TPE trials (20 random) per method at H=15, N=30 on one
 # 200-step episode.
 TUNE_AH=(--set tune_trials=100 --set startup_trials=20 --set tune_num_samples=30 --set tune_steps=200)
+# The planner settings of every run below: the MPPI family repeats the last control after the shift
+# (experiments.methods.LEGACY_SETTINGS; the library now defaults to zeros). No spaces: one word.
+LEGACY='--set planner_settings={"MPPI":{"shift_fill":"repeat"},"LP-MPPI":{"shift_fill":"repeat"},"ColoredMPPI":{"shift_fill":"repeat"},"SMPPI":{"shift_fill":"repeat"},"SCP-MPPI":{"shift_fill":"repeat"}}'
 
 declare -A CMD=(
   # Ant-v5: the paper's grid H {5,10,15,30} x N {10,30,100}, 10 seeds x 300-step episodes.
@@ -71,11 +74,14 @@ command_of() {  # the experiments arguments of RUN
   local cmd=${CMD[$1]} dir
   dir=$(storage_dir "$1")
   cmd=${cmd/--storage-of +([^ ])/}
-  echo "run $cmd --out $OUT_ROOT/$1 --storage sqlite:///$dir/optuna.db --workers $WORKERS --no-progress $EXTRA"
+  echo "run $cmd $LEGACY --out $OUT_ROOT/$1 --storage sqlite:///$dir/optuna.db --workers $WORKERS --no-progress $EXTRA"
 }
 
 if [[ ${1:-} == --list ]]; then
-  for r in "${ORDER[@]}"; do echo "$r: $PY -m experiments $(command_of "$r") --time-budget $SLICE"; done
+  for r in "${ORDER[@]}"; do  # as a shell would take it: the JSON quoted
+    cmd=$(command_of "$r")
+    echo "$r: $PY -m experiments ${cmd/"$LEGACY"/"--set '${LEGACY#--set }'"} --time-budget $SLICE"
+  done
   exit 0
 fi
 RUNS=("$@")

@@ -2,10 +2,11 @@
 
 A regression guard for changes below the studies (controller defaults, samplers, the MuJoCo
 model, the episode runner): one episode per (env, method) of ``docs/results/gym/results.csv``,
-rebuilt from the row's own parameters, must give the committed return; likewise a rank-deficient
-low-pass cell of ``gym-t100`` and two Go2 episodes of the quadruped study. (They caught the
-library's ``shift_fill`` default moving from "repeat" to "zero", so the MPPI family's studies pin
-``experiments.methods.STUDY_SHIFT_FILL``, and that pin reaching Dial-MPC, whose own fill is zeros.)
+rebuilt from the row's own parameters and the planner settings of the folder's ``config.json``,
+must give the committed return; likewise a rank-deficient low-pass cell of ``gym-t100`` and two
+Go2 episodes of the quadruped study. (They caught the library's ``shift_fill`` default moving from
+"repeat" to "zero", which the committed studies record as a planner setting, and a "repeat" fill
+reaching Dial-MPC, whose own fill is zeros.)
 
 Bit-exact reproduction holds on the platform that ran the episode only (``experiments.platform``:
 on an AMD AVX2 machine, 4 of these 6 Intel AVX-512 episodes differ, and MuJoCo 4.1.0 changes a
@@ -29,6 +30,23 @@ from experiments.studies.base import controller_for  # noqa: E402
 from experiments.tasks import make_task  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "gym" / "results.csv"
+
+
+def _settings(results_csv):
+    """The planner settings recorded in the ``config.json`` beside ``results_csv``."""
+    from experiments.studies import get_study
+
+    meta = json.loads((Path(results_csv).parent / "config.json").read_text())
+    return get_study(meta["study"]).Config.from_record(meta["config"]).planner_settings
+
+
+def test_committed_folders_record_the_settings_they_ran_with():
+    """Every MPPI-family folder records its "repeat" fill, which the library no longer defaults to."""
+    import torch_lpmppi as lp
+
+    assert lp.MPPI.default_shift_fill == "zero"
+    assert _settings(RESULTS)["LP-MPPI"] == {"shift_fill": "repeat"}
+    assert json.loads((RESULTS.parent / "config.json").read_text())["config"]["planner_settings"] == _settings(RESULTS)
 ROWS = pd.read_csv(RESULTS) if RESULTS.is_file() else None
 CASES = [] if ROWS is None else [
     (env, method) for env in ("HalfCheetah-v5", "Hopper-v5") for method in ("MPPI", "LP-MPPI", "SMPPI")]
@@ -44,7 +62,7 @@ def test_gym_cell_reproduces_committed_return(env, method):
     task = make_task(env, mujoco_threads=1)
     try:
         ctrl = controller_for(task, method, json.loads(row["params"]), int(row.horizon), int(row.num_samples),
-                              int(row.seed))
+                              int(row.seed), planner_settings=_settings(RESULTS))
         ep = run_episode(task, ctrl, int(row.steps), int(row.seed))
     finally:
         task.close()
@@ -71,7 +89,7 @@ def test_rank_deficient_low_pass_cell_reproduces_committed_return():
         pytest.skip(f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}")
     task = make_task("Hopper-v5", mujoco_threads=1)
     try:
-        ctrl = controller_for(task, "LP-MPPI", params, 10, 10, int(row.seed))
+        ctrl = controller_for(task, "LP-MPPI", params, 10, 10, int(row.seed), planner_settings=_settings(RESULTS_T100))
         ep = run_episode(task, ctrl, 1000, int(row.seed))
     finally:
         task.close()
@@ -90,7 +108,7 @@ def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
     -0.0908 instead of the committed -0.0700)."""
     from experiments.studies.quadruped import QuadrupedConfig, _episode, _summary
 
-    cfg = QuadrupedConfig.from_dict(json.loads((QUADRUPED / "config.json").read_text())["config"])
+    cfg = QuadrupedConfig.from_record(json.loads((QUADRUPED / "config.json").read_text())["config"])
     rows = pd.read_csv(QUADRUPED / "results.csv")
     row = rows[(rows.robot == "go2") & (rows.method == method) & (rows.variant == variant) & (rows.seed == 0)].iloc[0]
     if row_platform(row) != platform_key():

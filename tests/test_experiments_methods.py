@@ -6,15 +6,15 @@ import pytest
 import torch
 
 import torch_lpmppi as lp
-from experiments.methods import (METHOD_NAMES, METHODS, STUDY_SHIFT_FILL, Context, adapt_params, build_controller, resolve_params,
-                                 search_space, unflatten_params)
+from experiments.methods import (LEGACY_SETTINGS, METHOD_NAMES, METHODS, Context, adapt_params, build_controller,
+                                 check_settings, resolve_params, search_space, settings_identity, unflatten_params)
 
 PEND = lp.models.Pendulum()
 
 
-def _build(method, params, horizon=12, num_samples=16, seed=3):
+def _build(method, params, horizon=12, num_samples=16, seed=3, **kw):
     return build_controller(method, params, dynamics=PEND.dynamics, running_cost=PEND.cost, nu=1, horizon=horizon,
-                            num_samples=num_samples, dt=PEND.dt, u_min=-2.0, u_max=2.0, seed=seed)
+                            num_samples=num_samples, dt=PEND.dt, u_min=-2.0, u_max=2.0, seed=seed, **kw)
 
 
 def test_registry_names_and_ranges_are_data():
@@ -43,8 +43,10 @@ def test_registry_names_and_ranges_are_data():
     ("SMPPI", {"sigma": 0.7, "smoothness_weight": 0.3}, lp.White, {}),
     ("SCP-MPPI", {"sigma": 0.7, "num_knots": 6}, lp.Spline, {"num_knots": 6}),
 ])
-def test_build_controller_matches_core_constructor(method, params, sampler_type, attrs):
-    ctrl = _build(method, {**params, "temperature": 0.05})
+@pytest.mark.parametrize("shift_fill", [None, "repeat"])
+def test_build_controller_matches_core_constructor(method, params, sampler_type, attrs, shift_fill):
+    settings = {} if shift_fill is None else {"shift_fill": shift_fill}
+    ctrl = _build(method, {**params, "temperature": 0.05}, settings=settings)
     assert isinstance(ctrl.sampler, sampler_type)
     assert float(ctrl.sampler.sigma) == pytest.approx(0.7)
     assert float(ctrl.temperature) == pytest.approx(0.05)
@@ -52,15 +54,16 @@ def test_build_controller_matches_core_constructor(method, params, sampler_type,
         assert getattr(ctrl.sampler, k) == v
     if method == "SMPPI":
         assert isinstance(ctrl, lp.SMPPI) and ctrl.smoothness_weight == 0.3 and ctrl.dt == PEND.dt
-    # Same plan as the core's own named constructor with the same seed (and the studies' shift_fill).
-    assert ctrl.shift_mode == STUDY_SHIFT_FILL
-    common = dict(nu=1, horizon=12, num_samples=16, u_min=-2.0, u_max=2.0, seed=3, temperature=0.05,
-                  shift_fill=STUDY_SHIFT_FILL)
+    # Same plan as the core's own named constructor with the same seed: the library's defaults
+    # (shift_fill "zero" for MPPI, "repeat" for SMPPI) unless a setting says otherwise.
+    library_default = "repeat" if method == "SMPPI" else "zero"
+    assert ctrl.shift_mode == (shift_fill or library_default)
+    common = dict(nu=1, horizon=12, num_samples=16, u_min=-2.0, u_max=2.0, seed=3, temperature=0.05, **settings)
     ref = {
         "MPPI": lambda: lp.MPPI(PEND.dynamics, PEND.cost, sampler=lp.White(0.7), **common),
         "LP-MPPI": lambda: lp.LPMPPI(PEND.dynamics, PEND.cost, sigma=0.7, cutoff_hz=2.5, order=3, dt=PEND.dt, **common),
         "ColoredMPPI": lambda: lp.ColoredMPPI(PEND.dynamics, PEND.cost, sigma=0.7, beta=2.0, dt=PEND.dt, **common),
-        "SMPPI": lambda: lp.SMPPI(PEND.dynamics, PEND.cost, dt=PEND.dt, smoothness_weight=0.3, dv_max=1e9,
+        "SMPPI": lambda: lp.SMPPI(PEND.dynamics, PEND.cost, dt=PEND.dt, smoothness_weight=0.3,
                                   sampler=lp.White(0.7), **common),
         "SCP-MPPI": lambda: lp.SCPMPPI(PEND.dynamics, PEND.cost, sigma=0.7, num_knots=6, dt=PEND.dt, **common),
     }[method]()
@@ -175,7 +178,7 @@ def test_per_control_search_space_round_trip():
 
 @pytest.mark.parametrize("method", ["Dial-MPC", "Colored Dial-MPC", "LP-Dial-MPC"])
 def test_dial_methods_fill_the_shifted_horizon_with_zeros_as_dial_mpc_does(method):
-    """Regression: the studies' "repeat" pin (STUDY_SHIFT_FILL) once reached Dial-MPC too, whose
+    """Regression: the studies' old "repeat" pin once reached Dial-MPC too, whose
     public code (and ``lp.DialMPC``'s default) fills the receding horizon's new last step with zeros;
     the committed Go2 episodes, run with zeros, then no longer reproduced."""
     import inspect
@@ -187,12 +190,49 @@ def test_dial_methods_fill_the_shifted_horizon_with_zeros_as_dial_mpc_does(metho
     ctrl(torch.tensor([[2.5, 0.3]]))  # plans, returns the first control and shifts the plan by one step
     assert torch.count_nonzero(ctrl.nominal[..., -1, :]) == 0
     assert torch.count_nonzero(ctrl.nominal[..., :-1, :]) > 0
-    # an explicit shift_fill still wins, and the MPPI family keeps the studies' pin
+    # a setting wins, and the legacy settings (what studies recorded without settings ran with)
+    # leave Dial-MPC at its own default
     assert build_controller(method, {}, dynamics=PEND.dynamics, running_cost=PEND.cost, nu=1, horizon=8,
-                            num_samples=16, dt=PEND.dt, u_min=-2.0, u_max=2.0, shift_fill="repeat").shift_mode == "repeat"
-    assert all(METHODS[m].shift_fill == STUDY_SHIFT_FILL for m in METHOD_NAMES)
+                            num_samples=16, dt=PEND.dt, u_min=-2.0, u_max=2.0,
+                            settings={"shift_fill": "repeat"}).shift_mode == "repeat"
+    assert method not in LEGACY_SETTINGS
+    assert all(LEGACY_SETTINGS[m] == {"shift_fill": "repeat"} for m in METHOD_NAMES)
 
 
-def test_method_spec_rejects_an_unknown_shift_fill():
-    with pytest.raises(ValueError, match="shift_fill of 'X' must be 'repeat' or 'zero', got 'last'"):
-        type(METHODS["MPPI"])("X", lambda **kw: None, (), shift_fill="last")
+def test_sampler_settings_reach_the_sampler_and_change_the_draw():
+    """A sampler keyword under "sampler" builds the sampler with it: LowPass(truncate=True) draws
+    through the truncated eigen-factor, fewer normals for a steep filter, so the plan differs
+    from the default draw's with the same seed; the same settings give the same plan."""
+    params = {"sigma": 0.7, "cutoff_hz": 1.0, "order": 4, "temperature": 0.05}
+    plain, again = _build("LP-MPPI", params, horizon=30), _build("LP-MPPI", params, horizon=30, settings={})
+    trunc = _build("LP-MPPI", params, horizon=30, settings={"sampler": {"truncate": True}})
+    assert trunc.sampler.truncate and not plain.sampler.truncate
+    x = torch.tensor([[2.5, 0.3]])
+    a, b, c = plain(x), again(x), trunc(x)
+    torch.testing.assert_close(a, b)
+    assert not torch.equal(a, c)
+
+
+@pytest.mark.parametrize("settings, match", [
+    ({"MPPI": {"sigma": 1.0}}, r"\['sigma'\] are no settings of MPPI"),          # a tuned parameter
+    ({"MPPI": {"horizon": 5}}, r"\['horizon'\] are no settings of MPPI"),         # set by the study
+    ({"LP-MPPI": {"sampler": {"cutoff": 2}}}, r"\['cutoff'\] are no settings of LowPass; allowed: \['cov', 'init', 'mu', 'truncate'\]"),
+    ({"MPPI": {"sampler": 3}}, r"\['sampler'\] must be a mapping"),
+    ({"NoSuch": {}}, "unknown method 'NoSuch'"),
+    ({"MPPI": "repeat"}, r"planner_settings\['MPPI'\] must be a mapping"),
+])
+def test_bad_planner_settings_are_refused_naming_the_keyword(settings, match):
+    with pytest.raises(ValueError, match=match):
+        check_settings(settings)
+
+
+def test_a_setting_the_caller_also_passes_is_refused():
+    with pytest.raises(ValueError, match=r"\['iterations'\] given both"):
+        _build("MPPI", {}, settings={"iterations": 2}, iterations=3)
+
+
+def test_settings_enter_study_names_only_where_they_differ_from_the_legacy_ones():
+    assert settings_identity(LEGACY_SETTINGS, "MPPI") == {}  # names of recorded studies stay as they were
+    assert settings_identity({}, "Dial-MPC") == {}
+    assert settings_identity({}, "MPPI") == {"planner_settings": {}}  # library defaults: another study
+    assert settings_identity({"MPPI": {"shift_fill": "zero"}}, "MPPI") == {"planner_settings": {"shift_fill": "zero"}}

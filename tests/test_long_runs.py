@@ -44,6 +44,14 @@ def test_every_long_run_is_a_valid_config_with_its_storage_in_docs_results():
         assert g.tune_trials == 100 and s.eval_seeds == 10
     assert cfgs["gym-t100"].tune_trials == 100 and cfgs["gym-t100"].eval_seeds == 10
     assert cfgs["racing-t50"].tune_trials == 50
+    # each command continues its committed folder: the same config as its config.json records
+    for name, cfg in cfgs.items():
+        folder = os.path.join(ROOT, "docs", "results", name)
+        if os.path.isfile(os.path.join(folder, "config.json")):
+            with open(os.path.join(folder, "config.json")) as f:
+                meta = json.load(f)
+            recorded = get_study(meta["study"]).Config.from_record(meta["config"])
+            assert recorded.identity() == cfg.identity(), name
 
 
 FAKE_PY = """#!/usr/bin/env bash

@@ -33,6 +33,7 @@ def get_study(name: str) -> Study:
 
 
 def build_plan(study: str, config: Mapping[str, Any]) -> Plan:
-    """Engine plan factory: the plan of ``study`` for its JSON ``config``."""
+    """Engine plan factory: the plan of ``study`` for its JSON ``config`` (as recorded in a
+    ``config.json``: see :meth:`~experiments.studies.base.StudyConfig.from_record`)."""
     s = get_study(study)
-    return s.plan(s.Config.from_dict(config))
+    return s.plan(s.Config.from_record(config))

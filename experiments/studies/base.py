@@ -17,12 +17,13 @@ parameters and search-space overrides against each task's dt and horizon).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Annotated, Any, ClassVar, Mapping, Sequence
 
 from experiments.config import Config, Range
 from experiments.engine import Plan
-from experiments.methods import Context, build_controller, get_method, normalize_range, resolve_params, search_space
+from experiments.methods import (METHOD_NAMES, Context, build_controller, check_settings, get_method, legacy_settings,
+                                 normalize_range, resolve_params, search_space)
 from experiments.tasks import get_task
 
 __all__ = ["Study", "StudyConfig", "UnfinishedRun", "check_envs", "check_methods", "check_fixed_params",
@@ -36,16 +37,34 @@ class UnfinishedRun(ValueError):
 
 @dataclass
 class StudyConfig(Config):
-    """Fields every study has: how the engine's workers keep their trials alive."""
+    """Fields every study has: how the engine's workers keep their trials alive, and the planner
+    settings that differ from the library's defaults."""
 
     heartbeat_interval: Annotated[int, Range(1)] = 30
     """Seconds between heartbeats of a running trial."""
     grace_period: Annotated[int, Range(2)] = 120
     """A RUNNING trial without heartbeat for this long is failed (its worker died) and redone."""
+    planner_settings: dict = field(default_factory=dict)
+    """JSON {method: {keyword: value}}: planner settings other than the library's defaults, for every planner of that method; sampler keywords under "sampler" (e.g. {"MPPI": {"shift_fill": "repeat"}}, {"LP-MPPI": {"sampler": {"truncate": true}}}). Recorded in config.json, so results replay whatever the library's defaults become."""
 
     def validate(self):
         if self.grace_period <= self.heartbeat_interval:
             raise ValueError(f"grace_period must be > heartbeat_interval={self.heartbeat_interval}, got {self.grace_period}")
+        self.planner_settings = check_settings(self.planner_settings)
+
+    @classmethod
+    def from_record(cls, values: Mapping[str, Any]):
+        """The config recorded in a results folder's ``config.json`` (its ``"config"``).
+
+        A record without ``planner_settings`` is from before the field existed: its planners ran
+        with :data:`experiments.methods.LEGACY_SETTINGS` (the MPPI family with
+        ``shift_fill="repeat"``), which it gets here, so it replays and resumes as it ran.
+        """
+        values = dict(values)
+        if "planner_settings" not in values and "planner_settings" in cls.field_names():
+            methods = values.get("methods", METHOD_NAMES)
+            values["planner_settings"] = legacy_settings(methods if isinstance(methods, (list, tuple)) else METHOD_NAMES)
+        return cls.from_dict(values)
 
 
 class Study(ABC):
@@ -168,9 +187,10 @@ def check_search_space(overrides: Mapping[str, Mapping[str, Sequence]], methods:
 
 
 def controller_for(task, method: str, params: Mapping[str, Any], horizon: int, num_samples: int, seed: int,
-                   batch_size: int = 1, **extra):
-    """``build_controller`` of ``method`` on ``task``'s model and control box (``extra``: further
-    controller keywords, e.g. Dial-MPC's ``iterations``)."""
+                   batch_size: int = 1, *, planner_settings: Mapping[str, Any] | None = None, **extra):
+    """``build_controller`` of ``method`` on ``task``'s model and control box, with the study's
+    ``planner_settings`` ``{method: {...}}`` of ``method`` (none: the library's defaults);
+    ``extra``: further controller keywords, e.g. Dial-MPC's ``iterations``."""
     return build_controller(method, params, nu=task.nu, horizon=horizon, num_samples=num_samples, dt=task.dt,
                             u_min=task.u_min, u_max=task.u_max, batch_size=batch_size, seed=seed,
-                            **task.controller_kwargs(), **extra)
+                            settings=(planner_settings or {}).get(method), **task.controller_kwargs(), **extra)

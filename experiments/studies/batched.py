@@ -20,7 +20,7 @@ import numpy as np
 from experiments.config import Range, Unique, identity_hash
 from experiments.engine import GridTask, Plan, TuneTask, best_trial, complete_trials, grid_trials, key_string
 from experiments.episode import Episode, run_episodes
-from experiments.methods import Context, search_space, unflatten_params
+from experiments.methods import Context, search_space, settings_identity, unflatten_params
 from experiments.studies.base import Study, StudyConfig, check_fixed_params, check_methods, check_search_space, controller_for
 from experiments.tasks import get_task, make_task
 
@@ -128,13 +128,15 @@ class BatchedStudy(Study):
         """Name of the tuning study of (method, N): equal settings resume the same study."""
         payload = dict(method=method, num_samples=int(n), horizon=cfg.horizon, steps=cfg.tuning_steps(),
                        runs=cfg.tune_runs, seed=cfg.seed, fixed=cfg.params.get(method, {}),
-                       space={k: repr(d) for k, d in self.space(cfg, method).items()}, sampler_seed=cfg.sampler_seed)
+                       space={k: repr(d) for k, d in self.space(cfg, method).items()}, sampler_seed=cfg.sampler_seed,
+                       **settings_identity(cfg.planner_settings, method))
         return f"{self.name}|tune|{method}|N{int(n)}|{identity_hash(payload)}"
 
     def eval_study_name(self, cfg, method: str) -> str:
         payload = dict(steps=cfg.episode_steps(), runs=cfg.runs, seed=cfg.seed, horizon=cfg.horizon,
                        params=cfg.params.get(method, {}) if cfg.tune_trials == 0 else
-                       [self.tune_study_name(cfg, method, n) for n in cfg.num_samples])
+                       [self.tune_study_name(cfg, method, n) for n in cfg.num_samples],
+                       **settings_identity(cfg.planner_settings, method))
         return f"{self.name}|eval|{method}|{identity_hash(payload)}"
 
     def params_of(self, cfg, storage, method: str, n: int) -> dict:
@@ -147,7 +149,7 @@ class BatchedStudy(Study):
     def _objective(self, cfg, tasks: dict, method: str, n: int, flat: dict):
         task = tasks.setdefault("task", self.make_task(cfg))
         ctrl = controller_for(task, method, self.full_params(cfg, method, flat), cfg.horizon, n,
-                              TUNE_SEED_OFFSET + cfg.seed, cfg.tune_runs)
+                              TUNE_SEED_OFFSET + cfg.seed, cfg.tune_runs, planner_settings=cfg.planner_settings)
         eps = run_episodes(task, ctrl, cfg.tuning_steps(), TUNE_SEED_OFFSET + cfg.seed, cfg.tune_runs)
         return self.score(eps), {"returns": [e.total_return for e in eps]}
 
@@ -155,7 +157,8 @@ class BatchedStudy(Study):
         task = tasks.setdefault("task", self.make_task(cfg))
         method, n = key["method"], key["num_samples"]
         params = self.params_of(cfg, storage, method, n)
-        ctrl = controller_for(task, method, params, cfg.horizon, n, cfg.seed, cfg.runs)
+        ctrl = controller_for(task, method, params, cfg.horizon, n, cfg.seed, cfg.runs,
+                              planner_settings=cfg.planner_settings)
         eps = run_episodes(task, ctrl, cfg.episode_steps(), cfg.seed, cfg.runs)
         return self.score(eps), {"params": params, **self.record(task, eps)}
 

@@ -20,7 +20,7 @@ from experiments import render
 from experiments.config import Positive, Range, Unique, identity_hash
 from experiments.engine import GridTask, Plan, TuneTask, best_trial, complete_trials, grid_trials, key_string
 from experiments.episode import run_episode
-from experiments.methods import METHOD_NAMES, Context, adapt_params, search_space, unflatten_params
+from experiments.methods import METHOD_NAMES, Context, adapt_params, search_space, settings_identity, unflatten_params
 from experiments.platform import platform_key
 from experiments.studies.base import (Study, StudyConfig, UnfinishedRun, check_envs, check_fixed_params,
                                       check_methods, check_search_space, controller_for)
@@ -137,7 +137,7 @@ def tune_study_name(cfg: GymConfig, env: str, method: str) -> str:
     payload = dict(env=env, method=method, horizon=cfg.tune_horizon, num_samples=cfg.tune_num_samples,
                    episodes=cfg.tune_episodes, steps=cfg.tuning_steps(env), temperature=cfg.temperature,
                    tune_temperature=cfg.tune_temperature, search_space=cfg.search_space.get(method, {}),
-                   sampler_seed=cfg.sampler_seed)
+                   sampler_seed=cfg.sampler_seed, **settings_identity(cfg.planner_settings, method))
     return f"tune|{env}|{method}|{identity_hash(payload)}"
 
 
@@ -146,7 +146,8 @@ def eval_study_name(cfg: GymConfig, study: str, env: str, method: str) -> str:
     (steps, temperature, parameters or the tuning study they come from), not the grid's extent,
     so a larger grid or more seeds reuse the finished keys."""
     payload = dict(study=study, steps=cfg.steps(env), temperature=cfg.temperature, store_actions=cfg.store_actions,
-                   params=cfg.fixed_params[method] if method in cfg.fixed_params else tune_study_name(cfg, env, method))
+                   params=cfg.fixed_params[method] if method in cfg.fixed_params else tune_study_name(cfg, env, method),
+                   **settings_identity(cfg.planner_settings, method))
     return f"{study}|eval|{env}|{method}|{identity_hash(payload)}"
 
 
@@ -169,7 +170,8 @@ def _tune_objective(cfg: GymConfig, tasks: _Tasks, env: str, method: str, flat: 
     returns, ms = [], []
     for i in range(cfg.tune_episodes):
         seed = TUNE_SEED_OFFSET + i
-        ctrl = controller_for(task, method, full, cfg.tune_horizon, cfg.tune_num_samples, seed)
+        ctrl = controller_for(task, method, full, cfg.tune_horizon, cfg.tune_num_samples, seed,
+                              planner_settings=cfg.planner_settings)
         res = run_episode(task, ctrl, cfg.tuning_steps(env), seed)
         returns.append(float(res.total_return))
         ms.append(float(np.mean(res.plan_ms)))
@@ -193,7 +195,7 @@ def _evaluate(cfg: GymConfig, tasks: _Tasks, cache: dict, key: dict, storage):
     env, method, h, n, seed = key["env"], key["method"], key["horizon"], key["num_samples"], key["seed"]
     task = tasks(env)
     params = adapt_params(method, params_for(cfg, storage, env, method, cache), Context(task.dt, h))
-    ctrl = controller_for(task, method, params, h, n, seed)
+    ctrl = controller_for(task, method, params, h, n, seed, planner_settings=cfg.planner_settings)
     res = run_episode(task, ctrl, cfg.steps(env), seed)
     attrs = {**episode_result(res), "params": params}
     if cfg.store_actions:

@@ -21,7 +21,7 @@ from experiments import render
 from experiments.config import Positive, Range, Unique, check_value, identity_hash
 from experiments.engine import GridTask, Plan, grid_trials, key_string
 from experiments.episode import run_episode
-from experiments.methods import METHOD_NAMES, Context, resolve_params
+from experiments.methods import METHOD_NAMES, Context, resolve_params, settings_identity
 from experiments.studies.base import Study, StudyConfig, check_envs, check_methods, controller_for
 from experiments.tasks import get_task, make_task
 
@@ -93,6 +93,8 @@ class OverheadConfig(StudyConfig):
 def _study_name(cfg: OverheadConfig, env: str, h: int, n: int) -> str:
     payload = dict(methods=list(cfg.methods), steps=cfg.steps, warmup_rounds=cfg.warmup_rounds,
                    fixed_params=cfg.fixed_params, temperature=cfg.temperature, seed=cfg.seed)
+    for method in cfg.methods:
+        payload.update({f"{method} {k}": v for k, v in settings_identity(cfg.planner_settings, method).items()})
     return f"overhead|{env}|H{h}|N{n}|{identity_hash(payload)}"
 
 
@@ -112,7 +114,7 @@ class _Timer:
         out = {}
         for method in cfg.methods[k:] + cfg.methods[:k]:
             params = {"temperature": cfg.temperature, **cfg.fixed_params.get(method, {})}
-            ctrl = controller_for(task, method, params, h, n, cfg.seed + r)
+            ctrl = controller_for(task, method, params, h, n, cfg.seed + r, planner_settings=cfg.planner_settings)
             out[method] = run_episode(task, ctrl, cfg.steps, cfg.seed + r).plan_ms.tolist()
         return out
 

@@ -26,7 +26,7 @@ import numpy as np
 from experiments.config import Positive, Range, Unique, identity_hash
 from experiments.engine import GridTask, Plan, TuneTask, best_trial, grid_trials, key_string
 from experiments.episode import run_episode
-from experiments.methods import DIAL_METHOD_NAMES, Context, resolve_params, search_space
+from experiments.methods import DIAL_METHOD_NAMES, Context, resolve_params, search_space, settings_identity
 from experiments.studies.base import Study, StudyConfig, UnfinishedRun, controller_for
 from experiments.tasks import make_task
 
@@ -184,13 +184,14 @@ def task_identity(robot: str) -> dict:
 
 def tune_study_name(cfg: QuadrupedConfig, robot: str, method: str) -> str:
     payload = dict(robot=robot, method=method, steps=cfg.tune_steps, planner=cfg.planner_kwargs(tuning=True),
-                   sampler_seed=cfg.sampler_seed, task=task_identity(robot))
+                   sampler_seed=cfg.sampler_seed, task=task_identity(robot), **settings_identity(cfg.planner_settings, method))
     return f"quadruped|tune|{robot}|{method}|{identity_hash(payload)}"
 
 
 def eval_study_name(cfg: QuadrupedConfig, robot: str, method: str) -> str:
     params = cfg.fixed_params.get(method) or (tune_study_name(cfg, robot, method) if method in cfg.tuned() else cfg.lp_sigma)
-    payload = dict(steps=cfg.episode_steps, planner=cfg.planner_kwargs(), params=params, task=task_identity(robot))
+    payload = dict(steps=cfg.episode_steps, planner=cfg.planner_kwargs(), params=params, task=task_identity(robot),
+                   **settings_identity(cfg.planner_settings, method))
     return f"quadruped|eval|{robot}|{method}|{identity_hash(payload)}"
 
 
@@ -211,7 +212,8 @@ def _episode(cfg, tasks, robot, method, params, steps, seed, tuning=False):
     task = tasks(robot)
     kw = cfg.planner_kwargs(tuning)
     h, n = kw.pop("horizon"), kw.pop("num_samples")
-    ctrl = controller_for(task, method, {"temperature": kw.pop("temperature"), **params}, h, n, seed, **kw)
+    ctrl = controller_for(task, method, {"temperature": kw.pop("temperature"), **params}, h, n, seed,
+                          planner_settings=cfg.planner_settings, **kw)
     return run_episode(task, ctrl, steps, seed)
 
 
