@@ -45,7 +45,16 @@ import time
 import torch
 
 import torch_lpmppi as lp
-from torch_lpmppi._sysinfo import cpu_field
+
+
+def cpu_field(name: str) -> str | None:
+    """A field of the first CPU in ``/proc/cpuinfo`` (``"model name"``), or None."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next((line.split(":", 1)[1].strip() for line in f if line.startswith(name)), None)
+    except OSError:
+        return None
+
 
 #: entries measured against compiled MPPI (all others: against eager MPPI)
 COMPILED = ("MPPI compiled", "LP-MPPI compiled")

@@ -131,7 +131,7 @@ def _episode(job):
 
 def run_demo(cfg: DemoConfig, progress: bool = True) -> tuple[list[dict], dict[str, dict]]:
     """Run every (method, seed) episode; returns ``(episodes, params)``."""
-    from torch_lpmppi._progress import progress as bar
+    from experiments.progress import progress as bar
 
     params, settings = tuned_params(cfg.tuned, cfg.env), tuned_settings(cfg.tuned)
     jobs = [(cfg.env, m, params[m], s, cfg.steps, cfg.horizon, cfg.num_samples, settings.get(m)) for s in range(cfg.seeds)

@@ -592,7 +592,7 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
     import optuna
     import torch
     from optuna.trial import TrialState
-    from torch_lpmppi._progress import progress as tqdm
+    from experiments.progress import progress as tqdm
 
     torch.set_num_threads(1)
     _quiet_optuna()

@@ -110,7 +110,7 @@ def run_episodes(task, controller, steps: int, seed: int, batch: int = 1, progre
     done = np.zeros(batch, dtype=bool)
     bar = None
     if progress:
-        from torch_lpmppi._progress import progress as tqdm
+        from experiments.progress import progress as tqdm
 
         bar = tqdm(total=steps, desc=f"{task.name} seed={seed}", leave=False)
     try:

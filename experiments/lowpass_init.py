@@ -20,7 +20,7 @@ from typing import Annotated
 
 import numpy as np
 import torch
-from torch_lpmppi._progress import progress as tqdm
+from experiments.progress import progress as tqdm
 
 import torch_lpmppi as lp
 from experiments.config import Config, Range, add_config_arguments, cli_overrides

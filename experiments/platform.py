@@ -13,14 +13,24 @@ from __future__ import annotations
 import functools
 import platform as _platform
 
-from torch_lpmppi._sysinfo import cpu_field
-
-__all__ = ["LEGACY_PLATFORM", "platform_key"]
+__all__ = ["LEGACY_PLATFORM", "platform_key", "cpu_field"]
 
 #: The platform of results committed before episodes recorded theirs (until 2026-12-14): an
 #: Intel Xeon with AVX-512 (the machine line of the README's overhead tables of that time),
 #: torch 2.13.0+cpu and MuJoCo 4.0.1 (4.1.0 changes those episodes; they reproduced in CI then).
 LEGACY_PLATFORM = "GenuineIntel AVX512, torch 2.13.0+cpu, mujoco 4.0.1"
+
+
+def cpu_field(name: str) -> str | None:
+    """A field of the first CPU in ``/proc/cpuinfo`` (``"vendor_id"``, ``"model name"``), or None."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith(name):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return None
 
 
 def _cpu_vendor() -> str:

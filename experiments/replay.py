@@ -139,7 +139,7 @@ def replay_folder(results_dir: str, select: str = "lowest-seed", envs=None, meth
     -------
     list of Replayed
     """
-    from torch_lpmppi._progress import progress as bar
+    from experiments.progress import progress as bar
 
     from experiments.episode import run_episode
     from experiments.methods import METHODS, legacy_settings

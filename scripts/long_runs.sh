@@ -1,31 +1,30 @@
 #!/usr/bin/env bash
-# The long reproduction runs of issue 14, in slices of a wall-clock budget, resumable across sessions.
+# The long reproduction runs under docs/results, in slices of a wall-clock budget, resumable.
 #
 #   scripts/long_runs.sh [RUN ...]        # default: every run below, in this order
 #   scripts/long_runs.sh --list           # the runs and their commands
 #
 # Each RUN is a study writing into docs/results/RUN/ with its Optuna storage (SQLite) in that
-# folder, named in the command (a relative URL, so every checkout and session resumes the same
-# study). A run goes in slices of SLICE seconds (`run --time-budget`: no trial starts after it, the
-# ones running finish); after each slice the storage is checkpointed and compacted, with
-# COMMIT=1 the run's folder is committed, and `experiments status`'s summary (trials done, the
-# worker-hours left) goes to stderr. The run's next slice starts at once, until it finishes
-# (exit 0: the tables are written and the report rendered into the same folder) or TOTAL seconds
-# have passed since the script started: a slice's budget is cut to what is left of TOTAL, and no
-# slice starts with under MIN_SLICE seconds left (so the script stops within TOTAL plus the trials
-# in flight). A session continues by running the same script again: no finished trial is redone;
-# trials a killed session left RUNNING are failed after their heartbeat's grace period (120 s) and
-# done again.
+# folder, named in the command (a relative URL, so every checkout resumes the same study). A run
+# goes in slices of SLICE seconds (`run --time-budget`: no trial starts after it, the ones running
+# finish); after each slice the storage is checkpointed and compacted and `experiments status`'s
+# summary (trials done, the worker-hours left) goes to stderr. The script never touches git: commit
+# a finished run's folder yourself. The next slice starts at once, until the run finishes (exit 0:
+# the tables are written and the report rendered into the same folder) or TOTAL seconds have
+# passed since the script started: a slice's budget is cut to what is left of TOTAL, and no slice
+# starts with under MIN_SLICE seconds left (so the script stops within TOTAL plus the trials in
+# flight). Running the same script again continues: no finished trial is redone; trials a killed
+# run left RUNNING are failed after their heartbeat's grace period (120 s) and done again. Every
+# command names the planner settings these runs were made with (LEGACY below, recorded in each
+# folder's config.json), so it continues them whatever the library's defaults become.
 #
 # Environment: PY (python; default python), WORKERS (local worker processes; default 2),
 # SLICE (seconds per slice; default 3000, so that a slice plus one trial in flight ends within the
 # hour), TOTAL (seconds for the whole script; default unlimited), MIN_SLICE (the shortest slice
-# started; default 300), COMMIT (1: git commit each run folder after each slice), OUT_ROOT
-# (default docs/results), EXTRA (extra arguments appended to every run command, e.g. for a tiny
-# try-out: EXTRA="--set tune_trials=2" OUT_ROOT=/tmp/lr).
+# started; default 300), OUT_ROOT (default docs/results), EXTRA (extra arguments appended to every
+# run command, e.g. for a tiny try-out: EXTRA="--set tune_trials=2" OUT_ROOT=/tmp/lr).
 #
-# Budgets (config.json of each folder states them in full; CPU hours from benchmarks.plan_step, an
-# upper bound since episodes that terminate early cost less): see README "Long runs".
+# Budgets: config.json of each folder states them in full.
 set -euo pipefail
 set -f  # no globbing: arguments such as horizons=[10,15] are passed as written
 shopt -s extglob
@@ -36,7 +35,6 @@ WORKERS=${WORKERS:-2}
 SLICE=${SLICE:-3000}
 TOTAL=${TOTAL:-0}
 MIN_SLICE=${MIN_SLICE:-300}
-COMMIT=${COMMIT:-0}
 OUT_ROOT=${OUT_ROOT:-docs/results}
 EXTRA=${EXTRA:-}
 START=$(date +%s)
@@ -88,7 +86,7 @@ RUNS=("$@")
 [[ ${#RUNS[@]} -eq 0 ]] && RUNS=("${ORDER[@]}")
 for r in "${RUNS[@]}"; do [[ -n ${CMD[$r]+x} ]] || { echo "unknown run '$r'; known: ${ORDER[*]}" >&2; exit 2; }; done
 
-compact() {  # fold the WAL into the database file and drop free pages (the file is committed)
+compact() {  # fold the WAL into the database file and drop free pages (a self-contained file)
   "$PY" - "$1/optuna.db" <<'EOF'
 import os, sqlite3, sys
 if os.path.exists(sys.argv[1]):
@@ -97,12 +95,6 @@ if os.path.exists(sys.argv[1]):
     con.execute("VACUUM")
     con.close()
 EOF
-}
-
-commit() {  # commit RUN's folder and its storage's
-  [[ $COMMIT == 1 ]] || return 0
-  git add -- "$OUT_ROOT/$1" "$(storage_dir "$1")/optuna.db" 2>/dev/null || true
-  git commit -q -m "long runs: $1 ($2)" -- "$OUT_ROOT/$1" "$(storage_dir "$1")" || true
 }
 
 slice_budget() {  # this slice's seconds: SLICE, cut to what is left of TOTAL; none when under MIN_SLICE
@@ -125,11 +117,9 @@ for r in "${RUNS[@]}"; do
     compact "$(storage_dir "$r")"
     if [[ $rc == 0 ]]; then
       "$PY" -m experiments report "$OUT_ROOT/$r" --out "$OUT_ROOT/$r" >/dev/null
-      commit "$r" "finished"
       echo "[$(date -u +%FT%TZ)] $r: finished" >&2
       break
     elif [[ $rc == 3 ]]; then
-      commit "$r" "slice"
       # progress and the worker-hours left (python -m experiments status), into the log
       "$PY" -m experiments status "$OUT_ROOT/$r" --workers "$WORKERS" 2>&1 | tail -n 4 >&2 || true
     else

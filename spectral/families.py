@@ -323,7 +323,7 @@ def bootstrap_verdict(spec, norm: str = "log", n_boot: int = 100, seed: int = 0,
     best = {f: 0 for f in FAMILIES}
     reps = range(int(n_boot))
     if progress:
-        from torch_lpmppi._progress import progress as tqdm
+        from experiments.progress import progress as tqdm
 
         reps = tqdm(reps, desc=f"bootstrap {spec.env_id} {norm}", unit="fit", mininterval=2.0)
     for b in reps:

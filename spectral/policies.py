@@ -297,7 +297,7 @@ def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
     rets, lens = [], []
     it = range(episodes)
     if progress:
-        from torch_lpmppi._progress import progress as tqdm
+        from experiments.progress import progress as tqdm
 
         it = tqdm(it, desc="eval", unit="ep")
     for e in it:

@@ -110,7 +110,7 @@ def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | 
     limit = max_steps if max_steps is not None else (envs[0].spec.max_episode_steps or 1000)
     bar = None
     if progress:
-        from torch_lpmppi._progress import progress as tqdm
+        from experiments.progress import progress as tqdm
 
         bar = tqdm(total=int(limit), desc=f"rollout {env_id} x{len(seeds)}", unit="step", mininterval=2.0)
     t = 0

@@ -177,7 +177,7 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
             self.last_log = self.last_ckpt = self.t0
             self.start_steps = self.model.num_timesteps
             if progress:
-                from torch_lpmppi._progress import progress as tqdm
+                from experiments.progress import progress as tqdm
 
                 self.bar = tqdm(total=total, desc="train", unit="step", mininterval=5.0,
                                 initial=self.model.num_timesteps)

@@ -1,5 +1,8 @@
-"""Packaging: one version source, the wheel's contents, and the console commands in a fresh venv."""
+"""Packaging: one version source, and the built wheel in a fresh venv that sees only its declared
+dependencies (no network: the dependencies are the ones already installed beside this
+interpreter, exposed one distribution at a time)."""
 
+import importlib.metadata as md
 import pathlib
 import re
 import subprocess
@@ -11,7 +14,6 @@ import zipfile
 import pytest
 
 import torch_lpmppi
-import torch_lpmppi_lab
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
@@ -27,32 +29,25 @@ def test_one_version_source_and_license_files():
     assert (ROOT / "CHANGELOG.md").is_file() and (ROOT / "torch_lpmppi" / "py.typed").is_file()
 
 
-def test_every_package_folder_is_listed_for_the_wheel():
-    """The explicit package list (needed for the torch_lpmppi_lab mapping) misses no sub-package."""
-    tool = PYPROJECT["tool"]["setuptools"]
-    listed = set(tool["packages"])
-    dirs = {v: k for k, v in tool["package-dir"].items()}
-    for folder, prefix in [("torch_lpmppi", "torch_lpmppi"), *dirs.items()]:
-        for init in (ROOT / folder).rglob("__init__.py"):
-            rel = init.parent.relative_to(ROOT / folder).parts
-            assert ".".join((prefix, *rel)) in listed, f"{init.parent} is not in [tool.setuptools] packages"
-
-
-def test_console_scripts_name_the_launcher_commands():
-    scripts = PYPROJECT["project"]["scripts"]
-    assert set(scripts) == set(torch_lpmppi_lab.COMMANDS)
-    for name, target in scripts.items():
-        module, func = target.split(":")
-        assert module == "torch_lpmppi_lab" and callable(getattr(torch_lpmppi_lab, func)), name
+def test_the_library_depends_on_nothing_research_only():
+    """torch, numpy and scipy; the research code's packages (progress bars, Optuna, ...) are extras,
+    and no module of the library imports the research code."""
+    names = {re.split(r"[<>=!~;\[ ]", r)[0].lower() for r in PYPROJECT["project"]["dependencies"]}
+    assert names == {"torch", "numpy", "scipy"}
+    assert "scripts" not in PYPROJECT["project"]  # the console commands were the research code's
+    for path in (ROOT / "torch_lpmppi").rglob("*.py"):
+        text = path.read_text()
+        assert not re.search(r"^\s*(from|import) (experiments|spectral|benchmarks|tqdm)\b", text, re.M), path
 
 
 def _clean_source(dest: pathlib.Path) -> pathlib.Path:
-    """The checkout's tracked files (as a fresh clone has them) copied to ``dest``: a local
-    ``build/`` or ``*.egg-info/SOURCES.txt`` left by an older install would otherwise leak old
-    files into the wheel. Outside a git checkout: the tree itself."""
+    """The checkout's tracked and untracked-but-not-ignored files copied to ``dest`` (what a fresh
+    clone has, plus work in progress): a local ``build/`` or ``*.egg-info/SOURCES.txt`` left by an
+    older install would otherwise leak old files into the wheel. Outside a git checkout: the tree."""
     import shutil
 
-    ls = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True)
+    ls = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
+                        capture_output=True)
     if ls.returncode != 0:
         return ROOT
     for rel in filter(None, ls.stdout.decode().split("\0")):
@@ -63,9 +58,50 @@ def _clean_source(dest: pathlib.Path) -> pathlib.Path:
     return dest
 
 
-def test_wheel_holds_the_library_and_the_launcher_only_and_its_commands_run(tmp_path):
-    """``pip install .`` into a fresh venv: no top-level ``experiments``/``spectral``, no policy zips,
-    and the console commands run outside the checkout."""
+def _requirement_closure(requirements) -> set[str]:
+    """The installed distributions ``requirements`` need, transitively (environment markers and
+    extras evaluated as pip would)."""
+    from packaging.requirements import Requirement
+
+    seen, todo = set(), [(Requirement(r), ()) for r in requirements]
+    while todo:
+        req, extras = todo.pop()
+        if req.marker is not None and not any(req.marker.evaluate({"extra": e}) for e in (extras or ("",))):
+            continue
+        name = req.name.lower().replace("_", "-")
+        if name in seen:
+            continue
+        seen.add(name)
+        todo += [(Requirement(r), tuple(req.extras)) for r in (md.requires(req.name) or [])]
+    return seen
+
+
+def _expose(dists, folder: pathlib.Path) -> None:
+    """Symlink the installed files of ``dists`` (top-level packages, modules, metadata) into ``folder``."""
+    folder.mkdir()
+    for name in dists:
+        dist = md.distribution(name)
+        base = pathlib.Path(dist.locate_file(""))
+        tops = {pathlib.Path(f).parts[0] for f in dist.files or [] if not str(f).startswith("..")}
+        for top in tops - {"__pycache__"}:
+            if (base / top).exists() and not (folder / top).exists():
+                (folder / top).symlink_to(base / top)
+
+
+def _extras_import_names() -> set[str]:
+    """Import names of the packages of the optional extras (a library module may need one)."""
+    wanted = {re.split(r"[<>=!~;\[ ]", r)[0].lower().replace("_", "-")
+              for reqs in PYPROJECT["project"]["optional-dependencies"].values() for r in reqs}
+    return {mod for mod, dists in md.packages_distributions().items()
+            if any(d.lower().replace("_", "-") in wanted for d in dists)}
+
+
+@pytest.mark.slow
+def test_wheel_is_the_library_only_and_works_with_only_its_declared_dependencies(tmp_path):
+    """Build the wheel from a clean copy, install it into a fresh venv that sees only the declared
+    dependencies (and what they need), then: every module of the library imports (one that needs
+    an optional extra's package may say so, nothing else may be missing), the package docstring's
+    example plans, the research folders are not importable, and the wheel ships no console command."""
     pip = [sys.executable, "-m", "pip"]
     build = subprocess.run([*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path),
                             str(_clean_source(tmp_path / "src"))], capture_output=True, text=True, timeout=300)
@@ -73,28 +109,41 @@ def test_wheel_holds_the_library_and_the_launcher_only_and_its_commands_run(tmp_
     wheel = next(tmp_path.glob("torch_lpmppi-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
     tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
-    assert tops == {"torch_lpmppi", "torch_lpmppi_lab"}
+    assert tops == {"torch_lpmppi"}
+    inits = {p.parent.relative_to(ROOT).as_posix() for p in (ROOT / "torch_lpmppi").rglob("__init__.py")}
+    assert inits <= {n.rsplit("/", 1)[0] for n in names if n.endswith("/__init__.py")}  # every sub-package
     assert "torch_lpmppi/py.typed" in names and "torch_lpmppi/models/assets/panda_arm.urdf" in names
-    assert "torch_lpmppi_lab/experiments/cli.py" in names and "torch_lpmppi_lab/spectral/fit.py" in names
-    assert not [n for n in names if n.endswith(".zip")]
+    assert not [n for n in names if n.endswith((".zip", ".npz", ".db"))]
+    assert not [n for n in names if n.endswith("entry_points.txt")]  # no console commands
 
     env = tmp_path / "venv"
     venv.create(env, with_pip=False)
     site = next(env.glob("lib/python*/site-packages"))
-    # dependencies come from this interpreter's site-packages, after the fresh venv's own
-    deps = [p for p in sys.path if p.endswith("site-packages")]
-    (site / "zz_deps.pth").write_text("\n".join(deps) + "\n")
+    deps = tmp_path / "deps"
+    _expose(_requirement_closure(PYPROJECT["project"]["dependencies"]), deps)
+    (site / "zz_deps.pth").write_text(f"{deps}\n")
     py = env / "bin" / "python"
-    inst = subprocess.run([*pip, "--python", str(py), "install", "--no-deps", "-q", str(wheel)],
+    inst = subprocess.run([*pip, "--python", str(py), "install", "--no-deps", "--no-index", "-q", str(wheel)],
                           capture_output=True, text=True, timeout=300)
     assert inst.returncode == 0, inst.stderr
     outside = tmp_path / "elsewhere"
     outside.mkdir()
-    probe = subprocess.run([str(py), "-c", "import torch_lpmppi, importlib.util as u; print(torch_lpmppi.__file__); "
-                            "print(u.find_spec('experiments'))"], cwd=outside, capture_output=True, text=True)
-    assert probe.returncode == 0, probe.stderr
-    assert probe.stdout.split()[0].startswith(str(site)) and probe.stdout.split()[1] == "None"
-    for name in torch_lpmppi_lab.COMMANDS:
-        out = subprocess.run([str(env / "bin" / name), "--help"], cwd=outside, capture_output=True, text=True,
-                             timeout=120)
-        assert out.returncode == 0 and out.stdout.startswith("usage:"), (name, out.stderr[-2000:])
+    probe = f"""
+import importlib, importlib.util as u, pkgutil, sys, torch, torch_lpmppi as lp
+optional = {sorted(_extras_import_names())!r}
+for m in pkgutil.walk_packages(lp.__path__, "torch_lpmppi."):
+    try:
+        importlib.import_module(m.name)
+    except ModuleNotFoundError as err:
+        assert err.name.split(".")[0] in optional, (m.name, err.name)
+        print("needs an extra:", m.name, err.name)
+pend = lp.models.Pendulum()
+ctrl = lp.LPMPPI(pend.dynamics, pend.cost, nu=1, horizon=30, num_samples=256, sigma=1.0, cutoff_hz=3.0, order=2,
+                 dt=pend.dt, u_min=-2, u_max=2, seed=0)
+assert ctrl(torch.tensor([[3.14, 0.0]])).shape == (1, 1)
+assert [u.find_spec(n) for n in ("experiments", "spectral", "benchmarks", "tqdm", "optuna")] == [None] * 5
+print(lp.__file__)
+"""
+    out = subprocess.run([str(py), "-c", probe], cwd=outside, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip().splitlines()[-1].startswith(str(site))

@@ -3,7 +3,7 @@
 import io
 import time
 
-from torch_lpmppi._progress import LineWriter, progress
+from experiments.progress import LineWriter, progress
 
 
 class _Tty(io.StringIO):

@@ -5,7 +5,8 @@ file, a pipe, CI), a redrawn bar would pile up as one long line of carriage retu
 movements; there the same bar prints one plain line every ``interval`` seconds (and a last line
 when it closes) instead.
 
-Used by the command-line tools in ``experiments`` and ``spectral``; not part of the public API.
+Used by the command-line tools in ``experiments``, ``spectral`` and ``benchmarks`` (research code:
+``tqdm`` comes with the ``experiments`` extra, not with the library).
 """
 
 from __future__ import annotations
