@@ -16,8 +16,10 @@ URL), run the same plan:
   with a lower number, the claim is dropped (user attribute ``duplicate_of``), so each key
   completes once; COMPLETE keys are never redone;
 - start-up: :func:`prepare` runs under a storage-wide lock (:func:`exclusive`), so workers that
-  start together enqueue every grid key once; tuning samplers are seeded per process with a
-  :func:`worker_id` the database hands out, so two machines never draw the same parameters;
+  start together enqueue every grid key once; a tuning trial's random draws are seeded by the
+  study's seed, its name and the trial's number (:func:`sampler_seed`), which the database hands
+  out once, so two machines never draw the same parameters and a single worker draws the same ones
+  however often it is stopped and resumed;
 - a killed worker leaves RUNNING trials whose heartbeat stops; after ``grace_period`` seconds any
   worker fails them (``optuna.storages.fail_stale_trials``) and the work is redone (a new tuning
   trial; the grid key is enqueued again). Finished trials are never lost;
@@ -34,6 +36,7 @@ gets the drawn values as a flat ``{name: value}``.
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib
 import json
 import logging
@@ -48,7 +51,7 @@ from typing import Any, Callable, Mapping
 
 __all__ = ["TuneTask", "GridTask", "Plan", "open_storage", "run_plan", "run_worker", "prepare",
            "key_string", "best_trial", "grid_trials", "complete_trials", "load_study", "default_storage_url",
-           "storage_url", "StorageError", "exclusive", "worker_id", "sampler_seed", "WORKERS_STUDY",
+           "storage_url", "StorageError", "exclusive", "sampler_seed", "trial_seeded_sampler",
            "TimeBudgetReached"]
 
 
@@ -73,7 +76,8 @@ class TuneTask:
     objective : ``params -> (value, user_attrs)``
         ``params`` is the trial's ``{name: value}``; ``value`` must be finite (maximised).
     sampler_seed : int
-        Seed of the TPE sampler (mixed with the process's :func:`worker_id` and the trial count).
+        Seed of the TPE sampler (mixed with the study's name and each trial's number:
+        :func:`sampler_seed`).
     startup_trials : int
         Random trials before TPE starts modelling.
     label : str
@@ -399,32 +403,56 @@ def _hash63(text: str) -> int:
     return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "big") >> 1
 
 
-WORKERS_STUDY = "__workers__"
-_WORKER_IDS: dict[str, int] = {}
+def sampler_seed(task_seed: int, study_name: str, trial_number: int) -> int:
+    """Seed of the draws of one tuning trial: the study's seed, its name and the trial's number mixed.
 
-
-def worker_id(storage) -> int:
-    """This process's id on ``storage``, handed out by the database (0, 1, 2, ... per process).
-
-    The first call in a process records one trial in the study :data:`WORKERS_STUDY` (user
-    attributes host and pid); its trial number, unique over every machine, is the id. Tuning
-    samplers are seeded with it, so two workers never draw the same parameters.
+    The trial number is handed out by the database once per study, so the seed is unique over
+    every worker and machine, and the same trial of the same study draws with the same seed
+    whichever process asks for it, in whatever order processes came and went.
     """
+    return _hash63(f"{int(task_seed)}|{study_name}|{int(trial_number)}") % (2**32)
+
+
+def trial_seeded_sampler(make: Callable[[int], Any], task_seed: int, study_name: str):
+    """An Optuna sampler that draws each trial with a fresh ``make(seed)`` (a ``TPESampler``), seeded
+    by :func:`sampler_seed` of the trial's number.
+
+    TPE's draws then depend only on that seed and the study's finished (and, with
+    ``constant_liar``, running) trials: one worker reproduces them exactly, also across a stop and
+    resume; K workers draw distinct parameters.
+    """
+    return _trial_seeded_class()(make, task_seed, study_name)
+
+
+@functools.lru_cache(maxsize=1)
+def _trial_seeded_class():
     import optuna
 
-    key = f"{os.getpid()}|{storage.engine.url}"
-    if key not in _WORKER_IDS:
-        study = optuna.create_study(study_name=WORKERS_STUDY, storage=storage, load_if_exists=True)
-        trial = study.ask()
-        trial.set_user_attr("worker", _worker_tag())
-        study.tell(trial, float(trial.number))
-        _WORKER_IDS[key] = trial.number
-    return _WORKER_IDS[key]
+    class TrialSeeded(optuna.samplers.BaseSampler):
+        def __init__(self, make, task_seed, study_name):
+            self.make, self.task_seed, self.study_name = make, task_seed, study_name
+            self.current = make(sampler_seed(task_seed, study_name, 0))
 
+        def before_trial(self, study, trial):
+            self.current = self.make(sampler_seed(self.task_seed, self.study_name, trial.number))
+            self.current.before_trial(study, trial)
 
-def sampler_seed(task_seed: int, worker: int, trials: int) -> int:
-    """Seed of a tuning sampler: the study's seed, the process's :func:`worker_id` and the trial count mixed."""
-    return _hash63(f"{int(task_seed)}|{int(worker)}|{int(trials)}") % (2**32)
+        def infer_relative_search_space(self, study, trial):
+            return self.current.infer_relative_search_space(study, trial)
+
+        def sample_relative(self, study, trial, search_space):
+            return self.current.sample_relative(study, trial, search_space)
+
+        def sample_independent(self, study, trial, param_name, param_distribution):
+            return self.current.sample_independent(study, trial, param_name, param_distribution)
+
+        def after_trial(self, study, trial, state, values):
+            self.current.after_trial(study, trial, state, values)
+
+        def reseed_rng(self):
+            self.current.reseed_rng()
+
+    return TrialSeeded
 
 
 def _enqueue_missing(study, task: GridTask) -> int:
@@ -497,11 +525,10 @@ def _run_tune_trial(task: TuneTask, storage) -> bool:
     from optuna.exceptions import UpdateFinishedTrialError
     from optuna.trial import TrialState
 
-    base = load_study(storage, task.study_name)
-    n_existing = len(base.get_trials(deepcopy=False))
-    # per process, not per local index: two machines asking at the same moment draw different values
-    seed = sampler_seed(task.sampler_seed, worker_id(storage), n_existing)
-    sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=task.startup_trials, constant_liar=True)
+    # Seeded by the trial's number (unique over all workers), not by the process: a single worker's
+    # draws are the same however often it is stopped and resumed; two machines never repeat them.
+    sampler = trial_seeded_sampler(lambda seed: optuna.samplers.TPESampler(
+        seed=seed, n_startup_trials=task.startup_trials, constant_liar=True), task.sampler_seed, task.study_name)
     study = load_study(storage, task.study_name, sampler=sampler)
     trial = study.ask(fixed_distributions=dict(task.space))
     with _Heartbeat(storage, trial._trial_id):

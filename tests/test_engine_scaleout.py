@@ -1,4 +1,4 @@
-"""Several processes on one storage, as several machines would run them: per-process sampler seeds
+"""Several processes on one storage, as several machines would run them: per-trial sampler seeds
 (no repeated tuning parameters) and a start-up lock (no duplicate WAITING grid trials); on SQLite
 and on a real PostgreSQL server (tests/_postgres.py)."""
 
@@ -13,7 +13,7 @@ from optuna.trial import TrialState  # noqa: E402
 
 from _postgres import postgres_server, postgres_url  # noqa: E402,F401  (fixtures)
 from experiments.engine import (GridTask, Plan, TuneTask, default_storage_url, key_string, load_study,  # noqa: E402
-                                open_storage, prepare, run_worker, sampler_seed, worker_id)
+                                open_storage, prepare, run_worker)
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
@@ -44,9 +44,7 @@ def _machine(url, start, n_trials, n_keys, what, queue):
     storage = open_storage(url, 1, 30)
     queue.put("ready")
     start.wait(120)
-    if what == "id":
-        queue.put((worker_id(storage), worker_id(storage)))
-    elif what == "prepare":
+    if what == "prepare":
         prepare(_plan(0, n_keys), storage)
     else:  # what every worker does: prepare (idempotent), then work
         plan = _plan(n_trials, 0)
@@ -63,24 +61,17 @@ def _run_machines(url, k, what, n_trials=8, n_keys=0):
         p.start()
     assert [queue.get(timeout=120) for _ in range(k)] == ["ready"] * k  # every process imported and connected
     start.set()
-    results = [queue.get(timeout=240) for _ in range(k * (2 if what == "id" else 1))]
+    results = [queue.get(timeout=240) for _ in range(k)]
     for p in procs:
         p.join(60)
         assert p.exitcode == 0
     return [r for r in results if r != "done"]
 
 
-def test_worker_ids_come_from_the_database_and_differ_per_process(url):
-    ids = _run_machines(url, 3, "id")
-    assert all(a == b for a, b in ids)  # stable within a process
-    assert sorted(a for a, _ in ids) == [0, 1, 2]  # handed out once per process
-    seeds = {sampler_seed(0, a, 0) for a, _ in ids}
-    assert len(seeds) == 3
-
-
 def test_two_machines_tuning_at_once_never_repeat_parameters(url):
-    """Both processes have local worker index 0 and ask at the same moment: the old seed (sampler
-    seed, local index, trial count) gave both the same draw; the database's worker ids do not."""
+    """Both processes have local worker index 0 and ask at the same moment: a seed of (sampler seed,
+    local index, trial count) gave both the same draw; the trial's number, which the database hands
+    out once, does not."""
     _run_machines(url, 2, "tune", n_trials=8)
     trials = load_study(open_storage(url, 1, 30), "tune").get_trials(deepcopy=False)
     complete = [t for t in trials if t.state == TrialState.COMPLETE]

@@ -92,7 +92,7 @@ def test_two_machines_one_killed_on_postgresql(postgres_server, postgres_url, tm
     import pandas as pd
     from optuna.trial import TrialState
 
-    from experiments.engine import WORKERS_STUDY, open_storage
+    from experiments.engine import open_storage
     from experiments.runner import run_study
 
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -129,7 +129,7 @@ def test_two_machines_one_killed_on_postgresql(postgres_server, postgres_url, tm
     storage = open_storage(postgres_url, 1, 3)
     import optuna
 
-    names = [s for s in optuna.get_all_study_names(storage) if s != WORKERS_STUDY]
+    names = optuna.get_all_study_names(storage)
     tune = [n for n in names if n.startswith("tune|")]
     grid = [n for n in names if "|eval|" in n]
     assert len(tune) == 2 and len(grid) == 2
@@ -143,9 +143,6 @@ def test_two_machines_one_killed_on_postgresql(postgres_server, postgres_url, tm
         done = [t.user_attrs["key"] for t in trials if t.state == TrialState.COMPLETE]
         assert len(done) == len(set(done)) == SETTINGS["eval_seeds"]  # every key once
         assert not [t for t in trials if t.state in (TrialState.WAITING, TrialState.RUNNING)]
-    workers = optuna.load_study(study_name=WORKERS_STUDY, storage=storage).get_trials(deepcopy=False)
-    tags = [t.user_attrs["worker"] for t in workers]  # one id per process that tuned (a, b, maybe b's rerun)
-    assert 2 <= len(tags) == len(set(tags)) <= 3 and sorted(t.number for t in workers) == list(range(len(tags)))
 
     shared = pd.read_csv(tmp_path / "a" / "results.csv")
     pd.testing.assert_frame_equal(shared, pd.read_csv(tmp_path / "b" / "results.csv"))
