@@ -52,6 +52,7 @@ CASES = [] if ROWS is None else [
     (env, method) for env in ("HalfCheetah-v5", "Hopper-v5") for method in ("MPPI", "LP-MPPI", "SMPPI")]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env,method", CASES)
 def test_gym_cell_reproduces_committed_return(env, method):
     rows = ROWS[(ROWS.env == env) & (ROWS.method == method) & (ROWS.horizon == 5) & (ROWS.num_samples == 10)]
@@ -73,6 +74,7 @@ def test_gym_cell_reproduces_committed_return(env, method):
 RESULTS_T100 = Path(__file__).resolve().parents[1] / "docs" / "results" / "gym-t100" / "results.csv"
 
 
+@pytest.mark.slow
 def test_rank_deficient_low_pass_cell_reproduces_committed_return():
     """A Hopper-v5 LP-MPPI cell of ``gym-t100`` whose tuned filter (order 10 at 0.40 Hz, dt 0.008 s)
     has round-off-null eigen-directions at H=10: the default draw takes fewer than H normals
@@ -100,6 +102,7 @@ def test_rank_deficient_low_pass_cell_reproduces_committed_return():
 QUADRUPED = Path(__file__).resolve().parents[1] / "docs" / "results" / "quadruped" / "n64"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method,variant", [("Dial-MPC", "Dial-MPC"), ("LP-Dial-MPC", "LP-Dial-MPC 3 Hz / 2")])
 def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
     """One committed Go2 episode of ``docs/results/quadruped/n64`` (seed 0), rebuilt from its row's

@@ -1,4 +1,4 @@
-"""torch_lpmppi.compat.pytorch_mppi against the real pytorch_mppi package (issue 10, section 2).
+"""torch_lpmppi.compat.pytorch_mppi against the real pytorch_mppi package.
 
 For each feature both get the *same sampled noise* (injected into both) and must compute the same
 weights ``omega`` and the same updated plan; then both run closed loop on a pendulum swing-up and

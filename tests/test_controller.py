@@ -331,6 +331,7 @@ def test_smppi_swings_up_the_pendulum_with_smoother_controls_than_mppi():
         assert lp.metrics.mssd(us) < 0.5 * lp.metrics.mssd(um)
 
 
+@pytest.mark.slow
 def test_compiled_rollout_gives_the_same_costs_as_eager():
     pend = lp.models.Pendulum()
     kw = dict(nu=1, horizon=8, num_samples=16, seed=0, dtype=torch.float64)
@@ -404,7 +405,7 @@ def test_cuda_plan_matches_cpu_plan_for_the_same_noise(monkeypatch):
     torch.testing.assert_close(plans[0], plans[1], rtol=1e-9, atol=1e-9)
 
 
-# -- regression tests for defects found with bad input (issue 10, section 4) ------------------------
+# -- regression tests for defects found with bad input ---------------------------------------------
 def test_bug_nan_or_inf_state_raises_instead_of_returning_the_stale_nominal():
     ctrl = lp.MPPI(PEND.dynamics, PEND.cost, batch_size=3, seed=0, **OK)
     x = torch.zeros(3, 2)
@@ -461,7 +462,7 @@ def test_bug_stationary_lowpass_beyond_1024_steps():
     np.testing.assert_allclose(np.diag(cov), 1.0, atol=1e-9)
     r = _autocovariance_from_sosfilt(s.sos, 1500)
     np.testing.assert_allclose(cov[0, 1100:1110], r[1100:1110] / r[0], atol=1e-12)
-    eps = s.bind(1025, 1).sample((2,))  # the issue's failing case (the square root takes seconds)
+    eps = s.bind(1025, 1).sample((2,))  # the case that once failed (the square root takes seconds)
     assert eps.shape == (2, 1025, 1) and bool(torch.isfinite(eps).all())
 
 

@@ -68,6 +68,7 @@ def _run_machines(url, k, what, n_trials=8, n_keys=0):
     return [r for r in results if r != "done"]
 
 
+@pytest.mark.slow
 def test_two_machines_tuning_at_once_never_repeat_parameters(url):
     """Both processes have local worker index 0 and ask at the same moment: a seed of (sampler seed,
     local index, trial count) gave both the same draw; the trial's number, which the database hands
@@ -82,6 +83,7 @@ def test_two_machines_tuning_at_once_never_repeat_parameters(url):
     assert len(workers) == 2  # both processes did tuning work
 
 
+@pytest.mark.slow
 def test_concurrent_start_up_enqueues_each_grid_key_once(url):
     _run_machines(url, 4, "prepare", n_keys=30)
     trials = load_study(open_storage(url, 1, 30), "grid").get_trials(deepcopy=False)

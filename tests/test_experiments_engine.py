@@ -63,6 +63,7 @@ def _running_tune_trial(storage):
     return trial
 
 
+@pytest.mark.slow
 def test_two_worker_processes_run_exactly_the_requested_trials(tmp_path):
     url = default_storage_url(str(tmp_path))
     args = dict(n_trials=10, n_keys=12, sleep_s=0.05)
@@ -76,6 +77,7 @@ def test_two_worker_processes_run_exactly_the_requested_trials(tmp_path):
     assert len(_states(storage, "toy-tune")) + len(_states(storage, "toy-grid")) == n_before
 
 
+@pytest.mark.slow
 def test_stale_running_trials_are_failed_and_redone(tmp_path):
     url = default_storage_url(str(tmp_path))
     storage = open_storage(url, 1, 2)
@@ -124,6 +126,7 @@ def test_storage_settings_are_checked(tmp_path):
         run_plan(f"{__name__}:toy_plan", {}, default_storage_url(str(tmp_path)), workers=0)
 
 
+@pytest.mark.slow
 def test_fail_running_frees_a_killed_runs_trials_at_once(tmp_path):
     url = default_storage_url(str(tmp_path))
     storage = open_storage(url, 5, 60)
@@ -148,6 +151,7 @@ def _open_at(url, start_at):
         return repr(err)
 
 
+@pytest.mark.slow
 def test_processes_opening_a_fresh_database_at_once_all_succeed(tmp_path):
     # Optuna creates the schema without a lock: without the retry in open_storage one of two
     # processes opening a new SQLite file together fails ("table studies already exists" or a
@@ -190,6 +194,7 @@ def test_search_spaces_are_optuna_distributions_asked_as_fixed(tmp_path):
         assert t.value == pytest.approx(t.params["n"] + (t.params["kind"] == "b") - t.params["x"])
 
 
+@pytest.mark.slow
 def test_trial_that_never_recorded_a_heartbeat_is_failed_after_the_grace_period(tmp_path):
     """Regression: a worker killed between creating a trial and its first heartbeat left it RUNNING
     for good (optuna's fail_stale_trials skips trials without a heartbeat), and every other worker

@@ -254,6 +254,7 @@ def test_smoothness_ratio_is_a_dash_where_there_is_no_ratio():
     assert SmoothnessStudy._ratio(d[d.seed != 1], "LP-MPPI", "MPPI", "mssd").startswith("6 [")  # 3 / 0.5
 
 
+@pytest.mark.slow
 def test_partial_report_of_the_envs_whose_evaluation_is_complete(tmp_path, capsys):
     """``report --partial`` of a run whose second env lacks one episode: the first env's results and
     report section are those of the finished run, the second env is left out and named, and the

@@ -27,6 +27,7 @@ def _sql(db, query):
         return con.execute(query).fetchall()
 
 
+@pytest.mark.slow
 def test_counts_and_spent_time_match_the_storage_during_and_after_a_run(tmp_path, capsys):
     args = ["run", "gym", "--preset", "smoke", "--env", "Pendulum-torch", "--out", str(tmp_path), "--no-progress",
             "--set", "tune_trials=2", "--set", "eval_seeds=1", "--set", "episode_steps=5"]

@@ -81,6 +81,7 @@ def test_gym_smoke_end_to_end(tmp_path):
     assert {k: params[k] for k in best} == best
 
 
+@pytest.mark.slow
 def test_smoothness_smoke_end_to_end(tmp_path):
     out, df = run_study("smoothness", "smoke", envs=PEND, out=str(tmp_path), progress=False)
     assert list(df.method) == list(METHOD_NAMES) and (df.horizon == 10).all()
@@ -91,6 +92,7 @@ def test_smoothness_smoke_end_to_end(tmp_path):
         assert lp.metrics.msgfd(a) == pytest.approx(row.msgfd, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_overhead_smoke_end_to_end(tmp_path):
     out, summary = run_study("overhead", "smoke", envs=PEND, out=str(tmp_path), progress=False)
     raw = pd.read_csv(os.path.join(out, "overhead.csv"))
@@ -106,6 +108,7 @@ def test_overhead_smoke_end_to_end(tmp_path):
         run_study("overhead", "smoke", envs=PEND, out=str(tmp_path / "x"), workers=2)
 
 
+@pytest.mark.slow
 def test_two_workers_share_one_sqlite_study(tmp_path):
     overrides = dict(tune_trials=4, eval_seeds=1, heartbeat_interval=1, grace_period=30)
     out, df = run_study("gym", "smoke", envs=PEND, overrides=overrides, out=str(tmp_path), workers=2, progress=False)
@@ -136,6 +139,7 @@ def _complete_trials(db, names):
         con.close()
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_without_losing_or_redoing_trials(tmp_path):
     env = {**os.environ, "PYTHONPATH": ROOT}
     log = open(tmp_path / "stderr.txt", "w+")
@@ -247,6 +251,7 @@ def _need_mujoco():
     pytest.importorskip("mujoco")
 
 
+@pytest.mark.slow
 def test_gym_smoke_on_mujoco(tmp_path):
     _need_mujoco()
     out, df = run_study("gym", "smoke", out=str(tmp_path), progress=False)
@@ -255,6 +260,7 @@ def test_gym_smoke_on_mujoco(tmp_path):
     assert np.isfinite(df["return"]).all() and (df.steps == cfg.episode_steps).all()
 
 
+@pytest.mark.slow
 def test_smoothness_and_overhead_smoke_on_mujoco(tmp_path):
     _need_mujoco()
     out, df = run_study("smoothness", "smoke", out=str(tmp_path / "s"), progress=False)
@@ -264,6 +270,7 @@ def test_smoothness_and_overhead_smoke_on_mujoco(tmp_path):
     assert set(summary.env) == {"Ant-v5", "car"} and (summary.median_ms > 0).all()
 
 
+@pytest.mark.slow
 def test_a_larger_grid_on_the_same_storage_reuses_finished_work(tmp_path):
     url = "sqlite:///" + str(tmp_path / "shared.db")
     small = dict(tune_trials=2, eval_seeds=1, horizons=[10], num_samples=[5], episode_steps=15)
@@ -280,6 +287,7 @@ def test_a_larger_grid_on_the_same_storage_reuses_finished_work(tmp_path):
         assert _counts(storage, tune_study_name(cfg, "Pendulum-torch", m))[0][TrialState.COMPLETE] == 2
 
 
+@pytest.mark.slow
 def test_car_task_drives_the_racing_simulation(tmp_path):
     """The ``car`` task is the racing simulation: the planner plans on the nominal car, the
     mismatched car at 30 Hz is driven, and the reward is the distance along the centerline."""
@@ -317,6 +325,7 @@ def test_car_task_drives_the_racing_simulation(tmp_path):
     assert len(summary) == len(METHOD_NAMES) and (summary.median_ms > 0).all()
 
 
+@pytest.mark.slow
 def test_time_budget_stops_between_trials_and_the_same_call_continues(tmp_path):
     # A budget shorter than any trial: each call runs exactly one trial (a worker's first is always
     # run) and stops; the same call continues, so the study takes one call per trial and nothing is
@@ -352,6 +361,7 @@ def test_time_budget_stops_between_trials_and_the_same_call_continues(tmp_path):
         assert _counts(storage, eval_study_name(cfg, "gym", "Pendulum-torch", m))[0][TrialState.FAIL] == 0
 
 
+@pytest.mark.slow
 def test_time_budget_cli_exit_status_and_bad_value(tmp_path):
     from experiments.cli import main
 
@@ -361,6 +371,7 @@ def test_time_budget_cli_exit_status_and_bad_value(tmp_path):
     assert main(args + ["--time-budget", "-1", "--out", str(tmp_path / "b")]) == 2
 
 
+@pytest.mark.slow
 def test_humanoid_in_the_gym_and_smoothness_studies(tmp_path):
     _need_mujoco()
     tiny = dict(horizons=[5], num_samples=[4], eval_seeds=1, episode_steps=3, tune_trials=2, tune_num_samples=4,

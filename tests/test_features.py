@@ -1,4 +1,4 @@
-"""Opt-in controller features (issue 10, section 1) against step-by-step loops and closed forms."""
+"""Opt-in controller features against step-by-step loops and closed forms."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""MujocoModel's edge cases, one regression test per defect of issue 9 (bad input, empty batches,
+"""MujocoModel's edge cases, one regression test per defect found (bad input, empty batches,
 close(), MuJoCo's own instability reset, subclasses with their own reward), each checked against
 Gymnasium's env.step where a reward is involved."""
 

@@ -35,6 +35,7 @@ def _kernel_manager(tmp_path):
     return KernelManager(kernel_name="lpmppi-python", kernel_spec_manager=ksm)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(NOTEBOOKS))
 def test_notebook_runs(name, tmp_path, monkeypatch):
     for key, value in NOTEBOOKS[name].items():

@@ -147,3 +147,12 @@ print(lp.__file__)
     out = subprocess.run([str(py), "-c", probe], cwd=outside, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.strip().splitlines()[-1].startswith(str(site))
+
+
+def test_tests_cite_no_issue_and_no_file_outside_the_repository():
+    """A test's docstrings and comments point to what is in the repository, not to a tracker or to
+    notes elsewhere."""
+    pattern = re.compile(r"\bissue\s*#?\d+|\bDESIGN(\.md| section)|/wor[k]/|\.\./share[d]|issue[']s", re.I)
+    for path in sorted((ROOT / "tests").glob("*.py")):
+        for lineno, line in enumerate(path.read_text().splitlines(), 1):
+            assert not pattern.search(line), f"{path.name}:{lineno}: {line.strip()}"

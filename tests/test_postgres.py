@@ -81,6 +81,7 @@ def _complete_tuning_trials(admin_url, db):
                             "WHERE studies.study_name LIKE 'tune|%%' AND trials.state = 'COMPLETE'").fetchone()[0]
 
 
+@pytest.mark.slow
 def test_two_machines_one_killed_on_postgresql(postgres_server, postgres_url, tmp_path):
     """Two processes run one study on PostgreSQL; one is killed mid-run and rerun. Every grid key
     completes once, no tuning parameters repeat, and the results equal a single-process run with

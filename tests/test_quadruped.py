@@ -114,6 +114,7 @@ def _check(model, task, env, warm_action, U):
     return done
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", ["go2", "aliengo"])
 def test_model_equals_env_on_random_sequences_across_a_termination(task):
     model = Q.QuadrupedModel(task, num_threads=2)
@@ -129,6 +130,7 @@ def test_model_equals_env_on_random_sequences_across_a_termination(task):
     model.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", ["go2", "aliengo"])
 def test_model_equals_env_on_planned_sequences(task):
     from torch_lpmppi.dial import DialMPC, LPDialMPC
@@ -145,6 +147,7 @@ def test_model_equals_env_on_planned_sequences(task):
     model.close()
 
 
+@pytest.mark.slow
 def test_frames_replay_the_episode_offscreen(tmp_path):
     """Rendering (EGL, software Mesa here) in a subprocess; skipped where no OpenGL context exists."""
     import os

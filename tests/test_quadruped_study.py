@@ -19,6 +19,7 @@ except ImportError as exc:  # pragma: no cover - setup installs the wheel
 from experiments.runner import make_config, run_study  # noqa: E402
 
 
+@pytest.mark.slow
 def test_quadruped_smoke_end_to_end_and_resume(tmp_path):
     out, df = run_study("quadruped", "smoke", out=str(tmp_path), progress=False)
     cfg = make_config("quadruped", "smoke")

@@ -58,6 +58,7 @@ def test_simulated_car_differs_from_planner_model():
         RacingConfig(start_jitter_m=0.7)
 
 
+@pytest.mark.slow
 def test_lpmppi_laps_without_leaving_the_track():
     torch.set_num_threads(1)
     task, eps = _trial("LP-MPPI", DEFAULT_PARAMS["LP-MPPI"], 50, seed=0, duration_s=9.0, runs=2)
@@ -82,6 +83,7 @@ def test_racing_config_validation():
         run_study("racing", "smoke", envs=["Ant-v5"], out="/nonexistent/never-written")
 
 
+@pytest.mark.slow
 def test_hand_tuned_study_and_report(tmp_path):
     """tune_trials = 0: the given parameters, evaluated through the runner; the same numbers as a
     batch of episodes run by hand; the report renders the table and both figures."""
@@ -136,6 +138,7 @@ def test_racing_report_paired_median_differences(tmp_path):
         assert lo <= float(d) <= hi
 
 
+@pytest.mark.slow
 def test_tuning_runs_resumes_and_writes_params(tmp_path):
     """The smoke preset as is (CI runs it here) tunes 2 TPE trials per method and N: exactly 2
     COMPLETE trials, the best one's parameters are evaluated and written; a re-run resumes

@@ -13,9 +13,17 @@ def test_outlier_does_not_make_large_improvements_look_neutral():
     norm = percent_norm(cells)
     assert norm(0.0) == pytest.approx(0.5)  # 0 % is the neutral middle
     assert norm(-3317.0) == pytest.approx(0.0) and norm(3317.0) == pytest.approx(1.0)
-    # linear over the whole range (the old scale) put +92.9 % at 0.514, next to neutral
-    assert 0.5 + 0.5 * 92.9 / 3317.0 < 0.52
     assert norm(92.9) > 0.75 and norm(183.8) > norm(92.9) and norm(-92.9) < 0.25
+    # the closed form: t(x) = sign(x) 10 (c + log10(|x| / 10)) beyond +-10 %, t(x) = c x within,
+    # c = 1 / (1 - 1/10); the colour is (t(x) - t(-max)) / (t(max) - t(-max)). (A linear scale over
+    # the whole range puts +92.9 % at 0.514, next to neutral.)
+    c = 1.0 / (1.0 - 0.1)
+
+    def t(x):
+        return np.sign(x) * 10.0 * (c + np.log10(abs(x) / 10.0)) if abs(x) > 10.0 else c * x
+
+    for x in (92.9, 183.8, -92.9, 7.5, -3.0, 10.0, 1000.0):
+        assert norm(x) == pytest.approx((t(x) - t(-3317.0)) / (t(3317.0) - t(-3317.0)), rel=1e-12), x
     # within +-10 % the scale is linear
     assert norm(5.0) - 0.5 == pytest.approx(0.5 - norm(-5.0)) and norm(10.0) - norm(5.0) == pytest.approx(norm(5.0) - 0.5)
 

@@ -1,4 +1,4 @@
-"""Samplers against independent references (DESIGN section 7)."""
+"""Samplers against independent references (closed forms, scipy.signal, the colorednoise package)."""
 
 import numpy as np
 import pytest

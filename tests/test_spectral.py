@@ -253,6 +253,7 @@ def tiny_sac(tmp_path_factory):
     return root, meta, model
 
 
+@pytest.mark.slow
 def test_loader_round_trip_both_layouts(tiny_sac):
     root, meta, model = tiny_sac
     assert meta["steps"] == 200 and meta["algo"] == "sac" and meta["seed"] == 1
@@ -286,6 +287,7 @@ def tiny_ppo_ant(tmp_path_factory):
     return root, model
 
 
+@pytest.mark.slow
 def test_loader_applies_vecnormalize(tiny_ppo_ant):
     """PPO on Ant uses normalize: true in the zoo; the loader must apply the saved statistics."""
     root, model = tiny_ppo_ant
@@ -311,6 +313,7 @@ def _run(*cmd, cwd, timeout=300):
     return out.stdout + out.stderr
 
 
+@pytest.mark.slow
 def test_zoo_layout_loads_in_rl_zoo3_enjoy(tiny_ppo_ant):
     """``spectral.train --layout zoo`` writes what ``rl_zoo3.enjoy`` reads: model, config, args.yml, statistics."""
     pytest.importorskip("rl_zoo3")
@@ -335,6 +338,7 @@ def zoo_v4_run(tmp_path_factory):
     return root, run
 
 
+@pytest.mark.slow
 def test_zoo_v4_run_used_with_v5_env_finds_its_statistics(zoo_v4_run, capsys):
     import pickle
 
@@ -361,6 +365,7 @@ def test_zoo_v4_run_used_with_v5_env_finds_its_statistics(zoo_v4_run, capsys):
     assert policies_main(["show", str(root), "--env", "Ant-v5"]) == 0  # the only algo there is picked
 
 
+@pytest.mark.slow
 def test_zoo_run_without_its_statistics_is_an_error(zoo_v4_run, tmp_path, capsys):
     import shutil
 
@@ -397,6 +402,7 @@ def test_hub_offline_error(tmp_path, monkeypatch, capsys):
     assert "cannot reach" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_policy_spectrum_of_tiny_policy(tiny_sac):
     root, _, _ = tiny_sac
     pol = load_policy(root / "plain")
@@ -413,6 +419,7 @@ def test_policy_spectrum_of_tiny_policy(tiny_sac):
         policy_spectrum(pol, env_id="InvertedPendulum-v5", seeds=1, max_steps=70, nperseg=64)
 
 
+@pytest.mark.slow
 def test_cli_end_to_end(tiny_sac, tmp_path):
     root, _, _ = tiny_sac
     out = tmp_path / "res"
@@ -464,6 +471,7 @@ def test_cli_end_to_end(tiny_sac, tmp_path):
     assert e.value.code == 2
 
 
+@pytest.mark.slow
 def test_several_agents_of_one_env_fit_side_by_side(tiny_sac, tmp_path, capsys):
     """Two agents of Pendulum-v1 (the plain and the rl-zoo3 copy of one run), their env read from
     each policy: every output is per agent, each agent's fit is its fit alone, and the summary
@@ -522,6 +530,7 @@ def test_several_agents_of_one_env_fit_side_by_side(tiny_sac, tmp_path, capsys):
         run(None, [str(root / "plain"), str(zoo_run)], nperseg=[64, 64, 64], out=tmp_path / "none")
 
 
+@pytest.mark.slow
 def test_cli_log_root_with_algo(tiny_sac, tmp_path, capsys):
     """``--policy <zoo log root> --algo``: the latest run of the env; user errors print ``error:`` and exit 2."""
     root, _, _ = tiny_sac
@@ -540,6 +549,7 @@ def test_cli_log_root_with_algo(tiny_sac, tmp_path, capsys):
     assert "error: policy path" in err and "error: --env NoSuchEnv-v0" in err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id,algo", [("Ant-v5", "sac"), ("Humanoid-v5", "tqc")])
 def test_packaged_policies(env_id, algo):
     """The default policy of each env (``--env`` without ``--policy``) is its best-trained agent."""
@@ -558,6 +568,7 @@ def test_packaged_policies(env_id, algo):
     assert act.shape == (2, pol.model.action_space.shape[0])
 
 
+@pytest.mark.slow
 def test_cli_on_packaged_policy(tmp_path):
     """Default policy lookup (no --policy): the committed Ant-v5 agent, 2 short episodes."""
     out = tmp_path / "res"
@@ -572,6 +583,7 @@ def test_cli_on_packaged_policy(tmp_path):
         packaged_policy_path("Hopper-v5")
 
 
+@pytest.mark.slow
 def test_evaluate_cli_repeats_the_training_runs_own_evaluation(tmp_path, capsys):
     """``spectral.policies evaluate`` on a PPO Ant agent (zip + VecNormalize statistics, loaded from
     disk) gives, episode for episode, the returns its training run measured from the model in memory
@@ -594,6 +606,7 @@ def test_evaluate_cli_repeats_the_training_runs_own_evaluation(tmp_path, capsys)
     assert other["seed"] == 0 and other["eval_returns"] != res["eval_returns"]
 
 
+@pytest.mark.slow
 def test_evaluate_cli_repeats_the_committed_ppo_record(capsys):
     """The same on the committed PPO Ant agent at 1M steps, against its training run's record: an
     evaluation reproduces only on the platform that recorded it, so this runs on that platform."""

@@ -13,6 +13,7 @@ KW = dict(seed=3, eval_episodes=0, progress=False, overrides={"learning_starts":
           return_model=True)
 
 
+@pytest.mark.slow
 def test_resume_continues_steps_updates_and_replay_buffer(tmp_path):
     out, buf = tmp_path / "pol", tmp_path / "buf"
     _, first = train("sac", "Pendulum-v1", steps=120, out=out, resume=True, buffer_dir=buf, **KW)
@@ -33,6 +34,7 @@ def test_resume_continues_steps_updates_and_replay_buffer(tmp_path):
     assert saved["steps"] == 200 and "checkpoint" not in saved
 
 
+@pytest.mark.slow
 def test_resume_without_buffer_refills_with_the_policy_not_random_actions(tmp_path, monkeypatch):
     """Regression: a resume without its replay buffer refilled it with uniform random actions
     (``learning_starts`` moved past the resume step), and a 661k-step Ant SAC agent's training
@@ -64,6 +66,7 @@ def test_resume_without_buffer_refills_with_the_policy_not_random_actions(tmp_pa
     np.testing.assert_array_equal(nxt[:-1][cont[:-1]], obs[1:][cont[:-1]])
 
 
+@pytest.mark.slow
 def test_refill_uses_the_policy_distribution_and_validates(tmp_path):
     """The refilled actions are the SAC actor's samples: inside tanh-squashed bounds, centred on
     the deterministic action for the stored observation (an independent forward pass)."""
@@ -89,6 +92,7 @@ def test_refill_uses_the_policy_distribution_and_validates(tmp_path):
         train("sac", "Pendulum-v1", steps=10, out=tmp_path, refill_steps=-5, **KW)
 
 
+@pytest.mark.slow
 def test_resume_finished_run_trains_no_further_and_checks_identity(tmp_path, capsys):
     out = tmp_path / "pol"
     train("sac", "Pendulum-v1", steps=80, out=out, resume=True, buffer_dir=tmp_path / "b", **KW)
@@ -99,6 +103,7 @@ def test_resume_finished_run_trains_no_further_and_checks_identity(tmp_path, cap
               **{**KW, "seed": 4})
 
 
+@pytest.mark.slow
 def test_periodic_checkpoint_is_resumable(tmp_path, monkeypatch):
     """A run killed after a checkpoint resumes from it: simulated by a save at every step."""
     out, buf = tmp_path / "pol", tmp_path / "buf"
@@ -127,6 +132,7 @@ def test_checkpoint_minutes_validated_and_cli_flags(tmp_path):
         main(["--algo", "sac", "--env", "Pendulum-v1", "--checkpoint-minutes", "x"])
 
 
+@pytest.mark.slow
 def test_tqc_trains_resumes_and_loads(tmp_path):
     """TQC (sb3-contrib; the zoo's best on Humanoid) through the same resumable path and loader."""
     import numpy as np
@@ -159,6 +165,7 @@ def test_first_signal_asks_for_a_stop_second_interrupts_handlers_restored():
     assert signal.getsignal(signal.SIGTERM) is before
 
 
+@pytest.mark.slow
 def test_sigterm_stops_cleanly_saves_and_the_run_resumes(tmp_path):
     """``kill PID`` of a training run (a session ending) saves model and replay buffer at the
     current step, as the wall-clock cap does, instead of losing everything since the last
@@ -197,6 +204,7 @@ def test_sigterm_stops_cleanly_saves_and_the_run_resumes(tmp_path):
     assert model.replay_buffer.size() == done - 1 + 20
 
 
+@pytest.mark.slow
 def test_evaluations_are_recorded_and_carried_across_resumes(tmp_path):
     """The final evaluation of each run and ``spectral.policies evaluate --record`` land in the
     policy's ``<env>.json``; a resume keeps them; the same seeds give the same returns."""
@@ -222,6 +230,7 @@ def test_evaluations_are_recorded_and_carried_across_resumes(tmp_path):
     assert [(e["steps"], e["episodes"]) for e in meta["evaluations"]] == [(60, 1)]
 
 
+@pytest.mark.slow
 def test_td3_trains_with_the_zoos_action_noise_and_resumes(tmp_path):
     """TD3 (the Ant cross-check agent of scripts/background.sh): the zoo's ``noise_type`` /
     ``noise_std`` become SB3's action noise, and the run resumes with its replay buffer."""
