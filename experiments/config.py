@@ -27,8 +27,17 @@ import types
 import typing
 from typing import Annotated, Any, ClassVar, Mapping, Sequence
 
-__all__ = ["Range", "Positive", "Unique", "Config", "check_value", "field_docs", "add_config_arguments", "identity_hash",
-           "cli_overrides"]
+__all__ = [
+    "Range",
+    "Positive",
+    "Unique",
+    "Config",
+    "check_value",
+    "field_docs",
+    "add_config_arguments",
+    "identity_hash",
+    "cli_overrides",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,14 +108,20 @@ def _check_scalar(name: str, value: Any, base, rng: Range | None) -> Any:
             raise ValueError(f"{name} must be true or false, got {value!r}")
         return value
     if base is int:
-        ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value) \
+        ok = (
+            not isinstance(value, bool)
+            and isinstance(value, (int, float))
+            and math.isfinite(value)
             and float(value).is_integer()
+        )
         if not ok or (rng is not None and not rng.contains(value)):
             bound = f" {rng.describe()}" if rng is not None else ""
             raise ValueError(f"{name} must be an integer{bound}, got {value!r}")
         return int(value)
     if base is float:
-        ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+        ok = (
+            not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+        )
         if not ok or (rng is not None and not rng.contains(value)):
             bound = f" {rng.describe()}" if rng is not None else ""
             raise ValueError(f"{name} must be a finite number{bound}, got {value!r}")
@@ -135,7 +150,11 @@ def check_value(name: str, value: Any, hint) -> Any:
     if typing.get_origin(base) is tuple:
         args = typing.get_args(base)
         item = args[0] if len(args) == 2 and args[1] is Ellipsis else Any
-        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence) or len(value) == 0:
+        if (
+            isinstance(value, (str, bytes, Mapping))
+            or not isinstance(value, Sequence)
+            or len(value) == 0
+        ):
             raise ValueError(f"{name} must be a non-empty list, got {value!r}")
         out = tuple(_check_item(name, v, item, rng, list(value)) for v in value)
         if any(isinstance(m, Unique) for m in marks) and len(set(out)) != len(out):
@@ -148,7 +167,12 @@ def _check_item(name, v, item, rng, whole):
     try:
         return _check_scalar(name, v, item, rng)
     except ValueError:
-        kind = {int: "integers", float: "finite numbers", str: "non-empty strings", bool: "booleans"}.get(item, "values")
+        kind = {
+            int: "integers",
+            float: "finite numbers",
+            str: "non-empty strings",
+            bool: "booleans",
+        }.get(item, "values")
         bound = f" {rng.describe()}" if rng is not None else ""
         raise ValueError(f"{name} must be {kind}{bound}, got {v!r} in {whole!r}") from None
 
@@ -165,8 +189,13 @@ def field_docs(cls) -> dict[str, str]:
             continue
         body = tree.body[0].body
         for node, nxt in zip(body, body[1:]):
-            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr)
-                    and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
+            if (
+                isinstance(node, ast.AnnAssign)
+                and isinstance(node.target, ast.Name)
+                and isinstance(nxt, ast.Expr)
+                and isinstance(nxt.value, ast.Constant)
+                and isinstance(nxt.value.value, str)
+            ):
                 docs[node.target.id] = " ".join(nxt.value.value.split())
     return docs
 
@@ -203,7 +232,9 @@ class Config:
         """The config of ``values`` (unknown field names raise ValueError)."""
         bad = set(values) - set(cls.field_names())
         if bad:
-            raise ValueError(f"unknown config field(s) {sorted(bad)} for {cls.__name__}; known: {sorted(cls.field_names())}")
+            raise ValueError(
+                f"unknown config field(s) {sorted(bad)} for {cls.__name__}; known: {sorted(cls.field_names())}"
+            )
         return cls(**dict(values))
 
     @classmethod
@@ -243,7 +274,9 @@ def _item_parser(item):
                 return int(text)
             except ValueError:
                 f = float(text)
-                return int(f) if f.is_integer() else f  # rejected with a clear message by check_value
+                return (
+                    int(f) if f.is_integer() else f
+                )  # rejected with a clear message by check_value
         if item is float:
             return float(text)
         if item is str:
@@ -255,7 +288,11 @@ def _item_parser(item):
 
 def _fmt(v) -> str:
     if isinstance(v, (tuple, list)):
-        return " ".join(_fmt(x) for x in v) if all(not isinstance(x, (tuple, list, dict)) for x in v) else json.dumps(v)
+        return (
+            " ".join(_fmt(x) for x in v)
+            if all(not isinstance(x, (tuple, list, dict)) for x in v)
+            else json.dumps(v)
+        )
     if isinstance(v, dict):
         return json.dumps(v) if v else "{}"
     if v is None:
@@ -263,7 +300,9 @@ def _fmt(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def add_config_arguments(parser: argparse.ArgumentParser, cls, skip: Sequence[str] = (), title: str | None = None) -> None:
+def add_config_arguments(
+    parser: argparse.ArgumentParser, cls, skip: Sequence[str] = (), title: str | None = None
+) -> None:
     """One ``--field-name`` option per field of the config dataclass ``cls``.
 
     The help is the field's docstring followed by its default per preset; numbers and strings
@@ -293,8 +332,9 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls, skip: Sequence[st
         base, _ = _split(base)
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         per_preset = {p: vals[f.name] for p, vals in cls.PRESETS.items() if f.name in vals}
-        shown = f"default: {_fmt(default)}" + "".join(f"; {p}: {_fmt(v)}" for p, v in per_preset.items()
-                                                       if _fmt(v) != _fmt(default))
+        shown = f"default: {_fmt(default)}" + "".join(
+            f"; {p}: {_fmt(v)}" for p, v in per_preset.items() if _fmt(v) != _fmt(default)
+        )
         help_text = f"{docs.get(f.name, '')} ({shown})".replace("%", "%%")
         flag = "--" + f.name.replace("_", "-")
         kw: dict[str, Any] = dict(dest=f.name, default=argparse.SUPPRESS, help=help_text)
@@ -306,13 +346,19 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls, skip: Sequence[st
             item = _split(args[0])[0] if len(args) == 2 and args[1] is Ellipsis else None
             simple = item in (int, float, str)
             if simple:
-                group.add_argument(flag, nargs="+", type=_item_parser(item), metavar=item.__name__.upper(), **kw)
+                group.add_argument(
+                    flag, nargs="+", type=_item_parser(item), metavar=item.__name__.upper(), **kw
+                )
             else:
                 group.add_argument(flag, type=_json_or_text, metavar="JSON", **kw)
             continue
         if base in (int, float, str):
-            group.add_argument(flag, type=_item_parser(base), metavar=base.__name__.upper() + ("|none" if optional else ""),
-                               **kw)
+            group.add_argument(
+                flag,
+                type=_item_parser(base),
+                metavar=base.__name__.upper() + ("|none" if optional else ""),
+                **kw,
+            )
         else:
             group.add_argument(flag, type=_json_or_text, metavar="JSON", **kw)
 

@@ -32,7 +32,15 @@ import numpy as np
 
 from experiments.config import Config, Positive, Range, Unique, add_config_arguments, cli_overrides
 
-__all__ = ["DemoConfig", "tuned_params", "tuned_settings", "run_demo", "summarize", "format_table", "main"]
+__all__ = [
+    "DemoConfig",
+    "tuned_params",
+    "tuned_settings",
+    "run_demo",
+    "summarize",
+    "format_table",
+    "main",
+]
 
 METHODS = ("MPPI", "LP-MPPI")
 #: Default source of the tuned parameters, inside a checkout.
@@ -79,16 +87,20 @@ def tuned_params(folder: str | os.PathLike, env: str, methods=METHODS) -> dict[s
     folder = Path(folder)
     tuning, config = folder / "tuning.csv", folder / "config.json"
     if not tuning.is_file() or not config.is_file():
-        raise ValueError(f"tuned={str(folder)!r} has no tuning.csv and config.json (a study's results folder, e.g. "
-                         f"docs/results/smoothness in a checkout)")
+        raise ValueError(
+            f"tuned={str(folder)!r} has no tuning.csv and config.json (a study's results folder, e.g. "
+            f"docs/results/smoothness in a checkout)"
+        )
     temperature = json.loads(config.read_text())["config"]["temperature"]
     with open(tuning) as f:
         rows = [r for r in csv.DictReader(f) if r["env"] == env]
     found = {r["method"]: {**json.loads(r["params"]), "temperature": temperature} for r in rows}
     missing = [m for m in methods if m not in found]
     if missing:
-        raise ValueError(f"{tuning} has no tuned parameters of {missing} on env={env!r} "
-                         f"(it covers {sorted({r['method'] for r in rows}) or 'no method'} there)")
+        raise ValueError(
+            f"{tuning} has no tuned parameters of {missing} on env={env!r} "
+            f"(it covers {sorted({r['method'] for r in rows}) or 'no method'} there)"
+        )
     return {m: found[m] for m in methods}
 
 
@@ -120,13 +132,32 @@ def _episode(job):
     if _TASK is None or _TASK.name != env:
         _TASK = make_task(env, mujoco_threads=1)
     task = _TASK
-    ctrl = build_controller(method, params, nu=task.nu, horizon=horizon, num_samples=num_samples, dt=task.dt,
-                            u_min=task.u_min, u_max=task.u_max, seed=seed, settings=settings,
-                            **task.controller_kwargs())
+    ctrl = build_controller(
+        method,
+        params,
+        nu=task.nu,
+        horizon=horizon,
+        num_samples=num_samples,
+        dt=task.dt,
+        u_min=task.u_min,
+        u_max=task.u_max,
+        seed=seed,
+        settings=settings,
+        **task.controller_kwargs(),
+    )
     res = run_episode(task, ctrl, steps, seed)
-    return {"method": method, "seed": seed, "steps": int(res.steps), "return": float(res.total_return),
-            "mssd": float(res.mssd), "msgfd": float(res.msgfd), "plan_ms": float(np.mean(res.plan_ms)),
-            "terminated": bool(res.terminated), "actions": np.asarray(res.actions), "dt": float(task.dt)}
+    return {
+        "method": method,
+        "seed": seed,
+        "steps": int(res.steps),
+        "return": float(res.total_return),
+        "mssd": float(res.mssd),
+        "msgfd": float(res.msgfd),
+        "plan_ms": float(np.mean(res.plan_ms)),
+        "terminated": bool(res.terminated),
+        "actions": np.asarray(res.actions),
+        "dt": float(task.dt),
+    }
 
 
 def run_demo(cfg: DemoConfig, progress: bool = True) -> tuple[list[dict], dict[str, dict]]:
@@ -134,8 +165,11 @@ def run_demo(cfg: DemoConfig, progress: bool = True) -> tuple[list[dict], dict[s
     from experiments.progress import progress as bar
 
     params, settings = tuned_params(cfg.tuned, cfg.env), tuned_settings(cfg.tuned)
-    jobs = [(cfg.env, m, params[m], s, cfg.steps, cfg.horizon, cfg.num_samples, settings.get(m)) for s in range(cfg.seeds)
-            for m in METHODS]
+    jobs = [
+        (cfg.env, m, params[m], s, cfg.steps, cfg.horizon, cfg.num_samples, settings.get(m))
+        for s in range(cfg.seeds)
+        for m in METHODS
+    ]
     with bar(total=len(jobs), desc="episodes", disable=not progress, unit="ep") as b:
         if cfg.workers == 1:
             episodes = []
@@ -159,37 +193,66 @@ def summarize(episodes: list[dict]) -> list[dict]:
     for m in dict.fromkeys(e["method"] for e in episodes):
         eps = [e for e in episodes if e["method"] == m]
         ret = np.array([e["return"] for e in eps])
-        rows.append({"method": m, "episodes": len(eps), "return_mean": float(ret.mean()),
-                     "return_std": float(ret.std(ddof=1)) if len(ret) > 1 else float("nan"),
-                     "mssd": float(np.mean([e["mssd"] for e in eps])),
-                     "msgfd": float(np.mean([e["msgfd"] for e in eps])),
-                     "plan_ms": float(np.mean([e["plan_ms"] for e in eps]))})
+        rows.append(
+            {
+                "method": m,
+                "episodes": len(eps),
+                "return_mean": float(ret.mean()),
+                "return_std": float(ret.std(ddof=1)) if len(ret) > 1 else float("nan"),
+                "mssd": float(np.mean([e["mssd"] for e in eps])),
+                "msgfd": float(np.mean([e["msgfd"] for e in eps])),
+                "plan_ms": float(np.mean([e["plan_ms"] for e in eps])),
+            }
+        )
     return rows
 
 
 def format_table(rows: list[dict]) -> str:
     """The summary as a Markdown table."""
-    lines = ["| method | return (mean +- std over seeds) | MSSD | MSGFD | plan ms/step |", "|---|---:|---:|---:|---:|"]
+    lines = [
+        "| method | return (mean +- std over seeds) | MSSD | MSGFD | plan ms/step |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for r in rows:
-        lines.append(f"| {r['method']} | {r['return_mean']:.1f} +- {r['return_std']:.1f} (n={r['episodes']}) | "
-                     f"{r['mssd']:.3f} | {r['msgfd']:.4f} | {r['plan_ms']:.1f} |")
+        lines.append(
+            f"| {r['method']} | {r['return_mean']:.1f} +- {r['return_std']:.1f} (n={r['episodes']}) | "
+            f"{r['mssd']:.3f} | {r['msgfd']:.4f} | {r['plan_ms']:.1f} |"
+        )
     return "\n".join(lines)
 
 
 def _param_text(p: dict) -> str:
-    return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in sorted(p.items()))
+    return ", ".join(
+        f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in sorted(p.items())
+    )
 
 
-def save_outputs(cfg: DemoConfig, episodes: list[dict], params: dict[str, dict], rows: list[dict]) -> list[str]:
+def save_outputs(
+    cfg: DemoConfig, episodes: list[dict], params: dict[str, dict], rows: list[dict]
+) -> list[str]:
     """Write ``summary.csv``, ``controls.csv``, ``config.json`` and ``demo.png``; returns the paths."""
     os.makedirs(cfg.out, exist_ok=True)
-    paths = [os.path.join(cfg.out, n) for n in ("summary.csv", "controls.csv", "config.json", "demo.png")]
+    paths = [
+        os.path.join(cfg.out, n) for n in ("summary.csv", "controls.csv", "config.json", "demo.png")
+    ]
     with open(paths[0], "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["method", "seed", "steps", "return", "mssd", "msgfd", "plan_ms_mean", "terminated"])
+        w.writerow(
+            ["method", "seed", "steps", "return", "mssd", "msgfd", "plan_ms_mean", "terminated"]
+        )
         for e in episodes:
-            w.writerow([e["method"], e["seed"], e["steps"], e["return"], e["mssd"], e["msgfd"], e["plan_ms"],
-                        e["terminated"]])
+            w.writerow(
+                [
+                    e["method"],
+                    e["seed"],
+                    e["steps"],
+                    e["return"],
+                    e["mssd"],
+                    e["msgfd"],
+                    e["plan_ms"],
+                    e["terminated"],
+                ]
+            )
     first = {m: next(e for e in episodes if e["method"] == m and e["seed"] == 0) for m in METHODS}
     dt = first["MPPI"]["dt"]
     nu = first["MPPI"]["actions"].shape[1]
@@ -216,33 +279,58 @@ def save_outputs(cfg: DemoConfig, episodes: list[dict], params: dict[str, dict],
     for i, j in enumerate(joints):
         ax = fig.add_subplot(grid[i, 0])
         for m, e in first.items():
-            ax.plot(t, e["actions"][:shown, j], "-o", lw=1.4, ms=2.8, color=colors[m],
-                    label=f"{m} (MSSD of this episode {e['mssd']:.2f})")
+            ax.plot(
+                t,
+                e["actions"][:shown, j],
+                "-o",
+                lw=1.4,
+                ms=2.8,
+                color=colors[m],
+                label=f"{m} (MSSD of this episode {e['mssd']:.2f})",
+            )
         ax.set_ylabel(f"u{j} [normalised torque]" if cfg.env.startswith("Ant") else f"u{j}")
         ax.set_ylim(-1.08, 1.08)
         ax.grid(alpha=0.3)
         if i == 0:
-            ax.set_title(f"{cfg.env}: applied control of joint{'s' if len(joints) > 1 else ''} "
-                         f"{', '.join(map(str, joints))}, seed 0, first {shown * dt:g} s (one dot per control step)",
-                         fontsize=10)
-            ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.12), ncol=2, fontsize=8, frameon=False)
+            ax.set_title(
+                f"{cfg.env}: applied control of joint{'s' if len(joints) > 1 else ''} "
+                f"{', '.join(map(str, joints))}, seed 0, first {shown * dt:g} s (one dot per control step)",
+                fontsize=10,
+            )
+            ax.legend(
+                loc="lower left", bbox_to_anchor=(0.0, 1.12), ncol=2, fontsize=8, frameon=False
+            )
         if i == len(joints) - 1:
             ax.set_xlabel("time [s]")
     ax = fig.add_subplot(grid[:, 1])
     for k, m in enumerate(METHODS):
         r = np.array([e["return"] for e in episodes if e["method"] == m])
-        ax.scatter(np.full(len(r), k) + np.linspace(-0.08, 0.08, len(r)), r, color=colors[m], zorder=3)
-        ax.errorbar(k + 0.25, r.mean(), yerr=r.std(ddof=1) if len(r) > 1 else 0, fmt="_", color="k", capsize=5,
-                    markersize=14)
+        ax.scatter(
+            np.full(len(r), k) + np.linspace(-0.08, 0.08, len(r)), r, color=colors[m], zorder=3
+        )
+        ax.errorbar(
+            k + 0.25,
+            r.mean(),
+            yerr=r.std(ddof=1) if len(r) > 1 else 0,
+            fmt="_",
+            color="k",
+            capsize=5,
+            markersize=14,
+        )
     ax.set_xticks(range(len(METHODS)), METHODS)
     ax.set_xlim(-0.5, len(METHODS) - 0.3)
     ax.set_ylabel(f"return over {cfg.steps} steps")
     ax.set_title(f"every seed (n={cfg.seeds}), mean +- std", fontsize=10)
     ax.grid(alpha=0.3, axis="y")
-    fig.suptitle(f"H={cfg.horizon}, N={cfg.num_samples}; tuned by {Path(cfg.tuned).name}: "
-                 + "; ".join(f"{m}: {_param_text({k: v for k, v in p.items() if k != 'temperature'})}"
-                             for m, p in params.items()) + f"; temperature {params['MPPI']['temperature']:g}",
-                 fontsize=8)
+    fig.suptitle(
+        f"H={cfg.horizon}, N={cfg.num_samples}; tuned by {Path(cfg.tuned).name}: "
+        + "; ".join(
+            f"{m}: {_param_text({k: v for k, v in p.items() if k != 'temperature'})}"
+            for m, p in params.items()
+        )
+        + f"; temperature {params['MPPI']['temperature']:g}",
+        fontsize=8,
+    )
     fig.tight_layout()
     fig.savefig(paths[3], dpi=110)
     plt.close(fig)
@@ -251,8 +339,12 @@ def save_outputs(cfg: DemoConfig, episodes: list[dict], params: dict[str, dict],
 
 def parser() -> argparse.ArgumentParser:
     """The command line: one option per :class:`DemoConfig` field, defaults in ``--help``."""
-    p = argparse.ArgumentParser(prog="python -m experiments.demo", description=__doc__.split("\n\n")[0])
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar (default: shown)")
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.demo", description=__doc__.split("\n\n")[0]
+    )
+    p.add_argument(
+        "--no-progress", action="store_true", help="hide the progress bar (default: shown)"
+    )
     add_config_arguments(p, DemoConfig)
     return p
 
@@ -273,8 +365,10 @@ def main(argv=None) -> int:
     episodes, params = run_demo(cfg, progress=not a.no_progress)
     rows = summarize(episodes)
     paths = save_outputs(cfg, episodes, params, rows)
-    print(f"\n{cfg.env}: {cfg.seeds} seeds x {cfg.steps} steps, H={cfg.horizon}, N={cfg.num_samples}; "
-          f"parameters tuned by {cfg.tuned}:")
+    print(
+        f"\n{cfg.env}: {cfg.seeds} seeds x {cfg.steps} steps, H={cfg.horizon}, N={cfg.num_samples}; "
+        f"parameters tuned by {cfg.tuned}:"
+    )
     for m, p in params.items():
         print(f"  {m}: {_param_text(p)}")
     print(format_table(rows))

@@ -49,10 +49,27 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-__all__ = ["TuneTask", "GridTask", "Plan", "open_storage", "run_plan", "run_worker", "prepare",
-           "key_string", "best_trial", "grid_trials", "complete_trials", "load_study", "default_storage_url",
-           "storage_url", "StorageError", "exclusive", "sampler_seed", "trial_seeded_sampler",
-           "TimeBudgetReached"]
+__all__ = [
+    "TuneTask",
+    "GridTask",
+    "Plan",
+    "open_storage",
+    "run_plan",
+    "run_worker",
+    "prepare",
+    "key_string",
+    "best_trial",
+    "grid_trials",
+    "complete_trials",
+    "load_study",
+    "default_storage_url",
+    "storage_url",
+    "StorageError",
+    "exclusive",
+    "sampler_seed",
+    "trial_seeded_sampler",
+    "TimeBudgetReached",
+]
 
 
 def key_string(key: Mapping[str, Any]) -> str:
@@ -159,17 +176,24 @@ def storage_url(url: str) -> str:
     try:
         parsed = sqlalchemy.engine.make_url(url)
     except (sqlalchemy.exc.ArgumentError, ValueError) as err:
-        raise ValueError(f"storage={url!r} is not a database URL ({err}); e.g. sqlite:///results/optuna.db "
-                         "or postgresql://user:password@host/db") from None
+        raise ValueError(
+            f"storage={url!r} is not a database URL ({err}); e.g. sqlite:///results/optuna.db "
+            "or postgresql://user:password@host/db"
+        ) from None
     shown = parsed.render_as_string(hide_password=True)
     if parsed.drivername == "postgresql" and importlib.util.find_spec("psycopg2") is None:
         parsed = parsed.set(drivername="postgresql+psycopg")  # SQLAlchemy's default is psycopg2
     try:
         parsed.get_dialect().import_dbapi()
     except ImportError as err:
-        hint = ("pip install 'torch-lpmppi[postgres]' (psycopg 3)" if parsed.get_backend_name() == "postgresql"
-                else f"install the {parsed.get_driver_name()} driver")
-        raise ValueError(f"storage={shown!r}: its database driver is not installed ({err}); {hint}") from None
+        hint = (
+            "pip install 'torch-lpmppi[postgres]' (psycopg 3)"
+            if parsed.get_backend_name() == "postgresql"
+            else f"install the {parsed.get_driver_name()} driver"
+        )
+        raise ValueError(
+            f"storage={shown!r}: its database driver is not installed ({err}); {hint}"
+        ) from None
     except sqlalchemy.exc.NoSuchModuleError as err:
         raise ValueError(f"storage={shown!r}: unknown database dialect ({err})") from None
     return parsed.render_as_string(hide_password=False)
@@ -191,7 +215,9 @@ def fail_stale_trials(study) -> None:
     from optuna.trial import TrialState
 
     optuna.storages.fail_stale_trials(study)
-    storage = getattr(study._storage, "_backend", study._storage)  # optuna wraps RDB storages in a cache
+    storage = getattr(
+        study._storage, "_backend", study._storage
+    )  # optuna wraps RDB storages in a cache
     if not isinstance(storage, optuna.storages.RDBStorage) or storage.heartbeat_interval is None:
         return
     from optuna.storages._rdb import models
@@ -201,11 +227,17 @@ def fail_stale_trials(study) -> None:
     cutoff = datetime.datetime.now() - datetime.timedelta(seconds=grace)
     session = storage.scoped_session()
     try:
-        orphans = [t.trial_id for t in session.query(models.TrialModel)
-                   .options(selectinload(models.TrialModel.heartbeats))
-                   .filter(models.TrialModel.state == TrialState.RUNNING,
-                           models.TrialModel.study_id == study._study_id).all()
-                   if not t.heartbeats and t.datetime_start is not None and t.datetime_start < cutoff]
+        orphans = [
+            t.trial_id
+            for t in session.query(models.TrialModel)
+            .options(selectinload(models.TrialModel.heartbeats))
+            .filter(
+                models.TrialModel.state == TrialState.RUNNING,
+                models.TrialModel.study_id == study._study_id,
+            )
+            .all()
+            if not t.heartbeats and t.datetime_start is not None and t.datetime_start < cutoff
+        ]
     finally:
         session.close()
     for trial_id in orphans:
@@ -220,20 +252,26 @@ def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120
 
     SQLite connections wait up to 120 s for a lock, so several local workers can share a file.
     """
-    import optuna
 
     _quiet_optuna()
-    warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed to be used with Study.optimize")
+    warnings.filterwarnings(
+        "ignore", message="Heartbeat of storage is supposed to be used with Study.optimize"
+    )
     hb = int(heartbeat_interval)
     gp = int(grace_period)
     if hb < 1 or gp <= hb:
-        raise ValueError(f"need heartbeat_interval >= 1 and grace_period > heartbeat_interval, got {hb} and {gp}")
+        raise ValueError(
+            f"need heartbeat_interval >= 1 and grace_period > heartbeat_interval, got {hb} and {gp}"
+        )
     url = storage_url(url)
     sqlite = url.startswith("sqlite")
     # A worker uses at most 2 connections at once (its loop and its heartbeat thread; 3 while it
     # holds the start-up lock): a small pool per process keeps K workers at <= 3 K server connections.
-    engine_kwargs = ({"connect_args": {"timeout": 120}} if sqlite
-                     else {"pool_size": 2, "max_overflow": 1, "pool_pre_ping": True, "pool_recycle": 1800})
+    engine_kwargs = (
+        {"connect_args": {"timeout": 120}}
+        if sqlite
+        else {"pool_size": 2, "max_overflow": 1, "pool_pre_ping": True, "pool_recycle": 1800}
+    )
     storage = _create_rdb_storage(url, engine_kwargs, hb, gp)
     if sqlite:
         # WAL journal + synchronous=NORMAL: a commit costs no fsync, readers do not block the writer;
@@ -267,15 +305,27 @@ def _create_rdb_storage(url: str, engine_kwargs: dict, hb: int, gp: int, attempt
 
     for attempt in range(attempts):
         try:
-            return optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=hb, grace_period=gp)
-        except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError) as err:
+            return optuna.storages.RDBStorage(
+                url, engine_kwargs=engine_kwargs, heartbeat_interval=hb, grace_period=gp
+            )
+        except (
+            sqlalchemy.exc.OperationalError,
+            sqlalchemy.exc.IntegrityError,
+            sqlalchemy.exc.ProgrammingError,
+        ) as err:
             # SQLite: "table ... already exists", "UNIQUE constraint failed: alembic_version...",
             # "database is locked"; PostgreSQL: "relation ... already exists", "duplicate key".
             text = str(err)
-            racing = any(w in text for w in ("already exists", "alembic_version", "locked", "duplicate key"))
-            if isinstance(err, sqlalchemy.exc.OperationalError) and not racing:  # server down, bad credentials
+            racing = any(
+                w in text for w in ("already exists", "alembic_version", "locked", "duplicate key")
+            )
+            if (
+                isinstance(err, sqlalchemy.exc.OperationalError) and not racing
+            ):  # server down, bad credentials
                 shown = sqlalchemy.engine.make_url(url).render_as_string(hide_password=True)
-                raise StorageError(f"cannot open the storage {shown}: {getattr(err, 'orig', err)}".strip()) from err
+                raise StorageError(
+                    f"cannot open the storage {shown}: {getattr(err, 'orig', err)}".strip()
+                ) from err
             if not racing or attempt == attempts - 1:
                 raise
             time.sleep(0.05 * (attempt + 1) * (1 + random.random()))
@@ -339,8 +389,12 @@ def prepare(plan: Plan, storage, fail_running: bool = False) -> None:
     # enqueues only the keys the ones before it did not, so no key is ever WAITING twice.
     with exclusive(storage, "prepare"):
         for task in [*plan.tune, *plan.grid]:
-            st = optuna.create_study(study_name=task.study_name, storage=storage, direction="maximize",
-                                     load_if_exists=True)
+            st = optuna.create_study(
+                study_name=task.study_name,
+                storage=storage,
+                direction="maximize",
+                load_if_exists=True,
+            )
             fail_stale_trials(st)
             if fail_running:
                 for t in st.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
@@ -378,9 +432,11 @@ def exclusive(storage, name: str):
             finally:
                 fcntl.flock(f, fcntl.LOCK_UN)
         return
-    sql = {"postgresql": ("SELECT pg_advisory_lock(:k)", "SELECT pg_advisory_unlock(:k)"),
-           "mysql": ("SELECT GET_LOCK(:n, -1)", "SELECT RELEASE_LOCK(:n)"),
-           "mariadb": ("SELECT GET_LOCK(:n, -1)", "SELECT RELEASE_LOCK(:n)")}.get(backend)
+    sql = {
+        "postgresql": ("SELECT pg_advisory_lock(:k)", "SELECT pg_advisory_unlock(:k)"),
+        "mysql": ("SELECT GET_LOCK(:n, -1)", "SELECT RELEASE_LOCK(:n)"),
+        "mariadb": ("SELECT GET_LOCK(:n, -1)", "SELECT RELEASE_LOCK(:n)"),
+    }.get(backend)
     if sql is None:
         yield
         return
@@ -458,7 +514,12 @@ def _trial_seeded_class():
 def _enqueue_missing(study, task: GridTask) -> int:
     from optuna.trial import TrialState
 
-    live = {t.user_attrs.get("key") for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING, TrialState.WAITING))}
+    live = {
+        t.user_attrs.get("key")
+        for t in study.get_trials(
+            deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING, TrialState.WAITING)
+        )
+    }
     n = 0
     for key in task.keys:
         ks = key_string(key)
@@ -472,7 +533,9 @@ def best_trial(storage, study_name: str):
     """The COMPLETE trial with the largest value (lowest number on ties)."""
     from optuna.trial import TrialState
 
-    trials = load_study(storage, study_name).get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    trials = load_study(storage, study_name).get_trials(
+        deepcopy=False, states=(TrialState.COMPLETE,)
+    )
     if not trials:
         raise ValueError(f"study {study_name!r} has no COMPLETE trial")
     return max(trials, key=lambda t: (t.value, -t.number))
@@ -483,7 +546,9 @@ def grid_trials(storage, study_name: str) -> dict[str, Any]:
     from optuna.trial import TrialState
 
     out = {}
-    for t in load_study(storage, study_name).get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+    for t in load_study(storage, study_name).get_trials(
+        deepcopy=False, states=(TrialState.COMPLETE,)
+    ):
         out.setdefault(t.user_attrs["key"], t)
     return out
 
@@ -527,14 +592,24 @@ def _run_tune_trial(task: TuneTask, storage) -> bool:
 
     # Seeded by the trial's number (unique over all workers), not by the process: a single worker's
     # draws are the same however often it is stopped and resumed; two machines never repeat them.
-    sampler = trial_seeded_sampler(lambda seed: optuna.samplers.TPESampler(
-        seed=seed, n_startup_trials=task.startup_trials, constant_liar=True), task.sampler_seed, task.study_name)
+    sampler = trial_seeded_sampler(
+        lambda seed: optuna.samplers.TPESampler(
+            seed=seed, n_startup_trials=task.startup_trials, constant_liar=True
+        ),
+        task.sampler_seed,
+        task.study_name,
+    )
     study = load_study(storage, task.study_name, sampler=sampler)
     trial = study.ask(fixed_distributions=dict(task.space))
     with _Heartbeat(storage, trial._trial_id):
         trial.set_user_attr("worker", _worker_tag())
-        ahead = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
-                 if t.number < trial.number]
+        ahead = [
+            t
+            for t in study.get_trials(
+                deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING)
+            )
+            if t.number < trial.number
+        ]
         if len(ahead) >= task.n_trials:
             trial.set_user_attr("surplus", True)
             study.tell(trial, state=TrialState.FAIL)
@@ -569,8 +644,10 @@ def _claim(study, storage, trial) -> bool:
     storage.set_trial_user_attr(trial._trial_id, "worker", _worker_tag())
     ks = trial.user_attrs.get("key")
     for other in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING)):
-        if other.number != trial.number and other.user_attrs.get("key") == ks and (
-            other.state == TrialState.COMPLETE or other.number < trial.number
+        if (
+            other.number != trial.number
+            and other.user_attrs.get("key") == ks
+            and (other.state == TrialState.COMPLETE or other.number < trial.number)
         ):
             storage.set_trial_user_attr(trial._trial_id, "duplicate_of", other.number)
             storage.set_trial_state_values(trial._trial_id, state=TrialState.FAIL)
@@ -595,20 +672,41 @@ def _run_grid_trial(task: GridTask, study, storage, trial) -> None:
             raise
         try:
             storage.set_trial_user_attr(trial._trial_id, "result", attrs)
-            storage.set_trial_state_values(trial._trial_id, state=TrialState.COMPLETE, values=[float(value)])
+            storage.set_trial_state_values(
+                trial._trial_id, state=TrialState.COMPLETE, values=[float(value)]
+            )
         except UpdateFinishedTrialError:
             # Another worker failed this trial as stale (our heartbeat was late on a loaded
             # machine). Keep the finished work: record it as a new COMPLETE trial, unless the key
             # got completed elsewhere meanwhile.
-            done = {t.user_attrs.get("key") for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))}
+            done = {
+                t.user_attrs.get("key")
+                for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+            }
             if trial.user_attrs["key"] not in done:
-                study.add_trial(optuna.trial.create_trial(
-                    value=float(value), user_attrs={"key": trial.user_attrs["key"], "result": attrs,
-                                                    "worker": _worker_tag(), "recovered_from": trial.number}))
+                study.add_trial(
+                    optuna.trial.create_trial(
+                        value=float(value),
+                        user_attrs={
+                            "key": trial.user_attrs["key"],
+                            "result": attrs,
+                            "worker": _worker_tag(),
+                            "recovered_from": trial.number,
+                        },
+                    )
+                )
 
 
-def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | None = None, progress: bool = True,
-               parent_pid: int | None = None, deadline: float | None = None) -> bool:
+def run_worker(
+    plan: Plan,
+    storage,
+    worker_index: int = 0,
+    *,
+    poll_s: float | None = None,
+    progress: bool = True,
+    parent_pid: int | None = None,
+    deadline: float | None = None,
+) -> bool:
     """Work on ``plan`` until every tuning study has its trials and every grid key is COMPLETE.
 
     Safe to run concurrently in any number of processes on one storage. ``parent_pid``: stop when
@@ -616,7 +714,6 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
     seconds): start no trial after it but the worker's first (so every call makes progress).
     Returns True when the plan is finished, False when the deadline stopped the worker first.
     """
-    import optuna
     import torch
     from optuna.trial import TrialState
     from experiments.progress import progress as tqdm
@@ -628,8 +725,13 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
 
     # -- tuning --------------------------------------------------------------------------------
     total = sum(t.n_trials for t in plan.tune)
-    with tqdm(total=total, desc=f"tuning [w{worker_index}]", disable=not progress or not plan.tune,
-              position=worker_index, leave=False) as bar:
+    with tqdm(
+        total=total,
+        desc=f"tuning [w{worker_index}]",
+        disable=not progress or not plan.tune,
+        position=worker_index,
+        leave=False,
+    ) as bar:
         while True:
             _check_parent(parent_pid)
             open_task, finished, done_total = None, True, 0
@@ -662,8 +764,13 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
     studies = {task.study_name: load_study(storage, task.study_name) for task in plan.grid}
     wanted = {task.study_name: {key_string(k) for k in task.keys} for task in plan.grid}
     finished: set[str] = set()
-    with tqdm(total=sum(len(w) for w in wanted.values()), desc=f"evaluation [w{worker_index}]",
-              disable=not progress or not plan.grid, position=worker_index, leave=False) as bar:
+    with tqdm(
+        total=sum(len(w) for w in wanted.values()),
+        desc=f"evaluation [w{worker_index}]",
+        disable=not progress or not plan.grid,
+        position=worker_index,
+        leave=False,
+    ) as bar:
         while True:
             _check_parent(parent_pid)
             progressed, n_done = False, 0
@@ -673,7 +780,9 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
                     n_done += len(wanted[name])
                     continue
                 trials = study.get_trials(deepcopy=False)
-                done = {t.user_attrs.get("key") for t in trials if t.state == TrialState.COMPLETE} & wanted[name]
+                done = {
+                    t.user_attrs.get("key") for t in trials if t.state == TrialState.COMPLETE
+                } & wanted[name]
                 n_done += len(done)
                 if len(done) == len(wanted[name]):
                     finished.add(name)
@@ -681,14 +790,26 @@ def run_worker(plan: Plan, storage, worker_index: int = 0, *, poll_s: float | No
                 todo = wanted[name] - done
                 if ran and _past(deadline):
                     return False
-                claimed = next((t for t in trials if t.state == TrialState.WAITING and t.user_attrs.get("key") in todo
-                                and _claim(study, storage, t)), None)
+                claimed = next(
+                    (
+                        t
+                        for t in trials
+                        if t.state == TrialState.WAITING
+                        and t.user_attrs.get("key") in todo
+                        and _claim(study, storage, t)
+                    ),
+                    None,
+                )
                 if claimed is not None:
                     bar.set_postfix_str(task.label or name)
                     _run_grid_trial(task, study, storage, claimed)
                     progressed = ran = True
                     break
-                live = {t.user_attrs.get("key") for t in trials if t.state in (TrialState.RUNNING, TrialState.WAITING)}
+                live = {
+                    t.user_attrs.get("key")
+                    for t in trials
+                    if t.state in (TrialState.RUNNING, TrialState.WAITING)
+                }
                 if todo - live:
                     _enqueue_missing(study, task)  # keys whose trial failed (a dead worker's)
                     progressed = True
@@ -710,21 +831,47 @@ def build_plan(factory: str, args: Mapping[str, Any]) -> Plan:
     return getattr(importlib.import_module(mod), fn)(**args)
 
 
-def _worker_main(factory: str, args: dict, storage_url: str, hb: int, grace: int, index: int,
-                 parent_pid: int, progress: bool, deadline: float | None = None) -> None:
+def _worker_main(
+    factory: str,
+    args: dict,
+    storage_url: str,
+    hb: int,
+    grace: int,
+    index: int,
+    parent_pid: int,
+    progress: bool,
+    deadline: float | None = None,
+) -> None:
     storage = open_storage(storage_url, hb, grace)
     try:
-        if not run_worker(build_plan(factory, args), storage, index, progress=progress, parent_pid=parent_pid,
-                          deadline=deadline):
+        if not run_worker(
+            build_plan(factory, args),
+            storage,
+            index,
+            progress=progress,
+            parent_pid=parent_pid,
+            deadline=deadline,
+        ):
             raise SystemExit(_EXIT_BUDGET)
     except _Orphaned:
-        logging.getLogger(__name__).warning("worker %d: parent %d is gone, stopping", index, parent_pid)
+        logging.getLogger(__name__).warning(
+            "worker %d: parent %d is gone, stopping", index, parent_pid
+        )
         raise SystemExit(3)
 
 
-def run_plan(factory: str, args: Mapping[str, Any], storage_url: str, *, workers: int = 1,
-             heartbeat_interval: int = 30, grace_period: int = 120, progress: bool = True,
-             fail_running: bool = False, time_budget: float | None = None) -> Plan:
+def run_plan(
+    factory: str,
+    args: Mapping[str, Any],
+    storage_url: str,
+    *,
+    workers: int = 1,
+    heartbeat_interval: int = 30,
+    grace_period: int = 120,
+    progress: bool = True,
+    fail_running: bool = False,
+    time_budget: float | None = None,
+) -> Plan:
     """Prepare the studies, then run ``workers`` workers (in this process when 1) to completion.
 
     ``fail_running``: see :func:`prepare`. ``time_budget``: seconds after which no worker starts
@@ -738,8 +885,14 @@ def run_plan(factory: str, args: Mapping[str, Any], storage_url: str, *, workers
     if time_budget is not None and not (isinstance(time_budget, (int, float)) and time_budget > 0):
         raise ValueError(f"time_budget must be a number of seconds > 0, got {time_budget!r}")
     deadline = None if time_budget is None else time.time() + float(time_budget)
-    unfinished = TimeBudgetReached(f"time budget of {time_budget:g} s spent before the plan finished; every finished "
-                                   "trial is stored; run the same command again to continue") if deadline else None
+    unfinished = (
+        TimeBudgetReached(
+            f"time budget of {time_budget:g} s spent before the plan finished; every finished "
+            "trial is stored; run the same command again to continue"
+        )
+        if deadline
+        else None
+    )
     storage = open_storage(storage_url, heartbeat_interval, grace_period)
     plan = build_plan(factory, args)
     prepare(plan, storage, fail_running)
@@ -750,8 +903,23 @@ def run_plan(factory: str, args: Mapping[str, Any], storage_url: str, *, workers
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
-    procs = [ctx.Process(target=_worker_main, args=(factory, dict(args), storage_url, heartbeat_interval, grace_period,
-                                                    i, os.getpid(), progress, deadline)) for i in range(workers)]
+    procs = [
+        ctx.Process(
+            target=_worker_main,
+            args=(
+                factory,
+                dict(args),
+                storage_url,
+                heartbeat_interval,
+                grace_period,
+                i,
+                os.getpid(),
+                progress,
+                deadline,
+            ),
+        )
+        for i in range(workers)
+    ]
     for p in procs:
         p.start()
     try:
@@ -763,7 +931,9 @@ def run_plan(factory: str, args: Mapping[str, Any], storage_url: str, *, workers
         raise
     bad = [(i, p.exitcode) for i, p in enumerate(procs) if p.exitcode not in (0, _EXIT_BUDGET)]
     if bad:
-        raise RuntimeError(f"worker(s) failed (index, exit code): {bad}; rerun the same command to resume")
+        raise RuntimeError(
+            f"worker(s) failed (index, exit code): {bad}; rerun the same command to resume"
+        )
     if any(p.exitcode == _EXIT_BUDGET for p in procs):
         raise unfinished
     return plan

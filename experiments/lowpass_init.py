@@ -28,7 +28,9 @@ from experiments.episode import run_episode
 from experiments.tasks.pendulum import PendulumTask
 
 
-def pendulum_cost(init: str, num_samples: int, cutoff_hz: float, seed: int, steps: int = 100) -> float:
+def pendulum_cost(
+    init: str, num_samples: int, cutoff_hz: float, seed: int, steps: int = 100
+) -> float:
     """Mean cost per step of a ``steps``-step swing-up from hanging down (H=30, sigma=1, order 2).
 
     Parameters
@@ -45,8 +47,20 @@ def pendulum_cost(init: str, num_samples: int, cutoff_hz: float, seed: int, step
         Control steps.
     """
     task = PendulumTask(start=(math.pi, 0.0))
-    ctrl = lp.LPMPPI(**task.controller_kwargs(), sigma=1.0, cutoff_hz=cutoff_hz, order=2, dt=task.dt, init=init,
-                     nu=1, horizon=30, num_samples=num_samples, u_min=task.u_min, u_max=task.u_max, seed=seed)
+    ctrl = lp.LPMPPI(
+        **task.controller_kwargs(),
+        sigma=1.0,
+        cutoff_hz=cutoff_hz,
+        order=2,
+        dt=task.dt,
+        init=init,
+        nu=1,
+        horizon=30,
+        num_samples=num_samples,
+        u_min=task.u_min,
+        u_max=task.u_max,
+        seed=seed,
+    )
     return -run_episode(task, ctrl, steps, seed).total_return / steps
 
 
@@ -67,8 +81,17 @@ def cheetah_return(init: str | None, cutoff_hz: float, seed: int, steps: int, ta
         The HalfCheetah-v5 task.
     """
     sampler = lp.White(0.8) if init is None else lp.LowPass(0.8, cutoff_hz, 2, task.dt, init=init)
-    ctrl = lp.MPPI(**task.controller_kwargs(), sampler=sampler, nu=task.nu, horizon=20, num_samples=50,
-                   temperature=0.3, u_min=task.u_min, u_max=task.u_max, seed=seed)
+    ctrl = lp.MPPI(
+        **task.controller_kwargs(),
+        sampler=sampler,
+        nu=task.nu,
+        horizon=20,
+        num_samples=50,
+        temperature=0.3,
+        u_min=task.u_min,
+        u_max=task.u_max,
+        seed=seed,
+    )
     return run_episode(task, ctrl, steps, seed).total_return
 
 
@@ -86,9 +109,14 @@ class LowpassInitConfig(Config):
 
 def main(argv=None):
     """Print the comparison table (see the module docstring)."""
-    p = argparse.ArgumentParser(prog="python -m experiments.lowpass_init", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bars (default: shown)")
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.lowpass_init",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--no-progress", action="store_true", help="hide the progress bars (default: shown)"
+    )
     add_config_arguments(p, LowpassInitConfig)
     parsed = p.parse_args(argv)
     args = LowpassInitConfig(**cli_overrides(parsed, LowpassInitConfig))
@@ -96,22 +124,39 @@ def main(argv=None):
     print("| problem | setting | zero | stationary |\n|---|---|---:|---:|")
     for n in (8, 32):
         for fc in (1.0, 3.0):
-            res = {init: [pendulum_cost(init, n, fc, s) for s in range(args.pendulum_seeds)] for init in ("zero", "stationary")}
-            print(f"| pendulum, cost/step (lower is better), {args.pendulum_seeds} seeds | N={n}, cutoff {fc:g} Hz | "
-                  f"{np.mean(res['zero']):.3f} | {np.mean(res['stationary']):.3f} |", flush=True)
+            res = {
+                init: [pendulum_cost(init, n, fc, s) for s in range(args.pendulum_seeds)]
+                for init in ("zero", "stationary")
+            }
+            print(
+                f"| pendulum, cost/step (lower is better), {args.pendulum_seeds} seeds | N={n}, cutoff {fc:g} Hz | "
+                f"{np.mean(res['zero']):.3f} | {np.mean(res['stationary']):.3f} |",
+                flush=True,
+            )
     if args.cheetah_seeds > 0:
         from experiments.tasks import make_task
 
         task = make_task("HalfCheetah-v5", mujoco_threads=1)
         seeds = range(args.cheetah_seeds)
-        mppi = [cheetah_return(None, 0.0, s, args.cheetah_steps, task) for s in tqdm(seeds, desc="MPPI", disable=parsed.no_progress)]
+        mppi = [
+            cheetah_return(None, 0.0, s, args.cheetah_steps, task)
+            for s in tqdm(seeds, desc="MPPI", disable=parsed.no_progress)
+        ]
         for fc in (3.0, 5.0):
-            res = {init: [cheetah_return(init, fc, s, args.cheetah_steps, task) for s in tqdm(seeds, desc=f"{init} {fc:g} Hz", disable=parsed.no_progress)]
-                   for init in ("zero", "stationary")}
-            print(f"| HalfCheetah-v5 return (higher is better), {args.cheetah_seeds} seeds x {args.cheetah_steps} steps "
-                  f"(MPPI: {np.mean(mppi):.1f} +- {np.std(mppi):.1f}) | cutoff {fc:g} Hz | "
-                  f"{np.mean(res['zero']):.1f} +- {np.std(res['zero']):.1f} | "
-                  f"{np.mean(res['stationary']):.1f} +- {np.std(res['stationary']):.1f} |", flush=True)
+            res = {
+                init: [
+                    cheetah_return(init, fc, s, args.cheetah_steps, task)
+                    for s in tqdm(seeds, desc=f"{init} {fc:g} Hz", disable=parsed.no_progress)
+                ]
+                for init in ("zero", "stationary")
+            }
+            print(
+                f"| HalfCheetah-v5 return (higher is better), {args.cheetah_seeds} seeds x {args.cheetah_steps} steps "
+                f"(MPPI: {np.mean(mppi):.1f} +- {np.std(mppi):.1f}) | cutoff {fc:g} Hz | "
+                f"{np.mean(res['zero']):.1f} +- {np.std(res['zero']):.1f} | "
+                f"{np.mean(res['stationary']):.1f} +- {np.std(res['stationary']):.1f} |",
+                flush=True,
+            )
         task.close()
 
 

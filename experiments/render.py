@@ -7,8 +7,16 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["markdown_table", "reward_grid", "improvement_pct", "pooled_returns", "figure", "heat", "percent_norm",
-           "REFERENCE"]
+__all__ = [
+    "markdown_table",
+    "reward_grid",
+    "improvement_pct",
+    "pooled_returns",
+    "figure",
+    "heat",
+    "percent_norm",
+    "REFERENCE",
+]
 
 #: The method every other is compared with.
 REFERENCE = "LP-MPPI"
@@ -16,12 +24,16 @@ REFERENCE = "LP-MPPI"
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     """A GitHub Markdown table."""
+
     def cell(v):
         if isinstance(v, float):
             return "nan" if math.isnan(v) else f"{v:.4g}"
         return str(v)
 
-    lines = ["| " + " | ".join(map(str, header)) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines = [
+        "| " + " | ".join(map(str, header)) + " |",
+        "|" + "|".join("---" for _ in header) + "|",
+    ]
     lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
@@ -29,7 +41,11 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> s
 def reward_grid(df, env: str, method: str):
     """Mean return over seeds as a DataFrame indexed by horizon (rows) x num_samples (columns)."""
     d = df[(df.env == env) & (df.method == method)]
-    return d.pivot_table(index="horizon", columns="num_samples", values="return", aggfunc="mean").sort_index().sort_index(axis=1)
+    return (
+        d.pivot_table(index="horizon", columns="num_samples", values="return", aggfunc="mean")
+        .sort_index()
+        .sort_index(axis=1)
+    )
 
 
 def improvement_pct(ref, base):
@@ -45,7 +61,15 @@ def pooled_returns(df, env: str, ref: str) -> list[list]:
     for method in dict.fromkeys(d.method):
         r = d[d.method == method]["return"]
         sem = float(r.std(ddof=1) / np.sqrt(len(r))) if len(r) > 1 else float("nan")
-        rows.append([method, float(r.mean()), sem, len(r), float(improvement_pct(ref_mean, float(r.mean())))])
+        rows.append(
+            [
+                method,
+                float(r.mean()),
+                sem,
+                len(r),
+                float(improvement_pct(ref_mean, float(r.mean()))),
+            ]
+        )
     return rows
 
 
@@ -75,15 +99,30 @@ def heat(ax, grid, title, cmap, norm, fmt, colorbar: str | None = None):
         for j in range(grid.shape[1]):
             v = grid.values[i, j]
             r, g, b, _ = im.cmap(im.norm(v)) if np.isfinite(v) else (1, 1, 1, 1)
-            color = "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"  # readable on the cell
-            ax.text(j, i, "nan" if not np.isfinite(v) else fmt.format(v), ha="center", va="center", fontsize=7,
-                    color=color)
+            color = (
+                "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"
+            )  # readable on the cell
+            ax.text(
+                j,
+                i,
+                "nan" if not np.isfinite(v) else fmt.format(v),
+                ha="center",
+                va="center",
+                fontsize=7,
+                color=color,
+            )
     if colorbar is not None:
         bar = ax.figure.colorbar(im, ax=ax, fraction=0.08, pad=0.03)
-        if hasattr(norm, "linthresh"):  # symmetric log: ticks at 0 and +-linthresh, +-10 linthresh, ...
+        if hasattr(
+            norm, "linthresh"
+        ):  # symmetric log: ticks at 0 and +-linthresh, +-10 linthresh, ...
             from matplotlib.ticker import FuncFormatter
 
-            steps = [norm.linthresh * 10 ** k for k in range(8) if norm.linthresh * 10 ** k <= norm.vmax * 1.0001]
+            steps = [
+                norm.linthresh * 10**k
+                for k in range(8)
+                if norm.linthresh * 10**k <= norm.vmax * 1.0001
+            ]
             bar.set_ticks(sorted([0.0] + steps + [-v for v in steps]))
             bar.ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:+g}" if v else "0"))
             bar.ax.minorticks_off()

@@ -70,8 +70,10 @@ def _read(results_dir: str):
         name = meta.get("study")
         study = get_study(name) if name else None
         if study is not None and not isinstance(study, TunedStudy):
-            raise ValueError(f"results_dir={results_dir!r} is a {name!r} study; replay takes the tuned studies "
-                             f"(gym, smoothness), whose rows record every parameter of their episode")
+            raise ValueError(
+                f"results_dir={results_dir!r} is a {name!r} study; replay takes the tuned studies "
+                f"(gym, smoothness), whose rows record every parameter of their episode"
+            )
         if study is not None and "config" in meta:
             try:
                 cfg = study.Config.from_record(meta["config"])
@@ -93,10 +95,16 @@ def select_rows(df, select: str = "lowest-seed", envs=None, methods=None):
         if wanted:
             unknown = sorted(set(wanted) - set(df[col]))
             if unknown:
-                raise ValueError(f"{col} {unknown} not in the results (have {sorted(set(df[col]))})")
+                raise ValueError(
+                    f"{col} {unknown} not in the results (have {sorted(set(df[col]))})"
+                )
             df = df[df[col].isin(wanted)]
     if select == "lowest-seed":
-        df = df.sort_values("seed").groupby(["env", "method", "horizon", "num_samples"], sort=False).head(1)
+        df = (
+            df.sort_values("seed")
+            .groupby(["env", "method", "horizon", "num_samples"], sort=False)
+            .head(1)
+        )
     return df.sort_values(["env", "method", "horizon", "num_samples", "seed"], kind="stable")
 
 
@@ -109,8 +117,17 @@ def row_platform(row) -> str:
     return LEGACY_PLATFORM if not isinstance(p, str) or p in ("", "unrecorded") else p
 
 
-def replay_folder(results_dir: str, select: str = "lowest-seed", envs=None, methods=None, store_actions: bool = False,
-                  rel: float = 1e-9, mujoco_threads: int = 1, progress: bool = True, update: bool = False) -> list[Replayed]:
+def replay_folder(
+    results_dir: str,
+    select: str = "lowest-seed",
+    envs=None,
+    methods=None,
+    store_actions: bool = False,
+    rel: float = 1e-9,
+    mujoco_threads: int = 1,
+    progress: bool = True,
+    update: bool = False,
+) -> list[Replayed]:
     """Replay the selected rows of ``results_dir/results.csv``.
 
     Parameters
@@ -151,13 +168,17 @@ def replay_folder(results_dir: str, select: str = "lowest-seed", envs=None, meth
     if not (isinstance(rel, (int, float)) and math.isfinite(rel) and rel > 0):
         raise ValueError(f"rel must be a finite number > 0, got {rel!r}")
     if update and (select != "all" or envs or methods):
-        raise ValueError("update=True re-evaluates the whole folder: it takes select='all' and no env or method filter")
+        raise ValueError(
+            "update=True re-evaluates the whole folder: it takes select='all' and no env or method filter"
+        )
     df, cfg = _read(results_dir)
     rows = select_rows(df, select, envs, methods)
     here = platform_key()
     tasks, out, episodes = {}, [], {}
     try:
-        for index, row in bar(list(rows.iterrows()), desc="replay", unit="episode", disable=not progress):
+        for index, row in bar(
+            list(rows.iterrows()), desc="replay", unit="episode", disable=not progress
+        ):
             env = str(row.env)
             if env not in tasks:
                 tasks[env] = make_task(env, mujoco_threads=mujoco_threads)
@@ -165,20 +186,45 @@ def replay_folder(results_dir: str, select: str = "lowest-seed", envs=None, meth
             h, n, seed = int(row.horizon), int(row.num_samples), int(row.seed)
             # The study's planner settings (a folder without a readable config: the legacy ones).
             settings = cfg.planner_settings if cfg is not None else legacy_settings(METHODS)
-            ctrl = controller_for(task, str(row.method), json.loads(row["params"]), h, n, seed,
-                                  planner_settings=settings)
+            ctrl = controller_for(
+                task,
+                str(row.method),
+                json.loads(row["params"]),
+                h,
+                n,
+                seed,
+                planner_settings=settings,
+            )
             # The study's episode length (a committed episode that terminated early must do so again).
             ep = run_episode(task, ctrl, int(row.steps) if cfg is None else cfg.steps(env), seed)
             committed, got = float(row["return"]), float(ep.total_return)
-            ok = ep.steps == int(row.steps) and abs(got - committed) <= rel * max(abs(committed), 1e-12)
+            ok = ep.steps == int(row.steps) and abs(got - committed) <= rel * max(
+                abs(committed), 1e-12
+            )
             path = None
             if (ok or update) and store_actions:
                 os.makedirs(os.path.join(results_dir, "actions"), exist_ok=True)
-                path = os.path.join(results_dir, "actions", actions_file(env, row.method, h, n, seed))
+                path = os.path.join(
+                    results_dir, "actions", actions_file(env, row.method, h, n, seed)
+                )
                 np.save(path, np.asarray(ep.actions, dtype=np.float32))
             recorded = row_platform(row)
-            out.append(Replayed(env, str(row.method), h, n, seed, committed, got, int(ep.steps), ok, path,
-                                recorded, recorded == here))
+            out.append(
+                Replayed(
+                    env,
+                    str(row.method),
+                    h,
+                    n,
+                    seed,
+                    committed,
+                    got,
+                    int(ep.steps),
+                    ok,
+                    path,
+                    recorded,
+                    recorded == here,
+                )
+            )
             episodes[index] = ep
     finally:
         for task in tasks.values():
@@ -208,15 +254,26 @@ def _rewrite(results_dir: str, df, episodes: dict, here: str) -> None:
         with open(cfg_fp) as f:
             meta = json.load(f)
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                cwd=os.path.dirname(os.path.abspath(__file__)), check=True).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=os.path.dirname(os.path.abspath(__file__)),
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         commit = "unknown"
-    meta.setdefault("reevaluated", []).append({
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "platform": here, "previous_platforms": previous, "commit": commit, "episodes": len(episodes),
-        "returns_changed": int(changed),
-        "what": "every evaluation episode re-run with its recorded (tuned) parameters on this platform; "
-                "the tuning trials are the original run's"})
+    meta.setdefault("reevaluated", []).append(
+        {
+            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "platform": here,
+            "previous_platforms": previous,
+            "commit": commit,
+            "episodes": len(episodes),
+            "returns_changed": int(changed),
+            "what": "every evaluation episode re-run with its recorded (tuned) parameters on this platform; "
+            "the tuning trials are the original run's",
+        }
+    )
     with open(cfg_fp, "w") as f:
         json.dump(meta, f, indent=2)

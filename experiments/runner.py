@@ -17,8 +17,13 @@ __all__ = ["make_config", "run_study", "hide_password"]
 PLAN_FACTORY = "experiments.studies:build_plan"
 
 
-def make_config(study: str, preset: str = "smoke", envs: Sequence[str] | None = None,
-                methods: Sequence[str] | None = None, overrides: Mapping[str, Any] | None = None):
+def make_config(
+    study: str,
+    preset: str = "smoke",
+    envs: Sequence[str] | None = None,
+    methods: Sequence[str] | None = None,
+    overrides: Mapping[str, Any] | None = None,
+):
     """The validated config of ``study`` for ``preset`` with tasks, methods and field overrides."""
     return get_study(study).config(preset, overrides, envs, methods)
 
@@ -33,9 +38,20 @@ def hide_password(url: str) -> str:
         return url
 
 
-def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, overrides=None, storage: str | None = None,
-              workers: int = 1, out: str | None = None, progress: bool = True, fail_running: bool = False,
-              time_budget: float | None = None):
+def run_study(
+    study: str,
+    preset: str = "smoke",
+    *,
+    envs=None,
+    methods=None,
+    overrides=None,
+    storage: str | None = None,
+    workers: int = 1,
+    out: str | None = None,
+    progress: bool = True,
+    fail_running: bool = False,
+    time_budget: float | None = None,
+):
     """Run (or resume) ``study``; returns ``(out_dir, table)``.
 
     Parameters
@@ -69,8 +85,10 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
     cfg = s.config(preset, overrides, envs, methods)
     workers = check_value("workers", workers, Annotated[int, Range(1)])
     if s.max_workers is not None and workers > s.max_workers:
-        raise ValueError(f"the {study} study times all methods side by side in one process; "
-                         f"workers must be <= {s.max_workers}, got {workers}")
+        raise ValueError(
+            f"the {study} study times all methods side by side in one process; "
+            f"workers must be <= {s.max_workers}, got {workers}"
+        )
     if storage is not None:
         storage = storage_url(storage)  # a missing driver is an error before anything is written
     out = os.path.abspath(out or os.path.join("results", f"{study}-{preset}"))
@@ -86,24 +104,43 @@ def run_study(study: str, preset: str = "smoke", *, envs=None, methods=None, ove
                 same = False
             else:
                 mine = cfg.identity()
-                differ = sorted(k for k in set(recorded) | set(mine) if recorded.get(k) != mine.get(k))
+                differ = sorted(
+                    k for k in set(recorded) | set(mine) if recorded.get(k) != mine.get(k)
+                )
                 same = not differ
         if not same:
             fields = f"; fields that differ: {', '.join(differ)}" if differ else ""
-            raise ValueError(f"{out} holds results of a different config ({old.get('study')}, preset {old.get('preset')}"
-                             f"{fields}); pass another --out to start a new study, or the settings of its config.json "
-                             "to resume")
+            raise ValueError(
+                f"{out} holds results of a different config ({old.get('study')}, preset {old.get('preset')}"
+                f"{fields}); pass another --out to start a new study, or the settings of its config.json "
+                "to resume"
+            )
     url = storage or default_storage_url(out)
-    if storage is not None:  # a server that cannot be reached is a StorageError before anything is written
+    if (
+        storage is not None
+    ):  # a server that cannot be reached is a StorageError before anything is written
         open_storage(url, cfg.heartbeat_interval, cfg.grace_period)
     os.makedirs(out, exist_ok=True)
-    meta = {"study": study, "preset": preset, "config": cfg.to_dict(), "budget": cfg.budget(),
-            "storage": hide_password(url),
-            "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+    meta = {
+        "study": study,
+        "preset": preset,
+        "config": cfg.to_dict(),
+        "budget": cfg.budget(),
+        "storage": hide_password(url),
+        "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
     with open(meta_path, "w") as f:
         json.dump(meta, f, indent=2)
-    run_plan(PLAN_FACTORY, {"study": study, "config": cfg.to_dict()}, url, workers=workers,
-             heartbeat_interval=cfg.heartbeat_interval, grace_period=cfg.grace_period, progress=progress,
-             fail_running=fail_running, time_budget=time_budget)
+    run_plan(
+        PLAN_FACTORY,
+        {"study": study, "config": cfg.to_dict()},
+        url,
+        workers=workers,
+        heartbeat_interval=cfg.heartbeat_interval,
+        grace_period=cfg.grace_period,
+        progress=progress,
+        fail_running=fail_running,
+        time_budget=time_budget,
+    )
     table = s.collect(cfg, open_storage(url, cfg.heartbeat_interval, cfg.grace_period), out)
     return out, table

@@ -24,8 +24,16 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["Comparison", "bootstrap_paired", "compare", "paired_cells", "paired_median_difference", "paired_ratio",
-           "wilson_interval", "percentile_interval"]
+__all__ = [
+    "Comparison",
+    "bootstrap_paired",
+    "compare",
+    "paired_cells",
+    "paired_median_difference",
+    "paired_ratio",
+    "wilson_interval",
+    "percentile_interval",
+]
 
 
 def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -64,33 +72,46 @@ def percentile_interval(samples: np.ndarray, confidence: float = 0.95) -> tuple[
     return float(lo), float(hi)
 
 
-def _statistics(ref_means: np.ndarray, base_means: np.ndarray, weights: np.ndarray) -> dict[str, np.ndarray]:
+def _statistics(
+    ref_means: np.ndarray, base_means: np.ndarray, weights: np.ndarray
+) -> dict[str, np.ndarray]:
     """Statistics from cell means ``(..., C)`` and cell weights ``(C,)`` (episodes per cell / total)."""
     pooled_ref = ref_means @ weights
     pooled_base = base_means @ weights
     with np.errstate(divide="ignore", invalid="ignore"):
         cells_pct = 100.0 * (ref_means - base_means) / np.abs(base_means)
         pooled_pct = 100.0 * (pooled_ref - pooled_base) / np.abs(pooled_base)
-    return {"pooled_ref": pooled_ref, "pooled_base": pooled_base, "pooled_pct": pooled_pct,
-            "difference": pooled_ref - pooled_base, "cells_pct": cells_pct.mean(axis=-1),
-            "win_fraction": (ref_means > base_means).mean(axis=-1)}
+    return {
+        "pooled_ref": pooled_ref,
+        "pooled_base": pooled_base,
+        "pooled_pct": pooled_pct,
+        "difference": pooled_ref - pooled_base,
+        "cells_pct": cells_pct.mean(axis=-1),
+        "win_fraction": (ref_means > base_means).mean(axis=-1),
+    }
 
 
 def _check_groups(ref: Sequence, base: Sequence) -> tuple[list[np.ndarray], list[np.ndarray]]:
     if len(ref) != len(base) or len(ref) == 0:
-        raise ValueError(f"ref and base must hold the same number (>= 1) of cells, got {len(ref)} and {len(base)}")
+        raise ValueError(
+            f"ref and base must hold the same number (>= 1) of cells, got {len(ref)} and {len(base)}"
+        )
     r = [np.asarray(x, dtype=np.float64).ravel() for x in ref]
     b = [np.asarray(x, dtype=np.float64).ravel() for x in base]
     for c, (x, y) in enumerate(zip(r, b)):
         if x.size == 0 or x.size != y.size:
-            raise ValueError(f"cell {c}: ref and base need the same number (>= 1) of paired episodes, "
-                             f"got {x.size} and {y.size}")
+            raise ValueError(
+                f"cell {c}: ref and base need the same number (>= 1) of paired episodes, "
+                f"got {x.size} and {y.size}"
+            )
         if not (np.isfinite(x).all() and np.isfinite(y).all()):
             raise ValueError(f"cell {c}: returns must be finite")
     return r, b
 
 
-def bootstrap_paired(ref: Sequence, base: Sequence, n_boot: int = 10_000, seed: int = 0) -> dict[str, np.ndarray]:
+def bootstrap_paired(
+    ref: Sequence, base: Sequence, n_boot: int = 10_000, seed: int = 0
+) -> dict[str, np.ndarray]:
     """Stratified paired bootstrap of :func:`compare`'s statistics.
 
     Parameters
@@ -150,7 +171,9 @@ class Comparison:
     n_boot: int
 
 
-def compare(ref: Sequence, base: Sequence, confidence: float = 0.95, n_boot: int = 10_000, seed: int = 0) -> Comparison:
+def compare(
+    ref: Sequence, base: Sequence, confidence: float = 0.95, n_boot: int = 10_000, seed: int = 0
+) -> Comparison:
     """The paper's statistic, the pooled paired comparison and the cell wins, with intervals.
 
     Parameters
@@ -174,13 +197,24 @@ def compare(ref: Sequence, base: Sequence, confidence: float = 0.95, n_boot: int
     def ci(name):
         return percentile_interval(boot[name], confidence)
 
-    return Comparison(cells=len(r), pairs=int(counts.sum()), min_seeds=int(counts.min()),
-                      ref_mean=float(point["pooled_ref"]), base_mean=float(point["pooled_base"]),
-                      pooled_pct=float(point["pooled_pct"]), pooled_pct_ci=ci("pooled_pct"),
-                      difference=float(point["difference"]), difference_ci=ci("difference"),
-                      cells_pct=float(point["cells_pct"]), cells_pct_ci=ci("cells_pct"),
-                      wins=wins, wins_wilson=wilson_interval(wins, len(r), confidence), wins_ci=ci("win_fraction"),
-                      confidence=confidence, n_boot=int(n_boot))
+    return Comparison(
+        cells=len(r),
+        pairs=int(counts.sum()),
+        min_seeds=int(counts.min()),
+        ref_mean=float(point["pooled_ref"]),
+        base_mean=float(point["pooled_base"]),
+        pooled_pct=float(point["pooled_pct"]),
+        pooled_pct_ci=ci("pooled_pct"),
+        difference=float(point["difference"]),
+        difference_ci=ci("difference"),
+        cells_pct=float(point["cells_pct"]),
+        cells_pct_ci=ci("cells_pct"),
+        wins=wins,
+        wins_wilson=wilson_interval(wins, len(r), confidence),
+        wins_ci=ci("win_fraction"),
+        confidence=confidence,
+        n_boot=int(n_boot),
+    )
 
 
 def _paired_samples(ref, base, confidence: float, unit: str) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +222,9 @@ def _paired_samples(ref, base, confidence: float, unit: str) -> tuple[np.ndarray
     r = np.asarray(ref, dtype=np.float64).ravel()
     b = np.asarray(base, dtype=np.float64).ravel()
     if r.size < 2 or r.size != b.size:
-        raise ValueError(f"ref and base must hold the same number (>= 2) of paired {unit}, got {r.size} and {b.size}")
+        raise ValueError(
+            f"ref and base must hold the same number (>= 2) of paired {unit}, got {r.size} and {b.size}"
+        )
     if not (np.isfinite(r).all() and np.isfinite(b).all()):
         raise ValueError("ref and base must be finite")
     if not 0.0 < confidence < 1.0:
@@ -196,8 +232,13 @@ def _paired_samples(ref, base, confidence: float, unit: str) -> tuple[np.ndarray
     return r, b
 
 
-def paired_ratio(ref: Sequence[float], base: Sequence[float], confidence: float = 0.95, n_boot: int = 10_000,
-                 seed: int = 0) -> tuple[float, tuple[float, float]]:
+def paired_ratio(
+    ref: Sequence[float],
+    base: Sequence[float],
+    confidence: float = 0.95,
+    n_boot: int = 10_000,
+    seed: int = 0,
+) -> tuple[float, tuple[float, float]]:
     """The ratio of means ``mean(base) / mean(ref)`` of paired episodes, with its paired bootstrap interval.
 
     For a metric where lower is better (the smoothness report's MSSD), the ratio says how many times
@@ -230,8 +271,13 @@ def paired_ratio(ref: Sequence[float], base: Sequence[float], confidence: float 
     return float(b.mean() / r.mean()), percentile_interval(ratios, confidence)
 
 
-def paired_median_difference(ref: Sequence[float], base: Sequence[float], confidence: float = 0.95,
-                             n_boot: int = 10_000, seed: int = 0) -> tuple[float, tuple[float, float]]:
+def paired_median_difference(
+    ref: Sequence[float],
+    base: Sequence[float],
+    confidence: float = 0.95,
+    n_boot: int = 10_000,
+    seed: int = 0,
+) -> tuple[float, tuple[float, float]]:
     """``median(ref) - median(base)`` of paired runs, with its paired bootstrap interval.
 
     The racing report's statistic: run ``i`` of every method starts from the same state, so a
@@ -262,7 +308,9 @@ def paired_median_difference(ref: Sequence[float], base: Sequence[float], confid
     return float(np.median(r) - np.median(b)), percentile_interval(diffs, confidence)
 
 
-def paired_cells(df, env: str, ref: str, base: str) -> tuple[list[tuple[int, int]], list[np.ndarray], list[np.ndarray], int]:
+def paired_cells(
+    df, env: str, ref: str, base: str
+) -> tuple[list[tuple[int, int]], list[np.ndarray], list[np.ndarray], int]:
     """The paired returns of ``ref`` and ``base`` on ``env`` per ``(horizon, num_samples)`` cell.
 
     Parameters

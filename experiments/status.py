@@ -20,8 +20,16 @@ from typing import Any, Sequence
 
 from experiments.engine import key_string, load_study, open_storage
 
-__all__ = ["StageStatus", "RunStatus", "RunFolder", "read_run", "run_status", "format_status", "status_json",
-           "COST_FREE_FIELDS"]
+__all__ = [
+    "StageStatus",
+    "RunStatus",
+    "RunFolder",
+    "read_run",
+    "run_status",
+    "format_status",
+    "status_json",
+    "COST_FREE_FIELDS",
+]
 
 #: Key fields that do not change what an evaluation episode costs (its estimate pools over them).
 COST_FREE_FIELDS = ("method", "seed")
@@ -87,8 +95,12 @@ class RunStatus:
         """``(done, total, spent seconds, estimated seconds left or None)`` of ``stage``."""
         rows = [s for s in self.stages if s.stage == stage]
         left = [s.left_s for s in rows]
-        return (sum(s.done for s in rows), sum(s.total for s in rows), sum(s.spent_s for s in rows),
-                None if any(x is None for x in left) else sum(left))
+        return (
+            sum(s.done for s in rows),
+            sum(s.total for s in rows),
+            sum(s.spent_s for s in rows),
+            None if any(x is None for x in left) else sum(left),
+        )
 
     @property
     def finished(self) -> bool:
@@ -134,7 +146,9 @@ class RunFolder:
     def open_storage(self):
         """The run's storage; ValueError if its sqlite file does not exist (opening would create it)."""
         if self.missing_file is not None:
-            raise ValueError(f"the run has not started: its storage {self.missing_file} does not exist")
+            raise ValueError(
+                f"the run has not started: its storage {self.missing_file} does not exist"
+            )
         return open_storage(self.url, self.cfg.heartbeat_interval, self.cfg.grace_period)
 
 
@@ -155,9 +169,15 @@ def read_run(results: str, storage: str | None = None) -> RunFolder:
     study = get_study(meta["study"])
     url = storage or meta["storage"]
     if storage is None and "***" in url:
-        raise ValueError(f"{meta_path} records the storage with its password hidden ({url}); pass --storage URL")
+        raise ValueError(
+            f"{meta_path} records the storage with its password hidden ({url}); pass --storage URL"
+        )
     path = _sqlite_path(url)
-    missing = os.path.abspath(path) if path not in (None, "", ":memory:") and not os.path.exists(path) else None
+    missing = (
+        os.path.abspath(path)
+        if path not in (None, "", ":memory:") and not os.path.exists(path)
+        else None
+    )
     return RunFolder(meta, study, study.Config.from_record(meta["config"]), url, missing)
 
 
@@ -181,7 +201,9 @@ def run_status(results: str, storage: str | None = None) -> RunStatus:
 
     run = read_run(results, storage)
     plan = build_plan(run.study.name, run.meta["config"])
-    status = RunStatus(results, run.study.name, run.meta.get("preset", "?"), run.url, [], run.missing_file)
+    status = RunStatus(
+        results, run.study.name, run.meta.get("preset", "?"), run.url, [], run.missing_file
+    )
     trials_of = {}
     if run.missing_file is None:  # opening a missing sqlite file would create an empty database
         st = run.open_storage()
@@ -195,7 +217,9 @@ def run_status(results: str, storage: str | None = None) -> RunStatus:
     tune_rows, tune_all = [], []
     for task in plan.tune:
         trials = trials_of.get(task.study_name, [])
-        secs = [s for t in trials if t.state == TrialState.COMPLETE and (s := _seconds(t)) is not None]
+        secs = [
+            s for t in trials if t.state == TrialState.COMPLETE and (s := _seconds(t)) is not None
+        ]
         done = min(sum(t.state == TrialState.COMPLETE for t in trials), task.n_trials)
         tune_all += secs
         tune_rows.append((task, trials, secs, done))
@@ -203,11 +227,21 @@ def run_status(results: str, storage: str | None = None) -> RunStatus:
     for task, trials, secs, done in tune_rows:
         per = _mean(secs) if secs else tune_mean
         missing = task.n_trials - done
-        status.stages.append(StageStatus(
-            "tuning", task.study_name, task.label or task.study_name, done, task.n_trials,
-            sum(t.state == TrialState.RUNNING for t in trials), sum(t.state == TrialState.FAIL for t in trials),
-            float(sum(secs)), _mean(secs), 0.0 if missing == 0 else (None if per is None else missing * per),
-            0 if secs else missing))
+        status.stages.append(
+            StageStatus(
+                "tuning",
+                task.study_name,
+                task.label or task.study_name,
+                done,
+                task.n_trials,
+                sum(t.state == TrialState.RUNNING for t in trials),
+                sum(t.state == TrialState.FAIL for t in trials),
+                float(sum(secs)),
+                _mean(secs),
+                0.0 if missing == 0 else (None if per is None else missing * per),
+                0 if secs else missing,
+            )
+        )
 
     # -- evaluation -----------------------------------------------------------------------------
     grid_rows, alike, grid_all = [], {}, []
@@ -237,10 +271,21 @@ def run_status(results: str, storage: str | None = None) -> RunStatus:
             if per is None:
                 per, rough = own, rough + 1
             left = None if left is None or per is None else left + per
-        status.stages.append(StageStatus(
-            "evaluation", task.study_name, task.label or task.study_name, len(done_keys), len(wanted),
-            sum(t.state == TrialState.RUNNING for t in trials), sum(t.state == TrialState.FAIL for t in trials),
-            float(sum(secs)), _mean(secs), left, rough))
+        status.stages.append(
+            StageStatus(
+                "evaluation",
+                task.study_name,
+                task.label or task.study_name,
+                len(done_keys),
+                len(wanted),
+                sum(t.state == TrialState.RUNNING for t in trials),
+                sum(t.state == TrialState.FAIL for t in trials),
+                float(sum(secs)),
+                _mean(secs),
+                left,
+                rough,
+            )
+        )
     return status
 
 
@@ -255,14 +300,31 @@ def format_status(status: RunStatus, workers: int = 1) -> str:
     """
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    head = (f"{status.results}: study {status.study} (preset {status.preset}), storage {status.storage}"
-            + ("" if status.started else f" (no database file at {status.missing_file}: the run has not started, or "
-                                         "it was started from another folder, as a relative sqlite path names one)"))
+    head = (
+        f"{status.results}: study {status.study} (preset {status.preset}), storage {status.storage}"
+        + (
+            ""
+            if status.started
+            else f" (no database file at {status.missing_file}: the run has not started, or "
+            "it was started from another folder, as a relative sqlite path names one)"
+        )
+    )
     cols = ("stage", "study", "done", "running", "failed", "mean s", "left worker-h")
-    rows = [(s.stage, s.label, f"{s.done}/{s.total}", str(s.running), str(s.failed),
-             "-" if s.mean_s is None else f"{s.mean_s:.1f}", _hours(s.left_s) + ("*" if s.rough else ""))
-            for s in status.stages]
-    widths = [max(len(c), *(len(r[i]) for r in rows)) if rows else len(c) for i, c in enumerate(cols)]
+    rows = [
+        (
+            s.stage,
+            s.label,
+            f"{s.done}/{s.total}",
+            str(s.running),
+            str(s.failed),
+            "-" if s.mean_s is None else f"{s.mean_s:.1f}",
+            _hours(s.left_s) + ("*" if s.rough else ""),
+        )
+        for s in status.stages
+    ]
+    widths = [
+        max(len(c), *(len(r[i]) for r in rows)) if rows else len(c) for i, c in enumerate(cols)
+    ]
     lines = [head, "  ".join(c.ljust(w) for c, w in zip(cols, widths)).rstrip()]
     lines += ["  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip() for r in rows]
     left_all: float | None = 0.0
@@ -271,19 +333,25 @@ def format_status(status: RunStatus, workers: int = 1) -> str:
         if total == 0:
             continue
         left_all = None if left_all is None or left is None else left_all + left
-        lines.append(f"{stage}: {done} of {total} {unit} done ({_hours(spent)} worker-hours spent), "
-                     f"about {_hours(left)} worker-hours left")
+        lines.append(
+            f"{stage}: {done} of {total} {unit} done ({_hours(spent)} worker-hours spent), "
+            f"about {_hours(left)} worker-hours left"
+        )
     if any(s.rough for s in status.stages):
-        lines.append("*: some missing trials have no completed trial alike (e.g. an env not evaluated yet); "
-                     "estimated at the mean of every completed trial of their grid or stage, which may cost quite "
-                     "differently")
+        lines.append(
+            "*: some missing trials have no completed trial alike (e.g. an env not evaluated yet); "
+            "estimated at the mean of every completed trial of their grid or stage, which may cost quite "
+            "differently"
+        )
     if status.finished:
         lines.append("finished: render with  python -m experiments report " + status.results)
     else:
         wall = None if left_all is None else left_all / workers
-        lines.append(f"left in all: about {_hours(left_all)} worker-hours, {_hours(wall)} h of wall time with "
-                     f"{workers} worker(s) (estimate: each missing episode at the mean time of the completed ones alike, "
-                     f"equal but for {' and '.join(COST_FREE_FIELDS)}; each missing tuning trial at its study's mean)")
+        lines.append(
+            f"left in all: about {_hours(left_all)} worker-hours, {_hours(wall)} h of wall time with "
+            f"{workers} worker(s) (estimate: each missing episode at the mean time of the completed ones alike, "
+            f"equal but for {' and '.join(COST_FREE_FIELDS)}; each missing tuning trial at its study's mean)"
+        )
     return "\n".join(lines)
 
 

@@ -21,7 +21,9 @@ def pytest_runtest_logreport(report):
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
     heavy = sorted(((d, n) for n, d in _durations.items() if d > SLOW_SECONDS), reverse=True)
     if heavy:
-        terminalreporter.write_sep("-", f"tests over {SLOW_SECONDS:g} s outside the slow tier "
-                                        "(mark them @pytest.mark.slow)")
+        terminalreporter.write_sep(
+            "-",
+            f"tests over {SLOW_SECONDS:g} s outside the slow tier (mark them @pytest.mark.slow)",
+        )
         for d, n in heavy:
             terminalreporter.write_line(f"{d:7.1f} s  {n}")

@@ -179,6 +179,7 @@ def test_gym_report_pools_every_cell_and_seed_with_standard_errors(tmp_path):
     assert got["LP-MPPI"][3] == 0.0
 
 
+@pytest.mark.slow
 def test_committed_results_render_to_the_committed_tables(tmp_path):
     """Every folder of docs/results renders with its study's renderer, and every committed report
     (``<folder>/<study>.md``, the tables the README quotes) comes out as committed: no committed

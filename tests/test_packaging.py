@@ -21,11 +21,15 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 
 def test_one_version_source_and_license_files():
     assert "version" not in PYPROJECT["project"] and "version" in PYPROJECT["project"]["dynamic"]
-    assert PYPROJECT["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "torch_lpmppi.__version__"}
+    assert PYPROJECT["tool"]["setuptools"]["dynamic"]["version"] == {
+        "attr": "torch_lpmppi.__version__"
+    }
     cff = (ROOT / "CITATION.cff").read_text()
     assert re.search(r'^version: "?([^"\n]+)"?$', cff, re.M).group(1) == torch_lpmppi.__version__
     assert "preferred-citation:" in cff and "LP-MPPI: Low-Pass Filtering" in cff
-    assert PYPROJECT["project"]["license"] == "MIT" and (ROOT / "LICENSE").read_text().startswith("MIT License")
+    assert PYPROJECT["project"]["license"] == "MIT" and (ROOT / "LICENSE").read_text().startswith(
+        "MIT License"
+    )
     assert (ROOT / "CHANGELOG.md").is_file() and (ROOT / "torch_lpmppi" / "py.typed").is_file()
 
 
@@ -37,7 +41,9 @@ def test_the_library_depends_on_nothing_research_only():
     assert "scripts" not in PYPROJECT["project"]  # the console commands were the research code's
     for path in (ROOT / "torch_lpmppi").rglob("*.py"):
         text = path.read_text()
-        assert not re.search(r"^\s*(from|import) (experiments|spectral|benchmarks|tqdm)\b", text, re.M), path
+        assert not re.search(
+            r"^\s*(from|import) (experiments|spectral|benchmarks|tqdm)\b", text, re.M
+        ), path
 
 
 def _clean_source(dest: pathlib.Path) -> pathlib.Path:
@@ -46,8 +52,11 @@ def _clean_source(dest: pathlib.Path) -> pathlib.Path:
     older install would otherwise leak old files into the wheel. Outside a git checkout: the tree."""
     import shutil
 
-    ls = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
-                        capture_output=True)
+    ls = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=ROOT,
+        capture_output=True,
+    )
     if ls.returncode != 0:
         return ROOT
     for rel in filter(None, ls.stdout.decode().split("\0")):
@@ -66,7 +75,9 @@ def _requirement_closure(requirements) -> set[str]:
     seen, todo = set(), [(Requirement(r), ()) for r in requirements]
     while todo:
         req, extras = todo.pop()
-        if req.marker is not None and not any(req.marker.evaluate({"extra": e}) for e in (extras or ("",))):
+        if req.marker is not None and not any(
+            req.marker.evaluate({"extra": e}) for e in (extras or ("",))
+        ):
             continue
         name = req.name.lower().replace("_", "-")
         if name in seen:
@@ -90,10 +101,16 @@ def _expose(dists, folder: pathlib.Path) -> None:
 
 def _extras_import_names() -> set[str]:
     """Import names of the packages of the optional extras (a library module may need one)."""
-    wanted = {re.split(r"[<>=!~;\[ ]", r)[0].lower().replace("_", "-")
-              for reqs in PYPROJECT["project"]["optional-dependencies"].values() for r in reqs}
-    return {mod for mod, dists in md.packages_distributions().items()
-            if any(d.lower().replace("_", "-") in wanted for d in dists)}
+    wanted = {
+        re.split(r"[<>=!~;\[ ]", r)[0].lower().replace("_", "-")
+        for reqs in PYPROJECT["project"]["optional-dependencies"].values()
+        for r in reqs
+    }
+    return {
+        mod
+        for mod, dists in md.packages_distributions().items()
+        if any(d.lower().replace("_", "-") in wanted for d in dists)
+    }
 
 
 @pytest.mark.slow
@@ -103,15 +120,32 @@ def test_wheel_is_the_library_only_and_works_with_only_its_declared_dependencies
     an optional extra's package may say so, nothing else may be missing), the package docstring's
     example plans, the research folders are not importable, and the wheel ships no console command."""
     pip = [sys.executable, "-m", "pip"]
-    build = subprocess.run([*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path),
-                            str(_clean_source(tmp_path / "src"))], capture_output=True, text=True, timeout=300)
+    build = subprocess.run(
+        [
+            *pip,
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path),
+            str(_clean_source(tmp_path / "src")),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert build.returncode == 0, build.stderr
     wheel = next(tmp_path.glob("torch_lpmppi-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
     tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
     assert tops == {"torch_lpmppi"}
-    inits = {p.parent.relative_to(ROOT).as_posix() for p in (ROOT / "torch_lpmppi").rglob("__init__.py")}
-    assert inits <= {n.rsplit("/", 1)[0] for n in names if n.endswith("/__init__.py")}  # every sub-package
+    inits = {
+        p.parent.relative_to(ROOT).as_posix() for p in (ROOT / "torch_lpmppi").rglob("__init__.py")
+    }
+    assert inits <= {
+        n.rsplit("/", 1)[0] for n in names if n.endswith("/__init__.py")
+    }  # every sub-package
     assert "torch_lpmppi/py.typed" in names and "torch_lpmppi/models/assets/panda_arm.urdf" in names
     assert not [n for n in names if n.endswith((".zip", ".npz", ".db"))]
     assert not [n for n in names if n.endswith("entry_points.txt")]  # no console commands
@@ -123,8 +157,12 @@ def test_wheel_is_the_library_only_and_works_with_only_its_declared_dependencies
     _expose(_requirement_closure(PYPROJECT["project"]["dependencies"]), deps)
     (site / "zz_deps.pth").write_text(f"{deps}\n")
     py = env / "bin" / "python"
-    inst = subprocess.run([*pip, "--python", str(py), "install", "--no-deps", "--no-index", "-q", str(wheel)],
-                          capture_output=True, text=True, timeout=300)
+    inst = subprocess.run(
+        [*pip, "--python", str(py), "install", "--no-deps", "--no-index", "-q", str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert inst.returncode == 0, inst.stderr
     outside = tmp_path / "elsewhere"
     outside.mkdir()
@@ -144,7 +182,9 @@ assert ctrl(torch.tensor([[3.14, 0.0]])).shape == (1, 1)
 assert [u.find_spec(n) for n in ("experiments", "spectral", "benchmarks", "tqdm", "optuna")] == [None] * 5
 print(lp.__file__)
 """
-    out = subprocess.run([str(py), "-c", probe], cwd=outside, capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        [str(py), "-c", probe], cwd=outside, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.strip().splitlines()[-1].startswith(str(site))
 
@@ -152,7 +192,9 @@ print(lp.__file__)
 def test_tests_cite_no_issue_and_no_file_outside_the_repository():
     """A test's docstrings and comments point to what is in the repository, not to a tracker or to
     notes elsewhere."""
-    pattern = re.compile(r"\bissue\s*#?\d+|\bDESIGN(\.md| section)|/wor[k]/|\.\./share[d]|issue[']s", re.I)
+    pattern = re.compile(
+        r"\bissue\s*#?\d+|\bDESIGN(\.md| section)|/wor[k]/|\.\./share[d]|issue[']s", re.I
+    )
     for path in sorted((ROOT / "tests").glob("*.py")):
         for lineno, line in enumerate(path.read_text().splitlines(), 1):
             assert not pattern.search(line), f"{path.name}:{lineno}: {line.strip()}"

@@ -23,9 +23,13 @@ def test_outlier_does_not_make_large_improvements_look_neutral():
         return np.sign(x) * 10.0 * (c + np.log10(abs(x) / 10.0)) if abs(x) > 10.0 else c * x
 
     for x in (92.9, 183.8, -92.9, 7.5, -3.0, 10.0, 1000.0):
-        assert norm(x) == pytest.approx((t(x) - t(-3317.0)) / (t(3317.0) - t(-3317.0)), rel=1e-12), x
+        assert norm(x) == pytest.approx(
+            (t(x) - t(-3317.0)) / (t(3317.0) - t(-3317.0)), rel=1e-12
+        ), x
     # within +-10 % the scale is linear
-    assert norm(5.0) - 0.5 == pytest.approx(0.5 - norm(-5.0)) and norm(10.0) - norm(5.0) == pytest.approx(norm(5.0) - 0.5)
+    assert norm(5.0) - 0.5 == pytest.approx(0.5 - norm(-5.0)) and norm(10.0) - norm(
+        5.0
+    ) == pytest.approx(norm(5.0) - 0.5)
 
 
 def test_small_values_keep_a_readable_range():

@@ -9,8 +9,17 @@ import pytest
 optuna = pytest.importorskip("optuna")
 pd = pytest.importorskip("pandas")
 
-from experiments.engine import (Plan, TuneTask, default_storage_url, load_study, open_storage,  # noqa: E402
-                                prepare, run_plan, run_worker, sampler_seed)
+from experiments.engine import (
+    Plan,
+    TuneTask,
+    default_storage_url,
+    load_study,
+    open_storage,  # noqa: E402
+    prepare,
+    run_plan,
+    run_worker,
+    sampler_seed,
+)
 
 TIMING = ["ms_per_step", "median_ms"]  # wall-clock measurements, the only columns allowed to differ
 
@@ -18,10 +27,24 @@ TIMING = ["ms_per_step", "median_ms"]  # wall-clock measurements, the only colum
 def _run(out):
     from experiments.runner import run_study
 
-    _, table = run_study("gym", "smoke", envs=["Pendulum-torch"], methods=["MPPI", "LP-MPPI"], out=str(out),
-                         overrides=dict(tune_trials=4, startup_trials=2, tune_num_samples=8, tune_steps=15,
-                                        horizons=[5], num_samples=[6], eval_seeds=2, episode_steps=15),
-                         progress=False)
+    _, table = run_study(
+        "gym",
+        "smoke",
+        envs=["Pendulum-torch"],
+        methods=["MPPI", "LP-MPPI"],
+        out=str(out),
+        overrides=dict(
+            tune_trials=4,
+            startup_trials=2,
+            tune_num_samples=8,
+            tune_steps=15,
+            horizons=[5],
+            num_samples=[6],
+            eval_seeds=2,
+            episode_steps=15,
+        ),
+        progress=False,
+    )
     return table, pd.read_csv(out / "tuning.csv")
 
 
@@ -32,12 +55,14 @@ def test_two_single_worker_runs_into_fresh_folders_give_identical_results(tmp_pa
     table_b, tuning_b = _run(tmp_path / "b")
     assert len(table_a) == 4 and table_a["return"].notna().all()
     pd.testing.assert_frame_equal(table_a.drop(columns=TIMING), table_b.drop(columns=TIMING))
-    pd.testing.assert_frame_equal(tuning_a.drop(columns=["study_name"]), tuning_b.drop(columns=["study_name"]))
+    pd.testing.assert_frame_equal(
+        tuning_a.drop(columns=["study_name"]), tuning_b.drop(columns=["study_name"])
+    )
     assert (tuning_a.study_name == tuning_b.study_name).all()
 
 
 def _objective(params):
-    return -(params["x"] - 0.3) ** 2 - 0.1 * (params["y"] - 2) ** 2, {}
+    return -((params["x"] - 0.3) ** 2) - 0.1 * (params["y"] - 2) ** 2, {}
 
 
 def plan():
@@ -80,7 +105,9 @@ def test_a_stopped_and_resumed_single_worker_draws_what_an_uninterrupted_one_dra
         p.join(120)
         assert p.exitcode == 0
     assert len(_drawn(sliced)) == 2  # each process ran exactly its one trial
-    run_plan("test_reproducible:plan", {}, sliced, progress=False)  # this process finishes the study
+    run_plan(
+        "test_reproducible:plan", {}, sliced, progress=False
+    )  # this process finishes the study
     assert _drawn(sliced) == _drawn(whole)
     assert len({(x, y) for _, x, y, _ in _drawn(whole)}) == 6
 
@@ -88,7 +115,9 @@ def test_a_stopped_and_resumed_single_worker_draws_what_an_uninterrupted_one_dra
 def test_sampler_seed_is_a_function_of_the_study_and_the_trial_only():
     seeds = {sampler_seed(0, name, n) for name in ("tune|a", "tune|b") for n in range(50)}
     assert len(seeds) == 100  # no two trials of two studies share a seed
-    assert sampler_seed(0, "tune|a", 3) == sampler_seed(0, "tune|a", 3) != sampler_seed(1, "tune|a", 3)
+    assert (
+        sampler_seed(0, "tune|a", 3) == sampler_seed(0, "tune|a", 3) != sampler_seed(1, "tune|a", 3)
+    )
 
 
 def _machine(url, start, queue):

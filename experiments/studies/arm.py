@@ -41,7 +41,9 @@ class ArmStudyConfig(BatchedConfig):
     """Planning horizon H (steps of 50 ms)."""
     runs: Annotated[int, Range(1)] = 8
     """Arms (and goals) per (method, N), planned in one batched call."""
-    params: dict = field(default_factory=lambda: {k: dict(v) for k, v in DEFAULT_ARM_PARAMS.items()})
+    params: dict = field(
+        default_factory=lambda: {k: dict(v) for k, v in DEFAULT_ARM_PARAMS.items()}
+    )
     """JSON {method: {param: value}}: the evaluated parameters when tune_trials = 0; when tuning,
     the values of the parameters that are not searched (e.g. the temperature)."""
     steps: Annotated[int, Range(3)] = 60
@@ -52,7 +54,9 @@ class ArmStudyConfig(BatchedConfig):
     TASK: ClassVar[str] = "arm"
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
-        "smoke": dict(runs=2, steps=5, num_samples=(8,), horizon=10, heartbeat_interval=5, grace_period=15),
+        "smoke": dict(
+            runs=2, steps=5, num_samples=(8,), horizon=10, heartbeat_interval=5, grace_period=15
+        ),
     }
 
     def episode_steps(self) -> int:
@@ -75,11 +79,15 @@ class ArmStudy(BatchedStudy):
 
     def record(self, task, episodes: list[Episode]) -> dict[str, Any]:
         dt = float(task.dt)
-        return dict(final_distance_m=[float(e.info["distance"][-1]) for e in episodes],
-                    min_distance_m=[float(e.info["distance"].min()) for e in episodes],
-                    mssd_per_step=[e.mssd for e in episodes], mssd_per_s=[e.mssd / dt**4 for e in episodes],
-                    limit_violation=[float(e.info["limit_violation"].max()) for e in episodes],
-                    plan_ms=float(np.median(episodes[0].plan_ms)), dt=dt)
+        return dict(
+            final_distance_m=[float(e.info["distance"][-1]) for e in episodes],
+            min_distance_m=[float(e.info["distance"].min()) for e in episodes],
+            mssd_per_step=[e.mssd for e in episodes],
+            mssd_per_s=[e.mssd / dt**4 for e in episodes],
+            limit_violation=[float(e.info["limit_violation"].max()) for e in episodes],
+            plan_ms=float(np.median(episodes[0].plan_ms)),
+            dt=dt,
+        )
 
     def write(self, cfg, out_dir: str, results: list[dict]):
         import pandas as pd
@@ -88,11 +96,27 @@ class ArmStudy(BatchedStudy):
         for r in results:
             res = r["result"]
             for b, d in enumerate(res["final_distance_m"]):
-                rows.append(dict(method=r["method"], num_samples=r["num_samples"], arm=b, final_distance_m=d,
-                                 min_distance_m=res["min_distance_m"][b], mssd=res["mssd_per_step"][b],
-                                 mssd_per_s=res["mssd_per_s"][b], limit_violation=res["limit_violation"][b]))
-            summary.append(dict(method=r["method"], num_samples=r["num_samples"], params=r["params"],
-                                plan_ms=res["plan_ms"], dt=res["dt"]))
+                rows.append(
+                    dict(
+                        method=r["method"],
+                        num_samples=r["num_samples"],
+                        arm=b,
+                        final_distance_m=d,
+                        min_distance_m=res["min_distance_m"][b],
+                        mssd=res["mssd_per_step"][b],
+                        mssd_per_s=res["mssd_per_s"][b],
+                        limit_violation=res["limit_violation"][b],
+                    )
+                )
+            summary.append(
+                dict(
+                    method=r["method"],
+                    num_samples=r["num_samples"],
+                    params=r["params"],
+                    plan_ms=res["plan_ms"],
+                    dt=res["dt"],
+                )
+            )
         df = pd.DataFrame(rows)
         df.to_csv(os.path.join(out_dir, "reaching.csv"), index=False, float_format="%.6g")
         with open(os.path.join(out_dir, "summary.json"), "w") as f:
@@ -114,11 +138,34 @@ class ArmStudy(BatchedStudy):
         rows = []
         for (m, n), g in df.groupby(["method", "num_samples"], sort=False):
             d = g.final_distance_m * 1e3
-            rows.append([m, int(n), f"{d.median():.1f}", f"{d.mean():.1f}", f"{d.max():.1f}",
-                         f"{g.mssd_per_s.median():.3g}", f"{g.limit_violation.max():.3g}", f"{plan[(m, int(n))]:.1f}"])
+            rows.append(
+                [
+                    m,
+                    int(n),
+                    f"{d.median():.1f}",
+                    f"{d.mean():.1f}",
+                    f"{d.max():.1f}",
+                    f"{g.mssd_per_s.median():.3g}",
+                    f"{g.limit_violation.max():.3g}",
+                    f"{plan[(m, int(n))]:.1f}",
+                ]
+            )
         fp = os.path.join(out, f"{name}.md")
         with open(fp, "w") as f:
             f.write(f"# {name}: Panda reaching, {doc['arms']} arms x {doc['steps']} steps\n\n")
-            f.write(render.markdown_table(["method", "N", "final distance median [mm]", "mean [mm]", "max [mm]",
-                                           "MSSD median [rad^2/s^6]", "max limit violation [rad]", "plan [ms]"], rows))
+            f.write(
+                render.markdown_table(
+                    [
+                        "method",
+                        "N",
+                        "final distance median [mm]",
+                        "mean [mm]",
+                        "max [mm]",
+                        "MSSD median [rad^2/s^6]",
+                        "max limit violation [rad]",
+                        "plan [ms]",
+                    ],
+                    rows,
+                )
+            )
         return [fp]

@@ -18,10 +18,25 @@ from typing import Annotated, Any, ClassVar
 import numpy as np
 
 from experiments.config import Range, Unique, identity_hash
-from experiments.engine import GridTask, Plan, TuneTask, best_trial, complete_trials, grid_trials, key_string
+from experiments.engine import (
+    GridTask,
+    Plan,
+    TuneTask,
+    best_trial,
+    complete_trials,
+    grid_trials,
+    key_string,
+)
 from experiments.episode import Episode, run_episodes
 from experiments.methods import Context, search_space, settings_identity, unflatten_params
-from experiments.studies.base import Study, StudyConfig, check_fixed_params, check_methods, check_search_space, controller_for
+from experiments.studies.base import (
+    Study,
+    StudyConfig,
+    check_fixed_params,
+    check_methods,
+    check_search_space,
+    controller_for,
+)
 from experiments.tasks import get_task, make_task
 
 __all__ = ["BatchedConfig", "BatchedStudy", "TUNE_SEED_OFFSET"]
@@ -70,7 +85,9 @@ class BatchedConfig(StudyConfig):
         check_methods(self.methods)
         dt = get_task(self.TASK).dt
         self.params = check_fixed_params(self.params, [dt], [self.horizon])
-        self.search_space = check_search_space(self.search_space, self.methods, [dt], self.horizon, self.tune_temperature)
+        self.search_space = check_search_space(
+            self.search_space, self.methods, [dt], self.horizon, self.tune_temperature
+        )
 
     def episode_steps(self) -> int:
         """Control steps of an evaluated episode."""
@@ -82,9 +99,15 @@ class BatchedConfig(StudyConfig):
 
     def budget(self) -> dict[str, Any]:
         cells = len(self.methods) * len(self.num_samples)
-        return {"tuning_episodes": cells * self.tune_trials * self.tune_runs, "evaluation_episodes": cells * self.runs,
-                "control_steps": cells * (self.tune_trials * self.tune_runs * self.tuning_steps()
-                                          + self.runs * self.episode_steps())}
+        return {
+            "tuning_episodes": cells * self.tune_trials * self.tune_runs,
+            "evaluation_episodes": cells * self.runs,
+            "control_steps": cells
+            * (
+                self.tune_trials * self.tune_runs * self.tuning_steps()
+                + self.runs * self.episode_steps()
+            ),
+        }
 
 
 class BatchedStudy(Study):
@@ -117,8 +140,12 @@ class BatchedStudy(Study):
     # -- parameters ----------------------------------------------------------------------------------
     def space(self, cfg, method: str) -> dict:
         """The search space of ``method`` (Optuna distributions; per-control entries ``sigma[i]``)."""
-        return search_space(method, Context(get_task(cfg.TASK).dt, cfg.horizon), tune_temperature=cfg.tune_temperature,
-                            overrides=cfg.search_space.get(method, {}))
+        return search_space(
+            method,
+            Context(get_task(cfg.TASK).dt, cfg.horizon),
+            tune_temperature=cfg.tune_temperature,
+            overrides=cfg.search_space.get(method, {}),
+        )
 
     def full_params(self, cfg, method: str, flat: dict | None = None) -> dict:
         """``params[method]`` updated with the (unflattened) tuned values ``flat``."""
@@ -126,39 +153,73 @@ class BatchedStudy(Study):
 
     def tune_study_name(self, cfg, method: str, n: int) -> str:
         """Name of the tuning study of (method, N): equal settings resume the same study."""
-        payload = dict(method=method, num_samples=int(n), horizon=cfg.horizon, steps=cfg.tuning_steps(),
-                       runs=cfg.tune_runs, seed=cfg.seed, fixed=cfg.params.get(method, {}),
-                       space={k: repr(d) for k, d in self.space(cfg, method).items()}, sampler_seed=cfg.sampler_seed,
-                       **settings_identity(cfg.planner_settings, method))
+        payload = dict(
+            method=method,
+            num_samples=int(n),
+            horizon=cfg.horizon,
+            steps=cfg.tuning_steps(),
+            runs=cfg.tune_runs,
+            seed=cfg.seed,
+            fixed=cfg.params.get(method, {}),
+            space={k: repr(d) for k, d in self.space(cfg, method).items()},
+            sampler_seed=cfg.sampler_seed,
+            **settings_identity(cfg.planner_settings, method),
+        )
         return f"{self.name}|tune|{method}|N{int(n)}|{identity_hash(payload)}"
 
     def eval_study_name(self, cfg, method: str) -> str:
-        payload = dict(steps=cfg.episode_steps(), runs=cfg.runs, seed=cfg.seed, horizon=cfg.horizon,
-                       params=cfg.params.get(method, {}) if cfg.tune_trials == 0 else
-                       [self.tune_study_name(cfg, method, n) for n in cfg.num_samples],
-                       **settings_identity(cfg.planner_settings, method))
+        payload = dict(
+            steps=cfg.episode_steps(),
+            runs=cfg.runs,
+            seed=cfg.seed,
+            horizon=cfg.horizon,
+            params=cfg.params.get(method, {})
+            if cfg.tune_trials == 0
+            else [self.tune_study_name(cfg, method, n) for n in cfg.num_samples],
+            **settings_identity(cfg.planner_settings, method),
+        )
         return f"{self.name}|eval|{method}|{identity_hash(payload)}"
 
     def params_of(self, cfg, storage, method: str, n: int) -> dict:
         """The evaluated parameters of (method, N): given, or the best tuning trial's."""
         if cfg.tune_trials == 0:
             return self.full_params(cfg, method)
-        return self.full_params(cfg, method, best_trial(storage, self.tune_study_name(cfg, method, n)).params)
+        return self.full_params(
+            cfg, method, best_trial(storage, self.tune_study_name(cfg, method, n)).params
+        )
 
     # -- protocol ------------------------------------------------------------------------------------
     def _objective(self, cfg, tasks: dict, method: str, n: int, flat: dict):
         task = tasks.setdefault("task", self.make_task(cfg))
-        ctrl = controller_for(task, method, self.full_params(cfg, method, flat), cfg.horizon, n,
-                              TUNE_SEED_OFFSET + cfg.seed, cfg.tune_runs, planner_settings=cfg.planner_settings)
-        eps = run_episodes(task, ctrl, cfg.tuning_steps(), TUNE_SEED_OFFSET + cfg.seed, cfg.tune_runs)
+        ctrl = controller_for(
+            task,
+            method,
+            self.full_params(cfg, method, flat),
+            cfg.horizon,
+            n,
+            TUNE_SEED_OFFSET + cfg.seed,
+            cfg.tune_runs,
+            planner_settings=cfg.planner_settings,
+        )
+        eps = run_episodes(
+            task, ctrl, cfg.tuning_steps(), TUNE_SEED_OFFSET + cfg.seed, cfg.tune_runs
+        )
         return self.score(eps), {"returns": [e.total_return for e in eps]}
 
     def _evaluate(self, cfg, tasks: dict, key: dict, storage):
         task = tasks.setdefault("task", self.make_task(cfg))
         method, n = key["method"], key["num_samples"]
         params = self.params_of(cfg, storage, method, n)
-        ctrl = controller_for(task, method, params, cfg.horizon, n, cfg.seed, cfg.runs,
-                              planner_settings=cfg.planner_settings)
+        ctrl = controller_for(
+            task,
+            method,
+            params,
+            cfg.horizon,
+            n,
+            cfg.seed,
+            cfg.runs,
+            planner_settings=cfg.planner_settings,
+        )
         eps = run_episodes(task, ctrl, cfg.episode_steps(), cfg.seed, cfg.runs)
         return self.score(eps), {"params": params, **self.record(task, eps)}
 
@@ -168,12 +229,32 @@ class BatchedStudy(Study):
 
     def plan(self, cfg) -> Plan:
         tasks: dict = {}  # the task, built on first use in each worker process
-        tune = [TuneTask(self.tune_study_name(cfg, m, n), cfg.tune_trials, self.space(cfg, m),
-                         partial(self._objective, cfg, tasks, m, n), cfg.sampler_seed,
-                         min(cfg.startup_trials, cfg.tune_trials), label=f"{m} N={n}")
-                for n in cfg.num_samples for m in cfg.methods] if cfg.tune_trials > 0 else []
-        grid = [GridTask(self.eval_study_name(cfg, m), self.keys(cfg, m), partial(self._evaluate, cfg, tasks), label=m)
-                for m in cfg.methods]
+        tune = (
+            [
+                TuneTask(
+                    self.tune_study_name(cfg, m, n),
+                    cfg.tune_trials,
+                    self.space(cfg, m),
+                    partial(self._objective, cfg, tasks, m, n),
+                    cfg.sampler_seed,
+                    min(cfg.startup_trials, cfg.tune_trials),
+                    label=f"{m} N={n}",
+                )
+                for n in cfg.num_samples
+                for m in cfg.methods
+            ]
+            if cfg.tune_trials > 0
+            else []
+        )
+        grid = [
+            GridTask(
+                self.eval_study_name(cfg, m),
+                self.keys(cfg, m),
+                partial(self._evaluate, cfg, tasks),
+                label=m,
+            )
+            for m in cfg.methods
+        ]
         return Plan(tune, grid)
 
     def collect(self, cfg, storage, out_dir: str):
@@ -183,25 +264,49 @@ class BatchedStudy(Study):
             for key in self.keys(cfg, m):
                 t = trials.get(key_string(key))
                 if t is None:
-                    raise RuntimeError(f"{self.name} key {key} has no COMPLETE trial; rerun to finish the study")
+                    raise RuntimeError(
+                        f"{self.name} key {key} has no COMPLETE trial; rerun to finish the study"
+                    )
                 res = t.user_attrs["result"]
                 tuning = None
                 if cfg.tune_trials > 0:
                     name = self.tune_study_name(cfg, m, key["num_samples"])
                     best = best_trial(storage, name)
-                    tuning = dict(study=name, trials=len(complete_trials(storage, name)), best_trial=int(best.number),
-                                  best_value=float(best.value))
-                results.append(dict(method=m, num_samples=key["num_samples"], params=res["params"], tuning=tuning,
-                                    result=res))
+                    tuning = dict(
+                        study=name,
+                        trials=len(complete_trials(storage, name)),
+                        best_trial=int(best.number),
+                        best_value=float(best.value),
+                    )
+                results.append(
+                    dict(
+                        method=m,
+                        num_samples=key["num_samples"],
+                        params=res["params"],
+                        tuning=tuning,
+                        result=res,
+                    )
+                )
         if cfg.tune_trials > 0:
             with open(os.path.join(out_dir, "tuned_params.json"), "w") as f:
-                json.dump({"search_space": {m: {k: repr(d) for k, d in self.space(cfg, m).items()} for m in cfg.methods},
-                           "tuned": _tuned(results)}, f, indent=2)
+                json.dump(
+                    {
+                        "search_space": {
+                            m: {k: repr(d) for k, d in self.space(cfg, m).items()}
+                            for m in cfg.methods
+                        },
+                        "tuned": _tuned(results),
+                    },
+                    f,
+                    indent=2,
+                )
         return self.write(cfg, out_dir, results)
 
 
 def _tuned(results: list[dict]) -> dict:
     out: dict = {}
     for r in results:
-        out.setdefault(r["method"], {})[str(r["num_samples"])] = dict(params=r["params"], **r["tuning"])
+        out.setdefault(r["method"], {})[str(r["num_samples"])] = dict(
+            params=r["params"], **r["tuning"]
+        )
     return out

@@ -57,44 +57,75 @@ class OverheadConfig(StudyConfig):
 
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
-        "smoke": dict(cases=(("Ant-v5", 10, 10), ("car", 30, 10)), steps=15, rounds=2, warmup_rounds=1,
-                      heartbeat_interval=5, grace_period=15),
+        "smoke": dict(
+            cases=(("Ant-v5", 10, 10), ("car", 30, 10)),
+            steps=15,
+            rounds=2,
+            warmup_rounds=1,
+            heartbeat_interval=5,
+            grace_period=15,
+        ),
     }
 
     def validate(self):
         super().validate()
         if isinstance(self.cases, (str, bytes)) or not self.cases:
-            raise ValueError(f"cases must be a non-empty list of (env, horizon, num_samples), got {self.cases!r}")
+            raise ValueError(
+                f"cases must be a non-empty list of (env, horizon, num_samples), got {self.cases!r}"
+            )
         cases = []
         for c in self.cases:
             if isinstance(c, (str, bytes)) or len(c) != 3:
                 raise ValueError(f"each case must be (env, horizon, num_samples), got {c!r}")
             env, h, n = c
             check_envs([env])
-            cases.append((env, check_value("horizon", h, Annotated[int, Range(2)]),
-                          check_value("num_samples", n, Annotated[int, Range(1)])))
+            cases.append(
+                (
+                    env,
+                    check_value("horizon", h, Annotated[int, Range(2)]),
+                    check_value("num_samples", n, Annotated[int, Range(1)]),
+                )
+            )
         self.cases = tuple(cases)
         check_methods(self.methods)
         if "MPPI" not in self.methods:
-            raise ValueError(f"methods must include 'MPPI' (the reference), got {list(self.methods)}")
+            raise ValueError(
+                f"methods must include 'MPPI' (the reference), got {list(self.methods)}"
+            )
         for method in self.methods:
             for env, h, _ in self.cases:
                 try:
-                    resolve_params(method, {"temperature": self.temperature, **self.fixed_params.get(method, {})},
-                                   Context(get_task(env).dt, h))
+                    resolve_params(
+                        method,
+                        {"temperature": self.temperature, **self.fixed_params.get(method, {})},
+                        Context(get_task(env).dt, h),
+                    )
                 except ValueError as err:
-                    raise ValueError(f"parameters of {method} for {env} (dt={get_task(env).dt:g} s), H={h}: {err}") from None
+                    raise ValueError(
+                        f"parameters of {method} for {env} (dt={get_task(env).dt:g} s), H={h}: {err}"
+                    ) from None
 
     def budget(self) -> dict[str, Any]:
         eps = len(self.cases) * len(self.methods) * (self.rounds + self.warmup_rounds)
-        return {"episodes": eps, "timed_planning_calls": len(self.cases) * len(self.methods) * self.rounds * self.steps}
+        return {
+            "episodes": eps,
+            "timed_planning_calls": len(self.cases) * len(self.methods) * self.rounds * self.steps,
+        }
 
 
 def _study_name(cfg: OverheadConfig, env: str, h: int, n: int) -> str:
-    payload = dict(methods=list(cfg.methods), steps=cfg.steps, warmup_rounds=cfg.warmup_rounds,
-                   fixed_params=cfg.fixed_params, temperature=cfg.temperature, seed=cfg.seed)
+    payload = dict(
+        methods=list(cfg.methods),
+        steps=cfg.steps,
+        warmup_rounds=cfg.warmup_rounds,
+        fixed_params=cfg.fixed_params,
+        temperature=cfg.temperature,
+        seed=cfg.seed,
+    )
     for method in cfg.methods:
-        payload.update({f"{method} {k}": v for k, v in settings_identity(cfg.planner_settings, method).items()})
+        payload.update(
+            {f"{method} {k}": v for k, v in settings_identity(cfg.planner_settings, method).items()}
+        )
     return f"overhead|{env}|H{h}|N{n}|{identity_hash(payload)}"
 
 
@@ -114,7 +145,9 @@ class _Timer:
         out = {}
         for method in cfg.methods[k:] + cfg.methods[:k]:
             params = {"temperature": cfg.temperature, **cfg.fixed_params.get(method, {})}
-            ctrl = controller_for(task, method, params, h, n, cfg.seed + r, planner_settings=cfg.planner_settings)
+            ctrl = controller_for(
+                task, method, params, h, n, cfg.seed + r, planner_settings=cfg.planner_settings
+            )
             out[method] = run_episode(task, ctrl, cfg.steps, cfg.seed + r).plan_ms.tolist()
         return out
 
@@ -145,7 +178,9 @@ class OverheadStudy(Study):
     """``overhead``: planning time per control step relative to MPPI; report: one table."""
 
     name = "overhead"
-    about = "planning time per control step of every method relative to MPPI (the paper's Table 'time')"
+    about = (
+        "planning time per control step of every method relative to MPPI (the paper's Table 'time')"
+    )
     Config = OverheadConfig
     max_workers = 1
 
@@ -164,8 +199,17 @@ class OverheadStudy(Study):
 
     def plan(self, cfg: OverheadConfig) -> Plan:
         timer = _Timer(cfg)
-        return Plan(grid=[GridTask(_study_name(cfg, env, h, n), self.keys(cfg, env, h, n), timer, label=f"{env} H={h} N={n}")
-                          for env, h, n in cfg.cases])
+        return Plan(
+            grid=[
+                GridTask(
+                    _study_name(cfg, env, h, n),
+                    self.keys(cfg, env, h, n),
+                    timer,
+                    label=f"{env} H={h} N={n}",
+                )
+                for env, h, n in cfg.cases
+            ]
+        )
 
     def collect(self, cfg: OverheadConfig, storage, out_dir: str):
         """Write ``overhead.csv`` (one row per timed planning call) and ``overhead_summary.csv``;
@@ -178,11 +222,22 @@ class OverheadStudy(Study):
             for key in self.keys(cfg, env, h, n):
                 t = trials.get(key_string(key))
                 if t is None:
-                    raise RuntimeError(f"overhead key {key} has no COMPLETE trial; rerun to finish the study")
+                    raise RuntimeError(
+                        f"overhead key {key} has no COMPLETE trial; rerun to finish the study"
+                    )
                 for method in cfg.methods:
                     for step, ms in enumerate(t.user_attrs["result"]["plan_ms"][method]):
-                        rows.append(dict(env=env, method=method, horizon=h, num_samples=n, round=key["round"], step=step,
-                                         plan_ms=float(ms)))
+                        rows.append(
+                            dict(
+                                env=env,
+                                method=method,
+                                horizon=h,
+                                num_samples=n,
+                                round=key["round"],
+                                step=step,
+                                plan_ms=float(ms),
+                            )
+                        )
         raw = pd.DataFrame(rows)
         summary = summarize(raw)
         raw.to_csv(os.path.join(out_dir, "overhead.csv"), index=False)
@@ -195,7 +250,9 @@ class OverheadStudy(Study):
 
         path = os.path.join(results_dir, "overhead_summary.csv")
         if not os.path.exists(path):
-            raise ValueError(f"{results_dir} has no overhead_summary.csv (the run has not finished)")
+            raise ValueError(
+                f"{results_dir} has no overhead_summary.csv (the run has not finished)"
+            )
         summary = pd.read_csv(path)
         order = {m: i for i, m in enumerate(METHOD_NAMES)}
         methods = sorted(dict.fromkeys(summary.method), key=lambda m: order.get(m, len(order)))
@@ -203,8 +260,15 @@ class OverheadStudy(Study):
         for env, g in summary.groupby("env", sort=False):
             g = g.set_index("method")
             h, n = int(g.horizon.iloc[0]), int(g.num_samples.iloc[0])
-            rows.append([f"{env} (H={h}, N={n})"] + [f"{g.loc[m, 'median_ms']:.3g} ms ({g.loc[m, 'relative_pct']:+.1f}%)"
-                                                     if m in g.index else "-" for m in methods])
+            rows.append(
+                [f"{env} (H={h}, N={n})"]
+                + [
+                    f"{g.loc[m, 'median_ms']:.3g} ms ({g.loc[m, 'relative_pct']:+.1f}%)"
+                    if m in g.index
+                    else "-"
+                    for m in methods
+                ]
+            )
         fp = os.path.join(out, f"{name}.md")
         with open(fp, "w") as f:
             f.write(f"# {name}: median planning time per control step, relative to MPPI\n\n")

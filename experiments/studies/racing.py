@@ -73,7 +73,9 @@ class RacingStudyConfig(BatchedConfig):
     params: dict = field(default_factory=lambda: {k: dict(v) for k, v in DEFAULT_PARAMS.items()})
     """JSON {method: {param: value}}: the evaluated parameters when tune_trials = 0; when tuning,
     the values of the parameters that are not searched (e.g. the temperature)."""
-    search_space: dict = field(default_factory=lambda: {k: dict(v) for k, v in SEARCH_SPACE.items()})
+    search_space: dict = field(
+        default_factory=lambda: {k: dict(v) for k, v in SEARCH_SPACE.items()}
+    )
     """JSON {method: {param: [low, high]}} (sigma: one [low, high] per control): tuning ranges."""
     duration_s: Annotated[float, Positive] = 30.0
     """Length of an evaluated time trial [s]."""
@@ -87,8 +89,18 @@ class RacingStudyConfig(BatchedConfig):
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
         "tuned": dict(tune_trials=50),
-        "smoke": dict(methods=("MPPI", "LP-MPPI"), num_samples=(5,), runs=2, duration_s=0.5, tune_trials=2,
-                      tune_runs=1, tune_duration_s=0.3, startup_trials=1, heartbeat_interval=5, grace_period=15),
+        "smoke": dict(
+            methods=("MPPI", "LP-MPPI"),
+            num_samples=(5,),
+            runs=2,
+            duration_s=0.5,
+            tune_trials=2,
+            tune_runs=1,
+            tune_duration_s=0.3,
+            startup_trials=1,
+            heartbeat_interval=5,
+            grace_period=15,
+        ),
     }
 
     def episode_steps(self) -> int:
@@ -110,16 +122,25 @@ class RacingStudy(BatchedStudy):
 
     def score(self, episodes: list[Episode]) -> float:
         """Mean distance, a run that left the track scoring 0."""
-        return float(np.mean([0.0 if e.info["off_track"].any() else e.total_return for e in episodes]))
+        return float(
+            np.mean([0.0 if e.info["off_track"].any() else e.total_return for e in episodes])
+        )
 
     def record(self, task, episodes: list[Episode]) -> dict[str, Any]:
         e0 = episodes[0]
-        return dict(distances_m=[e.total_return for e in episodes],
-                    off_track_per_run=[int(e.info["off_track"].sum()) for e in episodes],
-                    mssd_per_run=[e.mssd for e in episodes],
-                    mssd_steer_per_run=[lp.metrics.mssd(e.actions[:, 0]) if e.steps >= 3 else math.nan for e in episodes],
-                    plan_ms=float(np.median(e0.plan_ms)), track_length_m=float(task.track.length),
-                    line=dict(x=e0.info["x"].tolist(), y=e0.info["y"].tolist(), speed=e0.info["speed"].tolist()))
+        return dict(
+            distances_m=[e.total_return for e in episodes],
+            off_track_per_run=[int(e.info["off_track"].sum()) for e in episodes],
+            mssd_per_run=[e.mssd for e in episodes],
+            mssd_steer_per_run=[
+                lp.metrics.mssd(e.actions[:, 0]) if e.steps >= 3 else math.nan for e in episodes
+            ],
+            plan_ms=float(np.median(e0.plan_ms)),
+            track_length_m=float(task.track.length),
+            line=dict(
+                x=e0.info["x"].tolist(), y=e0.info["y"].tolist(), speed=e0.info["speed"].tolist()
+            ),
+        )
 
     def write(self, cfg, out_dir: str, results: list[dict]):
         import pandas as pd
@@ -130,21 +151,42 @@ class RacingStudy(BatchedStudy):
             res = r["result"]
             d = np.asarray(res["distances_m"])
             for b in range(len(d)):
-                rows.append(dict(method=r["method"], num_samples=r["num_samples"], run=b, distance_m=d[b],
-                                 laps=d[b] / res["track_length_m"], off_track_steps=res["off_track_per_run"][b],
-                                 mssd=res["mssd_per_run"][b], mssd_steer=res["mssd_steer_per_run"][b]))
-            summary.append(dict(method=r["method"], num_samples=r["num_samples"], median_m=float(np.median(d)),
-                                mean_m=float(d.mean()), min_m=float(d.min()), max_m=float(d.max()),
-                                off_track_steps=int(sum(res["off_track_per_run"])),
-                                mssd_median=float(np.median(res["mssd_per_run"])),
-                                mssd_steer_median=float(np.median(res["mssd_steer_per_run"])), plan_ms=res["plan_ms"]))
+                rows.append(
+                    dict(
+                        method=r["method"],
+                        num_samples=r["num_samples"],
+                        run=b,
+                        distance_m=d[b],
+                        laps=d[b] / res["track_length_m"],
+                        off_track_steps=res["off_track_per_run"][b],
+                        mssd=res["mssd_per_run"][b],
+                        mssd_steer=res["mssd_steer_per_run"][b],
+                    )
+                )
+            summary.append(
+                dict(
+                    method=r["method"],
+                    num_samples=r["num_samples"],
+                    median_m=float(np.median(d)),
+                    mean_m=float(d.mean()),
+                    min_m=float(d.min()),
+                    max_m=float(d.max()),
+                    off_track_steps=int(sum(res["off_track_per_run"])),
+                    mssd_median=float(np.median(res["mssd_per_run"])),
+                    mssd_steer_median=float(np.median(res["mssd_steer_per_run"])),
+                    plan_ms=res["plan_ms"],
+                )
+            )
             if r["num_samples"] == n_max:
                 lines[r["method"]] = res["line"]
         df = pd.DataFrame(rows)
         df.to_csv(os.path.join(out_dir, "distances.csv"), index=False, float_format="%.6g")
         with open(os.path.join(out_dir, "summary.json"), "w") as f:
-            json.dump(dict(method_params=_params(results), summary=summary,
-                           tuned=cfg.tune_trials > 0), f, indent=2)
+            json.dump(
+                dict(method_params=_params(results), summary=summary, tuned=cfg.tune_trials > 0),
+                f,
+                indent=2,
+            )
         with open(os.path.join(out_dir, "lines.json"), "w") as f:
             json.dump(dict(num_samples=n_max, duration_s=cfg.duration_s, lines=lines), f)
         return df
@@ -162,9 +204,13 @@ class RacingStudy(BatchedStudy):
         sp = os.path.join(results_dir, "summary.json")
         if os.path.exists(sp):
             with open(sp) as f:
-                plan_ms = {(s["method"], int(s["num_samples"])): s.get("plan_ms") for s in json.load(f)["summary"]}
-        order = [m for m in RACING_METHODS if m in set(df.method)] + [m for m in dict.fromkeys(df.method)
-                                                                        if m not in RACING_METHODS]
+                plan_ms = {
+                    (s["method"], int(s["num_samples"])): s.get("plan_ms")
+                    for s in json.load(f)["summary"]
+                }
+        order = [m for m in RACING_METHODS if m in set(df.method)] + [
+            m for m in dict.fromkeys(df.method) if m not in RACING_METHODS
+        ]
         rows = []
         for n in sorted(df.num_samples.unique()):
             for m in order:
@@ -172,10 +218,20 @@ class RacingStudy(BatchedStudy):
                 if len(g) == 0:
                     continue
                 ms = plan_ms.get((m, int(n)))
-                rows.append([m, int(n), f"{g.distance_m.median():.2f}", f"{g.distance_m.mean():.2f}",
-                             f"{g.distance_m.min():.2f}", f"{g.distance_m.max():.2f}", int(g.off_track_steps.sum()),
-                             f"{g.mssd.median():.4g}", f"{g.mssd_steer.median():.3g}",
-                             "-" if ms is None else f"{ms:.1f}"])
+                rows.append(
+                    [
+                        m,
+                        int(n),
+                        f"{g.distance_m.median():.2f}",
+                        f"{g.distance_m.mean():.2f}",
+                        f"{g.distance_m.min():.2f}",
+                        f"{g.distance_m.max():.2f}",
+                        int(g.off_track_steps.sum()),
+                        f"{g.mssd.median():.4g}",
+                        f"{g.mssd_steer.median():.3g}",
+                        "-" if ms is None else f"{ms:.1f}",
+                    ]
+                )
         diff_rows = []  # LP-MPPI's median minus each baseline's, paired by run (the same start state)
         if "LP-MPPI" in order:
             for n in sorted(df.num_samples.unique()):
@@ -184,24 +240,50 @@ class RacingStudy(BatchedStudy):
                     g = df[(df.method == m) & (df.num_samples == n)].sort_values("run")
                     if m == "LP-MPPI" or len(g) < 2 or list(g.run) != list(ref.run):
                         continue
-                    d, (lo, hi) = stats.paired_median_difference(ref.distance_m.values, g.distance_m.values)
+                    d, (lo, hi) = stats.paired_median_difference(
+                        ref.distance_m.values, g.distance_m.values
+                    )
                     diff_rows.append([m, int(n), len(g), f"{d:+.2f}", f"[{lo:+.2f}, {hi:+.2f}]"])
         md = os.path.join(out, f"{name}.md")
         with open(md, "w") as f:
-            f.write(f"# {name}: distance covered per run (median over runs), off-track steps, MSSD\n\n")
-            f.write(render.markdown_table(["method", "N", "median [m]", "mean [m]", "min [m]", "max [m]",
-                                           "off-track steps", "MSSD (median)", "steering MSSD (median)", "plan [ms]"],
-                                          rows))
+            f.write(
+                f"# {name}: distance covered per run (median over runs), off-track steps, MSSD\n\n"
+            )
+            f.write(
+                render.markdown_table(
+                    [
+                        "method",
+                        "N",
+                        "median [m]",
+                        "mean [m]",
+                        "min [m]",
+                        "max [m]",
+                        "off-track steps",
+                        "MSSD (median)",
+                        "steering MSSD (median)",
+                        "plan [ms]",
+                    ],
+                    rows,
+                )
+            )
             if diff_rows:
-                f.write("\nLP-MPPI's median distance minus the baseline's, runs paired by index (the same "
-                        "start state), with the 95 % paired bootstrap interval (10,000 resamples of the runs):\n\n")
-                f.write(render.markdown_table(["baseline", "N", "runs", "LP-MPPI - baseline [m]", "95 % interval"],
-                                              diff_rows))
+                f.write(
+                    "\nLP-MPPI's median distance minus the baseline's, runs paired by index (the same "
+                    "start state), with the 95 % paired bootstrap interval (10,000 resamples of the runs):\n\n"
+                )
+                f.write(
+                    render.markdown_table(
+                        ["baseline", "N", "runs", "LP-MPPI - baseline [m]", "95 % interval"],
+                        diff_rows,
+                    )
+                )
         plt = render.figure()
         ns = sorted(df.num_samples.unique())
         fig, axes = plt.subplots(1, len(ns), figsize=(3.2 * len(ns) + 1, 3.2), squeeze=False)
         for ax, n in zip(axes[0], ns):
-            ax.boxplot([df[(df.method == m) & (df.num_samples == n)].distance_m.values for m in order])
+            ax.boxplot(
+                [df[(df.method == m) & (df.num_samples == n)].distance_m.values for m in order]
+            )
             ax.set_xticks(range(1, len(order) + 1), order)
             ax.set_title(f"N = {n}")
             ax.set_ylabel("distance [m]" if n == ns[0] else "")
@@ -229,7 +311,9 @@ class RacingStudy(BatchedStudy):
         k = len(lines)
         cols = min(k, 3)
         nrows = math.ceil(k / cols)
-        fig, axes = plt.subplots(nrows, cols, figsize=(3.0 * cols + 1.2, 1.9 * nrows + 0.5), squeeze=False)
+        fig, axes = plt.subplots(
+            nrows, cols, figsize=(3.0 * cols + 1.2, 1.9 * nrows + 0.5), squeeze=False
+        )
         vmax = max(max(v["speed"]) for v in lines.values())
         sc = None
         for ax, (label, v) in zip(axes.flat, lines.items()):
@@ -245,7 +329,9 @@ class RacingStudy(BatchedStudy):
             ax.axis("off")
         if sc is not None:
             fig.colorbar(sc, ax=axes, label="speed [m/s]", shrink=0.8)
-        fig.suptitle(f"driven line of run 0, N = {doc['num_samples']}, {doc['duration_s']:g} s", fontsize=10)
+        fig.suptitle(
+            f"driven line of run 0, N = {doc['num_samples']}, {doc['duration_s']:g} s", fontsize=10
+        )
         fig.savefig(path, dpi=100)
         plt.close(fig)
         return path

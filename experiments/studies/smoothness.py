@@ -42,9 +42,19 @@ class SmoothnessConfig(GymConfig):
 
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
-        "smoke": dict(envs=("HalfCheetah-v5",), horizons=(10,), num_samples=(10,), eval_seeds=1, episode_steps=30,
-                      tune_trials=3, tune_horizon=10, tune_num_samples=10, startup_trials=2,
-                      heartbeat_interval=5, grace_period=15),
+        "smoke": dict(
+            envs=("HalfCheetah-v5",),
+            horizons=(10,),
+            num_samples=(10,),
+            eval_seeds=1,
+            episode_steps=30,
+            tune_trials=3,
+            tune_horizon=10,
+            tune_num_samples=10,
+            startup_trials=2,
+            heartbeat_interval=5,
+            grace_period=15,
+        ),
     }
 
 
@@ -59,11 +69,13 @@ class SmoothnessStudy(TunedStudy):
         """MSSD and MSGFD per method (mean +- std over episodes), ``<name>.md``, and the applied
         controls of one episode per method, ``<name>_<env>_controls.png``."""
         df = self.results(results_dir)
-        md = [f"# {name}: smoothness of the applied controls\n",
-              "MSSD: mean squared second difference (dt = 1); MSGFD: mean squared deviation from a "
-              "Savitzky-Golay fit (window 11, cubic). Mean +- std over episodes. \"x ref\": the method's mean "
-              "over the reference's on the seeds both ran (above 1: the reference is smoother), with its 95 % "
-              "paired bootstrap interval over seeds.\n"]
+        md = [
+            f"# {name}: smoothness of the applied controls\n",
+            "MSSD: mean squared second difference (dt = 1); MSGFD: mean squared deviation from a "
+            'Savitzky-Golay fit (window 11, cubic). Mean +- std over episodes. "x ref": the method\'s mean '
+            "over the reference's on the seeds both ran (above 1: the reference is smoother), with its 95 % "
+            "paired bootstrap interval over seeds.\n",
+        ]
         files = []
         for env in dict.fromkeys(df.env):
             d = df[df.env == env]
@@ -71,24 +83,43 @@ class SmoothnessStudy(TunedStudy):
             ref = render.REFERENCE if render.REFERENCE in methods else methods[0]
             rows = []
             for method, g in d.groupby("method", sort=False):
-                rows.append([method, f"{g.mssd.mean():.4g} +- {g.mssd.std(ddof=0):.2g}",
-                             self._ratio(d, ref, method, "mssd"),
-                             f"{g.msgfd.mean():.4g} +- {g.msgfd.std(ddof=0):.2g}",
-                             self._ratio(d, ref, method, "msgfd"), f"{g['return'].mean():.4g}", len(g)])
+                rows.append(
+                    [
+                        method,
+                        f"{g.mssd.mean():.4g} +- {g.mssd.std(ddof=0):.2g}",
+                        self._ratio(d, ref, method, "mssd"),
+                        f"{g.msgfd.mean():.4g} +- {g.msgfd.std(ddof=0):.2g}",
+                        self._ratio(d, ref, method, "msgfd"),
+                        f"{g['return'].mean():.4g}",
+                        len(g),
+                    ]
+                )
             h, n = int(d.horizon.iloc[0]), int(d.num_samples.iloc[0])
             md.append(f"\n## {env} (H={h}, N={n}; reference {ref})\n\n")
-            md.append(render.markdown_table(["method", "MSSD", "MSSD x ref", "MSGFD", "MSGFD x ref", "return",
-                                             "episodes"], rows))
+            md.append(
+                render.markdown_table(
+                    ["method", "MSSD", "MSSD x ref", "MSGFD", "MSGFD x ref", "return", "episodes"],
+                    rows,
+                )
+            )
             # Figure: the applied controls of the lowest seed per method.
             paths = []
             for m in methods:
                 s = d[d.method == m].sort_values("seed").iloc[0]
-                p = os.path.join(results_dir, "actions", actions_file(env, m, s.horizon, s.num_samples, s.seed))
+                p = os.path.join(
+                    results_dir, "actions", actions_file(env, m, s.horizon, s.num_samples, s.seed)
+                )
                 paths.append((m, int(s.seed), p))
             if all(os.path.exists(p) for _, _, p in paths):
-                files.append(self._controls_figure(env, d, paths, os.path.join(out, f"{name}_{env}_controls.png")))
+                files.append(
+                    self._controls_figure(
+                        env, d, paths, os.path.join(out, f"{name}_{env}_controls.png")
+                    )
+                )
             else:
-                md.append("\n(no stored controls: run with store_actions, or `python -m experiments replay` the folder)\n")
+                md.append(
+                    "\n(no stored controls: run with store_actions, or `python -m experiments replay` the folder)\n"
+                )
         fp = os.path.join(out, f"{name}.md")
         with open(fp, "w") as f:
             f.write("".join(md))
@@ -106,7 +137,9 @@ class SmoothnessStudy(TunedStudy):
         b = d[d.method == method].set_index("seed")[metric]
         common = a.index.intersection(b.index)
         try:
-            ratio, (lo, hi) = paired_ratio(a.loc[common].to_numpy(np.float64), b.loc[common].to_numpy(np.float64))
+            ratio, (lo, hi) = paired_ratio(
+                a.loc[common].to_numpy(np.float64), b.loc[common].to_numpy(np.float64)
+            )
         except ValueError:
             return "-"
         return f"{ratio:.3g} [{lo:.3g}, {hi:.3g}]"
@@ -130,8 +163,14 @@ class SmoothnessStudy(TunedStudy):
         # the env's own action units (Ant's torques lie in [-1, 1], Humanoid's in [-0.4, 0.4]): one
         # y range for all panels, from the largest |control| of the shown joints
         peak = max(float(np.abs(a[:, joints]).max(initial=0.0)) for a in actions.values()) or 1.0
-        fig, axes = plt.subplots(len(paths), len(joints), figsize=(4.6 * len(joints), 1.45 * len(paths) + 0.8),
-                                 sharex=True, sharey=True, squeeze=False)
+        fig, axes = plt.subplots(
+            len(paths),
+            len(joints),
+            figsize=(4.6 * len(joints), 1.45 * len(paths) + 0.8),
+            sharex=True,
+            sharey=True,
+            squeeze=False,
+        )
         for r, (m, seed, _) in enumerate(paths):
             a = actions[m]
             shown = min(len(a), int(round(self.FIGURE_SECONDS / dt)) if unit == "s" else 100)
@@ -149,8 +188,11 @@ class SmoothnessStudy(TunedStudy):
         for ax in axes[-1]:
             ax.set_xlabel(f"time [{unit}]")
         step = f"{dt * 1000:g} ms control step" if unit == "s" else "control step"
-        fig.suptitle(f"{env}: applied controls of the seed-{paths[0][1]} episode, first {shown * dt:g} {unit} "
-                     f"(one dot per {step}; MSSD over the whole episode, all joints)", fontsize=9)
+        fig.suptitle(
+            f"{env}: applied controls of the seed-{paths[0][1]} episode, first {shown * dt:g} {unit} "
+            f"(one dot per {step}; MSSD over the whole episode, all joints)",
+            fontsize=9,
+        )
         fig.tight_layout()
         fig.savefig(fp, dpi=130)
         plt.close(fig)

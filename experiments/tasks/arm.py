@@ -27,16 +27,29 @@ from experiments.config import Config, Positive, Range
 from experiments.tasks.base import Task
 
 __all__ = [
-    "PANDA_URDF", "PANDA_DH", "PANDA_Q_MIN", "PANDA_Q_MAX", "PANDA_QD_MAX", "PANDA_Q_READY",
-    "dh_forward_kinematics", "load_panda_chain", "ArmReach", "ArmConfig",
+    "PANDA_URDF",
+    "PANDA_DH",
+    "PANDA_Q_MIN",
+    "PANDA_Q_MAX",
+    "PANDA_QD_MAX",
+    "PANDA_Q_READY",
+    "dh_forward_kinematics",
+    "load_panda_chain",
+    "ArmReach",
+    "ArmConfig",
 ]
 
 PANDA_URDF = Path(lp.models.__file__).resolve().parent / "assets" / "panda_arm.urdf"
 
 #: Modified (Craig) DH parameters ``(a, d, alpha)`` of joints 1-7 and the flange (Franka docs).
 PANDA_DH = [
-    (0.0, 0.333, 0.0), (0.0, 0.0, -math.pi / 2), (0.0, 0.316, math.pi / 2), (0.0825, 0.0, math.pi / 2),
-    (-0.0825, 0.384, -math.pi / 2), (0.0, 0.0, math.pi / 2), (0.088, 0.0, math.pi / 2),
+    (0.0, 0.333, 0.0),
+    (0.0, 0.0, -math.pi / 2),
+    (0.0, 0.316, math.pi / 2),
+    (0.0825, 0.0, math.pi / 2),
+    (-0.0825, 0.384, -math.pi / 2),
+    (0.0, 0.0, math.pi / 2),
+    (0.088, 0.0, math.pi / 2),
 ]
 PANDA_FLANGE_D = 0.107
 PANDA_Q_MIN = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
@@ -58,12 +71,14 @@ def dh_forward_kinematics(q: np.ndarray) -> np.ndarray:
         T = np.eye(4)
         for (a, d, alpha), th in zip(PANDA_DH, q[m]):
             ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(th), math.sin(th)
-            A = np.array([
-                [ct, -st, 0.0, a],
-                [st * ca, ct * ca, -sa, -d * sa],
-                [st * sa, ct * sa, ca, d * ca],
-                [0.0, 0.0, 0.0, 1.0],
-            ])
+            A = np.array(
+                [
+                    [ct, -st, 0.0, a],
+                    [st * ca, ct * ca, -sa, -d * sa],
+                    [st * sa, ct * sa, ca, d * ca],
+                    [0.0, 0.0, 0.0, 1.0],
+                ]
+            )
             T = T @ A
         out[m] = (T @ np.array([0.0, 0.0, PANDA_FLANGE_D, 1.0]))[:3]
     return out
@@ -118,13 +133,21 @@ class ArmReach(Task):
         self.u_max = self.qd_max.tolist()
 
     def controller_kwargs(self):
-        return {"dynamics": self.dynamics, "running_cost": self.running_cost, "terminal_cost": self.terminal_cost}
+        return {
+            "dynamics": self.dynamics,
+            "running_cost": self.running_cost,
+            "terminal_cost": self.terminal_cost,
+        }
 
     def reset(self, batch: int, seed: int) -> dict:
         """``batch`` arms at the ready pose with goals drawn from ``seed + 1`` (:meth:`random_goals`)."""
         batch = self.check_batch(batch)
         goals = self.random_goals(batch, int(seed) + 1)
-        q = torch.tensor(PANDA_Q_READY, dtype=self.q_min.dtype, device=self.q_min.device).expand(batch, 7).clone()
+        q = (
+            torch.tensor(PANDA_Q_READY, dtype=self.q_min.dtype, device=self.q_min.device)
+            .expand(batch, 7)
+            .clone()
+        )
         return {"q": q, "goal": goals}
 
     def step(self, state, u):
@@ -133,8 +156,20 @@ class ArmReach(Task):
         nxt = self.dynamics(state, u)
         q = nxt["q"]
         dist = self.distance(nxt).detach().double().cpu().numpy()
-        viol = (torch.relu(q - self.q_max) + torch.relu(self.q_min - q)).amax(dim=1).detach().double().cpu().numpy()
-        return nxt, -dist, np.zeros(len(dist), dtype=bool), {"distance": dist, "limit_violation": viol}
+        viol = (
+            (torch.relu(q - self.q_max) + torch.relu(self.q_min - q))
+            .amax(dim=1)
+            .detach()
+            .double()
+            .cpu()
+            .numpy()
+        )
+        return (
+            nxt,
+            -dist,
+            np.zeros(len(dist), dtype=bool),
+            {"distance": dist, "limit_violation": viol},
+        )
 
     def ee_position(self, q: torch.Tensor) -> torch.Tensor:
         """Flange position ``(M, 3)`` of ``q: (M, 7)``."""
@@ -153,7 +188,11 @@ class ArmReach(Task):
         c = self.config
         q = x["q"]
         violation = torch.relu(q - self.q_max) + torch.relu(self.q_min - q)
-        return c.w_dist * self.distance(x) + c.w_limit * (violation**2).sum(dim=1) + c.w_u * (u**2).sum(dim=1)
+        return (
+            c.w_dist * self.distance(x)
+            + c.w_limit * (violation**2).sum(dim=1)
+            + c.w_u * (u**2).sum(dim=1)
+        )
 
     def terminal_cost(self, x: dict) -> torch.Tensor:
         """``(M,)``: weighted final distance."""

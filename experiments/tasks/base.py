@@ -67,5 +67,7 @@ class Task(ABC):
         """``batch`` as an int; ValueError unless >= 1 (and 1 for an unbatched task)."""
         batch = check_value("batch", batch, Annotated[int, Range(1)])
         if batch > 1 and not self.batched:
-            raise ValueError(f"task {self.name!r} runs one episode at a time; batch must be 1, got {batch}")
+            raise ValueError(
+                f"task {self.name!r} runs one episode at a time; batch must be 1, got {batch}"
+            )
         return batch

@@ -62,7 +62,12 @@ class MujocoTask(Task):
             raise RuntimeError("call reset() before step()")
         a = u[0].detach().to("cpu", torch.float64).numpy().copy()
         _, r, term, trunc, _ = self._env.step(a)
-        return self._state(), np.array([float(r)]), np.array([bool(term or trunc)]), {"terminated": np.array([bool(term)])}
+        return (
+            self._state(),
+            np.array([float(r)]),
+            np.array([bool(term or trunc)]),
+            {"terminated": np.array([bool(term)])},
+        )
 
     def close(self) -> None:
         if self._env is not None:

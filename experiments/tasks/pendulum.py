@@ -31,10 +31,14 @@ class PendulumTask(Task):
     name = "Pendulum-torch"
     nu = 1
 
-    def __init__(self, dtype: torch.dtype = torch.float32, start: tuple[float, float] | None = None):
+    def __init__(
+        self, dtype: torch.dtype = torch.float32, start: tuple[float, float] | None = None
+    ):
         self.model = lp.models.Pendulum()
         self.start = None if start is None else tuple(float(v) for v in start)
-        if self.start is not None and (len(self.start) != 2 or not all(math.isfinite(v) for v in self.start)):
+        if self.start is not None and (
+            len(self.start) != 2 or not all(math.isfinite(v) for v in self.start)
+        ):
             raise ValueError(f"start must be two finite numbers (theta, theta_dot), got {start!r}")
         self.dt = float(self.model.dt)
         self.u_min, self.u_max = [-self.model.max_torque], [self.model.max_torque]

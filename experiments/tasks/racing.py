@@ -63,7 +63,9 @@ class RacingConfig(Config):
 
     def validate(self):
         if not self.start_jitter_m < self.track_width / 2:
-            raise ValueError(f"start_jitter_m must lie in [0, track_width/2), got {self.start_jitter_m!r}")
+            raise ValueError(
+                f"start_jitter_m must lie in [0, track_width/2), got {self.start_jitter_m!r}"
+            )
 
 
 class RacingTask(Task):
@@ -82,7 +84,12 @@ class RacingTask(Task):
     name = "car"
     nu = 2
 
-    def __init__(self, config: RacingConfig | None = None, dtype: torch.dtype = torch.float32, compile: bool = False):
+    def __init__(
+        self,
+        config: RacingConfig | None = None,
+        dtype: torch.dtype = torch.float32,
+        compile: bool = False,
+    ):
         self.config = cfg = RacingConfig() if config is None else config
         self.dtype = dtype
         self.compile = bool(compile)
@@ -90,8 +97,11 @@ class RacingTask(Task):
         self.planner_car = SingleTrackCar(CarParams(), dt=cfg.plan_dt, substeps=cfg.plan_substeps)
         self.control_dt = 1.0 / cfg.control_hz
         self.sim_substeps = max(1, math.ceil(self.control_dt / cfg.sim_substep - 1e-9))
-        self.real_car = SingleTrackCar(CarParams().with_tires(**cfg.tire_mismatch), dt=self.control_dt,
-                                       substeps=self.sim_substeps)
+        self.real_car = SingleTrackCar(
+            CarParams().with_tires(**cfg.tire_mismatch),
+            dt=self.control_dt,
+            substeps=self.sim_substeps,
+        )
         self.dt = float(self.planner_car.dt)
         self.u_min = [float(v) for v in self.planner_car.u_min]
         self.u_max = [float(v) for v in self.planner_car.u_max]
@@ -103,7 +113,10 @@ class RacingTask(Task):
         if not self.compile:
             return self.planner_car.dynamics, self.cost
         if self._compiled is None:
-            self._compiled = (torch.compile(self.planner_car.dynamics, dynamic=True), torch.compile(self.cost, dynamic=True))
+            self._compiled = (
+                torch.compile(self.planner_car.dynamics, dynamic=True),
+                torch.compile(self.cost, dynamic=True),
+            )
         return self._compiled
 
     def controller_kwargs(self):
@@ -133,7 +146,9 @@ class RacingTask(Task):
     def initial_state(self, runs: int, seed: int) -> torch.Tensor:
         """Start states ``(runs, 7)``: at rest on the start line, heading along the track."""
         g = torch.Generator().manual_seed(int(seed) + 7919)
-        n0 = (torch.rand(runs, generator=g, dtype=torch.float64) * 2 - 1) * self.config.start_jitter_m
+        n0 = (
+            torch.rand(runs, generator=g, dtype=torch.float64) * 2 - 1
+        ) * self.config.start_jitter_m
         s0 = torch.zeros(runs, dtype=torch.float64)
         x, y = self.track.to_cartesian(s0, n0)
         _, _, theta, _ = self.track.centerline(s0)
@@ -155,6 +170,10 @@ class RacingTask(Task):
         self._s_prev = s
         off = (n.abs() > self.track.width / 2).numpy()
         xd = x.detach().double()
-        info = {"off_track": off, "x": xd[:, 0].numpy(), "y": xd[:, 1].numpy(),
-                "speed": torch.hypot(xd[:, 3], xd[:, 4]).numpy()}
+        info = {
+            "off_track": off,
+            "x": xd[:, 0].numpy(),
+            "y": xd[:, 1].numpy(),
+            "speed": torch.hypot(xd[:, 3], xd[:, 4]).numpy(),
+        }
         return x, progress, np.zeros(len(progress), dtype=bool), info
