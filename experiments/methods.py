@@ -319,8 +319,9 @@ del _m
 DIAL_METHOD_NAMES: tuple[str, ...] = ("Dial-MPC", "Colored Dial-MPC", "LP-Dial-MPC")
 
 #: Keywords a study sets itself, never through ``planner_settings``.
-_STUDY_KEYWORDS = frozenset({"dynamics", "running_cost", "model", "terminal_cost", "nu", "horizon", "num_samples",
-                             "sampler", "u_min", "u_max", "batch_size", "seed", "generator", "dt", "dtype", "device"})
+_STUDY_KEYWORDS = frozenset({
+    "dynamics", "running_cost", "model", "terminal_cost", "nu", "horizon", "num_samples", "sampler",
+    "u_min", "u_max", "batch_size", "seed", "generator", "dt", "dtype", "device"})
 
 
 def legacy_settings(methods) -> dict[str, dict[str, Any]]:
@@ -341,19 +342,23 @@ def check_settings(settings: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     {'LP-MPPI': {'shift_fill': 'repeat', 'sampler': {'truncate': True}}}
     """
     if not isinstance(settings, Mapping):
-        raise ValueError(f"planner_settings must be a mapping {{method: {{keyword: value}}}}, got {settings!r}")
+        raise ValueError("planner_settings must be a mapping {method: {keyword: value}}, "
+                         f"got {settings!r}")
     out = {}
     for method, kw in settings.items():
         spec = get_method(method)
         if not isinstance(kw, Mapping):
-            raise ValueError(f"planner_settings[{method!r}] must be a mapping {{keyword: value}}, got {kw!r}")
+            raise ValueError(f"planner_settings[{method!r}] must be a mapping {{keyword: value}}, "
+                             f"got {kw!r}")
         params = {p.name for p in spec.params}
         sampler = kw.get("sampler", {})
         if not isinstance(sampler, Mapping):
-            raise ValueError(f"planner_settings[{method!r}]['sampler'] must be a mapping {{keyword: value}}, got {sampler!r}")
-        for where, given, allowed in (
-                (spec.planner.__name__, set(kw) - {"sampler"}, spec.planner_keywords() - params - _STUDY_KEYWORDS),
-                (spec.sampler.__name__, set(sampler), spec.sampler_keywords() - params - _STUDY_KEYWORDS)):
+            raise ValueError(f"planner_settings[{method!r}]['sampler'] must be a mapping "
+                             f"{{keyword: value}}, got {sampler!r}")
+        planner_ok = spec.planner_keywords() - params - _STUDY_KEYWORDS
+        sampler_ok = spec.sampler_keywords() - params - _STUDY_KEYWORDS
+        for where, given, allowed in ((spec.planner.__name__, set(kw) - {"sampler"}, planner_ok),
+                                      (spec.sampler.__name__, set(sampler), sampler_ok)):
             bad = sorted(given - allowed)
             if bad:
                 raise ValueError(f"planner_settings[{method!r}]: {bad} are no settings of {where}; "
@@ -544,12 +549,13 @@ def build_controller(method: str, params: Mapping[str, Any] | None = None, *, mo
         raise ValueError(f"{both} given both as planner settings of {method} and by the caller")
     kw = resolve_params(method, params, Context(float(dt), int(horizon)))
     takes = spec.sampler_keywords()
-    sampler = spec.sampler(**{k: v for k, v in kw.items() if k in takes}, dt=float(dt), **sampler_settings)
+    sampler = spec.sampler(**{k: v for k, v in kw.items() if k in takes}, dt=float(dt),
+                           **sampler_settings)
     planner_kw = {k: v for k, v in kw.items() if k not in takes}
     if "dt" in spec.planner_keywords():
         planner_kw["dt"] = float(dt)  # SMPPI integrates its lifted input with it
     if model is not None:
         planner_kw["model"] = model
-    return spec.planner(dynamics, running_cost, sampler=sampler, nu=nu, horizon=horizon, num_samples=num_samples,
-                        u_min=u_min, u_max=u_max, batch_size=batch_size, seed=seed, **planner_kw, **settings,
-                        **extra)
+    return spec.planner(dynamics, running_cost, sampler=sampler, nu=nu, horizon=horizon,
+                        num_samples=num_samples, u_min=u_min, u_max=u_max, batch_size=batch_size,
+                        seed=seed, **planner_kw, **settings, **extra)

@@ -1,4 +1,5 @@
-"""scripts/long_runs.sh: every run it lists is a valid study config that writes beside its storage."""
+"""scripts/long_runs.sh: every run it lists is a valid study config that writes beside its
+storage and continues its committed folder."""
 
 import json
 import os

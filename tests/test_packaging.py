@@ -49,7 +49,8 @@ def test_the_library_depends_on_nothing_research_only():
 def _clean_source(dest: pathlib.Path) -> pathlib.Path:
     """The checkout's tracked and untracked-but-not-ignored files copied to ``dest`` (what a fresh
     clone has, plus work in progress): a local ``build/`` or ``*.egg-info/SOURCES.txt`` left by an
-    older install would otherwise leak old files into the wheel. Outside a git checkout: the tree."""
+    older install would otherwise leak old files into the wheel. Outside a git checkout: the
+    tree."""
     import shutil
 
     ls = subprocess.run(
@@ -88,7 +89,8 @@ def _requirement_closure(requirements) -> set[str]:
 
 
 def _expose(dists, folder: pathlib.Path) -> None:
-    """Symlink the installed files of ``dists`` (top-level packages, modules, metadata) into ``folder``."""
+    """Symlink the installed files of ``dists`` (top-level packages, modules, metadata) into
+    ``folder``."""
     folder.mkdir()
     for name in dists:
         dist = md.distribution(name)
@@ -118,7 +120,8 @@ def test_wheel_is_the_library_only_and_works_with_only_its_declared_dependencies
     """Build the wheel from a clean copy, install it into a fresh venv that sees only the declared
     dependencies (and what they need), then: every module of the library imports (one that needs
     an optional extra's package may say so, nothing else may be missing), the package docstring's
-    example plans, the research folders are not importable, and the wheel ships no console command."""
+    example plans, the research folders are not importable, and the wheel ships no console
+    command."""
     pip = [sys.executable, "-m", "pip"]
     build = subprocess.run(
         [
@@ -176,10 +179,11 @@ for m in pkgutil.walk_packages(lp.__path__, "torch_lpmppi."):
         assert err.name.split(".")[0] in optional, (m.name, err.name)
         print("needs an extra:", m.name, err.name)
 pend = lp.models.Pendulum()
-ctrl = lp.LPMPPI(pend.dynamics, pend.cost, nu=1, horizon=30, num_samples=256, sigma=1.0, cutoff_hz=3.0, order=2,
-                 dt=pend.dt, u_min=-2, u_max=2, seed=0)
+ctrl = lp.LPMPPI(pend.dynamics, pend.cost, nu=1, horizon=30, num_samples=256, sigma=1.0,
+                 cutoff_hz=3.0, order=2, dt=pend.dt, u_min=-2, u_max=2, seed=0)
 assert ctrl(torch.tensor([[3.14, 0.0]])).shape == (1, 1)
-assert [u.find_spec(n) for n in ("experiments", "spectral", "benchmarks", "tqdm", "optuna")] == [None] * 5
+research = ("experiments", "spectral", "benchmarks", "tqdm", "optuna")
+assert [u.find_spec(n) for n in research] == [None] * len(research)
 print(lp.__file__)
 """
     out = subprocess.run(

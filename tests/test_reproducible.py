@@ -9,12 +9,12 @@ import pytest
 optuna = pytest.importorskip("optuna")
 pd = pytest.importorskip("pandas")
 
-from experiments.engine import (
+from experiments.engine import (  # noqa: E402
     Plan,
     TuneTask,
     default_storage_url,
     load_study,
-    open_storage,  # noqa: E402
+    open_storage,
     prepare,
     run_plan,
     run_worker,

@@ -45,7 +45,10 @@ class StudyConfig(Config):
     grace_period: Annotated[int, Range(2)] = 120
     """A RUNNING trial without heartbeat for this long is failed (its worker died) and redone."""
     planner_settings: dict = field(default_factory=dict)
-    """JSON {method: {keyword: value}}: planner settings other than the library's defaults, for every planner of that method; sampler keywords under "sampler" (e.g. {"MPPI": {"shift_fill": "repeat"}}, {"LP-MPPI": {"sampler": {"truncate": true}}}). Recorded in config.json, so results replay whatever the library's defaults become."""
+    """JSON {method: {keyword: value}}: planner settings other than the library's defaults, for
+    every planner of that method; sampler keywords under "sampler" (e.g. {"MPPI": {"shift_fill":
+    "repeat"}}, {"LP-MPPI": {"sampler": {"truncate": true}}}). Recorded in config.json, so results
+    replay whatever the library's defaults become."""
 
     def validate(self):
         if self.grace_period <= self.heartbeat_interval:
@@ -63,7 +66,9 @@ class StudyConfig(Config):
         values = dict(values)
         if "planner_settings" not in values and "planner_settings" in cls.field_names():
             methods = values.get("methods", METHOD_NAMES)
-            values["planner_settings"] = legacy_settings(methods if isinstance(methods, (list, tuple)) else METHOD_NAMES)
+            if not isinstance(methods, (list, tuple)):
+                methods = METHOD_NAMES
+            values["planner_settings"] = legacy_settings(methods)
         return cls.from_dict(values)
 
 
@@ -186,11 +191,13 @@ def check_search_space(overrides: Mapping[str, Mapping[str, Sequence]], methods:
     return {m: {k: as_list(v) for k, v in r.items()} for m, r in norm.items()}
 
 
-def controller_for(task, method: str, params: Mapping[str, Any], horizon: int, num_samples: int, seed: int,
-                   batch_size: int = 1, *, planner_settings: Mapping[str, Any] | None = None, **extra):
+def controller_for(task, method: str, params: Mapping[str, Any], horizon: int, num_samples: int,
+                   seed: int, batch_size: int = 1, *,
+                   planner_settings: Mapping[str, Any] | None = None, **extra):
     """``build_controller`` of ``method`` on ``task``'s model and control box, with the study's
     ``planner_settings`` ``{method: {...}}`` of ``method`` (none: the library's defaults);
     ``extra``: further controller keywords, e.g. Dial-MPC's ``iterations``."""
-    return build_controller(method, params, nu=task.nu, horizon=horizon, num_samples=num_samples, dt=task.dt,
-                            u_min=task.u_min, u_max=task.u_max, batch_size=batch_size, seed=seed,
-                            settings=(planner_settings or {}).get(method), **task.controller_kwargs(), **extra)
+    return build_controller(method, params, nu=task.nu, horizon=horizon, num_samples=num_samples,
+                            dt=task.dt, u_min=task.u_min, u_max=task.u_max, batch_size=batch_size,
+                            seed=seed, settings=(planner_settings or {}).get(method),
+                            **task.controller_kwargs(), **extra)
