@@ -58,7 +58,6 @@ def reach_results():
     return out
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("method", ["MPPI", "LP-MPPI"])
 def test_batched_reaching_reaches_each_own_goal(reach_results, method):
     eps = reach_results[method]
@@ -79,13 +78,11 @@ def test_batched_reaching_reaches_each_own_goal(reach_results, method):
     assert max(e.info["limit_violation"].max() for e in eps) < 0.02
 
 
-@pytest.mark.slow
 def test_lpmppi_controls_are_smoother(reach_results):
     mssd = {m: np.median([e.mssd for e in eps]) for m, eps in reach_results.items()}
     assert mssd["LP-MPPI"] < 0.5 * mssd["MPPI"]
 
 
-@pytest.mark.slow
 def test_arm_study_smoke_and_report(tmp_path):
     import pandas as pd
 

@@ -56,7 +56,6 @@ def test_mujoco_rollout_script_costs_agree_with_the_env_step_loop(capsys):
     assert "Hopper-v5" in capsys.readouterr().out
 
 
-@pytest.mark.slow
 def test_mujoco_rollout_compare_ref_loads_a_committed_version_beside_the_working_tree(capsys):
     """--compare-ref HEAD imports HEAD's torch_lpmppi as a second package: its costs equal the tree's
     wherever the model code is unchanged (HEAD), and the table reports both timings."""
@@ -77,7 +76,6 @@ def test_mujoco_rollout_compare_ref_loads_a_committed_version_beside_the_working
     assert "tree/ref" in capsys.readouterr().out
 
 
-@pytest.mark.slow
 def test_pytorch_mppi_parity_script_reports_every_planner(capsys):
     pytest.importorskip("pytorch_mppi")
     from benchmarks import pytorch_mppi_parity
@@ -97,7 +95,6 @@ def test_overhead_script_refuses_what_it_cannot_measure():
     with pytest.raises(SystemExit, match="one thread"):
         overhead.main(["--clock", "cpu", "--threads", "2", "--cases", "8x6"])
 
-@pytest.mark.slow
 def test_quadruped_planner_script_times_planner_and_bare_rollout(capsys):
     pytest.importorskip("mujoco")
     from torch_lpmppi.models import quadruped
@@ -114,7 +111,6 @@ def test_quadruped_planner_script_times_planner_and_bare_rollout(capsys):
         assert r["planner_ms"] > 0 and r["bare_ms"] > 0 and r["ratio"] == pytest.approx(r["planner_ms"] / r["bare_ms"])
     assert "LP-Dial-MPC" in capsys.readouterr().out
 
-@pytest.mark.slow
 def test_plan_step_script_times_each_env_and_n(tmp_path, capsys):
     pytest.importorskip("mujoco")
     from benchmarks import plan_step
@@ -131,7 +127,6 @@ def test_plan_step_script_times_each_env_and_n(tmp_path, capsys):
     assert json.loads(out.read_text())["rows"] == rows and "HalfCheetah-v5" in capsys.readouterr().out
 
 
-@pytest.mark.slow
 def test_overhead_profile_puts_the_filter_gemm_on_lp_mppi_only(capsys):
     """``--profile``: MPPI's white draw has no GEMM and LP-MPPI's has exactly one ``mm`` per call,
     so ``aten::mm`` must show up as LP-MPPI's extra time and nowhere in MPPI's calls."""

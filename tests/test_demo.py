@@ -24,7 +24,6 @@ def test_tuned_params_are_the_best_tuning_trials_of_the_shipped_study():
         demo.tuned_params(demo.TUNED, "Hopper-v5")
 
 
-@pytest.mark.slow
 def test_demo_tiny(tmp_path, capsys):
     out = str(tmp_path / "demo")
     rc = demo.main(["--seeds", "2", "--steps", "12", "--num-samples", "8", "--horizon", "5", "--workers", "1",

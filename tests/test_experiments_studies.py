@@ -92,7 +92,6 @@ def test_smoothness_smoke_end_to_end(tmp_path):
         assert lp.metrics.msgfd(a) == pytest.approx(row.msgfd, rel=1e-6)
 
 
-@pytest.mark.slow
 def test_overhead_smoke_end_to_end(tmp_path):
     out, summary = run_study("overhead", "smoke", envs=PEND, out=str(tmp_path), progress=False)
     raw = pd.read_csv(os.path.join(out, "overhead.csv"))

@@ -114,7 +114,6 @@ def _check(model, task, env, warm_action, U):
     return done
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("task", ["go2", "aliengo"])
 def test_model_equals_env_on_random_sequences_across_a_termination(task):
     model = Q.QuadrupedModel(task, num_threads=2)
@@ -130,7 +129,6 @@ def test_model_equals_env_on_random_sequences_across_a_termination(task):
     model.close()
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("task", ["go2", "aliengo"])
 def test_model_equals_env_on_planned_sequences(task):
     from torch_lpmppi.dial import DialMPC, LPDialMPC
