@@ -241,7 +241,7 @@ def run_episode(
         obs_seq, A, R, ms = [obs], [], [], []
         bar = None
         if progress:
-            from torch_lpmppi._progress import progress as tqdm
+            from experiments.progress import progress as tqdm
 
             bar = tqdm(total=steps, desc=desc, leave=False, unit="step")
         try:
@@ -460,7 +460,7 @@ def run_study(
     else:
         it = range(cfg.random_episodes)
         if progress:
-            from torch_lpmppi._progress import progress as tqdm
+            from experiments.progress import progress as tqdm
 
             it = tqdm(it, desc="random data", unit="episode")
         episodes = [run_episode(cfg, cfg.data_seed + i, cfg.data_steps) for i in it]
@@ -531,7 +531,7 @@ def run_study(
     try:
         it = todo
         if progress:
-            from torch_lpmppi._progress import progress as tqdm
+            from experiments.progress import progress as tqdm
 
             it = tqdm(todo, desc="evaluation", unit="episode")
         for which, method, seed in it:

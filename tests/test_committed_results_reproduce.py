@@ -2,10 +2,11 @@
 
 A regression guard for changes below the studies (controller defaults, samplers, the MuJoCo
 model, the episode runner): one episode per (env, method) of ``docs/results/gym/results.csv``,
-rebuilt from the row's own parameters, must give the committed return; likewise a rank-deficient
-low-pass cell of ``gym-t100`` and two Go2 episodes of the quadruped study. (They caught the
-library's ``shift_fill`` default moving from "repeat" to "zero", so the MPPI family's studies pin
-``experiments.methods.STUDY_SHIFT_FILL``, and that pin reaching Dial-MPC, whose own fill is zeros.)
+rebuilt from the row's own parameters and the planner settings of the folder's ``config.json``,
+must give the committed return; likewise a rank-deficient low-pass cell of ``gym-t100`` and two
+Go2 episodes of the quadruped study. (They caught the library's ``shift_fill`` default moving from
+"repeat" to "zero", which the committed studies record as a planner setting, and a "repeat" fill
+reaching Dial-MPC, whose own fill is zeros.)
 
 Bit-exact reproduction holds on the platform that ran the episode only (``experiments.platform``:
 on an AMD AVX2 machine, 4 of these 6 Intel AVX-512 episodes differ, and MuJoCo 4.1.0 changes a
@@ -29,11 +30,29 @@ from experiments.studies.base import controller_for  # noqa: E402
 from experiments.tasks import make_task  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "gym" / "results.csv"
+
+
+def _settings(results_csv):
+    """The planner settings recorded in the ``config.json`` beside ``results_csv``."""
+    from experiments.studies import get_study
+
+    meta = json.loads((Path(results_csv).parent / "config.json").read_text())
+    return get_study(meta["study"]).Config.from_record(meta["config"]).planner_settings
+
+
+def test_committed_folders_record_the_settings_they_ran_with():
+    """Every MPPI-family folder records its "repeat" fill, which the library no longer defaults to."""
+    import torch_lpmppi as lp
+
+    assert lp.MPPI.default_shift_fill == "zero"
+    assert _settings(RESULTS)["LP-MPPI"] == {"shift_fill": "repeat"}
+    assert json.loads((RESULTS.parent / "config.json").read_text())["config"]["planner_settings"] == _settings(RESULTS)
 ROWS = pd.read_csv(RESULTS) if RESULTS.is_file() else None
 CASES = [] if ROWS is None else [
     (env, method) for env in ("HalfCheetah-v5", "Hopper-v5") for method in ("MPPI", "LP-MPPI", "SMPPI")]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env,method", CASES)
 def test_gym_cell_reproduces_committed_return(env, method):
     rows = ROWS[(ROWS.env == env) & (ROWS.method == method) & (ROWS.horizon == 5) & (ROWS.num_samples == 10)]
@@ -44,7 +63,7 @@ def test_gym_cell_reproduces_committed_return(env, method):
     task = make_task(env, mujoco_threads=1)
     try:
         ctrl = controller_for(task, method, json.loads(row["params"]), int(row.horizon), int(row.num_samples),
-                              int(row.seed))
+                              int(row.seed), planner_settings=_settings(RESULTS))
         ep = run_episode(task, ctrl, int(row.steps), int(row.seed))
     finally:
         task.close()
@@ -55,6 +74,7 @@ def test_gym_cell_reproduces_committed_return(env, method):
 RESULTS_T100 = Path(__file__).resolve().parents[1] / "docs" / "results" / "gym-t100" / "results.csv"
 
 
+@pytest.mark.slow
 def test_rank_deficient_low_pass_cell_reproduces_committed_return():
     """A Hopper-v5 LP-MPPI cell of ``gym-t100`` whose tuned filter (order 10 at 0.40 Hz, dt 0.008 s)
     has round-off-null eigen-directions at H=10: the default draw takes fewer than H normals
@@ -71,7 +91,7 @@ def test_rank_deficient_low_pass_cell_reproduces_committed_return():
         pytest.skip(f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}")
     task = make_task("Hopper-v5", mujoco_threads=1)
     try:
-        ctrl = controller_for(task, "LP-MPPI", params, 10, 10, int(row.seed))
+        ctrl = controller_for(task, "LP-MPPI", params, 10, 10, int(row.seed), planner_settings=_settings(RESULTS_T100))
         ep = run_episode(task, ctrl, 1000, int(row.seed))
     finally:
         task.close()
@@ -82,6 +102,7 @@ def test_rank_deficient_low_pass_cell_reproduces_committed_return():
 QUADRUPED = Path(__file__).resolve().parents[1] / "docs" / "results" / "quadruped" / "n64"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method,variant", [("Dial-MPC", "Dial-MPC"), ("LP-Dial-MPC", "LP-Dial-MPC 3 Hz / 2")])
 def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
     """One committed Go2 episode of ``docs/results/quadruped/n64`` (seed 0), rebuilt from its row's
@@ -90,7 +111,7 @@ def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
     -0.0908 instead of the committed -0.0700)."""
     from experiments.studies.quadruped import QuadrupedConfig, _episode, _summary
 
-    cfg = QuadrupedConfig.from_dict(json.loads((QUADRUPED / "config.json").read_text())["config"])
+    cfg = QuadrupedConfig.from_record(json.loads((QUADRUPED / "config.json").read_text())["config"])
     rows = pd.read_csv(QUADRUPED / "results.csv")
     row = rows[(rows.robot == "go2") & (rows.method == method) & (rows.variant == variant) & (rows.seed == 0)].iloc[0]
     if row_platform(row) != platform_key():

@@ -179,6 +179,7 @@ def test_gym_report_pools_every_cell_and_seed_with_standard_errors(tmp_path):
     assert got["LP-MPPI"][3] == 0.0
 
 
+@pytest.mark.slow
 def test_committed_results_render_to_the_committed_tables(tmp_path):
     """Every folder of docs/results renders with its study's renderer, and every committed report
     (``<folder>/<study>.md``, the tables the README quotes) comes out as committed: no committed
@@ -254,6 +255,7 @@ def test_smoothness_ratio_is_a_dash_where_there_is_no_ratio():
     assert SmoothnessStudy._ratio(d[d.seed != 1], "LP-MPPI", "MPPI", "mssd").startswith("6 [")  # 3 / 0.5
 
 
+@pytest.mark.slow
 def test_partial_report_of_the_envs_whose_evaluation_is_complete(tmp_path, capsys):
     """``report --partial`` of a run whose second env lacks one episode: the first env's results and
     report section are those of the finished run, the second env is left out and named, and the

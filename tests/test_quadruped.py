@@ -168,6 +168,7 @@ def test_model_equals_env_on_planned_sequences(task):
     model.close()
 
 
+@pytest.mark.slow
 def test_frames_replay_the_episode_offscreen(tmp_path):
     """Rendering (EGL, software Mesa here) in a subprocess; skipped where no OpenGL context
     exists."""

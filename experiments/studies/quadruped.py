@@ -40,7 +40,14 @@ import numpy as np
 from experiments.config import Positive, Range, Unique, identity_hash
 from experiments.engine import GridTask, Plan, TuneTask, best_trial, grid_trials, key_string
 from experiments.episode import run_episode
-from experiments.methods import DIAL_METHOD_NAMES, Context, get_method, resolve_params, search_space
+from experiments.methods import (
+    DIAL_METHOD_NAMES,
+    Context,
+    get_method,
+    resolve_params,
+    search_space,
+    settings_identity,
+)
 from experiments.studies.base import Study, StudyConfig, UnfinishedRun, controller_for
 from experiments.tasks import make_task
 
@@ -461,6 +468,7 @@ def tune_study_name(
         planner=cfg.planner_kwargs(tuning=True),
         sampler_seed=cfg.sampler_seed,
         task=task_identity(robot),
+        **settings_identity(cfg.planner_settings, method),
     )
     if cfg.tuned_params:
         payload["tuned"] = cfg.tuned_of(method)
@@ -493,6 +501,7 @@ def eval_study_name(cfg: QuadrupedConfig, robot: str, method: str) -> str:
         planner=cfg.planner_kwargs(),
         params=params,
         task=task_identity(robot),
+        **settings_identity(cfg.planner_settings, method),
     )
     return f"quadruped|eval|{robot}|{method}|{identity_hash(payload)}"
 
@@ -524,12 +533,15 @@ def build_planner(
     first_iterations: int,
     traj_factor: float,
     horizon_factor: float,
+    planner_settings: dict | None = None,
 ):
     """The planner of one variant through the library constructors (:func:`torch_lpmppi.LPDialMPC`;
     the others through :func:`controller_for`), with its annealing ``schedule``.
 
     ``flat``: ``horizon_factor = 1`` and, for LP, the filter started at rest (``init="zero"``);
     ``time-matched``: :func:`set_horizon_profile` with :func:`horizon_profile`.
+    ``planner_settings``: the study's recorded settings ``{method: {keyword: value, "sampler":
+    {...}}}``; for LP-Dial-MPC its controller and sampler keywords override the ones above.
     """
     import torch_lpmppi as lp
 
@@ -544,6 +556,7 @@ def build_planner(
         horizon_factor=1.0 if schedule == "flat" else horizon_factor,
     )
     params = {k: v for k, v in params.items() if k != "temperature"}
+    settings = dict((planner_settings or {}).get(method) or {})
     if method == "LP-Dial-MPC":
         p = resolve_params(method, params, Context(task.dt, horizon))
         ctrl = lp.LPDialMPC(
@@ -552,20 +565,31 @@ def build_planner(
             cutoff_hz=p["cutoff_hz"],
             order=p["order"],
             dt=task.dt,
-            init="zero" if schedule == "flat" else "stationary",
             nu=task.nu,
             horizon=horizon,
             num_samples=num_samples,
             u_min=task.u_min,
             u_max=task.u_max,
             seed=seed,
-            temperature=temperature,
-            shift_fill="zero",
-            **kw,
+            **{
+                "init": "zero" if schedule == "flat" else "stationary",
+                "temperature": temperature,
+                "shift_fill": "zero",
+                **kw,
+                **{k: v for k, v in settings.items() if k != "sampler"},
+                **settings.get("sampler", {}),
+            },
         )
     else:
         ctrl = controller_for(
-            task, method, {"temperature": temperature, **params}, horizon, num_samples, seed, **kw
+            task,
+            method,
+            {"temperature": temperature, **params},
+            horizon,
+            num_samples,
+            seed,
+            planner_settings=planner_settings,
+            **kw,
         )
     if schedule == "time-matched":
         set_horizon_profile(ctrl, horizon_profile("time-matched", horizon, horizon_factor))
@@ -580,6 +604,7 @@ def _episode(cfg, tasks, robot, variant, params, steps, seed, tuning=False):
         params,
         variant.get("schedule", "per-step"),
         seed,
+        planner_settings=cfg.planner_settings,
         **cfg.planner_kwargs(tuning),
     )
     return run_episode(task, ctrl, steps, seed)
