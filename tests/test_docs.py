@@ -88,7 +88,8 @@ def _modules():
 
     names = ["torch_lpmppi"]
     for info in pkgutil.walk_packages(torch_lpmppi.__path__, "torch_lpmppi."):
-        names.append(info.name)
+        if not info.name.endswith(".__main__"):  # a command line: importing it runs it
+            names.append(info.name)
     return names
 
 

@@ -109,30 +109,26 @@ def test_every_planner_name_builds_and_acts():
 
 
 # -- the studies' episodes -----------------------------------------------------------------------
-#: study method -> (planner name of from_env, controller keywords the study adds)
-STUDY_PLANNERS = {
-    "MPPI": ("mppi", {}),
-    "LP-MPPI": ("lpmppi", {}),
-    "ColoredMPPI": ("colored", {}),
-    "SCP-MPPI": ("scp", {}),
-    "SMPPI": ("smppi", {"dv_max": 1e9}),
-}
+#: study method -> planner name of from_env
+STUDY_PLANNERS = {"MPPI": "mppi", "LP-MPPI": "lpmppi", "ColoredMPPI": "colored", "SCP-MPPI": "scp",
+                  "SMPPI": "smppi"}
 
 
-def _study_agent(env, method, params, horizon, num_samples, seed):
-    from experiments.methods import STUDY_SHIFT_FILL
-
-    name, extra = STUDY_PLANNERS[method]
+def _study_agent(env, method, params, horizon, num_samples, seed, settings=None):
+    """The agent of a study's ``method``; ``settings``: the study's recorded planner settings of
+    that method (``planner_settings[method]`` of its config.json; none: the library defaults)."""
+    settings = dict(settings or {})
+    sampler_settings = settings.pop("sampler", {})
     return lp.gym.Agent.from_env(
         env,
-        name,
+        STUDY_PLANNERS[method],
         horizon=horizon,
         num_samples=num_samples,
         seed=seed,
         num_threads=1,
-        shift_fill=STUDY_SHIFT_FILL,
         **params,
-        **extra,
+        **settings,
+        **sampler_settings,
     )
 
 
@@ -168,6 +164,16 @@ def test_agent_episode_equals_the_studies_episode_runner(env_id, method):
     assert ep.total_return == ref.total_return and ep.terminated == ref.terminated
 
 
+def _recorded_settings(folder, method):
+    """``planner_settings[method]`` of a committed results folder's config.json (what a record
+    without the field ran with: the legacy settings)."""
+    from experiments.methods import legacy_settings
+
+    config = json.loads((ROOT / "docs" / "results" / folder / "config.json").read_text())["config"]
+    settings = config.get("planner_settings", legacy_settings([method]))
+    return settings.get(method, {})
+
+
 def _committed_rows(folder):
     pd = pytest.importorskip("pandas")
     return pd.read_csv(ROOT / "docs" / "results" / folder / "results.csv")
@@ -201,7 +207,8 @@ def test_agent_reproduces_the_committed_gym_study_return(env_id, method):
     row = rows[rows.seed == rows.seed.min()].iloc[0]
     _skip_other_platform(row)
     env = gym.make(env_id)
-    with _study_agent(env, method, json.loads(row["params"]), 5, 10, int(row.seed)) as agent:
+    with _study_agent(env, method, json.loads(row["params"]), 5, 10, int(row.seed),
+                      _recorded_settings("gym", method)) as agent:
         ep = lp.gym.run_episode(agent, env, seed=int(row.seed), max_steps=int(row.steps))
     env.close()
     assert ep.steps == int(row.steps)
@@ -221,6 +228,7 @@ def _smoothness_agent(env, row):
         int(row.horizon),
         int(row.num_samples),
         int(row.seed),
+        _recorded_settings("smoothness", row.method),
     )
 
 

@@ -65,6 +65,16 @@ class Episode:
     info : dict of (T, ...) ndarray
         The numeric entries of the env's per-step ``info`` (e.g. ``reward_ctrl``), where
         every step of the episode had them.
+
+    Examples
+    --------
+    >>> import gymnasium as gym, torch_lpmppi as lp
+    >>> env = gym.make("Swimmer-v5")
+    >>> agent = lp.gym.Agent.from_env(env, "mppi", horizon=8, num_samples=8, seed=0, num_threads=1)
+    >>> ep = lp.gym.run_episode(agent, env, seed=0, max_steps=5)
+    >>> ep.steps, ep.rewards.shape, ep.actions.shape, ep.terminated
+    (5, (5,), (5, 2), False)
+    >>> agent.close(); env.close()
     """
 
     env_index: int
@@ -291,7 +301,18 @@ def run_episode(
     progress: bool = False,
     desc: str | None = None,
 ) -> Episode:
-    """One episode of a single env (:func:`run_episodes`)."""
+    """One episode of a single env (:func:`run_episodes`, the list's one element).
+
+    Examples
+    --------
+    >>> import gymnasium as gym, torch_lpmppi as lp
+    >>> env = gym.make("Swimmer-v5")
+    >>> agent = lp.gym.Agent.from_env(env, "lpmppi", horizon=8, num_samples=8, cutoff_hz=3.0,
+    ...                               seed=0, num_threads=1)
+    >>> lp.gym.run_episode(agent, env, seed=0, max_steps=3).actions.shape
+    (3, 2)
+    >>> agent.close(); env.close()
+    """
     if hasattr(env, "num_envs"):
         raise ValueError("run_episode runs a single env; use run_episodes for a vector env")
     return run_episodes(agent, env, seed=seed, max_steps=max_steps, progress=progress, desc=desc)[0]

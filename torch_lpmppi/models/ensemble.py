@@ -215,6 +215,15 @@ class FitResult:
     best_epoch : int
         Epoch (0-based) whose parameters were kept: lowest ``holdout_mse`` (the last epoch
         without holdout).
+
+    Examples
+    --------
+    >>> import torch
+    >>> x, u = torch.randn(200, 2, generator=torch.Generator().manual_seed(0)), torch.zeros(200, 1)
+    >>> model = DynamicsEnsemble(nx=2, nu=1, num_members=2, hidden=16, seed=0)
+    >>> result = model.fit(x, u, 0.9 * x, epochs=3, seed=0)
+    >>> len(result.train_nll), len(result.holdout_mse), 0 <= result.best_epoch < 3
+    (3, 3, True)
     """
 
     train_nll: list = field(default_factory=list)

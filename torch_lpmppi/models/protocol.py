@@ -48,6 +48,19 @@ class TrajectoryModel(Protocol):
     The same inputs give the same costs (``MPPI.reset(seed)`` reproduces a plan only then),
     unless the model is stochastic on purpose. The controller calls ``rollout`` from one thread,
     under ``torch.no_grad()``.
+
+    Examples
+    --------
+    >>> import torch, torch_lpmppi as lp
+    >>> class Integrator:  # x_{h+1} = x_h + u_h, J = sum_h x_{h+1}^2
+    ...     def rollout(self, state, U):
+    ...         x = state[:, None, None, 0] + U[..., 0].cumsum(dim=2)
+    ...         return (x ** 2).sum(dim=2)
+    >>> isinstance(Integrator(), TrajectoryModel)
+    True
+    >>> ctrl = lp.MPPI(model=Integrator(), nu=1, horizon=10, num_samples=64, seed=0)
+    >>> ctrl(torch.tensor([[3.0]])).shape
+    torch.Size([1, 1])
     """
 
     def rollout(self, state: Any, U: torch.Tensor) -> torch.Tensor:
