@@ -41,9 +41,21 @@ def test_the_library_depends_on_nothing_research_only():
     assert "scripts" not in PYPROJECT["project"]  # the console commands were the research code's
     for path in (ROOT / "torch_lpmppi").rglob("*.py"):
         text = path.read_text()
-        assert not re.search(
-            r"^\s*(from|import) (experiments|spectral|benchmarks|tqdm)\b", text, re.M
-        ), path
+        # tqdm is optional: only torch_lpmppi/_progress.py imports it, and copes without it
+        research = "experiments|spectral|benchmarks" + ("" if path.name == "_progress.py" else "|tqdm")
+        assert not re.search(rf"^\s*(from|import) ({research})\b", text, re.M), path
+
+
+def test_progress_bars_are_optional(monkeypatch):
+    """Without tqdm a library loop asked for a bar warns once and runs without one."""
+    import sys
+
+    from torch_lpmppi._progress import progress
+
+    monkeypatch.setitem(sys.modules, "tqdm", None)
+    monkeypatch.setitem(sys.modules, "tqdm.auto", None)
+    with pytest.warns(UserWarning, match="needs tqdm"):
+        assert progress(total=3) is None
 
 
 def _clean_source(dest: pathlib.Path) -> pathlib.Path:

@@ -769,21 +769,20 @@ def test_learning_curves_take_each_step_counts_largest_evaluation_and_skip_snaps
     assert "has no markers" in capsys.readouterr().err
 
 
-def test_readme_evaluation_history_is_the_committed_records():
-    """The README's evaluation history is what ``python -m spectral.policies curves`` makes of the
-    committed ``<env>.json`` files."""
+def test_spectral_page_evaluation_history_is_the_committed_records():
+    """The spectral results page's evaluation history is what ``spectral.curves.history_table``
+    makes of the committed ``<env>.json`` files (``python docs/generate.py`` writes it)."""
     import os
 
-    from spectral.curves import HISTORY_MARKERS, history_table
+    from spectral.curves import history_table
     from spectral.policies import PACKAGE_POLICIES
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    text = open(os.path.join(root, "README.md")).read()
-    start, end = HISTORY_MARKERS
-    assert start in text and end in text, "README lacks the evaluation-history markers"
-    block = text.split(start, 1)[1].split(end, 1)[0]
-    assert block == "\n" + history_table(PACKAGE_POLICIES), \
-        "README evaluation history is stale: python -m spectral.policies curves spectral/policies --readme README.md"
+    text = open(os.path.join(root, "docs", "results", "spectral.md")).read()
+    assert "## Evaluation history\n" in text, "docs/results/spectral.md lacks its evaluation history"
+    block = text.split("## Evaluation history\n", 1)[1].split("\n## ", 1)[0].split("![", 1)[0]
+    assert block.strip() == history_table(PACKAGE_POLICIES).strip(), \
+        "docs/results/spectral.md evaluation history is stale: python docs/generate.py"
 
 
 def test_write_readme_splices_between_markers_and_never_overwrites_a_foreign_file(tmp_path):
