@@ -8,8 +8,8 @@ import pytest
 optuna = pytest.importorskip("optuna")
 from optuna.trial import TrialState  # noqa: E402
 
-from experiments.engine import (GridTask, Plan, TuneTask, default_storage_url, key_string, open_storage, prepare,
-                                run_plan, run_worker)
+from experiments.engine import (  # noqa: E402
+    GridTask, Plan, TuneTask, default_storage_url, key_string, open_storage, prepare, run_plan, run_worker)
 
 
 def _objective(sleep_s, params):

@@ -13,7 +13,7 @@ from optuna.trial import TrialState, create_trial  # noqa: E402
 
 from experiments.cli import main  # noqa: E402
 from experiments.engine import key_string, open_storage, prepare  # noqa: E402
-from experiments.runner import make_config, run_study  # noqa: E402
+from experiments.runner import make_config  # noqa: E402
 from experiments.status import format_status, run_status, status_json  # noqa: E402
 from experiments.studies import build_plan  # noqa: E402
 from experiments.studies.gym import eval_study_name, tune_study_name  # noqa: E402

@@ -263,7 +263,7 @@ def test_gym_smoke_on_mujoco(tmp_path):
 def test_smoothness_and_overhead_smoke_on_mujoco(tmp_path):
     _need_mujoco()
     out, df = run_study("smoothness", "smoke", out=str(tmp_path / "s"), progress=False)
-    a = np.load(os.path.join(out, "actions", f"HalfCheetah-v5__LP-MPPI__H10__N10__seed0.npy"))
+    a = np.load(os.path.join(out, "actions", "HalfCheetah-v5__LP-MPPI__H10__N10__seed0.npy"))
     assert a.shape == (30, 6) and np.all(np.abs(a) <= 1.0 + 1e-6)
     _, summary = run_study("overhead", "smoke", out=str(tmp_path / "o"), progress=False)
     assert set(summary.env) == {"Ant-v5", "car"} and (summary.median_ms > 0).all()

@@ -82,7 +82,7 @@ def _complete_tuning_trials(admin_url, db):
 
 
 @pytest.mark.slow
-def test_two_machines_one_killed_on_postgresql(postgres_server, postgres_url, tmp_path):
+def test_two_machines_one_killed_on_postgresql(postgres_server, postgres_url, tmp_path):  # noqa: F811
     """Two processes run one study on PostgreSQL; one is killed mid-run and rerun. Every grid key
     completes once, no tuning parameters repeat, and the results equal a single-process run with
     the tuned parameters fixed."""

@@ -9,7 +9,7 @@ README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
 
 
 def test_readme_begins_with_the_two_commands():
-    lines = [l for l in README.read_text().splitlines() if l.strip()]
+    lines = [line for line in README.read_text().splitlines() if line.strip()]
     block = lines[lines.index("```bash") + 1 : lines.index("```bash") + 3]
     assert "experiments.demo" in block[0] and "pytest" in block[1]
     ci = (README.parent / ".ci" / "run").read_text()

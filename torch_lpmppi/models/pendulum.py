@@ -34,7 +34,7 @@ class Pendulum:
 
     g = 10.0
     m = 1.0
-    l = 1.0
+    l = 1.0  # noqa: E741 (the pendulum length, Gymnasium's name)
     dt = 0.05
     max_speed = 8.0
     max_torque = 2.0
