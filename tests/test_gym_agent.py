@@ -673,3 +673,15 @@ def test_cli_video_or_a_clear_message(tmp_path):
 def test_nan_smoothness_of_short_episodes():
     mssd, msgfd = lp.gym.smoothness(np.zeros((2, 1)))
     assert math.isnan(mssd) and math.isnan(msgfd)
+
+
+def test_rl_zoo3_time_limit_patch_is_accepted():
+    """rl_zoo3 patches Gymnasium's TimeLimit process-wide on import; an env made after that is
+    still planned for (the patch changes only the truncation flag)."""
+    pytest.importorskip("rl_zoo3")
+    import rl_zoo3.gym_patches  # noqa: F401  (the patch)
+
+    env = gym.make("Swimmer-v5")
+    assert type(env).__name__ == "PatchedTimeLimit"
+    lp.gym.check_wrappers(env)
+    env.close()

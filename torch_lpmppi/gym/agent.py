@@ -35,6 +35,10 @@ _ALIASES = {"lp-mppi": "lpmppi", "coloredmppi": "colored", "colored-mppi": "colo
 #: Wrappers that change neither the actions the simulator receives nor the rewards it returns.
 _NEUTRAL_WRAPPERS = {"TimeLimit", "OrderEnforcing", "PassiveEnvChecker", "RecordEpisodeStatistics",
                      "RecordVideo", "RenderCollection", "HumanRendering", "FrameStackObservation"}
+#: Wrappers of other packages known to change neither: rl_zoo3 replaces Gymnasium's TimeLimit by
+#: this subclass (process-wide, once imported), which only sets ``truncated`` and
+#: ``info["TimeLimit.truncated"]`` differently.
+_NEUTRAL_FOREIGN = {("rl_zoo3.gym_patches", "PatchedTimeLimit")}
 #: ``gymnasium.make`` kwargs that only concern rendering (the exact model does not render).
 _RENDER_KWARGS = {"render_mode", "width", "height", "camera_id", "camera_name",
                   "default_camera_config", "max_geom", "visual_options"}
@@ -82,7 +86,7 @@ def check_wrappers(env) -> None:
         name = type(w).__name__
         if isinstance(w, gym.ObservationWrapper) or (
             name in _NEUTRAL_WRAPPERS and type(w).__module__.startswith("gymnasium")
-        ):
+        ) or (type(w).__module__, name) in _NEUTRAL_FOREIGN:
             continue
         if isinstance(w, gym.ActionWrapper):
             why = "changes the actions"
