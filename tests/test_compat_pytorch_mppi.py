@@ -514,7 +514,7 @@ def test_run_mppi_is_pytorch_mppis():
         if mod is pm_module:
             ctrl._sample_noise = lambda shape: noise()
         else:
-            ctrl.controller._perturbations = lambda: noise().unsqueeze(0)
+            ctrl.controller.sample_perturbations = lambda: noise().unsqueeze(0)
         env, fits = Pendulum(), []
         refit = lambda d, fits=fits: fits.append(d.clone())  # noqa: E731
         total, data = mod.run_mppi(ctrl, env, refit, retrain_after_iter=6, iter=15)
