@@ -151,3 +151,94 @@ def test_sample_reused_keeps_the_mean_and_the_covariance_across_dimensions(sampl
     # and both are the documented map of the normals: transform(z) = across-dims(mix @ z)
     z = torch.randn((b.num_factors, 4, 3, 2), generator=torch.Generator().manual_seed(0)).movedim(0, -2)
     torch.testing.assert_close(fresh, b.transform(z), rtol=1e-5, atol=1e-6)
+
+
+# -- draw="recursion": the Butterworth filter run step by step ---------------------------------
+
+RECURSIONS = [(2, 3.0, "stationary"), (1, 2.0, "stationary"), (5, 1.0, "stationary"), (4, 1.0, "stationary"),
+              (3, 2.0, "zero"), (2, 3.0, "zero")]
+
+
+@pytest.mark.parametrize("order,cutoff,init", RECURSIONS)
+def test_recursion_draw_has_exactly_the_matrix_draws_covariance(order, cutoff, init):
+    """Closed form (the state covariance propagated through the cascade) against the covariance
+    the matrix draw samples (the bound sampler's mix M M^T) and, stationary, against the Lyapunov
+    solution of scipy's own state-space form: equal to 1e-10 in float64."""
+    s = lp.LowPass(1.0, cutoff, order, 0.05, init=init, draw="recursion")
+    for horizon in (8, 30):
+        mix = s.bind(horizon, 1, dtype=torch.float64).mix.numpy()
+        np.testing.assert_allclose(s.recursion_covariance(horizon), mix @ mix.T, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(s.recursion_covariance(horizon), s.covariance(horizon), rtol=0, atol=1e-10)
+        if init == "stationary":
+            np.testing.assert_allclose(s.recursion_covariance(horizon), _lyapunov_covariance(s.sos, horizon), atol=1e-8)
+
+
+@pytest.mark.parametrize("order,cutoff,init", RECURSIONS)
+def test_recursion_draw_filters_its_normals_as_scipy_sosfilt_does(order, cutoff, init):
+    """The torch loop (eager in place, and functional) against scipy.signal.sosfilt started from the
+    drawn state (zi = L z[:J], sosfilt's transposed direct form II state)."""
+    s = lp.LowPass(1.0, cutoff, order, 0.05, init=init, draw="recursion")
+    b = s.bind(20, 1, dtype=torch.float64)
+    sos, factor = s.recursion(20)
+    j = factor.shape[1]
+    z = torch.randn(j + 20, 7, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    zi = (factor @ z[:j].numpy()).reshape(len(sos), 2, 7)
+    ref = scipy.signal.sosfilt(sos, z[j:].numpy(), axis=0, zi=zi)[0]
+    np.testing.assert_allclose(b.filter_normals(z).numpy(), ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.filter_normals(z, out=torch.empty(20, 7, dtype=torch.float64)).numpy(), ref, rtol=0, atol=1e-12)
+    assert b.num_normals == j + 20 and (j == 0 if init == "zero" else order <= j <= order + order % 2)
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_recursion_draws_empirical_covariance_is_within_its_sampling_bound(dtype):
+    """n = 40000 draws (H = 30): every entry of the empirical covariance within 5 standard errors
+    sqrt((C_ij^2 + C_ii C_jj) / n) of sigma^2 C (Wishart second moments; over the 465 entries a
+    false alarm has probability below 3e-4), and n tr(C^-1 S) / sigma^2 ~ chi2(n H) within 5 of its
+    standard deviations sqrt(2 n H)."""
+    sigma, h, n = 0.7, 30, 40000
+    s = lp.LowPass(sigma, 3.0, 2, 0.05, draw="recursion")
+    eps = s.bind(h, 1, dtype=dtype).sample((n,), torch.Generator().manual_seed(4))[..., 0].double().numpy()
+    c = sigma**2 * s.covariance(h)
+    emp = eps.T @ eps / n
+    se = np.sqrt((c**2 + np.outer(np.diag(c), np.diag(c))) / n)
+    assert np.max(np.abs(emp - c) / se) < 5.0
+    chi2 = n * np.trace(np.linalg.solve(c, emp))
+    assert abs(chi2 - n * h) < 5.0 * np.sqrt(2.0 * n * h)
+    # the bound is tight enough to see a wrong draw: the zero start's covariance fails it
+    wrong = sigma**2 * lp.LowPass(1.0, 3.0, 2, 0.05, init="zero").covariance(h)
+    assert abs(n * np.trace(np.linalg.solve(wrong, emp)) - n * h) > 5.0 * np.sqrt(2.0 * n * h)
+
+
+def test_recursion_draws_periodogram_matches_the_psd():
+    h, dt = 64, 0.05
+    s = lp.LowPass(0.8, 3.0, 2, dt, draw="recursion")
+    eps = s.sample((20000,), h, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(1))[..., 0]
+    f, pxx = scipy.signal.periodogram(eps.numpy(), fs=1 / dt, detrend=False, axis=-1)
+    emp, ana = pxx.mean(axis=0), s.psd(f, horizon=h)
+    band = ana > 1e-3 * ana.max()
+    assert np.max(np.abs(emp[band] / ana[band] - 1)) < 0.06
+
+
+def test_recursion_draw_is_a_recorded_setting_and_keeps_the_sampler_api():
+    s = lp.LowPass([0.5, 1.0], 3.0, 2, 0.05, draw="recursion", mu=[0.1, 0.0])
+    assert s.config()["draw"] == "recursion" and "draw" not in lp.LowPass(1.0).config()
+    assert lp.Sampler.from_config(s.family(), s.config()) == s and s != lp.LowPass([0.5, 1.0], 3.0, 2, 0.05, mu=[0.1, 0.0])
+    b = s.bind(12)
+    fresh = b.sample((4, 3), torch.Generator().manual_seed(0))
+    reused = b.sample_reused((4, 3), torch.Generator().manual_seed(0))
+    assert torch.equal(fresh, reused) and fresh.shape == (4, 3, 12, 2)
+    # the documented map: scale * filter(z) + mu, z in the (J + H, *batch, nu) order of sample
+    z = torch.randn((b.num_normals, 4, 3, 2), generator=torch.Generator().manual_seed(0))
+    ref = b.filter_normals(z.reshape(b.num_normals, -1)).reshape(12, 4, 3, 2).movedim(0, -2) * b.scale + b.loc
+    torch.testing.assert_close(fresh, ref, rtol=0, atol=1e-6)
+    ctrl = _pendulum_controller(lp.LowPass(1.0, 3.0, 2, 0.05, draw="recursion"))
+    assert ctrl.plan(torch.zeros(3, 2)).controls.shape == (3, 15, 1)
+
+
+@pytest.mark.parametrize("kw,match", [({"draw": "fir"}, "draw must be 'matrix' or 'recursion'"),
+                                      ({"draw": "recursion", "truncate": True}, "truncate")])
+def test_recursion_draw_rejects_what_it_cannot_do(kw, match):
+    with pytest.raises(ValueError, match=match):
+        lp.LowPass(1.0, 3.0, 2, 0.05, **kw)
+    with pytest.raises(ValueError, match="draw='recursion'"):
+        lp.LowPass(1.0).bind(10, 1).filter_normals(torch.zeros(10, 1))

@@ -184,6 +184,8 @@ class Sampler:
 
     #: Draw through a factor truncated at the dtype's epsilon (only :class:`LowPass` offers it).
     truncate = False
+    #: How bound samplers draw: ``"matrix"`` (the draw factor) or ``"recursion"`` (LowPass).
+    draw = "matrix"
 
     def draw_factor(self, horizon: int, rtol: float = 0.0) -> np.ndarray:
         """The ``(H, K')`` factor ``F`` that bound samplers draw with, float64.
@@ -371,12 +373,20 @@ class BoundSampler(nn.Module):
         # noise draws with it as the normals' std; mixed noise multiplies after the mixing.
         uniform = tril is None and bool((scale == scale[0]).all())
         self._scalar_scale = float(scale[0]) if uniform else None
-        factor = None
-        if not spec.is_identity:
+        factor, self._sections, start = None, None, None
+        if spec.draw == "recursion":  # the filter run step by step (LowPass.recursion)
+            sos, state_factor = spec.recursion(self.horizon)
+            self._sections = [tuple(float(c) for c in row[[0, 1, 2, 4, 5]]) for row in sos]
+            start = torch.as_tensor(state_factor, dtype=dtype, device=device)
+            self.num_normals = int(start.shape[1]) + self.horizon
+        elif not spec.is_identity:
             f = spec.draw_factor(self.horizon, rtol=torch.finfo(dtype).eps if spec.truncate else 0.0)
             factor = torch.as_tensor(f, dtype=dtype, device=device)
-        self.num_normals = self.num_factors if factor is None else int(factor.shape[1])
-        self.register_buffer("_draw_mix", factor, persistent=False)  # (H, num_normals)
+            self.num_normals = int(factor.shape[1])
+        else:
+            self.num_normals = self.num_factors
+        self.register_buffer("_draw_mix", factor, persistent=False)  # (H, num_normals) or None
+        self.register_buffer("_start_factor", start, persistent=False)  # (2 S, J) or None
         self._reused = None  # (batch_shape, views) of sample_reused
 
     @property
@@ -446,7 +456,9 @@ class BoundSampler(nn.Module):
             z.normal_(0.0, s, generator=generator)  # = s * torch.randn(...) from the same generator state
         else:
             z.normal_(generator=generator)  # the numbers torch.randn draws
-            if eps2d is not None:
+            if self._sections is not None:
+                self.filter_normals(z2d, out=eps2d)
+            elif eps2d is not None:
                 torch.mm(self._draw_mix, z2d, out=eps2d)
             if self.scale_tril is not None:  # correlated dimensions: new memory, still time-major
                 out = (out.movedim(-2, 0) @ self.scale_tril.mT).movedim(0, -2)
@@ -455,6 +467,42 @@ class BoundSampler(nn.Module):
             else:  # scaled after the mixing, so the draws equal sigma * (M @ z) to the last bit
                 eps2d.mul_(s)
         return out if self.loc is None else out.add_(self.loc)
+
+    def filter_normals(self, z: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+        """The unit draw of ``draw="recursion"``: standard normals ``z: (J + H, M)`` to ``(H, M)``.
+
+        The first ``J`` rows of ``z`` draw the start state (``L z[:J]``, :meth:`LowPass.recursion`),
+        the other ``H`` drive the filter, which runs over the steps in transposed direct form II.
+        With ``out`` the steps are written into it in place (eager: few allocations); without,
+        the result is built functionally (what ``torch.compile`` fuses into one kernel).
+        """
+        if self._sections is None:
+            raise ValueError(f"filter_normals needs a sampler made with draw='recursion', "
+                             f"not {self.spec!r}")
+        j = self._start_factor.shape[1]
+        if z.ndim != 2 or z.shape[0] != j + self.horizon:
+            raise ValueError(f"z must have shape (J + H = {j + self.horizon}, M), "
+                             f"got {tuple(z.shape)}")
+        m = z.shape[1]
+        state = self._start_factor @ z[:j] if j else z.new_zeros((2 * len(self._sections), m))
+        st = list(state.unbind(0))
+        rows = []
+        last = len(self._sections) - 1
+        for t in range(self.horizon):
+            x = z[j + t]
+            for i, (b0, b1, b2, a1, a2) in enumerate(self._sections):
+                s1, s2 = st[2 * i], st[2 * i + 1]
+                if out is None:
+                    y = s1 + b0 * x
+                    st[2 * i] = s2 + b1 * x - a1 * y
+                    st[2 * i + 1] = b2 * x - a2 * y
+                else:  # in place: the state rows of `state`, the output row of `out`
+                    y = torch.add(s1, x, alpha=b0, out=out[t]) if i == last else s1 + b0 * x
+                    torch.add(s2, x, alpha=b1, out=s1).add_(y, alpha=-a1)
+                    torch.mul(x, b2, out=s2).add_(y, alpha=-a2)
+                x = y
+            rows.append(x)
+        return torch.stack(rows) if out is None else out
 
     def across_dims(self, x: torch.Tensor) -> torch.Tensor:
         """Give unit noise ``x: (..., nu)`` this sampler's scale, covariance and mean (across dims).
@@ -604,14 +652,43 @@ class LowPass(Sampler):
         ``eps * ||C||_2``. Default False: the exact factor, :meth:`draw_factor` at ``rtol=0``
         (the symmetric square root, or for a covariance with round-off-null directions its
         eigen-factor without them: the same covariance with fewer normals per draw).
+    draw : {"matrix", "recursion"}
+        How a bound sampler draws; both give exactly this covariance (the distribution, not the
+        same numbers). ``"matrix"`` (default): one ``(H, K) @ (K, M)`` product of the draw
+        factor with ``K`` standard normals per sample and dimension. ``"recursion"``: the
+        Butterworth filter itself, run step by step over the horizon in transposed direct form II
+        (second-order sections, ``5`` multiply-adds per section and step instead of ``K``), driven
+        by ``H`` white normals and started at rest (``init="zero"``) or from a state drawn from
+        the filter's stationary state covariance (the discrete Lyapunov solution, ``init=
+        "stationary"``; a few more normals per draw): see :meth:`recursion`. It is a loop over
+        the H steps, so eagerly it costs H small kernel launches per section; it pays only where
+        a compiler fuses it (inside ``torch.compile``).
+
+    Examples
+    --------
+    >>> import torch
+    >>> from torch_lpmppi import LowPass
+    >>> s = LowPass(sigma=0.5, cutoff_hz=3.0, order=2, dt=0.05, draw="recursion")
+    >>> eps = s.bind(30, 1).sample((1000,), torch.Generator().manual_seed(0))
+    >>> tuple(eps.shape)
+    (1000, 30, 1)
+    >>> import numpy as np
+    >>> bool(np.allclose(s.recursion_covariance(30), s.covariance(30), atol=1e-10))
+    True
     """
 
     def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary", *,
-                 truncate: bool = False, mu=None, cov=None):
+                 truncate: bool = False, draw: str = "matrix", mu=None, cov=None):
         super().__init__(sigma, dt, mu=mu, cov=cov)
         if not isinstance(truncate, bool):
             raise ValueError(f"truncate must be True or False, got {truncate!r}")
         self.truncate = truncate
+        if draw not in ("matrix", "recursion"):
+            raise ValueError(f"draw must be 'matrix' or 'recursion', got {draw!r}")
+        if draw == "recursion" and truncate:
+            raise ValueError("draw='recursion' runs the filter itself and has no factor to truncate; "
+                             "use truncate=True with draw='matrix' only")
+        self.draw = draw
         self.cutoff_hz = check_frequency("cutoff_hz", cutoff_hz, self.dt)
         self.order = check_int_at_least("order", order, 1)
         if init not in ("zero", "stationary"):
@@ -624,6 +701,73 @@ class LowPass(Sampler):
         delta = np.zeros(length)
         delta[0] = 1.0
         return scipy.signal.sosfilt(self.sos, delta)
+
+    def recursion(self, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+        """The filter as ``draw="recursion"`` runs it: its sections and its start-state factor.
+
+        Returns
+        -------
+        sos : ndarray, shape (S, 6)
+            The second-order sections of :attr:`sos`, each numerator scaled to unit gain at 0 Hz
+            and the product of those gains and :meth:`gain` folded into the first, so that the
+            filtered unit noise has this sampler's normalisation and no section's state is large.
+            Section ``s`` maps its input ``x_t`` to ``y_t = b0 x_t + s1`` and updates its state ``s1 <- b1 x_t - a1 y_t + s2``, ``s2 <- b2 x_t - a2 y_t``
+            (transposed direct form II, as ``scipy.signal.sosfilt``); its output feeds section
+            ``s + 1``.
+        state_factor : ndarray, shape (2 S, J)
+            ``L`` with ``L L^T`` the covariance of the start state ``(s1, s2)`` of every section:
+            zero columns (``J = 0``) for ``init="zero"``; for ``init="stationary"`` the
+            eigen-factor of the stationary state covariance ``P = A P A^T + B B^T`` (summed by
+            doubling), leaving out a state that stays zero (``s2`` of a section with ``b2 = a2 =
+            0``) and any direction that round-off puts at or below zero: ``J <= 2 S`` (``2 S =
+            order + order % 2``), and a draw takes ``J + H`` standard normals.
+        """
+        horizon = check_int_at_least("horizon", horizon, 2)
+        sos = np.array(self.sos, dtype=np.float64)
+        dc = sos[:, :3].sum(axis=1) / sos[:, 3:].sum(axis=1)  # each section's gain at 0 Hz
+        sos[:, :3] /= dc[:, None]  # unit gain per section: no section's state grows large
+        sos[0, :3] *= np.prod(dc) * self.gain(horizon)
+        if self.init == "zero":
+            return sos, np.zeros((2 * len(sos), 0))
+        a, b, _, _ = _sos_state_space(sos)
+        # P = sum_k A^k B B^T A^kT by doubling (Smith's iteration): accurate to round-off where the
+        # Bartels-Stewart solver loses digits for poles near the unit circle (1e-10 at order 5)
+        p, ak = np.outer(b, b), a.copy()
+        for _ in range(64):
+            p = p + ak @ p @ ak.T
+            ak = ak @ ak
+            if not np.abs(ak).max() > 1e-300:
+                break
+        live = np.ones(len(b), dtype=bool)  # s2 of a first-order section (b2 = a2 = 0) stays 0
+        live[1::2] = (sos[:, 2] != 0) | (sos[:, 5] != 0)
+        w, v = np.linalg.eigh((p[np.ix_(live, live)] + p[np.ix_(live, live)].T) / 2)
+        keep = w > 0
+        factor = np.zeros((len(b), int(keep.sum())))
+        factor[live] = v[:, keep] * np.sqrt(w[keep])
+        return sos, factor
+
+    def recursion_covariance(self, horizon: int) -> np.ndarray:
+        """Closed-form time covariance ``(H, H)`` of the ``draw="recursion"`` draws, unit sigma.
+
+        Propagates the start-state covariance ``L L^T`` of :meth:`recursion` and the white input
+        through the state-space form ``(A, B, C, D)`` of the cascade: ``y = O x_0 + T w`` with
+        ``O[t] = C A^t`` and the lower-triangular Toeplitz ``T`` of ``D, CB, CAB, ...``, so the
+        covariance is ``O L L^T O^T + T T^T``. Equal to :meth:`covariance` up to round-off.
+        """
+        sos, factor = self.recursion(horizon)
+        a, b, c, d = _sos_state_space(sos)
+        obs = np.empty((horizon, a.shape[0]))
+        row = c.copy()
+        markov = np.empty(horizon)
+        markov[0] = d
+        for t in range(horizon):
+            obs[t] = row
+            if t + 1 < horizon:
+                markov[t + 1] = row @ b
+            row = row @ a
+        toeplitz = _toeplitz_lower(markov)
+        of = obs @ factor
+        return of @ of.T + toeplitz @ toeplitz.T
 
     @functools.cached_property
     def stationary_autocovariance(self) -> np.ndarray:
@@ -718,11 +862,15 @@ class LowPass(Sampler):
         out = {**super().config(), "cutoff_hz": self.cutoff_hz, "order": self.order, "init": self.init}
         if self.truncate:
             out["truncate"] = True
+        if self.draw != "matrix":
+            out["draw"] = self.draw
         return out
 
     def _params(self) -> str:
         trunc = ", truncate=True" if self.truncate else ""
-        return f"{super()._params()}, cutoff_hz={self.cutoff_hz:g}, order={self.order}, init={self.init!r}{trunc}"
+        draw = f", draw={self.draw!r}" if self.draw != "matrix" else ""
+        return (f"{super()._params()}, cutoff_hz={self.cutoff_hz:g}, order={self.order}, "
+                f"init={self.init!r}{trunc}{draw}")
 
 
 class Colored(Sampler):
@@ -894,6 +1042,29 @@ class Kernel(Sampler):
 def _onesided(f: np.ndarray, dt: float) -> np.ndarray:
     """2 for interior frequencies, 1 at DC and Nyquist (one-sided density convention)."""
     return np.where((f == 0) | np.isclose(f, 0.5 / dt), 1.0, 2.0)
+
+
+def _sos_state_space(sos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """State-space form ``x' = A x + B u, y = C x + D u`` of a cascade of sections run in
+    transposed direct form II (state ``(s1, s2)`` per section, in section order), read off by
+    stepping the recursion once from each unit state and from the unit input."""
+    n = 2 * len(sos)
+
+    def step(state, u):
+        state = state.copy()
+        x = u
+        for i, (b0, b1, b2, _, a1, a2) in enumerate(sos):
+            s1, s2 = state[2 * i], state[2 * i + 1]
+            y = b0 * x + s1
+            state[2 * i], state[2 * i + 1] = b1 * x - a1 * y + s2, b2 * x - a2 * y
+            x = y
+        return state, x
+
+    a, c = np.empty((n, n)), np.empty(n)
+    for j in range(n):
+        a[:, j], c[j] = step(np.eye(n)[j], 0.0)
+    b, d = step(np.zeros(n), 1.0)
+    return a, b, c, float(d)
 
 
 def _toeplitz_lower(h: np.ndarray) -> np.ndarray:
