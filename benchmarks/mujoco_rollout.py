@@ -13,8 +13,12 @@ For each environment (Ant-v5 and Humanoid-v5 by default), N=100 samples, H=15 st
   physics state (``mj_setState`` + ``mj_forward``, as ``env.set_state`` does) and call
   ``env.step`` H times in Python, summing rewards until termination.
 
-The three are measured interleaved, repetition by repetition, in one run, so that load from
-other processes hits them alike; the table reports medians and their ratios.
+The four are paired: every repetition times each of them once, back to back, in an order rotated
+by one from repetition to repetition (each entry runs first, second, ... equally often), and a
+ratio is the median over repetitions of the ratio within a repetition, which cancels load that
+drifts over the run (on a shared machine the medians of each entry's own times, timed in their
+own blocks, moved by 0.14 in ctrl/(a) from run to run). The table reports the median times and
+the paired ratios.
 
 ``--compare-ref REF`` instead times ``MujocoModel.rollout`` of the library as committed at git
 ref ``REF`` (extracted with ``git archive`` and imported as a separate package) against the
@@ -22,7 +26,7 @@ working tree's, on the same states and controls, alternating which goes first, a
 ratio working tree / REF and the largest cost difference: a check that a change of the model
 code does not slow it (default envs then: all supported ones).
 
-    python -m benchmarks.mujoco_rollout [--envs Ant-v5 Humanoid-v5] [--reps 7] [--threads 2]
+    python -m benchmarks.mujoco_rollout [--envs Ant-v5 Humanoid-v5] [--reps 21] [--threads 2]
     python -m benchmarks.mujoco_rollout --compare-ref main [--envs ...] [--reps 15]
 """
 
@@ -100,24 +104,42 @@ def bench_env(env_id: str, num_samples: int, horizon: int, reps: int, threads: i
     states_out = np.empty((num_samples, horizon * fs, model.nstate))
     models = [model.mj_model] * num_samples
 
-    t_ctrl, t_bare, t_loop, t_bare1 = [], [], [], []
-    ctrl(state_t)  # warm-up (allocations, first Batch)
-    for rep in range(reps):
+    rep = 0
+
+    def controller():
         ctrl.reset(seed + rep)
-        t0 = time.perf_counter()
         ctrl(state_t)
-        t_ctrl.append(time.perf_counter() - t0)
-        U = rec.last_U[0].detach().to("cpu", torch.float64).numpy()  # (N, H, nu), what the controller simulated
-        control = np.ascontiguousarray(np.repeat(U, fs, axis=1))
-        t0 = time.perf_counter()
+
+    def bare():
         pool.rollout(models, datas, start, control, skip_checks=True, nstep=horizon * fs, state=states_out)
-        t_bare.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+
+    def bare1():
         pool1.rollout(models, datas[:1], start, control, skip_checks=True, nstep=horizon * fs, state=states_out)
-        t_bare1.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        J_loop = _env_step_loop(env, state, U, mujoco)
-        t_loop.append(time.perf_counter() - t0)
+
+    def loop():
+        _env_step_loop(env, state, U, mujoco)
+
+    def take_controls():  # untimed: what the controller just simulated, for the floors
+        U = rec.last_U[0].detach().to("cpu", torch.float64).numpy()  # (N, H, nu)
+        return U, np.ascontiguousarray(np.repeat(U, fs, axis=1))
+
+    entries = {"controller": controller, "bare": bare, "bare1": bare1, "loop": loop}
+    times = {k: [] for k in entries}
+    controller()  # warm-up (allocations, first Batch); its controls feed the first repetition's floors
+    U, control = take_controls()
+    for rep in range(reps):
+        # every repetition times all entries back to back, in an order rotated by one each time
+        # (each entry runs first, second, ... equally often); the floors simulate the controls of
+        # the controller's latest call (the same distribution of controls as its own)
+        names = list(entries)
+        names = names[rep % len(names):] + names[:rep % len(names)]
+        for name in names:
+            t0 = time.perf_counter()
+            entries[name]()
+            times[name].append(time.perf_counter() - t0)
+            if name == "controller":
+                U, control = take_controls()
+    J_loop = _env_step_loop(env, state, U, mujoco)
     # sanity: the peers' loop and the model compute the same costs
     J_model = model.rollout(state[None], torch.from_numpy(U[None]))[0].numpy()
     err = np.abs(J_model - J_loop).max() / max(1.0, np.abs(J_loop).max())
@@ -126,8 +148,11 @@ def bench_env(env_id: str, num_samples: int, horizon: int, reps: int, threads: i
     model.close()
     env.close()
     med = lambda t: float(np.median(t)) * 1e3  # noqa: E731
-    return {"env": env_id, "controller_ms": med(t_ctrl), "bare_ms": med(t_bare), "loop_ms": med(t_loop), "bare1_ms": med(t_bare1),
-            "J_rel_err": float(err)}
+    ratio = lambda a, b: float(np.median(np.array(times[a]) / np.array(times[b])))  # noqa: E731  paired per repetition
+    return {"env": env_id, "controller_ms": med(times["controller"]), "bare_ms": med(times["bare"]),
+            "loop_ms": med(times["loop"]), "bare1_ms": med(times["bare1"]), "ctrl_vs_bare": ratio("controller", "bare"),
+            "loop_vs_ctrl": ratio("loop", "controller"), "bare1_vs_bare": ratio("bare1", "bare"), "J_rel_err": float(err),
+            "reps": reps}
 
 
 def load_ref_mujoco(ref: str):
@@ -219,7 +244,7 @@ def main(argv=None):
                    help="Gymnasium MuJoCo env ids (None: Ant-v5 Humanoid-v5; with --compare-ref: all supported)")
     p.add_argument("--num-samples", type=int, default=100, help="samples N per plan")
     p.add_argument("--horizon", type=int, default=15, help="horizon H")
-    p.add_argument("--reps", type=int, default=7, help="timed repetitions (median reported)")
+    p.add_argument("--reps", type=int, default=21, help="timed repetitions (medians of times and of paired ratios)")
     p.add_argument("--threads", type=int, default=os.cpu_count() or 1, help="MuJoCo rollout threads")
     p.add_argument("--compare-ref", metavar="REF", default=None,
                    help="time MujocoModel.rollout of git ref REF against the working tree instead")
@@ -237,10 +262,10 @@ def main(argv=None):
     print("-" * len(head))
     for r in rows:
         print(f"{r['env']:<13} {r['controller_ms']:>14.1f} {r['bare_ms']:>12.1f} {r['loop_ms']:>12.1f} {r['bare1_ms']:>13.1f} "
-              f"{r['controller_ms'] / r['bare_ms']:>9.3f} {r['loop_ms'] / r['controller_ms']:>9.2f} "
-              f"{r['bare1_ms'] / r['bare_ms']:>9.2f} "
+              f"{r['ctrl_vs_bare']:>9.3f} {r['loop_vs_ctrl']:>9.2f} {r['bare1_vs_bare']:>9.2f} "
               f"{r['J_rel_err']:>9.1e}")
-    print("(a)1/(a): speed-up the thread pool gives on this machine right now (bounds what (b)/ctrl can reach).")
+    print("ratios: median over repetitions of the ratio within a repetition (paired). (a)1/(a): speed-up the "
+          "thread pool gives on this machine right now (bounds what (b)/ctrl can reach).")
     print("targets: ctrl/(a) <= 1.15, (b)/ctrl >= 2. J check: max |J_model - J_loop| / max(1, |J_loop|) "
           "on the last controls (both start from the restored state's own kinematics)")
     return rows

@@ -26,6 +26,7 @@ Usage::
     python benchmarks/overhead.py [--reps 300] [--cases 1000x30 10x30 10000x30] [--threads 1] [--no-compile]
                                   [--clock wall|cpu] [--decompose] [--json out.json]
     python -m benchmarks.overhead --profile 200 --cases 10000x30        # where LP-MPPI's extra time goes
+    python -m benchmarks.overhead --draws --cases 10x30 1000x30 10000x30  # LP-MPPI's draw made other ways
     python benchmarks/overhead.py --device cuda --cases 10000x30 100000x30 100000x30x64   # NxH or NxHxB
 
 On CUDA every call is timed between two ``torch.cuda.synchronize()``; the dtype is float32 in both.
@@ -57,7 +58,76 @@ def cpu_field(name: str) -> str | None:
 
 
 #: entries measured against compiled MPPI (all others: against eager MPPI)
-COMPILED = ("MPPI compiled", "LP-MPPI compiled")
+COMPILED = ("MPPI compiled", "LP-MPPI compiled", "LP-MPPI recursion compiled", "LP-MPPI filter in graph compiled",
+            "LP-MPPI sigma folded compiled", "MPPI normals in graph compiled", "LP-MPPI normals in graph compiled")
+
+
+class FilterInGraph(lp.MPPI):
+    """LP-MPPI whose round draws only the white normals (``J + H`` per sample, from the planner's
+    generator, outside a compiled round) and runs the low-pass recursion (``draw="recursion"``)
+    inside :meth:`candidates`, so that with ``compile=True`` the filter, the sigma scale, the
+    addition of the plan and the clamp are one compiled graph. The same distribution as LP-MPPI."""
+
+    def sample_perturbations(self):
+        shape = (self.noise.num_normals, self.batch_size, self.num_samples, self.nu)
+        z = self._workspace.get("normals", shape, self.nominal.dtype, self.nominal.device)
+        return z.normal_(generator=self.get_generator()).movedim(0, -2)
+
+    def candidates(self, z):
+        k, shape = self.noise.num_normals, (self.horizon, self.batch_size, self.num_samples, self.nu)
+        eps = self.noise.filter_normals(z.movedim(-2, 0).reshape(k, -1)).reshape(shape) * self.noise.scale
+        return super().candidates(eps.movedim(0, -2))
+
+
+class SigmaFolded(lp.MPPI):
+    """LP-MPPI with the per-dimension scale folded into the draw factor: one ``(H, K) @ (K, M)``
+    product and no multiply (the same distribution; other last bits than ``sigma * (F @ z)``)."""
+
+    def sample_perturbations(self):
+        n = self.noise
+        if getattr(self, "_folded", None) is None:
+            self._folded = n._draw_mix * n.scale[0]
+        k, m = n.num_normals, self.batch_size * self.num_samples * self.nu
+        z = self._workspace.get("normals", (k, m), self.nominal.dtype, self.nominal.device)
+        eps = self._workspace.get("eps", (self.horizon, self.batch_size, self.num_samples, self.nu),
+                                  self.nominal.dtype, self.nominal.device)
+        torch.mm(self._folded, z.normal_(generator=self.get_generator()), out=eps.view(self.horizon, m))
+        return eps.movedim(0, -2)
+
+
+class NormalsInGraph(lp.MPPI):
+    """MPPI or LP-MPPI that draws its normals inside the compiled round (``torch.randn`` there:
+    inductor's own random stream, not the planner's generator; a measurement of that avenue only)."""
+
+    def sample_perturbations(self):
+        shape = (self.batch_size, self.num_samples, self.horizon, self.nu)
+        return self._workspace.get("unused", shape, self.nominal.dtype, self.nominal.device)
+
+    def candidates(self, eps):
+        n, m = self.noise, self.batch_size * self.num_samples * self.nu
+        z = torch.randn(n.num_normals, m, dtype=eps.dtype, device=eps.device)
+        x = z if n.mix is None else n._draw_mix @ z
+        x = (x * n.scale[0]).reshape(self.horizon, self.batch_size, self.num_samples, self.nu)
+        return super().candidates(x.movedim(0, -2))
+
+
+def draw_avenues(pend, n, h, b, device, compiled):
+    """The entries of ``--draws``: LP-MPPI's draw made other ways (all exact in distribution but
+    the normals-in-graph ones, which leave the planner's generator)."""
+    common = dict(nu=1, horizon=h, num_samples=n, batch_size=b, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0, device=device)
+    rec = lp.LowPass(1.0, 3.0, 2, pend.dt, draw="recursion")
+    low = lp.LowPass(1.0, 3.0, 2, pend.dt)
+    out = {"LP-MPPI recursion": lp.MPPI(pend.dynamics, pend.cost, sampler=rec, **common),
+           "LP-MPPI filter in graph": FilterInGraph(pend.dynamics, pend.cost, sampler=rec, **common),
+           "LP-MPPI sigma folded": SigmaFolded(pend.dynamics, pend.cost, sampler=low, **common)}
+    if compiled:
+        out["LP-MPPI recursion compiled"] = lp.MPPI(pend.dynamics, pend.cost, sampler=rec, compile=True, **common)
+        out["LP-MPPI filter in graph compiled"] = FilterInGraph(pend.dynamics, pend.cost, sampler=rec, compile=True, **common)
+        out["LP-MPPI sigma folded compiled"] = SigmaFolded(pend.dynamics, pend.cost, sampler=low, compile=True, **common)
+        out["MPPI normals in graph compiled"] = NormalsInGraph(pend.dynamics, pend.cost, sampler=lp.White(1.0), compile=True,
+                                                               **common)
+        out["LP-MPPI normals in graph compiled"] = NormalsInGraph(pend.dynamics, pend.cost, sampler=low, compile=True, **common)
+    return out
 
 
 def _cpu_name() -> str:
@@ -271,6 +341,9 @@ def main(argv=None):
     p.add_argument("--closed-loop", action="store_true", help="keep each planner's plan between calls (default: reset() before each call)")
     p.add_argument("--no-compile", action="store_true", help="skip the compiled entries")
     p.add_argument("--decompose", action="store_true", help="add the entries that split LP-MPPI's extra time (see decomposition())")
+    p.add_argument("--draws", action="store_true",
+                   help="add LP-MPPI drawn other ways: draw='recursion', the filter inside the compiled round, sigma "
+                        "folded into the factor, normals drawn inside the compiled round (see draw_avenues())")
     p.add_argument("--profile", type=int, default=0, metavar="CALLS",
                    help="instead of the tables: torch.profiler over CALLS calls of MPPI and LP-MPPI each (eager, and "
                         "compiled unless --no-compile), operators ranked by LP-MPPI's extra self time")
@@ -303,6 +376,8 @@ def main(argv=None):
         return rows
     for n, h, b in cases:
         methods = make_methods(pend, n, h, b, device, not args.no_compile)
+        if args.draws:
+            methods.update(draw_avenues(pend, n, h, b, device, not args.no_compile))
         x = initial_state(b, device)
         t0 = time.perf_counter()
         for name in COMPILED:

@@ -53,6 +53,9 @@ def test_mujoco_rollout_script_costs_agree_with_the_env_step_loop(capsys):
     (row,) = rows
     assert row["env"] == "Hopper-v5" and row["J_rel_err"] < 1e-6
     assert min(row["controller_ms"], row["bare_ms"], row["loop_ms"]) > 0
+    # one repetition: its paired ratios are the ratios of its own times
+    assert row["ctrl_vs_bare"] == pytest.approx(row["controller_ms"] / row["bare_ms"])
+    assert row["loop_vs_ctrl"] == pytest.approx(row["loop_ms"] / row["controller_ms"])
     assert "Hopper-v5" in capsys.readouterr().out
 
 
