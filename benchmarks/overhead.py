@@ -59,7 +59,8 @@ def cpu_field(name: str) -> str | None:
 
 #: entries measured against compiled MPPI (all others: against eager MPPI)
 COMPILED = ("MPPI compiled", "LP-MPPI compiled", "LP-MPPI recursion compiled", "LP-MPPI filter in graph compiled",
-            "LP-MPPI sigma folded compiled", "MPPI normals in graph compiled", "LP-MPPI normals in graph compiled")
+            "LP-MPPI sigma folded compiled", "LP-MPPI matrix in graph compiled", "MPPI normals in graph compiled",
+            "LP-MPPI normals in graph compiled")
 
 
 class FilterInGraph(lp.MPPI):
@@ -77,6 +78,19 @@ class FilterInGraph(lp.MPPI):
         k, shape = self.noise.num_normals, (self.horizon, self.batch_size, self.num_samples, self.nu)
         eps = self.noise.filter_normals(z.movedim(-2, 0).reshape(k, -1)).reshape(shape) * self.noise.scale
         return super().candidates(eps.movedim(0, -2))
+
+
+class MatrixInGraph(FilterInGraph):
+    """LP-MPPI whose round draws only the normals (outside a compiled round, from the planner's
+    generator) and makes the matrix draw ``scale * (F @ z)`` inside :meth:`candidates`: with
+    ``compile=True`` the product is part of the compiled graph instead of an eager call before it.
+    The same numbers as LP-MPPI up to the last bits of the product."""
+
+    def candidates(self, z):
+        n = self.noise
+        k, shape = n.num_normals, (self.horizon, self.batch_size, self.num_samples, self.nu)
+        eps = (n._draw_mix @ z.movedim(-2, 0).reshape(k, -1)).reshape(shape) * n.scale
+        return lp.MPPI.candidates(self, eps.movedim(0, -2))
 
 
 class SigmaFolded(lp.MPPI):
@@ -119,11 +133,13 @@ def draw_avenues(pend, n, h, b, device, compiled):
     low = lp.LowPass(1.0, 3.0, 2, pend.dt)
     out = {"LP-MPPI recursion": lp.MPPI(pend.dynamics, pend.cost, sampler=rec, **common),
            "LP-MPPI filter in graph": FilterInGraph(pend.dynamics, pend.cost, sampler=rec, **common),
-           "LP-MPPI sigma folded": SigmaFolded(pend.dynamics, pend.cost, sampler=low, **common)}
+           "LP-MPPI sigma folded": SigmaFolded(pend.dynamics, pend.cost, sampler=low, **common),
+           "LP-MPPI matrix in graph": MatrixInGraph(pend.dynamics, pend.cost, sampler=low, **common)}
     if compiled:
         out["LP-MPPI recursion compiled"] = lp.MPPI(pend.dynamics, pend.cost, sampler=rec, compile=True, **common)
         out["LP-MPPI filter in graph compiled"] = FilterInGraph(pend.dynamics, pend.cost, sampler=rec, compile=True, **common)
         out["LP-MPPI sigma folded compiled"] = SigmaFolded(pend.dynamics, pend.cost, sampler=low, compile=True, **common)
+        out["LP-MPPI matrix in graph compiled"] = MatrixInGraph(pend.dynamics, pend.cost, sampler=low, compile=True, **common)
         out["MPPI normals in graph compiled"] = NormalsInGraph(pend.dynamics, pend.cost, sampler=lp.White(1.0), compile=True,
                                                                **common)
         out["LP-MPPI normals in graph compiled"] = NormalsInGraph(pend.dynamics, pend.cost, sampler=low, compile=True, **common)
@@ -347,6 +363,8 @@ def main(argv=None):
     p.add_argument("--profile", type=int, default=0, metavar="CALLS",
                    help="instead of the tables: torch.profiler over CALLS calls of MPPI and LP-MPPI each (eager, and "
                         "compiled unless --no-compile), operators ranked by LP-MPPI's extra self time")
+    p.add_argument("--only", nargs="+", metavar="ENTRY",
+                   help="time only these entries (and the references: MPPI, MPPI compiled, bare dynamics)")
     p.add_argument("--json", help="write the measured tables to this file")
     args = p.parse_args(argv)
     if args.profile < 0:
@@ -359,6 +377,9 @@ def main(argv=None):
     clock = time.thread_time if args.clock == "cpu" else time.perf_counter
     cases = [parse_case(c) for c in args.cases]
     torch.set_num_threads(args.threads)
+    # every compiled planner compiles the same method (MPPI._iterate), once per entry and case:
+    # above dynamo's default limit of 8 graphs per function the later ones would silently run eager
+    torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 8 * len(cases) * len(COMPILED))
     sync = torch.cuda.synchronize if device.type == "cuda" else None
     pend = lp.models.Pendulum()
     machine = dict(torch=torch.__version__, cpu=_cpu_name(), capability=torch.backends.cpu.get_cpu_capability(),
@@ -378,6 +399,11 @@ def main(argv=None):
         methods = make_methods(pend, n, h, b, device, not args.no_compile)
         if args.draws:
             methods.update(draw_avenues(pend, n, h, b, device, not args.no_compile))
+        if args.only:
+            unknown = set(args.only) - set(methods)
+            if unknown:
+                raise SystemExit(f"--only: no entries {sorted(unknown)}; the entries are {sorted(methods)}")
+            methods = {k: v for k, v in methods.items() if k in args.only or k in ("MPPI", "MPPI compiled")}
         x = initial_state(b, device)
         t0 = time.perf_counter()
         for name in COMPILED:
