@@ -140,3 +140,27 @@ def test_overhead_profile_puts_the_filter_gemm_on_lp_mppi_only(capsys):
     assert "#### Profile, eager: N=200, H=8, B=1, 4 calls each" in out and "| `aten::mm` | 0.0 |" in out
     with pytest.raises(SystemExit):
         overhead.main(["--profile", "-1"])
+
+
+def test_overhead_draws_times_lp_mppi_drawn_other_ways(monkeypatch, capsys):
+    monkeypatch.setattr(overhead.lp.controller.torch, "compile", lambda fn, **kw: fn)
+    rows = {r["method"]: r for r in overhead.main(["--reps", "2", "--warmup", "1", "--cases", "8x6", "--draws"])}
+    for name in ("LP-MPPI recursion", "LP-MPPI filter in graph", "LP-MPPI sigma folded", "LP-MPPI matrix in graph"):
+        assert rows[name]["reference"] == "MPPI" and rows[name + " compiled"]["reference"] == "MPPI compiled"
+    rows = overhead.main(["--reps", "2", "--warmup", "1", "--cases", "8x6", "--no-compile", "--draws",
+                          "--only", "LP-MPPI recursion"])
+    assert {r["method"] for r in rows} >= {"MPPI", "LP-MPPI recursion", "bare dynamics"}
+    assert "LP-MPPI" not in {r["method"] for r in rows}
+    with pytest.raises(SystemExit, match="--only"):
+        overhead.main(["--cases", "8x6", "--no-compile", "--only", "no such entry"])
+
+
+def test_overhead_filter_in_graph_plans_with_the_low_pass_distribution():
+    """The benchmark's filter-in-the-round planner perturbs the plan by draws whose covariance is
+    the low-pass one (empirical, 4000 samples, within 0.1 of sigma^2 C entrywise)."""
+    pend = overhead.lp.models.Pendulum()
+    rec = overhead.lp.LowPass(1.0, 3.0, 2, pend.dt, draw="recursion")
+    c = overhead.FilterInGraph(pend.dynamics, pend.cost, nu=1, horizon=12, num_samples=4000, sampler=rec, seed=0)
+    eps = c.candidates(c.sample_perturbations())[0, :, :, 0].double()  # nominal 0, no bounds
+    emp = (eps.T @ eps / len(eps)).numpy()
+    assert abs(emp - rec.covariance(12)).max() < 0.1
