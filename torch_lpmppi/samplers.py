@@ -340,7 +340,8 @@ class BoundSampler(nn.Module):
         ``truncate=True`` (:meth:`Sampler.draw_factor` at the dtype's epsilon,
         ``torch.finfo(dtype).eps``) where the covariance has eigen-directions below the dtype's
         resolution (steep stationary low-pass filters). The covariance of the draws then differs
-        from the exact one by at most ``eps * ||C||_2``.
+        from the exact one by at most ``eps * ||C||_2``. For ``LowPass(draw="recursion")``:
+        ``J + H``, the ``J`` normals of the start state first (:meth:`filter_normals`).
     """
 
     def __init__(self, spec: Sampler, horizon: int, nu: int | None = None, *, dtype: torch.dtype = torch.float32, device=None):
