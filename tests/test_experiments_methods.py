@@ -216,7 +216,7 @@ def test_sampler_settings_reach_the_sampler_and_change_the_draw():
 @pytest.mark.parametrize("settings, match", [
     ({"MPPI": {"sigma": 1.0}}, r"\['sigma'\] are no settings of MPPI"),          # a tuned parameter
     ({"MPPI": {"horizon": 5}}, r"\['horizon'\] are no settings of MPPI"),         # set by the study
-    ({"LP-MPPI": {"sampler": {"cutoff": 2}}}, r"\['cutoff'\] are no settings of LowPass; allowed: \['cov', 'init', 'mu', 'truncate'\]"),
+    ({"LP-MPPI": {"sampler": {"cutoff": 2}}}, r"\['cutoff'\] are no settings of LowPass; allowed: \['cov', 'draw', 'init', 'mu', 'truncate'\]"),
     ({"MPPI": {"sampler": 3}}, r"\['sampler'\] must be a mapping"),
     ({"NoSuch": {}}, "unknown method 'NoSuch'"),
     ({"MPPI": "repeat"}, r"planner_settings\['MPPI'\] must be a mapping"),
