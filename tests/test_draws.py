@@ -242,3 +242,19 @@ def test_recursion_draw_rejects_what_it_cannot_do(kw, match):
         lp.LowPass(1.0, 3.0, 2, 0.05, **kw)
     with pytest.raises(ValueError, match="draw='recursion'"):
         lp.LowPass(1.0).bind(10, 1).filter_normals(torch.zeros(10, 1))
+
+
+def test_recursion_draw_survives_dtype_moves_state_dicts_and_a_full_covariance():
+    s = lp.LowPass(cov=[[1.0, 0.3], [0.3, 0.5]], cutoff_hz=3.0, dt=0.05, draw="recursion")
+    b = s.bind(10, dtype=torch.float32)
+    b64 = b.to(torch.float64)  # re-derived from the float64 specification
+    assert b64.num_normals == 12 and b64._start_factor.dtype == torch.float64
+    fresh = b64.sample((3000,), torch.Generator().manual_seed(0))
+    assert torch.equal(fresh[:2], b64.sample_reused((3000,), torch.Generator().manual_seed(0))[:2])
+    flat = fresh.reshape(3000, -1).numpy()  # (N, H * nu), step-major: covariance kron(C, S)
+    exact = np.kron(s.covariance(10), np.array([[1.0, 0.3], [0.3, 0.5]]))
+    assert np.abs(flat.T @ flat / 3000 - exact).max() < 0.1  # standard error <= sqrt(2 / 3000) = 0.026
+    # loading its state_dict rebinds a matrix-draw sampler to the recursion draw (the recorded spec)
+    other = lp.LowPass(1.0, 3.0, 2, 0.05).bind(10, 2)
+    other.load_state_dict(b.state_dict())
+    assert other.spec == s and other.num_normals == 12

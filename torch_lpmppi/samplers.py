@@ -21,6 +21,8 @@ Because the map is linear, each sampler knows exactly its time covariance ``M M^
 per-step variance and its power spectral density, which :mod:`spectral` fits to the action
 spectra of trained policies. Design (filter coefficients, matrices) happens once, in float64
 numpy; applying it is one batched matmul in torch (no loop over time, runs on any device).
+``LowPass(draw="recursion")`` instead runs the Butterworth filter itself over the horizon (the
+same distribution; see :meth:`LowPass.recursion`).
 
 A :class:`Sampler` is the specification (parameters, float64 design); ``sampler.bind(H, nu,
 dtype=, device=)`` returns the :class:`BoundSampler` module that owns the derived tensors and
