@@ -148,7 +148,10 @@ def bench_env(env_id: str, num_samples: int, horizon: int, reps: int, threads: i
     model.close()
     env.close()
     med = lambda t: float(np.median(t)) * 1e3  # noqa: E731
-    ratio = lambda a, b: float(np.median(np.array(times[a]) / np.array(times[b])))  # noqa: E731  paired per repetition
+
+    def ratio(a, b):  # paired: the median over repetitions of the ratio within each
+        return float(np.median(np.array(times[a]) / np.array(times[b])))
+
     return {"env": env_id, "controller_ms": med(times["controller"]), "bare_ms": med(times["bare"]),
             "loop_ms": med(times["loop"]), "bare1_ms": med(times["bare1"]), "ctrl_vs_bare": ratio("controller", "bare"),
             "loop_vs_ctrl": ratio("loop", "controller"), "bare1_vs_bare": ratio("bare1", "bare"), "J_rel_err": float(err),
