@@ -185,6 +185,8 @@ def test_wheel_is_the_library_only_and_works_with_only_its_declared_dependencies
 import importlib, importlib.util as u, pkgutil, sys, torch, torch_lpmppi as lp
 optional = {sorted(_extras_import_names())!r}
 for m in pkgutil.walk_packages(lp.__path__, "torch_lpmppi."):
+    if m.name.endswith(".__main__"):  # a command line: importing it runs it
+        continue
     try:
         importlib.import_module(m.name)
     except ModuleNotFoundError as err:

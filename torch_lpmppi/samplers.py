@@ -536,7 +536,7 @@ class BoundSampler(nn.Module):
 
         Returns
         -------
-        (*batch_shape, H', nu) tensor
+        tensor of shape ``(*batch_shape, H', nu)``
             Time-major in memory, as :meth:`sample`.
         """
         if mix.ndim != 2:
