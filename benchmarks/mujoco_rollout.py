@@ -8,7 +8,8 @@ For each environment (Ant-v5 and Humanoid-v5 by default), N=100 samples, H=15 st
   controls the controller just evaluated (each repeated frame_skip times), from the same state,
   computing nothing else: the physical floor;
 * ``(a) 1 thread``: the same bare rollout on the calling thread only, which shows how much the
-  thread pool can give on this machine at this moment (on a shared machine: little);
+  thread pool can give on the machine it runs on, under its load at the time (on a loaded machine:
+  little);
 * ``(b) env.step loop``: what public MPPI code does: for each sample restore the env's full
   physics state (``mj_setState`` + ``mj_forward``, as ``env.set_state`` does) and call
   ``env.step`` H times in Python, summing rewards until termination.
@@ -16,9 +17,9 @@ For each environment (Ant-v5 and Humanoid-v5 by default), N=100 samples, H=15 st
 The four are paired: every repetition times each of them once, back to back, in an order rotated
 by one from repetition to repetition (each entry runs first, second, ... equally often), and a
 ratio is the median over repetitions of the ratio within a repetition, which cancels load that
-drifts over the run (on a shared machine the medians of each entry's own times, timed in their
-own blocks, moved by 0.14 in ctrl/(a) from run to run). The table reports the median times and
-the paired ratios.
+drifts over the run (timed in blocks of their own instead, the Ant ctrl/(a) of three runs spread
+over 1.14-1.28 on a loaded 2-core AMD EPYC: ``docs/benchmarks.md``). The table
+reports the median times and the paired ratios.
 
 ``--compare-ref REF`` instead times ``MujocoModel.rollout`` of the library as committed at git
 ref ``REF`` (extracted with ``git archive`` and imported as a separate package) against the
@@ -158,6 +159,17 @@ def bench_env(env_id: str, num_samples: int, horizon: int, reps: int, threads: i
             "reps": reps}
 
 
+def platform_line() -> str:
+    """CPU model (``/proc/cpuinfo``), CPU count and date, for the header of a measurement."""
+    import datetime
+    import platform
+
+    from experiments.platform import cpu_field
+
+    cpu = cpu_field("model name") or platform.processor() or platform.machine()
+    return f"{cpu}, {os.cpu_count()} CPUs, {datetime.date.today().isoformat()}"
+
+
 def load_ref_mujoco(ref: str):
     """``torch_lpmppi.models.mujoco`` as committed at git ref ``ref``, imported as ``torch_lpmppi_ref``.
 
@@ -226,7 +238,7 @@ def main_compare(a) -> list:
     ref_mujoco = load_ref_mujoco(a.compare_ref)
     envs = a.envs or list(SUPPORTED_ENVS)
     print(f"MujocoModel.rollout, working tree vs {a.compare_ref}: N={a.num_samples}, H={a.horizon}, B=1, "
-          f"{a.threads} MuJoCo threads, {a.reps} reps (medians), {os.cpu_count()} CPUs, load average at start "
+          f"{a.threads} MuJoCo threads, {a.reps} reps (medians), {platform_line()}, load average at start "
           f"{os.getloadavg()[0]:.1f}")
     rows = [compare_env(e, ref_mujoco, a.num_samples, a.horizon, a.reps, a.threads) for e in envs]
     head = (f"{'env':<15} {'ref ms':>9} {'tree ms':>9} {'tree/ref':>9} {'ref cpu ms':>11} {'tree cpu ms':>12} "
@@ -256,8 +268,8 @@ def main(argv=None):
     if a.compare_ref is not None:
         return main_compare(a)
     a.envs = a.envs or ["Ant-v5", "Humanoid-v5"]
-    print(f"N={a.num_samples}, H={a.horizon}, B=1, {a.threads} MuJoCo threads, {os.cpu_count()} CPUs, "
-          f"load average at start {os.getloadavg()[0]:.1f} (shared machine: absolute times vary, ratios less)")
+    print(f"N={a.num_samples}, H={a.horizon}, B=1, {a.threads} MuJoCo threads, {platform_line()}, "
+          f"load average at start {os.getloadavg()[0]:.1f} (absolute times vary with the load, ratios less)")
     rows = [bench_env(e, a.num_samples, a.horizon, a.reps, a.threads) for e in a.envs]
     head = (f"{'env':<13} {'controller ms':>14} {'(a) bare ms':>12} {'(b) loop ms':>12} {'(a) 1 thr ms':>13} "
             f"{'ctrl/(a)':>9} {'(b)/ctrl':>9} {'(a)1/(a)':>9} {'J check':>9}")
@@ -268,7 +280,7 @@ def main(argv=None):
               f"{r['ctrl_vs_bare']:>9.3f} {r['loop_vs_ctrl']:>9.2f} {r['bare1_vs_bare']:>9.2f} "
               f"{r['J_rel_err']:>9.1e}")
     print("ratios: median over repetitions of the ratio within a repetition (paired). (a)1/(a): speed-up the "
-          "thread pool gives on this machine right now (bounds what (b)/ctrl can reach).")
+          "thread pool gives on this CPU under the current load (bounds what (b)/ctrl can reach).")
     print("targets: ctrl/(a) <= 1.15, (b)/ctrl >= 2. J check: max |J_model - J_loop| / max(1, |J_loop|) "
           "on the last controls (both start from the restored state's own kinematics)")
     return rows

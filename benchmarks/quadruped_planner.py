@@ -11,7 +11,8 @@ For each planner (N = 256, H = 16, 2 iterations, B = 1 by default):
 
 Both are measured interleaved, repetition by repetition, in one run, so load from other processes
 hits them alike; the table reports medians, the ratio planner / bare and the control rate
-``1000 / planner ms`` [Hz] the planner reaches on this machine.
+``1000 / planner ms`` [Hz] the planner reaches on the machine it runs on (the header names its
+CPU model and the date).
 
     python -m benchmarks.quadruped_planner [--robot go2] [--reps 7] [--threads 2] \
         [--num-samples 256]
@@ -25,6 +26,8 @@ import time
 
 import numpy as np
 import torch
+
+from benchmarks.mujoco_rollout import platform_line
 
 
 class _Recorder:
@@ -123,8 +126,8 @@ def main(argv=None) -> list[dict]:
     print(
         f"{args.robot}: N={args.num_samples}, H={args.horizon}, {args.iterations} iterations, B=1, "
         f"{args.threads} MuJoCo "
-        f"threads, {os.cpu_count()} CPUs, load average at start {load:.1f} "
-        "(shared machine: absolute times vary, ratios less)"
+        f"threads, {platform_line()}, load average at start {load:.1f} "
+        "(absolute times vary with the load, ratios less)"
     )
     print(f"{'planner':<14}{'planner ms':>12}{'bare ms':>10}{'ratio':>8}{'rate Hz':>9}")
     for m in args.methods:

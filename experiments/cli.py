@@ -166,7 +166,7 @@ def parser() -> argparse.ArgumentParser:
         "replay",
         "a gym or smoothness results folder",
         "re-run committed episodes of a gym/smoothness folder and check their returns",
-        "Re-run rows of RESULTS/results.csv from their recorded parameters with today's code and check each gives "
+        "Re-run rows of RESULTS/results.csv from their recorded parameters with the current code and check each gives "
         "its committed return; --store-actions also writes the applied controls to RESULTS/actions/ (for the "
         "smoothness figure of a folder run without store_actions).",
     )
@@ -188,7 +188,7 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--update",
         action="store_true",
-        help="re-evaluate on this machine: with --rows all, run every row again with its recorded parameters "
+        help="re-evaluate on the platform running the replay: with --rows all, run every row again with its recorded parameters "
         "and rewrite results.csv (returns, metrics, timings, platform) and the stored controls",
     )
     rp.add_argument("--rel", type=float, default=1e-9, help="relative tolerance on the return")
@@ -270,7 +270,7 @@ def _replay(args) -> int:
         )
     bad = sum(not r.matches for r in done)
     print(
-        f"{len(done) - bad} of {len(done)} episodes reproduce the committed return (this machine: {platform_key()})",
+        f"{len(done) - bad} of {len(done)} episodes reproduce the committed return (replayed on {platform_key()})",
         file=sys.stderr,
     )
     if bad and not all(r.same_platform for r in done if not r.matches):

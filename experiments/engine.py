@@ -206,7 +206,7 @@ def fail_stale_trials(study) -> None:
     period, but skips a trial that never recorded one: a worker killed between creating the
     trial (``ask``, or claiming a WAITING grid key) and its first heartbeat would leave it
     RUNNING for good, and every other worker waiting for it. Such a trial is failed here once it
-    started longer than the grace period ago (by this machine's clock).
+    started longer than the grace period ago (by the local clock).
     """
     import datetime
 

@@ -2,7 +2,7 @@
 
 ``python -m experiments replay DIR`` rebuilds each selected row of ``DIR/results.csv`` from the
 row's own columns (env, method, horizon, num_samples, seed, steps, params), runs the episode with
-today's code, checks that it gives the committed return (relative tolerance ``rel``) and, with
+the current code, checks that it gives the committed return (relative tolerance ``rel``) and, with
 ``--store-actions``, writes its applied controls to ``DIR/actions/`` under the name the study
 itself uses, so a report can draw the controls of a folder that was run without
 ``store_actions``. A row whose return differs is reported and nothing is written for it: stored
@@ -13,7 +13,7 @@ CPU kernels and MuJoCo version; each row records its platform, older folders
 :data:`~experiments.platform.LEGACY_PLATFORM`). On another platform, ``--update`` re-evaluates
 the folder instead: every row is run again with its recorded parameters (the tuning is kept), and
 ``results.csv``, the stored controls and a ``reevaluated`` record in ``config.json`` are
-rewritten from what this machine measured.
+rewritten from what the platform running the replay measured.
 """
 
 from __future__ import annotations
@@ -51,7 +51,8 @@ class Replayed:
     platform: str
     """The platform the committed row was run on."""
     same_platform: bool
-    """Whether that is this machine's (only then must the returns agree bit for bit)."""
+    """Whether that is the platform running the replay (only then must the returns agree bit for
+    bit)."""
 
 
 def _read(results_dir: str):
@@ -149,7 +150,7 @@ def replay_folder(
         A progress line per row.
     update : bool
         Re-evaluate: replay every row (``select="all"``, no filters), store every episode's
-        controls, and rewrite ``results.csv`` with this machine's returns, metrics, timings and
+        controls, and rewrite ``results.csv`` with the returns, metrics, timings and
         platform, recording the re-evaluation in ``config.json``.
 
     Returns

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set up .venv with torch-lpmppi and its extras (default: all). Installs the CPU build
-# torch==2.13.0 (found on this machine's disk) when torch is missing, never a CUDA build.
+# torch==2.13.0 (from pip's configured index or find-links) when torch is missing, never a
+# CUDA build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extras="${1:-all}"
@@ -8,7 +9,7 @@ python_bin="${PYTHON:-python3}"
 [ -x .venv/bin/python ] || "$python_bin" -m venv .venv
 # shellcheck disable=SC1091
 . .venv/bin/activate
-quiet_pip() {  # pip -q, minus this machine's index-location warnings
+quiet_pip() {  # pip -q, minus pip's "WARNING: Location ..." lines (unusable find-links locations)
   python -m pip install -q "$@" 2> >(grep -v "WARNING: Location" >&2)
 }
 if ! python -c "import torch" >/dev/null 2>&1; then

@@ -14,7 +14,7 @@ included), ``vecnormalize.pkl`` when the zoo config normalises observations, ``c
 (the zoo hyperparameters used, in the zoo's own format) and ``<env>.json`` (algorithm, steps
 actually done, seed, wall time, evaluation return).
 
-Long runs resume across sessions::
+A long run can be split over several invocations, each resuming where the last stopped::
 
     python -m spectral.train --algo sac --env Ant-v5 --max-minutes 150 --resume \
         --checkpoint-minutes 20 --out spectral/policies/Ant-v5

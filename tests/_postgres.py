@@ -5,7 +5,7 @@ an installed PostgreSQL (Debian's ``postgresql`` package: ``/usr/lib/postgresql/
 PostgreSQL refuses to run as root, and CI runs as root: then ``initdb`` and ``postgres`` run as
 ``nobody`` (the data folder is created for that user; the binaries are copied where that user can
 read them when the installed ones are not). The server listens on 127.0.0.1 on a free port, with
-``fsync=off``, and is stopped and deleted at the end of the session. Without binaries or without
+``fsync=off``, and is stopped and deleted when the test run ends. Without binaries or without
 psycopg the tests that use it skip, except under ``CI=true``, where they fail.
 """
 
@@ -155,7 +155,7 @@ def _start(bindir: Path, work: Path, drop, pw):
 
 @pytest.fixture
 def postgres_url(postgres_server):
-    """SQLAlchemy URL of a fresh, empty database on the session's server (one per test)."""
+    """SQLAlchemy URL of a fresh, empty database on the test run's server (one per test)."""
     import psycopg
 
     prefix, admin = postgres_server

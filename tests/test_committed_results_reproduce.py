@@ -1,4 +1,4 @@
-"""Committed study results reproduce from their recorded parameters with today's code.
+"""Committed study results reproduce from their recorded parameters with the current code.
 
 A regression guard for changes below the studies (controller defaults, samplers, the MuJoCo
 model, the episode runner): one episode per (env, method) of ``docs/results/gym/results.csv``,
@@ -58,7 +58,7 @@ def test_gym_cell_reproduces_committed_return(env, method):
     rows = ROWS[(ROWS.env == env) & (ROWS.method == method) & (ROWS.horizon == 5) & (ROWS.num_samples == 10)]
     row = rows[rows.seed == rows.seed.min()].iloc[0]
     if row_platform(row) != platform_key():
-        pytest.skip(f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}: "
+        pytest.skip(f"committed on {row_platform(row)!r}, running on {platform_key()!r}: "
                     "last bits (and chaotic episodes) differ across platforms")
     task = make_task(env, mujoco_threads=1)
     try:
@@ -88,7 +88,7 @@ def test_rank_deficient_low_pass_cell_reproduces_committed_return():
     params = json.loads(row["params"])
     assert lp.LowPass(1.0, params["cutoff_hz"], params["order"], 0.008).draw_factor(10).shape[1] < 10
     if row_platform(row) != platform_key():
-        pytest.skip(f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}")
+        pytest.skip(f"committed on {row_platform(row)!r}, running on {platform_key()!r}")
     task = make_task("Hopper-v5", mujoco_threads=1)
     try:
         ctrl = controller_for(task, "LP-MPPI", params, 10, 10, int(row.seed), planner_settings=_settings(RESULTS_T100))
@@ -115,7 +115,7 @@ def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
     rows = pd.read_csv(QUADRUPED / "results.csv")
     row = rows[(rows.robot == "go2") & (rows.method == method) & (rows.variant == variant) & (rows.seed == 0)].iloc[0]
     if row_platform(row) != platform_key():
-        pytest.skip(f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}")
+        pytest.skip(f"committed on {row_platform(row)!r}, running on {platform_key()!r}")
     task = make_task("go2", mujoco_threads=1)
     try:
         s = _summary(_episode(cfg, lambda robot: task, "go2", method, json.loads(row["params"]), cfg.episode_steps, 0))

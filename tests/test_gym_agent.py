@@ -185,7 +185,7 @@ def _skip_other_platform(row):
 
     if row_platform(row) != platform_key():
         pytest.skip(
-            f"committed on {row_platform(row)!r}, this machine is {platform_key()!r}: "
+            f"committed on {row_platform(row)!r}, running on {platform_key()!r}: "
             "last bits differ"
         )
 

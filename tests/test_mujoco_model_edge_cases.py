@@ -115,7 +115,7 @@ def test_non_finite_start_state_or_warmstart_gives_nan_costs(model, bad, tmp_pat
 def test_empty_batches_give_empty_results_instead_of_a_segfault(tmp_path):
     """B = 0 or N = 0 segfaulted Python on HalfCheetah/Hopper/Swimmer ("nsim must be positive" on
     Ant/Humanoid); H = 0 costs only the terminal cost. Run in a subprocess: a segfault must fail
-    this test, not end the test session."""
+    this test, not end the test run."""
     code = textwrap.dedent(f"""
         import numpy as np, torch
         from torch_lpmppi.models.mujoco import MujocoModel

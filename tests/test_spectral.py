@@ -624,7 +624,7 @@ def test_evaluate_cli_repeats_the_committed_ppo_record(capsys):
     mine = [e for e in meta["evaluations"] if e.get("platform") == platform_key() and e["steps"] == meta["steps"]]
     if not mine:
         pytest.skip(f"the record's evaluations ran on {sorted({e.get('platform') for e in meta['evaluations']})}, "
-                    f"this machine is {platform_key()!r}")
+                    f"running on {platform_key()!r}")
     assert policies_main(["evaluate", str(folder), "--episodes", str(n), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["train_steps"] == meta["steps"] and res["eval_episodes"] == n
