@@ -8,6 +8,7 @@ import functools
 import http.server
 import importlib
 import inspect
+import json
 import os
 import pkgutil
 import re
@@ -108,11 +109,27 @@ def test_doctests_run(module):
     assert result.failed == 0, f"{result.failed} doctest example(s) of {module} failed"
 
 
-#: Phrases about how the project is made rather than about the software.
+#: Phrases about how the project is made rather than about the software. Every word of a pattern
+#: follows a ``\b``, so that this file's own source does not match it.
 PROCESS = re.compile(
-    r"\bsessions?\b|\bissue \d+|\bthis machine\b|\bpaused\b|no GPU (was|has been) lent"
-    r"|\btoday'?s?\b"
-    r"|\bworktree\b|\bwork period\b", re.I)
+    r"\bsessions?\b|\bissues? ?#?\d+|\bthis machine('s)?\b|\bpaused\b|\blent\b"
+    r"|\bno GPU (was|is|has been) \bavailable\b"
+    r"|\btoday'?s?\b|\bworktrees?\b|\bwork periods?\b|\bworking day\b"
+    r"|\btime budget of the day\b|\bday's (time )?budget\b", re.I)
+
+#: The software's own terms (database, HTTP and pytest fixture scopes, variables and calls,
+#: ``date.today()``): removed from a line before :data:`PROCESS` looks at it.
+SOFTWARE_TERMS = re.compile(
+    r"\b(db|database|sqlalchemy|orm|http|requests?|pytest|test|postgres(ql)?|mysql|sqlite)"
+    r"[ _-]\bsessions?\b"
+    r"|\bsessions? \b(mode|pooling|advisory|lock|level|variables?|cookies?|objects?|scope)\b"
+    r"|\bscope ?= ?[\"']\bsession[\"']"
+    r"|\bsessions? ?(=|\(|\[)|\bsessions?\.\w"
+    r"|\.\btoday\(\)", re.I)
+
+
+def _process_hits(lines):
+    return [ln.strip() for ln in lines if PROCESS.search(SOFTWARE_TERMS.sub(" ", ln))]
 
 
 def _user_pages():
@@ -124,8 +141,92 @@ def _user_pages():
 
 @pytest.mark.parametrize("page", _user_pages(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_pages_do_not_describe_the_development_process(page):
-    hits = [ln for ln in page.read_text().splitlines() if PROCESS.search(ln)]
+    hits = _process_hits(page.read_text().splitlines())
     assert not hits, f"{page.relative_to(ROOT)}: {hits[:3]}"
+
+
+#: Where the source-tree check looks: code, comments, docstrings, CLI help, tests, scripts,
+#: notebooks (sources and text outputs), recorded settings (JSON) and the CHANGELOG.
+SOURCE_TREE = ("experiments", "spectral", "benchmarks", "scripts", "tests", "torch_lpmppi",
+               "torch_lpmppi_lab", "notebooks", "docs", ".ci", "CHANGELOG.md", "CONTRIBUTING.md",
+               "pyproject.toml", "CITATION.cff")
+SOURCE_SUFFIXES = {".py", ".pyi", ".md", ".rst", ".txt", ".sh", ".toml", ".cfg", ".ini", ".yml",
+                   ".yaml", ".json", ".cff", ".ipynb", ""}
+SKIP_DIRS = {"__pycache__", ".ipynb_checkpoints", "_build", ".pytest_cache", ".ruff_cache"}
+
+#: Files of ``torch_lpmppi/`` that still carry such a phrase, each with its exact offending lines
+#: (stripped), exempted only until the docstrings are reworded: this must become empty. Only a
+#: listed line of a listed file passes; any other hit in it fails.
+PROCESS_ALLOWLIST: dict[str, set[str]] = {}
+
+
+def _source_files():
+    for name in SOURCE_TREE:
+        top = ROOT / name
+        if top.is_file():
+            yield top
+        elif top.is_dir():
+            for p in sorted(top.rglob("*")):
+                if (p.is_file() and p.suffix in SOURCE_SUFFIXES
+                        and not SKIP_DIRS.intersection(p.relative_to(ROOT).parts)):
+                    yield p
+
+
+def _text_lines(path: Path):
+    """The lines a reader sees: a notebook's cell sources and text outputs (no image data)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:  # a binary file without a suffix
+        return []
+    if path.suffix != ".ipynb":
+        return text.splitlines()
+    lines = []
+    for cell in json.loads(text).get("cells", []):
+        lines += "".join(cell.get("source", [])).splitlines()
+        for out in cell.get("outputs", []):
+            lines += "".join(out.get("text", [])).splitlines()
+            lines += "".join(out.get("data", {}).get("text/plain", [])).splitlines()
+    return lines
+
+
+def test_source_tree_does_not_describe_the_development_process():
+    """Code, comments, docstrings, CLI help, tests, scripts, notebooks and the CHANGELOG speak of
+    the software; a measurement names its platform, command and date. Database, HTTP and pytest
+    terms and ``date.today()`` pass (``SOFTWARE_TERMS``)."""
+    files = list(_source_files())
+    assert any(p.parts[-2:] == ("torch_lpmppi", "__init__.py") for p in files)
+    bad = {}
+    for path in files:
+        rel = path.relative_to(ROOT).as_posix()
+        lines = _text_lines(path)
+        if path.resolve() == Path(__file__).resolve():  # the quoted examples of the test below
+            lines = [functools.reduce(lambda s, e: s.replace(json.dumps(e), '""'), FLAGGED, ln)
+                     for ln in lines]
+        hits = [h for h in _process_hits(lines)
+                if h not in PROCESS_ALLOWLIST.get(rel, ())]
+        if hits:
+            bad[rel] = hits[:3]
+    assert not bad, "\n".join(f"{k}: {v}" for k, v in bad.items())
+
+
+#: Lines the check must flag (the source-tree check skips them, quoted, in this file only).
+FLAGGED = ("Long runs resume across sessions::", "measured on this machine", "see issue 14",
+           "(issue #37)", "the job was paused at noon", "no GPU was lent",
+           "no GPU was available for these tables", "with today's code",
+           "within the time budget of the day", "a day's time budget", "in another worktree",
+           "a work session of two hours")
+
+
+def test_process_check_flags_the_process_and_spares_software_sessions():
+    """The two regular expressions on lines they must and must not flag."""
+    spared = ["session = storage.scoped_session()", "for t in session.query(models.TrialModel)",
+              "sessionmaker(bind=engine)", "with Session(engine) as s:", "a db session per worker",
+              "a session advisory lock (pg_advisory_lock)", "PgBouncer in session mode",
+              "advisory locks need session pooling", '@pytest.fixture(scope="session")',
+              '"date": datetime.date.today().isoformat()', "run_plan(time_budget=60)",
+              "the machine it runs on", "SQLAlchemy session", "a requests session"]
+    assert _process_hits(FLAGGED) == list(FLAGGED)
+    assert _process_hits(spared) == []
 
 
 @pytest.mark.slow
