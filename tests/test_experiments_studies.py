@@ -243,7 +243,7 @@ def test_presets_round_trip_and_paper_budget():
         ("car", 30, 10), ("Pendulum-torch", 15, 100)]
 
 
-# -- MuJoCo path: runs once the mujoco helper's experiments.episode and models.mujoco are merged ----------
+# -- MuJoCo path: needs mujoco, experiments.episode and models.mujoco (skips without them) --
 def _need_mujoco():
     pytest.importorskip("experiments.episode")
     pytest.importorskip("torch_lpmppi.models.mujoco")
