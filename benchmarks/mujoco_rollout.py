@@ -18,7 +18,7 @@ The four are paired: every repetition times each of them once, back to back, in 
 by one from repetition to repetition (each entry runs first, second, ... equally often), and a
 ratio is the median over repetitions of the ratio within a repetition, which cancels load that
 drifts over the run (timed in blocks of their own instead, the Ant ctrl/(a) of three runs spread
-over 1.14-1.28 on a loaded 2-core AMD EPYC: ``docs/benchmarks.md``). The table
+over 1.14-1.28 on a 2-core AMD EPYC: ``docs/benchmarks.md``). The table
 reports the median times and the paired ratios.
 
 ``--compare-ref REF`` instead times ``MujocoModel.rollout`` of the library as committed at git

@@ -150,7 +150,7 @@ def replay_folder(
         A progress line per row.
     update : bool
         Re-evaluate: replay every row (``select="all"``, no filters), store every episode's
-        controls, and rewrite ``results.csv`` with the returns, metrics, timings and
+        controls, and rewrite ``results.csv`` with the re-run's returns, metrics, timings and
         platform, recording the re-evaluation in ``config.json``.
 
     Returns

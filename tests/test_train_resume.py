@@ -1,4 +1,5 @@
-"""Resumable policy training (``spectral.train --resume``): a long run split over several invocations."""
+"""Resumable policy training (``spectral.train --resume``): a long run split over several
+invocations."""
 
 import json
 
@@ -167,9 +168,9 @@ def test_first_signal_asks_for_a_stop_second_interrupts_handlers_restored():
 
 @pytest.mark.slow
 def test_sigterm_stops_cleanly_saves_and_the_run_resumes(tmp_path):
-    """``kill PID`` of a training run (e.g. a batch job's time limit) saves model and replay buffer at the
-    current step, as the wall-clock cap does, instead of losing everything since the last
-    checkpoint."""
+    """``kill PID`` of a training run (e.g. a batch job's time limit) saves model and replay
+    buffer at the current step, as the wall-clock cap does, instead of losing everything since the
+    last checkpoint."""
     import os
     import signal
     import subprocess
