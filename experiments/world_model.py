@@ -581,7 +581,7 @@ def _env_dt(cfg: WorldModelConfig) -> float:
 
 
 def _cpu() -> str:
-    from torch_lpmppi._sysinfo import cpu_field
+    from experiments.platform import cpu_field
 
     return cpu_field("model name") or "unknown CPU"
 
