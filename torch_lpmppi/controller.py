@@ -39,6 +39,19 @@ class PlanResult:
     states : pytree or None
         Step form with ``return_rollouts=True``: the simulated states of the candidates, leaves
         ``(B, N, H+1, ...)`` (``(B, N, R, H+1, ...)`` with ``rollout_samples = R > 1``).
+
+    Examples
+    --------
+    >>> import torch, torch_lpmppi as lp
+    >>> ctrl = lp.MPPI(lambda x, u: x + 0.1 * u, lambda x, u: (x ** 2).sum(-1), nu=1,
+    ...                horizon=10, num_samples=32, batch_size=2, seed=0)
+    >>> r = ctrl.plan(torch.ones(2, 1), return_rollouts=True)
+    >>> tuple(r.controls.shape), tuple(r.costs.shape), tuple(r.ess.shape)
+    ((2, 10, 1), (2, 32), (2,))
+    >>> r.weights.sum(-1).round(decimals=4).tolist(), r.all_invalid.tolist()
+    ([1.0, 1.0], [False, False])
+    >>> tuple(r.candidates.shape), tuple(r.states.shape)  # the start state and H steps
+    ((2, 32, 10, 1), (2, 32, 11, 1))
     """
 
     controls: torch.Tensor
@@ -176,6 +189,27 @@ class MPPI(nn.Module):
     * :meth:`update` ``(weights, U, eps, valid)``: move the plan in place;
     * :meth:`shift` ``(steps)``, :meth:`reset_plan` ``(mask)``, :meth:`plan_controls`,
       :meth:`plan_buffers`: between plans.
+
+    Examples
+    --------
+    Bring a double integrator (position, velocity; ``dt = 0.1`` s) from rest at 1 to the origin
+    in closed loop, one control per call:
+
+    >>> import torch, torch_lpmppi as lp
+    >>> def f(x, u):
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> ctrl = lp.MPPI(f, c, nu=1, horizon=20, num_samples=64, u_min=-1, u_max=1, seed=0)
+    >>> x = torch.tensor([[1.0, 0.0]])
+    >>> ctrl(x).shape  # (B, nu)
+    torch.Size([1, 1])
+    >>> for _ in range(40):
+    ...     x = f(x, ctrl(x))
+    >>> bool(abs(x[0, 0]) < 0.1)  # the cost x**2 fell from 1 to below 0.01
+    True
+    >>> tuple(ctrl.nominal.shape)  # the warm-started plan (B, H, nu)
+    (1, 20, 1)
     """
 
     #: ``shift_fill`` when none is given.
@@ -871,6 +905,25 @@ class SMPPI(MPPI):
         Weight of the action-sequence smoothness cost (>= 0).
     dv_max : float or (nu,) sequence, optional
         Bound on the derivative; default unbounded.
+
+    Examples
+    --------
+    The double integrator of :class:`MPPI`, planned through the control derivative:
+
+    >>> import torch, torch_lpmppi as lp
+    >>> def f(x, u):
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> ctrl = lp.SMPPI(f, c, nu=1, horizon=20, num_samples=64, dt=0.1, u_min=-1, u_max=1,
+    ...                 seed=0)
+    >>> x = torch.tensor([[1.0, 0.0]])
+    >>> for _ in range(40):
+    ...     x = f(x, ctrl(x))
+    >>> bool(abs(x[0, 0]) < 0.3)
+    True
+    >>> tuple(ctrl.actions.shape), tuple(ctrl.nominal.shape)  # actions A and derivatives V
+    ((1, 20, 1), (1, 20, 1))
     """
 
     default_shift_fill = "repeat"  # the last action again; its derivative is filled with 0
@@ -939,15 +992,70 @@ class SMPPI(MPPI):
 
 
 def LPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float, init: str = "stationary", **kwargs) -> MPPI:
-    """LP-MPPI (Algorithm 2): :class:`MPPI` with ``sampler=LowPass(sigma, cutoff_hz, order, dt, init)``."""
+    """LP-MPPI (Algorithm 2): :class:`MPPI` with ``sampler=LowPass(sigma, cutoff_hz, order, dt,
+    init)``.
+
+    Examples
+    --------
+    >>> import torch, torch_lpmppi as lp
+    >>> def f(x, u):  # double integrator, dt = 0.1 s
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> ctrl = lp.LPMPPI(f, c, nu=1, horizon=20, num_samples=64, cutoff_hz=1.0, dt=0.1,
+    ...                  u_min=-1, u_max=1, seed=0)
+    >>> ctrl.sampler
+    LowPass(sigma=1.0, cutoff_hz=1, order=2, init='stationary', dt=0.1)
+    >>> x = torch.tensor([[1.0, 0.0]])
+    >>> for _ in range(40):
+    ...     x = f(x, ctrl(x))
+    >>> bool(abs(x[0, 0]) < 0.1)
+    True
+    """
     return MPPI(dynamics, running_cost, sampler=LowPass(sigma, cutoff_hz, order, dt, init=init), **kwargs)
 
 
 def ColoredMPPI(dynamics=None, running_cost=None, *, sigma=1.0, beta: float = 1.0, dt: float = 1.0, **kwargs) -> MPPI:
-    """ColoredMPPI: :class:`MPPI` with ``sampler=Colored(sigma, beta)``."""
+    """ColoredMPPI: :class:`MPPI` with ``sampler=Colored(sigma, beta)``.
+
+    Examples
+    --------
+    >>> import torch, torch_lpmppi as lp
+    >>> def f(x, u):  # double integrator, dt = 0.1 s
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> ctrl = lp.ColoredMPPI(f, c, nu=1, horizon=20, num_samples=64, beta=2.0, dt=0.1,
+    ...                       u_min=-1, u_max=1, seed=0)
+    >>> ctrl.sampler
+    Colored(sigma=1.0, beta=2, dt=0.1)
+    >>> x = torch.tensor([[1.0, 0.0]])
+    >>> for _ in range(40):
+    ...     x = f(x, ctrl(x))
+    >>> bool(abs(x[0, 0]) < 0.1)
+    True
+    """
     return MPPI(dynamics, running_cost, sampler=Colored(sigma, beta, dt=dt), **kwargs)
 
 
 def SCPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, num_knots: int = 4, dt: float = 1.0, **kwargs) -> MPPI:
-    """SCP-MPPI: :class:`MPPI` with ``sampler=Spline(sigma, num_knots)``."""
+    """SCP-MPPI: :class:`MPPI` with ``sampler=Spline(sigma, num_knots)``.
+
+    Examples
+    --------
+    >>> import torch, torch_lpmppi as lp
+    >>> def f(x, u):  # double integrator, dt = 0.1 s
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> ctrl = lp.SCPMPPI(f, c, nu=1, horizon=20, num_samples=64, num_knots=4, dt=0.1,
+    ...                   u_min=-1, u_max=1, seed=0)
+    >>> ctrl.sampler
+    Spline(sigma=1.0, num_knots=4, dt=0.1)
+    >>> x = torch.tensor([[1.0, 0.0]])
+    >>> for _ in range(40):
+    ...     x = f(x, ctrl(x))
+    >>> bool(abs(x[0, 0]) < 0.1)
+    True
+    """
     return MPPI(dynamics, running_cost, sampler=Spline(sigma, num_knots, dt=dt), **kwargs)

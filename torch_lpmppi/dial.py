@@ -71,6 +71,20 @@ class NodeSpline(Sampler):
         Nodes K, ``degree < K <= H``.
     degree : int
         Spline degree (1-5; Dial-MPC: 2).
+
+    Examples
+    --------
+    The spline passes through the nodes, so their steps have variance 1 (unit sigma) and the
+    steps between them less:
+
+    >>> from torch_lpmppi import NodeSpline
+    >>> s = NodeSpline(sigma=1.0, num_nodes=5, degree=2)
+    >>> s.node_steps(9).tolist()
+    [0.0, 2.0, 4.0, 6.0, 8.0]
+    >>> s.variance(9).round(3).tolist()
+    [1.0, 0.835, 1.0, 0.672, 1.0, 0.672, 1.0, 0.835, 1.0]
+    >>> tuple(s.matrix(9).shape)  # (H, K): K = 5 normals per draw
+    (9, 5)
     """
 
     def __init__(self, sigma=1.0, num_nodes: int = 5, degree: int = 2, dt: float = 1.0):
@@ -139,6 +153,22 @@ class DialMPC(MPPI):
         Everything else of :class:`MPPI` (``model`` or ``dynamics``/``running_cost``, ``nu``,
         ``horizon``, ``num_samples``, bounds, seed, ...). ``include_nominal`` defaults to True and
         ``shift_fill`` to ``"zero"``.
+
+    Examples
+    --------
+    >>> import torch, torch_lpmppi as lp
+    >>> def f(x, u):  # double integrator, dt = 0.1 s
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> ctrl = lp.DialMPC(f, c, nu=1, horizon=20, num_samples=64, u_min=-1, u_max=1, seed=0)
+    >>> ctrl.sampler
+    NodeSpline(sigma=1.0, num_nodes=5, degree=2, dt=1)
+    >>> x = torch.tensor([[1.0, 0.0]])
+    >>> for _ in range(40):
+    ...     x = f(x, ctrl(x))
+    >>> bool(abs(x[0, 0]) < 0.1)
+    True
     """
 
     def __init__(self, dynamics=None, running_cost=None, *, sampler: Sampler | None = None, iterations: int = 2,
@@ -277,10 +307,48 @@ def _merge_rows(rows: torch.Tensor, a, b):
 
 def LPDialMPC(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float,
               init: str = "stationary", **kwargs) -> DialMPC:
-    """LP-Dial-MPC: :class:`DialMPC` on full-resolution controls with ``LowPass(sigma, cutoff_hz, order, dt, init)`` noise."""
+    """LP-Dial-MPC: :class:`DialMPC` on full-resolution controls with ``LowPass(sigma, cutoff_hz,
+    order, dt, init)`` noise.
+
+    Examples
+    --------
+    >>> import torch, torch_lpmppi as lp
+    >>> def f(x, u):  # double integrator, dt = 0.1 s
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> ctrl = lp.LPDialMPC(f, c, nu=1, horizon=20, num_samples=64, cutoff_hz=1.0, dt=0.1,
+    ...                     u_min=-1, u_max=1, seed=0)
+    >>> ctrl.sampler
+    LowPass(sigma=1.0, cutoff_hz=1, order=2, init='stationary', dt=0.1)
+    >>> x = torch.tensor([[1.0, 0.0]])
+    >>> for _ in range(40):
+    ...     x = f(x, ctrl(x))
+    >>> bool(abs(x[0, 0]) < 0.1)
+    True
+    """
     return DialMPC(dynamics, running_cost, sampler=LowPass(sigma, cutoff_hz, order, dt, init=init), **kwargs)
 
 
 def ColoredDialMPC(dynamics=None, running_cost=None, *, sigma=1.0, beta: float = 1.0, dt: float = 1.0, **kwargs) -> DialMPC:
-    """Colored Dial-MPC: :class:`DialMPC` on full-resolution controls with ``Colored(sigma, beta)`` noise."""
+    """Colored Dial-MPC: :class:`DialMPC` on full-resolution controls with ``Colored(sigma,
+    beta)`` noise.
+
+    Examples
+    --------
+    >>> import torch, torch_lpmppi as lp
+    >>> def f(x, u):  # double integrator, dt = 0.1 s
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> ctrl = lp.ColoredDialMPC(f, c, nu=1, horizon=20, num_samples=64, beta=2.0, dt=0.1,
+    ...                          u_min=-1, u_max=1, seed=0)
+    >>> ctrl.sampler
+    Colored(sigma=1.0, beta=2, dt=0.1)
+    >>> x = torch.tensor([[1.0, 0.0]])
+    >>> for _ in range(40):
+    ...     x = f(x, ctrl(x))
+    >>> bool(abs(x[0, 0]) < 0.1)
+    True
+    """
     return DialMPC(dynamics, running_cost, sampler=Colored(sigma, beta, dt=dt), **kwargs)

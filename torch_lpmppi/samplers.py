@@ -89,6 +89,26 @@ class Sampler:
         ``eps = mu + (M @ z) @ L.T`` with ``L = cholesky(cov)`` applied after the time mixing,
         so the covariance of the flattened sequence is ``kron(M M^T, cov)``. ``sigma`` then
         reads ``sqrt(diag(cov))`` (what :meth:`psd` uses per dimension).
+
+    Examples
+    --------
+    A family is a unit mixing matrix ``M: (H, K)``; here one normal scaled by a ramp, so the
+    perturbation grows linearly over the horizon (covariance and variance are per unit sigma):
+
+    >>> import numpy as np, torch
+    >>> from torch_lpmppi import BoundSampler, LowPass, Sampler
+    >>> class Ramp(Sampler):
+    ...     def unit_matrix(self, horizon):
+    ...         return np.linspace(0.0, 1.0, horizon)[:, None]
+    >>> ramp = Ramp(sigma=0.5)
+    >>> ramp.variance(4).round(3).tolist()
+    [0.0, 0.111, 0.444, 1.0]
+    >>> bound = ramp.bind(4, nu=1)
+    >>> eps = bound.sample((3,), torch.Generator().manual_seed(0))  # (N, H, nu)
+    >>> isinstance(bound, BoundSampler), tuple(eps.shape)
+    (True, (3, 4, 1))
+    >>> isinstance(LowPass(), Sampler)
+    True
     """
 
     #: True when ``M`` is the identity (sampling then skips the matmul).
@@ -344,6 +364,28 @@ class BoundSampler(nn.Module):
         resolution (steep stationary low-pass filters). The covariance of the draws then differs
         from the exact one by at most ``eps * ||C||_2``. For ``LowPass(draw="recursion")``:
         ``J + H``, the ``J`` normals of the start state first (:meth:`filter_normals`).
+
+    Examples
+    --------
+    Draws ``(*batch_shape, H, nu)``; their covariance over time is exactly ``sigma**2`` times
+    the specification's unit covariance (``mix @ mix.T``):
+
+    >>> import numpy as np, torch
+    >>> from torch_lpmppi import LowPass
+    >>> spec = LowPass(sigma=0.5, cutoff_hz=2.0, order=2, dt=0.05)
+    >>> noise = spec.bind(30, nu=2)
+    >>> noise
+    BoundSampler(LowPass(sigma=0.5, cutoff_hz=2, order=2, init='stationary', dt=0.05),
+                 horizon=30, nu=2, dtype=torch.float32)
+    >>> eps = noise.sample((4000,), torch.Generator().manual_seed(0))
+    >>> tuple(eps.shape), noise.num_factors, noise.scale.tolist()
+    ((4000, 30, 2), 30, [0.5, 0.5])
+    >>> mix = noise.mix.double().numpy()
+    >>> bool(np.allclose(mix @ mix.T, spec.covariance(30), atol=1e-5))
+    True
+    >>> empirical = torch.cov(eps[:, :, 0].T.double()).numpy()
+    >>> bool(np.abs(empirical - 0.5 ** 2 * spec.covariance(30)).max() < 0.03)
+    True
     """
 
     def __init__(self, spec: Sampler, horizon: int, nu: int | None = None, *, dtype: torch.dtype = torch.float32, device=None):
@@ -611,6 +653,15 @@ class White(Sampler):
     """White Gaussian noise, i.i.d. over time: the perturbation of the original MPPI.
 
     ``M = I``; the spectrum is flat, ``2 sigma**2 dt``.
+
+    Examples
+    --------
+    >>> from torch_lpmppi import White
+    >>> w = White(sigma=0.5, dt=0.1)
+    >>> w.covariance(3).tolist()  # per unit sigma: independent steps
+    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    >>> w.psd([0.5, 2.0, 4.0]).round(4).tolist()  # flat: 2 * 0.5**2 * 0.1
+    [0.05, 0.05, 0.05]
     """
 
     is_identity = True
@@ -678,6 +729,12 @@ class LowPass(Sampler):
     >>> import numpy as np
     >>> bool(np.allclose(s.recursion_covariance(30), s.covariance(30), atol=1e-10))
     True
+
+    The spectrum is flat below the cutoff, at half power at it, and rolls off above it:
+
+    >>> p = LowPass(sigma=1.0, cutoff_hz=2.0, order=2, dt=0.05).psd([0.1, 2.0, 8.0])
+    >>> (p / p[0]).round(4).tolist()
+    [1.0, 0.5, 0.0001]
     """
 
     def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary", *,
@@ -891,6 +948,20 @@ class Colored(Sampler):
         Spectral exponent (>= 0). 0 is white, 1 pink, 2 brown.
     fmin : float
         Low-frequency cut-off in cycles per sample (``0 <= fmin <= 0.5``); 0 means ``1/H``.
+
+    Examples
+    --------
+    Brown noise (beta 2): every step has variance sigma**2, and the spectrum falls by 4 per
+    octave:
+
+    >>> import numpy as np
+    >>> from torch_lpmppi import Colored
+    >>> c = Colored(sigma=1.0, beta=2.0, dt=0.05)
+    >>> bool(np.allclose(c.variance(16), 1.0))
+    True
+    >>> p = c.psd([1.0, 2.0, 4.0])
+    >>> (p[:-1] / p[1:]).round(6).tolist()
+    [4.0, 4.0]
     """
 
     def __init__(self, sigma=1.0, beta: float = 1.0, dt: float = 1.0, fmin: float = 0.0, *, mu=None, cov=None):
@@ -947,6 +1018,19 @@ class Spline(Sampler):
     ----------
     num_knots : int
         Number of knots K, ``2 <= K <= H``.
+
+    Examples
+    --------
+    Four knot values make ten steps: the covariance has rank 4, and the mean per-step variance
+    is sigma**2:
+
+    >>> import numpy as np
+    >>> from torch_lpmppi import Spline
+    >>> s = Spline(sigma=1.0, num_knots=4)
+    >>> tuple(s.matrix(10).shape), int(np.linalg.matrix_rank(s.covariance(10)))
+    ((10, 4), 4)
+    >>> round(float(s.variance(10).mean()), 6)
+    1.0
     """
 
     def __init__(self, sigma=1.0, num_knots: int = 4, dt: float = 1.0, *, mu=None, cov=None):
@@ -998,6 +1082,17 @@ class Kernel(Sampler):
     ValueError
         From :meth:`unit_matrix` when ``K(t_s, t_s)`` is too ill-conditioned to invert (condition
         number above 1e10: support points too dense for the length scale).
+
+    Examples
+    --------
+    Three support points over nine steps: the variance is sigma**2 at them and lower between:
+
+    >>> from torch_lpmppi import Kernel
+    >>> k = Kernel(sigma=1.0, num_support=3, length_scale=2.0)
+    >>> k.variance(9).round(3).tolist()
+    [1.0, 0.775, 0.583, 0.795, 1.0, 0.795, 0.583, 0.775, 1.0]
+    >>> tuple(k.matrix(9).shape)
+    (9, 3)
     """
 
     def __init__(self, sigma=1.0, num_support: int | None = None, length_scale: float = 1.0, dt: float = 1.0, *, mu=None, cov=None):

@@ -389,6 +389,38 @@ class MPPI:
     sampler : torch_lpmppi Sampler, optional
         *Addition*: the noise's time structure (e.g. ``lp.LowPass(cutoff_hz=..., order=..., dt=...)``
         for LP-MPPI); keep its sigma at 1.
+
+    Examples
+    --------
+    pytorch_mppi's calls, one state ``(nx,)`` in and one action out (the noise comes from the
+    global generator, as there):
+
+    >>> import torch
+    >>> def f(x, u):  # double integrator, dt = 0.1 s: x = (position, velocity)
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> one = torch.tensor([1.0])
+    >>> from torch_lpmppi.compat.pytorch_mppi import MPPI
+    >>> _ = torch.manual_seed(0)
+    >>> ctrl = MPPI(f, c, 2, torch.eye(1), num_samples=64, horizon=20, u_min=-one, u_max=one)
+    >>> x = torch.tensor([1.0, 0.0])
+    >>> ctrl.command(x).shape  # (nu,)
+    torch.Size([1])
+    >>> for _ in range(40):
+    ...     x = f(x[None], ctrl.command(x)[None])[0]
+    >>> bool(abs(x[0]) < 0.2)  # from 1 to the origin
+    True
+    >>> ctrl.U.shape  # the plan (T, nu)
+    torch.Size([20, 1])
+
+    The one added argument makes it LP-MPPI:
+
+    >>> import torch_lpmppi as lp
+    >>> ctrl = MPPI(f, c, 2, torch.eye(1), num_samples=64, horizon=20, u_min=-one, u_max=one,
+    ...             sampler=lp.LowPass(cutoff_hz=1.0, order=2, dt=0.1))
+    >>> ctrl.command(torch.tensor([1.0, 0.0])).shape
+    torch.Size([1])
     """
 
     _core_class = _MPPICore
@@ -632,6 +664,26 @@ class SMPPI(MPPI):
     *unbounded* perturbed derivative (it bounds a copy it does not use), so they change nothing;
     this layer reproduces that to give the same results. To bound the derivative, use
     :class:`torch_lpmppi.SMPPI` (``dv_max``; its ``u_min``/``u_max`` bound the action).
+
+    Examples
+    --------
+    >>> import torch
+    >>> def f(x, u):  # double integrator, dt = 0.1 s: x = (position, velocity)
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> one = torch.tensor([1.0])
+    >>> from torch_lpmppi.compat.pytorch_mppi import SMPPI
+    >>> _ = torch.manual_seed(0)
+    >>> ctrl = SMPPI(f, c, 2, torch.eye(1), num_samples=64, horizon=20, action_min=-one,
+    ...              action_max=one, delta_t=0.1)
+    >>> x = torch.tensor([1.0, 0.0])
+    >>> ctrl.command(x).shape  # (nu,)
+    torch.Size([1])
+    >>> for _ in range(40):
+    ...     x = f(x[None], ctrl.command(x)[None])[0]
+    >>> bool(abs(x[0]) < 0.2)  # from 1 to the origin
+    True
     """
 
     _core_class = _SMPPICore
@@ -829,6 +881,28 @@ class KMPPI(MPPI):
         Any ``k(t (n, 1), tk (m, 1)) -> (n, m)``; default ``RBFKernel(sigma=1)``.
     *args, **kwargs
         As :class:`MPPI` (``sampler=`` excepted: the support points are sampled white).
+
+    Examples
+    --------
+    >>> import torch
+    >>> def f(x, u):  # double integrator, dt = 0.1 s: x = (position, velocity)
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> one = torch.tensor([1.0])
+    >>> from torch_lpmppi.compat.pytorch_mppi import KMPPI
+    >>> _ = torch.manual_seed(0)
+    >>> ctrl = KMPPI(f, c, 2, torch.eye(1), num_samples=64, horizon=20, num_support_pts=5,
+    ...              u_min=-one, u_max=one)
+    >>> x = torch.tensor([1.0, 0.0])
+    >>> ctrl.command(x).shape  # (nu,)
+    torch.Size([1])
+    >>> for _ in range(40):
+    ...     x = f(x[None], ctrl.command(x)[None])[0]
+    >>> bool(abs(x[0]) < 0.2)  # from 1 to the origin
+    True
+    >>> ctrl.theta.shape, ctrl.U.shape  # S = 5 support values make T = 20 controls
+    (torch.Size([5, 1]), torch.Size([20, 1]))
     """
 
     _core_class = _KMPPICore
@@ -972,7 +1046,30 @@ class KMPPI(MPPI):
 
 class MPPI_Batched:
     """pytorch_mppi's ``MPPI_Batched``: ``num_envs`` problems in one dynamics call per step,
-    sharing one noise draw per command (the core plans B = num_envs problems)."""
+    sharing one noise draw per command (the core plans B = num_envs problems).
+
+    Examples
+    --------
+    Three double integrators from three starts, one ``(num_envs, nx)`` state per command:
+
+    >>> import torch
+    >>> def f(x, u):  # double integrator, dt = 0.1 s: x = (position, velocity)
+    ...     return torch.stack([x[:, 0] + 0.1 * x[:, 1], x[:, 1] + 0.1 * u[:, 0]], -1)
+    >>> def c(x, u):
+    ...     return x[:, 0] ** 2 + 0.1 * x[:, 1] ** 2
+    >>> one = torch.tensor([1.0])
+    >>> from torch_lpmppi.compat.pytorch_mppi import MPPI_Batched
+    >>> _ = torch.manual_seed(0)
+    >>> ctrl = MPPI_Batched(f, c, 2, torch.eye(1), num_envs=3, num_samples=64, horizon=20,
+    ...                     u_min=-one, u_max=one)
+    >>> x = torch.tensor([[1.0, 0.0], [-1.0, 0.0], [0.5, 0.0]])
+    >>> ctrl.command(x).shape  # (num_envs, nu)
+    torch.Size([3, 1])
+    >>> for _ in range(40):
+    ...     x = f(x, ctrl.command(x))
+    >>> bool(x[:, 0].abs().max() < 0.2), ctrl.U.shape
+    (True, torch.Size([3, 20, 1]))
+    """
 
     def __init__(self, dynamics, running_cost, nx, noise_sigma, num_envs, num_samples=100, horizon=15, device="cpu",
                  lambda_=1.0, noise_mu=None, u_min=None, u_max=None, u_init=None, u_scale=1, u_per_command=1,

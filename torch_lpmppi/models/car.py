@@ -56,7 +56,20 @@ __all__ = ["CarParams", "TireParams", "SingleTrackCar"]
 
 @dataclass(frozen=True)
 class TireParams:
-    """Simplified Magic-Formula coefficients of one axle (dimensionless; ``D = mu F_z``)."""
+    """Simplified Magic-Formula coefficients of one axle (dimensionless; ``D = mu F_z``).
+
+    Examples
+    --------
+    The lateral force per unit peak rises with the slip angle (slope ``B C`` at 0) and
+    saturates at the peak ``D``:
+
+    >>> import torch
+    >>> from torch_lpmppi.models import TireParams
+    >>> from torch_lpmppi.models.car import magic_formula
+    >>> front = TireParams(B=2.579, C=1.2)
+    >>> magic_formula(torch.tensor([0.0, 0.05, 0.2, 1.0]), front, peak=1.0)
+    tensor([0.0000, 0.1533, 0.5409, 0.9916])
+    """
 
     B: float
     C: float
@@ -73,7 +86,18 @@ class TireParams:
 
 @dataclass(frozen=True)
 class CarParams:
-    """F1TENTH vehicle parameters (sources in the module docstring); SI units."""
+    """F1TENTH vehicle parameters (sources in the module docstring); SI units.
+
+    Examples
+    --------
+    >>> from torch_lpmppi.models import CarParams, SingleTrackCar
+    >>> p = CarParams()
+    >>> p.m, p.mu, round(p.wheelbase, 5), p.front
+    (3.74, 1.0489, 0.3302, TireParams(B=2.579, C=1.2, E=0.0))
+    >>> wet = p.with_tires(mu_scale=0.5)  # a slipperier track: half the friction
+    >>> round(wet.mu, 4), SingleTrackCar(wet).u_max
+    (0.5244, [0.4189, 9.51])
+    """
 
     m: float = 3.74
     """Mass [kg]."""

@@ -68,6 +68,21 @@ class QuadrupedEnv:
     actuation : "position" or "motor"
         ``"motor"`` runs the wheel's torque motors with the explicit PD law (re-evaluated every
         substep) in Python instead of the position actuators; for the equality test.
+
+    Examples
+    --------
+    Hold the home pose (action 0) for a three-step episode:
+
+    >>> import numpy as np
+    >>> from torch_lpmppi.models import QuadrupedEnv
+    >>> env = QuadrupedEnv("go2", max_steps=3)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, env.action_space.shape
+    ((37,), (12,))
+    >>> for _ in range(3):
+    ...     obs, reward, terminated, truncated, info = env.step(np.zeros(12))
+    >>> terminated, truncated  # still standing; the episode ends at max_steps
+    (False, True)
     """
 
     metadata = {"render_modes": []}

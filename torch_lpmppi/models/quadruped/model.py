@@ -41,6 +41,24 @@ class QuadrupedModel:
     task : str or TrotTask
     num_threads : int, optional
         Threads of the persistent rollout pool (default: CPU count).
+
+    Examples
+    --------
+    The cost of an action sequence is minus the rewards the env collects executing it:
+
+    >>> import numpy as np, torch
+    >>> from torch_lpmppi.models import QuadrupedEnv, QuadrupedModel
+    >>> env = QuadrupedEnv("go2")
+    >>> _ = env.reset()
+    >>> model = QuadrupedModel("go2", num_threads=1)
+    >>> state = torch.as_tensor(env.get_state())[None]  # (B=1, nstate)
+    >>> J = model.rollout(state, torch.zeros(1, 2, 5, 12, dtype=torch.float64))  # N=2, H=5
+    >>> J.shape, J.dtype
+    (torch.Size([1, 2]), torch.float64)
+    >>> rewards = [env.step(np.zeros(12))[1] for _ in range(5)]
+    >>> bool(np.isclose(float(J[0, 0]), -sum(rewards)))
+    True
+    >>> model.close()
     """
 
     def __init__(self, task: str | TrotTask = "go2", num_threads: int | None = None):
