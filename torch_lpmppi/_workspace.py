@@ -1,9 +1,9 @@
 """Scratch tensors reused from call to call.
 
 A planning round writes several ``(H, B, N, nu)`` tensors (normals, perturbations, candidates).
-Allocated afresh each round, each is new memory for the operating system to map: 817 page
-faults per eager LP-MPPI round at N = 10000, H = 30 on CPU, none when reused. An elementwise
-pass over such a tensor cost 0.064 ms into new memory and 0.021 ms in place (N = 10000).
+Allocated afresh each round, each is new memory for the operating system to map (page faults
+on every round); reused, an elementwise pass over it runs in place at a fraction of the time
+(docs/design.md, "Scratch memory").
 """
 
 from __future__ import annotations

@@ -133,10 +133,10 @@ class MPPI(nn.Module):
         Keep sample 0 of each problem unperturbed (the current nominal).
     shift_fill : "repeat", "zero", float or (nu,) sequence, optional
         How the last step is filled after the receding-horizon shift (and the steps added by
-        :meth:`change_horizon`). Default ``"zero"`` (it planned as well or better than
-        ``"repeat"`` on every problem measured, and much better where a repeated control makes an
-        unbounded plan drift: README, "shift_fill default"); :class:`SMPPI` repeats its last
-        action by default (and fills its derivative with 0, which holds the action still).
+        :meth:`change_horizon`). Default ``"zero"``: a repeated last control lets an unbounded
+        plan drift, while inside bounds both plan alike (docs/design.md, "shift_fill default");
+        :class:`SMPPI` repeats its last action by default (and fills its derivative with 0, which
+        holds the action still).
     u_init : float or (nu,) sequence
         Initial (and :meth:`reset`) nominal control, repeated over the horizon; default 0.
     U_init : (B, H, nu) or (H, nu) tensor, optional
@@ -425,8 +425,8 @@ class MPPI(nn.Module):
         if bool(((init < lo) | (init > hi)).any()):
             raise ValueError(f"u_init={init.tolist()} lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
         self._bounded = bool(torch.isfinite(lo).any() or torch.isfinite(hi).any())
-        # Eager, bounds equal across dimensions clip as Python scalars (torch.clamp with (nu,)
-        # tensor bounds is a 7x slower kernel at N=10000, H=30, nu=1 on CPU); see _bounds.
+        # Eager, bounds equal across dimensions clip as Python scalars: torch.clamp with (nu,)
+        # tensor bounds is a much slower CPU kernel (docs/design.md, "Clipping"); see _bounds.
         self._clip = tuple(float(b[0]) if bool((b == b[0]).all()) else b for b in (lo, hi))
         t = self.temperature
         if not bool(torch.isfinite(t)) or not bool(t > 0):
@@ -448,8 +448,8 @@ class MPPI(nn.Module):
 
     def _bounds(self) -> tuple:
         """``(lo, hi)`` to clip with: the scalars of ``_clip`` eager, the ``(nu,)`` buffers inside
-        a compiled round (there scalar bounds made inductor's pendulum round 1.6x slower at
-        N=10000, measured; the tensor bounds keep its fusion as it was)."""
+        a compiled round, where tensor bounds keep inductor's fusion of the round (docs/design.md,
+        "Clipping")."""
         return (self.u_min, self.u_max) if torch.compiler.is_compiling() else self._clip
 
     def clip(self, u: torch.Tensor) -> torch.Tensor:

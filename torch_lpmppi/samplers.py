@@ -608,9 +608,9 @@ class BoundSampler(nn.Module):
         So ``C^+`` is the *eigen-truncated pseudo-inverse*: eigen-directions with variance below
         ``rcond`` times the largest are dropped (the noise hardly moves there; inverting them lets
         the plan's components there, divided by tiny variances, dominate every sample's cost),
-        the others inverted exactly. For white noise ``C^+ = I``. The default 1e-2 comes from the
-        pendulum swing-up with LP-MPPI (README, "Control-cost term"): with 1e-4 the term wrecked
-        the plan (cost 609 vs 357 without it), with 1e-2 and 1e-1 it was harmless (356, 355).
+        the others inverted exactly. For white noise ``C^+ = I``. The default 1e-2 drops enough
+        of a smooth sampler's tiny-variance directions for the term not to dominate the plan
+        (docs/design.md, "Control-cost term").
 
         Returns
         -------
@@ -691,14 +691,15 @@ class LowPass(Sampler):
     dt : float
         Control period in seconds.
     init : {"stationary", "zero"}
-        Default ``"stationary"``: every step explores with std sigma (it planned better in 4
-        of the 6 settings of our comparison: README, "Low-pass initial state"). ``"zero"`` (the paper's implementation): the filter starts at rest; one scalar gain
-        ``c`` (analytic, from ``h``) makes the *mean* per-step std equal sigma (the mean
-        per-step variance is then somewhat above sigma**2; normalising the variance instead
-        planned worse: README, "Spline and zero-init low-pass normalisation"), so the first
-        steps explore less than the last. ``"stationary"``: the filter as if it had run
-        forever; every step has std sigma and the covariance is the normalised stationary
-        autocovariance Toeplitz matrix (sampled through its symmetric square root).
+        Default ``"stationary"``: every step explores with std sigma, the control applied next
+        included (docs/design.md, "Low-pass initial state"). ``"zero"`` (the paper's
+        implementation): the filter starts at rest; one scalar gain ``c`` (analytic, from ``h``)
+        makes the *mean* per-step std equal sigma (the mean per-step variance is then somewhat
+        above sigma**2; docs/design.md, "Spline and zero-init low-pass normalisation", says why
+        not the variance), so the first steps explore less than the last. ``"stationary"``: the
+        filter as if it had run forever; every step has std sigma and the covariance is the
+        normalised stationary autocovariance Toeplitz matrix (sampled through its symmetric square
+        root).
     truncate : bool
         Stationary start only: draw through the truncated eigen-factor (:meth:`draw_factor` at
         the controller dtype's epsilon), which takes fewer than H normals for steep filters
@@ -882,9 +883,8 @@ class LowPass(Sampler):
         zero (clipped to 0) are dropped: they carry no variance, so ``F F^T`` equals the symmetric
         square root's ``C`` exactly, but a draw takes K < H normals and its numbers differ from
         the symmetric square root's for the same generator state. Only very steep filters have
-        such directions, and how many is itself round-off (it moves with the last digits of the
-        cutoff and with the LAPACK build): order 5 at 0.19 Hz with dt 0.008 s (Hopper-v5) keeps
-        7 of H = 10, 9-10 of 15 and 15-22 of 30.
+        such directions, and how many is itself round-off: it moves with the last digits of the
+        cutoff and with the LAPACK build (docs/design.md, "Round-off-null directions").
         """
         if self.init == "zero":
             return super().draw_factor(horizon, rtol)

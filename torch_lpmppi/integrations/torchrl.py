@@ -75,8 +75,8 @@ class EnvTrajectoryModel(nn.Module):
     checked : bool
         Step with :meth:`EnvBase.step` (its per-call shape checks and ``done`` completion) instead
         of the env's own ``_step`` transition. The default ``False`` calls ``_step``: the same
-        transition (transforms of a ``TransformedEnv`` included), 3x faster on torchrl's
-        ``PendulumEnv`` at 100 rows; a missing ``done`` entry then counts as not done.
+        transition (transforms of a ``TransformedEnv`` included) without the per-call checks
+        (docs/design.md, "torchrl"); a missing ``done`` entry then counts as not done.
 
     Examples
     --------

@@ -40,19 +40,15 @@ schedule apply (Go1 and Mini Cheetah are Go2-sized; A2, B2, Spot, HyQReal and Pe
 weight 0.01, and a minimum calf height ``-sum_legs (max(h_min - z_knee, 0) / 0.05)**2`` (the knee is
 the calf body's origin; ``h_min = 0.12`` m) with weight 1; height target 0.36 m, minimum 0.22 m
 (the Go2's 0.30 / 0.18 m scaled by the legs' length). The weights and gains are ours (the paper
-gives none), chosen by closed-loop Dial-MPC episodes (N = 64, 100 steps; 2026-12-17):
+gives none), chosen by closed-loop Dial-MPC episodes (docs/design.md, "The Aliengo stand-in"):
 
-* ``kp = 150, kd = 2``: with the Go2's ``kp = 30`` the heavier robot sags below its termination
-  height holding the home pose; at 80 it stands (0.27 m) but falls within 1 s of trotting in every
-  variant tried (kd 0-2, 1-2 substeps, N = 256, half the target speed): on two legs the PD needs
-  about 0.3 rad of error for the knee's 24 Nm. At 150 / 2 it trots 1.34 m in 2 s, torso never
-  below 0.24 m; at 200 / 4 it walks as well (1.44 m).
-* energy weight 0.01: at 0.1 the energy term of those stiffer gains outweighs the tracking terms
-  (mean reward -1.07 at 200 / 4, 0.23 m walked), so the planner prefers not to move.
-* ``terminate_outside = "joint_limits"``: the Go2 task ends an episode when a joint leaves its
-  *target* range; the stiffer Aliengo overshoots the targets' edges by 0.01-0.03 rad while
-  walking upright (flagged at step 39 of an episode whose torso never dropped below 0.24 m), so
-  its episodes end at the physical joint limits (the public code's base-env default).
+* ``kp = 150, kd = 2``: softer gains let the heavier robot sag or fall once it trots (on two legs
+  the PD needs about 0.3 rad of error for the knee's 24 Nm);
+* energy weight 0.01: a larger weight makes the energy of those stiffer gains outweigh the
+  tracking terms, so the planner prefers not to move;
+* ``terminate_outside = "joint_limits"``: the stiffer Aliengo overshoots the edges of its
+  *target* joint ranges (where the Go2 task ends an episode) while walking upright, so its
+  episodes end at the physical joint limits (the public code's base-env default).
 """
 
 from __future__ import annotations
