@@ -578,7 +578,7 @@ class BoundSampler(nn.Module):
 
         Returns
         -------
-        (*batch_shape, H', nu) tensor
+        ``(*batch_shape, H', nu)`` tensor
             Time-major in memory, as :meth:`sample`.
         """
         if mix.ndim != 2:
