@@ -171,6 +171,18 @@ class QuadrupedEnv:
         self._mj.mj_getState(self.model, self.data, s, self.layout.spec)
         return s
 
+    def set_state(self, state) -> None:
+        """Put the simulation in ``state (nstate,)``, as :meth:`get_state` returns it, and run the
+        forward kinematics; the step count (the gait's clock) follows from the state's time."""
+        s = np.asarray(state, dtype=np.float64)
+        if s.shape != (self.layout.nstate,):
+            raise ValueError(f"state must have shape (nstate,) = ({self.layout.nstate},), got {s.shape}")
+        if not np.isfinite(s).all():
+            raise ValueError("state must be finite")
+        self._mj.mj_setState(self.model, self.data, s, self.layout.spec)
+        self._mj.mj_forward(self.model, self.data)
+        self._step = int(np.rint(self.data.time / self.dt))
+
     def get_warmstart(self) -> np.ndarray:
         """The constraint solver's warm-start ``qacc_warmstart (nv,)``."""
         return np.array(self.data.qacc_warmstart)
