@@ -225,11 +225,11 @@ def fail_stale_trials(study) -> None:
 
     grace = storage.grace_period or 2 * storage.heartbeat_interval
     cutoff = datetime.datetime.now() - datetime.timedelta(seconds=grace)
-    session = storage.scoped_session()
+    db = storage.scoped_session()
     try:
         orphans = [
             t.trial_id
-            for t in session.query(models.TrialModel)
+            for t in db.query(models.TrialModel)
             .options(selectinload(models.TrialModel.heartbeats))
             .filter(
                 models.TrialModel.state == TrialState.RUNNING,
@@ -239,7 +239,7 @@ def fail_stale_trials(study) -> None:
             if not t.heartbeats and t.datetime_start is not None and t.datetime_start < cutoff
         ]
     finally:
-        session.close()
+        db.close()
     for trial_id in orphans:
         try:
             storage.set_trial_state_values(trial_id, state=TrialState.FAIL)
@@ -410,7 +410,7 @@ def prepare(plan: Plan, storage, fail_running: bool = False) -> None:
 def exclusive(storage, name: str):
     """Hold the lock ``name`` against every other process using ``storage``, on any machine.
 
-    PostgreSQL: a session advisory lock (``pg_advisory_lock``) on a connection of its own, released
+    PostgreSQL: a connection-level advisory lock (``pg_advisory_lock``) on a connection of its own, released
     by the server if the process dies; MySQL/MariaDB: ``GET_LOCK``; SQLite (one machine by nature):
     an ``flock`` on ``<database>.lock``. Other backends get no lock (a duplicate grid trial is still
     dropped when claimed, see :func:`run_worker`).
