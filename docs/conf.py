@@ -45,6 +45,7 @@ exclude_patterns = [
     "results/*/overhead.md",
     "results/*/racing.md",
     "results/quadruped/*/quadruped.md",
+    "results/quadruped_paper/*/quadruped.md",
     "**.ipynb_checkpoints",
     "tutorials/.gitignore",
 ]

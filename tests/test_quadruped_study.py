@@ -312,3 +312,77 @@ def test_paper_blocks_are_valid_configs_in_the_issue_order():
     assert all(c.num_samples == 256 and c.episode_steps == 400 and c.eval_seeds == 10 for c in cfgs)
     with pytest.raises(ValueError, match="blocks must be among"):
         run_paper(blocks=["go2-dial-c"])
+
+
+def _paper_block(folder, robot, lp, colored, dial=-0.1, seeds=10, feet_target=1.0):
+    """A finished block's ``results.csv`` and ``traces.npz``: Dial-MPC at ``dial`` on every seed,
+    per schedule LP cells ``{label: offset}`` and Colored ``offset`` added to it."""
+    import pandas as pd
+
+    rows = [dict(robot=robot, method="Dial-MPC", variant="Dial-MPC", schedule="per-step",
+                 seed=s, mean_reward=dial) for s in range(seeds)]
+    for sched, cells in lp.items():
+        tag = "" if sched == "per-step" else f", {sched}"
+        for cell, off in cells.items():
+            rows += [dict(robot=robot, method="LP-Dial-MPC", variant=f"LP-Dial-MPC {cell}{tag}",
+                          schedule=sched, seed=s, mean_reward=dial + off) for s in range(seeds)]
+        if sched in colored:
+            rows += [dict(robot=robot, method="Colored Dial-MPC",
+                          variant=f"Colored Dial-MPC{tag}", schedule=sched, seed=s,
+                          mean_reward=dial + colored[sched]) for s in range(seeds)]
+    os.makedirs(folder)
+    pd.DataFrame(rows).to_csv(os.path.join(folder, "results.csv"), index=False)
+    np.savez(os.path.join(folder, "traces.npz"), **{
+        f"{robot}|Dial-MPC|{s}|feet_target": np.full((400, 4), feet_target) for s in range(seeds)
+    })
+
+
+def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
+    """The claims row of the paper-settings run against closed forms: Dial-MPC at -0.1 per step,
+    LP's cells +0.01 / +0.03 (pooled +20 %, best +30 %), the shifts between blocks in points, the
+    net change over a known reward floor, the verdict rule; a block without results.csv is left
+    out and the earlier budget stands in for the robots not run yet."""
+    import sys
+
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "docs"))
+    import claims
+
+    real = claims.RESULTS
+    os.symlink(real / "quadruped", tmp_path / "quadruped")
+    monkeypatch.setattr(claims, "RESULTS", tmp_path)
+    paper = tmp_path / "quadruped_paper"
+    assert claims._quadruped_row().budget.startswith("N = 64")  # no block finished yet
+    _paper_block(
+        paper / "go2-dial-a", "go2-dial",
+        lp={"per-step": {"3 Hz / 2": 0.01, "4 Hz / 2": 0.03},
+            "time-matched": {"3 Hz / 2": 0.0, "4 Hz / 2": 0.02},
+            "flat": {"3 Hz / 2": -0.02, "4 Hz / 2": 0.0}},
+        colored={"per-step": 0.005, "flat": -0.05},
+        feet_target=0.0,  # every foot's target on the ground: the floor is 4 (r / 0.05)**2 w_gait
+    )
+    (paper / "go2-a").mkdir()  # a block still running: no results.csv
+    _paper_block(paper / "go2-dial-b", "go2-dial", lp={"per-step": {"3 Hz / 2": 0.06}}, colored={})
+
+    res = claims.quadruped_paper_changes(resamples=200)
+    assert set(res) == {"go2-dial-a", "go2-dial-b"}
+    a = res["go2-dial-a"]["go2-dial"]
+    assert a["per-step"]["lp"][0] == pytest.approx((20.0, 20.0, 20.0))
+    assert a["per-step"]["best"][0] == "LP-Dial-MPC 4 Hz / 2"
+    assert a["per-step"]["best"][1] == pytest.approx((30.0, 30.0, 30.0))
+    assert a["per-step"]["colored"][0] == pytest.approx((5.0, 5.0, 5.0))
+    assert "colored" not in a["time-matched"] and a["flat"]["colored"][0][0] == pytest.approx(-50)
+    floor = -0.1 * 4 * (0.0175 / 0.05) ** 2
+    assert a["per-step"]["lp"][1][0] == pytest.approx(100 * 0.02 / abs(-0.1 - floor))
+    shifts = claims.quadruped_shifts(res)
+    # flat -10 % against per-step +20 % (time-matched +10 %), protocol (b) +60 %
+    assert shifts == pytest.approx({"annealing": -30.0, "tuning": 40.0})
+    row = claims._quadruped_row()
+    assert row.verdict == "partly"  # above 0 with its interval, below the paper's +24 %
+    assert "Go2 on Dial-MPC's plant, protocol (a): LP +20.0 % [+20.0, +20.0] pooled" in row.ours
+    assert "(the largest: tuning)" in row.ours and "Aliengo (earlier budget)" in row.ours
+    assert row.budget.startswith("the paper's")
+    _paper_block(paper / "aliengo-a", "aliengo", lp={"per-step": {"3 Hz / 2": -0.01}},
+                 colored={"per-step": 0.0})
+    assert claims._quadruped_row().verdict == "partly"  # Go2 better, the Aliengo not
+    assert claims._paper_quadruped_verdict({"aliengo-a": claims.quadruped_paper_changes(200)[
+        "aliengo-a"]}) == "not"

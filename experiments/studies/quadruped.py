@@ -63,6 +63,8 @@ __all__ = [
     "build_planner",
     "paired_change",
     "reward_floor",
+    "dial_floor",
+    "block_changes",
     "paper_figure",
 ]
 
@@ -969,17 +971,77 @@ def paired_change(
     return float(point), float(lo), float(hi)
 
 
+def dial_floor(df, traces: dict, robot: str) -> float:
+    """Mean per-step reward floor (:func:`reward_floor`) over Dial-MPC's episodes of ``robot``
+    whose foot targets are in ``traces``; 0 where none is."""
+    seeds = df[(df.robot == robot) & (df.variant == "Dial-MPC")].seed
+    floors = [
+        reward_floor(robot, traces[key]).mean()
+        for key in (f"{robot}|Dial-MPC|{s}|feet_target" for s in seeds)
+        if key in traces
+    ]
+    return float(np.mean(floors)) if floors else 0.0
+
+
+def block_changes(df, traces: dict, robot: str, resamples: int = 10_000) -> dict:
+    """The headline changes of one robot of a results table against Dial-MPC, per schedule.
+
+    Parameters
+    ----------
+    df : DataFrame
+        ``results.csv`` of a finished run (one row per episode).
+    traces : dict
+        ``traces.npz`` of the run (the reward floor reads Dial-MPC's foot targets).
+    robot : str
+        Robot (task) name of the rows.
+    resamples : int
+        Bootstrap resamples of the seeds.
+
+    Returns
+    -------
+    dict
+        ``{schedule: {"lp": (raw, net), "best": (variant, raw, net), "colored": (raw, net)}}``
+        where ``raw`` and ``net`` are ``(change, low, high)`` of :func:`paired_change` (net: of the
+        reward floor, :func:`dial_floor`). ``lp`` pools LP-Dial-MPC's grid: per seed the mean
+        over its cells; ``best`` is its cell of the highest mean reward. Entries whose method has
+        no rows are left out; seeds are paired.
+    """
+    d = df[df.robot == robot]
+    if "schedule" not in d.columns:  # results written before the schedules: all per-step
+        d = d.assign(schedule="per-step")
+    ref = d[d.variant == "Dial-MPC"].groupby("seed").mean_reward.mean()
+    floor = dial_floor(df, traces, robot)
+
+    def both(per_seed):
+        seeds = sorted(set(ref.index) & set(per_seed.index))
+        a, b = ref[seeds].values, per_seed[seeds].values
+        return (
+            paired_change(a, b, resamples=resamples),
+            paired_change(a, b, floor, resamples=resamples),
+        )
+
+    out = {}
+    for sched in dict.fromkeys(d[d.method != "Dial-MPC"].schedule):
+        s = d[d.schedule == sched]
+        entry = {}
+        lp = s[s.method == "LP-Dial-MPC"]
+        if len(lp):
+            entry["lp"] = both(lp.groupby("seed").mean_reward.mean())
+            best = lp.groupby("variant").mean_reward.mean().idxmax()
+            entry["best"] = (best, *both(lp[lp.variant == best].groupby("seed").mean_reward.mean()))
+        col = s[s.method == "Colored Dial-MPC"]
+        if len(col):
+            entry["colored"] = both(col.groupby("seed").mean_reward.mean())
+        out[sched] = entry
+    return out
+
+
 def reading_rows(df, traces: dict, robot: str) -> list[list]:
     """Per variant against Dial-MPC: change raw and net of the reward floor with their 95 % paired
     bootstrap intervals, the floor per step, seeds paired."""
     d = df[df.robot == robot]
     ref = d[d.variant == "Dial-MPC"].set_index("seed").mean_reward
-    floors = []
-    for seed in ref.index:
-        key = f"{robot}|Dial-MPC|{seed}|feet_target"
-        if key in traces:
-            floors.append(reward_floor(robot, traces[key]).mean())
-    floor = float(np.mean(floors)) if floors else 0.0
+    floor = dial_floor(df, traces, robot)
     rows = []
     for v in _order(d):
         if v == "Dial-MPC":
