@@ -16,8 +16,26 @@ from .samplers import BoundSampler, Colored, Kernel, LowPass, Sampler, Spline, W
 from . import gym  # noqa: E402  (after the controllers it builds on)
 
 __all__ = [
-    "MPPI", "SMPPI", "LPMPPI", "ColoredMPPI", "SCPMPPI", "PlanResult", "StepRollout",
-    "Sampler", "BoundSampler", "White", "LowPass", "Colored", "Spline", "Kernel", "metrics", "models",
-    "DialMPC", "LPDialMPC", "ColoredDialMPC", "NodeSpline", "gym",
+    "MPPI",
+    "SMPPI",
+    "LPMPPI",
+    "ColoredMPPI",
+    "SCPMPPI",
+    "PlanResult",
+    "StepRollout",
+    "Sampler",
+    "BoundSampler",
+    "White",
+    "LowPass",
+    "Colored",
+    "Spline",
+    "Kernel",
+    "metrics",
+    "models",
+    "DialMPC",
+    "LPDialMPC",
+    "ColoredDialMPC",
+    "NodeSpline",
+    "gym",
 ]
 __version__ = "0.1.0"

@@ -20,7 +20,9 @@ def progress(**kwargs):
     try:
         from tqdm.auto import tqdm
     except ImportError:
-        warnings.warn("progress=True needs tqdm (pip install tqdm); running without a bar", stacklevel=3)
+        warnings.warn(
+            "progress=True needs tqdm (pip install tqdm); running without a bar", stacklevel=3
+        )
         return None
     if not sys.stderr.isatty():
         kwargs.setdefault("mininterval", 30.0)

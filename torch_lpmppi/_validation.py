@@ -11,7 +11,11 @@ import torch
 def check_positive(name: str, value: Any) -> None:
     """Raise ``ValueError`` unless every element of ``value`` is a finite number > 0."""
     try:
-        t = torch.as_tensor(value, dtype=torch.float64) if not torch.is_tensor(value) else value.detach()
+        t = (
+            torch.as_tensor(value, dtype=torch.float64)
+            if not torch.is_tensor(value)
+            else value.detach()
+        )
     except (TypeError, ValueError, RuntimeError):
         raise ValueError(f"{name} must be a finite number > 0, got {_show(value)}") from None
     if t.numel() == 0 or not bool(torch.isfinite(t).all()) or not bool((t > 0).all()):
@@ -35,12 +39,15 @@ def check_frequency(name: str, value: float, dt: float) -> float:
     v = float(value)
     if not math.isfinite(v) or v <= 0 or v >= nyquist:
         raise ValueError(
-            f"{name} must lie in (0, Nyquist) = (0, {nyquist:g}) Hz for dt={dt:g} s, got {_show(value)}"
+            f"{name} must lie in (0, Nyquist) = (0, {nyquist:g}) Hz for dt={dt:g} s, "
+            f"got {_show(value)}"
         )
     return v
 
 
 def _show(value: Any) -> str:
     if torch.is_tensor(value):
-        return repr(value.tolist()) if value.numel() <= 8 else f"tensor of shape {tuple(value.shape)}"
+        return (
+            repr(value.tolist()) if value.numel() <= 8 else f"tensor of shape {tuple(value.shape)}"
+        )
     return repr(value)

@@ -23,8 +23,11 @@ class Workspace:
     def __init__(self) -> None:
         self._tensors: dict[str, torch.Tensor] = {}
 
-    def get(self, name: str, shape: tuple[int, ...], dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-        """An uninitialised tensor of this shape, dtype and device, the same memory as last time if possible."""
+    def get(
+        self, name: str, shape: tuple[int, ...], dtype: torch.dtype, device: torch.device
+    ) -> torch.Tensor:
+        """An uninitialised tensor of this shape, dtype and device, the same memory as last time if
+        possible."""
         t = self._tensors.get(name)
         if t is None or t.shape != shape or t.dtype != dtype or t.device != device:
             t = self._tensors[name] = torch.empty(shape, dtype=dtype, device=device)

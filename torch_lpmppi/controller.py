@@ -1,4 +1,5 @@
-"""The batched MPPI controller; LP-MPPI and the baselines are the same class with another sampler."""
+"""The batched MPPI controller; LP-MPPI and the baselines are the same class with another
+sampler."""
 
 from __future__ import annotations
 
@@ -70,10 +71,17 @@ class PlanResult:
 
 #: The private hooks of earlier versions and the public hooks that replace them.
 _RENAMED_HOOKS = {
-    "_perturbations": "sample_perturbations", "_candidates": "candidates", "_evaluate": "evaluate",
-    "_extra_cost": "extra_cost", "_sampled_perturbation": "sampled_perturbation",
-    "_weights": "weights", "_update": "update", "_shift": "shift_sequence",
-    "_plan_controls": "plan_controls", "_plan_buffers": "plan_buffers", "_refresh": "refresh",
+    "_perturbations": "sample_perturbations",
+    "_candidates": "candidates",
+    "_evaluate": "evaluate",
+    "_extra_cost": "extra_cost",
+    "_sampled_perturbation": "sampled_perturbation",
+    "_weights": "weights",
+    "_update": "update",
+    "_shift": "shift_sequence",
+    "_plan_controls": "plan_controls",
+    "_plan_buffers": "plan_buffers",
+    "_refresh": "refresh",
 }
 
 
@@ -263,9 +271,13 @@ class MPPI(nn.Module):
         self.include_nominal = bool(include_nominal)
         self.u_per_command = check_int_at_least("u_per_command", u_per_command, 1)
         if self.u_per_command > self.horizon:
-            raise ValueError(f"u_per_command must be <= horizon={self.horizon}, got {self.u_per_command}")
+            raise ValueError(
+                f"u_per_command must be <= horizon={self.horizon}, got {self.u_per_command}"
+            )
         if control_cost not in (None, "quadratic", "abs"):
-            raise ValueError(f"control_cost must be None, 'quadratic' or 'abs', got {control_cost!r}")
+            raise ValueError(
+                f"control_cost must be None, 'quadratic' or 'abs', got {control_cost!r}"
+            )
         self.control_cost = control_cost
         check_positive("control_cost_rcond", control_cost_rcond)
         self.control_cost_rcond = float(control_cost_rcond)
@@ -273,31 +285,58 @@ class MPPI(nn.Module):
 
         sampler = White(1.0) if sampler is None else sampler
         if not isinstance(sampler, Sampler):
-            raise ValueError(f"sampler must be a torch_lpmppi Sampler, got {type(sampler).__name__}")
+            raise ValueError(
+                f"sampler must be a torch_lpmppi Sampler, got {type(sampler).__name__}"
+            )
         if sampler.nu is not None and sampler.nu != self.nu:
             raise ValueError(f"sampler sigma has {sampler.nu} entries but nu={self.nu}")
 
         # -- dynamics: one trajectory-model protocol behind both forms ---------------------
         if model is not None:
             if dynamics is not None or running_cost is not None or terminal_cost is not None:
-                raise ValueError("give either model=... (trajectory form) or dynamics and running_cost (step form), not both")
-            step_only = dict(cost_timing=cost_timing != "before", step_dependent=step_dependent, rollout_samples=rollout_samples != 1,
-                             rollout_var_cost=rollout_var_cost != 0, state_per_sample=state_per_sample)
+                raise ValueError(
+                    "give either model=... (trajectory form) or dynamics and running_cost "
+                    "(step form), not both"
+                )
+            step_only = dict(
+                cost_timing=cost_timing != "before",
+                step_dependent=step_dependent,
+                rollout_samples=rollout_samples != 1,
+                rollout_var_cost=rollout_var_cost != 0,
+                state_per_sample=state_per_sample,
+            )
             if any(step_only.values()):
-                raise ValueError(f"{[k for k, v in step_only.items() if v]} apply to the step form (dynamics, running_cost) only")
+                raise ValueError(
+                    f"{[k for k, v in step_only.items() if v]} apply to the step form "
+                    "(dynamics, running_cost) only"
+                )
             if compile:
-                raise ValueError("compile=True applies to the step form (dynamics, running_cost) only")
+                raise ValueError(
+                    "compile=True applies to the step form (dynamics, running_cost) only"
+                )
             fn = getattr(model, "rollout", model)
             if not callable(fn):
-                raise ValueError(f"model must be callable or have a rollout(state, U) method, got {type(model).__name__}")
+                raise ValueError(
+                    "model must be callable or have a rollout(state, U) method, "
+                    f"got {type(model).__name__}"
+                )
             self.model = model  # the trajectory model, public (a submodule if it is an nn.Module)
             self.step_form = False
         else:
             if dynamics is None or running_cost is None:
-                raise ValueError("the step form needs both dynamics f(x, u) and running_cost c(x, u)")
-            self.model = StepRollout(dynamics, running_cost, terminal_cost, cost_timing=cost_timing, step_dependent=step_dependent,
-                                     rollout_samples=rollout_samples, rollout_var_cost=rollout_var_cost,
-                                     rollout_var_discount=rollout_var_discount)
+                raise ValueError(
+                    "the step form needs both dynamics f(x, u) and running_cost c(x, u)"
+                )
+            self.model = StepRollout(
+                dynamics,
+                running_cost,
+                terminal_cost,
+                cost_timing=cost_timing,
+                step_dependent=step_dependent,
+                rollout_samples=rollout_samples,
+                rollout_var_cost=rollout_var_cost,
+                rollout_var_discount=rollout_var_discount,
+            )
             self.step_form = True
         self.compile_options = {"dynamic": False} if compile else None
         self._iteration = self._round_function()
@@ -309,7 +348,9 @@ class MPPI(nn.Module):
         shift_fill = self.default_shift_fill if shift_fill is None else shift_fill
         if isinstance(shift_fill, str):
             if shift_fill not in ("repeat", "zero"):
-                raise ValueError(f"shift_fill must be 'repeat', 'zero' or a value, got {shift_fill!r}")
+                raise ValueError(
+                    f"shift_fill must be 'repeat', 'zero' or a value, got {shift_fill!r}"
+                )
             self.shift_mode = shift_fill
             fill = torch.zeros(self.nu, dtype=dtype, device=device)
         else:
@@ -320,7 +361,9 @@ class MPPI(nn.Module):
         self.register_buffer("u_max", hi)
         self.register_buffer("u_init", init)
         self.register_buffer("shift_value", fill)
-        self.register_buffer("temperature", torch.tensor(float(temperature), dtype=dtype, device=device))
+        self.register_buffer(
+            "temperature", torch.tensor(float(temperature), dtype=dtype, device=device)
+        )
         self.register_buffer("plan_init", self._initial_plan(U_init, init, dtype, device))
         self.register_buffer("nominal", self.plan_init.clone())
         # The one source of truth about the noise: the bound sampler (its state_dict entry is
@@ -346,13 +389,16 @@ class MPPI(nn.Module):
         old = sorted(set().union(*(vars(k) for k in mro)) & set(_RENAMED_HOOKS))
         if old:
             new = [_RENAMED_HOOKS[n] for n in old]
-            raise TypeError(f"{cls.__name__} defines {old}: the planner hooks are public now, "
-                            f"override {new} instead (docs/guide/extending.md)")
+            raise TypeError(
+                f"{cls.__name__} defines {old}: the planner hooks are public now, "
+                f"override {new} instead (docs/guide/extending.md)"
+            )
 
     def __setattr__(self, name: str, value) -> None:
         if name in _RENAMED_HOOKS:  # a patched old hook would silently never be called
-            raise AttributeError(f"{name} is no hook of {type(self).__name__} any more; "
-                                 f"set {_RENAMED_HOOKS[name]}")
+            raise AttributeError(
+                f"{name} is no hook of {type(self).__name__} any more; set {_RENAMED_HOOKS[name]}"
+            )
         super().__setattr__(name, value)
 
     @property
@@ -402,7 +448,10 @@ class MPPI(nn.Module):
         if u.ndim == 2:
             u = u.expand(self.batch_size, *u.shape)
         if tuple(u.shape) != shape:
-            raise ValueError(f"U_init must have shape (B, H, nu) = {shape} or (H, nu), got {tuple(torch.as_tensor(U_init).shape)}")
+            raise ValueError(
+                f"U_init must have shape (B, H, nu) = {shape} or (H, nu), "
+                f"got {tuple(torch.as_tensor(U_init).shape)}"
+            )
         if not bool(torch.isfinite(u).all()):
             raise ValueError("U_init must be finite")
         return u.clone()
@@ -420,10 +469,16 @@ class MPPI(nn.Module):
         """
         lo, hi = self.u_min, self.u_max
         if bool(torch.isnan(lo).any() or torch.isnan(hi).any()) or bool((lo > hi).any()):
-            raise ValueError(f"u_min must be <= u_max elementwise and not NaN, got u_min={lo.tolist()} and u_max={hi.tolist()}")
+            raise ValueError(
+                f"u_min must be <= u_max elementwise and not NaN, got u_min={lo.tolist()} "
+                f"and u_max={hi.tolist()}"
+            )
         init = self.u_init
         if bool(((init < lo) | (init > hi)).any()):
-            raise ValueError(f"u_init={init.tolist()} lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
+            raise ValueError(
+                f"u_init={init.tolist()} lies outside [u_min, u_max] = "
+                f"[{lo.tolist()}, {hi.tolist()}]"
+            )
         self._bounded = bool(torch.isfinite(lo).any() or torch.isfinite(hi).any())
         # Eager, bounds equal across dimensions clip as Python scalars: torch.clamp with (nu,)
         # tensor bounds is a much slower CPU kernel (docs/design.md, "Clipping"); see _bounds.
@@ -431,9 +486,9 @@ class MPPI(nn.Module):
         t = self.temperature
         if not bool(torch.isfinite(t)) or not bool(t > 0):
             raise ValueError(
-                f"temperature must be finite and > 0 in the controller's dtype {t.dtype}, got {float(t):g} "
-                f"(smallest normal {t.dtype}: {torch.finfo(t.dtype).tiny:g}); rescale the costs so a larger "
-                "temperature works, or use a wider dtype"
+                f"temperature must be finite and > 0 in the controller's dtype {t.dtype}, "
+                f"got {float(t):g} (smallest normal {t.dtype}: {torch.finfo(t.dtype).tiny:g}); "
+                "rescale the costs so a larger temperature works, or use a wider dtype"
             )
         if bool(((self.plan_init < lo) | (self.plan_init > hi)).any()):
             raise ValueError(f"U_init lies outside [u_min, u_max] = [{lo.tolist()}, {hi.tolist()}]")
@@ -460,14 +515,22 @@ class MPPI(nn.Module):
     def _vector(self, name, value, dtype, device, finite=False) -> torch.Tensor:
         if torch.is_tensor(value):
             if value.device.type != device.type:
-                raise ValueError(f"{name} is on {value.device} but the controller on {device}; move it or pass device=")
+                raise ValueError(
+                    f"{name} is on {value.device} but the controller on {device}; "
+                    "move it or pass device="
+                )
             if value.is_floating_point() and value.dtype != dtype:
-                raise ValueError(f"{name} has dtype {value.dtype} but the controller uses {dtype}; cast it or pass dtype=")
+                raise ValueError(
+                    f"{name} has dtype {value.dtype} but the controller uses {dtype}; "
+                    "cast it or pass dtype="
+                )
         t = torch.as_tensor(value, dtype=dtype).to(device).detach().clone()
         if t.ndim == 0:
             t = t.expand(self.nu).clone()
         if t.shape != (self.nu,):
-            raise ValueError(f"{name} must be a scalar or have shape (nu,) = ({self.nu},), got {tuple(t.shape)}")
+            raise ValueError(
+                f"{name} must be a scalar or have shape (nu,) = ({self.nu},), got {tuple(t.shape)}"
+            )
         if torch.isnan(t).any():
             raise ValueError(f"{name} must not contain NaN, got {t.tolist()}")
         if finite and not bool(torch.isfinite(t).all()):
@@ -488,7 +551,8 @@ class MPPI(nn.Module):
         return self.generator
 
     def get_extra_state(self) -> dict:
-        """Saved with :meth:`state_dict`: the random generator's state, so a reload continues identically."""
+        """Saved with :meth:`state_dict`: the random generator's state, so a reload continues
+        identically."""
         return {"generator_state": self.generator.get_state()}
 
     def set_extra_state(self, state: dict) -> None:
@@ -583,10 +647,19 @@ class MPPI(nn.Module):
         floating leaf: no plan from such a state is meaningful (the rows are named).
         """
         leaves = [state] if torch.is_tensor(state) else pytree.tree_leaves(state)
-        if self.step_form and any(isinstance(v, np.ndarray) for v in leaves):  # the user's torch dynamics get tensors
+        if self.step_form and any(
+            isinstance(v, np.ndarray) for v in leaves
+        ):  # the user's torch dynamics get tensors
             state = pytree.tree_map(
-                lambda v: torch.as_tensor(v, dtype=self.nominal.dtype if np.issubdtype(v.dtype, np.floating) else None,
-                                          device=self.nominal.device) if isinstance(v, np.ndarray) else v,
+                lambda v: (
+                    torch.as_tensor(
+                        v,
+                        dtype=self.nominal.dtype if np.issubdtype(v.dtype, np.floating) else None,
+                        device=self.nominal.device,
+                    )
+                    if isinstance(v, np.ndarray)
+                    else v
+                ),
                 state,
             )
             leaves = pytree.tree_leaves(state)
@@ -594,14 +667,18 @@ class MPPI(nn.Module):
             if torch.is_tensor(leaf) or isinstance(leaf, np.ndarray):
                 if leaf.ndim == 0 or leaf.shape[0] != self.batch_size:
                     raise ValueError(
-                        f"state leaves must have shape (B, ...) with B = batch_size = {self.batch_size}, "
-                        f"got {tuple(leaf.shape)}"
+                        "state leaves must have shape (B, ...) with B = batch_size = "
+                        f"{self.batch_size}, got {tuple(leaf.shape)}"
                     )
             if self.step_form and torch.is_tensor(leaf):
                 if leaf.device.type != self.nominal.device.type:
-                    raise ValueError(f"state is on {leaf.device} but the controller on {self.nominal.device}")
+                    raise ValueError(
+                        f"state is on {leaf.device} but the controller on {self.nominal.device}"
+                    )
                 if leaf.is_floating_point() and leaf.dtype != self.nominal.dtype:
-                    raise ValueError(f"state has dtype {leaf.dtype} but the controller uses {self.nominal.dtype}")
+                    raise ValueError(
+                        f"state has dtype {leaf.dtype} but the controller uses {self.nominal.dtype}"
+                    )
             if torch.is_tensor(leaf) and (leaf.is_floating_point() or leaf.is_complex()):
                 if bool(torch.isfinite(leaf).all()):
                     continue
@@ -612,7 +689,10 @@ class MPPI(nn.Module):
                 continue
             if bool(bad.any()):
                 rows = torch.nonzero(bad).flatten().tolist()
-                raise ValueError(f"state contains NaN or inf in problem row(s) {rows}; the controller cannot plan from it")
+                raise ValueError(
+                    f"state contains NaN or inf in problem row(s) {rows}; "
+                    "the controller cannot plan from it"
+                )
         return state
 
     # -- the planner hooks (docs/guide/extending.md); a variant overrides some of them --------
@@ -633,10 +713,10 @@ class MPPI(nn.Module):
     def candidates(self, eps: torch.Tensor) -> torch.Tensor:
         """Hook: the candidates ``(B, N, H, nu)``, the plan perturbed by ``eps`` and clipped.
 
-        Computed time-major (memory ``(H, B, N, nu)``, as :meth:`BoundSampler.sample` lays out ``eps``), so a
-        step rollout reads each time step as one contiguous ``(M, nu)`` slice, without a copy.
-        Eager, into memory reused from round to round (valid until the next round; ``eps`` is
-        left as it is); inside a compiled round, as one fused kernel.
+        Computed time-major (memory ``(H, B, N, nu)``, as :meth:`BoundSampler.sample` lays out
+        ``eps``), so a step rollout reads each time step as one contiguous ``(M, nu)`` slice,
+        without a copy. Eager, into memory reused from round to round (valid until the next
+        round; ``eps`` is left as it is); inside a compiled round, as one fused kernel.
         """
         nominal, e = self.nominal.transpose(0, 1).unsqueeze(2), eps.movedim(-2, 0)
         if torch.compiler.is_compiling():
@@ -644,7 +724,9 @@ class MPPI(nn.Module):
             if self._bounded:
                 u = torch.clamp(u, *self._bounds())
         else:
-            u = torch.add(nominal, e, out=self._workspace.get("candidates", e.shape, e.dtype, e.device))
+            u = torch.add(
+                nominal, e, out=self._workspace.get("candidates", e.shape, e.dtype, e.device)
+            )
             if self._bounded:
                 u.clamp_(*self._bounds())
         return u.movedim(0, -2)
@@ -656,7 +738,9 @@ class MPPI(nn.Module):
         costs mark invalid samples (weight 0 in :meth:`weights`).
         """
         if self.step_form:
-            out = self.model.rollout(state, controls, state_per_sample=self.state_per_sample, return_states=record)
+            out = self.model.rollout(
+                state, controls, state_per_sample=self.state_per_sample, return_states=record
+            )
             costs, states = out if record else (out, None)
         else:
             costs, states = getattr(self.model, "rollout", self.model)(state, controls), None
@@ -664,7 +748,10 @@ class MPPI(nn.Module):
             costs = torch.as_tensor(np.asarray(costs))
         expected = (self.batch_size, self.num_samples)
         if costs.shape != expected:
-            raise ValueError(f"the model must return costs of shape (B, N) = {expected}, got {tuple(costs.shape)}")
+            raise ValueError(
+                f"the model must return costs of shape (B, N) = {expected}, "
+                f"got {tuple(costs.shape)}"
+            )
         return costs.to(device=self.nominal.device, dtype=self.nominal.dtype), states
 
     def weights(self, costs: torch.Tensor):
@@ -681,8 +768,13 @@ class MPPI(nn.Module):
         weights = torch.where(valid, weights, torch.zeros_like(weights))
         return costs, weights, valid.squeeze(1)
 
-    def update(self, weights: torch.Tensor, candidates: torch.Tensor, eps: torch.Tensor,
-               valid: torch.Tensor) -> None:
+    def update(
+        self,
+        weights: torch.Tensor,
+        candidates: torch.Tensor,
+        eps: torch.Tensor,
+        valid: torch.Tensor,
+    ) -> None:
         """Hook: move the plan in place to the ``weights``-mean of the candidates (``valid`` rows).
 
         ``eps`` is the round's draw (for variants that average the perturbation instead).
@@ -771,12 +863,16 @@ class MPPI(nn.Module):
         """
         state = self._prepare_state(state)
         if self.control_cost is not None:
-            self.noise.precision(self.control_cost_rcond)  # designed (and cached) outside a compiled round
+            self.noise.precision(
+                self.control_cost_rcond
+            )  # designed (and cached) outside a compiled round
         for i in range(self.iterations):
             record = return_rollouts and i == self.iterations - 1
             eps = self.sample_perturbations()
             costs, weights, valid, candidates, states = self._iteration(state, eps, record)
-        ess = torch.where(valid, 1.0 / (weights**2).sum(dim=1).clamp_min(1e-30), torch.zeros_like(weights[:, 0]))
+        ess = torch.where(
+            valid, 1.0 / (weights**2).sum(dim=1).clamp_min(1e-30), torch.zeros_like(weights[:, 0])
+        )
         if candidates is not None:  # eager, they live in memory the next round reuses
             candidates = candidates.clone()
         controls = self.plan_controls().clone()
@@ -788,7 +884,8 @@ class MPPI(nn.Module):
 
     @torch.no_grad()
     def rollouts(self, state: Any, U: torch.Tensor):
-        """Simulate given control sequences (step form), e.g. the current plan: pytorch_mppi's ``get_rollouts``.
+        """Simulate given control sequences (step form), e.g. the current plan: pytorch_mppi's
+        ``get_rollouts``.
 
         Parameters
         ----------
@@ -805,15 +902,23 @@ class MPPI(nn.Module):
             Their costs (running and terminal; no control-cost term).
         """
         if not self.step_form:
-            raise ValueError("rollouts() needs the step form (dynamics, running_cost); a trajectory model returns costs only")
+            raise ValueError(
+                "rollouts() needs the step form (dynamics, running_cost); "
+                "a trajectory model returns costs only"
+            )
         state = self._prepare_state(state)
         u = torch.as_tensor(U, dtype=self.nominal.dtype, device=self.nominal.device)
         single = u.ndim == 3
         if single:
             u = u.unsqueeze(1)
         if u.ndim != 4 or u.shape[0] != self.batch_size or u.shape[-1] != self.nu:
-            raise ValueError(f"U must have shape (B, K, H, nu) or (B, H, nu) with B={self.batch_size}, nu={self.nu}, got {tuple(u.shape)}")
-        costs, states = self.model.rollout(state, u, state_per_sample=self.state_per_sample, return_states=True)
+            raise ValueError(
+                f"U must have shape (B, K, H, nu) or (B, H, nu) with B={self.batch_size}, "
+                f"nu={self.nu}, got {tuple(u.shape)}"
+            )
+        costs, states = self.model.rollout(
+            state, u, state_per_sample=self.state_per_sample, return_states=True
+        )
         if single:
             states = pytree.tree_map(lambda v: v[:, 0] if torch.is_tensor(v) else v, states)
             costs = costs[:, 0]
@@ -858,8 +963,12 @@ class MPPI(nn.Module):
         sampler is rebound (its mixing matrix designed for the new H)."""
         horizon = check_int_at_least("horizon", horizon, 2)
         if self.u_per_command > horizon:
-            raise ValueError(f"horizon must be >= u_per_command={self.u_per_command}, got {horizon}")
-        noise = self.noise.spec.bind(horizon, self.nu, dtype=self.nominal.dtype, device=self.nominal.device)
+            raise ValueError(
+                f"horizon must be >= u_per_command={self.u_per_command}, got {horizon}"
+            )
+        noise = self.noise.spec.bind(
+            horizon, self.nu, dtype=self.nominal.dtype, device=self.nominal.device
+        )
         for name, mode in self.plan_buffers().items():
             seq = getattr(self, name)
             if horizon <= seq.shape[1]:
@@ -881,13 +990,15 @@ class MPPI(nn.Module):
 
     def extra_repr(self) -> str:
         return (
-            f"nu={self.nu}, horizon={self.horizon}, num_samples={self.num_samples}, batch_size={self.batch_size}, "
-            f"iterations={self.iterations}, temperature={float(self.temperature):g}"
+            f"nu={self.nu}, horizon={self.horizon}, num_samples={self.num_samples}, "
+            f"batch_size={self.batch_size}, iterations={self.iterations}, "
+            f"temperature={float(self.temperature):g}"
         )
 
 
 class SMPPI(MPPI):
-    """Smooth MPPI by input lifting (Kim et al., 2022): the perturbation acts on the control derivative.
+    """Smooth MPPI by input lifting (Kim et al., 2022): the perturbation acts on the control
+    derivative.
 
     The planner keeps a nominal action sequence ``A: (B, H, nu)`` and a nominal derivative
     sequence ``V: (B, H, nu)`` (the buffer ``nominal``). Candidates are
@@ -928,7 +1039,16 @@ class SMPPI(MPPI):
 
     default_shift_fill = "repeat"  # the last action again; its derivative is filled with 0
 
-    def __init__(self, dynamics=None, running_cost=None, *, dt: float, smoothness_weight: float = 1.0, dv_max=None, **kwargs):
+    def __init__(
+        self,
+        dynamics=None,
+        running_cost=None,
+        *,
+        dt: float,
+        smoothness_weight: float = 1.0,
+        dv_max=None,
+        **kwargs,
+    ):
         super().__init__(dynamics, running_cost, **kwargs)
         check_positive("dt", dt)
         if not float(smoothness_weight) >= 0:
@@ -979,7 +1099,9 @@ class SMPPI(MPPI):
         return self.actions
 
     def sampled_perturbation(self, eps: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
-        return self._derivatives(eps) - self.nominal.unsqueeze(1)  # the derivative is what is sampled
+        return self._derivatives(eps) - self.nominal.unsqueeze(
+            1
+        )  # the derivative is what is sampled
 
     def plan_buffers(self) -> dict:
         return {"nominal": "zero", "plan_init": self.shift_mode, "actions": self.shift_mode}
@@ -991,7 +1113,17 @@ class SMPPI(MPPI):
         self.shift_sequence(self.nominal, "zero", steps)
 
 
-def LPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float, init: str = "stationary", **kwargs) -> MPPI:
+def LPMPPI(
+    dynamics=None,
+    running_cost=None,
+    *,
+    sigma=1.0,
+    cutoff_hz: float,
+    order: int = 2,
+    dt: float,
+    init: str = "stationary",
+    **kwargs,
+) -> MPPI:
     """LP-MPPI (Algorithm 2): :class:`MPPI` with ``sampler=LowPass(sigma, cutoff_hz, order, dt,
     init)``.
 
@@ -1012,10 +1144,14 @@ def LPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, ord
     >>> bool(abs(x[0, 0]) < 0.1)
     True
     """
-    return MPPI(dynamics, running_cost, sampler=LowPass(sigma, cutoff_hz, order, dt, init=init), **kwargs)
+    return MPPI(
+        dynamics, running_cost, sampler=LowPass(sigma, cutoff_hz, order, dt, init=init), **kwargs
+    )
 
 
-def ColoredMPPI(dynamics=None, running_cost=None, *, sigma=1.0, beta: float = 1.0, dt: float = 1.0, **kwargs) -> MPPI:
+def ColoredMPPI(
+    dynamics=None, running_cost=None, *, sigma=1.0, beta: float = 1.0, dt: float = 1.0, **kwargs
+) -> MPPI:
     """ColoredMPPI: :class:`MPPI` with ``sampler=Colored(sigma, beta)``.
 
     Examples
@@ -1038,7 +1174,9 @@ def ColoredMPPI(dynamics=None, running_cost=None, *, sigma=1.0, beta: float = 1.
     return MPPI(dynamics, running_cost, sampler=Colored(sigma, beta, dt=dt), **kwargs)
 
 
-def SCPMPPI(dynamics=None, running_cost=None, *, sigma=1.0, num_knots: int = 4, dt: float = 1.0, **kwargs) -> MPPI:
+def SCPMPPI(
+    dynamics=None, running_cost=None, *, sigma=1.0, num_knots: int = 4, dt: float = 1.0, **kwargs
+) -> MPPI:
     """SCP-MPPI: :class:`MPPI` with ``sampler=Spline(sigma, num_knots)``.
 
     Examples

@@ -1,4 +1,5 @@
-"""Dial-MPC (Xue et al., 2024): MPPI with a diffusion-style annealing schedule, and its LP and colored variants.
+"""Dial-MPC (Xue et al., 2024): MPPI with a diffusion-style annealing schedule, and its LP and
+colored variants.
 
 Dial-MPC is :class:`~torch_lpmppi.controller.MPPI` with four settings and one schedule:
 
@@ -15,7 +16,8 @@ Dial-MPC is :class:`~torch_lpmppi.controller.MPPI` with four settings and one sc
 
 The schedule is applied as one mixing matrix per iteration (``eps = sigma * M_i z``; the
 per-dimension scale, mean and covariance are the bound sampler's, ``ctrl.noise``), so the
-sampler, the update and the rollout are the controller's own. What "decision variable" means depends on the sampler:
+sampler, the update and the rollout are the controller's own. What "decision variable" means
+depends on the sampler:
 
 * :class:`NodeSpline` (Dial-MPC): the controls are a quadratic spline through ``num_nodes``
   nodes (5 nodes, i.e. 4 intervals, over H = 16 in the public code); the nodes are the decision
@@ -48,7 +50,8 @@ __all__ = ["NodeSpline", "annealing_scales", "DialMPC", "LPDialMPC", "ColoredDia
 
 
 def _spline_matrix(x_from: np.ndarray, x_to: np.ndarray, degree: int) -> np.ndarray:
-    """``(len(x_to), len(x_from))`` matrix of the interpolating spline of ``degree`` through ``x_from``.
+    """``(len(x_to), len(x_from))`` matrix of the interpolating spline of ``degree`` through
+    ``x_from``.
 
     ``scipy.interpolate.make_interp_spline`` with its default knots, which for these inputs is the
     spline of FITPACK's ``InterpolatedUnivariateSpline(k=degree)`` (the test compares them); the
@@ -58,12 +61,14 @@ def _spline_matrix(x_from: np.ndarray, x_to: np.ndarray, degree: int) -> np.ndar
 
 
 class NodeSpline(Sampler):
-    """White noise on ``num_nodes`` nodes, interpolated to H steps by a spline of ``degree`` (Dial-MPC).
+    """White noise on ``num_nodes`` nodes, interpolated to H steps by a spline of ``degree``
+    (Dial-MPC).
 
     Nodes sit evenly over steps ``0 .. H-1``; the interpolation is FITPACK's interpolating spline
     (that of ``scipy.interpolate.InterpolatedUnivariateSpline(k=degree)``, the spline the public
-    Dial-MPC code uses), written as its ``(H, K)`` matrix. Unlike :class:`~torch_lpmppi.samplers.Spline`
-    it is *not* normalised: node values have std sigma, and steps between nodes less.
+    Dial-MPC code uses), written as its ``(H, K)`` matrix. Unlike
+    :class:`~torch_lpmppi.samplers.Spline` it is *not* normalised: node values have std sigma,
+    and steps between nodes less.
 
     Parameters
     ----------
@@ -100,10 +105,13 @@ class NodeSpline(Sampler):
     def unit_matrix(self, horizon: int) -> np.ndarray:
         if self.num_nodes > horizon:
             raise ValueError(f"num_nodes must be <= horizon={horizon}, got {self.num_nodes}")
-        return _spline_matrix(self.node_steps(horizon), np.arange(horizon, dtype=np.float64), self.degree)
+        return _spline_matrix(
+            self.node_steps(horizon), np.arange(horizon, dtype=np.float64), self.degree
+        )
 
     def projection(self, horizon: int) -> np.ndarray:
-        """``(H, H)`` refit: the spline through all H controls, read at the nodes, interpolated back.
+        """``(H, H)`` refit: the spline through all H controls, read at the nodes, interpolated
+        back.
 
         Not exactly a projection (the H-point spline has other knots), as in the public code.
         """
@@ -118,8 +126,11 @@ class NodeSpline(Sampler):
         return f"{super()._params()}, num_nodes={self.num_nodes}, degree={self.degree}"
 
 
-def annealing_scales(iterations: int, num_variables: int, traj_factor: float = 0.5, horizon_factor: float = 0.9) -> np.ndarray:
-    """``(iterations, D)`` noise scales ``traj_factor**i * horizon_factor**(D - 1 - d)``, column 0 zero."""
+def annealing_scales(
+    iterations: int, num_variables: int, traj_factor: float = 0.5, horizon_factor: float = 0.9
+) -> np.ndarray:
+    """``(iterations, D)`` noise scales ``traj_factor**i * horizon_factor**(D - 1 - d)``,
+    column 0 zero."""
     iterations = check_int_at_least("iterations", iterations, 1)
     num_variables = check_int_at_least("num_variables", num_variables, 2)
     for name, v in (("traj_factor", traj_factor), ("horizon_factor", horizon_factor)):
@@ -133,7 +144,8 @@ def annealing_scales(iterations: int, num_variables: int, traj_factor: float = 0
 
 
 class DialMPC(MPPI):
-    """Dial-MPC: :class:`MPPI` with the annealing schedule, std-normalised weights and the nominal among the samples.
+    """Dial-MPC: :class:`MPPI` with the annealing schedule, std-normalised weights and the nominal
+    among the samples.
 
     Parameters
     ----------
@@ -171,13 +183,37 @@ class DialMPC(MPPI):
     True
     """
 
-    def __init__(self, dynamics=None, running_cost=None, *, sampler: Sampler | None = None, iterations: int = 2,
-                 first_iterations: int | None = None, traj_factor: float = 0.5, horizon_factor: float = 0.9,
-                 temperature: float = 0.05, include_nominal: bool = True, shift_fill="zero", **kwargs):
+    def __init__(
+        self,
+        dynamics=None,
+        running_cost=None,
+        *,
+        sampler: Sampler | None = None,
+        iterations: int = 2,
+        first_iterations: int | None = None,
+        traj_factor: float = 0.5,
+        horizon_factor: float = 0.9,
+        temperature: float = 0.05,
+        include_nominal: bool = True,
+        shift_fill="zero",
+        **kwargs,
+    ):
         sampler = NodeSpline(1.0) if sampler is None else sampler
-        super().__init__(dynamics, running_cost, sampler=sampler, iterations=iterations, temperature=temperature,
-                         include_nominal=include_nominal, shift_fill=shift_fill, **kwargs)
-        first = self.iterations if first_iterations is None else check_int_at_least("first_iterations", first_iterations, 1)
+        super().__init__(
+            dynamics,
+            running_cost,
+            sampler=sampler,
+            iterations=iterations,
+            temperature=temperature,
+            include_nominal=include_nominal,
+            shift_fill=shift_fill,
+            **kwargs,
+        )
+        first = (
+            self.iterations
+            if first_iterations is None
+            else check_int_at_least("first_iterations", first_iterations, 1)
+        )
         self.first_iterations = first
         self.traj_factor = float(traj_factor)
         self.horizon_factor = float(horizon_factor)
@@ -199,11 +235,15 @@ class DialMPC(MPPI):
         d = base.shape[1] if self.on_nodes else h
         rounds = max(self.iterations, self.first_iterations)
         scales = annealing_scales(rounds, d, self.traj_factor, self.horizon_factor)
-        mixes = base[None] * scales[:, None, :] if self.on_nodes else scales[:, :, None] * base[None]
+        mixes = (
+            base[None] * scales[:, None, :] if self.on_nodes else scales[:, :, None] * base[None]
+        )
         proj = self.sampler.projection(h) if self.on_nodes else np.eye(h)
-        return {"scales": torch.as_tensor(scales, dtype=dtype, device=device),
-                "mixes": torch.as_tensor(mixes, dtype=dtype, device=device),  # (I, H, K)
-                "projection": torch.as_tensor(proj, dtype=dtype, device=device)}
+        return {
+            "scales": torch.as_tensor(scales, dtype=dtype, device=device),
+            "mixes": torch.as_tensor(mixes, dtype=dtype, device=device),  # (I, H, K)
+            "projection": torch.as_tensor(proj, dtype=dtype, device=device),
+        }
 
     def refresh(self) -> None:
         """:meth:`MPPI.refresh`; the schedule is re-designed in the (new) dtype and device, not
@@ -277,36 +317,59 @@ class DialMPC(MPPI):
         count = finite.sum(dim=1, keepdim=True).clamp_min(1)
         c = torch.where(finite, costs, torch.zeros_like(costs))
         mean = c.sum(dim=1, keepdim=True) / count
-        var = (torch.where(finite, costs - mean, torch.zeros_like(costs)) ** 2).sum(dim=1, keepdim=True) / count
+        var = (torch.where(finite, costs - mean, torch.zeros_like(costs)) ** 2).sum(
+            dim=1, keepdim=True
+        ) / count
         std = var.sqrt().clamp_min(torch.finfo(costs.dtype).tiny ** 0.5)
         _, weights, valid = super().weights(costs / std)
         return torch.where(finite, costs, torch.full_like(costs, float("inf"))), weights, valid
 
     def shift(self, steps: int = 1) -> None:
-        """Shift with zero fill (default); with nodes, refit the nominal to the nodes (:meth:`NodeSpline.projection`)."""
+        """Shift with zero fill (default); with nodes, refit the nominal to the nodes
+        (:meth:`NodeSpline.projection`)."""
         super().shift(steps)
         if self.on_nodes:
             self.nominal.copy_(torch.einsum("hg,bgd->bhd", self.projection, self.nominal))
 
     def extra_repr(self) -> str:
-        return (f"{super().extra_repr()}, first_iterations={self.first_iterations}, traj_factor={self.traj_factor:g}, "
-                f"horizon_factor={self.horizon_factor:g}")
+        return (
+            f"{super().extra_repr()}, first_iterations={self.first_iterations}, "
+            f"traj_factor={self.traj_factor:g}, horizon_factor={self.horizon_factor:g}"
+        )
 
 
 def _merge_rows(rows: torch.Tensor, a, b):
     """A :class:`PlanResult` with ``a``'s rows where ``rows: (B,)`` is True, ``b``'s elsewhere."""
+
     def pick(x, y):
         if not torch.is_tensor(x):
             return x
         return torch.where(rows.reshape(-1, *([1] * (x.ndim - 1))), x, y)
+
     states = None if a.states is None else pytree.tree_map(pick, a.states, b.states)
     candidates = None if a.candidates is None else pick(a.candidates, b.candidates)
-    return PlanResult(a.controls, pick(a.costs, b.costs), pick(a.weights, b.weights),
-                      pick(a.ess, b.ess), pick(a.all_invalid, b.all_invalid), candidates, states)
+    return PlanResult(
+        a.controls,
+        pick(a.costs, b.costs),
+        pick(a.weights, b.weights),
+        pick(a.ess, b.ess),
+        pick(a.all_invalid, b.all_invalid),
+        candidates,
+        states,
+    )
 
 
-def LPDialMPC(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, order: int = 2, dt: float,
-              init: str = "stationary", **kwargs) -> DialMPC:
+def LPDialMPC(
+    dynamics=None,
+    running_cost=None,
+    *,
+    sigma=1.0,
+    cutoff_hz: float,
+    order: int = 2,
+    dt: float,
+    init: str = "stationary",
+    **kwargs,
+) -> DialMPC:
     """LP-Dial-MPC: :class:`DialMPC` on full-resolution controls with ``LowPass(sigma, cutoff_hz,
     order, dt, init)`` noise.
 
@@ -327,10 +390,14 @@ def LPDialMPC(dynamics=None, running_cost=None, *, sigma=1.0, cutoff_hz: float, 
     >>> bool(abs(x[0, 0]) < 0.1)
     True
     """
-    return DialMPC(dynamics, running_cost, sampler=LowPass(sigma, cutoff_hz, order, dt, init=init), **kwargs)
+    return DialMPC(
+        dynamics, running_cost, sampler=LowPass(sigma, cutoff_hz, order, dt, init=init), **kwargs
+    )
 
 
-def ColoredDialMPC(dynamics=None, running_cost=None, *, sigma=1.0, beta: float = 1.0, dt: float = 1.0, **kwargs) -> DialMPC:
+def ColoredDialMPC(
+    dynamics=None, running_cost=None, *, sigma=1.0, beta: float = 1.0, dt: float = 1.0, **kwargs
+) -> DialMPC:
     """Colored Dial-MPC: :class:`DialMPC` on full-resolution controls with ``Colored(sigma,
     beta)`` noise.
 

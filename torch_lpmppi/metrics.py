@@ -76,8 +76,12 @@ def msgfd(controls, window_length: int = 11, polyorder: int = 3) -> float:
     """
     a = _as_array(controls)
     if window_length % 2 == 0 or window_length <= polyorder:
-        raise ValueError(f"window_length must be odd and > polyorder={polyorder}, got {window_length}")
+        raise ValueError(
+            f"window_length must be odd and > polyorder={polyorder}, got {window_length}"
+        )
     if a.shape[0] < window_length:
-        raise ValueError(f"MSGFD needs at least window_length={window_length} steps, got {a.shape[0]}")
+        raise ValueError(
+            f"MSGFD needs at least window_length={window_length} steps, got {a.shape[0]}"
+        )
     smooth = scipy.signal.savgol_filter(a, window_length, polyorder, axis=0)
     return float(np.mean((a - smooth) ** 2))

@@ -1,9 +1,10 @@
 """Dynamics protocols: how the controller turns control sequences into costs.
 
-The controller only ever calls a *trajectory model* ``rollout(state, U: (B, N, H, nu)) -> J: (B, N)``.
-:class:`StepRollout` builds one from a torch step function and a running cost, looping over the
-horizon with one vectorised call per step over all ``M = B * N`` rows. A whole-trajectory
-simulator (MuJoCo, :mod:`torch_lpmppi.models.mujoco`) implements ``rollout`` itself.
+The controller only ever calls a *trajectory model*
+``rollout(state, U: (B, N, H, nu)) -> J: (B, N)``. :class:`StepRollout` builds one from a torch
+step function and a running cost, looping over the horizon with one vectorised call per step
+over all ``M = B * N`` rows. A whole-trajectory simulator (MuJoCo,
+:mod:`torch_lpmppi.models.mujoco`) implements ``rollout`` itself.
 """
 
 from __future__ import annotations
@@ -30,7 +31,11 @@ def expand_state(state: Any, num_samples: int) -> Any:
         if not torch.is_tensor(x):
             return x
         b = x.shape[0]
-        return x.unsqueeze(1).expand(b, num_samples, *x.shape[1:]).reshape(b * num_samples, *x.shape[1:])
+        return (
+            x.unsqueeze(1)
+            .expand(b, num_samples, *x.shape[1:])
+            .reshape(b * num_samples, *x.shape[1:])
+        )
 
     return pytree.tree_map(rep, state)
 
@@ -89,18 +94,29 @@ class StepRollout(nn.Module):
     ):
         super().__init__()
         if not callable(dynamics):
-            raise ValueError(f"dynamics must be callable f(x, u) -> x_next, got {type(dynamics).__name__}")
+            raise ValueError(
+                f"dynamics must be callable f(x, u) -> x_next, got {type(dynamics).__name__}"
+            )
         if not callable(running_cost):
-            raise ValueError(f"running_cost must be callable c(x, u) -> (M,), got {type(running_cost).__name__}")
+            raise ValueError(
+                f"running_cost must be callable c(x, u) -> (M,), got {type(running_cost).__name__}"
+            )
         if terminal_cost is not None and not callable(terminal_cost):
-            raise ValueError(f"terminal_cost must be callable phi(x) -> (M,), got {type(terminal_cost).__name__}")
+            raise ValueError(
+                f"terminal_cost must be callable phi(x) -> (M,), got {type(terminal_cost).__name__}"
+            )
         if cost_timing not in ("before", "after"):
-            raise ValueError(f"cost_timing must be 'before' (c(x_t, u_t)) or 'after' (c(x_t+1, u_t)), got {cost_timing!r}")
+            raise ValueError(
+                "cost_timing must be 'before' (c(x_t, u_t)) or 'after' (c(x_t+1, u_t)), "
+                f"got {cost_timing!r}"
+            )
         self.rollout_samples = check_int_at_least("rollout_samples", rollout_samples, 1)
         if not (math.isfinite(float(rollout_var_cost)) and float(rollout_var_cost) >= 0):
             raise ValueError(f"rollout_var_cost must be finite and >= 0, got {rollout_var_cost!r}")
         if not 0 < float(rollout_var_discount) <= 1:
-            raise ValueError(f"rollout_var_discount must lie in (0, 1], got {rollout_var_discount!r}")
+            raise ValueError(
+                f"rollout_var_discount must lie in (0, 1], got {rollout_var_discount!r}"
+            )
         self.dynamics = dynamics
         self.running_cost = running_cost
         self.terminal_cost = terminal_cost
@@ -109,7 +125,14 @@ class StepRollout(nn.Module):
         self.rollout_var_cost = float(rollout_var_cost)
         self.rollout_var_discount = float(rollout_var_discount)
 
-    def forward(self, state: Any, controls: torch.Tensor, *, state_per_sample: bool = False, return_states: bool = False):
+    def forward(
+        self,
+        state: Any,
+        controls: torch.Tensor,
+        *,
+        state_per_sample: bool = False,
+        return_states: bool = False,
+    ):
         """Costs ``(B, N)`` of control sequences ``controls: (B, N, H, nu)`` from ``state``.
 
         Parameters
@@ -132,11 +155,22 @@ class StepRollout(nn.Module):
         m = b * n
         x = _flatten_samples(state, n) if state_per_sample else expand_state(state, n)
         if r > 1:
-            x = pytree.tree_map(lambda v: v.unsqueeze(0).expand(r, *v.shape).reshape(r * m, *v.shape[1:]) if torch.is_tensor(v) else v, x)
+            x = pytree.tree_map(
+                lambda v: (
+                    v.unsqueeze(0).expand(r, *v.shape).reshape(r * m, *v.shape[1:])
+                    if torch.is_tensor(v)
+                    else v
+                ),
+                x,
+            )
         u_seq = controls.permute(2, 0, 1, 3).reshape(h, m, nu).unbind(0)
         total, var = None, None
         record = [x] if return_states else None
-        before, timed, track_var = self.cost_timing == "before", self.step_dependent, r > 1 and self.rollout_var_cost > 0
+        before, timed, track_var = (
+            self.cost_timing == "before",
+            self.step_dependent,
+            r > 1 and self.rollout_var_cost > 0,
+        )
         f, cost = self.dynamics, self.running_cost
         for t, u in enumerate(u_seq):
             if r > 1:
@@ -178,7 +212,10 @@ def _flatten_samples(state: Any, num_samples: int) -> Any:
         if not torch.is_tensor(v):
             return v
         if v.ndim < 2 or v.shape[1] != num_samples:
-            raise ValueError(f"per-sample state leaves must have shape (B, N, ...) with N = {num_samples}, got {tuple(v.shape)}")
+            raise ValueError(
+                f"per-sample state leaves must have shape (B, N, ...) with N = {num_samples}, "
+                f"got {tuple(v.shape)}"
+            )
         return v.reshape(v.shape[0] * num_samples, *v.shape[2:])
 
     return pytree.tree_map(flat, state)
@@ -200,20 +237,30 @@ def _stack_states(record: list, b: int, n: int, r: int) -> Any:
 def _check_cost(c: Any, m: int, name: str) -> None:
     if not torch.is_tensor(c) or c.shape != (m,):
         shape = tuple(c.shape) if torch.is_tensor(c) else type(c).__name__
-        raise ValueError(f"{name} must return a tensor of shape (M,) = ({m},) with M = B*N, got {shape}")
+        raise ValueError(
+            f"{name} must return a tensor of shape (M,) = ({m},) with M = B*N, got {shape}"
+        )
 
 
 def _check_state(new: Any, old: Any) -> None:
     if torch.is_tensor(old):
         if not torch.is_tensor(new) or new.shape != old.shape:
             got = tuple(new.shape) if torch.is_tensor(new) else type(new).__name__
-            raise ValueError(f"dynamics must return the next state with shape {tuple(old.shape)} (M, ...), got {got}")
+            raise ValueError(
+                f"dynamics must return the next state with shape {tuple(old.shape)} (M, ...), "
+                f"got {got}"
+            )
         return
     new_leaves, new_spec = pytree.tree_flatten(new)
     old_leaves, old_spec = pytree.tree_flatten(old)
     if new_spec != old_spec:
-        raise ValueError(f"dynamics must return the same state structure as its input: expected {old_spec}, got {new_spec}")
+        raise ValueError(
+            "dynamics must return the same state structure as its input: "
+            f"expected {old_spec}, got {new_spec}"
+        )
     for a, o in zip(new_leaves, old_leaves):
         if torch.is_tensor(o) and (not torch.is_tensor(a) or a.shape != o.shape):
             got = tuple(a.shape) if torch.is_tensor(a) else type(a).__name__
-            raise ValueError(f"dynamics returned a state leaf of shape {got}, expected {tuple(o.shape)}")
+            raise ValueError(
+                f"dynamics returned a state leaf of shape {got}, expected {tuple(o.shape)}"
+            )

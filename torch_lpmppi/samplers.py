@@ -120,22 +120,34 @@ class Sampler:
         super().__init_subclass__(**kwargs)
         Sampler._families[_family_name(cls)] = cls
 
-    def __init__(self, sigma: float | Sequence[float] | torch.Tensor = 1.0, dt: float = 1.0, *, mu=None, cov=None):
+    def __init__(
+        self,
+        sigma: float | Sequence[float] | torch.Tensor = 1.0,
+        dt: float = 1.0,
+        *,
+        mu=None,
+        cov=None,
+    ):
         self.cov = None
         if cov is not None:
             sigma = self._set_cov(cov, sigma)
         if not _is_numeric(sigma):
-            raise ValueError(f"sigma must be a number or a (nu,) sequence of numbers, got {sigma!r}")
+            raise ValueError(
+                f"sigma must be a number or a (nu,) sequence of numbers, got {sigma!r}"
+            )
         s = torch.as_tensor(sigma, dtype=torch.float64).detach().clone()
         if s.ndim == 2 and s.shape[0] == s.shape[1]:
             raise ValueError(
-                f"sigma is the per-dimension standard deviation, a scalar or a (nu,) vector, got a "
-                f"{tuple(s.shape)} matrix; for a diagonal covariance C pass sigma=C.diagonal().sqrt()"
+                "sigma is the per-dimension standard deviation, a scalar or a (nu,) vector, "
+                f"got a {tuple(s.shape)} matrix; for a diagonal covariance C pass "
+                "sigma=C.diagonal().sqrt()"
             )
         check_positive("sigma", sigma)
         check_positive("dt", dt)
         if s.ndim > 1:
-            raise ValueError(f"sigma must be a scalar or a (nu,) vector, got shape {tuple(s.shape)}")
+            raise ValueError(
+                f"sigma must be a scalar or a (nu,) vector, got shape {tuple(s.shape)}"
+            )
         self.sigma = s
         self.dt = float(dt)
         self.mu = None
@@ -151,14 +163,27 @@ class Sampler:
 
     def _set_cov(self, cov, sigma) -> torch.Tensor:
         if not (isinstance(sigma, (int, float)) and float(sigma) == 1.0):
-            raise ValueError(f"give either sigma (a std) or cov (a covariance matrix), not both; got sigma={sigma!r}")
+            raise ValueError(
+                "give either sigma (a std) or cov (a covariance matrix), not both; "
+                f"got sigma={sigma!r}"
+            )
         if not _is_numeric(cov):
             raise ValueError(f"cov must be a (nu, nu) matrix of numbers, got {cov!r}")
         c = torch.as_tensor(cov, dtype=torch.float64).detach().clone()
-        if c.ndim != 2 or c.shape[0] != c.shape[1] or not bool(torch.isfinite(c).all()) or not torch.allclose(c, c.T):
-            raise ValueError(f"cov must be a finite symmetric (nu, nu) matrix, got shape {tuple(c.shape)}")
+        if (
+            c.ndim != 2
+            or c.shape[0] != c.shape[1]
+            or not bool(torch.isfinite(c).all())
+            or not torch.allclose(c, c.T)
+        ):
+            raise ValueError(
+                f"cov must be a finite symmetric (nu, nu) matrix, got shape {tuple(c.shape)}"
+            )
         if torch.linalg.cholesky_ex(c).info != 0:
-            raise ValueError(f"cov must be positive definite, got eigenvalues {torch.linalg.eigvalsh(c).tolist()}")
+            raise ValueError(
+                "cov must be positive definite, got eigenvalues "
+                f"{torch.linalg.eigvalsh(c).tolist()}"
+            )
         self.cov = c
         return c.diagonal().sqrt()
 
@@ -175,14 +200,19 @@ class Sampler:
 
     @staticmethod
     def from_config(family: str, config: dict) -> "Sampler":
-        """Rebuild a sampler from ``family`` (``"module.QualName"``, see :meth:`family`) and :meth:`config`."""
+        """Rebuild a sampler from ``family`` (``"module.QualName"``, see :meth:`family`) and
+        :meth:`config`."""
         cls = Sampler._families.get(family)
         if cls is None:
-            raise ValueError(f"unknown sampler family {family!r}; import the module that defines it first")
+            raise ValueError(
+                f"unknown sampler family {family!r}; import the module that defines it first"
+            )
         try:
             return cls(**config)
         except TypeError as err:
-            raise ValueError(f"cannot rebuild sampler {family} from config {config!r}: {err}") from err
+            raise ValueError(
+                f"cannot rebuild sampler {family} from config {config!r}: {err}"
+            ) from err
 
     @classmethod
     def family(cls) -> str:
@@ -219,7 +249,9 @@ class Sampler:
         """
         return self._checked_matrix(horizon)
 
-    def matrix(self, horizon: int, dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor | None:
+    def matrix(
+        self, horizon: int, dtype: torch.dtype = torch.float32, device=None
+    ) -> torch.Tensor | None:
         """Mixing matrix ``(H, K)`` as a torch tensor, or ``None`` for the identity."""
         m = self._checked_matrix(horizon)
         if self.is_identity:
@@ -265,7 +297,9 @@ class Sampler:
         """
         f = np.atleast_1d(np.asarray(freqs_hz, dtype=np.float64))
         if not np.all(np.isfinite(f)) or np.any(f < 0) or np.any(f > 0.5 / self.dt + 1e-12):
-            raise ValueError(f"freqs_hz must be finite and lie in [0, {0.5 / self.dt:g}] Hz for dt={self.dt:g}")
+            raise ValueError(
+                f"freqs_hz must be finite and lie in [0, {0.5 / self.dt:g}] Hz for dt={self.dt:g}"
+            )
         unit = self._unit_psd(f) if horizon is None else self._expected_periodogram(f, horizon)
         s2 = self.sigma.numpy() ** 2
         return unit * s2 if s2.ndim == 0 else unit[:, None] * s2[None, :]
@@ -285,8 +319,16 @@ class Sampler:
         return _onesided(f, self.dt) * power * self.dt / horizon
 
     # -- sampling -------------------------------------------------------------------------
-    def bind(self, horizon: int, nu: int | None = None, *, dtype: torch.dtype = torch.float32, device=None) -> "BoundSampler":
-        """This family at horizon H with control dimension ``nu``, as a :class:`BoundSampler` module.
+    def bind(
+        self,
+        horizon: int,
+        nu: int | None = None,
+        *,
+        dtype: torch.dtype = torch.float32,
+        device=None,
+    ) -> "BoundSampler":
+        """This family at horizon H with control dimension ``nu``, as a :class:`BoundSampler`
+        module.
 
         ``nu`` may be left out when ``sigma`` is a vector. The bound sampler keeps its own copy
         of this specification (later changes to ``self`` do not reach it).
@@ -388,7 +430,15 @@ class BoundSampler(nn.Module):
     True
     """
 
-    def __init__(self, spec: Sampler, horizon: int, nu: int | None = None, *, dtype: torch.dtype = torch.float32, device=None):
+    def __init__(
+        self,
+        spec: Sampler,
+        horizon: int,
+        nu: int | None = None,
+        *,
+        dtype: torch.dtype = torch.float32,
+        device=None,
+    ):
         super().__init__()
         if not isinstance(spec, Sampler):
             raise ValueError(f"spec must be a torch_lpmppi Sampler, got {type(spec).__name__}")
@@ -396,7 +446,11 @@ class BoundSampler(nn.Module):
             raise ValueError(f"dtype must be a floating torch dtype, got {dtype!r}")
         self.horizon = check_int_at_least("horizon", horizon, 2)
         self.nu = spec._resolve_nu(nu)
-        self._configure(copy.deepcopy(spec), dtype, torch.device("cpu") if device is None else torch.device(device))
+        self._configure(
+            copy.deepcopy(spec),
+            dtype,
+            torch.device("cpu") if device is None else torch.device(device),
+        )
 
     def _configure(self, spec: Sampler, dtype: torch.dtype, device: torch.device) -> None:
         """Derive every tensor from ``spec`` (the one place that does)."""
@@ -411,7 +465,11 @@ class BoundSampler(nn.Module):
         full = spec.cov is not None and not torch.equal(spec.cov, torch.diag(spec.cov.diagonal()))
         tril = torch.linalg.cholesky(spec.cov).to(dtype=dtype, device=device) if full else None
         self.register_buffer("scale_tril", tril, persistent=False)  # (nu, nu) or None (diagonal)
-        loc = None if spec.mu is None else spec.mu.to(dtype=dtype, device=device).expand(self.nu).clone()
+        loc = (
+            None
+            if spec.mu is None
+            else spec.mu.to(dtype=dtype, device=device).expand(self.nu).clone()
+        )
         self.register_buffer("loc", loc, persistent=False)  # (nu,) or None (zero mean)
         self._precisions = {}
         # A scale equal in every dimension (and no cross-dimension factor) is one scalar: white
@@ -425,7 +483,9 @@ class BoundSampler(nn.Module):
             start = torch.as_tensor(state_factor, dtype=dtype, device=device)
             self.num_normals = int(start.shape[1]) + self.horizon
         elif not spec.is_identity:
-            f = spec.draw_factor(self.horizon, rtol=torch.finfo(dtype).eps if spec.truncate else 0.0)
+            f = spec.draw_factor(
+                self.horizon, rtol=torch.finfo(dtype).eps if spec.truncate else 0.0
+            )
             factor = torch.as_tensor(f, dtype=dtype, device=device)
             self.num_normals = int(factor.shape[1])
         else:
@@ -450,7 +510,9 @@ class BoundSampler(nn.Module):
         return self
 
     # -- sampling -------------------------------------------------------------------------
-    def sample(self, batch_shape: Sequence[int] = (), generator: torch.Generator | None = None) -> torch.Tensor:
+    def sample(
+        self, batch_shape: Sequence[int] = (), generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         """Draw perturbations ``eps = scale * (F @ z)``, ``z ~ N(0, I)`` (:attr:`num_normals` rows).
 
         ``F`` is the draw factor (see :attr:`num_normals`): ``mix`` itself unless the covariance
@@ -472,7 +534,9 @@ class BoundSampler(nn.Module):
         """
         return self._fill(self._views(tuple(batch_shape)), generator)
 
-    def sample_reused(self, batch_shape: Sequence[int] = (), generator: torch.Generator | None = None) -> torch.Tensor:
+    def sample_reused(
+        self, batch_shape: Sequence[int] = (), generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         """:meth:`sample` into memory this module keeps and reuses: valid until the next call.
 
         The same numbers as :meth:`sample` for the same generator state, without allocating
@@ -498,7 +562,9 @@ class BoundSampler(nn.Module):
         z, z2d, eps2d, out = views
         s = self._scalar_scale
         if eps2d is None and s is not None:
-            z.normal_(0.0, s, generator=generator)  # = s * torch.randn(...) from the same generator state
+            z.normal_(
+                0.0, s, generator=generator
+            )  # = s * torch.randn(...) from the same generator state
         else:
             z.normal_(generator=generator)  # the numbers torch.randn draws
             if self._sections is not None:
@@ -522,12 +588,14 @@ class BoundSampler(nn.Module):
         the result is built functionally (what ``torch.compile`` fuses into one kernel).
         """
         if self._sections is None:
-            raise ValueError(f"filter_normals needs a sampler made with draw='recursion', "
-                             f"not {self.spec!r}")
+            raise ValueError(
+                f"filter_normals needs a sampler made with draw='recursion', not {self.spec!r}"
+            )
         j = self._start_factor.shape[1]
         if z.ndim != 2 or z.shape[0] != j + self.horizon:
-            raise ValueError(f"z must have shape (J + H = {j + self.horizon}, M), "
-                             f"got {tuple(z.shape)}")
+            raise ValueError(
+                f"z must have shape (J + H = {j + self.horizon}, M), got {tuple(z.shape)}"
+            )
         m = z.shape[1]
         state = self._start_factor @ z[:j] if j else z.new_zeros((2 * len(self._sections), m))
         st = list(state.unbind(0))
@@ -559,8 +627,12 @@ class BoundSampler(nn.Module):
         x = x * self.scale if self.scale_tril is None else x @ self.scale_tril.mT
         return x if self.loc is None else x + self.loc
 
-    def sample_mixed(self, mix: torch.Tensor, batch_shape: Sequence[int] = (),
-                     generator: torch.Generator | None = None) -> torch.Tensor:
+    def sample_mixed(
+        self,
+        mix: torch.Tensor,
+        batch_shape: Sequence[int] = (),
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
         """Draw with another unit mixing matrix: ``eps = across_dims(mix @ z)``, ``z ~ N(0, I)``.
 
         For variants that reshape the time structure of the noise from round to round (e.g.
@@ -589,9 +661,12 @@ class BoundSampler(nn.Module):
         return self.across_dims(x).movedim(0, -2)
 
     def transform(self, z: torch.Tensor) -> torch.Tensor:
-        """The deterministic half of :meth:`sample`: standard normal ``z: (..., K, nu)`` to ``(..., H, nu)``."""
+        """The deterministic half of :meth:`sample`: standard normal ``z: (..., K, nu)`` to
+        ``(..., H, nu)``."""
         if z.shape[-2:] != (self.num_factors, self.nu):
-            raise ValueError(f"z must have shape (..., K={self.num_factors}, nu={self.nu}), got {tuple(z.shape)}")
+            raise ValueError(
+                f"z must have shape (..., K={self.num_factors}, nu={self.nu}), got {tuple(z.shape)}"
+            )
         z = z.to(dtype=self.scale.dtype, device=self.scale.device)
         return self.across_dims(z if self.mix is None else torch.matmul(self.mix, z))
 
@@ -625,7 +700,11 @@ class BoundSampler(nn.Module):
             w, v = np.linalg.eigh(c)
             keep = w > float(rcond) * w.max()
             time = (v[:, keep] / w[keep]) @ v[:, keep].T
-            cov = self.spec.cov if self.spec.cov is not None else torch.diag(self.spec.sigma.expand(self.nu) ** 2)
+            cov = (
+                self.spec.cov
+                if self.spec.cov is not None
+                else torch.diag(self.spec.sigma.expand(self.nu) ** 2)
+            )
             dims = torch.linalg.inv(cov)
             kw = dict(dtype=self.scale.dtype, device=self.scale.device)
             self._precisions[rcond] = (torch.as_tensor(time, **kw), dims.to(**kw))
@@ -633,17 +712,27 @@ class BoundSampler(nn.Module):
 
     # -- state ----------------------------------------------------------------------------
     def get_extra_state(self) -> dict:
-        return {"family": self.spec.family(), "config": self.spec.config(), "horizon": self.horizon, "nu": self.nu}
+        return {
+            "family": self.spec.family(),
+            "config": self.spec.config(),
+            "horizon": self.horizon,
+            "nu": self.nu,
+        }
 
     def set_extra_state(self, state: dict) -> None:
         for key in ("horizon", "nu"):
             if state[key] != getattr(self, key):
                 raise ValueError(
-                    f"the state_dict's noise was bound to {key}={state[key]}, this sampler to {key}={getattr(self, key)}; "
+                    f"the state_dict's noise was bound to {key}={state[key]}, "
+                    f"this sampler to {key}={getattr(self, key)}; "
                     f"build the controller with {key}={state[key]} to load it"
                 )
         if state["family"] != self.spec.family() or state["config"] != self.spec.config():
-            self._configure(Sampler.from_config(state["family"], state["config"]), self.scale.dtype, self.scale.device)
+            self._configure(
+                Sampler.from_config(state["family"], state["config"]),
+                self.scale.dtype,
+                self.scale.device,
+            )
 
     def extra_repr(self) -> str:
         return f"{self.spec!r}, horizon={self.horizon}, nu={self.nu}, dtype={self.scale.dtype}"
@@ -738,8 +827,19 @@ class LowPass(Sampler):
     [1.0, 0.5, 0.0001]
     """
 
-    def __init__(self, sigma=1.0, cutoff_hz: float = 2.0, order: int = 2, dt: float = 0.05, init: str = "stationary", *,
-                 truncate: bool = False, draw: str = "matrix", mu=None, cov=None):
+    def __init__(
+        self,
+        sigma=1.0,
+        cutoff_hz: float = 2.0,
+        order: int = 2,
+        dt: float = 0.05,
+        init: str = "stationary",
+        *,
+        truncate: bool = False,
+        draw: str = "matrix",
+        mu=None,
+        cov=None,
+    ):
         super().__init__(sigma, dt, mu=mu, cov=cov)
         if not isinstance(truncate, bool):
             raise ValueError(f"truncate must be True or False, got {truncate!r}")
@@ -747,8 +847,10 @@ class LowPass(Sampler):
         if draw not in ("matrix", "recursion"):
             raise ValueError(f"draw must be 'matrix' or 'recursion', got {draw!r}")
         if draw == "recursion" and truncate:
-            raise ValueError("draw='recursion' runs the filter itself and has no factor to truncate; "
-                             "use truncate=True with draw='matrix' only")
+            raise ValueError(
+                "draw='recursion' runs the filter itself and has no factor to truncate; "
+                "use truncate=True with draw='matrix' only"
+            )
         self.draw = draw
         self.cutoff_hz = check_frequency("cutoff_hz", cutoff_hz, self.dt)
         self.order = check_int_at_least("order", order, 1)
@@ -772,9 +874,9 @@ class LowPass(Sampler):
             The second-order sections of :attr:`sos`, each numerator scaled to unit gain at 0 Hz
             and the product of those gains and :meth:`gain` folded into the first, so that the
             filtered unit noise has this sampler's normalisation and no section's state is large.
-            Section ``s`` maps its input ``x_t`` to ``y_t = b0 x_t + s1`` and updates its state ``s1 <- b1 x_t - a1 y_t + s2``, ``s2 <- b2 x_t - a2 y_t``
-            (transposed direct form II, as ``scipy.signal.sosfilt``); its output feeds section
-            ``s + 1``.
+            Section ``s`` maps its input ``x_t`` to ``y_t = b0 x_t + s1`` and updates its state
+            ``s1 <- b1 x_t - a1 y_t + s2``, ``s2 <- b2 x_t - a2 y_t`` (transposed direct form II,
+            as ``scipy.signal.sosfilt``); its output feeds section ``s + 1``.
         state_factor : ndarray, shape (2 S, J)
             ``L`` with ``L L^T`` the covariance of the start state ``(s1, s2)`` of every section:
             zero columns (``J = 0``) for ``init="zero"``; for ``init="stationary"`` the
@@ -895,7 +997,8 @@ class LowPass(Sampler):
         return v[:, keep] * np.sqrt(w[keep])
 
     def _stationary_eig(self, horizon: int) -> tuple[np.ndarray, np.ndarray]:
-        """Eigenvalues (ascending, clipped at 0) and eigenvectors of the normalised stationary covariance."""
+        """Eigenvalues (ascending, clipped at 0) and eigenvectors of the normalised stationary
+        covariance."""
         w, v = np.linalg.eigh(self._stationary_covariance(horizon))
         return np.clip(w, 0.0, None), v
 
@@ -919,7 +1022,12 @@ class LowPass(Sampler):
         return _onesided(f, self.dt) * self.dt * mag2 / self.stationary_autocovariance[0]
 
     def config(self) -> dict:
-        out = {**super().config(), "cutoff_hz": self.cutoff_hz, "order": self.order, "init": self.init}
+        out = {
+            **super().config(),
+            "cutoff_hz": self.cutoff_hz,
+            "order": self.order,
+            "init": self.init,
+        }
         if self.truncate:
             out["truncate"] = True
         if self.draw != "matrix":
@@ -929,8 +1037,10 @@ class LowPass(Sampler):
     def _params(self) -> str:
         trunc = ", truncate=True" if self.truncate else ""
         draw = f", draw={self.draw!r}" if self.draw != "matrix" else ""
-        return (f"{super()._params()}, cutoff_hz={self.cutoff_hz:g}, order={self.order}, "
-                f"init={self.init!r}{trunc}{draw}")
+        return (
+            f"{super()._params()}, cutoff_hz={self.cutoff_hz:g}, order={self.order}, "
+            f"init={self.init!r}{trunc}{draw}"
+        )
 
 
 class Colored(Sampler):
@@ -964,7 +1074,9 @@ class Colored(Sampler):
     [4.0, 4.0]
     """
 
-    def __init__(self, sigma=1.0, beta: float = 1.0, dt: float = 1.0, fmin: float = 0.0, *, mu=None, cov=None):
+    def __init__(
+        self, sigma=1.0, beta: float = 1.0, dt: float = 1.0, fmin: float = 0.0, *, mu=None, cov=None
+    ):
         super().__init__(sigma, dt, mu=mu, cov=cov)
         b = float(beta)
         if not np.isfinite(b) or b < 0:
@@ -987,7 +1099,9 @@ class Colored(Sampler):
             real_gain[-1] *= np.sqrt(2.0)
             imag_gain[-1] = 0.0
         eye = np.eye(len(f))
-        cols_r = np.fft.irfft(eye * real_gain[None, :], n=n, axis=1)  # (F, n): one row per coefficient
+        cols_r = np.fft.irfft(
+            eye * real_gain[None, :], n=n, axis=1
+        )  # (F, n): one row per coefficient
         cols_i = np.fft.irfft(1j * eye * imag_gain[None, :], n=n, axis=1)
         cols = np.concatenate([cols_r, cols_i[imag_gain > 0]], axis=0).T  # (n, K)
         var = np.einsum("hk,hk->h", cols, cols).mean()
@@ -1041,16 +1155,23 @@ class Spline(Sampler):
         if self.num_knots > horizon:
             raise ValueError(f"num_knots must be <= horizon={horizon}, got {self.num_knots}")
         knots = np.linspace(0.0, horizon - 1.0, self.num_knots)
-        spline = scipy.interpolate.CubicSpline(knots, np.eye(self.num_knots), bc_type="natural", axis=0)
+        spline = scipy.interpolate.CubicSpline(
+            knots, np.eye(self.num_knots), bc_type="natural", axis=0
+        )
         m = spline(np.arange(horizon, dtype=np.float64))  # (H, K)
         return m / np.sqrt(np.einsum("hk,hk->h", m, m).mean())
 
     def transform(self, z: torch.Tensor, horizon: int | None = None) -> torch.Tensor:
-        """Map knot values ``z: (..., K, nu)`` to perturbations ``(..., H, nu)``; ``horizon`` is required."""
+        """Map knot values ``z: (..., K, nu)`` to perturbations ``(..., H, nu)``; ``horizon`` is
+        required."""
         if horizon is None:
-            raise ValueError("Spline.transform needs horizon=H: z holds the K knot values, not H steps")
+            raise ValueError(
+                "Spline.transform needs horizon=H: z holds the K knot values, not H steps"
+            )
         if z.shape[-2] != self.num_knots:
-            raise ValueError(f"z must have shape (..., num_knots={self.num_knots}, nu), got {tuple(z.shape)}")
+            raise ValueError(
+                f"z must have shape (..., num_knots={self.num_knots}, nu), got {tuple(z.shape)}"
+            )
         return super().transform(z, horizon)
 
     def config(self) -> dict:
@@ -1095,9 +1216,20 @@ class Kernel(Sampler):
     (9, 3)
     """
 
-    def __init__(self, sigma=1.0, num_support: int | None = None, length_scale: float = 1.0, dt: float = 1.0, *, mu=None, cov=None):
+    def __init__(
+        self,
+        sigma=1.0,
+        num_support: int | None = None,
+        length_scale: float = 1.0,
+        dt: float = 1.0,
+        *,
+        mu=None,
+        cov=None,
+    ):
         super().__init__(sigma, dt, mu=mu, cov=cov)
-        self.num_support = None if num_support is None else check_int_at_least("num_support", num_support, 2)
+        self.num_support = (
+            None if num_support is None else check_int_at_least("num_support", num_support, 2)
+        )
         check_positive("length_scale", length_scale)
         self.length_scale = float(length_scale)
 
@@ -1117,24 +1249,34 @@ class Kernel(Sampler):
         cond = np.linalg.cond(kss)
         if not np.isfinite(cond) or cond > 1e10:
             raise ValueError(
-                f"the kernel matrix of {len(tk)} support points over {horizon} steps with length_scale="
-                f"{self.length_scale:g} is ill-conditioned (condition number {cond:.3g} > 1e10); "
-                "use fewer support points or a smaller length_scale"
+                f"the kernel matrix of {len(tk)} support points over {horizon} steps with "
+                f"length_scale={self.length_scale:g} is ill-conditioned (condition number "
+                f"{cond:.3g} > 1e10); use fewer support points or a smaller length_scale"
             )
         kts = self._rbf(np.arange(horizon, dtype=np.float64), tk)
         return np.linalg.solve(kss, kts.T).T  # (H, S) = K(t, t_s) K(t_s, t_s)^-1
 
     def transform(self, z: torch.Tensor, horizon: int | None = None) -> torch.Tensor:
-        """Map support values ``z: (..., S, nu)`` to perturbations ``(..., H, nu)``; ``horizon`` is required."""
+        """Map support values ``z: (..., S, nu)`` to perturbations ``(..., H, nu)``; ``horizon``
+        is required."""
         if horizon is None:
-            raise ValueError("Kernel.transform needs horizon=H: z holds the S support values, not H steps")
+            raise ValueError(
+                "Kernel.transform needs horizon=H: z holds the S support values, not H steps"
+            )
         return super().transform(z, horizon)
 
     def config(self) -> dict:
-        return {**super().config(), "num_support": self.num_support, "length_scale": self.length_scale}
+        return {
+            **super().config(),
+            "num_support": self.num_support,
+            "length_scale": self.length_scale,
+        }
 
     def _params(self) -> str:
-        return f"{super()._params()}, num_support={self.num_support}, length_scale={self.length_scale:g}"
+        return (
+            f"{super()._params()}, num_support={self.num_support}, "
+            f"length_scale={self.length_scale:g}"
+        )
 
 
 def _onesided(f: np.ndarray, dt: float) -> np.ndarray:
@@ -1170,4 +1312,3 @@ def _toeplitz_lower(h: np.ndarray) -> np.ndarray:
     idx = np.arange(n)
     lag = idx[:, None] - idx[None, :]
     return np.where(lag >= 0, h[np.clip(lag, 0, None)], 0.0)
-

@@ -45,7 +45,13 @@ from ..rollout import StepRollout
 from ..samplers import Kernel, Sampler, White
 
 __all__ = [
-    "MPPI", "SMPPI", "KMPPI", "MPPI_Batched", "RBFKernel", "TimeKernel", "SpecificActionSampler",
+    "MPPI",
+    "SMPPI",
+    "KMPPI",
+    "MPPI_Batched",
+    "RBFKernel",
+    "TimeKernel",
+    "SpecificActionSampler",
     "run_mppi",
 ]
 
@@ -56,19 +62,23 @@ _log = logging.getLogger(__name__)
 def _covariance(noise_sigma) -> torch.Tensor:
     s = torch.as_tensor(noise_sigma)
     if not s.is_floating_point():
-        raise ValueError(f"noise_sigma must be a floating tensor (it sets the dtype), got {s.dtype}")
+        raise ValueError(
+            f"noise_sigma must be a floating tensor (it sets the dtype), got {s.dtype}"
+        )
     nu = 1 if s.ndim == 0 else s.shape[0]
     return s.reshape(nu, nu)
 
 
 def _spec(cov: torch.Tensor, noise_mu, sampler: Sampler | None) -> Sampler:
-    """``sampler``'s time structure (white by default) with covariance ``cov`` and mean ``noise_mu``."""
+    """``sampler``'s time structure (white by default) with covariance ``cov`` and mean
+    ``noise_mu``."""
     base = White() if sampler is None else sampler
     if not isinstance(base, Sampler):
         raise ValueError(f"sampler must be a torch_lpmppi Sampler, got {type(base).__name__}")
     if base.cov is not None or base.mu is not None or not bool((base.sigma == 1).all()):
         raise ValueError(
-            f"sampler={base!r}: leave its sigma at 1 and give no cov/mu; here noise_sigma is the covariance and noise_mu the mean"
+            f"sampler={base!r}: leave its sigma at 1 and give no cov/mu; here noise_sigma is the "
+            "covariance and noise_mu the mean"
         )
     c = cov.to(torch.float64)
     cfg = {k: v for k, v in base.config().items() if k not in ("sigma", "cov", "mu")}
@@ -94,7 +104,9 @@ def _bounds(u_min, u_max):
 
 def _global_generator(device: torch.device) -> torch.Generator:
     if device.type == "cuda":
-        return torch.cuda.default_generators[device.index if device.index is not None else torch.cuda.current_device()]
+        return torch.cuda.default_generators[
+            device.index if device.index is not None else torch.cuda.current_device()
+        ]
     return torch.default_generator
 
 
@@ -218,7 +230,8 @@ class _IgnoreStep:
 
 
 class _Compat:
-    """Overrides shared by the cores under the compat classes (mixed into torch_lpmppi controllers)."""
+    """Overrides shared by the cores under the compat classes (mixed into torch_lpmppi
+    controllers)."""
 
     null_action = False
     shared_noise = False
@@ -276,7 +289,9 @@ class _SMPPICore(_Compat, _core.SMPPI):
         return (candidates - self.actions.unsqueeze(1)) / self.dt - self.nominal.unsqueeze(1)
 
     def update(self, weights, candidates, eps, valid):
-        new_v = torch.einsum("bn,bnhd->bhd", weights, (candidates - self.actions.unsqueeze(1)) / self.dt)
+        new_v = torch.einsum(
+            "bn,bnhd->bhd", weights, (candidates - self.actions.unsqueeze(1)) / self.dt
+        )
         keep = valid[:, None, None]
         self.nominal.copy_(torch.where(keep, new_v, self.nominal))
         self.actions.copy_(torch.where(keep, self.actions + self.dt * self.nominal, self.actions))
@@ -298,12 +313,27 @@ class _KMPPICore(_Compat, _core.MPPI):
     def setup(self, kernel: Kernel):
         self.kernel = kernel
         w = kernel.unit_matrix(self.horizon)
-        self.register_buffer("interp", torch.as_tensor(w, dtype=self.nominal.dtype, device=self.nominal.device))
+        self.register_buffer(
+            "interp", torch.as_tensor(w, dtype=self.nominal.dtype, device=self.nominal.device)
+        )
         tk = kernel.support(self.horizon)
-        shift = np.linalg.solve(kernel._rbf(tk, tk), kernel._rbf(tk + 1.0, tk).T).T  # theta values at t_s + 1
-        self.register_buffer("shift_interp", torch.as_tensor(shift, dtype=self.nominal.dtype, device=self.nominal.device))
-        self.register_buffer("theta", torch.zeros(self.batch_size, w.shape[1], self.nu, dtype=self.nominal.dtype,
-                                                  device=self.nominal.device))
+        shift = np.linalg.solve(
+            kernel._rbf(tk, tk), kernel._rbf(tk + 1.0, tk).T
+        ).T  # theta values at t_s + 1
+        self.register_buffer(
+            "shift_interp",
+            torch.as_tensor(shift, dtype=self.nominal.dtype, device=self.nominal.device),
+        )
+        self.register_buffer(
+            "theta",
+            torch.zeros(
+                self.batch_size,
+                w.shape[1],
+                self.nu,
+                dtype=self.nominal.dtype,
+                device=self.nominal.device,
+            ),
+        )
 
     def candidates(self, eps):
         pts = torch.clamp(self.theta.unsqueeze(1) + eps, self.u_min, self.u_max)
@@ -387,8 +417,8 @@ class MPPI:
     noise_abs_cost : bool
         Control cost on ``|noise|``.
     sampler : torch_lpmppi Sampler, optional
-        *Addition*: the noise's time structure (e.g. ``lp.LowPass(cutoff_hz=..., order=..., dt=...)``
-        for LP-MPPI); keep its sigma at 1.
+        *Addition*: the noise's time structure
+        (e.g. ``lp.LowPass(cutoff_hz=..., order=..., dt=...)`` for LP-MPPI); keep its sigma at 1.
 
     Examples
     --------
@@ -425,33 +455,93 @@ class MPPI:
 
     _core_class = _MPPICore
 
-    def __init__(self, dynamics, running_cost, nx, noise_sigma, num_samples=100, horizon=15, device="cpu",
-                 terminal_state_cost=None, lambda_=1.0, noise_mu=None, u_min=None, u_max=None, u_init=None, U_init=None,
-                 u_scale=1, u_per_command=1, step_dependent_dynamics=False, rollout_samples=1, rollout_var_cost=0,
-                 rollout_var_discount=0.95, sample_null_action=False, specific_action_sampler=None,
-                 noise_abs_cost=False, sampler: Sampler | None = None, **core_kwargs):
+    def __init__(
+        self,
+        dynamics,
+        running_cost,
+        nx,
+        noise_sigma,
+        num_samples=100,
+        horizon=15,
+        device="cpu",
+        terminal_state_cost=None,
+        lambda_=1.0,
+        noise_mu=None,
+        u_min=None,
+        u_max=None,
+        u_init=None,
+        U_init=None,
+        u_scale=1,
+        u_per_command=1,
+        step_dependent_dynamics=False,
+        rollout_samples=1,
+        rollout_var_cost=0,
+        rollout_var_discount=0.95,
+        sample_null_action=False,
+        specific_action_sampler=None,
+        noise_abs_cost=False,
+        sampler: Sampler | None = None,
+        **core_kwargs,
+    ):
         self.specific_action_sampler = _check_specific(specific_action_sampler)
         self.d = torch.device(device)
         cov = _covariance(noise_sigma).to(self.d)
         self.dtype = cov.dtype
-        self.nx, self.nu, self.K, self.M = int(nx), cov.shape[0], int(num_samples), int(rollout_samples)
+        self.nx, self.nu, self.K, self.M = (
+            int(nx),
+            cov.shape[0],
+            int(num_samples),
+            int(rollout_samples),
+        )
         self.u_scale = u_scale
         self.u_per_command = int(u_per_command)
         self.noise_sigma = cov
-        self.noise_mu = (torch.zeros(self.nu, dtype=self.dtype) if noise_mu is None else torch.as_tensor(noise_mu, dtype=self.dtype)).reshape(-1).to(self.d)
+        self.noise_mu = (
+            (
+                torch.zeros(self.nu, dtype=self.dtype)
+                if noise_mu is None
+                else torch.as_tensor(noise_mu, dtype=self.dtype)
+            )
+            .reshape(-1)
+            .to(self.d)
+        )
         self.noise_sigma_inv = torch.linalg.inv(cov)
         self.step_dependency = bool(step_dependent_dynamics)
-        self.F, self.running_cost, self.terminal_state_cost = dynamics, running_cost, terminal_state_cost
-        self.sample_null_action, self.noise_abs_cost = bool(sample_null_action), bool(noise_abs_cost)
+        self.F, self.running_cost, self.terminal_state_cost = (
+            dynamics,
+            running_cost,
+            terminal_state_cost,
+        )
+        self.sample_null_action, self.noise_abs_cost = (
+            bool(sample_null_action),
+            bool(noise_abs_cost),
+        )
         u_min, u_max = _bounds(u_min, u_max)
         self._u_bounds = (u_min, u_max)
-        fill = torch.zeros(self.nu, dtype=self.dtype) if u_init is None else torch.as_tensor(u_init, dtype=self.dtype)
-        kw = dict(nu=self.nu, horizon=int(horizon), num_samples=self.K, sampler=self._sampler(cov, noise_mu, sampler),
-                  temperature=float(lambda_), u_min=_cpu(u_min), u_max=_cpu(u_max), shift_fill=_cpu(fill.reshape(-1)),
-                  control_cost="abs" if noise_abs_cost else "quadratic", cost_timing="after",
-                  step_dependent=self.step_dependency, rollout_samples=self.M, rollout_var_cost=float(rollout_var_cost),
-                  rollout_var_discount=float(rollout_var_discount), generator=_global_generator(self.d), dtype=self.dtype,
-                  device=self.d)
+        fill = (
+            torch.zeros(self.nu, dtype=self.dtype)
+            if u_init is None
+            else torch.as_tensor(u_init, dtype=self.dtype)
+        )
+        kw = dict(
+            nu=self.nu,
+            horizon=int(horizon),
+            num_samples=self.K,
+            sampler=self._sampler(cov, noise_mu, sampler),
+            temperature=float(lambda_),
+            u_min=_cpu(u_min),
+            u_max=_cpu(u_max),
+            shift_fill=_cpu(fill.reshape(-1)),
+            control_cost="abs" if noise_abs_cost else "quadratic",
+            cost_timing="after",
+            step_dependent=self.step_dependency,
+            rollout_samples=self.M,
+            rollout_var_cost=float(rollout_var_cost),
+            rollout_var_discount=float(rollout_var_discount),
+            generator=_global_generator(self.d),
+            dtype=self.dtype,
+            device=self.d,
+        )
         kw.update(self._core_kwargs())
         kw.update(core_kwargs)
         step = _scaled(dynamics, u_scale, self.step_dependency)
@@ -481,7 +571,11 @@ class MPPI:
 
     def _initial_plan(self, U_init) -> None:
         with torch.no_grad():
-            u = self._noise_draw((self.T,)) if U_init is None else torch.as_tensor(U_init, dtype=self.dtype, device=self.d)
+            u = (
+                self._noise_draw((self.T,))
+                if U_init is None
+                else torch.as_tensor(U_init, dtype=self.dtype, device=self.d)
+            )
             self.controller.nominal.copy_(u.reshape(self.controller.nominal.shape))
 
     def _noise_draw(self, shape) -> torch.Tensor:
@@ -496,7 +590,9 @@ class MPPI:
     @U.setter
     def U(self, value) -> None:
         with torch.no_grad():
-            self.controller.nominal[0] = torch.as_tensor(value, dtype=self.dtype, device=self.d).reshape(self.T, self.nu)
+            self.controller.nominal[0] = torch.as_tensor(
+                value, dtype=self.dtype, device=self.d
+            ).reshape(self.T, self.nu)
 
     @property
     def T(self) -> int:
@@ -508,7 +604,9 @@ class MPPI:
 
     @u_init.setter
     def u_init(self, value) -> None:
-        self.controller.shift_value.copy_(torch.as_tensor(value, dtype=self.dtype).reshape(-1).expand(self.nu))
+        self.controller.shift_value.copy_(
+            torch.as_tensor(value, dtype=self.dtype).reshape(-1).expand(self.nu)
+        )
 
     @property
     def u_min(self) -> torch.Tensor:
@@ -528,8 +626,10 @@ class MPPI:
         self.controller.refresh()
 
     def get_params(self) -> str:
-        return (f"K={self.K} T={self.T} M={self.M} lambda={self.lambda_} noise_mu={self.noise_mu.cpu().numpy()} "
-                f"noise_sigma={self.noise_sigma.cpu().numpy()}").replace("\n", ",")
+        return (
+            f"K={self.K} T={self.T} M={self.M} lambda={self.lambda_} "
+            f"noise_mu={self.noise_mu.cpu().numpy()} noise_sigma={self.noise_sigma.cpu().numpy()}"
+        ).replace("\n", ",")
 
     # -- methods ------------------------------------------------------------------------------
     def get_action_sequence(self) -> torch.Tensor:
@@ -557,7 +657,9 @@ class MPPI:
         self.info = info
         if shift_nominal_trajectory:
             self.shift_nominal_trajectory()
-        self.state = torch.as_tensor(np.asarray(state) if not torch.is_tensor(state) else state).to(dtype=self.dtype, device=self.d)
+        self.state = torch.as_tensor(np.asarray(state) if not torch.is_tensor(state) else state).to(
+            dtype=self.dtype, device=self.d
+        )
         return self._command(self.state)
 
     def _command(self, state):
@@ -639,16 +741,29 @@ class MPPI:
         self._initial_plan(None)
 
     def get_rollouts(self, state, num_rollouts=1, U=None):
-        """States ``(num_rollouts, T, nx)`` after each step of ``U`` (default the plan) from ``state``
-        (``(nx,)``, or ``(num_rollouts, nx)`` start states)."""
+        """States ``(num_rollouts, T, nx)`` after each step of ``U`` (default the plan) from
+        ``state`` (``(nx,)``, or ``(num_rollouts, nx)`` start states)."""
         state = torch.as_tensor(state, dtype=self.dtype, device=self.d).reshape(-1, self.nx)
         if state.shape[0] == 1:
             state = state.expand(num_rollouts, -1)
-        U = self.get_action_sequence() if U is None else torch.as_tensor(U, dtype=self.dtype, device=self.d)
+        U = (
+            self.get_action_sequence()
+            if U is None
+            else torch.as_tensor(U, dtype=self.dtype, device=self.d)
+        )
         step = _scaled(self.F, self.u_scale, self.step_dependency)
-        zero = (lambda x, u, t: x.new_zeros(x.shape[0])) if self.step_dependency else (lambda x, u: x.new_zeros(x.shape[0]))
+        zero = (
+            (lambda x, u, t: x.new_zeros(x.shape[0]))
+            if self.step_dependency
+            else (lambda x, u: x.new_zeros(x.shape[0]))
+        )
         roll = StepRollout(step, zero, cost_timing="after", step_dependent=self.step_dependency)
-        _, states = roll(state.unsqueeze(0), U.expand(1, num_rollouts, *U.shape), state_per_sample=True, return_states=True)
+        _, states = roll(
+            state.unsqueeze(0),
+            U.expand(1, num_rollouts, *U.shape),
+            state_per_sample=True,
+            return_states=True,
+        )
         return states[0, :, 1:, : self.nx]
 
 
@@ -688,14 +803,28 @@ class SMPPI(MPPI):
 
     _core_class = _SMPPICore
 
-    def __init__(self, *args, w_action_seq_cost=1.0, delta_t=1.0, U_init=None, action_min=None, action_max=None, **kwargs):
+    def __init__(
+        self,
+        *args,
+        w_action_seq_cost=1.0,
+        delta_t=1.0,
+        U_init=None,
+        action_min=None,
+        action_max=None,
+        **kwargs,
+    ):
         self.w_action_seq_cost, self.delta_t = float(w_action_seq_cost), float(delta_t)
         self._action_bounds = _bounds(action_min, action_max)
         super().__init__(*args, U_init=U_init, **kwargs)
 
     def _core_kwargs(self) -> dict:
         lo, hi = self._action_bounds
-        return dict(u_min=_cpu(lo), u_max=_cpu(hi), dt=self.delta_t, smoothness_weight=self.w_action_seq_cost * float(self.u_scale) ** 2)
+        return dict(
+            u_min=_cpu(lo),
+            u_max=_cpu(hi),
+            dt=self.delta_t,
+            smoothness_weight=self.w_action_seq_cost * float(self.u_scale) ** 2,
+        )
 
     @property
     def u_min(self):
@@ -718,7 +847,11 @@ class SMPPI(MPPI):
         c = self.controller
         with torch.no_grad():
             c.nominal.zero_()
-            a = torch.zeros_like(c.actions[0]) if U_init is None else torch.as_tensor(U_init, dtype=self.dtype, device=self.d)
+            a = (
+                torch.zeros_like(c.actions[0])
+                if U_init is None
+                else torch.as_tensor(U_init, dtype=self.dtype, device=self.d)
+            )
             c.actions.copy_(a.reshape(c.actions.shape))
 
     def change_horizon(self, horizon: int) -> None:
@@ -919,7 +1052,9 @@ class KMPPI(MPPI):
 
     def _sampler(self, cov, noise_mu, sampler):
         if sampler is not None:
-            raise ValueError("KMPPI samples its support points white; sampler= is not supported here")
+            raise ValueError(
+                "KMPPI samples its support points white; sampler= is not supported here"
+            )
         return _spec(cov, noise_mu, None)
 
     def _setup(self) -> None:
@@ -1041,7 +1176,10 @@ class KMPPI(MPPI):
         )
 
     def get_params(self) -> str:
-        return f"{super().get_params()} num_support_pts={self.num_support_pts} kernel={self.interpolation_kernel}"
+        return (
+            f"{super().get_params()} num_support_pts={self.num_support_pts} "
+            f"kernel={self.interpolation_kernel}"
+        )
 
 
 class MPPI_Batched:
@@ -1071,25 +1209,73 @@ class MPPI_Batched:
     (True, torch.Size([3, 20, 1]))
     """
 
-    def __init__(self, dynamics, running_cost, nx, noise_sigma, num_envs, num_samples=100, horizon=15, device="cpu",
-                 lambda_=1.0, noise_mu=None, u_min=None, u_max=None, u_init=None, u_scale=1, u_per_command=1,
-                 step_dependent_dynamics=False, noise_abs_cost=False, sampler: Sampler | None = None):
+    def __init__(
+        self,
+        dynamics,
+        running_cost,
+        nx,
+        noise_sigma,
+        num_envs,
+        num_samples=100,
+        horizon=15,
+        device="cpu",
+        lambda_=1.0,
+        noise_mu=None,
+        u_min=None,
+        u_max=None,
+        u_init=None,
+        u_scale=1,
+        u_per_command=1,
+        step_dependent_dynamics=False,
+        noise_abs_cost=False,
+        sampler: Sampler | None = None,
+    ):
         self.d = torch.device(device)
         cov = _covariance(noise_sigma).to(self.d)
         self.dtype, self.nx, self.nu = cov.dtype, int(nx), cov.shape[0]
-        self.N, self.K, self.u_scale, self.u_per_command = int(num_envs), int(num_samples), u_scale, int(u_per_command)
+        self.N, self.K, self.u_scale, self.u_per_command = (
+            int(num_envs),
+            int(num_samples),
+            u_scale,
+            int(u_per_command),
+        )
         self.noise_sigma = cov
-        self.noise_mu = (torch.zeros(self.nu, dtype=self.dtype) if noise_mu is None else torch.as_tensor(noise_mu, dtype=self.dtype)).reshape(-1).to(self.d)
+        self.noise_mu = (
+            (
+                torch.zeros(self.nu, dtype=self.dtype)
+                if noise_mu is None
+                else torch.as_tensor(noise_mu, dtype=self.dtype)
+            )
+            .reshape(-1)
+            .to(self.d)
+        )
         self.noise_abs_cost = bool(noise_abs_cost)
         u_min, u_max = _bounds(u_min, u_max)
-        fill = torch.zeros(self.nu, dtype=self.dtype) if u_init is None else torch.as_tensor(u_init, dtype=self.dtype)
+        fill = (
+            torch.zeros(self.nu, dtype=self.dtype)
+            if u_init is None
+            else torch.as_tensor(u_init, dtype=self.dtype)
+        )
         sd = bool(step_dependent_dynamics)
         self.controller = _MPPICore(
-            _scaled(dynamics, u_scale, sd), _scaled(running_cost, u_scale, sd), nu=self.nu, horizon=int(horizon),
-            num_samples=self.K, batch_size=self.N, sampler=_spec(cov, noise_mu, sampler), temperature=float(lambda_),
-            u_min=_cpu(u_min), u_max=_cpu(u_max), shift_fill=_cpu(fill.reshape(-1)),
-            control_cost="abs" if noise_abs_cost else "quadratic", cost_timing="after", step_dependent=sd,
-            generator=_global_generator(self.d), dtype=self.dtype, device=self.d)
+            _scaled(dynamics, u_scale, sd),
+            _scaled(running_cost, u_scale, sd),
+            nu=self.nu,
+            horizon=int(horizon),
+            num_samples=self.K,
+            batch_size=self.N,
+            sampler=_spec(cov, noise_mu, sampler),
+            temperature=float(lambda_),
+            u_min=_cpu(u_min),
+            u_max=_cpu(u_max),
+            shift_fill=_cpu(fill.reshape(-1)),
+            control_cost="abs" if noise_abs_cost else "quadratic",
+            cost_timing="after",
+            step_dependent=sd,
+            generator=_global_generator(self.d),
+            dtype=self.dtype,
+            device=self.d,
+        )
         self.controller.shared_noise = True
         self.reset()
 
@@ -1145,7 +1331,9 @@ class MPPI_Batched:
 
     def command(self, states, shift_nominal_trajectory=True):
         """``(N, nu)`` actions (``(N, u_per_command, nu)``) for ``states: (N, nx)``."""
-        states = torch.as_tensor(np.asarray(states) if not torch.is_tensor(states) else states).to(dtype=self.dtype, device=self.d)
+        states = torch.as_tensor(np.asarray(states) if not torch.is_tensor(states) else states).to(
+            dtype=self.dtype, device=self.d
+        )
         if shift_nominal_trajectory:
             with torch.no_grad():
                 self.controller.shift()

@@ -28,20 +28,43 @@ PLANNERS: dict[str, tuple[type, type]] = {
     "lp-dial": (DialMPC, LowPass),
     "colored-dial": (DialMPC, Colored),
 }
-_ALIASES = {"lp-mppi": "lpmppi", "coloredmppi": "colored", "colored-mppi": "colored",
-            "scp-mppi": "scp", "scpmppi": "scp", "dial-mpc": "dial", "lp-dial-mpc": "lp-dial",
-            "colored-dial-mpc": "colored-dial"}
+_ALIASES = {
+    "lp-mppi": "lpmppi",
+    "coloredmppi": "colored",
+    "colored-mppi": "colored",
+    "scp-mppi": "scp",
+    "scpmppi": "scp",
+    "dial-mpc": "dial",
+    "lp-dial-mpc": "lp-dial",
+    "colored-dial-mpc": "colored-dial",
+}
 
 #: Wrappers that change neither the actions the simulator receives nor the rewards it returns.
-_NEUTRAL_WRAPPERS = {"TimeLimit", "OrderEnforcing", "PassiveEnvChecker", "RecordEpisodeStatistics",
-                     "RecordVideo", "RenderCollection", "HumanRendering", "FrameStackObservation"}
+_NEUTRAL_WRAPPERS = {
+    "TimeLimit",
+    "OrderEnforcing",
+    "PassiveEnvChecker",
+    "RecordEpisodeStatistics",
+    "RecordVideo",
+    "RenderCollection",
+    "HumanRendering",
+    "FrameStackObservation",
+}
 #: Wrappers of other packages known to change neither: rl_zoo3 replaces Gymnasium's TimeLimit by
 #: this subclass (process-wide, once imported), which only sets ``truncated`` and
 #: ``info["TimeLimit.truncated"]`` differently.
 _NEUTRAL_FOREIGN = {("rl_zoo3.gym_patches", "PatchedTimeLimit")}
 #: ``gymnasium.make`` kwargs that only concern rendering (the exact model does not render).
-_RENDER_KWARGS = {"render_mode", "width", "height", "camera_id", "camera_name",
-                  "default_camera_config", "max_geom", "visual_options"}
+_RENDER_KWARGS = {
+    "render_mode",
+    "width",
+    "height",
+    "camera_id",
+    "camera_name",
+    "default_camera_config",
+    "max_geom",
+    "visual_options",
+}
 
 
 def _wrapper_chain(env) -> list:
@@ -84,9 +107,11 @@ def check_wrappers(env) -> None:
 
     for w in _wrapper_chain(env):
         name = type(w).__name__
-        if isinstance(w, gym.ObservationWrapper) or (
-            name in _NEUTRAL_WRAPPERS and type(w).__module__.startswith("gymnasium")
-        ) or (type(w).__module__, name) in _NEUTRAL_FOREIGN:
+        if (
+            isinstance(w, gym.ObservationWrapper)
+            or (name in _NEUTRAL_WRAPPERS and type(w).__module__.startswith("gymnasium"))
+            or (type(w).__module__, name) in _NEUTRAL_FOREIGN
+        ):
             continue
         if isinstance(w, gym.ActionWrapper):
             why = "changes the actions"

@@ -109,8 +109,14 @@ def plot_episode(episode, dt: float, path, title: str = "") -> Path:
     t = np.arange(episode.steps) * dt
     nu = episode.actions.shape[1]
     rows = nu if nu <= 8 else 1  # one panel per control, or all in one for large nu
-    fig, axes = plt.subplots(rows + 1, 1, figsize=(8, 1.6 + 0.9 * (rows + 1)), sharex=True,
-                             height_ratios=[1] * rows + [1.3], squeeze=False)
+    fig, axes = plt.subplots(
+        rows + 1,
+        1,
+        figsize=(8, 1.6 + 0.9 * (rows + 1)),
+        sharex=True,
+        height_ratios=[1] * rows + [1.3],
+        squeeze=False,
+    )
     axes = axes[:, 0]
     for d in range(nu):
         ax = axes[d if rows > 1 else 0]

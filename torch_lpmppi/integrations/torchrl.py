@@ -50,7 +50,9 @@ def _bounds(env: EnvBase, nu: int) -> tuple:
         return None, None
     low, high = low.reshape(-1, nu), high.reshape(-1, nu)
     if not (bool((low == low[0]).all()) and bool((high == high[0]).all())):
-        raise ValueError("the env's action bounds differ between its batch rows; one controller needs one box")
+        raise ValueError(
+            "the env's action bounds differ between its batch rows; one controller needs one box"
+        )
     return low[0], high[0]
 
 
@@ -90,8 +92,13 @@ class EnvTrajectoryModel(nn.Module):
     torch.Size([2, 5])
     """
 
-    def __init__(self, env: EnvBase, reward_key: NestedKey = "reward", action_key: NestedKey = "action",
-                 checked: bool = False):
+    def __init__(
+        self,
+        env: EnvBase,
+        reward_key: NestedKey = "reward",
+        action_key: NestedKey = "action",
+        checked: bool = False,
+    ):
         super().__init__()
         if not isinstance(env, EnvBase):
             raise ValueError(f"env must be a torchrl EnvBase, got {type(env).__name__}")
@@ -102,21 +109,22 @@ class EnvTrajectoryModel(nn.Module):
             )
         if env.batch_size != torch.Size([]):
             raise ValueError(
-                f"env has batch_size={tuple(env.batch_size)}; planning steps it on a flat batch of B * N "
-                "imagined states, so build the planning env with batch_size=() (as torchrl's planners need)"
+                f"env has batch_size={tuple(env.batch_size)}; planning steps it on a flat batch "
+                "of B * N imagined states, so build the planning env with batch_size=() "
+                "(as torchrl's planners need)"
             )
         self.env = env
         self.reward_key = unravel_key(reward_key)
         self.action_key = unravel_key(action_key)
         self.done_keys = _done_keys(env)
         self.checked = bool(checked)
-        self.action_shape = tuple(env.action_spec.shape[len(env.batch_size):])
+        self.action_shape = tuple(env.action_spec.shape[len(env.batch_size) :])
 
     def forward(self, state: TensorDictBase, U: torch.Tensor) -> torch.Tensor:
         if U.ndim != 4 or state.batch_size.numel() != U.shape[0] or len(state.batch_size) != 1:
             raise ValueError(
-                f"state must have batch size (B,) and U shape (B, N, H, nu), got {tuple(state.batch_size)} "
-                f"and {tuple(U.shape)}"
+                "state must have batch size (B,) and U shape (B, N, H, nu), "
+                f"got {tuple(state.batch_size)} and {tuple(U.shape)}"
             )
         B, N, H, _ = U.shape
         td = state.unsqueeze(1).expand(B, N).reshape(B * N).clone(False)
@@ -225,7 +233,9 @@ class LPMPPIPlanner(MPCPlannerBase):
         reward_key = unravel_key(reward_key)
         if isinstance(reward_key, tuple) and reward_key[0] == "next":
             reward_key = unravel_key(reward_key[1:])
-        self.model = EnvTrajectoryModel(env, reward_key=reward_key, action_key=action_key, checked=checked)
+        self.model = EnvTrajectoryModel(
+            env, reward_key=reward_key, action_key=action_key, checked=checked
+        )
         self.nu = max(1, math.prod(self.model.action_shape))
         self.batch = 1 if batch_size is None else int(batch_size)
         u_min, u_max = _bounds(env, self.nu)
@@ -233,9 +243,19 @@ class LPMPPIPlanner(MPCPlannerBase):
             if name in controller_kwargs:
                 raise ValueError(f"{name} comes from the env's action spec; bound the spec instead")
         self.controller = MPPI(
-            model=self.model, nu=self.nu, horizon=planning_horizon, num_samples=num_candidates,
-            sampler=sampler, temperature=temperature, iterations=optim_steps, batch_size=self.batch,
-            u_min=u_min, u_max=u_max, seed=seed, dtype=env.action_spec.dtype, device=env.device,
+            model=self.model,
+            nu=self.nu,
+            horizon=planning_horizon,
+            num_samples=num_candidates,
+            sampler=sampler,
+            temperature=temperature,
+            iterations=optim_steps,
+            batch_size=self.batch,
+            u_min=u_min,
+            u_max=u_max,
+            seed=seed,
+            dtype=env.action_spec.dtype,
+            device=env.device,
             **controller_kwargs,
         )
         self.warm_start = bool(warm_start)
@@ -245,8 +265,9 @@ class LPMPPIPlanner(MPCPlannerBase):
         batch_shape = td.batch_size
         if batch_shape.numel() != self.batch:
             raise ValueError(
-                f"the planner was built for batch_size={self.batch} problems but got a tensordict of batch "
-                f"size {tuple(batch_shape)}; build it with batch_size={batch_shape.numel()}"
+                f"the planner was built for batch_size={self.batch} problems but got a tensordict "
+                f"of batch size {tuple(batch_shape)}; "
+                f"build it with batch_size={batch_shape.numel()}"
             )
         if self.warm_start:
             _reset_rows(self.controller, td, self.batch)
@@ -289,7 +310,9 @@ class ControllerPolicy(TensorDictModuleBase):
     >>> c = lambda x, u: x[:, 0] ** 2 + 0.01 * u[:, 0] ** 2
     >>> ctrl = lp.MPPI(f, c, nu=1, horizon=10, num_samples=32, batch_size=2, seed=0)
     >>> policy = ControllerPolicy(ctrl)
-    >>> td = TensorDict({"observation": torch.ones(2, 2), "is_init": torch.ones(2, 1, dtype=torch.bool)}, [2])
+    >>> td = TensorDict(
+    ...     {"observation": torch.ones(2, 2), "is_init": torch.ones(2, 1, dtype=torch.bool)}, [2]
+    ... )
     >>> td = policy(td)
     >>> td["action"].shape
     torch.Size([2, 1])
@@ -304,15 +327,22 @@ class ControllerPolicy(TensorDictModuleBase):
     ):
         super().__init__()
         if not isinstance(controller, MPPI):
-            raise ValueError(f"controller must be a torch_lpmppi controller, got {type(controller).__name__}")
+            raise ValueError(
+                f"controller must be a torch_lpmppi controller, got {type(controller).__name__}"
+            )
         if controller.u_per_command != 1:
-            raise ValueError(f"ControllerPolicy applies one control per call; the controller has u_per_command={controller.u_per_command}")
+            raise ValueError(
+                "ControllerPolicy applies one control per call; the controller has "
+                f"u_per_command={controller.u_per_command}"
+            )
         self.controller = controller
         self.in_keys = [unravel_key(observation_key)]
         self.out_keys = [unravel_key(action_key)]
         self.action_shape = (controller.nu,) if action_shape is None else tuple(action_shape)
         if math.prod(self.action_shape) != controller.nu:
-            raise ValueError(f"action_shape={self.action_shape} does not hold nu={controller.nu} controls")
+            raise ValueError(
+                f"action_shape={self.action_shape} does not hold nu={controller.nu} controls"
+            )
         self._warned = False
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -320,12 +350,14 @@ class ControllerPolicy(TensorDictModuleBase):
         B = self.controller.batch_size
         if batch_shape.numel() != B:
             raise ValueError(
-                f"the controller has batch_size={B} but the tensordict has batch size {tuple(batch_shape)}"
+                f"the controller has batch_size={B} but the tensordict has batch size "
+                f"{tuple(batch_shape)}"
             )
         if "is_init" not in tensordict.keys() and not self._warned:
             warnings.warn(
-                "ControllerPolicy: the input has no 'is_init' entry, so episode starts cannot reset the warm "
-                "start; append torchrl's InitTracker transform to the env, or call policy.controller.reset()",
+                "ControllerPolicy: the input has no 'is_init' entry, so episode starts cannot "
+                "reset the warm start; append torchrl's InitTracker transform to the env, or call "
+                "policy.controller.reset()",
                 stacklevel=2,
             )
             self._warned = True

@@ -12,8 +12,17 @@ from .pendulum import Pendulum
 from .protocol import TrajectoryModel
 from .track import OvalTrack
 
-__all__ = ["Pendulum", "SingleTrackCar", "CarParams", "TireParams", "OvalTrack", "MujocoModel", "QuadrupedEnv",
-           "QuadrupedModel", "TrajectoryModel"]
+__all__ = [
+    "Pendulum",
+    "SingleTrackCar",
+    "CarParams",
+    "TireParams",
+    "OvalTrack",
+    "MujocoModel",
+    "QuadrupedEnv",
+    "QuadrupedModel",
+    "TrajectoryModel",
+]
 
 
 def __getattr__(name):

@@ -129,7 +129,8 @@ class CarParams:
     rear: TireParams = field(default_factory=lambda: TireParams(B=3.3852, C=1.2691))
     v_blend_low: float = 0.3
     v_blend_high: float = 0.8
-    """Kinematic model below ``v_blend_low``, dynamic above ``v_blend_high``, linear blend between [m/s]."""
+    """Kinematic model below ``v_blend_low``, dynamic above ``v_blend_high``, linear blend
+    between [m/s]."""
     kin_relax: float = 0.05
     """Time constant [s] pulling ``vy, r`` to their kinematic values in the kinematic regime."""
     width: float = 0.31
@@ -137,17 +138,36 @@ class CarParams:
     """Body size [m] (for plots)."""
 
     def __post_init__(self):
-        for name in ("m", "Iz", "lf", "lr", "mu", "g", "steer_vel_max", "k_steer", "a_max", "v_switch", "kin_relax", "width", "length"):
+        for name in (
+            "m",
+            "Iz",
+            "lf",
+            "lr",
+            "mu",
+            "g",
+            "steer_vel_max",
+            "k_steer",
+            "a_max",
+            "v_switch",
+            "kin_relax",
+            "width",
+            "length",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         if not self.steer_min < self.steer_max:
-            raise ValueError(f"steer_min must be < steer_max, got {self.steer_min!r} and {self.steer_max!r}")
+            raise ValueError(
+                f"steer_min must be < steer_max, got {self.steer_min!r} and {self.steer_max!r}"
+            )
         if not self.v_min < 0 < self.v_max:
-            raise ValueError(f"need v_min < 0 < v_max, got v_min={self.v_min!r}, v_max={self.v_max!r}")
+            raise ValueError(
+                f"need v_min < 0 < v_max, got v_min={self.v_min!r}, v_max={self.v_max!r}"
+            )
         if not 0 < self.v_blend_low < self.v_blend_high:
             raise ValueError(
-                f"need 0 < v_blend_low < v_blend_high, got v_blend_low={self.v_blend_low!r}, v_blend_high={self.v_blend_high!r}"
+                f"need 0 < v_blend_low < v_blend_high, got v_blend_low={self.v_blend_low!r}, "
+                f"v_blend_high={self.v_blend_high!r}"
             )
 
     @property
@@ -155,7 +175,9 @@ class CarParams:
         """``L = lf + lr`` [m]."""
         return self.lf + self.lr
 
-    def with_tires(self, mu_scale: float = 1.0, b_scale: float = 1.0, c_scale: float = 1.0) -> "CarParams":
+    def with_tires(
+        self, mu_scale: float = 1.0, b_scale: float = 1.0, c_scale: float = 1.0
+    ) -> "CarParams":
         """A copy with friction and Magic-Formula stiffness/shape scaled (for model mismatch)."""
         for name, v in (("mu_scale", mu_scale), ("b_scale", b_scale), ("c_scale", c_scale)):
             if not (math.isfinite(v) and v > 0):
@@ -165,8 +187,11 @@ class CarParams:
         return replace(self, mu=self.mu * mu_scale, front=f, rear=r)
 
 
-def magic_formula(alpha: torch.Tensor, tire: TireParams, peak: float | torch.Tensor) -> torch.Tensor:
-    """Lateral force ``D sin(C atan(B a - E (B a - atan(B a))))``, ``D = peak``; shape of ``alpha``."""
+def magic_formula(
+    alpha: torch.Tensor, tire: TireParams, peak: float | torch.Tensor
+) -> torch.Tensor:
+    """Lateral force ``D sin(C atan(B a - E (B a - atan(B a))))``, ``D = peak``; shape of
+    ``alpha``."""
     ba = tire.B * alpha
     return peak * torch.sin(tire.C * torch.atan(ba - tire.E * (ba - torch.atan(ba))))
 
@@ -225,7 +250,8 @@ class SingleTrackCar:
 
     # -- pieces ------------------------------------------------------------------------
     def slip_angles(self, x: torch.Tensor):
-        """Front and rear tire slip angles ``(M,), (M,)`` [rad] (dynamic model; ``vx`` floored at 0.1 m/s)."""
+        """Front and rear tire slip angles ``(M,), (M,)`` [rad] (dynamic model; ``vx`` floored at
+        0.1 m/s)."""
         p = self.params
         vx = x[:, 3].clamp_min(0.1)
         vy, r, delta = x[:, 4], x[:, 5], x[:, 6]
@@ -238,7 +264,8 @@ class SingleTrackCar:
         return torch.atan2(x[:, 4], x[:, 3].abs())
 
     def blend_weight(self, vx: torch.Tensor) -> torch.Tensor:
-        """Weight of the dynamic model ``(M,)``: 0 below ``v_blend_low``, 1 above ``v_blend_high``."""
+        """Weight of the dynamic model ``(M,)``: 0 below ``v_blend_low``, 1 above
+        ``v_blend_high``."""
         p = self.params
         return ((vx - p.v_blend_low) / (p.v_blend_high - p.v_blend_low)).clamp(0.0, 1.0)
 
@@ -282,7 +309,8 @@ class SingleTrackCar:
         return torch.stack((dX, dY, r, dvx, dvy, dr, ddelta), dim=1)
 
     def step(self, x: torch.Tensor, u: torch.Tensor, dt: float, substeps: int) -> torch.Tensor:
-        """Integrate ``x: (M, 7)`` for ``dt`` seconds with ``substeps`` Euler steps under ``u: (M, 2)``."""
+        """Integrate ``x: (M, 7)`` for ``dt`` seconds with ``substeps`` Euler steps under
+        ``u: (M, 2)``."""
         p = self.params
         h = dt / substeps
         for _ in range(substeps):
@@ -295,7 +323,10 @@ class SingleTrackCar:
         if x.ndim != 2 or x.shape[1] != self.nx:
             raise ValueError(f"x must have shape (M, {self.nx}), got {tuple(x.shape)}")
         if u.ndim != 2 or u.shape != (x.shape[0], self.nu):
-            raise ValueError(f"u must have shape (M, {self.nu}) = ({x.shape[0]}, {self.nu}), got {tuple(u.shape)}")
+            raise ValueError(
+                f"u must have shape (M, {self.nu}) = ({x.shape[0]}, {self.nu}), "
+                f"got {tuple(u.shape)}"
+            )
         return self.step(x, u, self.dt, self.substeps)
 
     __call__ = dynamics

@@ -237,11 +237,12 @@ class DynamicsEnsemble(nn.Module):
 
     The network of member ``e`` sees the normalised input
     ``[s[keep], sin s[angles], cos s[angles], u]`` (``keep``: every state dimension neither
-    ignored nor an angle) and predicts the normalised delta ``(s' - s - m) / d``, with ``m, d`` the mean and standard deviation of the training deltas
-    (PETS's preprocessing). Ignoring a state dimension makes the model invariant to it, e.g.
-    HalfCheetah's x position, which the reward needs but the physics does not depend on (its delta
-    is still predicted); an angle enters through its sine and cosine, so the model is periodic in it
-    (a pendulum's angle, HalfCheetah's body pitch ``qpos[2]``).
+    ignored nor an angle) and predicts the normalised delta ``(s' - s - m) / d``, with ``m, d``
+    the mean and standard deviation of the training deltas (PETS's preprocessing). Ignoring a
+    state dimension makes the model invariant to it, e.g. HalfCheetah's x position, which the
+    reward needs but the physics does not depend on (its delta is still predicted); an angle
+    enters through its sine and cosine, so the model is periodic in it (a pendulum's angle,
+    HalfCheetah's body pitch ``qpos[2]``).
 
     Parameters
     ----------

@@ -36,7 +36,8 @@ class OvalTrack:
 
     Examples
     --------
-    The paper's 14.2 m oval: a point 0.3 m inside the bottom straight's middle, in Frenet coordinates:
+    The paper's 14.2 m oval: a point 0.3 m inside the bottom straight's middle, in Frenet
+    coordinates:
 
     >>> import torch
     >>> from torch_lpmppi.models import OvalTrack
@@ -53,7 +54,9 @@ class OvalTrack:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         if not length > 2 * math.pi * radius:
-            raise ValueError(f"length must exceed 2 pi radius = {2 * math.pi * radius:g} m, got {length!r}")
+            raise ValueError(
+                f"length must exceed 2 pi radius = {2 * math.pi * radius:g} m, got {length!r}"
+            )
         if not width < 2 * radius:
             raise ValueError(f"width must be < 2 radius = {2 * radius:g} m, got {width!r}")
         self.length = float(length)
@@ -127,8 +130,20 @@ class OvalTrack:
 
         x = pick(x0, x1, x2, x3)
         y = pick(y0, y1, y2, y3)
-        theta = wrap_angle(pick(torch.zeros_like(s), phi1 + math.pi / 2, torch.full_like(s, math.pi), phi3 + math.pi / 2))
-        kappa = pick(torch.zeros_like(s), torch.full_like(s, 1 / R), torch.zeros_like(s), torch.full_like(s, 1 / R))
+        theta = wrap_angle(
+            pick(
+                torch.zeros_like(s),
+                phi1 + math.pi / 2,
+                torch.full_like(s, math.pi),
+                phi3 + math.pi / 2,
+            )
+        )
+        kappa = pick(
+            torch.zeros_like(s),
+            torch.full_like(s, 1 / R),
+            torch.zeros_like(s),
+            torch.full_like(s, 1 / R),
+        )
         return x, y, theta, kappa
 
     def curvature(self, s: torch.Tensor) -> torch.Tensor:
@@ -141,12 +156,14 @@ class OvalTrack:
         return cx - n * torch.sin(theta), cy + n * torch.cos(theta)
 
     def progress(self, s_prev: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
-        """Signed arc length travelled from ``s_prev`` to ``s_next`` (wrapped to half a lap), ``(...)``."""
+        """Signed arc length travelled from ``s_prev`` to ``s_next`` (wrapped to half a lap),
+        ``(...)``."""
         half = self.length / 2
         return torch.remainder(s_next - s_prev + half, self.length) - half
 
     def boundaries(self, num: int = 400):
-        """Inner and outer edges and the centerline for plotting: three ``(num, 2)`` tensors (float64)."""
+        """Inner and outer edges and the centerline for plotting: three ``(num, 2)`` tensors
+        (float64)."""
         s = torch.linspace(0, self.length, num, dtype=torch.float64)
         out = []
         for n in (self.width / 2, -self.width / 2, 0.0):

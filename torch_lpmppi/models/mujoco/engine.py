@@ -278,16 +278,18 @@ class RolloutEngine:
         if s.ndim == 1:
             s = s[None]
         if s.shape != (b, self.nstate):
-            raise ValueError(f"state must have shape (B, nstate) = ({b}, {self.nstate}), "
-                             f"got {tuple(s.shape)}")
+            raise ValueError(
+                f"state must have shape (B, nstate) = ({b}, {self.nstate}), got {tuple(s.shape)}"
+            )
         bad = ~np.isfinite(s).all(axis=1)
         warm = None
         if warmstart is not None:
             warm = _as_float64(warmstart)
             warm = warm.reshape(1, -1) if warm.ndim == 1 else warm
             if warm.shape != (b, self.nv):
-                raise ValueError(f"warmstart must have shape (B, nv) = ({b}, {self.nv}), "
-                                 f"got {warm.shape}")
+                raise ValueError(
+                    f"warmstart must have shape (B, nv) = ({b}, {self.nv}), got {warm.shape}"
+                )
             bad |= ~np.isfinite(warm).all(axis=1)
         if bad.any():  # simulate a harmless stand-in: the sample is reported invalid anyway
             s = np.where(bad[:, None], self.default_state, s)
@@ -330,8 +332,15 @@ class RolloutEngine:
         """One ``MjData`` per thread of :attr:`pool` (``mujoco.rollout``'s ``data`` argument)."""
         return self._datas
 
-    def run(self, start: np.ndarray, control: np.ndarray, *, warmstart: np.ndarray | None = None,
-            state: np.ndarray | None = None, sensordata: np.ndarray | None = None) -> None:
+    def run(
+        self,
+        start: np.ndarray,
+        control: np.ndarray,
+        *,
+        warmstart: np.ndarray | None = None,
+        state: np.ndarray | None = None,
+        sensordata: np.ndarray | None = None,
+    ) -> None:
         """One threaded ``mujoco.rollout`` call: the bare simulation, nothing checked or converted.
 
         Parameters
@@ -349,14 +358,28 @@ class RolloutEngine:
         if self._closed:
             raise RuntimeError("the MuJoCo model was closed")
         rows = start.shape[0]
-        self._pool.rollout([self.mj_model] * rows, self._datas, start, control,
-                           control_spec=self._mj.mjtState.mjSTATE_CTRL.value, skip_checks=True,
-                           nstep=control.shape[1], initial_warmstart=warmstart, state=state,
-                           sensordata=sensordata)
+        self._pool.rollout(
+            [self.mj_model] * rows,
+            self._datas,
+            start,
+            control,
+            control_spec=self._mj.mjtState.mjSTATE_CTRL.value,
+            skip_checks=True,
+            nstep=control.shape[1],
+            initial_warmstart=warmstart,
+            state=state,
+            sensordata=sensordata,
+        )
 
-    def simulate(self, state: np.ndarray, control: np.ndarray, substeps: int = 1,
-                 warmstart: np.ndarray | None = None, sensordata: bool = False,
-                 derived: tuple = ()) -> Simulation:
+    def simulate(
+        self,
+        state: np.ndarray,
+        control: np.ndarray,
+        substeps: int = 1,
+        warmstart: np.ndarray | None = None,
+        sensordata: bool = False,
+        derived: tuple = (),
+    ) -> Simulation:
         """Simulate ``M = B * N`` control sequences, ``N`` from each start state.
 
         Parameters
@@ -387,16 +410,21 @@ class RolloutEngine:
             raise RuntimeError("the MuJoCo model was closed")
         b, fs = state.shape[0], check_int_at_least("substeps", substeps, 1)
         if control.ndim != 3 or (b == 0 and control.shape[0]) or (b and control.shape[0] % b):
-            raise ValueError(f"control must have shape (M, H, nu) with M a multiple of B = {b}, "
-                             f"got {control.shape}")
+            raise ValueError(
+                f"control must have shape (M, H, nu) with M a multiple of B = {b}, "
+                f"got {control.shape}"
+            )
         if derived and sensordata:
             raise ValueError("sensordata=True cannot be combined with derived fields")
         m_rows, h = control.shape[:2]
         if m_rows * h == 0:  # nothing to simulate (mujoco.rollout would crash on no rows)
             d, nsens = self.data, self.mj_model.nsensordata
-            return Simulation(np.empty((m_rows, h, self.nstate)), np.ones((m_rows, h), dtype=bool),
-                              np.empty((m_rows, h * fs, nsens)) if sensordata else None,
-                              {f: np.empty((m_rows, h, *getattr(d, f).shape)) for f in derived})
+            return Simulation(
+                np.empty((m_rows, h, self.nstate)),
+                np.ones((m_rows, h), dtype=bool),
+                np.empty((m_rows, h * fs, nsens)) if sensordata else None,
+                {f: np.empty((m_rows, h, *getattr(d, f).shape)) for f in derived},
+            )
         if derived:
             return self._simulate_split(state, control, fs, warmstart, tuple(derived))
         n = m_rows // b
@@ -423,8 +451,9 @@ class RolloutEngine:
             bad |= self._unlimited & (np.abs(control) > self._mj.mjMAXVAL)
         return bad.any(axis=-1)
 
-    def _simulate_split(self, s0: np.ndarray, ctrl: np.ndarray, fs: int, warm0: np.ndarray | None,
-                        fields: tuple) -> Simulation:
+    def _simulate_split(
+        self, s0: np.ndarray, ctrl: np.ndarray, fs: int, warm0: np.ndarray | None, fields: tuple
+    ) -> Simulation:
         """:meth:`simulate` with derived fields: per control step, ``fs - 1`` substeps on the
         threaded ``mujoco.batch`` pool, then the last substep on an ``MjData`` whose derived fields
         (with RK4, those of the stage ``X3`` of that substep) are read as Gymnasium reads them."""
@@ -477,8 +506,9 @@ class RolloutEngine:
                 last_substep(k, 0, m_rows, 0)
             else:
                 pool = self._executor()
-                futures = [pool.submit(last_substep, k, bounds[c], bounds[c + 1], c)
-                           for c in range(nchunk)]
+                futures = [
+                    pool.submit(last_substep, k, bounds[c], bounds[c + 1], c) for c in range(nchunk)
+                ]
                 for f in futures:
                     f.result()
             # MuJoCo's reset zeroes ctrl (and a NaN control is unequal to itself)
@@ -492,8 +522,9 @@ class RolloutEngine:
         if self._threads is None:
             from concurrent.futures import ThreadPoolExecutor
 
-            self._threads = ThreadPoolExecutor(max_workers=self.num_threads,
-                                               thread_name_prefix="lpmppi-mujoco")
+            self._threads = ThreadPoolExecutor(
+                max_workers=self.num_threads, thread_name_prefix="lpmppi-mujoco"
+            )
         return self._threads
 
     def _batch_for(self, nsim: int):

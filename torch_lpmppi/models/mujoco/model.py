@@ -164,8 +164,13 @@ class MujocoModel:
     >>> model.close(); env.close()
     """
 
-    def __init__(self, env_id: str, num_threads: int | None = None,
-                 terminal_cost: Callable | None = None, **env_kwargs):
+    def __init__(
+        self,
+        env_id: str,
+        num_threads: int | None = None,
+        terminal_cost: Callable | None = None,
+        **env_kwargs,
+    ):
         gym, mujoco = _import_mujoco()
         from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
@@ -178,20 +183,27 @@ class MujocoModel:
         if "frame_skip" in env_kwargs:
             check_int_at_least("frame_skip", env_kwargs["frame_skip"], 1)
         if terminal_cost is not None and not callable(terminal_cost):
-            raise ValueError("terminal_cost must be callable phi(final_states (B, N, nstate)) "
-                             f"-> (B, N), got {type(terminal_cost).__name__}")
+            raise ValueError(
+                "terminal_cost must be callable phi(final_states (B, N, nstate)) "
+                f"-> (B, N), got {type(terminal_cost).__name__}"
+            )
         try:
             env = gym_make(env_id, **env_kwargs)
         except gym.error.Error as exc:
-            raise ValueError(f"env_id={env_id!r} is not a registered Gymnasium environment "
-                             f"({exc}); supported: {', '.join(SUPPORTED_ENVS)}") from exc
+            raise ValueError(
+                f"env_id={env_id!r} is not a registered Gymnasium environment "
+                f"({exc}); supported: {', '.join(SUPPORTED_ENVS)}"
+            ) from exc
         except TypeError as exc:
-            raise ValueError(f"env_kwargs={env_kwargs!r} are not accepted by {env_id!r}: "
-                             f"{exc}") from exc
+            raise ValueError(
+                f"env_kwargs={env_kwargs!r} are not accepted by {env_id!r}: {exc}"
+            ) from exc
         try:
             if not isinstance(env.unwrapped, MujocoEnv):
-                raise ValueError(f"env_id={env_id!r} is not a MuJoCo environment; "
-                                 f"supported: {', '.join(SUPPORTED_ENVS)}")
+                raise ValueError(
+                    f"env_id={env_id!r} is not a MuJoCo environment; "
+                    f"supported: {', '.join(SUPPORTED_ENVS)}"
+                )
             self.terms: RewardTerms = terms_for(env)
         except ValueError:
             env.close()
@@ -302,8 +314,10 @@ class MujocoModel:
             pass
 
     def __repr__(self) -> str:
-        return (f"MujocoModel({self.env_id!r}, nu={self.nu}, dt={self.dt:g}, "
-                f"frame_skip={self.frame_skip}, num_threads={self.num_threads})")
+        return (
+            f"MujocoModel({self.env_id!r}, nu={self.nu}, dt={self.dt:g}, "
+            f"frame_skip={self.frame_skip}, num_threads={self.num_threads})"
+        )
 
     # -- input handling ------------------------------------------------------------------
     def _inputs(self, state, U, start_x, warmstart) -> tuple[RolloutInputs, np.ndarray]:
@@ -352,15 +366,17 @@ class MujocoModel:
             empty = np.empty((b, n, h))
             return empty, np.zeros((b, n, h), dtype=bool), np.empty((b, n, h, self.nstate))
         actions = u.reshape(b * n, h, nu)
-        sim = self.engine.simulate(x.state, actions, self.frame_skip, x.warmstart,
-                                   derived=self.terms.derived)
+        sim = self.engine.simulate(
+            x.state, actions, self.frame_skip, x.warmstart, derived=self.terms.derived
+        )
         ends, derived = sim.ends, sim.derived
         qpos = ends[..., self._qpos0 : self._qpos0 + self._nq]
         qvel = ends[..., self._qvel0 : self._qvel0 + self._nv]
         pos = self.terms.position(qpos, derived)
         x_prev = np.concatenate([np.repeat(x0, n)[:, None], pos[:, :-1]], axis=1)
-        reward, terminated = self.terms.step_rewards(x_prev, pos, self.dt, actions, qpos, qvel,
-                                                     derived)
+        reward, terminated = self.terms.step_rewards(
+            x_prev, pos, self.dt, actions, qpos, qvel, derived
+        )
         valid = self.engine.valid_steps(sim.real, x.bad, n)
         reward[~valid] = np.nan
         terminated &= valid
@@ -433,8 +449,10 @@ class MujocoModel:
             phi = self.terminal_cost(torch.from_numpy(np.ascontiguousarray(final)))
             phi = torch.as_tensor(phi, dtype=torch.float64)
             if phi.shape != J.shape:
-                raise ValueError(f"terminal_cost must return shape (B, N) = {tuple(J.shape)}, "
-                                 f"got {tuple(phi.shape)}")
+                raise ValueError(
+                    f"terminal_cost must return shape (B, N) = {tuple(J.shape)}, "
+                    f"got {tuple(phi.shape)}"
+                )
             J = J + phi.cpu()
         return self.engine.output(J.numpy(), x)
 

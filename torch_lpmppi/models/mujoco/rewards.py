@@ -36,8 +36,16 @@ from typing import ClassVar, Mapping
 import numpy as np
 
 __all__ = [
-    "RewardTerms", "HalfCheetahTerms", "SwimmerTerms", "HopperTerms", "Walker2dTerms", "AntTerms",
-    "HumanoidTerms", "FAMILIES", "SUPPORTED_ENVS", "terms_for",
+    "RewardTerms",
+    "HalfCheetahTerms",
+    "SwimmerTerms",
+    "HopperTerms",
+    "Walker2dTerms",
+    "AntTerms",
+    "HumanoidTerms",
+    "FAMILIES",
+    "SUPPORTED_ENVS",
+    "terms_for",
 ]
 
 _RANGE = "tuple[float, float]"
@@ -95,8 +103,11 @@ class RewardTerms:
             The terms with the environment's weights and ranges.
         """
         u = env.unwrapped
-        kwargs = {f.name: _CONVERT[f.type](getattr(u, "_" + f.name))
-                  for f in fields(cls) if f.type in _CONVERT}
+        kwargs = {
+            f.name: _CONVERT[f.type](getattr(u, "_" + f.name))
+            for f in fields(cls)
+            if f.type in _CONVERT
+        }
         return cls(**kwargs, **cls._from_model(u))
 
     @classmethod
@@ -344,7 +355,12 @@ class HumanoidTerms(_HealthTerms):
 
 #: The supported families, one per Gymnasium v5 environment class.
 FAMILIES: tuple[type[RewardTerms], ...] = (
-    AntTerms, HumanoidTerms, HalfCheetahTerms, HopperTerms, Walker2dTerms, SwimmerTerms,
+    AntTerms,
+    HumanoidTerms,
+    HalfCheetahTerms,
+    HopperTerms,
+    Walker2dTerms,
+    SwimmerTerms,
 )
 #: Gymnasium ids :class:`~torch_lpmppi.models.mujoco.MujocoModel` models exactly.
 SUPPORTED_ENVS: tuple[str, ...] = tuple(t.env_id for t in FAMILIES)

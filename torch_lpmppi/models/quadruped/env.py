@@ -176,7 +176,9 @@ class QuadrupedEnv:
         forward kinematics; the step count (the gait's clock) follows from the state's time."""
         s = np.asarray(state, dtype=np.float64)
         if s.shape != (self.layout.nstate,):
-            raise ValueError(f"state must have shape (nstate,) = ({self.layout.nstate},), got {s.shape}")
+            raise ValueError(
+                f"state must have shape (nstate,) = ({self.layout.nstate},), got {s.shape}"
+            )
         if not np.isfinite(s).all():
             raise ValueError("state must be finite")
         self._mj.mj_setState(self.model, self.data, s, self.layout.spec)
