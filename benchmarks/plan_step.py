@@ -23,7 +23,8 @@ import numpy as np
 
 
 def measure(envs, num_samples, horizon: int, steps: int, reps: int) -> list[dict]:
-    """Rows ``{env, N, H, wall_ms, cpu_ms, steps}`` (median wall / mean CPU ms per planning step)."""
+    """Rows ``{env, N, H, wall_ms, cpu_ms, steps}`` (median wall / mean CPU ms per planning
+    step)."""
     import torch
 
     from experiments.episode import run_episode
@@ -49,15 +50,32 @@ def measure(envs, num_samples, horizon: int, steps: int, reps: int) -> list[dict
     finally:
         for t in tasks.values():
             t.close()
-    return [dict(env=e, N=n, H=horizon, wall_ms=float(np.median(wall[(e, n)])), cpu_ms=float(np.mean(cpu[(e, n)])),
-                 steps=len(wall[(e, n)])) for n in num_samples for e in envs]
+    return [
+        dict(
+            env=e,
+            N=n,
+            H=horizon,
+            wall_ms=float(np.median(wall[(e, n)])),
+            cpu_ms=float(np.mean(cpu[(e, n)])),
+            steps=len(wall[(e, n)]),
+        )
+        for n in num_samples
+        for e in envs
+    ]
 
 
 def main(argv=None) -> list[dict]:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.plan_step", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--envs", nargs="+", default=["HalfCheetah-v5", "Ant-v5", "Humanoid-v5"],
-                   help="tasks; ratios are relative to the first")
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.plan_step",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "--envs",
+        nargs="+",
+        default=["HalfCheetah-v5", "Ant-v5", "Humanoid-v5"],
+        help="tasks; ratios are relative to the first",
+    )
     p.add_argument("--num-samples", nargs="+", type=int, default=[30, 100], help="sample counts N")
     p.add_argument("--horizon", type=int, default=15, help="planning horizon H")
     p.add_argument("--steps", type=int, default=10, help="control steps per repetition")
@@ -69,13 +87,18 @@ def main(argv=None) -> list[dict]:
             p.error(f"--{name} must be >= 1, got {getattr(a, name)}")
     rows = measure(a.envs, a.num_samples, a.horizon, a.steps, a.reps)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"LP-MPPI planning step, H={a.horizon}, 1 MuJoCo thread, 1 torch thread, {a.reps} x {a.steps} steps "
-          f"per cell, {os.cpu_count()} CPUs, load average at the end {load:.1f}")
+    print(
+        f"LP-MPPI planning step, H={a.horizon}, 1 MuJoCo thread, 1 torch thread, "
+        f"{a.reps} x {a.steps} steps per cell, {os.cpu_count()} CPUs, load average at the end "
+        f"{load:.1f}"
+    )
     print(f"{'env':<16}{'N':>5}{'wall ms':>10}{'CPU ms':>10}{'CPU / ' + a.envs[0]:>24}")
     first = {r["N"]: r for r in rows if r["env"] == a.envs[0]}
     for r in rows:
         r["cpu_ratio"] = r["cpu_ms"] / first[r["N"]]["cpu_ms"]
-        print(f"{r['env']:<16}{r['N']:>5}{r['wall_ms']:>10.1f}{r['cpu_ms']:>10.1f}{r['cpu_ratio']:>24.2f}")
+        print(
+            f"{r['env']:<16}{r['N']:>5}{r['wall_ms']:>10.1f}{r['cpu_ms']:>10.1f}{r['cpu_ratio']:>24.2f}"
+        )
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"rows": rows, "load_average": load, "cpus": os.cpu_count()}, f, indent=2)

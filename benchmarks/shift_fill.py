@@ -27,7 +27,16 @@ import torch_lpmppi as lp
 def episode(problem: str, sampler_name: str, fill: str, seed: int) -> float:
     if problem == "pendulum swing-up":
         pend = lp.models.Pendulum()
-        f, c, dt, nu, h, steps, bounds, temp = pend.dynamics, pend.cost, pend.dt, 1, 30, 100, 2.0, 1.0
+        f, c, dt, nu, h, steps, bounds, temp = (
+            pend.dynamics,
+            pend.cost,
+            pend.dt,
+            1,
+            30,
+            100,
+            2.0,
+            1.0,
+        )
         x = torch.tensor([[math.pi, 0.0]])
     elif problem == "2-D goal reaching (unbounded)":
         dt, nu, h, steps, bounds, temp = 0.1, 2, 20, 60, None, 0.1
@@ -52,8 +61,19 @@ def episode(problem: str, sampler_name: str, fill: str, seed: int) -> float:
         x = torch.tensor([[2.0, -1.5, 0.0, 0.0]])
     sampler = lp.White(1.0) if sampler_name == "MPPI" else lp.LowPass(1.0, 2.0, 2, dt)
     lo, hi = (None, None) if bounds is None else (-bounds, bounds)
-    ctrl = lp.MPPI(f, c, sampler=sampler, nu=nu, horizon=h, num_samples=128, temperature=temp, u_min=lo, u_max=hi,
-                   shift_fill=fill, seed=seed)
+    ctrl = lp.MPPI(
+        f,
+        c,
+        sampler=sampler,
+        nu=nu,
+        horizon=h,
+        num_samples=128,
+        temperature=temp,
+        u_min=lo,
+        u_max=hi,
+        shift_fill=fill,
+        seed=seed,
+    )
     total = 0.0
     for _ in range(steps):
         u = ctrl(x)
@@ -66,7 +86,9 @@ PROBLEMS = ("pendulum swing-up", "2-D goal reaching (unbounded)", "2-D double in
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--seeds", type=int, default=8)
     args = p.parse_args(argv)
     torch.set_num_threads(1)
@@ -74,11 +96,21 @@ def main(argv=None):
     rows = []
     for problem in PROBLEMS:
         for method in ("MPPI", "LP-MPPI"):
-            res = {fill: [episode(problem, method, fill, s) for s in range(args.seeds)] for fill in ("repeat", "zero")}
-            m = {k: (float(np.mean(v)), float(np.std(v) / math.sqrt(len(v)))) for k, v in res.items()}
-            print(f"| {problem} | {method} | {m['repeat'][0]:.3f} +- {m['repeat'][1]:.3f} | "
-                  f"{m['zero'][0]:.3f} +- {m['zero'][1]:.3f} |", flush=True)
-            rows.append(dict(problem=problem, method=method, repeat=m["repeat"][0], zero=m["zero"][0]))
+            res = {
+                fill: [episode(problem, method, fill, s) for s in range(args.seeds)]
+                for fill in ("repeat", "zero")
+            }
+            m = {
+                k: (float(np.mean(v)), float(np.std(v) / math.sqrt(len(v)))) for k, v in res.items()
+            }
+            print(
+                f"| {problem} | {method} | {m['repeat'][0]:.3f} +- {m['repeat'][1]:.3f} | "
+                f"{m['zero'][0]:.3f} +- {m['zero'][1]:.3f} |",
+                flush=True,
+            )
+            rows.append(
+                dict(problem=problem, method=method, repeat=m["repeat"][0], zero=m["zero"][0])
+            )
     return rows
 
 

@@ -21,8 +21,9 @@ Two measurements, each paired in one process:
 
 Usage::
 
-    python -m benchmarks.torchrl_planner [--num-candidates 100 1000] [--horizon 20] [--optim-steps 1]
-        [--reps 30] [--episodes 4] [--steps 100] [--temperature 10] [--json out.json]
+    python -m benchmarks.torchrl_planner [--num-candidates 100 1000] [--horizon 20]
+        [--optim-steps 1] [--reps 30] [--episodes 4] [--steps 100] [--temperature 10]
+        [--json out.json]
 """
 
 from __future__ import annotations
@@ -74,12 +75,27 @@ def planners(env, n: int, h: int, steps: int, temperature: float, seed: int) -> 
     """The planners compared, built fresh (``seed`` fixes this library's draws)."""
     dt = float(env.gen_params()["params", "dt"])
     return {
-        "torchrl MPPIPlanner": MPPIPlanner(env, ReturnToGo(), temperature=1.0 / temperature, planning_horizon=h,
-                                           optim_steps=steps, num_candidates=n, top_k=n),
-        "LPMPPIPlanner, white": LPMPPIPlanner(env, h, n, sampler=lp.White(1.0), temperature=temperature,
-                                              optim_steps=steps, seed=seed),
-        "LPMPPIPlanner, low-pass": LPMPPIPlanner(env, h, n, sampler=lp.LowPass(1.0, cutoff_hz=2.0, order=2, dt=dt),
-                                                 temperature=temperature, optim_steps=steps, seed=seed),
+        "torchrl MPPIPlanner": MPPIPlanner(
+            env,
+            ReturnToGo(),
+            temperature=1.0 / temperature,
+            planning_horizon=h,
+            optim_steps=steps,
+            num_candidates=n,
+            top_k=n,
+        ),
+        "LPMPPIPlanner, white": LPMPPIPlanner(
+            env, h, n, sampler=lp.White(1.0), temperature=temperature, optim_steps=steps, seed=seed
+        ),
+        "LPMPPIPlanner, low-pass": LPMPPIPlanner(
+            env,
+            h,
+            n,
+            sampler=lp.LowPass(1.0, cutoff_hz=2.0, order=2, dt=dt),
+            temperature=temperature,
+            optim_steps=steps,
+            seed=seed,
+        ),
     }
 
 
@@ -98,15 +114,20 @@ class BareSteps:
         return td
 
 
-def time_per_plan(env, n: int, h: int, steps: int, temperature: float, reps: int, progress: bool) -> dict:
-    made = {**planners(env, n, h, steps, temperature, seed=0), "bare env _step loop (floor)": BareSteps(env, n, h, steps)}
+def time_per_plan(
+    env, n: int, h: int, steps: int, temperature: float, reps: int, progress: bool
+) -> dict:
+    made = {
+        **planners(env, n, h, steps, temperature, seed=0),
+        "bare env _step loop (floor)": BareSteps(env, n, h, steps),
+    }
     names = list(made)
     times = {name: [] for name in names}
     gen = torch.Generator().manual_seed(0)
     for rep in tqdm(range(reps + 2), desc=f"time N={n}", disable=not progress, leave=False):
         torch.manual_seed(int(torch.randint(0, 2**31, (1,), generator=gen)))
         state = env.reset()
-        order = names[rep % len(names):] + names[:rep % len(names)]
+        order = names[rep % len(names) :] + names[: rep % len(names)]
         for name in order:
             td = state.clone()
             t0 = time.perf_counter()
@@ -115,12 +136,17 @@ def time_per_plan(env, n: int, h: int, steps: int, temperature: float, reps: int
                 times[name].append(time.perf_counter() - t0)
     ref = times[names[0]]
     return {
-        name: {"ms": 1e3 * statistics.median(t), "vs_torchrl": statistics.median(a / b for a, b in zip(t, ref))}
+        name: {
+            "ms": 1e3 * statistics.median(t),
+            "vs_torchrl": statistics.median(a / b for a, b in zip(t, ref)),
+        }
         for name, t in times.items()
     }
 
 
-def closed_loop(env, n: int, h: int, steps: int, temperature: float, episodes: int, length: int, progress: bool) -> dict:
+def closed_loop(
+    env, n: int, h: int, steps: int, temperature: float, episodes: int, length: int, progress: bool
+) -> dict:
     returns = {}
     for ep in tqdm(range(episodes), desc=f"episodes N={n}", disable=not progress, leave=False):
         torch.manual_seed(1000 + ep)
@@ -140,7 +166,12 @@ def main(argv=None) -> list:
     p.add_argument("--num-candidates", type=int, nargs="+", default=[100, 1000])
     p.add_argument("--horizon", type=int, default=20)
     p.add_argument("--optim-steps", type=int, default=1)
-    p.add_argument("--temperature", type=float, default=10.0, help="this library's lambda; torchrl's is 1 / lambda")
+    p.add_argument(
+        "--temperature",
+        type=float,
+        default=10.0,
+        help="this library's lambda; torchrl's is 1 / lambda",
+    )
     p.add_argument("--reps", type=int, default=30)
     p.add_argument("--episodes", type=int, default=4)
     p.add_argument("--steps", type=int, default=100)
@@ -157,21 +188,55 @@ def main(argv=None) -> list:
     for n in args.num_candidates:
         if n < 2:
             raise ValueError(f"--num-candidates must be >= 2, got {n}")
-        timing = time_per_plan(env, n, args.horizon, args.optim_steps, args.temperature, args.reps, not args.no_progress)
-        quality = (closed_loop(env, n, args.horizon, args.optim_steps, args.temperature, args.episodes, args.steps,
-                               not args.no_progress) if args.episodes > 0 else {})
+        timing = time_per_plan(
+            env,
+            n,
+            args.horizon,
+            args.optim_steps,
+            args.temperature,
+            args.reps,
+            not args.no_progress,
+        )
+        quality = (
+            closed_loop(
+                env,
+                n,
+                args.horizon,
+                args.optim_steps,
+                args.temperature,
+                args.episodes,
+                args.steps,
+                not args.no_progress,
+            )
+            if args.episodes > 0
+            else {}
+        )
         for name in timing:
-            rows.append({"planner": name, "N": n, "H": args.horizon, "optim_steps": args.optim_steps, **timing[name],
-                         **quality.get(name, {})})
+            rows.append(
+                {
+                    "planner": name,
+                    "N": n,
+                    "H": args.horizon,
+                    "optim_steps": args.optim_steps,
+                    **timing[name],
+                    **quality.get(name, {}),
+                }
+            )
     print(f"| planner | N | ms per plan | vs torchrl (paired) | return over {args.steps} steps |")
     print("|---|---:|---:|---:|---:|")
     for r in rows:
         ret = f"{r['return_mean']:.1f} +- {r['return_std']:.1f}" if "return_mean" in r else "-"
         print(f"| {r['planner']} | {r['N']} | {r['ms']:.2f} | {r['vs_torchrl']:.3f} | {ret} |")
     if args.json:
-        meta = {"command": "python -m benchmarks.torchrl_planner " + " ".join(argv if argv is not None else []),
-                "date": datetime.date.today().isoformat(), "cpu": cpu_name(), "threads": args.threads,
-                "torch": torch.__version__, "torchrl": __import__("torchrl").__version__}
+        meta = {
+            "command": "python -m benchmarks.torchrl_planner "
+            + " ".join(argv if argv is not None else []),
+            "date": datetime.date.today().isoformat(),
+            "cpu": cpu_name(),
+            "threads": args.threads,
+            "torch": torch.__version__,
+            "torchrl": __import__("torchrl").__version__,
+        }
         with open(args.json, "w") as f:
             json.dump({"machine": meta, "rows": rows}, f, indent=1)
     return rows

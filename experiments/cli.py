@@ -62,8 +62,9 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser(
         "run",
         help="run or resume a study",
-        description="Run a study, or resume it: finished trials on the storage are kept and never redone. "
-        "Several machines can work on one study by running the same command with the same --storage.",
+        description="Run a study, or resume it: finished trials on the storage are kept and never "
+        "redone. Several machines can work on one study by running the same command with the "
+        "same --storage.",
     )
     studies = run.add_subparsers(dest="study", required=True, metavar="STUDY")
     for name, study in STUDIES.items():
@@ -123,21 +124,22 @@ def parser() -> argparse.ArgumentParser:
             action="append",
             default=[],
             metavar="KEY=VALUE",
-            help="override a config field; VALUE is JSON (e.g. --set tune_trials=20 --set 'horizons=[5,10]')",
+            help="override a config field; VALUE is JSON "
+            "(e.g. --set tune_trials=20 --set 'horizons=[5,10]')",
         )
         r.add_argument(
             "--fail-running",
             action="store_true",
-            help="on resume, fail the RUNNING trials of a killed run at once instead of after the heartbeat "
-            "grace period (only when no other worker uses the storage)",
+            help="on resume, fail the RUNNING trials of a killed run at once instead of after the "
+            "heartbeat grace period (only when no other worker uses the storage)",
         )
         r.add_argument(
             "--time-budget",
             type=float,
             default=None,
             metavar="SECONDS",
-            help="start no trial after this many seconds (those running finish); an unfinished study "
-            "then exits with status 3 and the same command continues it",
+            help="start no trial after this many seconds (those running finish); an unfinished "
+            "study then exits with status 3 and the same command continues it",
         )
         r.add_argument("--no-progress", action="store_true", help="no progress bars")
         add_config_arguments(
@@ -152,13 +154,15 @@ def parser() -> argparse.ArgumentParser:
     rep.add_argument(
         "--out",
         metavar="DIR",
-        help="report folder (default <results>/report); a folder outside one results folder also gets its data (config.json, tables, stored controls; not the storage), so it renders again to the same report",
+        help="report folder (default <results>/report); a folder outside one results folder also "
+        "gets its data (config.json, tables, stored controls; not the storage), so it renders "
+        "again to the same report",
     )
     rep.add_argument(
         "--partial",
         action="store_true",
-        help="an unfinished gym/smoothness run: report the envs whose evaluation is complete, read from "
-        "its storage without writing to it (needs --out, another folder than RESULTS)",
+        help="an unfinished gym/smoothness run: report the envs whose evaluation is complete, "
+        "read from its storage without writing to it (needs --out, another folder than RESULTS)",
     )
 
     rp = _folder_command(
@@ -166,15 +170,17 @@ def parser() -> argparse.ArgumentParser:
         "replay",
         "a gym or smoothness results folder",
         "re-run committed episodes of a gym/smoothness folder and check their returns",
-        "Re-run rows of RESULTS/results.csv from their recorded parameters with the current code and check each gives "
-        "its committed return; --store-actions also writes the applied controls to RESULTS/actions/ (for the "
-        "smoothness figure of a folder run without store_actions).",
+        "Re-run rows of RESULTS/results.csv from their recorded parameters with the current code "
+        "and check each gives its committed return; --store-actions also writes the applied "
+        "controls to RESULTS/actions/ (for the smoothness figure of a folder run without "
+        "store_actions).",
     )
     rp.add_argument(
         "--rows",
         choices=("lowest-seed", "all"),
         default="lowest-seed",
-        help="lowest-seed: one episode per env, method, H and N (the one the figure shows); all: every row",
+        help="lowest-seed: one episode per env, method, H and N (the one the figure shows); "
+        "all: every row",
     )
     rp.add_argument("--env", nargs="+", metavar="ENV", default=None, help="only these envs")
     rp.add_argument(
@@ -188,8 +194,9 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--update",
         action="store_true",
-        help="re-evaluate on the platform running the replay: with --rows all, run every row again with its recorded parameters "
-        "and rewrite results.csv (returns, metrics, timings, platform) and the stored controls",
+        help="re-evaluate on the platform running the replay: with --rows all, run every row "
+        "again with its recorded parameters and rewrite results.csv (returns, metrics, timings, "
+        "platform) and the stored controls",
     )
     rp.add_argument("--rel", type=float, default=1e-9, help="relative tolerance on the return")
     rp.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -199,9 +206,9 @@ def parser() -> argparse.ArgumentParser:
         "status",
         "a study's results folder (with config.json)",
         "how far a results folder's run has got, and the worker-hours left",
-        "Count the COMPLETE, RUNNING and FAILED trials of every tuning study and evaluation grid of RESULTS's run "
-        "on its storage, and estimate the worker-hours left from the completed ones. Writes nothing; safe while "
-        "workers run.",
+        "Count the COMPLETE, RUNNING and FAILED trials of every tuning study and evaluation grid "
+        "of RESULTS's run on its storage, and estimate the worker-hours left from the completed "
+        "ones. Writes nothing; safe while workers run.",
     )
     stp.add_argument(
         "--storage",
@@ -238,7 +245,8 @@ def _list() -> None:
         print(f"method {name}: {ranges}")
     for t in TASKS.values():
         print(
-            f"env {t.name}: {t.kind}, dt={t.dt:g} s, {t.max_steps} steps{', batched' if t.batched else ''}; {t.about}"
+            f"env {t.name}: {t.kind}, dt={t.dt:g} s, {t.max_steps} steps"
+            f"{', batched' if t.batched else ''}; {t.about}"
         )
 
 
@@ -265,18 +273,20 @@ def _replay(args) -> int:
         where = f" -> {r.actions_path}" if r.actions_path else ""
         other = "" if r.same_platform else f" [run on {r.platform}]"
         print(
-            f"{'ok  ' if r.matches else 'DIFF'} {r.env} {r.method} H={r.horizon} N={r.num_samples} seed={r.seed}: "
-            f"committed {r.committed:.10g}, replayed {r.replayed:.10g} ({r.steps} steps){other}{where}"
+            f"{'ok  ' if r.matches else 'DIFF'} {r.env} {r.method} H={r.horizon} "
+            f"N={r.num_samples} seed={r.seed}: committed {r.committed:.10g}, "
+            f"replayed {r.replayed:.10g} ({r.steps} steps){other}{where}"
         )
     bad = sum(not r.matches for r in done)
     print(
-        f"{len(done) - bad} of {len(done)} episodes reproduce the committed return (replayed on {platform_key()})",
+        f"{len(done) - bad} of {len(done)} episodes reproduce the committed return "
+        f"(replayed on {platform_key()})",
         file=sys.stderr,
     )
     if bad and not all(r.same_platform for r in done if not r.matches):
         print(
-            "episodes reproduce bit for bit only on the platform that ran them (CPU kernels, MuJoCo version); "
-            "--rows all --update re-evaluates the folder on this one",
+            "episodes reproduce bit for bit only on the platform that ran them (CPU kernels, "
+            "MuJoCo version); --rows all --update re-evaluates the folder on this one",
             file=sys.stderr,
         )
     if args.update:

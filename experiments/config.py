@@ -220,7 +220,8 @@ class Config:
         self.validate()
 
     def validate(self) -> None:
-        """Checks across fields (ValueError); the fields' own types and ranges are checked already."""
+        """Checks across fields (ValueError); the fields' own types and ranges are checked
+        already."""
 
     @classmethod
     def field_names(cls) -> list[str]:
@@ -233,7 +234,8 @@ class Config:
         bad = set(values) - set(cls.field_names())
         if bad:
             raise ValueError(
-                f"unknown config field(s) {sorted(bad)} for {cls.__name__}; known: {sorted(cls.field_names())}"
+                f"unknown config field(s) {sorted(bad)} for {cls.__name__}; "
+                f"known: {sorted(cls.field_names())}"
             )
         return cls(**dict(values))
 

@@ -54,7 +54,8 @@ class DemoConfig(Config):
     env: str = "Ant-v5"
     """Gymnasium MuJoCo environment id (the tuned study must cover it)."""
     tuned: str = str(TUNED)
-    """Results folder of a study with tuning.csv and config.json (docs/results/<study> in a checkout)."""
+    """Results folder of a study with tuning.csv and config.json (docs/results/<study> in a
+    checkout)."""
     seeds: Annotated[int, Range(1)] = 3
     """Episodes per method (reset and controller seeds 0 .. seeds-1, the same for both methods)."""
     steps: Annotated[int, Range(1)] = 200
@@ -81,15 +82,16 @@ def tuned_params(folder: str | os.PathLike, env: str, methods=METHODS) -> dict[s
     """The best tuning trial's parameters of each method on ``env``, from a study's results folder.
 
     Reads ``tuning.csv`` (columns ``env, method, trials, best_value, params``) and the study's
-    fixed ``temperature`` from ``config.json``. Returns ``{method: {param: value, "temperature": t}}``.
-    Raises ValueError when the folder, the env or a method is missing.
+    fixed ``temperature`` from ``config.json``. Returns
+    ``{method: {param: value, "temperature": t}}``. Raises ValueError when the folder, the env or
+    a method is missing.
     """
     folder = Path(folder)
     tuning, config = folder / "tuning.csv", folder / "config.json"
     if not tuning.is_file() or not config.is_file():
         raise ValueError(
-            f"tuned={str(folder)!r} has no tuning.csv and config.json (a study's results folder, e.g. "
-            f"docs/results/smoothness in a checkout)"
+            f"tuned={str(folder)!r} has no tuning.csv and config.json (a study's results "
+            f"folder, e.g. docs/results/smoothness in a checkout)"
         )
     temperature = json.loads(config.read_text())["config"]["temperature"]
     with open(tuning) as f:
@@ -119,7 +121,8 @@ _TASK = None
 
 
 def _episode(job):
-    """One episode ``(env, method, params, seed, steps, horizon, num_samples, settings)`` in this process."""
+    """One episode ``(env, method, params, seed, steps, horizon, num_samples, settings)`` in this
+    process."""
     global _TASK
     import torch
 
@@ -215,7 +218,8 @@ def format_table(rows: list[dict]) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r['method']} | {r['return_mean']:.1f} +- {r['return_std']:.1f} (n={r['episodes']}) | "
+            f"| {r['method']} | {r['return_mean']:.1f} +- {r['return_std']:.1f} "
+            f"(n={r['episodes']}) | "
             f"{r['mssd']:.3f} | {r['msgfd']:.4f} | {r['plan_ms']:.1f} |"
         )
     return "\n".join(lines)
@@ -230,7 +234,8 @@ def _param_text(p: dict) -> str:
 def save_outputs(
     cfg: DemoConfig, episodes: list[dict], params: dict[str, dict], rows: list[dict]
 ) -> list[str]:
-    """Write ``summary.csv``, ``controls.csv``, ``config.json`` and ``demo.png``; returns the paths."""
+    """Write ``summary.csv``, ``controls.csv``, ``config.json`` and ``demo.png``; returns the
+    paths."""
     os.makedirs(cfg.out, exist_ok=True)
     paths = [
         os.path.join(cfg.out, n) for n in ("summary.csv", "controls.csv", "config.json", "demo.png")
@@ -294,7 +299,8 @@ def save_outputs(
         if i == 0:
             ax.set_title(
                 f"{cfg.env}: applied control of joint{'s' if len(joints) > 1 else ''} "
-                f"{', '.join(map(str, joints))}, seed 0, first {shown * dt:g} s (one dot per control step)",
+                f"{', '.join(map(str, joints))}, seed 0, first {shown * dt:g} s "
+                f"(one dot per control step)",
                 fontsize=10,
             )
             ax.legend(
@@ -366,8 +372,8 @@ def main(argv=None) -> int:
     rows = summarize(episodes)
     paths = save_outputs(cfg, episodes, params, rows)
     print(
-        f"\n{cfg.env}: {cfg.seeds} seeds x {cfg.steps} steps, H={cfg.horizon}, N={cfg.num_samples}; "
-        f"parameters tuned by {cfg.tuned}:"
+        f"\n{cfg.env}: {cfg.seeds} seeds x {cfg.steps} steps, H={cfg.horizon}, "
+        f"N={cfg.num_samples}; parameters tuned by {cfg.tuned}:"
     )
     for m, p in params.items():
         print(f"  {m}: {_param_text(p)}")

@@ -155,7 +155,8 @@ def default_storage_url(out_dir: str) -> str:
 
 
 class StorageError(RuntimeError):
-    """The storage database cannot be reached or opened (server down, wrong credentials, no such database)."""
+    """The storage database cannot be reached or opened (server down, wrong credentials, no such
+    database)."""
 
 
 def storage_url(url: str) -> str:
@@ -266,7 +267,8 @@ def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120
     url = storage_url(url)
     sqlite = url.startswith("sqlite")
     # A worker uses at most 2 connections at once (its loop and its heartbeat thread; 3 while it
-    # holds the start-up lock): a small pool per process keeps K workers at <= 3 K server connections.
+    # holds the start-up lock): a small pool per process keeps K workers at <= 3 K server
+    # connections.
     engine_kwargs = (
         {"connect_args": {"timeout": 120}}
         if sqlite
@@ -274,8 +276,8 @@ def open_storage(url: str, heartbeat_interval: int = 30, grace_period: int = 120
     )
     storage = _create_rdb_storage(url, engine_kwargs, hb, gp)
     if sqlite:
-        # WAL journal + synchronous=NORMAL: a commit costs no fsync, readers do not block the writer;
-        # a killed process loses nothing that was committed.
+        # WAL journal + synchronous=NORMAL: a commit costs no fsync, readers do not block the
+        # writer; a killed process loses nothing that was committed.
         import sqlalchemy
 
         def _pragmas(dbapi_conn, _record):
@@ -410,10 +412,10 @@ def prepare(plan: Plan, storage, fail_running: bool = False) -> None:
 def exclusive(storage, name: str):
     """Hold the lock ``name`` against every other process using ``storage``, on any machine.
 
-    PostgreSQL: a connection-level advisory lock (``pg_advisory_lock``) on a connection of its own, released
-    by the server if the process dies; MySQL/MariaDB: ``GET_LOCK``; SQLite (one machine by nature):
-    an ``flock`` on ``<database>.lock``. Other backends get no lock (a duplicate grid trial is still
-    dropped when claimed, see :func:`run_worker`).
+    PostgreSQL: a connection-level advisory lock (``pg_advisory_lock``) on a connection of its
+    own, released by the server if the process dies; MySQL/MariaDB: ``GET_LOCK``; SQLite (one
+    machine by nature): an ``flock`` on ``<database>.lock``. Other backends get no lock (a
+    duplicate grid trial is still dropped when claimed, see :func:`run_worker`).
     """
     import sqlalchemy
 
@@ -460,7 +462,8 @@ def _hash63(text: str) -> int:
 
 
 def sampler_seed(task_seed: int, study_name: str, trial_number: int) -> int:
-    """Seed of the draws of one tuning trial: the study's seed, its name and the trial's number mixed.
+    """Seed of the draws of one tuning trial: the study's seed, its name and the trial's number
+    mixed.
 
     The trial number is handed out by the database once per study, so the seed is unique over
     every worker and machine, and the same trial of the same study draws with the same seed
@@ -470,8 +473,8 @@ def sampler_seed(task_seed: int, study_name: str, trial_number: int) -> int:
 
 
 def trial_seeded_sampler(make: Callable[[int], Any], task_seed: int, study_name: str):
-    """An Optuna sampler that draws each trial with a fresh ``make(seed)`` (a ``TPESampler``), seeded
-    by :func:`sampler_seed` of the trial's number.
+    """An Optuna sampler that draws each trial with a fresh ``make(seed)`` (a ``TPESampler``),
+    seeded by :func:`sampler_seed` of the trial's number.
 
     TPE's draws then depend only on that seed and the study's finished (and, with
     ``constant_liar``, running) trials: one worker reproduces them exactly, also across a stop and

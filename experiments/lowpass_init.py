@@ -8,7 +8,8 @@ HalfCheetah-v5 with the env as the model (return, higher is better), and prints 
 
 Usage::
 
-    python -m experiments.lowpass_init [--pendulum-seeds 8] [--cheetah-seeds 3] [--cheetah-steps 200]
+    python -m experiments.lowpass_init [--pendulum-seeds 8] [--cheetah-seeds 3]
+                                       [--cheetah-steps 200]
 """
 
 from __future__ import annotations
@@ -129,7 +130,8 @@ def main(argv=None):
                 for init in ("zero", "stationary")
             }
             print(
-                f"| pendulum, cost/step (lower is better), {args.pendulum_seeds} seeds | N={n}, cutoff {fc:g} Hz | "
+                f"| pendulum, cost/step (lower is better), {args.pendulum_seeds} seeds | "
+                f"N={n}, cutoff {fc:g} Hz | "
                 f"{np.mean(res['zero']):.3f} | {np.mean(res['stationary']):.3f} |",
                 flush=True,
             )
@@ -151,7 +153,8 @@ def main(argv=None):
                 for init in ("zero", "stationary")
             }
             print(
-                f"| HalfCheetah-v5 return (higher is better), {args.cheetah_seeds} seeds x {args.cheetah_steps} steps "
+                f"| HalfCheetah-v5 return (higher is better), {args.cheetah_seeds} seeds x "
+                f"{args.cheetah_steps} steps "
                 f"(MPPI: {np.mean(mppi):.1f} +- {np.std(mppi):.1f}) | cutoff {fc:g} Hz | "
                 f"{np.mean(res['zero']):.1f} +- {np.std(res['zero']):.1f} | "
                 f"{np.mean(res['stationary']):.1f} +- {np.std(res['stationary']):.1f} |",

@@ -32,9 +32,25 @@ from typing import Any, Mapping
 
 import torch_lpmppi as lp
 
-__all__ = ["ParamSpec", "MethodSpec", "Context", "METHODS", "METHOD_NAMES", "DIAL_METHOD_NAMES", "build_controller",
-           "get_method", "resolve_params", "search_space", "adapt_params", "unflatten_params", "normalize_range",
-           "LEGACY_SETTINGS", "legacy_settings", "check_settings", "settings_identity"]
+__all__ = [
+    "ParamSpec",
+    "MethodSpec",
+    "Context",
+    "METHODS",
+    "METHOD_NAMES",
+    "DIAL_METHOD_NAMES",
+    "build_controller",
+    "get_method",
+    "resolve_params",
+    "search_space",
+    "adapt_params",
+    "unflatten_params",
+    "normalize_range",
+    "LEGACY_SETTINGS",
+    "legacy_settings",
+    "check_settings",
+    "settings_identity",
+]
 
 
 @dataclass(frozen=True)
@@ -104,7 +120,9 @@ class ParamSpec:
     per_control: bool = False
     valid: tuple[float, float] | None = None
 
-    def bounds(self, ctx: Context, low: float | None = None, high: float | None = None) -> tuple[float, float]:
+    def bounds(
+        self, ctx: Context, low: float | None = None, high: float | None = None
+    ) -> tuple[float, float]:
         """Resolved search range ``(low, high)`` for ``ctx``; ``low``/``high`` override the nominal
         range (ValueError outside the valid range)."""
         lo = self.low if low is None else float(low)
@@ -112,7 +130,10 @@ class ParamSpec:
         if self.valid is not None and (low is not None or high is not None):
             vlo, vhi = self.valid
             if not (vlo <= lo and hi <= vhi):
-                raise ValueError(f"{self.name} search range [{lo:g}, {hi:g}] must lie in its valid range [{vlo:g}, {vhi:g}]")
+                raise ValueError(
+                    f"{self.name} search range [{lo:g}, {hi:g}] must lie in its valid range "
+                    f"[{vlo:g}, {vhi:g}]"
+                )
         return self._resolve(lo, hi, ctx, user_high=high is not None)
 
     def valid_bounds(self, ctx: Context) -> tuple[float, float]:
@@ -126,14 +147,16 @@ class ParamSpec:
             cap = ctx.cap(self.cap)
             if user_high and hi > cap:
                 raise ValueError(
-                    f"{self.name} upper bound {hi:g} exceeds its limit {cap:g} ({self.cap}) for dt={ctx.dt:g}, H={ctx.horizon}"
+                    f"{self.name} upper bound {hi:g} exceeds its limit {cap:g} ({self.cap}) "
+                    f"for dt={ctx.dt:g}, H={ctx.horizon}"
                 )
             hi = min(hi, cap)
         if self.kind == "int":
             lo, hi = float(math.ceil(lo)), float(math.floor(hi))
         if not lo <= hi:
             raise ValueError(
-                f"{self.name} has an empty range [{lo:g}, {hi:g}] for dt={ctx.dt:g}, horizon={ctx.horizon}"
+                f"{self.name} has an empty range [{lo:g}, {hi:g}] for dt={ctx.dt:g}, "
+                f"horizon={ctx.horizon}"
             )
         return lo, hi
 
@@ -143,7 +166,9 @@ class ParamSpec:
             if not self.per_control:
                 raise ValueError(f"{self.name} must be a single number, got {value!r}")
             if len(value) == 0:
-                raise ValueError(f"{self.name} must have one value per control dimension, got an empty {value!r}")
+                raise ValueError(
+                    f"{self.name} must have one value per control dimension, got an empty {value!r}"
+                )
             return [fn(v) for v in value]
         return fn(value)
 
@@ -163,7 +188,11 @@ class ParamSpec:
         if self.kind == "int" and not v.is_integer():
             raise ValueError(f"{self.name} must be an integer, got {value!r}")
         if not (math.isfinite(v) and lo <= v <= hi):
-            extra = f" (0.95 x Nyquist = {ctx.cap('cutoff_max'):g} Hz for dt={ctx.dt:g})" if self.cap == "cutoff_max" else ""
+            extra = (
+                f" (0.95 x Nyquist = {ctx.cap('cutoff_max'):g} Hz for dt={ctx.dt:g})"
+                if self.cap == "cutoff_max"
+                else ""
+            )
             raise ValueError(f"{self.name} must lie in [{lo:g}, {hi:g}]{extra}, got {value!r}")
         return int(v) if self.kind == "int" else v
 
@@ -196,7 +225,10 @@ def normalize_range(name: str, rng: Any) -> tuple | list:
 
     def pair(r):
         if not _is_sequence(r) or len(r) != 2 or any(_is_sequence(v) for v in r):
-            raise ValueError(f"range of {name} must be [low, high] or a list of [low, high] per control, got {rng!r}")
+            raise ValueError(
+                f"range of {name} must be [low, high] or a list of [low, high] per control, "
+                f"got {rng!r}"
+            )
         lo, hi = float(r[0]), float(r[1])
         if not lo <= hi:
             raise ValueError(f"range of {name} must have low <= high, got {list(r)!r}")
@@ -213,7 +245,8 @@ def normalize_range(name: str, rng: Any) -> tuple | list:
 #: it now defaults to ``"zero"``); Dial-MPC and its variants used the library's defaults. A
 #: recorded config without the field replays with these (:func:`legacy_settings`).
 LEGACY_SETTINGS: dict[str, dict[str, Any]] = {
-    m: {"shift_fill": "repeat"} for m in ("MPPI", "LP-MPPI", "ColoredMPPI", "SMPPI", "SCP-MPPI")}
+    m: {"shift_fill": "repeat"} for m in ("MPPI", "LP-MPPI", "ColoredMPPI", "SMPPI", "SCP-MPPI")
+}
 
 
 @dataclass(frozen=True)
@@ -245,26 +278,34 @@ class MethodSpec:
         for p in self.params:
             if p.name == name:
                 return p
-        raise ValueError(f"{self.name} has no parameter {name!r}; known: {[p.name for p in self.params]}")
+        raise ValueError(
+            f"{self.name} has no parameter {name!r}; known: {[p.name for p in self.params]}"
+        )
 
     def sampler_keywords(self) -> set[str]:
         """Keywords of :attr:`sampler`'s constructor."""
         return set(inspect.signature(self.sampler).parameters)
 
     def planner_keywords(self) -> set[str]:
-        """Keywords of :attr:`planner`'s constructor and of the :class:`torch_lpmppi.MPPI` it extends."""
+        """Keywords of :attr:`planner`'s constructor and of the :class:`torch_lpmppi.MPPI` it
+        extends."""
         names: set[str] = set()
         for cls in self.planner.__mro__:
             if isinstance(cls, type) and issubclass(cls, lp.MPPI):
-                names |= {k for k, p in inspect.signature(cls.__init__).parameters.items()
-                          if p.kind is not p.VAR_KEYWORD and k != "self"}
+                names |= {
+                    k
+                    for k, p in inspect.signature(cls.__init__).parameters.items()
+                    if p.kind is not p.VAR_KEYWORD and k != "self"
+                }
         return names
 
 
 # sigma is in the units of the control (its derivative's per second for SMPPI): searched in
 # [0.1, 20] by default, any value in [1e-6, 1e6] accepted (a study with other units passes its
 # own search range, e.g. the racing car's steering in rad and acceleration in m/s^2).
-_SIGMA = ParamSpec("sigma", "float", 0.1, 20.0, log=True, default=1.0, per_control=True, valid=(1e-6, 1e6))
+_SIGMA = ParamSpec(
+    "sigma", "float", 0.1, 20.0, log=True, default=1.0, per_control=True, valid=(1e-6, 1e6)
+)
 _TEMPERATURE = ParamSpec("temperature", "float", 1e-3, 10.0, log=True, default=1e-2, tuned=False)
 
 METHODS: dict[str, MethodSpec] = {
@@ -272,25 +313,41 @@ METHODS: dict[str, MethodSpec] = {
     for m in (
         MethodSpec("MPPI", lp.MPPI, lp.White, (_SIGMA, _TEMPERATURE)),
         MethodSpec(
-            "LP-MPPI", lp.MPPI, lp.LowPass,
-            (_SIGMA,
-             ParamSpec("cutoff_hz", "float", 0.1, 10.0, log=True, default=3.0, cap="cutoff_max"),
-             ParamSpec("order", "int", 1, 10, default=2),
-             _TEMPERATURE),
+            "LP-MPPI",
+            lp.MPPI,
+            lp.LowPass,
+            (
+                _SIGMA,
+                ParamSpec("cutoff_hz", "float", 0.1, 10.0, log=True, default=3.0, cap="cutoff_max"),
+                ParamSpec("order", "int", 1, 10, default=2),
+                _TEMPERATURE,
+            ),
         ),
         MethodSpec(
-            "ColoredMPPI", lp.MPPI, lp.Colored,
+            "ColoredMPPI",
+            lp.MPPI,
+            lp.Colored,
             (_SIGMA, ParamSpec("beta", "float", 0.1, 10.0, default=1.0), _TEMPERATURE),
         ),
         MethodSpec(
-            "SMPPI", lp.SMPPI, lp.White,
-            (_SIGMA,  # of the control derivative, per second
-             ParamSpec("smoothness_weight", "float", 1e-3, 10.0, log=True, default=1.0),
-             _TEMPERATURE),
+            "SMPPI",
+            lp.SMPPI,
+            lp.White,
+            (
+                _SIGMA,  # of the control derivative, per second
+                ParamSpec("smoothness_weight", "float", 1e-3, 10.0, log=True, default=1.0),
+                _TEMPERATURE,
+            ),
         ),
         MethodSpec(
-            "SCP-MPPI", lp.MPPI, lp.Spline,
-            (_SIGMA, ParamSpec("num_knots", "int", 4, 1000, default=4, cap="horizon_minus_1"), _TEMPERATURE),
+            "SCP-MPPI",
+            lp.MPPI,
+            lp.Spline,
+            (
+                _SIGMA,
+                ParamSpec("num_knots", "int", 4, 1000, default=4, cap="horizon_minus_1"),
+                _TEMPERATURE,
+            ),
         ),
     )
 }
@@ -302,16 +359,48 @@ METHOD_NAMES: tuple[str, ...] = tuple(METHODS)
 # passed by the study as controller keywords. Dial-MPC's own sampler: quadratic splines through
 # num_nodes nodes (lp.NodeSpline's default degree 2).
 _DIAL_SIGMA = ParamSpec("sigma", "float", 0.1, 3.0, log=True, default=1.0, valid=(1e-6, 1e6))
-_DIAL_TEMPERATURE = ParamSpec("temperature", "float", 1e-3, 10.0, log=True, default=0.05, tuned=False)
+_DIAL_TEMPERATURE = ParamSpec(
+    "temperature", "float", 1e-3, 10.0, log=True, default=0.05, tuned=False
+)
 for _m in (
-    MethodSpec("Dial-MPC", lp.DialMPC, lp.NodeSpline,
-               (_DIAL_SIGMA, ParamSpec("num_nodes", "int", 3, 9, default=5, cap="horizon_minus_1"), _DIAL_TEMPERATURE)),
-    MethodSpec("Colored Dial-MPC", lp.DialMPC, lp.Colored,
-               (_DIAL_SIGMA, ParamSpec("beta", "float", 0.0, 4.0, default=1.0), _DIAL_TEMPERATURE)),
-    MethodSpec("LP-Dial-MPC", lp.DialMPC, lp.LowPass,
-               (ParamSpec("sigma", "float", 0.1, 3.0, log=True, default=1.0, tuned=False, valid=(1e-6, 1e6)),
-                ParamSpec("cutoff_hz", "float", 0.1, 10.0, log=True, default=3.0, cap="cutoff_max", tuned=False),
-                ParamSpec("order", "int", 1, 10, default=2, tuned=False), _DIAL_TEMPERATURE)),
+    MethodSpec(
+        "Dial-MPC",
+        lp.DialMPC,
+        lp.NodeSpline,
+        (
+            _DIAL_SIGMA,
+            ParamSpec("num_nodes", "int", 3, 9, default=5, cap="horizon_minus_1"),
+            _DIAL_TEMPERATURE,
+        ),
+    ),
+    MethodSpec(
+        "Colored Dial-MPC",
+        lp.DialMPC,
+        lp.Colored,
+        (_DIAL_SIGMA, ParamSpec("beta", "float", 0.0, 4.0, default=1.0), _DIAL_TEMPERATURE),
+    ),
+    MethodSpec(
+        "LP-Dial-MPC",
+        lp.DialMPC,
+        lp.LowPass,
+        (
+            ParamSpec(
+                "sigma", "float", 0.1, 3.0, log=True, default=1.0, tuned=False, valid=(1e-6, 1e6)
+            ),
+            ParamSpec(
+                "cutoff_hz",
+                "float",
+                0.1,
+                10.0,
+                log=True,
+                default=3.0,
+                cap="cutoff_max",
+                tuned=False,
+            ),
+            ParamSpec("order", "int", 1, 10, default=2, tuned=False),
+            _DIAL_TEMPERATURE,
+        ),
+    ),
 ):
     METHODS[_m.name] = _m
 del _m
@@ -319,9 +408,26 @@ del _m
 DIAL_METHOD_NAMES: tuple[str, ...] = ("Dial-MPC", "Colored Dial-MPC", "LP-Dial-MPC")
 
 #: Keywords a study sets itself, never through ``planner_settings``.
-_STUDY_KEYWORDS = frozenset({
-    "dynamics", "running_cost", "model", "terminal_cost", "nu", "horizon", "num_samples", "sampler",
-    "u_min", "u_max", "batch_size", "seed", "generator", "dt", "dtype", "device"})
+_STUDY_KEYWORDS = frozenset(
+    {
+        "dynamics",
+        "running_cost",
+        "model",
+        "terminal_cost",
+        "nu",
+        "horizon",
+        "num_samples",
+        "sampler",
+        "u_min",
+        "u_max",
+        "batch_size",
+        "seed",
+        "generator",
+        "dt",
+        "dtype",
+        "device",
+    }
+)
 
 
 def legacy_settings(methods) -> dict[str, dict[str, Any]]:
@@ -342,27 +448,35 @@ def check_settings(settings: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     {'LP-MPPI': {'shift_fill': 'repeat', 'sampler': {'truncate': True}}}
     """
     if not isinstance(settings, Mapping):
-        raise ValueError("planner_settings must be a mapping {method: {keyword: value}}, "
-                         f"got {settings!r}")
+        raise ValueError(
+            f"planner_settings must be a mapping {{method: {{keyword: value}}}}, got {settings!r}"
+        )
     out = {}
     for method, kw in settings.items():
         spec = get_method(method)
         if not isinstance(kw, Mapping):
-            raise ValueError(f"planner_settings[{method!r}] must be a mapping {{keyword: value}}, "
-                             f"got {kw!r}")
+            raise ValueError(
+                f"planner_settings[{method!r}] must be a mapping {{keyword: value}}, got {kw!r}"
+            )
         params = {p.name for p in spec.params}
         sampler = kw.get("sampler", {})
         if not isinstance(sampler, Mapping):
-            raise ValueError(f"planner_settings[{method!r}]['sampler'] must be a mapping "
-                             f"{{keyword: value}}, got {sampler!r}")
+            raise ValueError(
+                f"planner_settings[{method!r}]['sampler'] must be a mapping "
+                f"{{keyword: value}}, got {sampler!r}"
+            )
         planner_ok = spec.planner_keywords() - params - _STUDY_KEYWORDS
         sampler_ok = spec.sampler_keywords() - params - _STUDY_KEYWORDS
-        for where, given, allowed in ((spec.planner.__name__, set(kw) - {"sampler"}, planner_ok),
-                                      (spec.sampler.__name__, set(sampler), sampler_ok)):
+        for where, given, allowed in (
+            (spec.planner.__name__, set(kw) - {"sampler"}, planner_ok),
+            (spec.sampler.__name__, set(sampler), sampler_ok),
+        ):
             bad = sorted(given - allowed)
             if bad:
-                raise ValueError(f"planner_settings[{method!r}]: {bad} are no settings of {where}; "
-                                 f"allowed: {sorted(allowed)}")
+                raise ValueError(
+                    f"planner_settings[{method!r}]: {bad} are no settings of {where}; "
+                    f"allowed: {sorted(allowed)}"
+                )
         out[method] = json.loads(json.dumps(dict(kw)))
     return out
 
@@ -382,7 +496,9 @@ def get_method(method: str) -> MethodSpec:
     return METHODS[method]
 
 
-def resolve_params(method: str, params: Mapping[str, Any] | None, ctx: Context) -> dict[str, float | int]:
+def resolve_params(
+    method: str, params: Mapping[str, Any] | None, ctx: Context
+) -> dict[str, float | int]:
     """Every parameter of ``method``: given values checked against their ranges, defaults otherwise.
 
     Parameters
@@ -408,7 +524,10 @@ def resolve_params(method: str, params: Mapping[str, Any] | None, ctx: Context) 
     params = dict(params or {})
     unknown = set(params) - {p.name for p in spec.params}
     if unknown:
-        raise ValueError(f"unknown parameter(s) {sorted(unknown)} for {method}; known: {[p.name for p in spec.params]}")
+        raise ValueError(
+            f"unknown parameter(s) {sorted(unknown)} for {method}; "
+            f"known: {[p.name for p in spec.params]}"
+        )
     out = {}
     for p in spec.params:
         out[p.name] = p.check(params[p.name], ctx) if p.name in params else p.clip(p.default, ctx)
@@ -436,8 +555,13 @@ def adapt_params(method: str, params: Mapping[str, Any], ctx: Context) -> dict[s
     return out
 
 
-def search_space(method: str, ctx: Context, *, tune_temperature: bool = False,
-                 overrides: Mapping[str, Any] | None = None) -> dict:
+def search_space(
+    method: str,
+    ctx: Context,
+    *,
+    tune_temperature: bool = False,
+    overrides: Mapping[str, Any] | None = None,
+) -> dict:
     """The tuned parameters of ``method`` as Optuna distributions resolved for ``ctx``:
     ``{name: FloatDistribution | IntDistribution}`` (what the engine passes to
     ``study.ask(fixed_distributions=...)``).
@@ -465,7 +589,9 @@ def search_space(method: str, ctx: Context, *, tune_temperature: bool = False,
     overrides = {k: normalize_range(k, v) for k, v in dict(overrides or {}).items()}
     unknown = set(overrides) - {p.name for p in spec.params}
     if unknown:
-        raise ValueError(f"search-space override for unknown parameter(s) {sorted(unknown)} of {method}")
+        raise ValueError(
+            f"search-space override for unknown parameter(s) {sorted(unknown)} of {method}"
+        )
     space = {}
     for p in spec.params:
         if not (p.tuned or (tune_temperature and p.name == "temperature") or p.name in overrides):
@@ -473,21 +599,30 @@ def search_space(method: str, ctx: Context, *, tune_temperature: bool = False,
         rng = overrides.get(p.name, (None, None))
         if isinstance(rng, list):
             if not p.per_control:
-                raise ValueError(f"{p.name} of {method} is a single number; its override must be one [low, high], got {rng}")
+                raise ValueError(
+                    f"{p.name} of {method} is a single number; its override must be one "
+                    f"[low, high], got {rng}"
+                )
             entries = [(f"{p.name}[{i}]", r) for i, r in enumerate(rng)]
         else:
             entries = [(p.name, rng)]
         for name, (lo, hi) in entries:
             lo, hi = p.bounds(ctx, lo, hi)
             if p.log and lo <= 0:
-                raise ValueError(f"{name} is searched on a log scale; its low bound must be > 0, got {lo:g}")
-            space[name] = IntDistribution(int(lo), int(hi), log=p.log) if p.kind == "int" else \
-                FloatDistribution(lo, hi, log=p.log)
+                raise ValueError(
+                    f"{name} is searched on a log scale; its low bound must be > 0, got {lo:g}"
+                )
+            space[name] = (
+                IntDistribution(int(lo), int(hi), log=p.log)
+                if p.kind == "int"
+                else FloatDistribution(lo, hi, log=p.log)
+            )
     return space
 
 
 def unflatten_params(flat: Mapping[str, Any]) -> dict[str, Any]:
-    """Group per-control entries ``name[i]`` of a search-space draw into lists ``name: [v0, v1, ...]``.
+    """Group per-control entries ``name[i]`` of a search-space draw into lists
+    ``name: [v0, v1, ...]``.
 
     >>> unflatten_params({"sigma[1]": 2.0, "sigma[0]": 0.1, "order": 2})
     {'order': 2, 'sigma': [0.1, 2.0]}
@@ -506,20 +641,37 @@ def unflatten_params(flat: Mapping[str, Any]) -> dict[str, Any]:
         if name in out:
             raise ValueError(f"parameter {name!r} given both as a whole and per control")
         if sorted(entries) != list(range(len(entries))):
-            raise ValueError(f"per-control entries of {name!r} must be indexed 0..{len(entries) - 1}, got {sorted(entries)}")
+            raise ValueError(
+                f"per-control entries of {name!r} must be indexed 0..{len(entries) - 1}, "
+                f"got {sorted(entries)}"
+            )
         out[name] = [entries[i] for i in range(len(entries))]
     return out
 
 
-def build_controller(method: str, params: Mapping[str, Any] | None = None, *, model=None, dynamics=None,
-                     running_cost=None, nu: int, horizon: int, num_samples: int, dt: float, u_min, u_max,
-                     batch_size: int = 1, seed: int = 0, settings: Mapping[str, Any] | None = None,
-                     **extra) -> lp.MPPI:
+def build_controller(
+    method: str,
+    params: Mapping[str, Any] | None = None,
+    *,
+    model=None,
+    dynamics=None,
+    running_cost=None,
+    nu: int,
+    horizon: int,
+    num_samples: int,
+    dt: float,
+    u_min,
+    u_max,
+    batch_size: int = 1,
+    seed: int = 0,
+    settings: Mapping[str, Any] | None = None,
+    **extra,
+) -> lp.MPPI:
     """Build the planner ``method`` with ``params`` (missing ones take their defaults).
 
-    ``MethodSpec.planner(..., sampler=MethodSpec.sampler(<its params>, dt=dt, **settings["sampler"]),
-    <other params>, **settings, **extra)``: the library's constructors, with the library's
-    defaults for everything not given.
+    ``MethodSpec.planner(..., sampler=MethodSpec.sampler(<its params>, dt=dt,
+    **settings["sampler"]), <other params>, **settings, **extra)``: the library's constructors,
+    with the library's defaults for everything not given.
 
     Parameters
     ----------
@@ -549,13 +701,26 @@ def build_controller(method: str, params: Mapping[str, Any] | None = None, *, mo
         raise ValueError(f"{both} given both as planner settings of {method} and by the caller")
     kw = resolve_params(method, params, Context(float(dt), int(horizon)))
     takes = spec.sampler_keywords()
-    sampler = spec.sampler(**{k: v for k, v in kw.items() if k in takes}, dt=float(dt),
-                           **sampler_settings)
+    sampler = spec.sampler(
+        **{k: v for k, v in kw.items() if k in takes}, dt=float(dt), **sampler_settings
+    )
     planner_kw = {k: v for k, v in kw.items() if k not in takes}
     if "dt" in spec.planner_keywords():
         planner_kw["dt"] = float(dt)  # SMPPI integrates its lifted input with it
     if model is not None:
         planner_kw["model"] = model
-    return spec.planner(dynamics, running_cost, sampler=sampler, nu=nu, horizon=horizon,
-                        num_samples=num_samples, u_min=u_min, u_max=u_max, batch_size=batch_size,
-                        seed=seed, **planner_kw, **settings, **extra)
+    return spec.planner(
+        dynamics,
+        running_cost,
+        sampler=sampler,
+        nu=nu,
+        horizon=horizon,
+        num_samples=num_samples,
+        u_min=u_min,
+        u_max=u_max,
+        batch_size=batch_size,
+        seed=seed,
+        **planner_kw,
+        **settings,
+        **extra,
+    )

@@ -22,7 +22,8 @@ LEGACY_PLATFORM = "GenuineIntel AVX512, torch 2.13.0+cpu, mujoco 4.0.1"
 
 
 def cpu_field(name: str) -> str | None:
-    """A field of the first CPU in ``/proc/cpuinfo`` (``"vendor_id"``, ``"model name"``), or None."""
+    """A field of the first CPU in ``/proc/cpuinfo`` (``"vendor_id"``, ``"model name"``), or
+    None."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
@@ -52,4 +53,7 @@ def platform_key() -> str:
         mj = mujoco.__version__
     except ImportError:
         mj = "none"
-    return f"{_cpu_vendor()} {torch.backends.cpu.get_cpu_capability()}, torch {torch.__version__}, mujoco {mj}"
+    return (
+        f"{_cpu_vendor()} {torch.backends.cpu.get_cpu_capability()}, "
+        f"torch {torch.__version__}, mujoco {mj}"
+    )

@@ -42,7 +42,8 @@ class LineWriter:
 
 
 def progress(iterable=None, *, file=None, interval: float = 30.0, **kwargs):
-    """``tqdm(iterable, **kwargs)`` on a terminal; otherwise one plain line per ``interval`` seconds.
+    """``tqdm(iterable, **kwargs)`` on a terminal; otherwise one plain line per ``interval``
+    seconds.
 
     Parameters
     ----------

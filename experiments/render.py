@@ -54,7 +54,8 @@ def improvement_pct(ref, base):
 
 
 def pooled_returns(df, env: str, ref: str) -> list[list]:
-    """Rows ``[method, mean, s.e.m., episodes, improvement of ref over it in %]`` over every cell and seed of ``env``."""
+    """Rows ``[method, mean, s.e.m., episodes, improvement of ref over it in %]`` over every cell
+    and seed of ``env``."""
     d = df[df.env == env]
     ref_mean = float(d[d.method == ref]["return"].mean())
     rows = []

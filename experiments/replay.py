@@ -36,7 +36,8 @@ SELECTIONS = ("lowest-seed", "all")
 
 @dataclass(frozen=True)
 class Replayed:
-    """One replayed row: its key, the committed and the replayed return, and where its controls went."""
+    """One replayed row: its key, the committed and the replayed return, and where its controls
+    went."""
 
     env: str
     method: str
@@ -170,7 +171,8 @@ def replay_folder(
         raise ValueError(f"rel must be a finite number > 0, got {rel!r}")
     if update and (select != "all" or envs or methods):
         raise ValueError(
-            "update=True re-evaluates the whole folder: it takes select='all' and no env or method filter"
+            "update=True re-evaluates the whole folder: it takes select='all' and no env or "
+            "method filter"
         )
     df, cfg = _read(results_dir)
     rows = select_rows(df, select, envs, methods)
@@ -196,7 +198,8 @@ def replay_folder(
                 seed,
                 planner_settings=settings,
             )
-            # The study's episode length (a committed episode that terminated early must do so again).
+            # The study's episode length (a committed episode that terminated early must do so
+            # again).
             ep = run_episode(task, ctrl, int(row.steps) if cfg is None else cfg.steps(env), seed)
             committed, got = float(row["return"]), float(ep.total_return)
             ok = ep.steps == int(row.steps) and abs(got - committed) <= rel * max(
@@ -272,8 +275,8 @@ def _rewrite(results_dir: str, df, episodes: dict, here: str) -> None:
             "commit": commit,
             "episodes": len(episodes),
             "returns_changed": int(changed),
-            "what": "every evaluation episode re-run with its recorded (tuned) parameters on this platform; "
-            "the tuning trials are the original run's",
+            "what": "every evaluation episode re-run with its recorded (tuned) parameters on this "
+            "platform; the tuning trials are the original run's",
         }
     )
     with open(cfg_fp, "w") as f:

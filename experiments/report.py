@@ -15,7 +15,14 @@ from experiments.render import improvement_pct, markdown_table, pooled_returns, 
 from experiments.studies import get_study
 from experiments.studies.base import UnfinishedRun
 
-__all__ = ["render_report", "render_partial", "improvement_pct", "reward_grid", "markdown_table", "pooled_returns"]
+__all__ = [
+    "render_report",
+    "render_partial",
+    "improvement_pct",
+    "reward_grid",
+    "markdown_table",
+    "pooled_returns",
+]
 
 
 def _inside(path: str, folder: str) -> bool:
@@ -27,10 +34,15 @@ def _inside(path: str, folder: str) -> bool:
 def _study_dirs(results_dir: str) -> list[str]:
     if os.path.exists(os.path.join(results_dir, "config.json")):
         return [results_dir]
-    subs = sorted(os.path.join(results_dir, d) for d in os.listdir(results_dir)
-                  if os.path.exists(os.path.join(results_dir, d, "config.json")))
+    subs = sorted(
+        os.path.join(results_dir, d)
+        for d in os.listdir(results_dir)
+        if os.path.exists(os.path.join(results_dir, d, "config.json"))
+    )
     if not subs:
-        raise ValueError(f"{results_dir} is neither a study results folder (config.json) nor a folder of them")
+        raise ValueError(
+            f"{results_dir} is neither a study results folder (config.json) nor a folder of them"
+        )
     return subs
 
 
@@ -101,7 +113,10 @@ def render_report(results_dir: str, out: str | None = None) -> list[str]:
                 raise
             print(f"skipped: {err}", file=sys.stderr)  # a long run between slices
     with open(os.path.join(out, "README.md"), "w") as f:
-        f.write("# Report\n\n" + "".join(f"- [{os.path.basename(p)}]({os.path.basename(p)})\n" for p in files))
+        f.write(
+            "# Report\n\n"
+            + "".join(f"- [{os.path.basename(p)}]({os.path.basename(p)})\n" for p in files)
+        )
     return files
 
 
@@ -133,28 +148,43 @@ def render_partial(results_dir: str, out: str) -> list[str]:
     from experiments.studies.gym import TunedStudy
 
     if os.path.abspath(out) == os.path.abspath(results_dir):
-        raise ValueError(f"out={out!r} is the run's own folder: a results.csv there would mark the run finished; "
-                         "pass another --out")
+        raise ValueError(
+            f"out={out!r} is the run's own folder: a results.csv there would mark the run "
+            "finished; pass another --out"
+        )
     run = read_run(results_dir)
     meta, study, cfg = run.meta, run.study, run.cfg
     if not isinstance(study, TunedStudy):
-        raise ValueError(f"--partial reports gym and smoothness runs; {results_dir} is a {meta['study']!r} run")
+        raise ValueError(
+            f"--partial reports gym and smoothness runs; {results_dir} is a {meta['study']!r} run"
+        )
     storage = run.open_storage()
     envs = study.complete_envs(cfg, storage)
     if not envs:
-        raise ValueError(f"no env of {results_dir} has finished its evaluation yet (envs: {', '.join(cfg.envs)})")
+        raise ValueError(
+            f"no env of {results_dir} has finished its evaluation yet (envs: {', '.join(cfg.envs)})"
+        )
     rest = [e for e in cfg.envs if e not in envs]
     os.makedirs(out, exist_ok=True)
     study.collect(cfg, storage, out, envs=envs)
     date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     with open(os.path.join(out, "config.json"), "w") as f:
-        json.dump({**meta, "partial": {"of": results_dir, "envs": envs, "unfinished_envs": rest, "date": date}},
-                  f, indent=2)
+        json.dump(
+            {
+                **meta,
+                "partial": {"of": results_dir, "envs": envs, "unfinished_envs": rest, "date": date},
+            },
+            f,
+            indent=2,
+        )
     name = os.path.basename(os.path.normpath(results_dir))
     files = study.render(out, name, out)
-    note = (f"\n**Partial report** of `{results_dir}` on {date}: {', '.join(envs)} complete"
-            + (f"; {', '.join(rest)} still evaluating" if rest else "") + " (`python -m experiments report "
-            f"{results_dir} --partial --out {out}`).\n")
+    note = (
+        f"\n**Partial report** of `{results_dir}` on {date}: {', '.join(envs)} complete"
+        + (f"; {', '.join(rest)} still evaluating" if rest else "")
+        + " (`python -m experiments report "
+        f"{results_dir} --partial --out {out}`).\n"
+    )
     for path in files:
         if path.endswith(".md"):
             with open(path) as f:

@@ -111,9 +111,9 @@ def run_study(
         if not same:
             fields = f"; fields that differ: {', '.join(differ)}" if differ else ""
             raise ValueError(
-                f"{out} holds results of a different config ({old.get('study')}, preset {old.get('preset')}"
-                f"{fields}); pass another --out to start a new study, or the settings of its config.json "
-                "to resume"
+                f"{out} holds results of a different config ({old.get('study')}, "
+                f"preset {old.get('preset')}{fields}); pass another --out to start a new study, "
+                "or the settings of its config.json to resume"
             )
     url = storage or default_storage_url(out)
     if (

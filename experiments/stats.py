@@ -63,7 +63,8 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
 
 
 def percentile_interval(samples: np.ndarray, confidence: float = 0.95) -> tuple[float, float]:
-    """The ``(1 - confidence) / 2`` and ``(1 + confidence) / 2`` quantiles of ``samples`` (NaNs ignored)."""
+    """The ``(1 - confidence) / 2`` and ``(1 + confidence) / 2`` quantiles of ``samples`` (NaNs
+    ignored)."""
     s = np.asarray(samples, dtype=np.float64)
     s = s[np.isfinite(s)]
     if s.size == 0:
@@ -75,7 +76,8 @@ def percentile_interval(samples: np.ndarray, confidence: float = 0.95) -> tuple[
 def _statistics(
     ref_means: np.ndarray, base_means: np.ndarray, weights: np.ndarray
 ) -> dict[str, np.ndarray]:
-    """Statistics from cell means ``(..., C)`` and cell weights ``(C,)`` (episodes per cell / total)."""
+    """Statistics from cell means ``(..., C)`` and cell weights ``(C,)`` (episodes per cell /
+    total)."""
     pooled_ref = ref_means @ weights
     pooled_base = base_means @ weights
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -94,7 +96,8 @@ def _statistics(
 def _check_groups(ref: Sequence, base: Sequence) -> tuple[list[np.ndarray], list[np.ndarray]]:
     if len(ref) != len(base) or len(ref) == 0:
         raise ValueError(
-            f"ref and base must hold the same number (>= 1) of cells, got {len(ref)} and {len(base)}"
+            f"ref and base must hold the same number (>= 1) of cells, "
+            f"got {len(ref)} and {len(base)}"
         )
     r = [np.asarray(x, dtype=np.float64).ravel() for x in ref]
     b = [np.asarray(x, dtype=np.float64).ravel() for x in base]
@@ -179,7 +182,8 @@ def compare(
     Parameters
     ----------
     ref, base : sequence of C arrays
-        Per cell, paired ``(n_c,)`` returns of the reference and the baseline (same seeds, same order).
+        Per cell, paired ``(n_c,)`` returns of the reference and the baseline (same seeds, same
+        order).
     confidence : float
         Coverage of every interval.
     n_boot, seed : int
@@ -218,12 +222,14 @@ def compare(
 
 
 def _paired_samples(ref, base, confidence: float, unit: str) -> tuple[np.ndarray, np.ndarray]:
-    """``ref`` and ``base`` as ``(n,)`` float64 arrays of the same ``n >= 2`` finite values; ``confidence`` in (0, 1)."""
+    """``ref`` and ``base`` as ``(n,)`` float64 arrays of the same ``n >= 2`` finite values;
+    ``confidence`` in (0, 1)."""
     r = np.asarray(ref, dtype=np.float64).ravel()
     b = np.asarray(base, dtype=np.float64).ravel()
     if r.size < 2 or r.size != b.size:
         raise ValueError(
-            f"ref and base must hold the same number (>= 2) of paired {unit}, got {r.size} and {b.size}"
+            f"ref and base must hold the same number (>= 2) of paired {unit}, "
+            f"got {r.size} and {b.size}"
         )
     if not (np.isfinite(r).all() and np.isfinite(b).all()):
         raise ValueError("ref and base must be finite")
@@ -239,7 +245,8 @@ def paired_ratio(
     n_boot: int = 10_000,
     seed: int = 0,
 ) -> tuple[float, tuple[float, float]]:
-    """The ratio of means ``mean(base) / mean(ref)`` of paired episodes, with its paired bootstrap interval.
+    """The ratio of means ``mean(base) / mean(ref)`` of paired episodes, with its paired bootstrap
+    interval.
 
     For a metric where lower is better (the smoothness report's MSSD), the ratio says how many times
     the baseline's value is the reference's: 9 means the reference is 9x smoother.

@@ -84,7 +84,8 @@ class RunStatus:
     storage: str
     stages: list[StageStatus]
     missing_file: str | None = None
-    """The absolute path of a sqlite storage file that does not exist yet (the run has not started)."""
+    """The absolute path of a sqlite storage file that does not exist yet (the run has not
+    started)."""
 
     @property
     def started(self) -> bool:
@@ -141,10 +142,12 @@ class RunFolder:
     url: str
     """The storage URL (``config.json``'s, or the one passed to :func:`read_run`)."""
     missing_file: str | None
-    """The absolute path of a sqlite storage file that does not exist yet (the run has not started)."""
+    """The absolute path of a sqlite storage file that does not exist yet (the run has not
+    started)."""
 
     def open_storage(self):
-        """The run's storage; ValueError if its sqlite file does not exist (opening would create it)."""
+        """The run's storage; ValueError if its sqlite file does not exist (opening would create
+        it)."""
         if self.missing_file is not None:
             raise ValueError(
                 f"the run has not started: its storage {self.missing_file} does not exist"
@@ -340,17 +343,18 @@ def format_status(status: RunStatus, workers: int = 1) -> str:
     if any(s.rough for s in status.stages):
         lines.append(
             "*: some missing trials have no completed trial alike (e.g. an env not evaluated yet); "
-            "estimated at the mean of every completed trial of their grid or stage, which may cost quite "
-            "differently"
+            "estimated at the mean of every completed trial of their grid or stage, which may cost "
+            "quite differently"
         )
     if status.finished:
         lines.append("finished: render with  python -m experiments report " + status.results)
     else:
         wall = None if left_all is None else left_all / workers
         lines.append(
-            f"left in all: about {_hours(left_all)} worker-hours, {_hours(wall)} h of wall time with "
-            f"{workers} worker(s) (estimate: each missing episode at the mean time of the completed ones alike, "
-            f"equal but for {' and '.join(COST_FREE_FIELDS)}; each missing tuning trial at its study's mean)"
+            f"left in all: about {_hours(left_all)} worker-hours, {_hours(wall)} h of wall time "
+            f"with {workers} worker(s) (estimate: each missing episode at the mean time of the "
+            f"completed ones alike, equal but for {' and '.join(COST_FREE_FIELDS)}; each missing "
+            f"tuning trial at its study's mean)"
         )
     return "\n".join(lines)
 

@@ -63,7 +63,8 @@ class FitResult:
 
 
 def band_mask(freqs: np.ndarray, dt: float, band: Sequence[float] | None = None) -> np.ndarray:
-    """Boolean mask ``(F,)`` of frequencies used by the fit: ``lo <= f <= hi``, ``0 < f < Nyquist``."""
+    """Boolean mask ``(F,)`` of frequencies used by the fit: ``lo <= f <= hi``,
+    ``0 < f < Nyquist``."""
     freqs = np.asarray(freqs, dtype=np.float64)
     nyq = 0.5 / dt
     mask = (freqs > 0) & (freqs < nyq * (1 - 1e-9))
@@ -81,12 +82,16 @@ def _check_spectrum(freqs, psd, dt):
     freqs = np.asarray(freqs, dtype=np.float64)
     psd = np.asarray(psd, dtype=np.float64)
     if freqs.ndim != 1 or psd.shape != freqs.shape:
-        raise ValueError(f"freqs and psd must both have shape (F,), got {freqs.shape} and {psd.shape}")
+        raise ValueError(
+            f"freqs and psd must both have shape (F,), got {freqs.shape} and {psd.shape}"
+        )
     if not dt > 0:
         raise ValueError(f"dt={dt} must be > 0")
     inner = (freqs > 0) & (freqs < 0.5 / dt * (1 - 1e-9))
     if not np.all(np.isfinite(psd[inner]) & (psd[inner] > 0)):
-        raise ValueError("psd must be finite and > 0 at every frequency 0 < f < Nyquist (log spectra are fitted)")
+        raise ValueError(
+            "psd must be finite and > 0 at every frequency 0 < f < Nyquist (log spectra are fitted)"
+        )
     return freqs, psd
 
 
@@ -110,7 +115,9 @@ def _profile(target: np.ndarray, unit_psd: np.ndarray, norm: str = "log") -> tup
         c = d.mean()  # = log10 sigma^2
         return float(10 ** (c / 2)), float(np.linalg.norm(d - c))
     s2 = max(float(unit_psd @ target) / float(unit_psd @ unit_psd), 0.0)  # least-squares sigma^2
-    return float(np.sqrt(s2)), float(np.linalg.norm(s2 * unit_psd - target) / np.linalg.norm(target))
+    return float(np.sqrt(s2)), float(
+        np.linalg.norm(s2 * unit_psd - target) / np.linalg.norm(target)
+    )
 
 
 class UnitSpectra:
@@ -135,9 +142,14 @@ class UnitSpectra:
 
     def check(self, freqs: np.ndarray, dt: float) -> "UnitSpectra":
         """Raise ValueError unless this memo was made for ``freqs`` and ``dt``."""
-        if float(dt) != self.dt or not np.array_equal(np.asarray(freqs, dtype=np.float64), self.freqs):
-            raise ValueError(f"unit spectra memo was made for dt={self.dt} and {self.freqs.size} band frequencies, "
-                             f"not dt={dt} and these {np.size(freqs)}: one memo serves one band of one spectrum")
+        if float(dt) != self.dt or not np.array_equal(
+            np.asarray(freqs, dtype=np.float64), self.freqs
+        ):
+            raise ValueError(
+                f"unit spectra memo was made for dt={self.dt} and {self.freqs.size} band "
+                f"frequencies, not dt={dt} and these {np.size(freqs)}: one memo serves one band "
+                "of one spectrum"
+            )
         return self
 
     def colored(self, beta: float) -> np.ndarray:
@@ -155,7 +167,9 @@ class UnitSpectra:
 
         key = ("lowpass", float(cutoff_hz), int(order))
         if key not in self._memo:
-            self._memo[key] = lp.LowPass(1.0, cutoff_hz=float(cutoff_hz), order=int(order), dt=self.dt).psd(self.freqs)
+            self._memo[key] = lp.LowPass(
+                1.0, cutoff_hz=float(cutoff_hz), order=int(order), dt=self.dt
+            ).psd(self.freqs)
         return self._memo[key]
 
 
@@ -168,7 +182,9 @@ def _refine(fun, grid: np.ndarray) -> tuple[float, float]:
     lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
     best_x, best_v = grid[i], vals[i]
     if hi > lo:
-        r = minimize_scalar(fun, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6 * max(1.0, abs(hi))})
+        r = minimize_scalar(
+            fun, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6 * max(1.0, abs(hi))}
+        )
         if r.fun <= best_v:
             best_x, best_v = float(r.x), float(r.fun)
     return float(best_x), float(best_v)
@@ -199,12 +215,26 @@ def fit_white(freqs, psd, dt: float, band=None, norm: str = "log") -> FitResult:
     m = band_mask(freqs, dt, band)
     f, tgt = freqs[m], psd[m]
     sigma, res = _profile(tgt, lp.White(1.0, dt=dt).psd(f), norm)
-    return FitResult("white", {"sigma": sigma}, res, _rms(res, m.sum(), norm), int(m.sum()),
-                     lp.White(sigma, dt=dt), norm=norm)
+    return FitResult(
+        "white",
+        {"sigma": sigma},
+        res,
+        _rms(res, m.sum(), norm),
+        int(m.sum()),
+        lp.White(sigma, dt=dt),
+        norm=norm,
+    )
 
 
-def fit_colored(freqs, psd, dt: float, band=None, beta_range: tuple[float, float] = (0.0, 6.0),
-                norm: str = "log", unit: UnitSpectra | None = None) -> FitResult:
+def fit_colored(
+    freqs,
+    psd,
+    dt: float,
+    band=None,
+    beta_range: tuple[float, float] = (0.0, 6.0),
+    norm: str = "log",
+    unit: UnitSpectra | None = None,
+) -> FitResult:
     """Fit ``lp.Colored(sigma, beta, dt)``: level and exponent ``beta`` in ``beta_range``.
 
     Arguments as :func:`fit_white`; ``unit`` is a :class:`UnitSpectra` of the band to reuse across
@@ -226,13 +256,28 @@ def fit_colored(freqs, psd, dt: float, band=None, beta_range: tuple[float, float
 
     beta, _ = _refine(obj, np.linspace(lo, hi, 61))
     sigma, res = _profile(tgt, unit.colored(beta), norm)
-    return FitResult("colored", {"sigma": sigma, "beta": beta}, res, _rms(res, m.sum(), norm), int(m.sum()),
-                     lp.Colored(sigma, beta=beta, dt=dt), norm=norm)
+    return FitResult(
+        "colored",
+        {"sigma": sigma, "beta": beta},
+        res,
+        _rms(res, m.sum(), norm),
+        int(m.sum()),
+        lp.Colored(sigma, beta=beta, dt=dt),
+        norm=norm,
+    )
 
 
-def fit_lowpass(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(1, 11),
-                cutoff_range: tuple[float, float] | None = None, grid_points: int = 48,
-                norm: str = "log", unit: UnitSpectra | None = None) -> FitResult:
+def fit_lowpass(
+    freqs,
+    psd,
+    dt: float,
+    band=None,
+    orders: Iterable[int] = range(1, 11),
+    cutoff_range: tuple[float, float] | None = None,
+    grid_points: int = 48,
+    norm: str = "log",
+    unit: UnitSpectra | None = None,
+) -> FitResult:
     """Fit ``lp.LowPass(sigma, cutoff_hz, order, dt)``.
 
     For every integer ``order`` the cutoff is searched on a log grid over ``cutoff_range``
@@ -258,6 +303,7 @@ def fit_lowpass(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(
     grid = np.linspace(np.log(clo), np.log(chi), grid_points)
     per_order: dict[int, tuple[float, float]] = {}
     for order in orders:
+
         def obj(logc, order=order):
             return _profile(tgt, unit.lowpass(float(np.exp(logc)), order), norm)[1]
 
@@ -266,21 +312,44 @@ def fit_lowpass(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(
     order = min(per_order, key=lambda o: per_order[o][1])
     cutoff = per_order[order][0]
     sigma, res = _profile(tgt, unit.lowpass(cutoff, order), norm)
-    return FitResult("lowpass", {"sigma": sigma, "cutoff_hz": cutoff, "order": order}, res,
-                     _rms(res, m.sum(), norm), int(m.sum()), lp.LowPass(sigma, cutoff_hz=cutoff, order=order, dt=dt),
-                     per_order, norm=norm)
+    return FitResult(
+        "lowpass",
+        {"sigma": sigma, "cutoff_hz": cutoff, "order": order},
+        res,
+        _rms(res, m.sum(), norm),
+        int(m.sum()),
+        lp.LowPass(sigma, cutoff_hz=cutoff, order=order, dt=dt),
+        per_order,
+        norm=norm,
+    )
 
 
-def fit_all(freqs, psd, dt: float, band=None, orders: Iterable[int] = range(1, 11),
-            norm: str = "log", unit: UnitSpectra | None = None) -> dict[str, FitResult]:
+def fit_all(
+    freqs,
+    psd,
+    dt: float,
+    band=None,
+    orders: Iterable[int] = range(1, 11),
+    norm: str = "log",
+    unit: UnitSpectra | None = None,
+) -> dict[str, FitResult]:
     """Fit the three families; returns ``{"white": ..., "colored": ..., "lowpass": ...}``."""
-    return {"white": fit_white(freqs, psd, dt, band, norm=norm),
-            "colored": fit_colored(freqs, psd, dt, band, norm=norm, unit=unit),
-            "lowpass": fit_lowpass(freqs, psd, dt, band, orders=orders, norm=norm, unit=unit)}
+    return {
+        "white": fit_white(freqs, psd, dt, band, norm=norm),
+        "colored": fit_colored(freqs, psd, dt, band, norm=norm, unit=unit),
+        "lowpass": fit_lowpass(freqs, psd, dt, band, orders=orders, norm=norm, unit=unit),
+    }
 
 
-def bootstrap_verdict(spec, norm: str = "log", n_boot: int = 100, seed: int = 0, band=None,
-                      orders: Iterable[int] = range(1, 11), progress: bool = False) -> dict[str, Any]:
+def bootstrap_verdict(
+    spec,
+    norm: str = "log",
+    n_boot: int = 100,
+    seed: int = 0,
+    band=None,
+    orders: Iterable[int] = range(1, 11),
+    progress: bool = False,
+) -> dict[str, Any]:
     """Uncertainty of a spectrum's verdict: refit resamples of its episodes.
 
     Each of ``n_boot`` replicates draws ``E`` of the spectrum's ``E`` episodes with replacement,
@@ -309,8 +378,10 @@ def bootstrap_verdict(spec, norm: str = "log", n_boot: int = 100, seed: int = 0,
     norm = _check_norm(norm)
     per = np.asarray(spec.psd_episodes, dtype=np.float64)
     if per.ndim != 2 or per.shape[1] != np.size(spec.freqs) or per.shape[0] < 2:
-        raise ValueError(f"spec.psd_episodes has shape {per.shape}; a bootstrap over episodes needs (E, F) with "
-                         f"E >= 2 episodes and F = {np.size(spec.freqs)} frequencies")
+        raise ValueError(
+            f"spec.psd_episodes has shape {per.shape}; a bootstrap over episodes needs (E, F) with "
+            f"E >= 2 episodes and F = {np.size(spec.freqs)} frequencies"
+        )
     if int(n_boot) != n_boot or n_boot < 1:
         raise ValueError(f"n_boot={n_boot!r} must be an integer >= 1")
     orders = list(orders)
@@ -327,12 +398,18 @@ def bootstrap_verdict(spec, norm: str = "log", n_boot: int = 100, seed: int = 0,
 
         reps = tqdm(reps, desc=f"bootstrap {spec.env_id} {norm}", unit="fit", mininterval=2.0)
     for b in reps:
-        fits = fit_all(freqs, per[rng.integers(0, n_ep, n_ep)].mean(axis=0), spec.dt, band, orders, norm, unit)
+        fits = fit_all(
+            freqs, per[rng.integers(0, n_ep, n_ep)].mean(axis=0), spec.dt, band, orders, norm, unit
+        )
         res = {f: fits[f].residual_l2 for f in FAMILIES}
         ratios[b] = res["lowpass"] / res["colored"], res["lowpass"] / res["white"]
         best[min(res, key=res.get)] += 1
     lo, hi = np.percentile(ratios, [2.5, 97.5], axis=0)
-    return {"n_boot": int(n_boot), "seed": int(seed), "episodes": n_ep,
-            "lowpass_vs_colored_ci": [float(lo[0]), float(hi[0])],
-            "lowpass_vs_white_ci": [float(lo[1]), float(hi[1])],
-            "best_share": {f: best[f] / int(n_boot) for f in FAMILIES}}
+    return {
+        "n_boot": int(n_boot),
+        "seed": int(seed),
+        "episodes": n_ep,
+        "lowpass_vs_colored_ci": [float(lo[0]), float(hi[0])],
+        "lowpass_vs_white_ci": [float(lo[1]), float(hi[1])],
+        "best_share": {f: best[f] / int(n_boot) for f in FAMILIES},
+    }

@@ -29,8 +29,14 @@ from urllib.parse import urlparse
 
 import numpy as np
 
-from .records import (ZOO_PUBLISHED, best_evaluations, policy_records, refilled,  # noqa: F401 (re-exported)
-                      replace_between, zoo_result)
+from .records import (
+    ZOO_PUBLISHED,  # noqa: F401 (re-exported)
+    best_evaluations,
+    policy_records,
+    refilled,
+    replace_between,
+    zoo_result,
+)
 
 ALGOS = ("sac", "td3", "ppo", "a2c", "ddpg", "tqc", "trpo")
 _POLICY_MODULE = re.compile(r"stable_baselines3\.(\w+)\.policies|sb3_contrib\.(\w+)\.policies")
@@ -54,7 +60,8 @@ class Policy:
         meta: JSON metadata beside the zip (training record) or {}.
         config: the zoo ``config.yml`` hyperparameters or {}.
         vecnormalize_path: the ``vecnormalize.pkl`` that was loaded, or None.
-        zoo_env_id: the env id the agent was trained on (``Ant-v4`` for a hub agent used on ``Ant-v5``).
+        zoo_env_id: the env id the agent was trained on (``Ant-v4`` for a hub agent used on
+            ``Ant-v5``).
         meta_path: the JSON file ``meta`` was read from, or None.
     """
 
@@ -71,8 +78,16 @@ class Policy:
 
     def describe(self) -> str:
         """One line: model, algorithm, env, and which VecNormalize statistics were loaded."""
-        trained = f" (trained on {self.zoo_env_id})" if self.zoo_env_id and self.zoo_env_id != self.env_id else ""
-        stats = f"VecNormalize statistics {self.vecnormalize_path}" if self.vecnormalize_path else "no VecNormalize"
+        trained = (
+            f" (trained on {self.zoo_env_id})"
+            if self.zoo_env_id and self.zoo_env_id != self.env_id
+            else ""
+        )
+        stats = (
+            f"VecNormalize statistics {self.vecnormalize_path}"
+            if self.vecnormalize_path
+            else "no VecNormalize"
+        )
         return f"{self.algo.upper()} {self.path} for {self.env_id}{trained}; {stats}"
 
     def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
@@ -82,12 +97,15 @@ class Policy:
         return self.vecnormalize.normalize_obs(obs)
 
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """Action(s) for raw env observation(s): ``(obs_dim,) -> (nu,)`` or ``(B, obs_dim) -> (B, nu)``.
+        """Action(s) for raw env observation(s): ``(obs_dim,) -> (nu,)`` or
+        ``(B, obs_dim) -> (B, nu)``.
 
         Actions are clipped to the env's action space (as SB3's ``predict`` does for PPO; SAC/TD3
         actions already lie inside it).
         """
-        act, _ = self.model.predict(self.normalize_obs(np.asarray(obs)), deterministic=deterministic)
+        act, _ = self.model.predict(
+            self.normalize_obs(np.asarray(obs)), deterministic=deterministic
+        )
         space = self.model.action_space
         return np.clip(act, space.low, space.high)
 
@@ -130,23 +148,29 @@ _RUN = re.compile(r"(.+)_(\d+)")
 
 
 def env_versions(env_id: str) -> list[str]:
-    """``env_id`` and the same env's older versions, newest first: ``Ant-v5 -> [Ant-v5, Ant-v4, ..., Ant-v0]``.
+    """``env_id`` and the same env's older versions, newest first:
+    ``Ant-v5 -> [Ant-v5, Ant-v4, ..., Ant-v0]``.
 
     The hub's zoo agents were trained on ``-v3``/``-v4`` ids; our envs are ``-v5``.
     """
     m = re.fullmatch(r"(.+)-v(\d+)", env_id)
-    return [env_id] + ([f"{m.group(1)}-v{v}" for v in range(int(m.group(2)) - 1, -1, -1)] if m else [])
+    return [env_id] + (
+        [f"{m.group(1)}-v{v}" for v in range(int(m.group(2)) - 1, -1, -1)] if m else []
+    )
 
 
 def _latest_run(root: Path, algo: str, env_id: str) -> Path:
-    """Latest zoo run ``root/algo/<env>_<n>`` for ``env_id`` or, failing that, its newest older version."""
+    """Latest zoo run ``root/algo/<env>_<n>`` for ``env_id`` or, failing that, its newest older
+    version."""
     from rl_zoo3.utils import get_latest_run_id
 
     for name in env_versions(env_id):
         n = get_latest_run_id(str(root / algo), name)
         if n > 0:
             return root / algo / f"{name}_{n}"
-    raise FileNotFoundError(f"no rl-zoo3 run '<env>_<n>' for env in {env_versions(env_id)} under {root / algo}")
+    raise FileNotFoundError(
+        f"no rl-zoo3 run '<env>_<n>' for env in {env_versions(env_id)} under {root / algo}"
+    )
 
 
 def _model_zip(run: Path, env_id: str | None, best: bool) -> Path:
@@ -159,7 +183,11 @@ def _model_zip(run: Path, env_id: str | None, best: bool) -> Path:
         if not (run / "best_model.zip").is_file():
             raise FileNotFoundError(f"best=True but {run / 'best_model.zip'} does not exist")
         return run / "best_model.zip"
-    zips = sorted(z for z in run.glob("*.zip") if z.name != "best_model.zip" and not _CHECKPOINT.fullmatch(z.name))
+    zips = sorted(
+        z
+        for z in run.glob("*.zip")
+        if z.name != "best_model.zip" and not _CHECKPOINT.fullmatch(z.name)
+    )
     for name in env_versions(env_id) if env_id else []:
         if run / f"{name}.zip" in zips:
             return run / f"{name}.zip"
@@ -168,12 +196,14 @@ def _model_zip(run: Path, env_id: str | None, best: bool) -> Path:
     if len(zips) != 1:
         raise FileNotFoundError(
             f"expected exactly one model zip in {run} besides best_model.zip and checkpoints "
-            f"(found {[z.name for z in zips]}); pass the zip itself")
+            f"(found {[z.name for z in zips]}); pass the zip itself"
+        )
     return zips[0]
 
 
-def resolve_policy_path(path: str | Path, algo: str | None = None, env_id: str | None = None,
-                        best: bool = False) -> dict[str, Any]:
+def resolve_policy_path(
+    path: str | Path, algo: str | None = None, env_id: str | None = None, best: bool = False
+) -> dict[str, Any]:
     """Find the model zip and its companions the way rl-zoo3 does.
 
     ``path`` is a zip, a folder with one model zip, a zoo run folder ``<root>/<algo>/<env>_<n>``,
@@ -194,10 +224,14 @@ def resolve_policy_path(path: str | Path, algo: str | None = None, env_id: str |
         if algos:
             if algo is None:
                 if len(algos) > 1:
-                    raise ValueError(f"{p} is an rl-zoo3 log folder with runs of {algos}: pass algo= (--algo)")
+                    raise ValueError(
+                        f"{p} is an rl-zoo3 log folder with runs of {algos}: pass algo= (--algo)"
+                    )
                 algo = algos[0]
             if env_id is None:
-                raise ValueError(f"{p} is an rl-zoo3 log folder: pass env_id= (--env) to pick the run")
+                raise ValueError(
+                    f"{p} is an rl-zoo3 log folder: pass env_id= (--env) to pick the run"
+                )
             p = _latest_run(p, str(algo).lower(), env_id)
     if p.is_dir():
         z = _model_zip(p, env_id, best)
@@ -209,19 +243,33 @@ def resolve_policy_path(path: str | Path, algo: str | None = None, env_id: str |
     run_name = _RUN.fullmatch(run_dir.name)
     zoo_env = run_name.group(1) if z.name == "best_model.zip" and run_name else z.stem
     env = env_id or zoo_env
-    # rl-zoo3: stats_path = <run>/<env name it trained on>; our plain layout keeps them beside the zip
-    cand_dirs = [d for d in dict.fromkeys([run_dir / zoo_env, run_dir / env, run_dir]) if d.is_dir()]
-    stats_dir = next((d for d in cand_dirs if (d / "config.yml").is_file() or (d / "vecnormalize.pkl").is_file()),
-                     None)
+    # rl-zoo3: stats_path = <run>/<env name it trained on>; our plain layout keeps them beside
+    # the zip
+    cand_dirs = [
+        d for d in dict.fromkeys([run_dir / zoo_env, run_dir / env, run_dir]) if d.is_dir()
+    ]
+    stats_dir = next(
+        (
+            d
+            for d in cand_dirs
+            if (d / "config.yml").is_file() or (d / "vecnormalize.pkl").is_file()
+        ),
+        None,
+    )
 
     def in_stats(name: str) -> Path | None:
         return stats_dir / name if stats_dir is not None and (stats_dir / name).is_file() else None
 
     config, vecnorm = in_stats("config.yml"), in_stats("vecnormalize.pkl")
-    if config is not None and vecnorm is None and str(_yaml_load(config).get("normalize", False)).lower() not in (
-            "false", "none"):
-        raise FileNotFoundError(f"{config} says normalize: {_yaml_load(config)['normalize']!r} but "
-                                f"{stats_dir / 'vecnormalize.pkl'} does not exist: the agent would see raw observations")
+    if (
+        config is not None
+        and vecnorm is None
+        and str(_yaml_load(config).get("normalize", False)).lower() not in ("false", "none")
+    ):
+        raise FileNotFoundError(
+            f"{config} says normalize: {_yaml_load(config)['normalize']!r} but "
+            f"{stats_dir / 'vecnormalize.pkl'} does not exist: the agent would see raw observations"
+        )
     meta_json = run_dir / f"{z.stem}.json"
     algo_guess = algo
     if algo_guess is None and meta_json.is_file():
@@ -235,9 +283,16 @@ def resolve_policy_path(path: str | Path, algo: str | None = None, env_id: str |
         algo_guess = algo_from_zip(z)
     if algo_guess is None:
         raise ValueError(f"cannot infer the algorithm of {z}; pass algo= one of {ALGOS}")
-    return {"zip": z, "vecnormalize": vecnorm, "config": config, "args": args,
-            "meta_json": meta_json if meta_json.is_file() else None, "env_id": env, "zoo_env_id": zoo_env,
-            "algo": str(algo_guess).lower()}
+    return {
+        "zip": z,
+        "vecnormalize": vecnorm,
+        "config": config,
+        "args": args,
+        "meta_json": meta_json if meta_json.is_file() else None,
+        "env_id": env,
+        "zoo_env_id": zoo_env,
+        "algo": str(algo_guess).lower(),
+    }
 
 
 def _algo_class(algo: str):
@@ -250,13 +305,20 @@ def _algo_class(algo: str):
         try:
             import sb3_contrib
         except ImportError as e:  # pragma: no cover - depends on optional package
-            raise ImportError(f"algo={algo!r} needs the sb3-contrib package (pip install sb3-contrib)") from e
+            raise ImportError(
+                f"algo={algo!r} needs the sb3-contrib package (pip install sb3-contrib)"
+            ) from e
         return {"tqc": sb3_contrib.TQC, "trpo": sb3_contrib.TRPO}[algo]
     raise ValueError(f"algo={algo!r} is not supported; allowed: {ALGOS}")
 
 
-def load_policy(path: str | Path, algo: str | None = None, env_id: str | None = None, device: str = "cpu",
-                best: bool = False) -> Policy:
+def load_policy(
+    path: str | Path,
+    algo: str | None = None,
+    env_id: str | None = None,
+    device: str = "cpu",
+    best: bool = False,
+) -> Policy:
     """Load an agent from a model zip, a folder holding one, or an rl-zoo3 log folder.
 
     Args:
@@ -264,7 +326,8 @@ def load_policy(path: str | Path, algo: str | None = None, env_id: str | None = 
             or a zoo log root (then ``algo`` and ``env_id`` pick the latest run).
         algo: override the inferred algorithm (needed for a log root with runs of several).
         env_id: the env the agent is used with (default: the zip's file name, as the zoo names it);
-            a zoo run of an older version (``Ant-v4``) still finds its statistics in ``<run>/Ant-v4/``.
+            a zoo run of an older version (``Ant-v4``) still finds its statistics in
+            ``<run>/Ant-v4/``.
         best: load ``best_model.zip`` instead of the final model (``rl_zoo3.enjoy --load-best``).
 
     :meth:`Policy.describe` says which VecNormalize statistics were loaded.
@@ -272,8 +335,15 @@ def load_policy(path: str | Path, algo: str | None = None, env_id: str | None = 
     info = resolve_policy_path(path, algo=algo, env_id=env_id, best=best)
     cls = _algo_class(info["algo"])
     # custom_objects: schedules/noise pickled in the zip are irrelevant for prediction
-    model = cls.load(str(info["zip"]), device=device,
-                     custom_objects={"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0})
+    model = cls.load(
+        str(info["zip"]),
+        device=device,
+        custom_objects={
+            "learning_rate": 0.0,
+            "lr_schedule": lambda _: 0.0,
+            "clip_range": lambda _: 0.0,
+        },
+    )
     vn = None
     if info["vecnormalize"] is not None:
         with open(info["vecnormalize"], "rb") as f:
@@ -283,13 +353,23 @@ def load_policy(path: str | Path, algo: str | None = None, env_id: str | None = 
     meta = json.loads(info["meta_json"].read_text()) if info["meta_json"] is not None else {}
     config = _yaml_load(info["config"]) if info["config"] is not None else {}
     env = meta.get("env_id", info["env_id"]) if env_id is None else env_id
-    return Policy(model=model, algo=info["algo"], env_id=env, vecnormalize=vn, path=info["zip"], meta=meta,
-                  config=config, vecnormalize_path=info["vecnormalize"], zoo_env_id=info["zoo_env_id"],
-                  meta_path=info["meta_json"])
+    return Policy(
+        model=model,
+        algo=info["algo"],
+        env_id=env,
+        vecnormalize=vn,
+        path=info["zip"],
+        meta=meta,
+        config=config,
+        vecnormalize_path=info["vecnormalize"],
+        zoo_env_id=info["zoo_env_id"],
+        meta_path=info["meta_json"],
+    )
 
 
-def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
-             progress: bool = False) -> dict[str, Any]:
+def evaluate(
+    model, env_id: str, episodes: int, seed: int, vecnormalize=None, progress: bool = False
+) -> dict[str, Any]:
     """Deterministic evaluation: returns mean/std return and mean length over ``episodes``."""
     from torch_lpmppi.models.gym_env import gym_make
 
@@ -313,9 +393,13 @@ def evaluate(model, env_id: str, episodes: int, seed: int, vecnormalize=None,
         rets.append(ret)
         lens.append(n)
     env.close()
-    return {"eval_episodes": episodes, "eval_return_mean": float(np.mean(rets)),
-            "eval_return_std": float(np.std(rets)), "eval_length_mean": float(np.mean(lens)),
-            "eval_returns": [float(r) for r in rets]}
+    return {
+        "eval_episodes": episodes,
+        "eval_return_mean": float(np.mean(rets)),
+        "eval_return_std": float(np.std(rets)),
+        "eval_length_mean": float(np.mean(lens)),
+        "eval_returns": [float(r) for r in rets],
+    }
 
 
 def read_evaluations(meta_json: str | Path) -> list[dict[str, Any]]:
@@ -342,8 +426,9 @@ def atomic_write(path: str | Path, write) -> None:
             tmp.unlink()
 
 
-def with_evaluation(evaluations: list[dict[str, Any]], result: dict[str, Any], steps: int, seed: int,
-                    by: str) -> list[dict[str, Any]]:
+def with_evaluation(
+    evaluations: list[dict[str, Any]], result: dict[str, Any], steps: int, seed: int, by: str
+) -> list[dict[str, Any]]:
     """``evaluations`` with the :func:`evaluate` ``result`` of the model at ``steps`` added.
 
     Parameters
@@ -371,23 +456,35 @@ def with_evaluation(evaluations: list[dict[str, Any]], result: dict[str, Any], s
 
     from experiments.platform import platform_key
 
-    entry = {"steps": int(steps), "episodes": int(result["eval_episodes"]), "seed": int(seed),
-             "return_mean": float(result["eval_return_mean"]), "return_std": float(result["eval_return_std"]),
-             "length_mean": float(result["eval_length_mean"]), "returns": [float(r) for r in result["eval_returns"]],
-             "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "by": by, "platform": platform_key()}
+    entry = {
+        "steps": int(steps),
+        "episodes": int(result["eval_episodes"]),
+        "seed": int(seed),
+        "return_mean": float(result["eval_return_mean"]),
+        "return_std": float(result["eval_return_std"]),
+        "length_mean": float(result["eval_length_mean"]),
+        "returns": [float(r) for r in result["eval_returns"]],
+        "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "by": by,
+        "platform": platform_key(),
+    }
     same = (entry["steps"], entry["episodes"], entry["seed"])
     kept = [e for e in evaluations if (e["steps"], e["episodes"], e["seed"]) != same]
     return sorted(kept + [entry], key=lambda e: (e["steps"], e["episodes"]))
 
 
-def record_evaluation(meta_json: str | Path, result: dict[str, Any], steps: int, seed: int, by: str) -> None:
+def record_evaluation(
+    meta_json: str | Path, result: dict[str, Any], steps: int, seed: int, by: str
+) -> None:
     """Add an :func:`evaluate` result to the ``evaluations`` of the policy's ``<env>.json`` (the
     file :mod:`spectral.train` writes beside the model zip), replacing the file atomically; see
     :func:`with_evaluation` for the arguments."""
     p = Path(meta_json)
     if not p.is_file():
-        raise FileNotFoundError(f"meta_json={str(p)!r} does not exist; evaluations are recorded in the <env>.json "
-                                "that spectral.train writes beside the model zip")
+        raise FileNotFoundError(
+            f"meta_json={str(p)!r} does not exist; evaluations are recorded in the <env>.json "
+            "that spectral.train writes beside the model zip"
+        )
     meta = json.loads(p.read_text())
     meta["evaluations"] = with_evaluation(meta.get("evaluations", []), result, steps, seed, by)
     atomic_write(p, lambda tmp: tmp.write_text(json.dumps(meta, indent=2)))
@@ -400,61 +497,104 @@ def policy_rows(root: str | Path) -> list[dict[str, Any]]:
     ``finished``, ``wall_time_s``, ``resumes``, ``refills`` (resumes whose replay buffer was
     refilled), ``hours_left`` (an unfinished run's steps left at its average rate so far, steps
     over wall time, else None), ``not_trained_further`` (why a record marked so, such as a snapshot,
-    stays unfinished, else None), ``evaluation`` (the recorded evaluation at the model's current steps
-    with the most episodes, else None) and ``zoo`` (:func:`zoo_result`).
+    stays unfinished, else None), ``evaluation`` (the recorded evaluation at the model's current
+    steps with the most episodes, else None) and ``zoo`` (:func:`zoo_result`).
     """
     rows = []
     for d, meta in policy_records(root):
         steps = int(meta["steps"])
         evaluation = best_evaluations(meta).get(steps)
         if evaluation is None and "eval_return_mean" in meta and not meta.get("checkpoint"):
-            evaluation = {"steps": steps, "episodes": meta["eval_episodes"], "seed": meta.get("seed", 0),
-                          "return_mean": meta["eval_return_mean"], "return_std": meta["eval_return_std"],
-                          "length_mean": meta["eval_length_mean"], "by": "spectral.train"}
+            evaluation = {
+                "steps": steps,
+                "episodes": meta["eval_episodes"],
+                "seed": meta.get("seed", 0),
+                "return_mean": meta["eval_return_mean"],
+                "return_std": meta["eval_return_std"],
+                "length_mean": meta["eval_length_mean"],
+                "by": "spectral.train",
+            }
         resumes = meta.get("resumes", [])
         wall, requested = float(meta.get("wall_time_s", 0.0)), int(meta["steps_requested"])
         frozen = meta.get("not_trained_further")
-        hours_left = (requested - steps) * wall / steps / 3600 \
-            if steps < requested and wall > 0 and steps > 0 and not frozen else None
-        rows.append({
-            "policy": d.name, "algo": meta["algo"], "env_id": meta["env_id"], "steps": steps,
-            "steps_requested": requested, "finished": steps >= requested,
-            "wall_time_s": wall, "hours_left": hours_left, "not_trained_further": frozen, "resumes": len(resumes),
-            "refills": sum(refilled(r) for r in resumes), "evaluation": evaluation,
-            "zoo": zoo_result(meta["algo"], meta["env_id"])})
+        hours_left = (
+            (requested - steps) * wall / steps / 3600
+            if steps < requested and wall > 0 and steps > 0 and not frozen
+            else None
+        )
+        rows.append(
+            {
+                "policy": d.name,
+                "algo": meta["algo"],
+                "env_id": meta["env_id"],
+                "steps": steps,
+                "steps_requested": requested,
+                "finished": steps >= requested,
+                "wall_time_s": wall,
+                "hours_left": hours_left,
+                "not_trained_further": frozen,
+                "resumes": len(resumes),
+                "refills": sum(refilled(r) for r in resumes),
+                "evaluation": evaluation,
+                "zoo": zoo_result(meta["algo"], meta["env_id"]),
+            }
+        )
     return rows
 
 
 def policy_table(root: str | Path) -> str:
-    """:func:`policy_rows` as a Markdown table (what ``python -m spectral.policies table`` prints)."""
-    lines = ["| policy | algo | env | training steps (zoo's budget) | wall time | resumes (refilled) | "
-             "deterministic return (episodes) | zoo's published return |",
-             "|---|---|---|---|---:|---|---|---|"]
+    """:func:`policy_rows` as a Markdown table (what ``python -m spectral.policies table``
+    prints)."""
+    lines = [
+        "| policy | algo | env | training steps (zoo's budget) | wall time | resumes (refilled) | "
+        "deterministic return (episodes) | zoo's published return |",
+        "|---|---|---|---|---:|---|---|---|",
+    ]
     for r in policy_rows(root):
         e, z = r["evaluation"], r["zoo"]
-        ev = "not evaluated at these steps" if e is None else \
-            f"{e['return_mean']:.0f} +- {e['return_std']:.0f} ({e['episodes']})"
-        zz = "none published" if z is None else \
-            f"{z['mean_reward']:.0f} +- {z['std_reward']:.0f} ({z['env']}, {z['n_timesteps']:,} steps)"
+        ev = (
+            "not evaluated at these steps"
+            if e is None
+            else f"{e['return_mean']:.0f} +- {e['return_std']:.0f} ({e['episodes']})"
+        )
+        zz = (
+            "none published"
+            if z is None
+            else f"{z['mean_reward']:.0f} +- {z['std_reward']:.0f} "
+            f"({z['env']}, {z['n_timesteps']:,} steps)"
+        )
         if r["finished"]:
             state = ""
         elif r["not_trained_further"]:
             state = f" (unfinished; not trained further: {r['not_trained_further']})"
         else:
-            state = " (unfinished" + ("" if r["hours_left"] is None else
-                                      f"; about {r['hours_left']:.1f} h left at its rate so far") + ")"
-        lines.append(f"| `{r['policy']}` | {r['algo'].upper()} | {r['env_id']} | {r['steps']:,} of "
-                     f"{r['steps_requested']:,}{state} | {r['wall_time_s'] / 3600:.1f} h | {r['resumes']} "
-                     f"({r['refills']}) | {ev} | {zz} |")
+            state = (
+                " (unfinished"
+                + (
+                    ""
+                    if r["hours_left"] is None
+                    else f"; about {r['hours_left']:.1f} h left at its rate so far"
+                )
+                + ")"
+            )
+        lines.append(
+            f"| `{r['policy']}` | {r['algo'].upper()} | {r['env_id']} | {r['steps']:,} of "
+            f"{r['steps_requested']:,}{state} | {r['wall_time_s'] / 3600:.1f} h | {r['resumes']} "
+            f"({r['refills']}) | {ev} | {zz} |"
+        )
     return "\n".join(lines) + "\n"
 
 
-README_MARKERS = ("<!-- policies table: python -m spectral.policies table spectral/policies --readme README.md -->",
-                  "<!-- /policies table -->")
+README_MARKERS = (
+    "<!-- policies table: python -m spectral.policies table spectral/policies "
+    "--readme README.md -->",
+    "<!-- /policies table -->",
+)
 
 
 def update_readme(readme: str | Path, root: str | Path) -> bool:
-    """Replace the policies table between :data:`README_MARKERS` in ``readme``; True if it changed."""
+    """Replace the policies table between :data:`README_MARKERS` in ``readme``; True if it
+    changed."""
     return replace_between(readme, README_MARKERS, policy_table(root))
 
 
@@ -468,10 +608,17 @@ def packaged_policy_path(env_id: str) -> Path:
     ``spectral/policies/<folder>`` with the folder of :data:`DEFAULT_POLICIES`, else ``<env>``."""
     p = PACKAGE_POLICIES / DEFAULT_POLICIES.get(env_id, env_id)
     if not (p / f"{env_id}.zip").is_file():
-        have = sorted({z.stem for d in PACKAGE_POLICIES.iterdir() if d.is_dir() for z in d.glob("*.zip")}) \
-            if PACKAGE_POLICIES.is_dir() else []
-        raise FileNotFoundError(f"env_id={env_id!r}: no packaged policy; envs with one: {have}. "
-                                "Pass --policy PATH (an SB3 zip or rl-zoo3 log folder).")
+        have = (
+            sorted(
+                {z.stem for d in PACKAGE_POLICIES.iterdir() if d.is_dir() for z in d.glob("*.zip")}
+            )
+            if PACKAGE_POLICIES.is_dir()
+            else []
+        )
+        raise FileNotFoundError(
+            f"env_id={env_id!r}: no packaged policy; envs with one: {have}. "
+            "Pass --policy PATH (an SB3 zip or rl-zoo3 log folder)."
+        )
     return p
 
 
@@ -488,8 +635,15 @@ def _reachable(url: str, timeout: float) -> bool:
         return False
 
 
-def download_from_hub(algo: str, env_id: str, folder: str | Path, organization: str = "sb3",
-                      endpoint: str | None = None, timeout: float = 5.0, exp_id: int = 1) -> Path:
+def download_from_hub(
+    algo: str,
+    env_id: str,
+    folder: str | Path,
+    organization: str = "sb3",
+    endpoint: str | None = None,
+    timeout: float = 5.0,
+    exp_id: int = 1,
+) -> Path:
     """Fetch ``{organization}/{algo}-{env_id}`` from the Hugging Face hub into the zoo layout.
 
     Only called on explicit request. Returns the run folder ``folder/algo/<env>_<exp_id>`` that
@@ -504,30 +658,42 @@ def download_from_hub(algo: str, env_id: str, folder: str | Path, organization: 
     endpoint = endpoint or os.environ.get("HF_ENDPOINT", "https://huggingface.co")
     run = Path(folder) / algo / f"{env_id}_{exp_id}"
     offline_hint = (
-        f"Without network access, copy the agent from the rl-baselines3-zoo 'rl-trained-agents' folder "
-        f"(or any rl-zoo3 log folder) so that {run / (env_id + '.zip')} exists, with "
-        f"{run / env_id / 'config.yml'} and, if the agent has one, {run / env_id / 'vecnormalize.pkl'}; "
-        f"then call load_policy({str(run)!r}) (or pass --policy {run} to the CLI)."
+        f"Without network access, copy the agent from the rl-baselines3-zoo 'rl-trained-agents' "
+        f"folder (or any rl-zoo3 log folder) so that {run / (env_id + '.zip')} exists, with "
+        f"{run / env_id / 'config.yml'} and, if the agent has one, "
+        f"{run / env_id / 'vecnormalize.pkl'}; then call load_policy({str(run)!r}) "
+        f"(or pass --policy {run} to the CLI)."
     )
     repo = f"{organization}/{algo}-{env_id}"
-    if os.environ.get("HF_HUB_OFFLINE", "0") not in ("0", "", "false", "False") or not _reachable(endpoint, timeout):
-        raise HubUnavailableError(f"cannot reach the model hub at {endpoint} to download {repo}. {offline_hint}")
+    if os.environ.get("HF_HUB_OFFLINE", "0") not in ("0", "", "false", "False") or not _reachable(
+        endpoint, timeout
+    ):
+        raise HubUnavailableError(
+            f"cannot reach the model hub at {endpoint} to download {repo}. {offline_hint}"
+        )
     try:
         from huggingface_hub import hf_hub_download
     except ImportError as e:
-        raise HubUnavailableError(f"downloading {repo} needs the huggingface_hub package. {offline_hint}") from e
+        raise HubUnavailableError(
+            f"downloading {repo} needs the huggingface_hub package. {offline_hint}"
+        ) from e
     import shutil
 
     name = f"{algo}-{env_id}"
     try:
-        files = {k: hf_hub_download(repo, k, endpoint=endpoint) for k in (f"{name}.zip", "config.yml")}
+        files = {
+            k: hf_hub_download(repo, k, endpoint=endpoint) for k in (f"{name}.zip", "config.yml")
+        }
         try:
-            files["vecnormalize.pkl"] = hf_hub_download(repo, "vec_normalize.pkl", endpoint=endpoint)
+            files["vecnormalize.pkl"] = hf_hub_download(
+                repo, "vec_normalize.pkl", endpoint=endpoint
+            )
         except Exception:  # the agent has no normalisation statistics
             pass
     except Exception as e:
-        raise HubUnavailableError(f"downloading {repo} from {endpoint} failed ({type(e).__name__}: {e}). "
-                                  f"{offline_hint}") from e
+        raise HubUnavailableError(
+            f"downloading {repo} from {endpoint} failed ({type(e).__name__}: {e}). {offline_hint}"
+        ) from e
     (run / env_id).mkdir(parents=True, exist_ok=True)
     shutil.copy(files[f"{name}.zip"], run / f"{env_id}.zip")
     shutil.copy(files["config.yml"], run / env_id / "config.yml")
@@ -551,39 +717,109 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m spectral.policies")
     sub = p.add_subparsers(dest="cmd", required=True)
-    d = sub.add_parser("download", help="fetch an rl-zoo3 agent from the Hugging Face hub (needs network)")
+    d = sub.add_parser(
+        "download", help="fetch an rl-zoo3 agent from the Hugging Face hub (needs network)"
+    )
     d.add_argument("--algo", required=True, help=f"algorithm, one of {', '.join(ALGOS)}")
     d.add_argument("--env", required=True, help="env id of the hub agent, e.g. Ant-v4")
     d.add_argument("--folder", required=True, help="zoo log folder to write <algo>/<env>_1/ into")
     d.add_argument("--organization", default="sb3", help="hub organisation (default: %(default)s)")
-    s = sub.add_parser("show", help="print the algorithm, env and files the loader resolves for PATH")
-    s.add_argument("path", help="model zip, folder with one, rl-zoo3 run folder, or log root (with --algo, --env)")
-    s.add_argument("--algo", default=None, help="algorithm, for a log root with runs of several (default: inferred)")
-    s.add_argument("--env", default=None, help="env the agent is used with (default: the model zip's name)")
-    s.add_argument("--best", action="store_true", help="best_model.zip instead of the final model (default: final)")
-    e = sub.add_parser("evaluate", help="deterministic return of the agent at PATH (the seeds spectral.train's "
-                                        "final evaluation uses: reset seed SEED + 10000 + episode)")
-    e.add_argument("path", help="model zip, folder with one, rl-zoo3 run folder, or log root (with --algo, --env)")
-    e.add_argument("--episodes", type=int, default=10, help="episodes to roll out (default: %(default)s)")
-    e.add_argument("--seed", type=int, default=None,
-                   help="the training seed whose evaluation seeds to use (default: the seed of the agent's "
-                        "<env>.json, else 0)")
-    e.add_argument("--algo", default=None, help="algorithm, for a log root with runs of several (default: inferred)")
-    e.add_argument("--env", default=None, help="env the agent is used with (default: the model zip's name)")
-    e.add_argument("--best", action="store_true", help="best_model.zip instead of the final model (default: final)")
-    e.add_argument("--json", action="store_true", help="print the result as JSON (with every episode's return)")
-    e.add_argument("--record", action="store_true",
-                   help="add the result to the evaluations of the <env>.json beside the model (what `table` shows)")
-    t = sub.add_parser("table", help="Markdown table of the policies under ROOT: steps, resumes, the recorded "
-                                     "evaluation at the current steps, the zoo's published return")
-    t.add_argument("root", nargs="?", default=str(PACKAGE_POLICIES), help="folder of policy folders (default: %(default)s)")
-    t.add_argument("--readme", default=None, help="write the table between the policies-table markers of this file")
-    c = sub.add_parser("curves", help="learning curves of the runs under ROOT from their recorded evaluations: "
-                                      "a Markdown history table, a figure, or both")
-    c.add_argument("root", nargs="?", default=str(PACKAGE_POLICIES), help="folder of policy folders (default: %(default)s)")
-    c.add_argument("--figure", default=None, help="write the curves as a PNG (one panel per run) to this path")
-    c.add_argument("--readme", default=None,
-                   help="write the history table between the evaluation-history markers of this file")
+    s = sub.add_parser(
+        "show", help="print the algorithm, env and files the loader resolves for PATH"
+    )
+    s.add_argument(
+        "path",
+        help="model zip, folder with one, rl-zoo3 run folder, or log root (with --algo, --env)",
+    )
+    s.add_argument(
+        "--algo",
+        default=None,
+        help="algorithm, for a log root with runs of several (default: inferred)",
+    )
+    s.add_argument(
+        "--env", default=None, help="env the agent is used with (default: the model zip's name)"
+    )
+    s.add_argument(
+        "--best",
+        action="store_true",
+        help="best_model.zip instead of the final model (default: final)",
+    )
+    e = sub.add_parser(
+        "evaluate",
+        help="deterministic return of the agent at PATH (the seeds spectral.train's "
+        "final evaluation uses: reset seed SEED + 10000 + episode)",
+    )
+    e.add_argument(
+        "path",
+        help="model zip, folder with one, rl-zoo3 run folder, or log root (with --algo, --env)",
+    )
+    e.add_argument(
+        "--episodes", type=int, default=10, help="episodes to roll out (default: %(default)s)"
+    )
+    e.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="the training seed whose evaluation seeds to use (default: the seed of the agent's "
+        "<env>.json, else 0)",
+    )
+    e.add_argument(
+        "--algo",
+        default=None,
+        help="algorithm, for a log root with runs of several (default: inferred)",
+    )
+    e.add_argument(
+        "--env", default=None, help="env the agent is used with (default: the model zip's name)"
+    )
+    e.add_argument(
+        "--best",
+        action="store_true",
+        help="best_model.zip instead of the final model (default: final)",
+    )
+    e.add_argument(
+        "--json", action="store_true", help="print the result as JSON (with every episode's return)"
+    )
+    e.add_argument(
+        "--record",
+        action="store_true",
+        help="add the result to the evaluations of the <env>.json beside the model "
+        "(what `table` shows)",
+    )
+    t = sub.add_parser(
+        "table",
+        help="Markdown table of the policies under ROOT: steps, resumes, the recorded "
+        "evaluation at the current steps, the zoo's published return",
+    )
+    t.add_argument(
+        "root",
+        nargs="?",
+        default=str(PACKAGE_POLICIES),
+        help="folder of policy folders (default: %(default)s)",
+    )
+    t.add_argument(
+        "--readme",
+        default=None,
+        help="write the table between the policies-table markers of this file",
+    )
+    c = sub.add_parser(
+        "curves",
+        help="learning curves of the runs under ROOT from their recorded evaluations: "
+        "a Markdown history table, a figure, or both",
+    )
+    c.add_argument(
+        "root",
+        nargs="?",
+        default=str(PACKAGE_POLICIES),
+        help="folder of policy folders (default: %(default)s)",
+    )
+    c.add_argument(
+        "--figure", default=None, help="write the curves as a PNG (one panel per run) to this path"
+    )
+    c.add_argument(
+        "--readme",
+        default=None,
+        help="write the history table between the evaluation-history markers of this file",
+    )
     a = p.parse_args(argv)
     if a.cmd == "curves":
         from . import curves
@@ -593,7 +829,13 @@ def main(argv: list[str] | None = None) -> int:
                 curves.plot_learning_curves(curves.learning_curves(a.root), a.figure)
                 print(f"{a.figure}: written")
             if a.readme is not None:
-                print(f"{a.readme}: {'updated' if curves.update_readme(a.readme, a.root) else 'already up to date'}")
+                print(
+                    f"""{a.readme}: {
+                        "updated"
+                        if curves.update_readme(a.readme, a.root)
+                        else "already up to date"
+                    }"""
+                )
             if a.figure is None and a.readme is None:
                 print(curves.history_table(a.root), end="")
         except (FileNotFoundError, ValueError) as err:
@@ -603,7 +845,10 @@ def main(argv: list[str] | None = None) -> int:
     if a.cmd == "table":
         try:
             if a.readme is not None:
-                print(f"{a.readme}: {'updated' if update_readme(a.readme, a.root) else 'already up to date'}")
+                print(
+                    f"{a.readme}: "
+                    f"{'updated' if update_readme(a.readme, a.root) else 'already up to date'}"
+                )
             else:
                 print(policy_table(a.root), end="")
         except (FileNotFoundError, ValueError) as err:
@@ -626,21 +871,37 @@ def main(argv: list[str] | None = None) -> int:
         except (FileNotFoundError, ValueError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
-        seed = int(pol.meta.get("seed", 0)) if a.seed is None else a.seed  # the run's own evaluation seeds
+        seed = (
+            int(pol.meta.get("seed", 0)) if a.seed is None else a.seed
+        )  # the run's own evaluation seeds
         res = evaluate(pol.model, pol.env_id, a.episodes, seed, vecnormalize=pol.vecnormalize)
-        res = {"policy": str(pol.path), "algo": pol.algo, "env_id": pol.env_id,
-               "train_steps": int(pol.model.num_timesteps), "seed": seed, **res}
+        res = {
+            "policy": str(pol.path),
+            "algo": pol.algo,
+            "env_id": pol.env_id,
+            "train_steps": int(pol.model.num_timesteps),
+            "seed": seed,
+            **res,
+        }
         if a.record:
             if pol.meta_path is None:
-                print(f"error: no <env>.json beside {pol.path} to record the evaluation in", file=sys.stderr)
+                print(
+                    f"error: no <env>.json beside {pol.path} to record the evaluation in",
+                    file=sys.stderr,
+                )
                 return 2
-            record_evaluation(pol.meta_path, res, res["train_steps"], seed, by="spectral.policies evaluate")
+            record_evaluation(
+                pol.meta_path, res, res["train_steps"], seed, by="spectral.policies evaluate"
+            )
         if a.json:
             print(json.dumps(res, indent=2))
         else:
-            print(f"{pol.describe()}\n{res['train_steps']} training steps: return {res['eval_return_mean']:.1f} +- "
-                  f"{res['eval_return_std']:.1f} over {a.episodes} episodes (mean length "
-                  f"{res['eval_length_mean']:.1f}); returns {[round(r, 1) for r in res['eval_returns']]}")
+            print(
+                f"{pol.describe()}\n{res['train_steps']} training steps: "
+                f"return {res['eval_return_mean']:.1f} +- {res['eval_return_std']:.1f} "
+                f"over {a.episodes} episodes (mean length {res['eval_length_mean']:.1f}); "
+                f"returns {[round(r, 1) for r in res['eval_returns']]}"
+            )
         return 0
     try:
         info = resolve_policy_path(a.path, algo=a.algo, env_id=a.env, best=a.best)

@@ -68,15 +68,21 @@ class PolicySpectrum:
     psd_episodes: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
-def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | None = None,
-                    progress: bool = False, env_kwargs: dict | None = None
-                    ) -> tuple[list[np.ndarray], np.ndarray, float]:
+def rollout_actions(
+    policy,
+    env_id: str,
+    seeds: Sequence[int],
+    max_steps: int | None = None,
+    progress: bool = False,
+    env_kwargs: dict | None = None,
+) -> tuple[list[np.ndarray], np.ndarray, float]:
     """Roll the policy out deterministically, one episode per reset seed.
 
     All episodes step in lock-step so the policy is evaluated on a ``(B, obs_dim)`` batch.
 
     Args:
-        policy: an object with ``predict(obs (B, obs_dim)) -> (B, nu)`` (e.g. :class:`spectral.policies.Policy`).
+        policy: an object with ``predict(obs (B, obs_dim)) -> (B, nu)``
+            (e.g. :class:`spectral.policies.Policy`).
         seeds: reset seeds, one episode each.
         max_steps: cap on the episode length (default: the env's own time limit).
     Returns:
@@ -95,13 +101,18 @@ def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | 
     if model is not None and model.observation_space.shape != envs[0].observation_space.shape:
         for e in envs:
             e.close()
-        raise ValueError(f"env_id={env_id!r} has observations of shape {envs[0].observation_space.shape} but the "
-                         f"policy expects {model.observation_space.shape}; pass the env the policy was trained on")
+        raise ValueError(
+            f"env_id={env_id!r} has observations of shape {envs[0].observation_space.shape} "
+            f"but the policy expects {model.observation_space.shape}; pass the env the policy "
+            "was trained on"
+        )
     dt = getattr(envs[0].unwrapped, "dt", None)
     if dt is None:
         for e in envs:
             e.close()
-        raise ValueError(f"env_id={env_id!r} has no 'dt' attribute; the spectrum needs the control period")
+        raise ValueError(
+            f"env_id={env_id!r} has no 'dt' attribute; the spectrum needs the control period"
+        )
     dt = float(dt)
     obs = [e.reset(seed=s)[0] for e, s in zip(envs, seeds)]
     acts: list[list[np.ndarray]] = [[] for _ in seeds]
@@ -112,11 +123,15 @@ def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | 
     if progress:
         from experiments.progress import progress as tqdm
 
-        bar = tqdm(total=int(limit), desc=f"rollout {env_id} x{len(seeds)}", unit="step", mininterval=2.0)
+        bar = tqdm(
+            total=int(limit), desc=f"rollout {env_id} x{len(seeds)}", unit="step", mininterval=2.0
+        )
     t = 0
     while alive.any() and t < limit:
         idx = np.flatnonzero(alive)
-        a = np.asarray(policy.predict(np.stack([obs[i] for i in idx])), dtype=np.float64).reshape(len(idx), -1)
+        a = np.asarray(policy.predict(np.stack([obs[i] for i in idx])), dtype=np.float64).reshape(
+            len(idx), -1
+        )
         for j, i in enumerate(idx):
             o, r, term, trunc, _ = envs[i].step(a[j])
             acts[i].append(a[j])
@@ -134,8 +149,9 @@ def rollout_actions(policy, env_id: str, seeds: Sequence[int], max_steps: int | 
     return [np.asarray(x) for x in acts], rets, dt
 
 
-def auto_nperseg(lengths: Sequence[int], max_nperseg: int = 256, min_nperseg: int = 16,
-                 coverage: float = 0.75) -> int:
+def auto_nperseg(
+    lengths: Sequence[int], max_nperseg: int = 256, min_nperseg: int = 16, coverage: float = 0.75
+) -> int:
     """Largest power of two in ``[min_nperseg, max_nperseg]`` that at least ``coverage`` of the
     episodes reach (``min_nperseg`` if none does). Episodes that terminate early would otherwise
     be dropped from a long-segment Welch average, biasing it towards the successful ones."""
@@ -150,8 +166,15 @@ def auto_nperseg(lengths: Sequence[int], max_nperseg: int = 256, min_nperseg: in
     return max(n, int(min_nperseg))
 
 
-def policy_spectrum(policy, env_id: str | None = None, seeds: int | Sequence[int] = 100, max_steps: int | None = None,
-                    nperseg: int | str = 256, progress: bool = False, max_nperseg: int = 256) -> PolicySpectrum:
+def policy_spectrum(
+    policy,
+    env_id: str | None = None,
+    seeds: int | Sequence[int] = 100,
+    max_steps: int | None = None,
+    nperseg: int | str = 256,
+    progress: bool = False,
+    max_nperseg: int = 256,
+) -> PolicySpectrum:
     """Welch PSD (``fs = 1/env.dt``) of each joint's action, averaged over joints and seeds.
 
     Args:
@@ -182,9 +205,22 @@ def policy_spectrum(policy, env_id: str | None = None, seeds: int | Sequence[int
         lengths.append(a.shape[0])
         used_rets.append(r)
     if not per:
-        raise ValueError(f"nperseg={nperseg}: every episode is shorter (lengths {[len(a) for a in acts]})")
+        raise ValueError(
+            f"nperseg={nperseg}: every episode is shorter (lengths {[len(a) for a in acts]})"
+        )
     pj = np.mean(per, axis=0)
-    return PolicySpectrum(env_id=env_id, dt=dt, freqs=freqs, psd=pj.mean(axis=1), psd_joint=pj, seeds=used,
-                          lengths=np.asarray(lengths), returns=np.asarray(used_rets), nperseg=nperseg,
-                          skipped_seeds=skipped, lengths_all=np.array([len(a) for a in acts]), returns_all=rets,
-                          psd_episodes=np.asarray(per).mean(axis=2))
+    return PolicySpectrum(
+        env_id=env_id,
+        dt=dt,
+        freqs=freqs,
+        psd=pj.mean(axis=1),
+        psd_joint=pj,
+        seeds=used,
+        lengths=np.asarray(lengths),
+        returns=np.asarray(used_rets),
+        nperseg=nperseg,
+        skipped_seeds=skipped,
+        lengths_all=np.array([len(a) for a in acts]),
+        returns_all=rets,
+        psd_episodes=np.asarray(per).mean(axis=2),
+    )

@@ -20,7 +20,9 @@ def zoo_result(algo: str, env_id: str) -> dict[str, Any] | None:
     from ``zoo_published.json`` (keys ``env``, ``algo``, ``mean_reward``, ``std_reward``,
     ``n_timesteps``), or None when it publishes none."""
     family = env_id.split("-v")[0]
-    published = [z for z in _zoo_published() if z["algo"] == algo and z["env"].split("-v")[0] == family]
+    published = [
+        z for z in _zoo_published() if z["algo"] == algo and z["env"].split("-v")[0] == family
+    ]
     return published[0] if published else None
 
 
@@ -75,9 +77,16 @@ def has_markers(path: str | Path, markers: tuple[str, str]) -> bool:
     if start >= 0 and text.find(markers[1], start) >= 0:
         return True
     if start >= 0 or end >= 0:
-        raise ValueError(f"path={str(p)!r} needs both markers, {markers[0]!r} before {markers[1]!r}; found "
-                         + ("only the end" if start < 0 else "the end only before the start" if end >= 0
-                            else "only the start"))
+        raise ValueError(
+            f"path={str(p)!r} needs both markers, {markers[0]!r} before {markers[1]!r}; found "
+            + (
+                "only the end"
+                if start < 0
+                else "the end only before the start"
+                if end >= 0
+                else "only the start"
+            )
+        )
     return False
 
 

@@ -56,8 +56,15 @@ ALGOS = ("sac", "td3", "ppo", "tqc")  # tqc: sb3-contrib, the zoo's best on Huma
 
 # Keys of the zoo yml that are not constructor arguments of the SB3 algorithm.
 _NON_MODEL_KEYS = ("n_timesteps", "normalize", "n_envs", "noise_type", "noise_std", "env_kwargs")
-_UNSUPPORTED_KEYS = ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs",
-                     "replay_buffer_class", "replay_buffer_kwargs")
+_UNSUPPORTED_KEYS = (
+    "env_wrapper",
+    "vec_env_wrapper",
+    "frame_stack",
+    "callback",
+    "monitor_kwargs",
+    "replay_buffer_class",
+    "replay_buffer_kwargs",
+)
 
 
 def zoo_hyperparams_path(algo: str) -> Path:
@@ -110,7 +117,9 @@ def _schedule(value: Any):
     return value
 
 
-def build_model_kwargs(algo: str, hp: dict[str, Any], nu: int) -> tuple[dict[str, Any], dict[str, Any]]:
+def build_model_kwargs(
+    algo: str, hp: dict[str, Any], nu: int
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """Turn a zoo hyperparameter dict into SB3 constructor kwargs.
 
     Returns ``(model_kwargs, extra)`` where ``extra`` holds ``normalize`` (dict of VecNormalize
@@ -152,14 +161,22 @@ def build_model_kwargs(algo: str, hp: dict[str, Any], nu: int) -> tuple[dict[str
     return kw, {"normalize": norm, "n_envs": int(hp.get("n_envs", 1))}
 
 
-def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_every_s: float,
-                    checkpoint_minutes: float | None = None, checkpoint=None, stop_request=None):
+def _make_callbacks(
+    total: int,
+    max_minutes: float | None,
+    progress: bool,
+    log_every_s: float,
+    checkpoint_minutes: float | None = None,
+    checkpoint=None,
+    stop_request=None,
+):
     """The training callback; ``stop_request()`` returning a signal name stops training at the
     next step (then the caller saves as at the wall-clock cap)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Cap(BaseCallback):
-        """Progress bar, periodic steps/sec log, and a clean stop at the wall-clock cap or a signal."""
+        """Progress bar, periodic steps/sec log, and a clean stop at the wall-clock cap or a
+        signal."""
 
         def __init__(self):
             super().__init__()
@@ -179,8 +196,13 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
             if progress:
                 from experiments.progress import progress as tqdm
 
-                self.bar = tqdm(total=total, desc="train", unit="step", mininterval=5.0,
-                                initial=self.model.num_timesteps)
+                self.bar = tqdm(
+                    total=total,
+                    desc="train",
+                    unit="step",
+                    mininterval=5.0,
+                    initial=self.model.num_timesteps,
+                )
 
         def _on_step(self) -> bool:
             for info in self.locals.get("infos", []):
@@ -194,20 +216,33 @@ def _make_callbacks(total: int, max_minutes: float | None, progress: bool, log_e
                 el = now - self.t0
                 recent = np.mean(self.ep_returns[-10:]) if self.ep_returns else float("nan")
                 rate = (self.model.num_timesteps - self.start_steps) / max(el, 1e-9)
-                print(f"[train] steps={self.model.num_timesteps} elapsed={el:.0f}s "
-                      f"steps/s={rate:.1f} recent_ep_return={recent:.1f}", flush=True)
-            if checkpoint is not None and checkpoint_minutes is not None \
-                    and now - self.last_ckpt >= 60.0 * checkpoint_minutes:
+                print(
+                    f"[train] steps={self.model.num_timesteps} elapsed={el:.0f}s "
+                    f"steps/s={rate:.1f} recent_ep_return={recent:.1f}",
+                    flush=True,
+                )
+            if (
+                checkpoint is not None
+                and checkpoint_minutes is not None
+                and now - self.last_ckpt >= 60.0 * checkpoint_minutes
+            ):
                 self.last_ckpt = now
                 checkpoint(self)
             if stop_request is not None and (sig := stop_request()) is not None:
                 self.stopped_by = sig
-                print(f"[train] {sig} received at {self.model.num_timesteps} steps; stopping and saving", flush=True)
+                print(
+                    f"[train] {sig} received at {self.model.num_timesteps} steps; "
+                    "stopping and saving",
+                    flush=True,
+                )
                 return False
             if max_minutes is not None and now - self.t0 >= 60.0 * max_minutes:
                 self.capped = True
-                print(f"[train] wall-clock cap of {max_minutes} min reached at "
-                      f"{self.model.num_timesteps} steps; stopping", flush=True)
+                print(
+                    f"[train] wall-clock cap of {max_minutes} min reached at "
+                    f"{self.model.num_timesteps} steps; stopping",
+                    flush=True,
+                )
                 return False
             return True
 
@@ -230,7 +265,9 @@ def _stop_on_signals():
 
     def handler(signum, _frame):
         if received:
-            raise KeyboardInterrupt(f"second {signal.Signals(signum).name}: stopping without saving")
+            raise KeyboardInterrupt(
+                f"second {signal.Signals(signum).name}: stopping without saving"
+            )
         received.append(signal.Signals(signum).name)
 
     if threading.current_thread() is not threading.main_thread():
@@ -281,7 +318,9 @@ def refill_replay_buffer(model, n_steps: int) -> int:
         actions, buffer_actions = model._sample_action(0, model.action_noise, env.num_envs)
         new_obs, rewards, dones, infos = env.step(actions)
         model._store_transition(model.replay_buffer, buffer_actions, new_obs, rewards, dones, infos)
-        if model.action_noise is not None:  # a new episode restarts its noise process, as in training
+        if (
+            model.action_noise is not None
+        ):  # a new episode restarts its noise process, as in training
             for i, done in enumerate(dones):
                 if done:
                     model.action_noise.reset(**({"indices": [i]} if env.num_envs > 1 else {}))
@@ -291,7 +330,9 @@ def refill_replay_buffer(model, n_steps: int) -> int:
 
 def default_buffer_dir() -> Path:
     """Where replay buffers of resumable runs are kept (outside the repository: they are large)."""
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "torch-lpmppi" / "replay"
+    return (
+        Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "torch-lpmppi" / "replay"
+    )
 
 
 def _run_dirs(out: Path, algo: str, env_id: str, layout: str) -> tuple[Path, Path]:
@@ -302,25 +343,69 @@ def _run_dirs(out: Path, algo: str, env_id: str, layout: str) -> tuple[Path, Pat
     return out, out
 
 
-def _zoo_args(algo: str, env_id: str, n_timesteps: int, seed: int, num_threads: int, eval_episodes: int,
-              log_folder: Path, overrides: dict[str, Any] | None) -> dict[str, Any]:
+def _zoo_args(
+    algo: str,
+    env_id: str,
+    n_timesteps: int,
+    seed: int,
+    num_threads: int,
+    eval_episodes: int,
+    log_folder: Path,
+    overrides: dict[str, Any] | None,
+) -> dict[str, Any]:
     """This run as the argument namespace ``python -m rl_zoo3.train`` saves in ``args.yml``
-    (``rl_zoo3.enjoy``, ``record_video`` and ``push_to_hub`` read it; ``env_kwargs`` must be there)."""
-    return {"algo": algo, "env": env_id, "env_kwargs": None, "eval_env_kwargs": None, "gym_packages": [],
-            "hyperparams": dict(overrides) if overrides else None, "n_timesteps": n_timesteps, "seed": seed,
-            "num_threads": num_threads, "device": "cpu", "vec_env": "dummy", "log_folder": str(log_folder),
-            "eval_episodes": eval_episodes, "eval_freq": -1, "n_eval_envs": 1, "save_freq": -1,
-            "save_replay_buffer": False, "trained_agent": "", "tensorboard_log": "", "conf_file": None,
-            "log_interval": -1, "optimize_hyperparameters": False, "truncate_last_trajectory": True,
-            "uuid": False, "track": False, "progress": False, "verbose": 0}
+    (``rl_zoo3.enjoy``, ``record_video`` and ``push_to_hub`` read it; ``env_kwargs`` must be
+    there)."""
+    return {
+        "algo": algo,
+        "env": env_id,
+        "env_kwargs": None,
+        "eval_env_kwargs": None,
+        "gym_packages": [],
+        "hyperparams": dict(overrides) if overrides else None,
+        "n_timesteps": n_timesteps,
+        "seed": seed,
+        "num_threads": num_threads,
+        "device": "cpu",
+        "vec_env": "dummy",
+        "log_folder": str(log_folder),
+        "eval_episodes": eval_episodes,
+        "eval_freq": -1,
+        "n_eval_envs": 1,
+        "save_freq": -1,
+        "save_replay_buffer": False,
+        "trained_agent": "",
+        "tensorboard_log": "",
+        "conf_file": None,
+        "log_interval": -1,
+        "optimize_hyperparameters": False,
+        "truncate_last_trajectory": True,
+        "uuid": False,
+        "track": False,
+        "progress": False,
+        "verbose": 0,
+    }
 
 
-def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: str | os.PathLike | None = None,
-          max_minutes: float | None = None, eval_episodes: int = 5, progress: bool = True,
-          num_threads: int = 1, log_every_s: float = 60.0, overrides: dict[str, Any] | None = None,
-          layout: str = "plain", return_model: bool = False, resume: bool = False,
-          checkpoint_minutes: float | None = None, buffer_dir: str | os.PathLike | None = None,
-          refill_steps: int = 100_000):
+def train(
+    algo: str,
+    env_id: str,
+    steps: int | None = None,
+    seed: int = 0,
+    out: str | os.PathLike | None = None,
+    max_minutes: float | None = None,
+    eval_episodes: int = 5,
+    progress: bool = True,
+    num_threads: int = 1,
+    log_every_s: float = 60.0,
+    overrides: dict[str, Any] | None = None,
+    layout: str = "plain",
+    return_model: bool = False,
+    resume: bool = False,
+    checkpoint_minutes: float | None = None,
+    buffer_dir: str | os.PathLike | None = None,
+    refill_steps: int = 100_000,
+):
     """Train ``algo`` on ``env_id`` with rl-zoo3 hyperparameters and save the policy.
 
     Parameters
@@ -410,8 +495,10 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
     if resuming and json_path.is_file():
         prev = json.loads(json_path.read_text())
         if prev.get("algo", algo) != algo or int(prev.get("seed", seed)) != seed:
-            raise ValueError(f"resume: {json_path} holds algo={prev.get('algo')!r} seed={prev.get('seed')}, "
-                             f"not algo={algo!r} seed={seed}; pick another --out or drop --resume")
+            raise ValueError(
+                f"resume: {json_path} holds algo={prev.get('algo')!r} seed={prev.get('seed')}, "
+                f"not algo={algo!r} seed={seed}; pick another --out or drop --resume"
+            )
     if resuming:
         steps_done = int(prev.get("steps", 0))
         venv = make_vec_env(env_id, n_envs=extra["n_envs"], seed=seed + steps_done)
@@ -422,22 +509,32 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
             else:
                 venv = VecNormalize(venv, **extra["normalize"])
         model = cls.load(zip_path, env=venv, device="cpu")
-        resume_note = {"at_steps": int(model.num_timesteps), "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                       "replay_buffer": None}
+        resume_note = {
+            "at_steps": int(model.num_timesteps),
+            "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            "replay_buffer": None,
+        }
         if off_policy:
             if buffer_path.is_file():
                 model.load_replay_buffer(buffer_path)
                 resume_note["replay_buffer"] = f"loaded ({model.replay_buffer.size()} transitions)"
             else:  # refill with the policy's own actions before training again
-                n_refill = min(max(int(refill_steps), int(hp_used.get("learning_starts", 100))),
-                               int(model.replay_buffer.buffer_size))
+                n_refill = min(
+                    max(int(refill_steps), int(hp_used.get("learning_starts", 100))),
+                    int(model.replay_buffer.buffer_size),
+                )
                 t_refill = time.time()
                 added = refill_replay_buffer(model, n_refill)
-                resume_note["replay_buffer"] = (f"missing; refilled with {added} transitions of the policy "
-                                                f"(not counted in steps) in {time.time() - t_refill:.0f} s")
+                resume_note["replay_buffer"] = (
+                    f"missing; refilled with {added} transitions of the policy "
+                    f"(not counted in steps) in {time.time() - t_refill:.0f} s"
+                )
                 resume_note["refill_env_steps"] = added
-        print(f"[train] resuming {zip_path} at {model.num_timesteps} steps; replay buffer: "
-              f"{resume_note['replay_buffer']}", flush=True)
+        print(
+            f"[train] resuming {zip_path} at {model.num_timesteps} steps; replay buffer: "
+            f"{resume_note['replay_buffer']}",
+            flush=True,
+        )
     else:
         venv = make_vec_env(env_id, n_envs=extra["n_envs"], seed=seed)
         if extra["normalize"] is not None:
@@ -465,24 +562,53 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
             yaml.dump(OrderedDict((k, hp_used[k]) for k in sorted(hp_used)), f)
         if layout == "zoo":
             with open(params_dir / "args.yml", "w") as f:
-                yaml.dump(OrderedDict(sorted(_zoo_args(algo, env_id, total, seed, num_threads, eval_episodes, out,
-                                                       overrides).items())), f)
+                yaml.dump(
+                    OrderedDict(
+                        sorted(
+                            _zoo_args(
+                                algo,
+                                env_id,
+                                total,
+                                seed,
+                                num_threads,
+                                eval_episodes,
+                                out,
+                                overrides,
+                            ).items()
+                        )
+                    ),
+                    f,
+                )
         wall = time.time() - t0
         steps_run = int(model.num_timesteps) - (resume_note["at_steps"] if resume_note else 0)
         recent = cb.ep_returns[-10:] if cb.ep_returns else []
         meta: dict[str, Any] = {
-            "algo": algo, "env_id": env_id, "zoo_hyperparams_key": key, "steps": int(model.num_timesteps),
-            "steps_requested": total, "finished": int(model.num_timesteps) >= total,
-            "stopped_by_wall_clock_cap": bool(cb.capped), "stopped_by_signal": cb.stopped_by,
+            "algo": algo,
+            "env_id": env_id,
+            "zoo_hyperparams_key": key,
+            "steps": int(model.num_timesteps),
+            "steps_requested": total,
+            "finished": int(model.num_timesteps) >= total,
+            "stopped_by_wall_clock_cap": bool(cb.capped),
+            "stopped_by_signal": cb.stopped_by,
             "max_minutes": max_minutes,
-            "seed": seed, "wall_time_s": round(wall_before + wall, 1),
+            "seed": seed,
+            "wall_time_s": round(wall_before + wall, 1),
             "steps_per_s": round(steps_run / max(wall, 1e-9), 2),
-            "train_recent_ep_return": (float(np.mean(recent)) if recent else prev.get("train_recent_ep_return")),
-            "hyperparams": {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
-                            for k, v in hp_used.items()},
-            "versions": {"stable_baselines3": sb3.__version__, "gymnasium": gym.__version__,
-                         "torch": torch.__version__},
-            "zip_bytes": zip_path.stat().st_size, "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            "train_recent_ep_return": (
+                float(np.mean(recent)) if recent else prev.get("train_recent_ep_return")
+            ),
+            "hyperparams": {
+                k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
+                for k, v in hp_used.items()
+            },
+            "versions": {
+                "stable_baselines3": sb3.__version__,
+                "gymnasium": gym.__version__,
+                "torch": torch.__version__,
+            },
+            "zip_bytes": zip_path.stat().st_size,
+            "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
         }
         if resumes:
             meta["resumes"] = resumes
@@ -500,16 +626,28 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
 
     remaining = total - int(model.num_timesteps)
     with _stop_on_signals() as stop_request:
-        cb = _make_callbacks(total, max_minutes, progress, log_every_s, checkpoint_minutes,
-                             checkpoint=lambda c: save(c, final=False), stop_request=stop_request)
+        cb = _make_callbacks(
+            total,
+            max_minutes,
+            progress,
+            log_every_s,
+            checkpoint_minutes,
+            checkpoint=lambda c: save(c, final=False),
+            stop_request=stop_request,
+        )
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=cb, reset_num_timesteps=not resuming)
         else:
-            print(f"[train] {zip_path} already has {model.num_timesteps} >= {total} steps", flush=True)
+            print(
+                f"[train] {zip_path} already has {model.num_timesteps} >= {total} steps", flush=True
+            )
         meta = save(cb, final=True)
     if cb.stopped_by is not None:
-        print(f"[train] saved {zip_path} at {model.num_timesteps} steps after {cb.stopped_by}; evaluation skipped "
-              "(python -m spectral.policies evaluate, or --resume to continue)", flush=True)
+        print(
+            f"[train] saved {zip_path} at {model.num_timesteps} steps after {cb.stopped_by}; "
+            "evaluation skipped (python -m spectral.policies evaluate, or --resume to continue)",
+            flush=True,
+        )
     elif eval_episodes > 0:
         vn = None
         if extra["normalize"] is not None:
@@ -520,8 +658,9 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
         result = evaluate(model, env_id, eval_episodes, seed, vecnormalize=vn, progress=progress)
         meta.update(result)
         meta["eval_wall_time_s"] = round(time.time() - t1, 1)
-        meta["evaluations"] = with_evaluation(meta.get("evaluations", []), result, int(model.num_timesteps), seed,
-                                              by="spectral.train")
+        meta["evaluations"] = with_evaluation(
+            meta.get("evaluations", []), result, int(model.num_timesteps), seed, by="spectral.train"
+        )
         atomic_write(json_path, lambda tmp: tmp.write_text(json.dumps(meta, indent=2)))
     venv.close()
     return (meta, model) if return_model else meta
@@ -529,32 +668,72 @@ def train(algo: str, env_id: str, steps: int | None = None, seed: int = 0, out: 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m spectral.train", description=__doc__.split("\n")[0])
-    p.add_argument("--algo", required=True, choices=ALGOS, help="SB3 algorithm (tqc needs sb3-contrib)")
+    p.add_argument(
+        "--algo", required=True, choices=ALGOS, help="SB3 algorithm (tqc needs sb3-contrib)"
+    )
     p.add_argument("--env", required=True, help="Gymnasium env id, e.g. Ant-v5")
-    p.add_argument("--steps", type=int, default=None, help="total env steps (default: zoo n_timesteps)")
+    p.add_argument(
+        "--steps", type=int, default=None, help="total env steps (default: zoo n_timesteps)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="output folder (default spectral/policies/<env>)")
-    p.add_argument("--max-minutes", type=float, default=None, help="wall-clock cap; saves at the cap")
+    p.add_argument(
+        "--max-minutes", type=float, default=None, help="wall-clock cap; saves at the cap"
+    )
     p.add_argument("--eval-episodes", type=int, default=5)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--layout", choices=("plain", "zoo"), default="plain")
-    p.add_argument("--log-every", type=float, default=60.0, help="seconds between steps/sec log lines")
+    p.add_argument(
+        "--log-every", type=float, default=60.0, help="seconds between steps/sec log lines"
+    )
     p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--resume", action="store_true",
-                   help="continue from <out>/<env>.zip towards the same total (fresh start if absent)")
-    p.add_argument("--checkpoint-minutes", type=float, default=None,
-                   help="save model and replay buffer every this many minutes (default: only at the end)")
-    p.add_argument("--buffer-dir", default=None,
-                   help=f"replay buffer folder for --resume/--checkpoint-minutes (default {default_buffer_dir()})")
-    p.add_argument("--refill-steps", type=int, default=100_000,
-                   help="on --resume without a replay buffer: transitions of the loaded policy to refill it "
-                        "with before training (not counted in --steps; default 100000)")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from <out>/<env>.zip towards the same total (fresh start if absent)",
+    )
+    p.add_argument(
+        "--checkpoint-minutes",
+        type=float,
+        default=None,
+        help="save model and replay buffer every this many minutes (default: only at the end)",
+    )
+    p.add_argument(
+        "--buffer-dir",
+        default=None,
+        help="replay buffer folder for --resume/--checkpoint-minutes "
+        f"(default {default_buffer_dir()})",
+    )
+    p.add_argument(
+        "--refill-steps",
+        type=int,
+        default=100_000,
+        help="on --resume without a replay buffer: transitions of the loaded policy to refill it "
+        "with before training (not counted in --steps; default 100000)",
+    )
     a = p.parse_args(argv)
-    meta = train(a.algo, a.env, steps=a.steps, seed=a.seed, out=a.out, max_minutes=a.max_minutes,
-                 eval_episodes=a.eval_episodes, progress=not a.no_progress, num_threads=a.threads,
-                 log_every_s=a.log_every, layout=a.layout, resume=a.resume,
-                 checkpoint_minutes=a.checkpoint_minutes, buffer_dir=a.buffer_dir, refill_steps=a.refill_steps)
-    print(json.dumps({k: v for k, v in meta.items() if k not in ("hyperparams", "eval_returns")}, indent=2))
+    meta = train(
+        a.algo,
+        a.env,
+        steps=a.steps,
+        seed=a.seed,
+        out=a.out,
+        max_minutes=a.max_minutes,
+        eval_episodes=a.eval_episodes,
+        progress=not a.no_progress,
+        num_threads=a.threads,
+        log_every_s=a.log_every,
+        layout=a.layout,
+        resume=a.resume,
+        checkpoint_minutes=a.checkpoint_minutes,
+        buffer_dir=a.buffer_dir,
+        refill_steps=a.refill_steps,
+    )
+    print(
+        json.dumps(
+            {k: v for k, v in meta.items() if k not in ("hyperparams", "eval_returns")}, indent=2
+        )
+    )
     return 0
 
 

@@ -21,8 +21,17 @@ from experiments.studies.smoothness import SmoothnessStudy
 
 __all__ = ["STUDIES", "Study", "StudyConfig", "get_study", "build_plan"]
 
-STUDIES: dict[str, Study] = {s.name: s for s in (GymStudy(), SmoothnessStudy(), OverheadStudy(), RacingStudy(),
-                                                  ArmStudy(), QuadrupedStudy())}
+STUDIES: dict[str, Study] = {
+    s.name: s
+    for s in (
+        GymStudy(),
+        SmoothnessStudy(),
+        OverheadStudy(),
+        RacingStudy(),
+        ArmStudy(),
+        QuadrupedStudy(),
+    )
+}
 
 
 def get_study(name: str) -> Study:

@@ -70,7 +70,10 @@ class ArmStudy(BatchedStudy):
     """``arm``: final distance to the goal and smoothness per method and N; report: one table."""
 
     name = "arm"
-    about = "Franka Panda reaching (task arm, pytorch-kinematics): final goal distance and MSSD, batched over arms"
+    about = (
+        "Franka Panda reaching (task arm, pytorch-kinematics): final goal distance and MSSD, "
+        "batched over arms"
+    )
     Config = ArmStudyConfig
 
     def score(self, episodes: list[Episode]) -> float:

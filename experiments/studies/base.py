@@ -22,12 +22,29 @@ from typing import Annotated, Any, ClassVar, Mapping, Sequence
 
 from experiments.config import Config, Range
 from experiments.engine import Plan
-from experiments.methods import (METHOD_NAMES, Context, build_controller, check_settings, get_method, legacy_settings,
-                                 normalize_range, resolve_params, search_space)
+from experiments.methods import (
+    METHOD_NAMES,
+    Context,
+    build_controller,
+    check_settings,
+    get_method,
+    legacy_settings,
+    normalize_range,
+    resolve_params,
+    search_space,
+)
 from experiments.tasks import get_task
 
-__all__ = ["Study", "StudyConfig", "UnfinishedRun", "check_envs", "check_methods", "check_fixed_params",
-           "check_search_space", "controller_for"]
+__all__ = [
+    "Study",
+    "StudyConfig",
+    "UnfinishedRun",
+    "check_envs",
+    "check_methods",
+    "check_fixed_params",
+    "check_search_space",
+    "controller_for",
+]
 
 
 class UnfinishedRun(ValueError):
@@ -52,7 +69,10 @@ class StudyConfig(Config):
 
     def validate(self):
         if self.grace_period <= self.heartbeat_interval:
-            raise ValueError(f"grace_period must be > heartbeat_interval={self.heartbeat_interval}, got {self.grace_period}")
+            raise ValueError(
+                f"grace_period must be > heartbeat_interval={self.heartbeat_interval}, "
+                f"got {self.grace_period}"
+            )
         self.planner_settings = check_settings(self.planner_settings)
 
     @classmethod
@@ -92,11 +112,20 @@ class Study(ABC):
     Config: ClassVar[type]
     max_workers: ClassVar[int | None] = None
 
-    def config(self, preset: str = "smoke", overrides: Mapping[str, Any] | None = None,
-               envs: Sequence[str] | None = None, methods: Sequence[str] | None = None):
-        """The validated config of ``preset`` with field ``overrides``, tasks and methods replaced."""
+    def config(
+        self,
+        preset: str = "smoke",
+        overrides: Mapping[str, Any] | None = None,
+        envs: Sequence[str] | None = None,
+        methods: Sequence[str] | None = None,
+    ):
+        """The validated config of ``preset`` with field ``overrides``, tasks and methods
+        replaced."""
         if preset not in self.Config.PRESETS:
-            raise ValueError(f"unknown preset {preset!r} for study {self.name!r}; known: {list(self.Config.PRESETS)}")
+            raise ValueError(
+                f"unknown preset {preset!r} for study {self.name!r}; "
+                f"known: {list(self.Config.PRESETS)}"
+            )
         values = {**self.Config.PRESETS[preset], **dict(overrides or {})}
         if envs:
             values = self.with_envs(values, list(envs))
@@ -122,7 +151,8 @@ class Study(ABC):
 
     @abstractmethod
     def collect(self, cfg, storage, out_dir: str):
-        """Write the tables of the finished plan to ``out_dir``; returns the main table (DataFrame)."""
+        """Write the tables of the finished plan to ``out_dir``; returns the main table
+        (DataFrame)."""
 
     @abstractmethod
     def render(self, results_dir: str, name: str, out: str) -> list[str]:
@@ -145,29 +175,44 @@ def check_methods(methods: Sequence[str]) -> tuple[str, ...]:
     return tuple(methods)
 
 
-def check_fixed_params(fixed: Mapping[str, Mapping[str, Any]], dts: Sequence[float], horizons: Sequence[int]) -> dict:
+def check_fixed_params(
+    fixed: Mapping[str, Mapping[str, Any]], dts: Sequence[float], horizons: Sequence[int]
+) -> dict:
     """Every ``{method: {param: value}}`` must lie in its range for each dt and horizon."""
     if not isinstance(fixed, Mapping):
-        raise ValueError(f"fixed_params must be a mapping {{method: {{param: value}}}}, got {fixed!r}")
+        raise ValueError(
+            f"fixed_params must be a mapping {{method: {{param: value}}}}, got {fixed!r}"
+        )
     for method, params in fixed.items():
         get_method(method)
         if not isinstance(params, Mapping):
-            raise ValueError(f"fixed_params[{method!r}] must be a mapping {{param: value}}, got {params!r}")
+            raise ValueError(
+                f"fixed_params[{method!r}] must be a mapping {{param: value}}, got {params!r}"
+            )
         for dt in dts:
             for h in horizons:
                 try:
                     resolve_params(method, params, Context(dt, h))
                 except ValueError as err:
-                    raise ValueError(f"fixed_params[{method!r}] for dt={dt:g} s, H={h}: {err}") from None
+                    raise ValueError(
+                        f"fixed_params[{method!r}] for dt={dt:g} s, H={h}: {err}"
+                    ) from None
     return {m: dict(p) for m, p in fixed.items()}
 
 
-def check_search_space(overrides: Mapping[str, Mapping[str, Sequence]], methods: Sequence[str], dts: Sequence[float],
-                       horizon: int, tune_temperature: bool) -> dict:
+def check_search_space(
+    overrides: Mapping[str, Mapping[str, Sequence]],
+    methods: Sequence[str],
+    dts: Sequence[float],
+    horizon: int,
+    tune_temperature: bool,
+) -> dict:
     """``{method: {param: [low, high]}}`` (or, for a per-control parameter such as ``sigma``, a
     list of ``[low, high]`` per control) valid for every dt at ``horizon``; returned as lists."""
     if not isinstance(overrides, Mapping):
-        raise ValueError(f"search_space must be a mapping {{method: {{param: [low, high]}}}}, got {overrides!r}")
+        raise ValueError(
+            f"search_space must be a mapping {{method: {{param: [low, high]}}}}, got {overrides!r}"
+        )
     norm = {}
     for method, ranges in overrides.items():
         get_method(method)
@@ -180,10 +225,16 @@ def check_search_space(overrides: Mapping[str, Mapping[str, Sequence]], methods:
     for method in methods:
         for dt in dts:
             try:
-                search_space(method, Context(dt, horizon), tune_temperature=tune_temperature,
-                             overrides=norm.get(method, {}))
+                search_space(
+                    method,
+                    Context(dt, horizon),
+                    tune_temperature=tune_temperature,
+                    overrides=norm.get(method, {}),
+                )
             except ValueError as err:
-                raise ValueError(f"search space of {method} for dt={dt:g} s, H={horizon}: {err}") from None
+                raise ValueError(
+                    f"search space of {method} for dt={dt:g} s, H={horizon}: {err}"
+                ) from None
 
     def as_list(r):
         return [as_list(x) for x in r] if isinstance(r, list) else [float(r[0]), float(r[1])]
@@ -191,13 +242,33 @@ def check_search_space(overrides: Mapping[str, Mapping[str, Sequence]], methods:
     return {m: {k: as_list(v) for k, v in r.items()} for m, r in norm.items()}
 
 
-def controller_for(task, method: str, params: Mapping[str, Any], horizon: int, num_samples: int,
-                   seed: int, batch_size: int = 1, *,
-                   planner_settings: Mapping[str, Any] | None = None, **extra):
+def controller_for(
+    task,
+    method: str,
+    params: Mapping[str, Any],
+    horizon: int,
+    num_samples: int,
+    seed: int,
+    batch_size: int = 1,
+    *,
+    planner_settings: Mapping[str, Any] | None = None,
+    **extra,
+):
     """``build_controller`` of ``method`` on ``task``'s model and control box, with the study's
     ``planner_settings`` ``{method: {...}}`` of ``method`` (none: the library's defaults);
     ``extra``: further controller keywords, e.g. Dial-MPC's ``iterations``."""
-    return build_controller(method, params, nu=task.nu, horizon=horizon, num_samples=num_samples,
-                            dt=task.dt, u_min=task.u_min, u_max=task.u_max, batch_size=batch_size,
-                            seed=seed, settings=(planner_settings or {}).get(method),
-                            **task.controller_kwargs(), **extra)
+    return build_controller(
+        method,
+        params,
+        nu=task.nu,
+        horizon=horizon,
+        num_samples=num_samples,
+        dt=task.dt,
+        u_min=task.u_min,
+        u_max=task.u_max,
+        batch_size=batch_size,
+        seed=seed,
+        settings=(planner_settings or {}).get(method),
+        **task.controller_kwargs(),
+        **extra,
+    )

@@ -48,7 +48,8 @@ TUNE_SEED_OFFSET = 10_000
 
 @dataclass
 class BatchedConfig(StudyConfig):
-    """What a batched study's config shares (subclasses set the defaults and add the episode length)."""
+    """What a batched study's config shares (subclasses set the defaults and add the episode
+    length)."""
 
     methods: Annotated[tuple[str, ...], Unique()] = ("MPPI", "LP-MPPI")
     """Methods of the registry (python -m experiments list)."""
@@ -133,13 +134,14 @@ class BatchedStudy(Study):
         return {"returns": [e.total_return for e in episodes], "mssd": [e.mssd for e in episodes]}
 
     def write(self, cfg, out_dir: str, results: list[dict]) -> Any:
-        """Write the tables of ``results`` (one ``{method, num_samples, params, tuning, result}`` per
-        cell); returns the main table."""
+        """Write the tables of ``results`` (one ``{method, num_samples, params, tuning, result}``
+        per cell); returns the main table."""
         raise NotImplementedError
 
-    # -- parameters ----------------------------------------------------------------------------------
+    # -- parameters --------------------------------------------------------------------------------
     def space(self, cfg, method: str) -> dict:
-        """The search space of ``method`` (Optuna distributions; per-control entries ``sigma[i]``)."""
+        """The search space of ``method`` (Optuna distributions; per-control entries
+        ``sigma[i]``)."""
         return search_space(
             method,
             Context(get_task(cfg.TASK).dt, cfg.horizon),
@@ -188,7 +190,7 @@ class BatchedStudy(Study):
             cfg, method, best_trial(storage, self.tune_study_name(cfg, method, n)).params
         )
 
-    # -- protocol ------------------------------------------------------------------------------------
+    # -- protocol ----------------------------------------------------------------------------------
     def _objective(self, cfg, tasks: dict, method: str, n: int, flat: dict):
         task = tasks.setdefault("task", self.make_task(cfg))
         ctrl = controller_for(

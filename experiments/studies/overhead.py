@@ -47,7 +47,8 @@ class OverheadConfig(StudyConfig):
     warmup_rounds: Annotated[int, Range(0)] = 1
     """Untimed episodes per method and env before the timed ones (per process)."""
     fixed_params: dict = field(default_factory=dict)
-    """JSON {method: {param: value}}; other parameters take their defaults (timing hardly depends on them)."""
+    """JSON {method: {param: value}}; other parameters take their defaults (timing hardly depends
+    on them)."""
     temperature: Annotated[float, Positive] = 1e-2
     """Softmax temperature lambda."""
     seed: Annotated[int, Range(0)] = 0
@@ -102,7 +103,8 @@ class OverheadConfig(StudyConfig):
                     )
                 except ValueError as err:
                     raise ValueError(
-                        f"parameters of {method} for {env} (dt={get_task(env).dt:g} s), H={h}: {err}"
+                        f"parameters of {method} for {env} (dt={get_task(env).dt:g} s), "
+                        f"H={h}: {err}"
                     ) from None
 
     def budget(self) -> dict[str, Any]:
@@ -136,7 +138,8 @@ class _Timer:
         self.cfg, self.tasks, self.warm = cfg, {}, set()
 
     def round(self, env: str, h: int, n: int, r: int) -> dict[str, list[float]]:
-        """Round ``r`` (counting warm-up rounds): one episode per method; ``{method: plan_ms (steps,)}``."""
+        """Round ``r`` (counting warm-up rounds): one episode per method;
+        ``{method: plan_ms (steps,)}``."""
         cfg = self.cfg
         if env not in self.tasks:
             self.tasks[env] = make_task(env, mujoco_threads=cfg.mujoco_threads)
@@ -188,7 +191,8 @@ class OverheadStudy(Study):
         return True
 
     def with_envs(self, values: dict[str, Any], envs: list[str]) -> dict[str, Any]:
-        """Cases for ``envs``: an env's own (H, N) from the preset if it has one, else the first case's."""
+        """Cases for ``envs``: an env's own (H, N) from the preset if it has one, else the first
+        case's."""
         cases = [tuple(c) for c in values.get("cases", OverheadConfig.cases)]
         by_env = {c[0]: c for c in cases}
         _, h0, n0 = cases[0]

@@ -1,4 +1,5 @@
-"""The ``racing`` study: the paper's F1TENTH time trial (task ``car``, :mod:`experiments.tasks.racing`).
+"""The ``racing`` study: the paper's F1TENTH time trial (task ``car``,
+:mod:`experiments.tasks.racing`).
 
 Per method and N, ``runs`` time trials of ``duration_s`` seconds start together at rest on the
 start line (one batched controller); the score of a run is the distance covered along the
@@ -111,10 +112,14 @@ class RacingStudyConfig(BatchedConfig):
 
 
 class RacingStudy(BatchedStudy):
-    """``racing``: distance in the time trial per method and N; report: box plot, driven lines, table."""
+    """``racing``: distance in the time trial per method and N; report: box plot, driven lines,
+    table."""
 
     name = "racing"
-    about = "F1TENTH oval time trial (task car): distance in duration_s per run, hand-tuned or TPE-tuned"
+    about = (
+        "F1TENTH oval time trial (task car): distance in duration_s per run, hand-tuned or "
+        "TPE-tuned"
+    )
     Config = RacingStudyConfig
 
     def make_task(self, cfg):
@@ -232,7 +237,8 @@ class RacingStudy(BatchedStudy):
                         "-" if ms is None else f"{ms:.1f}",
                     ]
                 )
-        diff_rows = []  # LP-MPPI's median minus each baseline's, paired by run (the same start state)
+        # LP-MPPI's median minus each baseline's, paired by run (the same start state)
+        diff_rows = []
         if "LP-MPPI" in order:
             for n in sorted(df.num_samples.unique()):
                 ref = df[(df.method == "LP-MPPI") & (df.num_samples == n)].sort_values("run")
@@ -268,8 +274,9 @@ class RacingStudy(BatchedStudy):
             )
             if diff_rows:
                 f.write(
-                    "\nLP-MPPI's median distance minus the baseline's, runs paired by index (the same "
-                    "start state), with the 95 % paired bootstrap interval (10,000 resamples of the runs):\n\n"
+                    "\nLP-MPPI's median distance minus the baseline's, runs paired by index (the "
+                    "same start state), with the 95 % paired bootstrap interval (10,000 resamples "
+                    "of the runs):\n\n"
                 )
                 f.write(
                     render.markdown_table(

@@ -59,10 +59,14 @@ class SmoothnessConfig(GymConfig):
 
 
 class SmoothnessStudy(TunedStudy):
-    """``smoothness``: MSSD/MSGFD of tuned methods at one cell; report: table and controls figure."""
+    """``smoothness``: MSSD/MSGFD of tuned methods at one cell; report: table and controls
+    figure."""
 
     name = "smoothness"
-    about = "MSSD/MSGFD of the applied controls of tuned methods at one (H, N) cell (the paper's Table 'smoothness')"
+    about = (
+        "MSSD/MSGFD of the applied controls of tuned methods at one (H, N) cell "
+        "(the paper's Table 'smoothness')"
+    )
     Config = SmoothnessConfig
 
     def render(self, results_dir: str, name: str, out: str) -> list[str]:
@@ -72,9 +76,9 @@ class SmoothnessStudy(TunedStudy):
         md = [
             f"# {name}: smoothness of the applied controls\n",
             "MSSD: mean squared second difference (dt = 1); MSGFD: mean squared deviation from a "
-            'Savitzky-Golay fit (window 11, cubic). Mean +- std over episodes. "x ref": the method\'s mean '
-            "over the reference's on the seeds both ran (above 1: the reference is smoother), with its 95 % "
-            "paired bootstrap interval over seeds.\n",
+            'Savitzky-Golay fit (window 11, cubic). Mean +- std over episodes. "x ref": the '
+            "method's mean over the reference's on the seeds both ran (above 1: the reference is "
+            "smoother), with its 95 % paired bootstrap interval over seeds.\n",
         ]
         files = []
         for env in dict.fromkeys(df.env):
@@ -118,7 +122,8 @@ class SmoothnessStudy(TunedStudy):
                 )
             else:
                 md.append(
-                    "\n(no stored controls: run with store_actions, or `python -m experiments replay` the folder)\n"
+                    "\n(no stored controls: run with store_actions, or "
+                    "`python -m experiments replay` the folder)\n"
                 )
         fp = os.path.join(out, f"{name}.md")
         with open(fp, "w") as f:
@@ -128,9 +133,9 @@ class SmoothnessStudy(TunedStudy):
     @staticmethod
     def _ratio(d, ref: str, method: str, metric: str) -> str:
         """``method``'s mean ``metric`` over ``ref``'s on their common seeds, with its 95 % paired
-        bootstrap interval (:func:`experiments.stats.paired_ratio`); "-" for the reference itself and
-        where :func:`~experiments.stats.paired_ratio` has no ratio (fewer than 2 shared seeds, a
-        missing value, a zero mean)."""
+        bootstrap interval (:func:`experiments.stats.paired_ratio`); "-" for the reference itself
+        and where :func:`~experiments.stats.paired_ratio` has no ratio (fewer than 2 shared seeds,
+        a missing value, a zero mean)."""
         if method == ref:
             return "-"
         a = d[d.method == ref].set_index("seed")[metric]
@@ -189,8 +194,8 @@ class SmoothnessStudy(TunedStudy):
             ax.set_xlabel(f"time [{unit}]")
         step = f"{dt * 1000:g} ms control step" if unit == "s" else "control step"
         fig.suptitle(
-            f"{env}: applied controls of the seed-{paths[0][1]} episode, first {shown * dt:g} {unit} "
-            f"(one dot per {step}; MSSD over the whole episode, all joints)",
+            f"{env}: applied controls of the seed-{paths[0][1]} episode, first {shown * dt:g} "
+            f"{unit} (one dot per {step}; MSSD over the whole episode, all joints)",
             fontsize=9,
         )
         fig.tight_layout()

@@ -1,4 +1,5 @@
-"""7-DoF arm reaching with pytorch-kinematics (``"arm"``): B arms, B goals, one batched planner call.
+"""7-DoF arm reaching with pytorch-kinematics (``"arm"``): B arms, B goals, one batched planner
+call.
 
 The arm is the Franka Emika Panda, written as a kinematics-only URDF from Franka's published
 DH parameters (``torch_lpmppi/models/assets/panda_arm.urdf``, sources in its header) and loaded
@@ -85,7 +86,8 @@ def dh_forward_kinematics(q: np.ndarray) -> np.ndarray:
 
 
 def load_panda_chain(dtype=torch.float32, device=None):
-    """The Panda as a ``pytorch_kinematics.SerialChain`` from ``panda_link0`` to the flange ``panda_link8``."""
+    """The Panda as a ``pytorch_kinematics.SerialChain`` from ``panda_link0`` to the flange
+    ``panda_link8``."""
     import pytorch_kinematics as pk
 
     chain = pk.build_serial_chain_from_urdf(PANDA_URDF.read_text(), "panda_link8", "panda_link0")
@@ -140,7 +142,8 @@ class ArmReach(Task):
         }
 
     def reset(self, batch: int, seed: int) -> dict:
-        """``batch`` arms at the ready pose with goals drawn from ``seed + 1`` (:meth:`random_goals`)."""
+        """``batch`` arms at the ready pose with goals drawn from ``seed + 1``
+        (:meth:`random_goals`)."""
         batch = self.check_batch(batch)
         goals = self.random_goals(batch, int(seed) + 1)
         q = (

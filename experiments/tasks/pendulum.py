@@ -15,7 +15,8 @@ __all__ = ["PendulumTask"]
 
 
 class PendulumTask(Task):
-    """Gymnasium's ``Pendulum-v1`` in batched torch; reward = minus the cost of the state before the step.
+    """Gymnasium's ``Pendulum-v1`` in batched torch; reward = minus the cost of the state before
+    the step.
 
     Start states follow Gymnasium's reset: ``theta ~ U[-pi, pi]``, ``theta_dot ~ U[-1, 1]``,
     drawn for all ``batch`` rows from ``numpy.random.default_rng(seed)``, unless ``start`` is given.

@@ -1,4 +1,5 @@
-"""The F1TENTH oval time trial (the paper's racing task) with a torch-native car and track (``"car"``).
+"""The F1TENTH oval time trial (the paper's racing task) with a torch-native car and track
+(``"car"``).
 
 The planner uses the dynamic single-track car (:class:`torch_lpmppi.models.SingleTrackCar`)
 with dt = 50 ms (five 10 ms Euler sub-steps); the simulated "real" car runs the same model at
@@ -57,7 +58,8 @@ class RacingConfig(Config):
     track_width: Annotated[float, _POSITIVE] = 1.0
     """Track width [m]."""
     start_jitter_m: Annotated[float, Range(0.0)] = 0.05
-    """Runs start at s = 0 with a uniform lateral offset in [-start_jitter_m, start_jitter_m], at rest."""
+    """Runs start at s = 0 with a uniform lateral offset in [-start_jitter_m, start_jitter_m], at
+    rest."""
     tire_mismatch: dict = field(default_factory=lambda: dict(REAL_TIRE_MISMATCH))
     """Scales of the simulated car's tires relative to the planner's (``CarParams.with_tires``)."""
 
@@ -109,7 +111,8 @@ class RacingTask(Task):
         self._s_prev = None
 
     def planner_functions(self):
-        """``(dynamics, running_cost)`` of the planner (compiled when the task was built with ``compile``)."""
+        """``(dynamics, running_cost)`` of the planner (compiled when the task was built with
+        ``compile``)."""
         if not self.compile:
             return self.planner_car.dynamics, self.cost
         if self._compiled is None:
