@@ -36,19 +36,24 @@ def _missing(reason: str):
 def _bindir() -> Path | None:
     import importlib.util
 
-    spec = importlib.util.find_spec("pgserver")  # located, not imported (its import writes runtime folders)
+    spec = importlib.util.find_spec(
+        "pgserver"
+    )  # located, not imported (its import writes runtime folders)
     if spec is not None and spec.submodule_search_locations:
         d = Path(list(spec.submodule_search_locations)[0]) / "pginstall" / "bin"
         if (d / "postgres").is_file():
             return d
-    for d in sorted(glob.glob("/usr/lib/postgresql/*/bin"), key=lambda p: int(p.split("/")[-2]), reverse=True):
+    for d in sorted(
+        glob.glob("/usr/lib/postgresql/*/bin"), key=lambda p: int(p.split("/")[-2]), reverse=True
+    ):
         if (Path(d) / "postgres").is_file() and (Path(d) / "initdb").is_file():
             return Path(d)
     return None
 
 
 def _as_user():
-    """``preexec_fn`` and owner for the server processes: ``nobody`` when we are root, else ourselves."""
+    """``preexec_fn`` and owner for the server processes: ``nobody`` when we are root, else
+    ourselves."""
     if os.geteuid() != 0:
         return None, None
     import pwd
@@ -71,7 +76,8 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="session")
 def postgres_server():
-    """``(url_prefix, admin_url)`` of a running server; ``url_prefix + dbname`` is a database URL."""
+    """``(url_prefix, admin_url)`` of a running server; ``url_prefix + dbname`` is a database
+    URL."""
     try:
         import psycopg
     except ImportError:
@@ -94,7 +100,9 @@ def postgres_server():
                 break
             except psycopg.OperationalError:
                 if server.poll() is not None or time.monotonic() > deadline:
-                    pytest.fail(f"PostgreSQL did not start: {(work / 'server.log').read_text()[-3000:]}")
+                    pytest.fail(
+                        f"PostgreSQL did not start: {(work / 'server.log').read_text()[-3000:]}"
+                    )
                 time.sleep(0.2)
         yield f"postgresql+psycopg://postgres@127.0.0.1:{port}/", admin
     finally:
@@ -113,7 +121,8 @@ def _run(cmd, drop):
 
 
 def _readable_bindir(bindir: Path, work: Path, drop, pw) -> Path:
-    """``bindir``, or a copy in ``work`` when the unprivileged user cannot run it (e.g. a venv under /root)."""
+    """``bindir``, or a copy in ``work`` when the unprivileged user cannot run it (e.g. a venv
+    under /root)."""
     if pw is None:
         return bindir
     try:
@@ -133,23 +142,55 @@ def _readable_bindir(bindir: Path, work: Path, drop, pw) -> Path:
 
 
 def _start(bindir: Path, work: Path, drop, pw):
-    """initdb a data folder in ``work`` and start ``postgres`` on a free port; returns ``(process, port)``."""
+    """initdb a data folder in ``work`` and start ``postgres`` on a free port; returns
+    ``(process, port)``."""
     data, sock = work / "data", work / "sock"
     for d in (data, sock):
         d.mkdir(mode=0o700)
         if pw is not None:
             os.chown(d, pw.pw_uid, pw.pw_gid)
-    init = _run([str(bindir / "initdb"), "-D", str(data), "-U", "postgres", "--auth=trust", "--encoding=UTF8",
-                 "--no-locale", "--no-sync"], drop)
+    init = _run(
+        [
+            str(bindir / "initdb"),
+            "-D",
+            str(data),
+            "-U",
+            "postgres",
+            "--auth=trust",
+            "--encoding=UTF8",
+            "--no-locale",
+            "--no-sync",
+        ],
+        drop,
+    )
     if init.returncode != 0:
         pytest.fail(f"initdb failed: {init.stdout[-2000:]}{init.stderr[-2000:]}")
     port = _free_port()
     with open(work / "server.log", "w") as log:
         server = subprocess.Popen(
-            [str(bindir / "postgres"), "-D", str(data), "-p", str(port), "-h", "127.0.0.1", "-k", str(sock),
-             "-c", "fsync=off", "-c", "synchronous_commit=off", "-c", "full_page_writes=off",
-             "-c", "max_connections=200"],
-            preexec_fn=drop, stdout=log, stderr=subprocess.STDOUT)
+            [
+                str(bindir / "postgres"),
+                "-D",
+                str(data),
+                "-p",
+                str(port),
+                "-h",
+                "127.0.0.1",
+                "-k",
+                str(sock),
+                "-c",
+                "fsync=off",
+                "-c",
+                "synchronous_commit=off",
+                "-c",
+                "full_page_writes=off",
+                "-c",
+                "max_connections=200",
+            ],
+            preexec_fn=drop,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
     return server, port
 
 

@@ -1,4 +1,5 @@
-"""Panda arm: URDF chain vs independent DH kinematics; batched reaching with MPPI and LP-MPPI; the study."""
+"""Panda arm: URDF chain vs independent DH kinematics; batched reaching with MPPI and LP-MPPI;
+the study."""
 
 import numpy as np
 import pytest
@@ -10,7 +11,12 @@ from experiments.episode import run_episodes  # noqa: E402
 from experiments.studies.arm import DEFAULT_ARM_PARAMS  # noqa: E402
 from experiments.studies.base import controller_for  # noqa: E402
 from experiments.tasks.arm import (  # noqa: E402
-    PANDA_Q_MAX, PANDA_Q_MIN, PANDA_Q_READY, ArmReach, dh_forward_kinematics, load_panda_chain,
+    PANDA_Q_MAX,
+    PANDA_Q_MIN,
+    PANDA_Q_READY,
+    ArmReach,
+    dh_forward_kinematics,
+    load_panda_chain,
 )
 
 
@@ -24,7 +30,11 @@ def test_urdf_chain_matches_dh_forward_kinematics():
 
 def test_dh_reference_known_poses():
     # All joints zero: the arm points up with the 88 mm offset of joint 7 along x.
-    np.testing.assert_allclose(dh_forward_kinematics(np.zeros(7))[0], [0.088, 0.0, 0.333 + 0.316 + 0.384 - 0.107], atol=1e-12)
+    np.testing.assert_allclose(
+        dh_forward_kinematics(np.zeros(7))[0],
+        [0.088, 0.0, 0.333 + 0.316 + 0.384 - 0.107],
+        atol=1e-12,
+    )
     # Joint 1 rotates the whole arm about the base z axis.
     q = np.array(PANDA_Q_READY)
     p0 = dh_forward_kinematics(q)[0]
@@ -32,7 +42,9 @@ def test_dh_reference_known_poses():
     q1[0] += 0.5
     p1 = dh_forward_kinematics(q1)[0]
     c, s = np.cos(0.5), np.sin(0.5)
-    np.testing.assert_allclose(p1, [c * p0[0] - s * p0[1], s * p0[0] + c * p0[1], p0[2]], atol=1e-12)
+    np.testing.assert_allclose(
+        p1, [c * p0[0] - s * p0[1], s * p0[0] + c * p0[1], p0[2]], atol=1e-12
+    )
 
 
 def test_costs_and_joint_limit_penalty():
@@ -44,7 +56,9 @@ def test_costs_and_joint_limit_penalty():
     c = task.running_cost({"q": q, "goal": goal}, u)
     assert c[0].item() == pytest.approx(0.0, abs=1e-9)
     dist = task.distance({"q": q[1:], "goal": goal[1:]}).item()
-    assert c[1].item() == pytest.approx(task.config.w_dist * dist + task.config.w_limit * 0.1**2, rel=1e-9)
+    assert c[1].item() == pytest.approx(
+        task.config.w_dist * dist + task.config.w_limit * 0.1**2, rel=1e-9
+    )
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +107,8 @@ def test_arm_study_smoke_and_report(tmp_path):
     df = pd.read_csv(tmp_path / "reaching.csv")
     assert len(df) == 2 * 2 and set(df.method) == {"MPPI", "LP-MPPI"}
     assert (df.final_distance_m > 0).all()
-    np.testing.assert_allclose(df.mssd_per_s, df.mssd / 0.05**4, rtol=1e-5)  # per step -> per second (6 digits in the CSV)
+    np.testing.assert_allclose(
+        df.mssd_per_s, df.mssd / 0.05**4, rtol=1e-5
+    )  # per step -> per second (6 digits in the CSV)
     text = open(render_report(str(tmp_path))[0]).read()
     assert "| MPPI | 8 |" in text and "| LP-MPPI | 8 |" in text

@@ -99,7 +99,9 @@ def test_steering_rate_and_limits():
     car = SingleTrackCar(p, dt=0.05, substeps=5)
     x = torch.zeros(1, 7, dtype=torch.float64)
     x[0, 3] = 2.0
-    x1 = car.dynamics(x, torch.tensor([[1.0, 0.0]], dtype=torch.float64))  # command beyond the limit
+    x1 = car.dynamics(
+        x, torch.tensor([[1.0, 0.0]], dtype=torch.float64)
+    )  # command beyond the limit
     assert x1[0, 6].item() == pytest.approx(p.steer_vel_max * 0.05, rel=1e-9)  # rate-limited
     for _ in range(20):
         x1 = car.dynamics(x1, torch.tensor([[1.0, 0.0]], dtype=torch.float64))
@@ -153,7 +155,9 @@ def test_track_geometry():
     assert err.abs().max().item() < 1e-3
     # Curvature: 1/R on the two arcs (2 pi R of the length), 0 on the straights.
     kappa = tr.curvature(mid)
-    assert (kappa > 0).double().mean().item() == pytest.approx(2 * math.pi * tr.radius / tr.length, abs=2e-3)
+    assert (kappa > 0).double().mean().item() == pytest.approx(
+        2 * math.pi * tr.radius / tr.length, abs=2e-3
+    )
 
 
 def test_frenet_round_trip():
@@ -166,7 +170,9 @@ def test_frenet_round_trip():
     assert tr.progress(s, s2).abs().max().item() < 1e-6
     assert (n - n2).abs().max().item() < 1e-6
     theta_ref = tr.centerline(s)[2]
-    assert (torch.remainder(theta - theta_ref + math.pi, 2 * math.pi) - math.pi).abs().max().item() < 1e-6
+    assert (
+        torch.remainder(theta - theta_ref + math.pi, 2 * math.pi) - math.pi
+    ).abs().max().item() < 1e-6
     # And the other way round: cartesian -> frenet -> cartesian.
     xr, yr = tr.to_cartesian(s2, n2)
     assert torch.hypot(xr - x, yr - y).max().item() < 1e-6
@@ -189,7 +195,9 @@ def test_frenet_offset_is_a_distance_function():
 def test_frenet_is_nearest_point():
     tr = OvalTrack()
     g = torch.Generator().manual_seed(2)
-    pts = (torch.rand(200, 2, generator=g, dtype=torch.float64) - 0.5) * torch.tensor([8.0, 4.0], dtype=torch.float64)
+    pts = (torch.rand(200, 2, generator=g, dtype=torch.float64) - 0.5) * torch.tensor(
+        [8.0, 4.0], dtype=torch.float64
+    )
     s, n, _ = tr.to_frenet(pts[:, 0], pts[:, 1])
     dense = torch.linspace(0, tr.length, 20001, dtype=torch.float64)
     cx, cy, _, _ = tr.centerline(dense)

@@ -28,7 +28,9 @@ def _parsers():
 
 
 def _shows_default(p: argparse.ArgumentParser, action: argparse.Action) -> bool:
-    return issubclass(p.formatter_class, argparse.ArgumentDefaultsHelpFormatter) or "default" in (action.help or "")
+    return issubclass(p.formatter_class, argparse.ArgumentDefaultsHelpFormatter) or "default" in (
+        action.help or ""
+    )
 
 
 def test_every_option_has_help_with_its_default_and_usage_says_python_m():
@@ -39,7 +41,9 @@ def test_every_option_has_help_with_its_default_and_usage_says_python_m():
                 continue
             assert a.help, f"{p.prog} {a.option_strings}: no help"
             if a.nargs != 0:  # flags have no default worth printing
-                assert _shows_default(p, a), f"{p.prog} {a.option_strings}: help does not show the default"
+                assert _shows_default(p, a), (
+                    f"{p.prog} {a.option_strings}: help does not show the default"
+                )
 
 
 def test_no_progress_everywhere():
@@ -50,18 +54,26 @@ def test_no_progress_everywhere():
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, "-m", *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", *args], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
 
 
-@pytest.mark.parametrize("args, message", [
-    (("experiments", "run", "gym", "--env", "NoSuchEnv-v0"), "unknown env"),
-    (("experiments", "run", "gym", "--env", "Pendulum-torch", "--workers", "-1"), "workers must be an integer >= 1"),
-    (("experiments", "report", "{empty}"), "is neither a study results folder"),
-    (("experiments", "report", "{empty}/missing"), "does not exist"),
-    (("experiments.demo", "--workers", "-1"), "workers must be an integer >= 1"),
-    (("spectral.fit", "--env", "Ant-v5", "--policy", "{empty}/missing"), "does not exist"),
-    (("spectral.policies", "show", "{empty}/missing"), "does not exist"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("experiments", "run", "gym", "--env", "NoSuchEnv-v0"), "unknown env"),
+        (
+            ("experiments", "run", "gym", "--env", "Pendulum-torch", "--workers", "-1"),
+            "workers must be an integer >= 1",
+        ),
+        (("experiments", "report", "{empty}"), "is neither a study results folder"),
+        (("experiments", "report", "{empty}/missing"), "does not exist"),
+        (("experiments.demo", "--workers", "-1"), "workers must be an integer >= 1"),
+        (("spectral.fit", "--env", "Ant-v5", "--policy", "{empty}/missing"), "does not exist"),
+        (("spectral.policies", "show", "{empty}/missing"), "does not exist"),
+    ],
+)
 def test_user_errors_print_error_and_exit_2(tmp_path, args, message):
     out = tmp_path / "out"
     args = [a.replace("{empty}", str(tmp_path)) for a in args]

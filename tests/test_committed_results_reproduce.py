@@ -41,29 +41,52 @@ def _settings(results_csv):
 
 
 def test_committed_folders_record_the_settings_they_ran_with():
-    """Every MPPI-family folder records its "repeat" fill, which the library no longer defaults to."""
+    """Every MPPI-family folder records its "repeat" fill, which the library no longer
+    defaults to."""
     import torch_lpmppi as lp
 
     assert lp.MPPI.default_shift_fill == "zero"
     assert _settings(RESULTS)["LP-MPPI"] == {"shift_fill": "repeat"}
-    assert json.loads((RESULTS.parent / "config.json").read_text())["config"]["planner_settings"] == _settings(RESULTS)
+    assert json.loads((RESULTS.parent / "config.json").read_text())["config"][
+        "planner_settings"
+    ] == _settings(RESULTS)
+
+
 ROWS = pd.read_csv(RESULTS) if RESULTS.is_file() else None
-CASES = [] if ROWS is None else [
-    (env, method) for env in ("HalfCheetah-v5", "Hopper-v5") for method in ("MPPI", "LP-MPPI", "SMPPI")]
+CASES = (
+    []
+    if ROWS is None
+    else [
+        (env, method)
+        for env in ("HalfCheetah-v5", "Hopper-v5")
+        for method in ("MPPI", "LP-MPPI", "SMPPI")
+    ]
+)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("env,method", CASES)
 def test_gym_cell_reproduces_committed_return(env, method):
-    rows = ROWS[(ROWS.env == env) & (ROWS.method == method) & (ROWS.horizon == 5) & (ROWS.num_samples == 10)]
+    rows = ROWS[
+        (ROWS.env == env) & (ROWS.method == method) & (ROWS.horizon == 5) & (ROWS.num_samples == 10)
+    ]
     row = rows[rows.seed == rows.seed.min()].iloc[0]
     if row_platform(row) != platform_key():
-        pytest.skip(f"committed on {row_platform(row)!r}, running on {platform_key()!r}: "
-                    "last bits (and chaotic episodes) differ across platforms")
+        pytest.skip(
+            f"committed on {row_platform(row)!r}, running on {platform_key()!r}: "
+            "last bits (and chaotic episodes) differ across platforms"
+        )
     task = make_task(env, mujoco_threads=1)
     try:
-        ctrl = controller_for(task, method, json.loads(row["params"]), int(row.horizon), int(row.num_samples),
-                              int(row.seed), planner_settings=_settings(RESULTS))
+        ctrl = controller_for(
+            task,
+            method,
+            json.loads(row["params"]),
+            int(row.horizon),
+            int(row.num_samples),
+            int(row.seed),
+            planner_settings=_settings(RESULTS),
+        )
         ep = run_episode(task, ctrl, int(row.steps), int(row.seed))
     finally:
         task.close()
@@ -83,15 +106,24 @@ def test_rank_deficient_low_pass_cell_reproduces_committed_return():
     import torch_lpmppi as lp
 
     rows = pd.read_csv(RESULTS_T100)
-    rows = rows[(rows.env == "Hopper-v5") & (rows.method == "LP-MPPI") & (rows.horizon == 10) & (rows.num_samples == 10)]
+    rows = rows[
+        (rows.env == "Hopper-v5")
+        & (rows.method == "LP-MPPI")
+        & (rows.horizon == 10)
+        & (rows.num_samples == 10)
+    ]
     row = rows[rows.seed == rows.seed.min()].iloc[0]
     params = json.loads(row["params"])
-    assert lp.LowPass(1.0, params["cutoff_hz"], params["order"], 0.008).draw_factor(10).shape[1] < 10
+    assert (
+        lp.LowPass(1.0, params["cutoff_hz"], params["order"], 0.008).draw_factor(10).shape[1] < 10
+    )
     if row_platform(row) != platform_key():
         pytest.skip(f"committed on {row_platform(row)!r}, running on {platform_key()!r}")
     task = make_task("Hopper-v5", mujoco_threads=1)
     try:
-        ctrl = controller_for(task, "LP-MPPI", params, 10, 10, int(row.seed), planner_settings=_settings(RESULTS_T100))
+        ctrl = controller_for(
+            task, "LP-MPPI", params, 10, 10, int(row.seed), planner_settings=_settings(RESULTS_T100)
+        )
         ep = run_episode(task, ctrl, 1000, int(row.seed))
     finally:
         task.close()
@@ -103,7 +135,9 @@ QUADRUPED = Path(__file__).resolve().parents[1] / "docs" / "results" / "quadrupe
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method,variant", [("Dial-MPC", "Dial-MPC"), ("LP-Dial-MPC", "LP-Dial-MPC 3 Hz / 2")])
+@pytest.mark.parametrize(
+    "method,variant", [("Dial-MPC", "Dial-MPC"), ("LP-Dial-MPC", "LP-Dial-MPC 3 Hz / 2")]
+)
 def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
     """One committed Go2 episode of ``docs/results/quadruped/n64`` (seed 0), rebuilt from its row's
     parameters and the run's config: regression guard for the Dial-MPC planners (it caught the
@@ -113,12 +147,27 @@ def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
 
     cfg = QuadrupedConfig.from_record(json.loads((QUADRUPED / "config.json").read_text())["config"])
     rows = pd.read_csv(QUADRUPED / "results.csv")
-    row = rows[(rows.robot == "go2") & (rows.method == method) & (rows.variant == variant) & (rows.seed == 0)].iloc[0]
+    row = rows[
+        (rows.robot == "go2")
+        & (rows.method == method)
+        & (rows.variant == variant)
+        & (rows.seed == 0)
+    ].iloc[0]
     if row_platform(row) != platform_key():
         pytest.skip(f"committed on {row_platform(row)!r}, running on {platform_key()!r}")
     task = make_task("go2", mujoco_threads=1)
     try:
-        s = _summary(_episode(cfg, lambda robot: task, "go2", method, json.loads(row["params"]), cfg.episode_steps, 0))
+        s = _summary(
+            _episode(
+                cfg,
+                lambda robot: task,
+                "go2",
+                method,
+                json.loads(row["params"]),
+                cfg.episode_steps,
+                0,
+            )
+        )
     finally:
         task.close()
     assert s["mean_reward"] == pytest.approx(float(row["mean_reward"]), rel=1e-9, abs=1e-12)

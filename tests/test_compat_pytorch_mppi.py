@@ -54,7 +54,11 @@ def noise_shape(ref):
 
 def step_both(ref, ours, state, gen, shift=True, scale=1.0, info=None):
     """One command of each with the same injected noise; returns both actions."""
-    e = scale * torch.randn(noise_shape(ref), generator=gen, dtype=ref.dtype) @ torch.linalg.cholesky(ref.noise_sigma).T
+    e = (
+        scale
+        * torch.randn(noise_shape(ref), generator=gen, dtype=ref.dtype)
+        @ torch.linalg.cholesky(ref.noise_sigma).T
+    )
     e = e + ref.noise_mu
     ref._sample_noise = lambda shape, e=e: e.clone()
     batched = isinstance(ref, pm_module.MPPI_Batched)
@@ -76,25 +80,40 @@ def assert_same(ref, ours, a, b):
 
 
 def base(nu=1, **kw):
-    sigma = torch.eye(nu, dtype=torch.float64) if nu == 1 else torch.tensor([[1.0, 0.3], [0.3, 0.5]], dtype=torch.float64)
+    sigma = (
+        torch.eye(nu, dtype=torch.float64)
+        if nu == 1
+        else torch.tensor([[1.0, 0.3], [0.3, 0.5]], dtype=torch.float64)
+    )
     return dict(nx=2, noise_sigma=sigma, num_samples=K, horizon=T, lambda_=0.5, **kw)
 
 
 FEATURES = {
     "plain": dict(),
     "u_max only (symmetric)": dict(u_max=torch.tensor([1.5], dtype=torch.float64)),
-    "u_min and u_max": dict(u_min=torch.tensor([-1.0], dtype=torch.float64), u_max=torch.tensor([2.0], dtype=torch.float64)),
+    "u_min and u_max": dict(
+        u_min=torch.tensor([-1.0], dtype=torch.float64),
+        u_max=torch.tensor([2.0], dtype=torch.float64),
+    ),
     "u_scale": dict(u_scale=0.5, u_max=torch.tensor([3.0], dtype=torch.float64)),
     "u_init fill": dict(u_init=torch.tensor([0.4], dtype=torch.float64)),
     "U_init": dict(U_init=torch.linspace(-1, 1, T, dtype=torch.float64)[:, None]),
     "noise_mu": dict(noise_mu=torch.tensor([0.2], dtype=torch.float64)),
     "noise_abs_cost": dict(noise_abs_cost=True),
-    "sample_null_action": dict(sample_null_action=True, u_max=torch.tensor([2.0], dtype=torch.float64)),
+    "sample_null_action": dict(
+        sample_null_action=True, u_max=torch.tensor([2.0], dtype=torch.float64)
+    ),
     "u_per_command": dict(u_per_command=3),
     "step_dependent": dict(step_dependent_dynamics=True),
-    "terminal_state_cost": dict(terminal_state_cost=lambda s, a: 5.0 * (s[..., -1, 0] ** 2) + (a[..., 0] ** 2).sum(-1)),
-    "rollout_samples": dict(rollout_samples=3, rollout_var_cost=0.7, rollout_var_discount=0.9,
-                            terminal_state_cost=lambda s, a: (s[..., -1, 1] ** 2)),
+    "terminal_state_cost": dict(
+        terminal_state_cost=lambda s, a: 5.0 * (s[..., -1, 0] ** 2) + (a[..., 0] ** 2).sum(-1)
+    ),
+    "rollout_samples": dict(
+        rollout_samples=3,
+        rollout_var_cost=0.7,
+        rollout_var_discount=0.9,
+        terminal_state_cost=lambda s, a: s[..., -1, 1] ** 2,
+    ),
 }
 
 
@@ -108,17 +127,23 @@ def stepdep_cost(x, u, t):
 
 def noisy_dyn(x, u):
     # "stochastic" but reproducible: each of the M*K rows gets its own offset (row order m-major)
-    return PEND.dynamics(x, u) + 0.01 * torch.arange(x.shape[0], dtype=x.dtype)[:, None] / x.shape[0]
+    return (
+        PEND.dynamics(x, u) + 0.01 * torch.arange(x.shape[0], dtype=x.dtype)[:, None] / x.shape[0]
+    )
 
 
 @pytest.mark.parametrize("feature", list(FEATURES))
 def test_mppi_same_noise_same_weights_and_plan(feature):
     kw = base(**FEATURES[feature])
-    dyn, cost = (stepdep_dyn, stepdep_cost) if feature == "step_dependent" else (pend_dyn, pend_cost)
+    dyn, cost = (
+        (stepdep_dyn, stepdep_cost) if feature == "step_dependent" else (pend_dyn, pend_cost)
+    )
     if feature == "rollout_samples":
         dyn = noisy_dyn
     ref, ours = make_pair("MPPI", dyn, cost, **kw)
-    torch.testing.assert_close(ours.U, ref.U, rtol=1e-12, atol=1e-12)  # same initial draw from the global RNG
+    torch.testing.assert_close(
+        ours.U, ref.U, rtol=1e-12, atol=1e-12
+    )  # same initial draw from the global RNG
     gen = torch.Generator().manual_seed(1)
     x = torch.tensor([2.5, 0.3], dtype=torch.float64)
     for i in range(4):
@@ -130,7 +155,12 @@ def test_mppi_same_noise_same_weights_and_plan(feature):
 
 
 def test_mppi_full_covariance_and_per_sample_start_states():
-    ref, ours = make_pair("MPPI", point_dyn, point_cost, **base(nu=2, u_max=torch.tensor([1.0, 2.0], dtype=torch.float64)))
+    ref, ours = make_pair(
+        "MPPI",
+        point_dyn,
+        point_cost,
+        **base(nu=2, u_max=torch.tensor([1.0, 2.0], dtype=torch.float64)),
+    )
     gen = torch.Generator().manual_seed(2)
     starts = torch.randn(K, 2, generator=gen, dtype=torch.float64)
     for state in (torch.zeros(2, dtype=torch.float64), starts, np.array([0.5, -0.5])):
@@ -139,9 +169,15 @@ def test_mppi_full_covariance_and_per_sample_start_states():
 
 
 def test_smppi_same_noise_same_weights_and_plan():
-    kw = base(u_min=torch.tensor([-3.0], dtype=torch.float64), u_max=torch.tensor([4.0], dtype=torch.float64),
-              action_max=torch.tensor([1.0], dtype=torch.float64), w_action_seq_cost=0.3, delta_t=0.1,
-              sample_null_action=True, u_scale=2.0)
+    kw = base(
+        u_min=torch.tensor([-3.0], dtype=torch.float64),
+        u_max=torch.tensor([4.0], dtype=torch.float64),
+        action_max=torch.tensor([1.0], dtype=torch.float64),
+        w_action_seq_cost=0.3,
+        delta_t=0.1,
+        sample_null_action=True,
+        u_scale=2.0,
+    )
     ref, ours = make_pair("SMPPI", pend_dyn, pend_cost, **kw)
     gen = torch.Generator().manual_seed(3)
     x = torch.tensor([2.5, 0.3], dtype=torch.float64)
@@ -180,13 +216,22 @@ def test_mppi_batched_shares_the_noise_and_matches():
 
 
 def test_methods_and_attributes_mirror_pytorch_mppi():
-    ref, ours = make_pair("MPPI", pend_dyn, pend_cost, **base(u_init=torch.tensor([0.3], dtype=torch.float64),
-                                                               u_max=torch.tensor([2.0], dtype=torch.float64)))
+    ref, ours = make_pair(
+        "MPPI",
+        pend_dyn,
+        pend_cost,
+        **base(
+            u_init=torch.tensor([0.3], dtype=torch.float64),
+            u_max=torch.tensor([2.0], dtype=torch.float64),
+        ),
+    )
     assert ours.T == ref.T and ours.K == ref.K and ours.nu == ref.nu and ours.lambda_ == ref.lambda_
     torch.testing.assert_close(ours.u_min, ref.u_min.expand(1))
     torch.testing.assert_close(ours.u_init, ref.u_init)
     x = torch.tensor([1.0, 0.0], dtype=torch.float64)
-    torch.testing.assert_close(ours.get_rollouts(x, num_rollouts=2), ref.get_rollouts(x, num_rollouts=2))
+    torch.testing.assert_close(
+        ours.get_rollouts(x, num_rollouts=2), ref.get_rollouts(x, num_rollouts=2)
+    )
     for horizon in (5, 11):
         ref.change_horizon(horizon)
         ours.change_horizon(horizon)
@@ -206,7 +251,14 @@ def test_methods_and_attributes_mirror_pytorch_mppi():
 def closed_loop(mod, cls, problem, seed, lowpass=False):
     torch.manual_seed(seed)
     if problem == "pendulum":
-        kw = dict(nx=2, noise_sigma=torch.eye(1), num_samples=100, horizon=20, lambda_=1.0, u_max=torch.tensor([2.0]))
+        kw = dict(
+            nx=2,
+            noise_sigma=torch.eye(1),
+            num_samples=100,
+            horizon=20,
+            lambda_=1.0,
+            u_max=torch.tensor([2.0]),
+        )
         dyn, cost, x, steps = pend_dyn, pend_cost, torch.tensor([math.pi, 0.0]), 80
     else:
         kw = dict(nx=2, noise_sigma=0.5 * torch.eye(2), num_samples=64, horizon=15, lambda_=0.05)
@@ -243,8 +295,13 @@ def vec(*values):
 
 
 def test_smppi_action_sequence_is_pytorch_mppis():
-    kw = base(action_max=vec(1.0), w_action_seq_cost=0.3, delta_t=0.2, u_init=vec(0.2),
-              U_init=torch.linspace(-0.5, 0.5, T, dtype=F64)[:, None])
+    kw = base(
+        action_max=vec(1.0),
+        w_action_seq_cost=0.3,
+        delta_t=0.2,
+        u_init=vec(0.2),
+        U_init=torch.linspace(-0.5, 0.5, T, dtype=F64)[:, None],
+    )
     ref, ours = make_pair("SMPPI", pend_dyn, pend_cost, **kw)
     torch.testing.assert_close(ours.action_sequence, ref.action_sequence)
     assert ours.get_action_sequence() is ours.action_sequence  # as in pytorch_mppi: one tensor
@@ -309,11 +366,20 @@ def sampler_class(base_cls, record=True):
 
 SPECIFIC = {
     "MPPI": ("MPPI", dict(u_max=vec(2.0))),
-    "MPPI null action, M=3, terminal": ("MPPI", dict(
-        u_max=vec(2.0), sample_null_action=True, rollout_samples=3, rollout_var_cost=0.5,
-        terminal_state_cost=lambda s, a: (s[..., -1, 1] ** 2))),
-    "MPPI step-dependent, u_scale": ("MPPI", dict(step_dependent_dynamics=True, u_scale=0.5,
-                                                  u_max=vec(3.0))),
+    "MPPI null action, M=3, terminal": (
+        "MPPI",
+        dict(
+            u_max=vec(2.0),
+            sample_null_action=True,
+            rollout_samples=3,
+            rollout_var_cost=0.5,
+            terminal_state_cost=lambda s, a: s[..., -1, 1] ** 2,
+        ),
+    ),
+    "MPPI step-dependent, u_scale": (
+        "MPPI",
+        dict(step_dependent_dynamics=True, u_scale=0.5, u_max=vec(3.0)),
+    ),
     "SMPPI null action": ("SMPPI", dict(action_max=vec(1.0), delta_t=0.1, sample_null_action=True)),
     "KMPPI": ("KMPPI", dict(u_max=vec(2.0), num_support_pts=4)),
 }
@@ -352,8 +418,12 @@ def test_specific_action_sampler_plans_as_pytorch_mppi(case):
 
 def test_specific_action_sampler_with_per_sample_start_states():
     # rollout_samples > 1: pytorch_mppi passes the start states as specific_dynamics' ``state``
-    kw = base(u_max=vec(2.0), rollout_samples=3, rollout_var_cost=0.3,
-              terminal_state_cost=lambda s, a: s[..., -1, 0] ** 2)
+    kw = base(
+        u_max=vec(2.0),
+        rollout_samples=3,
+        rollout_var_cost=0.3,
+        terminal_state_cost=lambda s, a: s[..., -1, 0] ** 2,
+    )
     theirs = sampler_class(pm_module.SpecificActionSampler)()
     mine = sampler_class(compat.SpecificActionSampler)()
     torch.manual_seed(0)
@@ -403,8 +473,10 @@ def test_rbf_kernel_is_callable_as_in_pytorch_mppi(sigma):
     tk = torch.randn(4, 2, generator=gen, dtype=F64)
     k = compat.RBFKernel(sigma=sigma)(t, tk)
     torch.testing.assert_close(k, pm_module.RBFKernel(sigma=sigma)(t, tk), rtol=1e-15, atol=0)
-    loop = [[math.exp(-float(((t[i] - tk[j]) ** 2).sum()) / (1e-8 + 2 * sigma**2))
-             for j in range(4)] for i in range(6)]
+    loop = [
+        [math.exp(-float(((t[i] - tk[j]) ** 2).sum()) / (1e-8 + 2 * sigma**2)) for j in range(4)]
+        for i in range(6)
+    ]
     torch.testing.assert_close(k, torch.tensor(loop, dtype=F64), rtol=1e-13, atol=0)
     assert isinstance(compat.RBFKernel(), compat.TimeKernel)
     with pytest.raises(NotImplementedError):
@@ -539,8 +611,14 @@ class GraphCount:
 
 
 COMPILE = {
-    "MPPI": ("MPPI", base(u_max=vec(2.0), sample_null_action=True,
-                          terminal_state_cost=lambda s, a: 5.0 * (s[..., -1, 0] ** 2))),
+    "MPPI": (
+        "MPPI",
+        base(
+            u_max=vec(2.0),
+            sample_null_action=True,
+            terminal_state_cost=lambda s, a: 5.0 * (s[..., -1, 0] ** 2),
+        ),
+    ),
     "MPPI specific actions": ("MPPI", base(u_max=vec(2.0))),
     "SMPPI": ("SMPPI", base(action_max=vec(1.0), delta_t=0.1)),
     "KMPPI": ("KMPPI", base(u_max=vec(2.0), num_support_pts=4)),

@@ -104,9 +104,7 @@ def _compat(cls, batch_size=1, seed=0, dtype=torch.float32, device="cpu"):
     if cls is compat.MPPI_Batched:
         return compat.MPPI_Batched(dynamics, running_cost, num_envs=batch_size, **kw)
     if batch_size != 1:
-        pytest.skip(
-            "pytorch_mppi's MPPI, SMPPI and KMPPI plan one problem (MPPI_Batched: many)"
-        )
+        pytest.skip("pytorch_mppi's MPPI, SMPPI and KMPPI plan one problem (MPPI_Batched: many)")
     return cls(dynamics, running_cost, **kw)
 
 

@@ -56,9 +56,20 @@ def test_update_equals_loop_based_algorithm1_with_fixed_noise(bounds, monkeypatc
     rng = np.random.default_rng(0)
     eps = rng.standard_normal((b, n, h, nu))
     x0 = rng.standard_normal((b, 2))
-    ctrl = lp.MPPI(lin_dyn, lin_cost, terminal_cost=lin_terminal, nu=nu, horizon=h, num_samples=n, batch_size=b,
-                   temperature=0.7, u_min=bounds[0], u_max=bounds[1], u_init=0.1 if bounds[0] is None else 0.0,
-                   dtype=torch.float64)
+    ctrl = lp.MPPI(
+        lin_dyn,
+        lin_cost,
+        terminal_cost=lin_terminal,
+        nu=nu,
+        horizon=h,
+        num_samples=n,
+        batch_size=b,
+        temperature=0.7,
+        u_min=bounds[0],
+        u_max=bounds[1],
+        u_init=0.1 if bounds[0] is None else 0.0,
+        dtype=torch.float64,
+    )
     nominal0 = ctrl.nominal.numpy().copy()
     monkeypatch.setattr(ctrl, "sample_perturbations", lambda: torch.as_tensor(eps))
     res = ctrl.plan(torch.as_tensor(x0))
@@ -72,7 +83,16 @@ def test_update_equals_loop_based_algorithm1_with_fixed_noise(bounds, monkeypatc
 
 
 def test_forward_returns_first_control_and_shifts_with_repeat_fill():
-    ctrl = lp.MPPI(lin_dyn, lin_cost, nu=2, horizon=4, num_samples=8, seed=0, dtype=torch.float64, shift_fill="repeat")
+    ctrl = lp.MPPI(
+        lin_dyn,
+        lin_cost,
+        nu=2,
+        horizon=4,
+        num_samples=8,
+        seed=0,
+        dtype=torch.float64,
+        shift_fill="repeat",
+    )
     x = torch.zeros(1, 2, dtype=torch.float64)
     res = ctrl.plan(x)
     planned = res.controls.clone()
@@ -99,8 +119,21 @@ def test_plans_never_leave_the_control_box():
         seen.append(u.clone())
         return x + 0.1 * u
 
-    ctrl = lp.LPMPPI(dyn, lambda x, u: ((x - 5.0) ** 2).sum(1), sigma=3.0, cutoff_hz=2.0, order=2, dt=0.05,
-                     nu=2, horizon=10, num_samples=64, batch_size=3, u_min=[-0.5, -1.0], u_max=[0.2, 1.0], seed=1)
+    ctrl = lp.LPMPPI(
+        dyn,
+        lambda x, u: ((x - 5.0) ** 2).sum(1),
+        sigma=3.0,
+        cutoff_hz=2.0,
+        order=2,
+        dt=0.05,
+        nu=2,
+        horizon=10,
+        num_samples=64,
+        batch_size=3,
+        u_min=[-0.5, -1.0],
+        u_max=[0.2, 1.0],
+        seed=1,
+    )
     x = torch.zeros(3, 2)
     for _ in range(15):
         u = ctrl(x)
@@ -118,8 +151,18 @@ def test_same_seed_same_plan_and_different_seed_different_plan():
     x = torch.tensor([[2.0, 0.5]])
 
     def make(seed):
-        return lp.LPMPPI(pend.dynamics, pend.cost, sigma=1.0, cutoff_hz=3.0, order=2, dt=0.05, nu=1, horizon=20,
-                         num_samples=64, seed=seed)
+        return lp.LPMPPI(
+            pend.dynamics,
+            pend.cost,
+            sigma=1.0,
+            cutoff_hz=3.0,
+            order=2,
+            dt=0.05,
+            nu=1,
+            horizon=20,
+            num_samples=64,
+            seed=seed,
+        )
 
     a, b, c = make(3).plan(x), make(3).plan(x), make(4).plan(x)
     assert torch.equal(a.controls, b.controls) and torch.equal(a.costs, b.costs)
@@ -145,12 +188,16 @@ def test_loading_another_controllers_state_swaps_the_noise_together_with_sampler
     # the repr still said White.
     pend = lp.models.Pendulum()
     kw = dict(nu=1, horizon=20, num_samples=32)
-    src = lp.LPMPPI(pend.dynamics, pend.cost, sigma=0.6, cutoff_hz=2.0, order=3, dt=0.05, seed=0, **kw)
+    src = lp.LPMPPI(
+        pend.dynamics, pend.cost, sigma=0.6, cutoff_hz=2.0, order=3, dt=0.05, seed=0, **kw
+    )
     dst = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), seed=5, **kw)
     dst.load_state_dict(src.state_dict())
     assert dst.sampler == src.sampler and isinstance(dst.sampler, lp.LowPass)
     assert "LowPass(sigma=0.6" in repr(dst) and "White" not in repr(dst)
-    assert torch.equal(dst.noise.mix, src.noise.mix) and torch.equal(dst.noise.scale, src.noise.scale)
+    assert torch.equal(dst.noise.mix, src.noise.mix) and torch.equal(
+        dst.noise.scale, src.noise.scale
+    )
     x = torch.tensor([[math.pi, 0.0]])
     assert torch.equal(dst(x), src(x))
     # A state bound to another horizon is refused with a clear error, not half-loaded.
@@ -197,7 +244,9 @@ def test_dtype_is_kept_end_to_end(dtype):
     with pytest.raises(ValueError, match="dtype"):
         ctrl(torch.tensor([[1.0, 0.0]], dtype=other))
     ctrl.to(other)
-    assert ctrl.nominal.dtype == other and ctrl(torch.tensor([[1.0, 0.0]], dtype=other)).dtype == other
+    assert (
+        ctrl.nominal.dtype == other and ctrl(torch.tensor([[1.0, 0.0]], dtype=other)).dtype == other
+    )
 
 
 def test_nan_and_inf_costs_are_ignored_and_all_invalid_keeps_the_nominal():
@@ -235,7 +284,16 @@ def test_include_nominal_keeps_the_unperturbed_sequence_as_sample_zero():
         got["U"] = U.clone()
         return (U**2).sum(dim=(2, 3))
 
-    ctrl = lp.MPPI(model=model, nu=2, horizon=6, num_samples=5, batch_size=2, include_nominal=True, u_init=0.25, seed=0)
+    ctrl = lp.MPPI(
+        model=model,
+        nu=2,
+        horizon=6,
+        num_samples=5,
+        batch_size=2,
+        include_nominal=True,
+        u_init=0.25,
+        seed=0,
+    )
     ctrl.plan(torch.zeros(2, 3))
     assert torch.all(got["U"][:, 0] == 0.25)
     assert not torch.all(got["U"][:, 1] == 0.25)
@@ -250,8 +308,20 @@ def test_batched_problems_with_a_pytree_state_reach_their_own_goals():
     def cost(x, u):
         return ((x["pos"] - x["goal"]) ** 2).sum(1) + 1e-3 * (u**2).sum(1)
 
-    ctrl = lp.LPMPPI(dyn, cost, sigma=1.0, cutoff_hz=2.0, order=2, dt=0.1, nu=1, horizon=15, num_samples=128,
-                     batch_size=3, temperature=0.02, seed=0)
+    ctrl = lp.LPMPPI(
+        dyn,
+        cost,
+        sigma=1.0,
+        cutoff_hz=2.0,
+        order=2,
+        dt=0.1,
+        nu=1,
+        horizon=15,
+        num_samples=128,
+        batch_size=3,
+        temperature=0.02,
+        seed=0,
+    )
     x = {"pos": torch.zeros(3, 1), "goal": goals}
     tail = []
     for t in range(60):
@@ -265,12 +335,30 @@ def test_batched_problems_with_a_pytree_state_reach_their_own_goals():
 
 def test_more_iterations_lower_the_planned_cost():
     def costs_after(iterations):
-        ctrl = lp.MPPI(lin_dyn, lin_cost, terminal_cost=lin_terminal, nu=2, horizon=10, num_samples=32,
-                       iterations=iterations, temperature=0.5, seed=0, dtype=torch.float64)
+        ctrl = lp.MPPI(
+            lin_dyn,
+            lin_cost,
+            terminal_cost=lin_terminal,
+            nu=2,
+            horizon=10,
+            num_samples=32,
+            iterations=iterations,
+            temperature=0.5,
+            seed=0,
+            dtype=torch.float64,
+        )
         x = torch.tensor([[2.0, -1.0]], dtype=torch.float64)
         ctrl.plan(x)
-        probe = lp.MPPI(lin_dyn, lin_cost, terminal_cost=lin_terminal, nu=2, horizon=10, num_samples=1,
-                        include_nominal=True, dtype=torch.float64)
+        probe = lp.MPPI(
+            lin_dyn,
+            lin_cost,
+            terminal_cost=lin_terminal,
+            nu=2,
+            horizon=10,
+            num_samples=1,
+            include_nominal=True,
+            dtype=torch.float64,
+        )
         probe.nominal.copy_(ctrl.nominal)
         return float(probe.plan(x).costs[0, 0])
 
@@ -298,16 +386,31 @@ PENDULUM_FINAL_COST_THRESHOLD = 0.05  # upright and still over the last 30 steps
     "sampler",
     [
         pytest.param(lp.White(1.0), id="MPPI"),
-        pytest.param(lp.LowPass(1.0, cutoff_hz=3.0, order=2, dt=0.05, init="zero"), id="LP-MPPI-zero"),
-        pytest.param(lp.LowPass(1.0, cutoff_hz=3.0, order=2, dt=0.05, init="stationary"), id="LP-MPPI-stationary"),
+        pytest.param(
+            lp.LowPass(1.0, cutoff_hz=3.0, order=2, dt=0.05, init="zero"), id="LP-MPPI-zero"
+        ),
+        pytest.param(
+            lp.LowPass(1.0, cutoff_hz=3.0, order=2, dt=0.05, init="stationary"),
+            id="LP-MPPI-stationary",
+        ),
         pytest.param(lp.Colored(1.0, beta=1.0), id="ColoredMPPI"),
         pytest.param(lp.Spline(1.0, num_knots=6), id="SCP-MPPI"),
     ],
 )
 def test_torch_pendulum_swing_up_is_solved_over_five_seeds(sampler):
     pend = lp.models.Pendulum()
-    ctrl = lp.MPPI(pend.dynamics, pend.cost, sampler=sampler, nu=1, horizon=30, num_samples=256,
-                   temperature=1.0, u_min=-2.0, u_max=2.0, seed=0)
+    ctrl = lp.MPPI(
+        pend.dynamics,
+        pend.cost,
+        sampler=sampler,
+        nu=1,
+        horizon=30,
+        num_samples=256,
+        temperature=1.0,
+        u_min=-2.0,
+        u_max=2.0,
+        seed=0,
+    )
     means, finals = [], []
     for seed in range(5):
         costs, us = pendulum_episode(ctrl, seed)
@@ -321,12 +424,20 @@ def test_torch_pendulum_swing_up_is_solved_over_five_seeds(sampler):
 def test_smppi_swings_up_the_pendulum_with_smoother_controls_than_mppi():
     pend = lp.models.Pendulum()
     common = dict(nu=1, horizon=30, num_samples=256, temperature=1.0, u_min=-2.0, u_max=2.0, seed=0)
-    smppi = lp.SMPPI(pend.dynamics, pend.cost, dt=pend.dt, smoothness_weight=0.3, sampler=lp.White(10.0), **common)
+    smppi = lp.SMPPI(
+        pend.dynamics,
+        pend.cost,
+        dt=pend.dt,
+        smoothness_weight=0.3,
+        sampler=lp.White(10.0),
+        **common,
+    )
     mppi = lp.MPPI(pend.dynamics, pend.cost, sampler=lp.White(1.0), **common)
     for seed in range(3):
         cs, us = pendulum_episode(smppi, seed, steps=150)
         cm, um = pendulum_episode(mppi, seed, steps=150)
-        # The lifted input settles more slowly than MPPI: looser, stated thresholds (upright within ~0.35 rad).
+        # The lifted input settles more slowly than MPPI: looser, stated thresholds
+        # (upright within ~0.35 rad).
         assert cs.mean() < 3.0 and cs[-30:].mean() < 0.15
         assert lp.metrics.mssd(us) < 0.5 * lp.metrics.mssd(um)
 
@@ -371,10 +482,14 @@ def test_controller_rejects_bad_parameters_with_named_error(kwargs, match):
 
 def test_wrong_shapes_from_user_functions_name_the_expected_shape():
     bad_cost = lp.MPPI(PEND.dynamics, lambda x, u: x, **OK)
-    with pytest.raises(ValueError, match=r"running_cost must return a tensor of shape \(M,\) = \(8,\)"):
+    with pytest.raises(
+        ValueError, match=r"running_cost must return a tensor of shape \(M,\) = \(8,\)"
+    ):
         bad_cost.plan(torch.zeros(1, 2))
     bad_dyn = lp.MPPI(lambda x, u: x[:, :1], PEND.cost, **OK)
-    with pytest.raises(ValueError, match=r"dynamics must return the next state with shape \(8, 2\)"):
+    with pytest.raises(
+        ValueError, match=r"dynamics must return the next state with shape \(8, 2\)"
+    ):
         bad_dyn.plan(torch.zeros(1, 2))
     bad_model = lp.MPPI(model=lambda s, U: U.sum(dim=(2, 3)).T, batch_size=2, **OK)
     with pytest.raises(ValueError, match=r"costs of shape \(B, N\) = \(2, 8\), got \(8, 2\)"):
@@ -397,11 +512,33 @@ def test_cuda_plan_matches_cpu_plan_for_the_same_noise(monkeypatch):
     eps = torch.randn(2, 64, 20, 1, dtype=torch.float64)
     plans = []
     for device in ("cpu", "cuda"):
-        ctrl = lp.LPMPPI(pend.dynamics, pend.cost, sigma=1.0, cutoff_hz=3.0, order=2, dt=0.05, nu=1, horizon=20,
-                         num_samples=64, batch_size=2, u_min=-2, u_max=2, dtype=torch.float64, device=device, seed=0)
+        ctrl = lp.LPMPPI(
+            pend.dynamics,
+            pend.cost,
+            sigma=1.0,
+            cutoff_hz=3.0,
+            order=2,
+            dt=0.05,
+            nu=1,
+            horizon=20,
+            num_samples=64,
+            batch_size=2,
+            u_min=-2,
+            u_max=2,
+            dtype=torch.float64,
+            device=device,
+            seed=0,
+        )
         monkeypatch.setattr(ctrl, "sample_perturbations", lambda d=device: eps.to(d))
-        plans.append(ctrl.plan(torch.tensor([[3.0, 0.0], [1.0, 0.5]], dtype=torch.float64, device=device)).controls.cpu())
-        assert ctrl(torch.zeros(2, 2, dtype=torch.float64, device=device)).device.type == "cuda" or device == "cpu"
+        plans.append(
+            ctrl.plan(
+                torch.tensor([[3.0, 0.0], [1.0, 0.5]], dtype=torch.float64, device=device)
+            ).controls.cpu()
+        )
+        assert (
+            ctrl(torch.zeros(2, 2, dtype=torch.float64, device=device)).device.type == "cuda"
+            or device == "cpu"
+        )
     torch.testing.assert_close(plans[0], plans[1], rtol=1e-9, atol=1e-9)
 
 
@@ -427,14 +564,20 @@ def test_bug_numpy_state_in_the_step_form_reaches_the_dynamics_as_an_expanded_te
 
     ctrl = lp.MPPI(dyn, PEND.cost, seed=0, **OK)
     u = ctrl(np.array([[1.0, 0.0]]))
-    assert torch.is_tensor(seen["x"]) and seen["x"].shape == (8, 2) and seen["x"].dtype == torch.float32
+    assert (
+        torch.is_tensor(seen["x"])
+        and seen["x"].shape == (8, 2)
+        and seen["x"].dtype == torch.float32
+    )
     ref = lp.MPPI(dyn, PEND.cost, seed=0, **OK)(torch.tensor([[1.0, 0.0]]))
     assert torch.equal(u, ref)
 
 
 @pytest.mark.parametrize("dtype,temperature", [(torch.float16, 1e-8), (torch.float32, 1e-46)])
 def test_bug_temperature_that_underflows_in_the_dtype_is_refused(dtype, temperature):
-    with pytest.raises(ValueError, match=rf"temperature must be finite and > 0 in the controller's dtype {dtype}"):
+    with pytest.raises(
+        ValueError, match=rf"temperature must be finite and > 0 in the controller's dtype {dtype}"
+    ):
         lp.MPPI(model=lambda s, U: U.sum(dim=(2, 3)), temperature=temperature, dtype=dtype, **OK)
     ctrl = lp.MPPI(model=lambda s, U: U.sum(dim=(2, 3)), temperature=1e-30, **OK)
     with pytest.raises(ValueError, match="temperature"):
@@ -451,7 +594,9 @@ def test_bug_obscure_errors_now_name_the_parameter():
     with pytest.raises(ValueError, match="horizon must be an integer >= 2, got None"):
         lp.MPPI(PEND.dynamics, PEND.cost, nu=1, horizon=None, num_samples=8)
     with pytest.raises(ValueError, match="sigma is the per-dimension standard deviation"):
-        lp.MPPI(PEND.dynamics, PEND.cost, sampler=lp.White(torch.eye(2)), nu=2, horizon=5, num_samples=4)
+        lp.MPPI(
+            PEND.dynamics, PEND.cost, sampler=lp.White(torch.eye(2)), nu=2, horizon=5, num_samples=4
+        )
     with pytest.raises(ValueError, match="freqs_hz must be finite"):
         lp.LowPass(1.0, 2.0, 2, 0.05).psd([float("nan")])
 
@@ -486,8 +631,17 @@ def _feed(ctrl, draws):
     ctrl.sample_perturbations = lambda: next(it).clone()
 
 
-ROW_KW = dict(model=_tracking_model, nu=1, horizon=6, num_samples=16, temperature=0.5,
-              u_min=-1.0, u_max=1.0, u_init=0.2, dtype=torch.float64)
+ROW_KW = dict(
+    model=_tracking_model,
+    nu=1,
+    horizon=6,
+    num_samples=16,
+    temperature=0.5,
+    u_min=-1.0,
+    u_max=1.0,
+    u_init=0.2,
+    dtype=torch.float64,
+)
 
 
 @pytest.mark.parametrize("cls", [lp.MPPI, lp.SMPPI])
@@ -513,7 +667,7 @@ def test_per_row_reset_equals_a_fresh_row_and_keeps_the_other_rows_warm_start(cl
     for n in names:
         getattr(kept, n).copy_(warm[n][None])
     for ref, row in ((fresh, 1), (kept, 0)):
-        _feed(ref, [eps[row: row + 1]])
+        _feed(ref, [eps[row : row + 1]])
         want = ref.plan(torch.zeros(1, 1))
         torch.testing.assert_close(got.controls[row], want.controls[0], rtol=1e-12, atol=1e-12)
         torch.testing.assert_close(got.weights[row], want.weights[0], rtol=1e-12, atol=1e-12)

@@ -26,15 +26,34 @@ def test_tuned_params_are_the_best_tuning_trials_of_the_shipped_study():
 
 def test_demo_tiny(tmp_path, capsys):
     out = str(tmp_path / "demo")
-    rc = demo.main(["--seeds", "2", "--steps", "12", "--num-samples", "8", "--horizon", "5", "--workers", "1",
-                    "--plot-seconds", "0.4", "--out", out, "--no-progress"])
+    rc = demo.main(
+        [
+            "--seeds",
+            "2",
+            "--steps",
+            "12",
+            "--num-samples",
+            "8",
+            "--horizon",
+            "5",
+            "--workers",
+            "1",
+            "--plot-seconds",
+            "0.4",
+            "--out",
+            out,
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     for name in ("demo.png", "controls.csv", "summary.csv", "config.json"):
         assert os.path.getsize(os.path.join(out, name)) > 0
     with open(os.path.join(out, "summary.csv")) as f:
         summary = list(csv.DictReader(f))
     assert len(summary) == 4 and {s["seed"] for s in summary} == {"0", "1"}
-    assert {s["method"] for s in summary} == set(demo.METHODS) and all(s["steps"] == "12" for s in summary)
+    assert {s["method"] for s in summary} == set(demo.METHODS) and all(
+        s["steps"] == "12" for s in summary
+    )
     with open(os.path.join(out, "controls.csv")) as f:
         assert sum(1 for _ in f) == 1 + 2 * 12
     saved = json.loads(open(os.path.join(out, "config.json")).read())
@@ -47,11 +66,14 @@ def test_demo_tiny(tmp_path, capsys):
     assert "| LP-MPPI |" in text and "cutoff_hz=3.53" in text
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--env", "NoSuchEnv-v0"], "unknown env"),
-    (["--workers", "-1"], "workers must be an integer >= 1"),
-    (["--tuned", "/nonexistent"], "has no tuning.csv"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--env", "NoSuchEnv-v0"], "unknown env"),
+        (["--workers", "-1"], "workers must be an integer >= 1"),
+        (["--tuned", "/nonexistent"], "has no tuning.csv"),
+    ],
+)
 def test_demo_user_errors_exit_2(args, message, capsys):
     assert demo.main(args) == 2
     err = capsys.readouterr().err

@@ -48,7 +48,8 @@ def test_node_spline_interpolates_and_reproduces_quadratics():
     # a quadratic polynomial is reproduced exactly; the node values are interpolated
     poly = lambda t: 0.2 - 0.1 * t + 0.03 * t**2  # noqa: E731
     np.testing.assert_allclose(S @ poly(nodes), poly(np.arange(16.0)), atol=1e-10)
-    # the refit after a shift: the spline through all 16 controls, read at the nodes, interpolated back
+    # the refit after a shift: the spline through all 16 controls, read at the nodes,
+    # interpolated back
     u = np.random.default_rng(1).normal(size=16)
     at_nodes = scipy.interpolate.InterpolatedUnivariateSpline(np.arange(16.0), u, k=2)(nodes)
     back = scipy.interpolate.InterpolatedUnivariateSpline(nodes, at_nodes, k=2)(np.arange(16.0))
@@ -57,8 +58,11 @@ def test_node_spline_interpolates_and_reproduces_quadratics():
         NodeSpline(1.0, num_nodes=2, degree=2)
 
 
-def _reference_plan(sampler, nominal, gen_state, iterations, sigma, temperature=0.05, traj=0.5, hor=0.9):
-    """Step-by-step Dial-MPC update in numpy loops; draws the same standard normals as the controller."""
+def _reference_plan(
+    sampler, nominal, gen_state, iterations, sigma, temperature=0.05, traj=0.5, hor=0.9
+):
+    """Step-by-step Dial-MPC update in numpy loops; draws the same standard normals as the
+    controller."""
     g = torch.Generator()
     g.set_state(gen_state)
     model = Quadratic()
@@ -96,12 +100,30 @@ def _reference_plan(sampler, nominal, gen_state, iterations, sigma, temperature=
 
 @pytest.mark.parametrize("kind", ["nodes", "lowpass", "colored", "white"])
 def test_plan_equals_step_by_step_reference(kind):
-    sampler = {"nodes": NodeSpline(0.7, 5), "lowpass": lp.LowPass(0.7, 3.0, 2, 0.02), "colored": lp.Colored(0.7, 1.5),
-               "white": lp.White(0.7)}[kind]
-    ctrl = DialMPC(model=Quadratic(), sampler=sampler, nu=NU, horizon=H, num_samples=N, batch_size=B, iterations=2,
-                   first_iterations=3, u_min=-1, u_max=1, seed=4, dtype=torch.float64)
+    sampler = {
+        "nodes": NodeSpline(0.7, 5),
+        "lowpass": lp.LowPass(0.7, 3.0, 2, 0.02),
+        "colored": lp.Colored(0.7, 1.5),
+        "white": lp.White(0.7),
+    }[kind]
+    ctrl = DialMPC(
+        model=Quadratic(),
+        sampler=sampler,
+        nu=NU,
+        horizon=H,
+        num_samples=N,
+        batch_size=B,
+        iterations=2,
+        first_iterations=3,
+        u_min=-1,
+        u_max=1,
+        seed=4,
+        dtype=torch.float64,
+    )
     rng = np.random.default_rng(0)
-    for call, iters in enumerate((3, 2, 2)):  # the first plan after construction runs first_iterations
+    for call, iters in enumerate(
+        (3, 2, 2)
+    ):  # the first plan after construction runs first_iterations
         before = ctrl.nominal.numpy().copy()
         if call == 0:
             before = rng.uniform(-0.5, 0.5, before.shape)
@@ -109,7 +131,9 @@ def test_plan_equals_step_by_step_reference(kind):
         ref = _reference_plan(sampler, before, ctrl.generator.get_state(), iters, 0.7)
         res = ctrl.plan(torch.zeros(B, 1))
         np.testing.assert_allclose(res.controls.numpy(), ref, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(res.controls[:, 0].numpy(), np.clip(before[:, 0], -1, 1), rtol=1e-14, atol=1e-15)  # kept
+        np.testing.assert_allclose(
+            res.controls[:, 0].numpy(), np.clip(before[:, 0], -1, 1), rtol=1e-14, atol=1e-15
+        )  # kept
         # shift: drop the first step, fill zero; with nodes project back onto the splines
         shifted = np.concatenate([ref[:, 1:], np.zeros((B, 1, NU))], axis=1)
         if kind == "nodes":
@@ -122,10 +146,16 @@ def test_plan_equals_step_by_step_reference(kind):
 
 def test_constructors_and_weights_are_scale_free():
     m = Quadratic()
-    lpd = LPDialMPC(model=m, nu=NU, horizon=H, num_samples=N, cutoff_hz=3.0, order=3, dt=0.02, seed=0)
+    lpd = LPDialMPC(
+        model=m, nu=NU, horizon=H, num_samples=N, cutoff_hz=3.0, order=3, dt=0.02, seed=0
+    )
     col = ColoredDialMPC(model=m, nu=NU, horizon=H, num_samples=N, beta=1.0, seed=0)
     assert isinstance(lpd.sampler, lp.LowPass) and isinstance(col.sampler, lp.Colored)
-    assert float(lpd.temperature) == pytest.approx(0.05) and lpd.include_nominal and lpd.shift_mode == "zero"
+    assert (
+        float(lpd.temperature) == pytest.approx(0.05)
+        and lpd.include_nominal
+        and lpd.shift_mode == "zero"
+    )
     # std-normalised weights do not change when the costs are scaled and shifted
     c = torch.tensor([[3.0, 1.0, 2.0, float("inf")] + [5.0] * (N - 4)])
     d1 = DialMPC(model=m, nu=NU, horizon=H, num_samples=N)
@@ -136,8 +166,18 @@ def test_constructors_and_weights_are_scale_free():
 
 
 def test_per_row_reset_reruns_first_iterations_on_that_row_only():
-    kw = dict(model=Quadratic(), sampler=lp.White(0.7), nu=NU, horizon=H, num_samples=N,
-              iterations=2, first_iterations=3, u_min=-1, u_max=1, dtype=torch.float64)
+    kw = dict(
+        model=Quadratic(),
+        sampler=lp.White(0.7),
+        nu=NU,
+        horizon=H,
+        num_samples=N,
+        iterations=2,
+        first_iterations=3,
+        u_min=-1,
+        u_max=1,
+        dtype=torch.float64,
+    )
     ctrl = DialMPC(batch_size=2, seed=1, **kw)
     ctrl.plan(torch.zeros(2, 1))
     ctrl.shift()
@@ -157,7 +197,7 @@ def test_per_row_reset_reruns_first_iterations_on_that_row_only():
     kept.nominal.copy_(warm[None])
     kept.fresh.zero_()
     for ref, row, rounds in ((fresh, 1, 3), (kept, 0, 2)):  # 3 rounds when reset, 2 when warm
-        it_ref = iter([d[row: row + 1] for d in draws[:rounds]])
+        it_ref = iter([d[row : row + 1] for d in draws[:rounds]])
         ref.sample_perturbations = lambda it_ref=it_ref: next(it_ref).clone()
         want = ref.plan(torch.zeros(1, 1), return_rollouts=True)
         torch.testing.assert_close(got.controls[row], want.controls[0], rtol=1e-12, atol=1e-12)

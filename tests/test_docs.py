@@ -23,6 +23,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 
+
 def _public():
     """``{qualified module: [names]}`` of every public name of torch_lpmppi."""
     import torch_lpmppi
@@ -111,7 +112,9 @@ PROCESS = re.compile(
     r"\bsessions?\b|\bissues? ?#?\d+|\bthis machine('s)?\b|\bpaused\b|\blent\b"
     r"|\bno GPU (was|is|has been) \bavailable\b"
     r"|\btoday'?s?\b|\bworktrees?\b|\bwork periods?\b|\bworking day\b"
-    r"|\btime budget of the day\b|\bday's (time )?budget\b", re.I)
+    r"|\btime budget of the day\b|\bday's (time )?budget\b",
+    re.I,
+)
 
 #: The software's own terms (database, HTTP and pytest fixture scopes, variables and calls,
 #: ``date.today()``): removed from a line before :data:`PROCESS` looks at it.
@@ -121,7 +124,9 @@ SOFTWARE_TERMS = re.compile(
     r"|\bsessions? \b(mode|pooling|advisory|lock|level|variables?|cookies?|objects?|scope)\b"
     r"|\bscope ?= ?[\"']\bsession[\"']"
     r"|\bsessions? ?(=|\(|\[)|\bsessions?\.\w"
-    r"|\.\btoday\(\)", re.I)
+    r"|\.\btoday\(\)",
+    re.I,
+)
 
 
 def _process_hits(lines):
@@ -129,9 +134,14 @@ def _process_hits(lines):
 
 
 def _user_pages():
-    pages = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *DOCS.glob("*.md"),
-             *DOCS.glob("guide/*.md"),
-             *DOCS.glob("results/*.md"), *DOCS.glob("results/notes/*.md")]
+    pages = [
+        ROOT / "README.md",
+        ROOT / "CONTRIBUTING.md",
+        *DOCS.glob("*.md"),
+        *DOCS.glob("guide/*.md"),
+        *DOCS.glob("results/*.md"),
+        *DOCS.glob("results/notes/*.md"),
+    ]
     return [p for p in pages if p.is_file()]
 
 
@@ -143,11 +153,39 @@ def test_pages_do_not_describe_the_development_process(page):
 
 #: Where the source-tree check looks: code, comments, docstrings, CLI help, tests, scripts,
 #: notebooks (sources and text outputs), recorded settings (JSON) and the CHANGELOG.
-SOURCE_TREE = ("experiments", "spectral", "benchmarks", "scripts", "tests", "torch_lpmppi",
-               "torch_lpmppi_lab", "notebooks", "docs", ".ci", "CHANGELOG.md", "CONTRIBUTING.md",
-               "pyproject.toml", "CITATION.cff")
-SOURCE_SUFFIXES = {".py", ".pyi", ".md", ".rst", ".txt", ".sh", ".toml", ".cfg", ".ini", ".yml",
-                   ".yaml", ".json", ".cff", ".ipynb", ""}
+SOURCE_TREE = (
+    "experiments",
+    "spectral",
+    "benchmarks",
+    "scripts",
+    "tests",
+    "torch_lpmppi",
+    "torch_lpmppi_lab",
+    "notebooks",
+    "docs",
+    ".ci",
+    "CHANGELOG.md",
+    "CONTRIBUTING.md",
+    "pyproject.toml",
+    "CITATION.cff",
+)
+SOURCE_SUFFIXES = {
+    ".py",
+    ".pyi",
+    ".md",
+    ".rst",
+    ".txt",
+    ".sh",
+    ".toml",
+    ".cfg",
+    ".ini",
+    ".yml",
+    ".yaml",
+    ".json",
+    ".cff",
+    ".ipynb",
+    "",
+}
 SKIP_DIRS = {"__pycache__", ".ipynb_checkpoints", "_build", ".pytest_cache", ".ruff_cache"}
 
 #: Files of ``torch_lpmppi/`` that still carry such a phrase, each with its exact offending lines
@@ -163,8 +201,11 @@ def _source_files():
             yield top
         elif top.is_dir():
             for p in sorted(top.rglob("*")):
-                if (p.is_file() and p.suffix in SOURCE_SUFFIXES
-                        and not SKIP_DIRS.intersection(p.relative_to(ROOT).parts)):
+                if (
+                    p.is_file()
+                    and p.suffix in SOURCE_SUFFIXES
+                    and not SKIP_DIRS.intersection(p.relative_to(ROOT).parts)
+                ):
                     yield p
 
 
@@ -196,31 +237,51 @@ def test_source_tree_does_not_describe_the_development_process():
         rel = path.relative_to(ROOT).as_posix()
         lines = _text_lines(path)
         if path.resolve() == Path(__file__).resolve():  # the quoted examples of the test below
-            lines = [functools.reduce(lambda s, e: s.replace(json.dumps(e), '""'), FLAGGED, ln)
-                     for ln in lines]
-        hits = [h for h in _process_hits(lines)
-                if h not in PROCESS_ALLOWLIST.get(rel, ())]
+            lines = [
+                functools.reduce(lambda s, e: s.replace(json.dumps(e), '""'), FLAGGED, ln)
+                for ln in lines
+            ]
+        hits = [h for h in _process_hits(lines) if h not in PROCESS_ALLOWLIST.get(rel, ())]
         if hits:
             bad[rel] = hits[:3]
     assert not bad, "\n".join(f"{k}: {v}" for k, v in bad.items())
 
 
 #: Lines the check must flag (the source-tree check skips them, quoted, in this file only).
-FLAGGED = ("Long runs resume across sessions::", "measured on this machine", "see " "iss" "ue 14",  # split: the tests' own citation check reads this file
-           "(" "iss" "ue #37)", "the job was paused at noon", "no GPU was lent",
-           "no GPU was available for these tables", "with today's code",
-           "within the time budget of the day", "a day's time budget", "in another worktree",
-           "a work session of two hours")
+FLAGGED = (
+    "Long runs resume across sessions::",
+    "measured on this machine",
+    "see iss" + "ue 14",  # split: the tests' own citation check reads this file
+    "(iss" + "ue #37)",
+    "the job was paused at noon",
+    "no GPU was lent",
+    "no GPU was available for these tables",
+    "with today's code",
+    "within the time budget of the day",
+    "a day's time budget",
+    "in another worktree",
+    "a work session of two hours",
+)
 
 
 def test_process_check_flags_the_process_and_spares_software_sessions():
     """The two regular expressions on lines they must and must not flag."""
-    spared = ["session = storage.scoped_session()", "for t in session.query(models.TrialModel)",
-              "sessionmaker(bind=engine)", "with Session(engine) as s:", "a db session per worker",
-              "a session advisory lock (pg_advisory_lock)", "PgBouncer in session mode",
-              "advisory locks need session pooling", '@pytest.fixture(scope="session")',
-              '"date": datetime.date.today().isoformat()', "run_plan(time_budget=60)",
-              "the machine it runs on", "SQLAlchemy session", "a requests session"]
+    spared = [
+        "session = storage.scoped_session()",
+        "for t in session.query(models.TrialModel)",
+        "sessionmaker(bind=engine)",
+        "with Session(engine) as s:",
+        "a db session per worker",
+        "a session advisory lock (pg_advisory_lock)",
+        "PgBouncer in session mode",
+        "advisory locks need session pooling",
+        '@pytest.fixture(scope="session")',
+        '"date": datetime.date.today().isoformat()',
+        "run_plan(time_budget=60)",
+        "the machine it runs on",
+        "SQLAlchemy session",
+        "a requests session",
+    ]
     assert _process_hits(FLAGGED) == list(FLAGGED)
     assert _process_hits(spared) == []
 
@@ -230,8 +291,14 @@ def test_generated_pages_are_what_the_command_generates():
     """``python docs/generate.py --check``: every results page and the reproduction page equal what
     the report code and docs/claims.py make of the committed data."""
     env = {**os.environ, "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1"}
-    r = subprocess.run([sys.executable, str(DOCS / "generate.py"), "--check"], cwd=ROOT, env=env,
-                       capture_output=True, text=True, timeout=900)
+    r = subprocess.run(
+        [sys.executable, str(DOCS / "generate.py"), "--check"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
 
 
@@ -248,9 +315,25 @@ def _built_site(tmp: str) -> Path:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     env.pop("PYTHONPATH", None)
     env.pop("MPLBACKEND", None)
-    r = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-                        str(DOCS), str(out)], cwd=ROOT, env=env, capture_output=True, text=True,
-                       timeout=1500)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sphinx",
+            "-W",
+            "--keep-going",
+            "-q",
+            "-b",
+            "html",
+            str(DOCS),
+            str(out),
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=1500,
+    )
     assert r.returncode == 0, f"sphinx failed:\n{r.stdout[-4000:]}\n{r.stderr[-8000:]}"
     return out
 
@@ -267,10 +350,20 @@ def site(tmp_path_factory):
 
 @pytest.mark.slow
 def test_site_builds_warning_free_with_every_page(site):
-    for page in ("index.html", "api.html", "reproduction.html", "design.html",
-                 "guide/coming_from_pytorch_mppi.html", "results/gym.html", "results/spectral.html",
-                 "tutorials/quickstart.html", "tutorials/racing.html", "tutorials/spectral.html",
-                 "search.html", "api/generated/torch_lpmppi.LowPass.html"):
+    for page in (
+        "index.html",
+        "api.html",
+        "reproduction.html",
+        "design.html",
+        "guide/coming_from_pytorch_mppi.html",
+        "results/gym.html",
+        "results/spectral.html",
+        "tutorials/quickstart.html",
+        "tutorials/racing.html",
+        "tutorials/spectral.html",
+        "search.html",
+        "api/generated/torch_lpmppi.LowPass.html",
+    ):
         assert (site / page).is_file(), page
     api = (site / "api/generated/torch_lpmppi.LowPass.html").read_text()
     assert 'class="sig' in api and "autoclass::" not in api, "the API page is not rendered"
@@ -301,31 +394,60 @@ def test_site_in_a_browser(site, tmp_path):
     script they load is served (no 404), and the tutorial page's plot is an image that loaded."""
     browser = _chromium()
     if browser is None:
-        pytest.skip("headless Chromium is not installed (Debian: apt-get install -y chromium): "
-                    "the built site was not checked in a browser")
+        pytest.skip(
+            "headless Chromium is not installed (Debian: apt-get install -y chromium): "
+            "the built site was not checked in a browser"
+        )
     handler = functools.partial(_Log, directory=str(site))
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
     threading.Thread(target=server.serve_forever, daemon=True).start()
     base = f"http://127.0.0.1:{server.server_address[1]}"
     shots = Path(os.environ.get("LPMPPI_DOCS_SCREENSHOTS", tmp_path))
     shots.mkdir(parents=True, exist_ok=True)
-    pages = {"home": "index.html", "api": "api/generated/torch_lpmppi.LowPass.html",
-             "tutorial": "tutorials/quickstart.html", "search": "search.html?q=LowPass"}
-    flags = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
-             "--disable-dev-shm-usage", f"--user-data-dir={tmp_path / 'profile'}"]
+    pages = {
+        "home": "index.html",
+        "api": "api/generated/torch_lpmppi.LowPass.html",
+        "tutorial": "tutorials/quickstart.html",
+        "search": "search.html?q=LowPass",
+    }
+    flags = [
+        browser,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--hide-scrollbars",
+        "--disable-dev-shm-usage",
+        f"--user-data-dir={tmp_path / 'profile'}",
+    ]
     try:
         for name, page in pages.items():
             _Log.requests.clear()
             shot = shots / f"{name}.png"
-            subprocess.run([*flags, f"--screenshot={shot}", "--window-size=1280,1600",
-                            "--virtual-time-budget=5000", f"{base}/{page}"],
-                           capture_output=True, timeout=180, check=False)
-            dom = subprocess.run([*flags, "--dump-dom", "--virtual-time-budget=5000",
-                                  f"{base}/{page}"],
-                                 capture_output=True, text=True, timeout=180, check=False).stdout
+            subprocess.run(
+                [
+                    *flags,
+                    f"--screenshot={shot}",
+                    "--window-size=1280,1600",
+                    "--virtual-time-budget=5000",
+                    f"{base}/{page}",
+                ],
+                capture_output=True,
+                timeout=180,
+                check=False,
+            )
+            dom = subprocess.run(
+                [*flags, "--dump-dom", "--virtual-time-budget=5000", f"{base}/{page}"],
+                capture_output=True,
+                text=True,
+                timeout=180,
+                check=False,
+            ).stdout
             assert shot.is_file() and shot.stat().st_size > 10_000, f"{name}: no screenshot"
-            failed = [(p, code) for p, code in _Log.requests  # not the favicon probe
-                      if str(code) not in ("200", "304") and p != "/favicon.ico"]
+            failed = [
+                (p, code)
+                for p, code in _Log.requests  # not the favicon probe
+                if str(code) not in ("200", "304") and p != "/favicon.ico"
+            ]
             assert not failed, f"{name}: requests that failed: {failed}"
             loaded = {p.split("?")[0] for p, _ in _Log.requests}
             assert any(p.endswith(".css") for p in loaded), f"{name}: no stylesheet loaded"
@@ -341,8 +463,13 @@ def test_site_in_a_browser(site, tmp_path):
 
 
 #: Guide pages whose Python blocks are complete programs, run top to bottom in one namespace.
-RUNNABLE_PAGES = ["getting_started.md", "guide/samplers.md", "guide/saving.md", "guide/models.md",
-                  "guide/dial.md"]
+RUNNABLE_PAGES = [
+    "getting_started.md",
+    "guide/samplers.md",
+    "guide/saving.md",
+    "guide/models.md",
+    "guide/dial.md",
+]
 
 
 @pytest.mark.parametrize("page", RUNNABLE_PAGES)

@@ -1,4 +1,5 @@
-"""How a planning round draws: reused memory, the truncated low-pass factor, and its stated bound."""
+"""How a planning round draws: reused memory, the truncated low-pass factor, and its stated
+bound."""
 
 import math
 
@@ -28,9 +29,14 @@ def _lyapunov_covariance(sos, horizon):
     return r[lag]
 
 
-@pytest.mark.parametrize("order,cutoff,horizon,expected_k", [(4, 1.0, 30, 18), (6, 2.0, 30, 19), (9, 3.5, 15, 12), (2, 3.0, 30, 30)])
+@pytest.mark.parametrize(
+    "order,cutoff,horizon,expected_k",
+    [(4, 1.0, 30, 18), (6, 2.0, 30, 19), (9, 3.5, 15, 12), (2, 3.0, 30, 30)],
+)
 @pytest.mark.parametrize("rtol", [float(np.finfo(np.float32).eps), 1e-5])
-def test_truncated_lowpass_factor_is_within_the_stated_bound_of_the_lyapunov_covariance(order, cutoff, horizon, expected_k, rtol):
+def test_truncated_lowpass_factor_is_within_the_stated_bound_of_the_lyapunov_covariance(
+    order, cutoff, horizon, expected_k, rtol
+):
     s = lp.LowPass(1.0, cutoff, order, 0.05)
     f = s.draw_factor(horizon, rtol=rtol)
     exact = _lyapunov_covariance(s.sos, horizon)
@@ -42,18 +48,24 @@ def test_truncated_lowpass_factor_is_within_the_stated_bound_of_the_lyapunov_cov
     if rtol < 1e-6:
         assert f.shape[1] == expected_k  # the numbers the docstring quotes
     if f.shape[1] == horizon:
-        np.testing.assert_array_equal(f, s.unit_matrix(horizon))  # nothing dropped: the exact square root
+        np.testing.assert_array_equal(
+            f, s.unit_matrix(horizon)
+        )  # nothing dropped: the exact square root
 
 
 def test_bound_sampler_draws_fewer_normals_where_the_dtype_cannot_resolve_the_rest():
-    assert lp.LowPass(0.7, 1.0, 4, 0.05).bind(30, 1, dtype=torch.float32).num_normals == 30  # exact by default
+    assert (
+        lp.LowPass(0.7, 1.0, 4, 0.05).bind(30, 1, dtype=torch.float32).num_normals == 30
+    )  # exact by default
     s = lp.LowPass(0.7, 1.0, 4, 0.05, truncate=True)
     b32, b64 = s.bind(30, 1, dtype=torch.float32), s.bind(30, 1, dtype=torch.float64)
     assert (b32.num_factors, b32.num_normals) == (30, 18) and b64.num_normals == 30
     assert b32.to(torch.float64).num_normals == 30  # re-derived for the new dtype
     # transform keeps the exact square root (H normals in, the same map as the specification)
     z = torch.randn(4, 30, 1, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
-    np.testing.assert_allclose(b64.transform(z).numpy(), 0.7 * (s.unit_matrix(30) @ z.numpy()), atol=1e-12)
+    np.testing.assert_allclose(
+        b64.transform(z).numpy(), 0.7 * (s.unit_matrix(30) @ z.numpy()), atol=1e-12
+    )
     # the draws of the truncated factor: covariance sigma^2 C within Monte Carlo error
     eps = b32.sample((100000,), torch.Generator().manual_seed(1))[..., 0].double().numpy()
     emp = eps.T @ eps / len(eps)
@@ -61,8 +73,14 @@ def test_bound_sampler_draws_fewer_normals_where_the_dtype_cannot_resolve_the_re
     assert np.abs(emp - exact).max() < 0.02  # standard error about 0.49 * sqrt(2 / 1e5) = 0.002
 
 
-SAMPLERS = [lp.White(0.5), lp.White([0.5, 2.0]), lp.LowPass(0.8, 3.0, 2, 0.05), lp.LowPass([0.3, 1.1], 2.0, 3, 0.05, init="zero"),
-            lp.Colored(1.2, 1.0), lp.Spline([1.0, 0.4], 5)]
+SAMPLERS = [
+    lp.White(0.5),
+    lp.White([0.5, 2.0]),
+    lp.LowPass(0.8, 3.0, 2, 0.05),
+    lp.LowPass([0.3, 1.1], 2.0, 3, 0.05, init="zero"),
+    lp.Colored(1.2, 1.0),
+    lp.Spline([1.0, 0.4], 5),
+]
 
 
 @pytest.mark.parametrize("sampler", SAMPLERS, ids=repr)
@@ -75,7 +93,12 @@ def test_sample_reused_draws_the_numbers_of_sample_into_the_same_memory(sampler)
     ptr = first.data_ptr()
     second = b.sample_reused((2, 5), g2)
     assert second.data_ptr() == ptr and torch.equal(second, fresh[1])
-    assert b.sample_reused((3, 5), g2).shape == (3, 5, 12, 2)  # another shape: new memory, right shape
+    assert b.sample_reused((3, 5), g2).shape == (
+        3,
+        5,
+        12,
+        2,
+    )  # another shape: new memory, right shape
     # the same distribution as the textbook formula scale * (mix @ z) with z from torch.randn
     z = torch.randn((b.num_factors, 2, 5, 2), generator=torch.Generator().manual_seed(3))
     mix = torch.eye(12) if b.mix is None else b.mix
@@ -85,8 +108,19 @@ def test_sample_reused_draws_the_numbers_of_sample_into_the_same_memory(sampler)
 
 def _pendulum_controller(sampler, **kw):
     pend = lp.models.Pendulum()
-    return lp.MPPI(pend.dynamics, pend.cost, nu=1, horizon=15, num_samples=64, batch_size=3, sampler=sampler,
-                   u_min=-2.0, u_max=2.0, seed=5, **kw)
+    return lp.MPPI(
+        pend.dynamics,
+        pend.cost,
+        nu=1,
+        horizon=15,
+        num_samples=64,
+        batch_size=3,
+        sampler=sampler,
+        u_min=-2.0,
+        u_max=2.0,
+        seed=5,
+        **kw,
+    )
 
 
 @pytest.mark.parametrize("sampler", [lp.White(1.0), lp.LowPass(1.0, 3.0, 2, 0.05)], ids=repr)
@@ -108,7 +142,10 @@ def test_a_round_in_reused_memory_plans_what_fresh_tensors_plan(sampler):
     # what a plan returned is the caller's: later rounds do not write into it
     kept = results[0].controls.clone(), results[0].costs.clone(), results[0].weights.clone()
     ctrl.plan(x)
-    assert all(torch.equal(a, b) for a, b in zip(kept, (results[0].controls, results[0].costs, results[0].weights)))
+    assert all(
+        torch.equal(a, b)
+        for a, b in zip(kept, (results[0].controls, results[0].costs, results[0].weights))
+    )
 
 
 def test_per_dimension_bounds_still_clip_each_dimension():
@@ -118,13 +155,31 @@ def test_per_dimension_bounds_still_clip_each_dimension():
         seen.append((U.amin(dim=(0, 1, 2)), U.amax(dim=(0, 1, 2))))
         return (U**2).sum(dim=(2, 3))
 
-    ctrl = lp.MPPI(model=model, nu=2, horizon=6, num_samples=200, sampler=lp.White(5.0), u_min=[-1.0, -0.2], u_max=[1.0, 3.0], seed=0)
+    ctrl = lp.MPPI(
+        model=model,
+        nu=2,
+        horizon=6,
+        num_samples=200,
+        sampler=lp.White(5.0),
+        u_min=[-1.0, -0.2],
+        u_max=[1.0, 3.0],
+        seed=0,
+    )
     assert not isinstance(ctrl._clip[0], float)
     ctrl(torch.zeros(1, 1))
     lo, hi = seen[-1]
     torch.testing.assert_close(lo, torch.tensor([-1.0, -0.2]))
     torch.testing.assert_close(hi, torch.tensor([1.0, 3.0]))
-    uniform = lp.MPPI(model=model, nu=2, horizon=6, num_samples=200, sampler=lp.White(5.0), u_min=-1.0, u_max=1.0, seed=0)
+    uniform = lp.MPPI(
+        model=model,
+        nu=2,
+        horizon=6,
+        num_samples=200,
+        sampler=lp.White(5.0),
+        u_min=-1.0,
+        u_max=1.0,
+        seed=0,
+    )
     assert uniform._clip == (-1.0, 1.0)
     uniform(torch.zeros(1, 1))
     assert float(seen[-1][0].min()) == -1.0 and float(seen[-1][1].max()) == 1.0
@@ -140,23 +195,37 @@ def test_returned_rollouts_are_not_overwritten_by_the_next_round():
     assert float(kept.abs().max()) <= 2.0 and kept.shape == (3, 64, 15, 1)
 
 
-@pytest.mark.parametrize("sampler", [lp.White(cov=[[1.0, 0.3], [0.3, 0.5]], mu=[0.2, -0.1]),
-                                     lp.LowPass(cov=[[1.0, 0.3], [0.3, 0.5]], cutoff_hz=3.0, dt=0.05),
-                                     lp.LowPass([0.5, 1.0], 3.0, 2, 0.05, mu=[1.0, 0.0])], ids=repr)
+@pytest.mark.parametrize(
+    "sampler",
+    [
+        lp.White(cov=[[1.0, 0.3], [0.3, 0.5]], mu=[0.2, -0.1]),
+        lp.LowPass(cov=[[1.0, 0.3], [0.3, 0.5]], cutoff_hz=3.0, dt=0.05),
+        lp.LowPass([0.5, 1.0], 3.0, 2, 0.05, mu=[1.0, 0.0]),
+    ],
+    ids=repr,
+)
 def test_sample_reused_keeps_the_mean_and_the_covariance_across_dimensions(sampler):
     b = sampler.bind(10, 2)
     fresh = b.sample((4, 3), torch.Generator().manual_seed(0))
     reused = b.sample_reused((4, 3), torch.Generator().manual_seed(0))
     torch.testing.assert_close(reused, fresh, rtol=0, atol=0)
     # and both are the documented map of the normals: transform(z) = across-dims(mix @ z)
-    z = torch.randn((b.num_factors, 4, 3, 2), generator=torch.Generator().manual_seed(0)).movedim(0, -2)
+    z = torch.randn((b.num_factors, 4, 3, 2), generator=torch.Generator().manual_seed(0)).movedim(
+        0, -2
+    )
     torch.testing.assert_close(fresh, b.transform(z), rtol=1e-5, atol=1e-6)
 
 
 # -- draw="recursion": the Butterworth filter run step by step ---------------------------------
 
-RECURSIONS = [(2, 3.0, "stationary"), (1, 2.0, "stationary"), (5, 1.0, "stationary"), (4, 1.0, "stationary"),
-              (3, 2.0, "zero"), (2, 3.0, "zero")]
+RECURSIONS = [
+    (2, 3.0, "stationary"),
+    (1, 2.0, "stationary"),
+    (5, 1.0, "stationary"),
+    (4, 1.0, "stationary"),
+    (3, 2.0, "zero"),
+    (2, 3.0, "zero"),
+]
 
 
 @pytest.mark.parametrize("order,cutoff,init", RECURSIONS)
@@ -168,9 +237,13 @@ def test_recursion_draw_has_exactly_the_matrix_draws_covariance(order, cutoff, i
     for horizon in (8, 30):
         mix = s.bind(horizon, 1, dtype=torch.float64).mix.numpy()
         np.testing.assert_allclose(s.recursion_covariance(horizon), mix @ mix.T, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(s.recursion_covariance(horizon), s.covariance(horizon), rtol=0, atol=1e-10)
+        np.testing.assert_allclose(
+            s.recursion_covariance(horizon), s.covariance(horizon), rtol=0, atol=1e-10
+        )
         if init == "stationary":
-            np.testing.assert_allclose(s.recursion_covariance(horizon), _lyapunov_covariance(s.sos, horizon), atol=1e-8)
+            np.testing.assert_allclose(
+                s.recursion_covariance(horizon), _lyapunov_covariance(s.sos, horizon), atol=1e-8
+            )
 
 
 @pytest.mark.parametrize("order,cutoff,init", RECURSIONS)
@@ -185,8 +258,15 @@ def test_recursion_draw_filters_its_normals_as_scipy_sosfilt_does(order, cutoff,
     zi = (factor @ z[:j].numpy()).reshape(len(sos), 2, 7)
     ref = scipy.signal.sosfilt(sos, z[j:].numpy(), axis=0, zi=zi)[0]
     np.testing.assert_allclose(b.filter_normals(z).numpy(), ref, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(b.filter_normals(z, out=torch.empty(20, 7, dtype=torch.float64)).numpy(), ref, rtol=0, atol=1e-12)
-    assert b.num_normals == j + 20 and (j == 0 if init == "zero" else order <= j <= order + order % 2)
+    np.testing.assert_allclose(
+        b.filter_normals(z, out=torch.empty(20, 7, dtype=torch.float64)).numpy(),
+        ref,
+        rtol=0,
+        atol=1e-12,
+    )
+    assert b.num_normals == j + 20 and (
+        j == 0 if init == "zero" else order <= j <= order + order % 2
+    )
 
 
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
@@ -197,7 +277,12 @@ def test_recursion_draws_empirical_covariance_is_within_its_sampling_bound(dtype
     standard deviations sqrt(2 n H)."""
     sigma, h, n = 0.7, 30, 40000
     s = lp.LowPass(sigma, 3.0, 2, 0.05, draw="recursion")
-    eps = s.bind(h, 1, dtype=dtype).sample((n,), torch.Generator().manual_seed(4))[..., 0].double().numpy()
+    eps = (
+        s.bind(h, 1, dtype=dtype)
+        .sample((n,), torch.Generator().manual_seed(4))[..., 0]
+        .double()
+        .numpy()
+    )
     c = sigma**2 * s.covariance(h)
     emp = eps.T @ eps / n
     se = np.sqrt((c**2 + np.outer(np.diag(c), np.diag(c))) / n)
@@ -212,7 +297,9 @@ def test_recursion_draws_empirical_covariance_is_within_its_sampling_bound(dtype
 def test_recursion_draws_periodogram_matches_the_psd():
     h, dt = 64, 0.05
     s = lp.LowPass(0.8, 3.0, 2, dt, draw="recursion")
-    eps = s.sample((20000,), h, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(1))[..., 0]
+    eps = s.sample(
+        (20000,), h, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(1)
+    )[..., 0]
     f, pxx = scipy.signal.periodogram(eps.numpy(), fs=1 / dt, detrend=False, axis=-1)
     emp, ana = pxx.mean(axis=0), s.psd(f, horizon=h)
     band = ana > 1e-3 * ana.max()
@@ -222,21 +309,31 @@ def test_recursion_draws_periodogram_matches_the_psd():
 def test_recursion_draw_is_a_recorded_setting_and_keeps_the_sampler_api():
     s = lp.LowPass([0.5, 1.0], 3.0, 2, 0.05, draw="recursion", mu=[0.1, 0.0])
     assert s.config()["draw"] == "recursion" and "draw" not in lp.LowPass(1.0).config()
-    assert lp.Sampler.from_config(s.family(), s.config()) == s and s != lp.LowPass([0.5, 1.0], 3.0, 2, 0.05, mu=[0.1, 0.0])
+    assert lp.Sampler.from_config(s.family(), s.config()) == s and s != lp.LowPass(
+        [0.5, 1.0], 3.0, 2, 0.05, mu=[0.1, 0.0]
+    )
     b = s.bind(12)
     fresh = b.sample((4, 3), torch.Generator().manual_seed(0))
     reused = b.sample_reused((4, 3), torch.Generator().manual_seed(0))
     assert torch.equal(fresh, reused) and fresh.shape == (4, 3, 12, 2)
     # the documented map: scale * filter(z) + mu, z in the (J + H, *batch, nu) order of sample
     z = torch.randn((b.num_normals, 4, 3, 2), generator=torch.Generator().manual_seed(0))
-    ref = b.filter_normals(z.reshape(b.num_normals, -1)).reshape(12, 4, 3, 2).movedim(0, -2) * b.scale + b.loc
+    ref = (
+        b.filter_normals(z.reshape(b.num_normals, -1)).reshape(12, 4, 3, 2).movedim(0, -2) * b.scale
+        + b.loc
+    )
     torch.testing.assert_close(fresh, ref, rtol=0, atol=1e-6)
     ctrl = _pendulum_controller(lp.LowPass(1.0, 3.0, 2, 0.05, draw="recursion"))
     assert ctrl.plan(torch.zeros(3, 2)).controls.shape == (3, 15, 1)
 
 
-@pytest.mark.parametrize("kw,match", [({"draw": "fir"}, "draw must be 'matrix' or 'recursion'"),
-                                      ({"draw": "recursion", "truncate": True}, "truncate")])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        ({"draw": "fir"}, "draw must be 'matrix' or 'recursion'"),
+        ({"draw": "recursion", "truncate": True}, "truncate"),
+    ],
+)
 def test_recursion_draw_rejects_what_it_cannot_do(kw, match):
     with pytest.raises(ValueError, match=match):
         lp.LowPass(1.0, 3.0, 2, 0.05, **kw)
@@ -253,7 +350,9 @@ def test_recursion_draw_survives_dtype_moves_state_dicts_and_a_full_covariance()
     assert torch.equal(fresh[:2], b64.sample_reused((3000,), torch.Generator().manual_seed(0))[:2])
     flat = fresh.reshape(3000, -1).numpy()  # (N, H * nu), step-major: covariance kron(C, S)
     exact = np.kron(s.covariance(10), np.array([[1.0, 0.3], [0.3, 0.5]]))
-    assert np.abs(flat.T @ flat / 3000 - exact).max() < 0.1  # standard error <= sqrt(2 / 3000) = 0.026
+    assert (
+        np.abs(flat.T @ flat / 3000 - exact).max() < 0.1
+    )  # standard error <= sqrt(2 / 3000) = 0.026
     # loading its state_dict rebinds a matrix-draw sampler to the recursion draw (the recorded spec)
     other = lp.LowPass(1.0, 3.0, 2, 0.05).bind(10, 2)
     other.load_state_dict(b.state_dict())

@@ -12,18 +12,31 @@ optuna = pytest.importorskip("optuna")
 from optuna.trial import TrialState  # noqa: E402
 
 from _postgres import postgres_server, postgres_url  # noqa: E402,F401  (fixtures)
-from experiments.engine import (GridTask, Plan, TuneTask, default_storage_url, key_string, load_study,  # noqa: E402
-                                open_storage, prepare, run_worker)
+from experiments.engine import (  # noqa: E402
+    GridTask,
+    Plan,
+    TuneTask,
+    default_storage_url,
+    key_string,
+    load_study,
+    open_storage,
+    prepare,
+    run_worker,
+)
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
 def url(request, tmp_path):
-    return default_storage_url(str(tmp_path)) if request.param == "sqlite" else request.getfixturevalue("postgres_url")
+    return (
+        default_storage_url(str(tmp_path))
+        if request.param == "sqlite"
+        else request.getfixturevalue("postgres_url")
+    )
 
 
 def _objective(params):
     time.sleep(0.15)  # both processes are mid-trial at once
-    return -(params["x"] - 0.3) ** 2, {}
+    return -((params["x"] - 0.3) ** 2), {}
 
 
 def _evaluate(key, storage):
@@ -33,14 +46,27 @@ def _evaluate(key, storage):
 def _plan(n_trials=8, n_keys=0):
     from optuna.distributions import FloatDistribution
 
-    tune = [TuneTask("tune", n_trials, {"x": FloatDistribution(0.0, 1.0)}, _objective, sampler_seed=0,
-                     startup_trials=n_trials)] if n_trials else []  # random phase: identical seeds = identical draws
+    tune = (
+        [
+            TuneTask(
+                "tune",
+                n_trials,
+                {"x": FloatDistribution(0.0, 1.0)},
+                _objective,
+                sampler_seed=0,
+                startup_trials=n_trials,
+            )
+        ]
+        if n_trials
+        else []
+    )  # random phase: identical seeds = identical draws
     grid = [GridTask("grid", [{"i": i} for i in range(n_keys)], _evaluate)] if n_keys else []
     return Plan(tune, grid)
 
 
 def _machine(url, start, n_trials, n_keys, what, queue):
-    """One 'machine': a process with local worker index 0; all start together when ``start`` is set."""
+    """One 'machine': a process with local worker index 0; all start together when ``start``
+    is set."""
     storage = open_storage(url, 1, 30)
     queue.put("ready")
     start.wait(120)
@@ -56,10 +82,15 @@ def _machine(url, start, n_trials, n_keys, what, queue):
 def _run_machines(url, k, what, n_trials=8, n_keys=0):
     ctx = mp.get_context("spawn")
     queue, start = ctx.Queue(), ctx.Event()
-    procs = [ctx.Process(target=_machine, args=(url, start, n_trials, n_keys, what, queue)) for _ in range(k)]
+    procs = [
+        ctx.Process(target=_machine, args=(url, start, n_trials, n_keys, what, queue))
+        for _ in range(k)
+    ]
     for p in procs:
         p.start()
-    assert [queue.get(timeout=120) for _ in range(k)] == ["ready"] * k  # every process imported and connected
+    assert [queue.get(timeout=120) for _ in range(k)] == [
+        "ready"
+    ] * k  # every process imported and connected
     start.set()
     results = [queue.get(timeout=240) for _ in range(k)]
     for p in procs:

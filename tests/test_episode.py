@@ -15,8 +15,20 @@ STEPS = 30
 
 
 def _pendulum_lpmppi(task, batch, seed=0):
-    return lp.LPMPPI(**task.controller_kwargs(), nu=1, horizon=10, num_samples=16, sigma=1.0, cutoff_hz=3.0, order=2,
-                     dt=task.dt, u_min=task.u_min, u_max=task.u_max, batch_size=batch, seed=seed)
+    return lp.LPMPPI(
+        **task.controller_kwargs(),
+        nu=1,
+        horizon=10,
+        num_samples=16,
+        sigma=1.0,
+        cutoff_hz=3.0,
+        order=2,
+        dt=task.dt,
+        u_min=task.u_min,
+        u_max=task.u_max,
+        batch_size=batch,
+        seed=seed,
+    )
 
 
 def test_batched_torch_episodes_match_a_step_by_step_loop():
@@ -28,7 +40,9 @@ def test_batched_torch_episodes_match_a_step_by_step_loop():
     ctrl.reset(7)
     pend = lp.models.Pendulum()
     rng = np.random.default_rng(7)
-    x = torch.as_tensor(rng.uniform([-math.pi, -1.0], [math.pi, 1.0], size=(3, 2)), dtype=torch.float64).float()
+    x = torch.as_tensor(
+        rng.uniform([-math.pi, -1.0], [math.pi, 1.0], size=(3, 2)), dtype=torch.float64
+    ).float()
     rewards, actions = [], []
     for _ in range(20):
         u = ctrl(x)
@@ -65,7 +79,7 @@ def test_bad_arguments_of_the_runner():
         run_episodes(task, _pendulum_lpmppi(task, 1), 5, seed=0, batch=0)
 
 
-# -- MuJoCo ------------------------------------------------------------------------------------------
+# -- MuJoCo ----------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def cheetah():
     pytest.importorskip("mujoco")
@@ -78,8 +92,20 @@ def cheetah():
 
 
 def _lpmppi(task, seed=0):
-    return lp.LPMPPI(**task.controller_kwargs(), nu=task.nu, horizon=12, num_samples=24, sigma=0.8, cutoff_hz=3.0,
-                     order=2, dt=task.dt, temperature=0.3, u_min=task.u_min, u_max=task.u_max, seed=seed)
+    return lp.LPMPPI(
+        **task.controller_kwargs(),
+        nu=task.nu,
+        horizon=12,
+        num_samples=24,
+        sigma=0.8,
+        cutoff_hz=3.0,
+        order=2,
+        dt=task.dt,
+        temperature=0.3,
+        u_min=task.u_min,
+        u_max=task.u_max,
+        seed=seed,
+    )
 
 
 class _Zero:
@@ -101,7 +127,11 @@ class _Zero:
 def test_episode_bookkeeping_matches_the_environment(cheetah):
     res = run_episode(cheetah, _lpmppi(cheetah), STEPS, seed=3)
     assert isinstance(res, Episode)
-    assert res.steps == STEPS and res.rewards.shape == (STEPS,) and res.actions.shape == (STEPS, cheetah.nu)
+    assert (
+        res.steps == STEPS
+        and res.rewards.shape == (STEPS,)
+        and res.actions.shape == (STEPS, cheetah.nu)
+    )
     assert res.plan_ms.shape == (STEPS,) and (res.plan_ms > 0).all()
     assert (res.actions >= cheetah.u_min).all() and (res.actions <= cheetah.u_max).all()
     # replay the recorded actions in an independent env: same rewards, same return

@@ -52,21 +52,36 @@ def test_every_field_is_an_option_with_its_docstring_and_default(study, capsys):
 
 
 def test_derived_options_parse_to_config_values(tmp_path):
-    args = parser().parse_args(["run", "gym", "--horizons", "5", "10", "--episode-steps", "none", "--tune-temperature",
-                                "--fixed-params", '{"MPPI": {"sigma": 0.5}}'])
+    args = parser().parse_args(
+        [
+            "run",
+            "gym",
+            "--horizons",
+            "5",
+            "10",
+            "--episode-steps",
+            "none",
+            "--tune-temperature",
+            "--fixed-params",
+            '{"MPPI": {"sigma": 0.5}}',
+        ]
+    )
     assert args.horizons == [5, 10] and args.episode_steps is None and args.tune_temperature is True
     assert args.fixed_params == {"MPPI": {"sigma": 0.5}}
     assert not hasattr(args, "tune_trials")  # not given: the preset's value stays
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["run", "gym", "--tune-trials", "0"], "tune_trials must be an integer >= 1, got 0"),
-    (["run", "gym", "--horizons", "5", "5"], "horizons has duplicates"),
-    (["run", "gym", "--eval-seeds", "2.5"], "eval_seeds must be an integer >= 1, got 2.5"),
-    (["run", "racing", "--duration-s", "0"], "duration_s must be a finite number > 0"),
-    (["run", "overhead", "--workers", "2"], "workers must be <= 1"),
-    (["run", "arm", "--steps", "2"], "steps must be an integer >= 3"),
-])
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["run", "gym", "--tune-trials", "0"], "tune_trials must be an integer >= 1, got 0"),
+        (["run", "gym", "--horizons", "5", "5"], "horizons has duplicates"),
+        (["run", "gym", "--eval-seeds", "2.5"], "eval_seeds must be an integer >= 1, got 2.5"),
+        (["run", "racing", "--duration-s", "0"], "duration_s must be a finite number > 0"),
+        (["run", "overhead", "--workers", "2"], "workers must be <= 1"),
+        (["run", "arm", "--steps", "2"], "steps must be an integer >= 3"),
+    ],
+)
 def test_bad_values_exit_2_before_anything_is_written(tmp_path, capsys, argv, match):
     out = tmp_path / "out"
     assert main(argv + ["--out", str(out), "--no-progress"]) == 2
@@ -77,8 +92,13 @@ def test_bad_values_exit_2_before_anything_is_written(tmp_path, capsys, argv, ma
 def test_check_value():
     pos_ints = Annotated[tuple[int, ...], Range(1), Unique()]
     assert check_value("n", [3.0, 4], pos_ints) == (3, 4)
-    for bad, msg in [([0], "n must be integers >= 1, got 0 in [0]"), ([], "non-empty list"), ("12", "non-empty list"),
-                     ([1, 1], "duplicates"), ([True], "integers")]:
+    for bad, msg in [
+        ([0], "n must be integers >= 1, got 0 in [0]"),
+        ([], "non-empty list"),
+        ("12", "non-empty list"),
+        ([1, 1], "duplicates"),
+        ([True], "integers"),
+    ]:
         with pytest.raises(ValueError, match=re.escape(msg)):
             check_value("n", bad, pos_ints)
     assert check_value("x", None, Annotated[int, Range(1)] | None) is None

@@ -1,4 +1,5 @@
-"""The Optuna engine: exact trial counts with concurrent workers, no duplicate grid keys, stale trials redone."""
+"""The Optuna engine: exact trial counts with concurrent workers, no duplicate grid keys, stale
+trials redone."""
 
 import json
 import time
@@ -9,12 +10,21 @@ optuna = pytest.importorskip("optuna")
 from optuna.trial import TrialState  # noqa: E402
 
 from experiments.engine import (  # noqa: E402
-    GridTask, Plan, TuneTask, default_storage_url, key_string, open_storage, prepare, run_plan, run_worker)
+    GridTask,
+    Plan,
+    TuneTask,
+    default_storage_url,
+    key_string,
+    open_storage,
+    prepare,
+    run_plan,
+    run_worker,
+)
 
 
 def _objective(sleep_s, params):
     time.sleep(sleep_s)
-    return -(params["x"] - 0.3) ** 2, {"x_seen": params["x"]}
+    return -((params["x"] - 0.3) ** 2), {"x_seen": params["x"]}
 
 
 def _evaluate(sleep_s, key, storage):
@@ -23,13 +33,20 @@ def _evaluate(sleep_s, key, storage):
 
 
 def toy_plan(n_trials=6, n_keys=8, sleep_s=0.02, name="toy"):
-    """Engine factory for the tests: one TPE study (maximise -(x - 0.3)^2) and a grid of ``n_keys`` keys."""
+    """Engine factory for the tests: one TPE study (maximise -(x - 0.3)^2) and a grid of
+    ``n_keys`` keys."""
     from functools import partial
 
     from optuna.distributions import FloatDistribution
 
-    tune = TuneTask(f"{name}-tune", n_trials, {"x": FloatDistribution(0.0, 1.0)}, partial(_objective, sleep_s),
-                    sampler_seed=1, startup_trials=2)
+    tune = TuneTask(
+        f"{name}-tune",
+        n_trials,
+        {"x": FloatDistribution(0.0, 1.0)},
+        partial(_objective, sleep_s),
+        sampler_seed=1,
+        startup_trials=2,
+    )
     grid = GridTask(f"{name}-grid", [{"i": i} for i in range(n_keys)], partial(_evaluate, sleep_s))
     return Plan([tune], [grid])
 
@@ -45,10 +62,12 @@ def _check_exact(storage, n_trials, n_keys, name="toy"):
     assert not [t for t in tune if t.state in (TrialState.RUNNING, TrialState.WAITING)]
     for t in tune:
         if t.state == TrialState.COMPLETE:
-            assert t.value == pytest.approx(-(t.params["x"] - 0.3) ** 2)
+            assert t.value == pytest.approx(-((t.params["x"] - 0.3) ** 2))
     grid = _states(storage, f"{name}-grid")
     done = [t.user_attrs["key"] for t in grid if t.state == TrialState.COMPLETE]
-    assert sorted(done) == sorted(key_string({"i": i}) for i in range(n_keys))  # every key once, no duplicate
+    assert sorted(done) == sorted(
+        key_string({"i": i}) for i in range(n_keys)
+    )  # every key once, no duplicate
     for t in grid:
         if t.state == TrialState.COMPLETE:
             assert t.value == 2.0 * json.loads(t.user_attrs["key"])["i"]
@@ -68,12 +87,28 @@ def test_two_worker_processes_run_exactly_the_requested_trials(tmp_path):
     url = default_storage_url(str(tmp_path))
     args = dict(n_trials=10, n_keys=12, sleep_s=0.05)
     # A generous grace period: on a loaded CI machine a heartbeat can be seconds late.
-    run_plan(f"{__name__}:toy_plan", args, url, workers=2, heartbeat_interval=1, grace_period=30, progress=False)
+    run_plan(
+        f"{__name__}:toy_plan",
+        args,
+        url,
+        workers=2,
+        heartbeat_interval=1,
+        grace_period=30,
+        progress=False,
+    )
     storage = open_storage(url, 1, 30)
     tune, grid = _check_exact(storage, 10, 12)
     # Rerunning a finished study adds nothing.
     n_before = len(tune) + len(grid)
-    run_plan(f"{__name__}:toy_plan", args, url, workers=1, heartbeat_interval=1, grace_period=30, progress=False)
+    run_plan(
+        f"{__name__}:toy_plan",
+        args,
+        url,
+        workers=1,
+        heartbeat_interval=1,
+        grace_period=30,
+        progress=False,
+    )
     assert len(_states(storage, "toy-tune")) + len(_states(storage, "toy-grid")) == n_before
 
 
@@ -83,7 +118,8 @@ def test_stale_running_trials_are_failed_and_redone(tmp_path):
     storage = open_storage(url, 1, 2)
     plan = toy_plan(n_trials=3, n_keys=3, sleep_s=0.0)
     prepare(plan, storage)
-    # A "killed worker": one tuning trial and one grid trial left RUNNING with a heartbeat that stops.
+    # A "killed worker": one tuning trial and one grid trial left RUNNING with a heartbeat
+    # that stops.
     dead = _running_tune_trial(storage)
     grid_study = optuna.load_study(study_name="toy-grid", storage=storage)
     waiting = grid_study.get_trials(deepcopy=False, states=(TrialState.WAITING,))[0]
@@ -116,7 +152,9 @@ def test_quota_counts_running_trials_of_other_workers(tmp_path):
     run_worker(plan, storage, progress=False, poll_s=0.2)
     th.join()
     trials = _states(storage, "toy-tune")
-    assert len(trials) == 2 and all(x.state == TrialState.COMPLETE for x in trials)  # the worker ran only 1
+    assert len(trials) == 2 and all(
+        x.state == TrialState.COMPLETE for x in trials
+    )  # the worker ran only 1
 
 
 def test_storage_settings_are_checked(tmp_path):
@@ -134,8 +172,16 @@ def test_fail_running_frees_a_killed_runs_trials_at_once(tmp_path):
     prepare(plan, storage)
     dead = _running_tune_trial(storage)  # fresh heartbeat: not stale for 60 s
     t0 = time.time()
-    run_plan(f"{__name__}:toy_plan", dict(n_trials=2, n_keys=2, sleep_s=0.0), url, workers=1, heartbeat_interval=5,
-             grace_period=60, progress=False, fail_running=True)
+    run_plan(
+        f"{__name__}:toy_plan",
+        dict(n_trials=2, n_keys=2, sleep_s=0.0),
+        url,
+        workers=1,
+        heartbeat_interval=5,
+        grace_period=60,
+        progress=False,
+        fail_running=True,
+    )
     assert time.time() - t0 < 30
     assert storage.get_trial(dead._trial_id).state == TrialState.FAIL
     _check_exact(storage, 2, 2)
@@ -176,9 +222,14 @@ def mixed_plan(n_trials=8):
     """One TPE study over a float, an integer and a categorical distribution."""
     from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
 
-    space = {"x": FloatDistribution(1e-3, 1.0, log=True), "n": IntDistribution(2, 6, step=2),
-             "kind": CategoricalDistribution(["a", "b"])}
-    return Plan([TuneTask("mixed", n_trials, space, _mixed_objective, sampler_seed=3, startup_trials=3)], [])
+    space = {
+        "x": FloatDistribution(1e-3, 1.0, log=True),
+        "n": IntDistribution(2, 6, step=2),
+        "kind": CategoricalDistribution(["a", "b"]),
+    }
+    return Plan(
+        [TuneTask("mixed", n_trials, space, _mixed_objective, sampler_seed=3, startup_trials=3)], []
+    )
 
 
 def test_search_spaces_are_optuna_distributions_asked_as_fixed(tmp_path):
@@ -188,8 +239,15 @@ def test_search_spaces_are_optuna_distributions_asked_as_fixed(tmp_path):
     trials = [t for t in _states(storage, "mixed") if t.state == TrialState.COMPLETE]
     assert len(trials) == 8
     for t in trials:
-        assert set(t.distributions) == {"x", "n", "kind"} and t.distributions == mixed_plan().tune[0].space
-        assert 1e-3 <= t.params["x"] <= 1.0 and t.params["n"] in (2, 4, 6) and t.params["kind"] in ("a", "b")
+        assert (
+            set(t.distributions) == {"x", "n", "kind"}
+            and t.distributions == mixed_plan().tune[0].space
+        )
+        assert (
+            1e-3 <= t.params["x"] <= 1.0
+            and t.params["n"] in (2, 4, 6)
+            and t.params["kind"] in ("a", "b")
+        )
         assert t.user_attrs["result"] == t.params  # the objective got exactly the drawn values
         assert t.value == pytest.approx(t.params["n"] + (t.params["kind"] == "b") - t.params["x"])
 

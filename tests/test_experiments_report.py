@@ -34,15 +34,28 @@ def _gym_table():
     for m, cells in MEANS.items():
         for (h, n), mean in cells.items():
             for seed, d in enumerate((-1.0, 1.0)):
-                rows.append(dict(study="gym", env="Toy-v0", method=m, horizon=h, num_samples=n, seed=seed, episode=seed,
-                                 **{"return": mean + d}, mssd=0.1, msgfd=0.01, ms_per_step=1.0))
+                rows.append(
+                    dict(
+                        study="gym",
+                        env="Toy-v0",
+                        method=m,
+                        horizon=h,
+                        num_samples=n,
+                        seed=seed,
+                        episode=seed,
+                        **{"return": mean + d},
+                        mssd=0.1,
+                        msgfd=0.01,
+                        ms_per_step=1.0,
+                    )
+                )
     return pd.DataFrame(rows)
 
 
 def _md_grid(text, title):
     """Parse the Markdown table following ``title`` into {(H, N): value}."""
     rest = text.split(title, 1)[1]
-    block = rest[rest.index("\n|") + 1:].split("\n\n")[0].strip().splitlines()
+    block = rest[rest.index("\n|") + 1 :].split("\n\n")[0].strip().splitlines()
     cols = [int(c) for c in block[0].strip("|").split("|")[1:]]
     out = {}
     for line in block[2:]:
@@ -86,14 +99,29 @@ def test_smoothness_report_table_and_figure(tmp_path):
     os.makedirs(tmp_path / "actions")
     for m, mssd in (("MPPI", [2.0, 4.0]), ("LP-MPPI", [0.3, 0.5])):
         for seed in range(2):
-            rows.append(dict(env="Toy-v0", method=m, horizon=15, num_samples=100, seed=seed, **{"return": -1.0},
-                             mssd=mssd[seed], msgfd=mssd[seed] / 10))
-            np.save(tmp_path / "actions" / f"Toy-v0__{m}__H15__N100__seed{seed}.npy", rng.uniform(-1, 1, (40, 3)))
+            rows.append(
+                dict(
+                    env="Toy-v0",
+                    method=m,
+                    horizon=15,
+                    num_samples=100,
+                    seed=seed,
+                    **{"return": -1.0},
+                    mssd=mssd[seed],
+                    msgfd=mssd[seed] / 10,
+                )
+            )
+            np.save(
+                tmp_path / "actions" / f"Toy-v0__{m}__H15__N100__seed{seed}.npy",
+                rng.uniform(-1, 1, (40, 3)),
+            )
     _write(tmp_path, "smoothness", pd.DataFrame(rows))
     files = render_report(str(tmp_path), str(tmp_path / "rep"))
     text = open(files[0]).read()
     # MPPI over LP-MPPI: 3 / 0.4 = 7.5; the paired resamples of 2 seeds give 2/0.3, 7.5 or 4/0.5.
-    assert re.search(r"\| MPPI \| 3 \+- 1 \| 7\.5 \[6\.67, 8\] \| 0\.3 \+- 0\.1 \| 7\.5 \[6\.67, 8\] \|", text)
+    assert re.search(
+        r"\| MPPI \| 3 \+- 1 \| 7\.5 \[6\.67, 8\] \| 0\.3 \+- 0\.1 \| 7\.5 \[6\.67, 8\] \|", text
+    )
     assert re.search(r"\| LP-MPPI \| 0\.4 \+- 0\.1 \| - \| 0\.04 \+- 0\.01 \| - \|", text)
     assert "reference LP-MPPI" in text
     assert files[1].endswith("_controls.png") and os.path.getsize(files[1]) > 10_000
@@ -117,10 +145,22 @@ def test_smoothness_controls_figure_in_the_envs_action_units(tmp_path, monkeypat
     rows = []
     for m in ("MPPI", "LP-MPPI"):
         for seed in range(2):
-            rows.append(dict(env="Toy-v0", method=m, horizon=15, num_samples=100, seed=seed, **{"return": -1.0},
-                             mssd=1.0 + seed, msgfd=0.1))
+            rows.append(
+                dict(
+                    env="Toy-v0",
+                    method=m,
+                    horizon=15,
+                    num_samples=100,
+                    seed=seed,
+                    **{"return": -1.0},
+                    mssd=1.0 + seed,
+                    msgfd=0.1,
+                )
+            )
             a = rng.uniform(-0.3, 0.3, (40, 3))
-            a[5, 1] = -0.4 if m == "LP-MPPI" and seed == 0 else a[5, 1]  # the largest shown |control|
+            a[5, 1] = (
+                -0.4 if m == "LP-MPPI" and seed == 0 else a[5, 1]
+            )  # the largest shown |control|
             np.save(tmp_path / "actions" / f"Toy-v0__{m}__H15__N100__seed{seed}.npy", a)
     _write(tmp_path, "smoothness", pd.DataFrame(rows))
     render_report(str(tmp_path), str(tmp_path / "rep"))
@@ -131,11 +171,21 @@ def test_smoothness_controls_figure_in_the_envs_action_units(tmp_path, monkeypat
 
 
 def test_overhead_summary_and_report(tmp_path):
-    raw = pd.DataFrame([dict(env="car", horizon=30, num_samples=10, method=m, round=0, step=i, plan_ms=v)
-                        for m, vals in (("MPPI", [1.0, 2.0, 3.0]), ("LP-MPPI", [1.0, 2.1, 9.0]), ("SMPPI", [3.0, 3.0, 3.0]))
-                        for i, v in enumerate(vals)])
+    raw = pd.DataFrame(
+        [
+            dict(env="car", horizon=30, num_samples=10, method=m, round=0, step=i, plan_ms=v)
+            for m, vals in (
+                ("MPPI", [1.0, 2.0, 3.0]),
+                ("LP-MPPI", [1.0, 2.1, 9.0]),
+                ("SMPPI", [3.0, 3.0, 3.0]),
+            )
+            for i, v in enumerate(vals)
+        ]
+    )
     s = summarize(raw).set_index("method")
-    assert s.loc["MPPI", "median_ms"] == 2.0 and s.loc["LP-MPPI", "relative_pct"] == pytest.approx(5.0)
+    assert s.loc["MPPI", "median_ms"] == 2.0 and s.loc["LP-MPPI", "relative_pct"] == pytest.approx(
+        5.0
+    )
     assert s.loc["SMPPI", "relative_pct"] == pytest.approx(50.0)
     _write(tmp_path, "overhead", summarize(raw), "overhead_summary.csv")
     text = open(render_report(str(tmp_path))[0]).read()
@@ -150,7 +200,13 @@ def test_report_of_a_folder_of_studies_and_cli(tmp_path):
 
     assert main(["report", str(tmp_path)]) == 0
     names = sorted(os.listdir(tmp_path / "report"))
-    assert names == ["README.md", "gym-a.md", "gym-a_heatmaps.png", "gym-b.md", "gym-b_heatmaps.png"]
+    assert names == [
+        "README.md",
+        "gym-a.md",
+        "gym-a_heatmaps.png",
+        "gym-b.md",
+        "gym-b_heatmaps.png",
+    ]
     with pytest.raises(ValueError, match="neither a study results folder"):
         render_report(str(tmp_path / "report"))
     with pytest.raises(ValueError, match="does not exist"):
@@ -158,16 +214,26 @@ def test_report_of_a_folder_of_studies_and_cli(tmp_path):
 
 
 def test_markdown_table():
-    assert markdown_table(["a", "b"], [[1, 0.5], ["x", float("nan")]]) == "| a | b |\n|---|---|\n| 1 | 0.5 |\n| x | nan |\n"
+    assert (
+        markdown_table(["a", "b"], [[1, 0.5], ["x", float("nan")]])
+        == "| a | b |\n|---|---|\n| 1 | 0.5 |\n| x | nan |\n"
+    )
 
 
 def test_gym_report_pools_every_cell_and_seed_with_standard_errors(tmp_path):
     df = _gym_table()
     _write(tmp_path / "gym", "gym", df)
     text = open(render_report(str(tmp_path / "gym"))[1]).read()
-    block = text.split("Pooled over every (H, N) cell and seed of Toy-v0", 1)[1].split("paired by seed", 1)[0]
-    lines = [ln for ln in block.splitlines() if ln.startswith("| ") and not ln.startswith("| method")]
-    got = {c[0]: [float(v) for v in c[1:]] for c in ([x.strip() for x in ln.strip("|").split("|")] for ln in lines)}
+    block = text.split("Pooled over every (H, N) cell and seed of Toy-v0", 1)[1].split(
+        "paired by seed", 1
+    )[0]
+    lines = [
+        ln for ln in block.splitlines() if ln.startswith("| ") and not ln.startswith("| method")
+    ]
+    got = {
+        c[0]: [float(v) for v in c[1:]]
+        for c in ([x.strip() for x in ln.strip("|").split("|")] for ln in lines)
+    }
     lp_mean = np.mean(list(MEANS["LP-MPPI"].values()))
     for m, cells in MEANS.items():
         returns = [mu + d for mu in cells.values() for d in (-1.0, 1.0)]  # the fixture's episodes
@@ -175,7 +241,9 @@ def test_gym_report_pools_every_cell_and_seed_with_standard_errors(tmp_path):
         assert mean == pytest.approx(np.mean(returns), rel=1e-3)
         assert sem == pytest.approx(np.std(returns, ddof=1) / np.sqrt(len(returns)), rel=1e-3)
         assert episodes == len(returns)
-        assert imp == pytest.approx(100 * (lp_mean - np.mean(returns)) / abs(np.mean(returns)), rel=1e-3, abs=1e-3)
+        assert imp == pytest.approx(
+            100 * (lp_mean - np.mean(returns)) / abs(np.mean(returns)), rel=1e-3, abs=1e-3
+        )
     assert got["LP-MPPI"][3] == 0.0
 
 
@@ -184,10 +252,19 @@ def test_committed_results_render_to_the_committed_tables(tmp_path):
     """Every folder of docs/results renders with its study's renderer, and every committed report
     (``<folder>/<study>.md``, the tables the README quotes) comes out as committed: no committed
     number is older than the code that renders it."""
-    root = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "results")
+    root = os.path.join(
+        os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "results"
+    )
     files = render_report(root, str(tmp_path))
     names = {os.path.basename(f) for f in files}
-    assert {"gym.md", "gym-ant.md", "gym-ant-rep.md", "overhead.md", "smoothness.md", "racing-tuned.md"} <= names
+    assert {
+        "gym.md",
+        "gym-ant.md",
+        "gym-ant-rep.md",
+        "overhead.md",
+        "smoothness.md",
+        "racing-tuned.md",
+    } <= names
     compared = []
     for folder in sorted(os.listdir(root)):
         config = os.path.join(root, folder, "config.json")
@@ -199,10 +276,19 @@ def test_committed_results_render_to_the_committed_tables(tmp_path):
             continue  # a run that has not finished, or one whose report was never committed
         got = open(tmp_path / f"{folder}.md").read().split("\n", 1)[1]  # the title names the folder
         want = open(committed).read().split("\n", 1)[1]
-        assert got == want, f"docs/results/{folder}/{study}.md differs from its rendering: rerun the report"
+        assert got == want, (
+            f"docs/results/{folder}/{study}.md differs from its rendering: rerun the report"
+        )
         compared.append(folder)
-    assert {"gym", "overhead", "gym-ant-t100", "gym-humanoid-t100", "smoothness-ant-t100",
-            "smoothness-humanoid-t100", "racing-t50"} <= set(compared)
+    assert {
+        "gym",
+        "overhead",
+        "gym-ant-t100",
+        "gym-humanoid-t100",
+        "smoothness-ant-t100",
+        "smoothness-humanoid-t100",
+        "racing-t50",
+    } <= set(compared)
 
 
 def test_gym_report_paired_statistics_by_hand(tmp_path):
@@ -215,7 +301,9 @@ def test_gym_report_paired_statistics_by_hand(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
 
     def value_and_interval(cell):
-        v, lo, hi = (float(x) for x in cell.replace("[", "").replace("]", "").replace(",", "").split())
+        v, lo, hi = (
+            float(x) for x in cell.replace("[", "").replace("]", "").replace(",", "").split()
+        )
         assert lo <= v <= hi
         return v
 
@@ -235,7 +323,9 @@ def test_an_unfinished_run_beside_finished_ones_is_skipped(tmp_path, capsys):
     of studies skips it (and says so); a report of that folder alone is an error."""
     _write(tmp_path / "gym", "gym", _gym_table())
     (tmp_path / "long").mkdir()
-    (tmp_path / "long" / "config.json").write_text(json.dumps({"study": "gym", "preset": "paper", "config": {}}))
+    (tmp_path / "long" / "config.json").write_text(
+        json.dumps({"study": "gym", "preset": "paper", "config": {}})
+    )
     files = render_report(str(tmp_path), str(tmp_path / "out"))
     assert any(os.path.basename(f) == "gym.md" for f in files)
     assert not any("long" in os.path.basename(f) for f in files)
@@ -247,12 +337,20 @@ def test_an_unfinished_run_beside_finished_ones_is_skipped(tmp_path, capsys):
 def test_smoothness_ratio_is_a_dash_where_there_is_no_ratio():
     from experiments.studies.smoothness import SmoothnessStudy
 
-    d = pd.DataFrame(dict(method=["LP-MPPI"] * 3 + ["MPPI"] * 3, seed=[0, 1, 2] * 2,
-                          mssd=[0.5, np.nan, 0.5, 2.0, 3.0, 4.0], msgfd=[0.0, 0.0, 0.0, 1.0, 1.0, 1.0]))
-    assert SmoothnessStudy._ratio(d, "LP-MPPI", "MPPI", "mssd") == "-"   # a short episode's NaN
+    d = pd.DataFrame(
+        dict(
+            method=["LP-MPPI"] * 3 + ["MPPI"] * 3,
+            seed=[0, 1, 2] * 2,
+            mssd=[0.5, np.nan, 0.5, 2.0, 3.0, 4.0],
+            msgfd=[0.0, 0.0, 0.0, 1.0, 1.0, 1.0],
+        )
+    )
+    assert SmoothnessStudy._ratio(d, "LP-MPPI", "MPPI", "mssd") == "-"  # a short episode's NaN
     assert SmoothnessStudy._ratio(d, "LP-MPPI", "MPPI", "msgfd") == "-"  # the reference's mean is 0
     assert SmoothnessStudy._ratio(d, "LP-MPPI", "LP-MPPI", "mssd") == "-"
-    assert SmoothnessStudy._ratio(d[d.seed != 1], "LP-MPPI", "MPPI", "mssd").startswith("6 [")  # 3 / 0.5
+    assert SmoothnessStudy._ratio(d[d.seed != 1], "LP-MPPI", "MPPI", "mssd").startswith(
+        "6 ["
+    )  # 3 / 0.5
 
 
 @pytest.mark.slow
@@ -272,19 +370,41 @@ def test_partial_report_of_the_envs_whose_evaluation_is_complete(tmp_path, capsy
     envs = ["Pendulum-torch", "Swimmer-v5"]
     sets = ["--set", "tune_trials=2", "--set", "eval_seeds=1", "--set", "episode_steps=5"]
     full = tmp_path / "full"
-    assert main(["run", "gym", "--preset", "smoke", "--env", *envs, "--out", str(full), "--no-progress", *sets]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "gym",
+                "--preset",
+                "smoke",
+                "--env",
+                *envs,
+                "--out",
+                str(full),
+                "--no-progress",
+                *sets,
+            ]
+        )
+        == 0
+    )
     run = tmp_path / "run"  # the same run with one Swimmer-v5 episode failed: unfinished
     run.mkdir()
     shutil.copy(full / "optuna.db", run / "optuna.db")
     meta = json.loads((full / "config.json").read_text())
-    (run / "config.json").write_text(json.dumps({**meta, "storage": f"sqlite:///{run / 'optuna.db'}"}))
-    cfg = make_config("gym", "smoke", envs, overrides=dict(tune_trials=2, eval_seeds=1, episode_steps=5))
+    (run / "config.json").write_text(
+        json.dumps({**meta, "storage": f"sqlite:///{run / 'optuna.db'}"})
+    )
+    cfg = make_config(
+        "gym", "smoke", envs, overrides=dict(tune_trials=2, eval_seeds=1, episode_steps=5)
+    )
 
     def fail_one(env):
         with sqlite3.connect(run / "optuna.db") as con:
-            (tid,) = con.execute("select min(t.trial_id) from trials t join studies s using(study_id) where "
-                                 "s.study_name = ? and t.state = 'COMPLETE'",
-                                 (eval_study_name(cfg, "gym", env, "MPPI"),)).fetchone()
+            (tid,) = con.execute(
+                "select min(t.trial_id) from trials t join studies s using(study_id) where "
+                "s.study_name = ? and t.state = 'COMPLETE'",
+                (eval_study_name(cfg, "gym", env, "MPPI"),),
+            ).fetchone()
             con.execute("update trials set state = 'FAIL' where trial_id = ?", (tid,))
 
     fail_one("Swimmer-v5")
@@ -293,12 +413,18 @@ def test_partial_report_of_the_envs_whose_evaluation_is_complete(tmp_path, capsy
     assert main(["report", str(run), "--partial", "--out", str(out)]) == 0
     assert not (run / "results.csv").exists()
     whole = pd.read_csv(full / "results.csv")
-    pd.testing.assert_frame_equal(pd.read_csv(out / "results.csv"),
-                                  whole[whole.env == "Pendulum-torch"].reset_index(drop=True))
+    pd.testing.assert_frame_equal(
+        pd.read_csv(out / "results.csv"),
+        whole[whole.env == "Pendulum-torch"].reset_index(drop=True),
+    )
     part = json.loads((out / "config.json").read_text())["partial"]
     assert part["envs"] == ["Pendulum-torch"] and part["unfinished_envs"] == ["Swimmer-v5"]
     text = (out / "run.md").read_text()
-    assert "**Partial report**" in text and "Swimmer-v5 still evaluating" in text and "## Swimmer-v5" not in text
+    assert (
+        "**Partial report**" in text
+        and "Swimmer-v5 still evaluating" in text
+        and "## Swimmer-v5" not in text
+    )
     assert main(["report", str(full), "--out", str(tmp_path / "report")]) == 0
     whole_md = (tmp_path / "report" / "gym.md").read_text()
 
@@ -331,8 +457,14 @@ def test_report_into_another_folder_brings_the_run_data_so_it_renders_again(tmp_
     (run / "actions" / "a.npy").write_bytes(b"x")
     (run / "gym.md").write_text("an old report\n")  # rendered afresh, not copied over the new one
     render_report(str(run), str(out))
-    assert sorted(os.listdir(out)) == ["README.md", "actions", "config.json", "gym.md", "gym_heatmaps.png",
-                                       "results.csv"]
+    assert sorted(os.listdir(out)) == [
+        "README.md",
+        "actions",
+        "config.json",
+        "gym.md",
+        "gym_heatmaps.png",
+        "results.csv",
+    ]
     assert (out / "results.csv").read_text() == (run / "results.csv").read_text()
     assert (out / "actions" / "a.npy").read_bytes() == b"x"
     assert (out / "gym.md").read_text() != "an old report\n"

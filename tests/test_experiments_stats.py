@@ -7,7 +7,13 @@ pd = pytest.importorskip("pandas")
 scipy_stats = pytest.importorskip("scipy.stats")
 
 from experiments.stats import (  # noqa: E402
-    bootstrap_paired, compare, paired_cells, paired_median_difference, paired_ratio, wilson_interval)
+    bootstrap_paired,
+    compare,
+    paired_cells,
+    paired_median_difference,
+    paired_ratio,
+    wilson_interval,
+)
 
 
 @pytest.mark.parametrize("k, n", [(0, 12), (3, 12), (7, 12), (12, 12), (1, 1), (40, 97)])
@@ -30,17 +36,30 @@ def test_one_cell_bootstrap_interval_matches_scipy_paired_bootstrap():
     base = rng.normal(100.0, 20.0, 40)
     ref = base + rng.normal(5.0, 10.0, 40)  # paired: correlated through base
     c = compare([ref], [base], n_boot=40_000, seed=1)
-    res = scipy_stats.bootstrap((ref, base), lambda r, b, axis=-1: r.mean(axis) - b.mean(axis), paired=True,
-                                vectorized=True, n_resamples=40_000, method="percentile", confidence_level=0.95,
-                                random_state=np.random.default_rng(2))
+    res = scipy_stats.bootstrap(
+        (ref, base),
+        lambda r, b, axis=-1: r.mean(axis) - b.mean(axis),
+        paired=True,
+        vectorized=True,
+        n_resamples=40_000,
+        method="percentile",
+        confidence_level=0.95,
+        random_state=np.random.default_rng(2),
+    )
     width = res.confidence_interval.high - res.confidence_interval.low
     assert c.difference == pytest.approx(np.mean(ref - base))
     assert c.difference_ci[0] == pytest.approx(res.confidence_interval.low, abs=0.05 * width)
     assert c.difference_ci[1] == pytest.approx(res.confidence_interval.high, abs=0.05 * width)
     # pairing matters: the unpaired interval of the same data is much wider
-    unpaired = scipy_stats.bootstrap((ref, base), lambda r, b, axis=-1: r.mean(axis) - b.mean(axis), paired=False,
-                                     vectorized=True, n_resamples=10_000, method="percentile",
-                                     random_state=np.random.default_rng(2)).confidence_interval
+    unpaired = scipy_stats.bootstrap(
+        (ref, base),
+        lambda r, b, axis=-1: r.mean(axis) - b.mean(axis),
+        paired=False,
+        vectorized=True,
+        n_resamples=10_000,
+        method="percentile",
+        random_state=np.random.default_rng(2),
+    ).confidence_interval
     assert unpaired.high - unpaired.low > 1.5 * (c.difference_ci[1] - c.difference_ci[0])
 
 
@@ -64,11 +83,25 @@ def test_compare_point_statistics_by_hand_and_pairing_from_the_table():
     rows = []
     for method, vals in {"LP-MPPI": [-49, -51, -31, -29], "MPPI": [-99, -101, -24, -26]}.items():
         for (h, n, seed), v in zip([(5, 10, 0), (5, 10, 1), (10, 10, 0), (10, 10, 1)], vals):
-            rows.append(dict(env="E", method=method, horizon=h, num_samples=n, seed=seed, **{"return": float(v)}))
-    rows.append(dict(env="E", method="MPPI", horizon=5, num_samples=10, seed=7, **{"return": 0.0}))  # no partner
+            rows.append(
+                dict(
+                    env="E",
+                    method=method,
+                    horizon=h,
+                    num_samples=n,
+                    seed=seed,
+                    **{"return": float(v)},
+                )
+            )
+    rows.append(
+        dict(env="E", method="MPPI", horizon=5, num_samples=10, seed=7, **{"return": 0.0})
+    )  # no partner
     cells, r, b, unpaired = paired_cells(pd.DataFrame(rows), "E", "LP-MPPI", "MPPI")
     assert cells == [(5, 10), (10, 10)] and unpaired == 1
-    assert [list(x) for x in r] == [[-49, -51], [-31, -29]] and [list(x) for x in b] == [[-99, -101], [-24, -26]]
+    assert [list(x) for x in r] == [[-49, -51], [-31, -29]] and [list(x) for x in b] == [
+        [-99, -101],
+        [-24, -26],
+    ]
     c = compare(r, b, n_boot=2000)
     assert c.cells_pct == pytest.approx((50.0 + -20.0) / 2)  # -50 vs -100: +50 %; -30 vs -25: -20 %
     assert c.ref_mean == pytest.approx(-40.0) and c.base_mean == pytest.approx(-62.5)
@@ -93,9 +126,16 @@ def test_paired_ratio_matches_scipy_paired_bootstrap_of_the_ratio_of_means():
     base = 9.0 * ref * rng.lognormal(0.0, 0.15, 10)  # paired: correlated through ref
     ratio, (lo, hi) = paired_ratio(ref, base, n_boot=40_000, seed=1)
     assert ratio == pytest.approx(base.mean() / ref.mean(), rel=1e-12)
-    res = scipy_stats.bootstrap((ref, base), lambda r, b, axis=-1: b.mean(axis) / r.mean(axis), paired=True,
-                                vectorized=True, n_resamples=40_000, method="percentile", confidence_level=0.95,
-                                random_state=np.random.default_rng(2))
+    res = scipy_stats.bootstrap(
+        (ref, base),
+        lambda r, b, axis=-1: b.mean(axis) / r.mean(axis),
+        paired=True,
+        vectorized=True,
+        n_resamples=40_000,
+        method="percentile",
+        confidence_level=0.95,
+        random_state=np.random.default_rng(2),
+    )
     width = res.confidence_interval.high - res.confidence_interval.low
     assert lo == pytest.approx(res.confidence_interval.low, abs=0.05 * width)
     assert hi == pytest.approx(res.confidence_interval.high, abs=0.05 * width)
@@ -122,9 +162,16 @@ def test_paired_median_difference_matches_scipy_paired_bootstrap():
     base = 118.5 + start + rng.normal(0.0, 1.0, 15)
     d, (lo, hi) = paired_median_difference(ref, base, n_boot=40_000, seed=1)
     assert d == pytest.approx(np.median(ref) - np.median(base), rel=1e-12)
-    res = scipy_stats.bootstrap((ref, base), lambda r, b, axis=-1: np.median(r, axis) - np.median(b, axis),
-                                paired=True, vectorized=True, n_resamples=40_000, method="percentile",
-                                confidence_level=0.95, random_state=np.random.default_rng(2))
+    res = scipy_stats.bootstrap(
+        (ref, base),
+        lambda r, b, axis=-1: np.median(r, axis) - np.median(b, axis),
+        paired=True,
+        vectorized=True,
+        n_resamples=40_000,
+        method="percentile",
+        confidence_level=0.95,
+        random_state=np.random.default_rng(2),
+    )
     width = res.confidence_interval.high - res.confidence_interval.low
     assert lo == pytest.approx(res.confidence_interval.low, abs=0.05 * width)
     assert hi == pytest.approx(res.confidence_interval.high, abs=0.05 * width)

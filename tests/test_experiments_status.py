@@ -29,14 +29,34 @@ def _sql(db, query):
 
 @pytest.mark.slow
 def test_counts_and_spent_time_match_the_storage_during_and_after_a_run(tmp_path, capsys):
-    args = ["run", "gym", "--preset", "smoke", "--env", "Pendulum-torch", "--out", str(tmp_path), "--no-progress",
-            "--set", "tune_trials=2", "--set", "eval_seeds=1", "--set", "episode_steps=5"]
+    args = [
+        "run",
+        "gym",
+        "--preset",
+        "smoke",
+        "--env",
+        "Pendulum-torch",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+        "--set",
+        "tune_trials=2",
+        "--set",
+        "eval_seeds=1",
+        "--set",
+        "episode_steps=5",
+    ]
     assert main(args + ["--time-budget", "0.01"]) == 3  # one trial, then the budget stops the run
-    cfg = make_config("gym", "smoke", PEND, overrides=dict(tune_trials=2, eval_seeds=1, episode_steps=5))
+    cfg = make_config(
+        "gym", "smoke", PEND, overrides=dict(tune_trials=2, eval_seeds=1, episode_steps=5)
+    )
     db = str(tmp_path / "optuna.db")
     st = run_status(str(tmp_path))
-    (done_sql,) = _sql(db, "select count(*) from trials t join studies s using(study_id) "
-                           "where t.state='COMPLETE' and s.study_name like 'tune|%'")[0]
+    (done_sql,) = _sql(
+        db,
+        "select count(*) from trials t join studies s using(study_id) "
+        "where t.state='COMPLETE' and s.study_name like 'tune|%'",
+    )[0]
     assert done_sql == 1
     assert st.totals("tuning")[:2] == (1, len(cfg.methods) * 2)
     assert st.totals("evaluation")[:2] == (0, len(cfg.grid_keys()))
@@ -47,10 +67,15 @@ def test_counts_and_spent_time_match_the_storage_during_and_after_a_run(tmp_path
     assert main(args) == 0  # the same command finishes it
     capsys.readouterr()
     st = run_status(str(tmp_path))
-    assert st.finished and all(s.left_s == 0 and s.running == 0 and s.failed == 0 for s in st.stages)
+    assert st.finished and all(
+        s.left_s == 0 and s.running == 0 and s.failed == 0 for s in st.stages
+    )
     spent = {}
-    for name, start, end in _sql(db, "select s.study_name, t.datetime_start, t.datetime_complete from trials t "
-                                     "join studies s using(study_id) where t.state='COMPLETE'"):
+    for name, start, end in _sql(
+        db,
+        "select s.study_name, t.datetime_start, t.datetime_complete from trials t "
+        "join studies s using(study_id) where t.state='COMPLETE'",
+    ):
         parse = datetime.datetime.fromisoformat
         spent[name] = spent.get(name, 0.0) + (parse(end) - parse(start)).total_seconds()
     for s in st.stages:
@@ -65,14 +90,20 @@ def test_counts_and_spent_time_match_the_storage_during_and_after_a_run(tmp_path
 
 def _add(storage, study_name, seconds, key=None):
     study = optuna.load_study(study_name=study_name, storage=storage)
-    t = create_trial(state=TrialState.COMPLETE, value=1.0, user_attrs={} if key is None else {"key": key_string(key)})
+    t = create_trial(
+        state=TrialState.COMPLETE,
+        value=1.0,
+        user_attrs={} if key is None else {"key": key_string(key)},
+    )
     t.datetime_start, t.datetime_complete = T0, T0 + datetime.timedelta(seconds=seconds)
     study.add_trial(t)
 
 
 def test_estimate_uses_the_completed_keys_alike_then_the_grid_then_the_stage(tmp_path):
     cfg = make_config("gym", "smoke", PEND)  # H {5, 10} x N {5, 10} x 2 seeds per method
-    assert list(cfg.horizons) == [5, 10] and list(cfg.num_samples) == [5, 10] and cfg.eval_seeds == 2
+    assert (
+        list(cfg.horizons) == [5, 10] and list(cfg.num_samples) == [5, 10] and cfg.eval_seeds == 2
+    )
     url = "sqlite:///" + str(tmp_path / "optuna.db")
     with open(tmp_path / "config.json", "w") as f:
         json.dump({"study": "gym", "preset": "smoke", "config": cfg.to_dict(), "storage": url}, f)
@@ -119,10 +150,21 @@ def test_a_run_not_started_is_reported_without_creating_its_storage(tmp_path, ca
     cfg = make_config("gym", "smoke", PEND)
     db = tmp_path / "nothing-yet.db"
     with open(tmp_path / "config.json", "w") as f:
-        json.dump({"study": "gym", "preset": "smoke", "config": cfg.to_dict(), "storage": f"sqlite:///{db}"}, f)
+        json.dump(
+            {
+                "study": "gym",
+                "preset": "smoke",
+                "config": cfg.to_dict(),
+                "storage": f"sqlite:///{db}",
+            },
+            f,
+        )
     st = run_status(str(tmp_path))
     assert not st.started and not db.exists()
-    assert st.totals("evaluation")[:2] == (0, len(cfg.grid_keys())) and st.totals("evaluation")[3] is None
+    assert (
+        st.totals("evaluation")[:2] == (0, len(cfg.grid_keys()))
+        and st.totals("evaluation")[3] is None
+    )
     assert f"no database file at {db}" in format_status(st)
 
 
@@ -131,10 +173,19 @@ def test_bad_input_exits_2_naming_the_problem(tmp_path, capsys):
     assert "no config.json" in capsys.readouterr().err
     cfg = make_config("gym", "smoke", PEND)
     with open(tmp_path / "config.json", "w") as f:
-        json.dump({"study": "gym", "preset": "smoke", "config": cfg.to_dict(),
-                   "storage": "postgresql://user:***@host/db"}, f)
+        json.dump(
+            {
+                "study": "gym",
+                "preset": "smoke",
+                "config": cfg.to_dict(),
+                "storage": "postgresql://user:***@host/db",
+            },
+            f,
+        )
     assert main(["status", str(tmp_path)]) == 2
     assert "--storage" in capsys.readouterr().err
     with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
-        format_status(run_status(str(tmp_path), storage="sqlite:///" + str(tmp_path / "x.db")), workers=0)
+        format_status(
+            run_status(str(tmp_path), storage="sqlite:///" + str(tmp_path / "x.db")), workers=0
+        )
     assert not os.path.exists(tmp_path / "x.db")

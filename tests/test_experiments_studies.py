@@ -1,4 +1,5 @@
-"""The studies end to end on the torch pendulum (smoke presets), workers, resume and config checks."""
+"""The studies end to end on the torch pendulum (smoke presets), workers, resume and config
+checks."""
 
 import json
 import os
@@ -36,7 +37,9 @@ def _counts(storage, name):
 
 def _check_gym_study(out, cfg):
     """Every tuning study has exactly tune_trials COMPLETE trials; every grid key completed once."""
-    storage = open_storage("sqlite:///" + os.path.join(out, "optuna.db"), cfg.heartbeat_interval, cfg.grace_period)
+    storage = open_storage(
+        "sqlite:///" + os.path.join(out, "optuna.db"), cfg.heartbeat_interval, cfg.grace_period
+    )
     for m in cfg.methods:
         counts, _ = _counts(storage, tune_study_name(cfg, "Pendulum-torch", m))
         assert counts[TrialState.COMPLETE] == cfg.tune_trials
@@ -59,10 +62,16 @@ def test_gym_smoke_end_to_end(tmp_path):
     _, table = _check_gym_study(out, cfg)
     assert set(df.method) == set(METHOD_NAMES)
     assert sorted(df.horizon.unique()) == [5, 10] and sorted(df.num_samples.unique()) == [5, 10]
-    assert np.isfinite(df["return"]).all() and (df["return"] < 0).all()  # pendulum rewards are -cost <= 0
+    assert (
+        np.isfinite(df["return"]).all() and (df["return"] < 0).all()
+    )  # pendulum rewards are -cost <= 0
     assert (df.steps == cfg.episode_steps).all() and (df.ms_per_step > 0).all()
     meta = json.load(open(os.path.join(out, "config.json")))
-    assert meta["study"] == "gym" and meta["preset"] == "smoke" and meta["budget"]["evaluation_episodes"] == len(df)
+    assert (
+        meta["study"] == "gym"
+        and meta["preset"] == "smoke"
+        and meta["budget"]["evaluation_episodes"] == len(df)
+    )
     tuning = pd.read_csv(os.path.join(out, "tuning.csv"))
     assert (tuning.trials == cfg.tune_trials).all()
     # Independent check of one row: rebuild the controller from the recorded parameters and
@@ -71,8 +80,19 @@ def test_gym_smoke_end_to_end(tmp_path):
     params = json.loads(row.params)
     resolve_params("LP-MPPI", params, Context(0.05, 10))  # the recorded parameters are in range
     pend = lp.models.Pendulum()
-    ctrl = build_controller("LP-MPPI", params, dynamics=pend.dynamics, running_cost=pend.cost, nu=1, horizon=10,
-                            num_samples=int(row.num_samples), dt=pend.dt, u_min=-2.0, u_max=2.0, seed=int(row.seed))
+    ctrl = build_controller(
+        "LP-MPPI",
+        params,
+        dynamics=pend.dynamics,
+        running_cost=pend.cost,
+        nu=1,
+        horizon=10,
+        num_samples=int(row.num_samples),
+        dt=pend.dt,
+        u_min=-2.0,
+        u_max=2.0,
+        seed=int(row.seed),
+    )
     res = run_episode(PendulumTask(), ctrl, int(row.steps), int(row.seed))
     assert res.total_return == pytest.approx(row["return"], rel=1e-9)
     assert res.mssd == pytest.approx(row.mssd, rel=1e-9)
@@ -86,7 +106,9 @@ def test_smoothness_smoke_end_to_end(tmp_path):
     out, df = run_study("smoothness", "smoke", envs=PEND, out=str(tmp_path), progress=False)
     assert list(df.method) == list(METHOD_NAMES) and (df.horizon == 10).all()
     for _, row in df.iterrows():
-        a = np.load(os.path.join(out, "actions", f"Pendulum-torch__{row.method}__H10__N10__seed0.npy"))
+        a = np.load(
+            os.path.join(out, "actions", f"Pendulum-torch__{row.method}__H10__N10__seed0.npy")
+        )
         assert a.shape == (30, 1) and np.all(np.abs(a) <= 2.0 + 1e-6)
         assert lp.metrics.mssd(a) == pytest.approx(row.mssd, rel=1e-6)
         assert lp.metrics.msgfd(a) == pytest.approx(row.msgfd, rel=1e-6)
@@ -102,7 +124,9 @@ def test_overhead_smoke_end_to_end(tmp_path):
     for m in METHOD_NAMES:
         med = raw[raw.method == m].plan_ms.median()
         assert s.loc[m, "median_ms"] == pytest.approx(med)
-        assert s.loc[m, "relative_pct"] == pytest.approx(100 * (med / raw[raw.method == "MPPI"].plan_ms.median() - 1))
+        assert s.loc[m, "relative_pct"] == pytest.approx(
+            100 * (med / raw[raw.method == "MPPI"].plan_ms.median() - 1)
+        )
     with pytest.raises(ValueError, match="one process"):
         run_study("overhead", "smoke", envs=PEND, out=str(tmp_path / "x"), workers=2)
 
@@ -110,7 +134,9 @@ def test_overhead_smoke_end_to_end(tmp_path):
 @pytest.mark.slow
 def test_two_workers_share_one_sqlite_study(tmp_path):
     overrides = dict(tune_trials=4, eval_seeds=1, heartbeat_interval=1, grace_period=30)
-    out, df = run_study("gym", "smoke", envs=PEND, overrides=overrides, out=str(tmp_path), workers=2, progress=False)
+    out, df = run_study(
+        "gym", "smoke", envs=PEND, overrides=overrides, out=str(tmp_path), workers=2, progress=False
+    )
     _check_gym_study(out, make_config("gym", "smoke", PEND, overrides=overrides))
 
 
@@ -118,10 +144,37 @@ KILL_TUNE_TRIALS = 12  # enough work that a fast machine cannot finish before th
 
 
 def _cli(out, *extra):
-    return [sys.executable, "-m", "experiments", "run", "gym", "--preset", "smoke", "--env", "Pendulum-torch",
-            "--out", str(out), "--no-progress", "--set", "heartbeat_interval=1", "--set", "grace_period=2",
-            "--set", f"tune_trials={KILL_TUNE_TRIALS}", "--set", "eval_seeds=1", "--set", "horizons=[10]", "--set", "num_samples=[10]",
-            "--set", "episode_steps=60", "--set", "tune_num_samples=100", *extra]
+    return [
+        sys.executable,
+        "-m",
+        "experiments",
+        "run",
+        "gym",
+        "--preset",
+        "smoke",
+        "--env",
+        "Pendulum-torch",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--set",
+        "heartbeat_interval=1",
+        "--set",
+        "grace_period=2",
+        "--set",
+        f"tune_trials={KILL_TUNE_TRIALS}",
+        "--set",
+        "eval_seeds=1",
+        "--set",
+        "horizons=[10]",
+        "--set",
+        "num_samples=[10]",
+        "--set",
+        "episode_steps=60",
+        "--set",
+        "tune_num_samples=100",
+        *extra,
+    ]
 
 
 def _complete_trials(db, names):
@@ -132,8 +185,11 @@ def _complete_trials(db, names):
     con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=30)
     try:
         marks = ",".join("?" * len(names))
-        return con.execute(f"SELECT COUNT(*) FROM trials JOIN studies ON trials.study_id = studies.study_id "
-                           f"WHERE studies.study_name IN ({marks}) AND trials.state = 'COMPLETE'", names).fetchone()[0]
+        return con.execute(
+            f"SELECT COUNT(*) FROM trials JOIN studies ON trials.study_id = studies.study_id "
+            f"WHERE studies.study_name IN ({marks}) AND trials.state = 'COMPLETE'",
+            names,
+        ).fetchone()[0]
     finally:
         con.close()
 
@@ -142,11 +198,25 @@ def _complete_trials(db, names):
 def test_killed_run_resumes_without_losing_or_redoing_trials(tmp_path):
     env = {**os.environ, "PYTHONPATH": ROOT}
     log = open(tmp_path / "stderr.txt", "w+")
-    proc = subprocess.Popen(_cli(tmp_path), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=log)
+    proc = subprocess.Popen(
+        _cli(tmp_path), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=log
+    )
     db = tmp_path / "optuna.db"
-    cfg = make_config("gym", "smoke", PEND, overrides=dict(heartbeat_interval=1, grace_period=2, tune_trials=KILL_TUNE_TRIALS,
-                                                            eval_seeds=1, horizons=[10], num_samples=[10],
-                                                            episode_steps=60, tune_num_samples=100))
+    cfg = make_config(
+        "gym",
+        "smoke",
+        PEND,
+        overrides=dict(
+            heartbeat_interval=1,
+            grace_period=2,
+            tune_trials=KILL_TUNE_TRIALS,
+            eval_seeds=1,
+            horizons=[10],
+            num_samples=[10],
+            episode_steps=60,
+            tune_num_samples=100,
+        ),
+    )
     names = [tune_study_name(cfg, "Pendulum-torch", m) for m in cfg.methods]
     deadline = time.time() + 120
     try:
@@ -168,39 +238,75 @@ def test_killed_run_resumes_without_losing_or_redoing_trials(tmp_path):
         log.seek(0)
         stderr = log.read()
         log.close()
-    assert proc.returncode == -signal.SIGKILL, f"the run ended (exit {proc.returncode}) before it was killed:\n{stderr[-3000:]}"
+    assert proc.returncode == -signal.SIGKILL, (
+        f"the run ended (exit {proc.returncode}) before it was killed:\n{stderr[-3000:]}"
+    )
     storage = open_storage(f"sqlite:///{db}", 1, 2)
-    before = {t._trial_id: t.value for n in names for t in _counts(storage, n)[1] if t.state == TrialState.COMPLETE}
-    orphans = [t._trial_id for n in names for t in _counts(storage, n)[1] if t.state == TrialState.RUNNING]
+    before = {
+        t._trial_id: t.value
+        for n in names
+        for t in _counts(storage, n)[1]
+        if t.state == TrialState.COMPLETE
+    }
+    orphans = [
+        t._trial_id for n in names for t in _counts(storage, n)[1] if t.state == TrialState.RUNNING
+    ]
     assert 5 <= len(before) < KILL_TUNE_TRIALS * len(names)
     assert not (tmp_path / "results.csv").exists()
 
-    res = subprocess.run(_cli(tmp_path), cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        _cli(tmp_path), cwd=ROOT, env=env, capture_output=True, text=True, timeout=300
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     storage, df = _check_gym_study(str(tmp_path), cfg)
     for tid, value in before.items():  # finished trials were kept, not redone
         t = storage.get_trial(tid)
         assert t.state == TrialState.COMPLETE and t.value == value
-    for tid in orphans:  # the killed process's RUNNING trial was failed (stale heartbeat) and redone
+    for (
+        tid
+    ) in orphans:  # the killed process's RUNNING trial was failed (stale heartbeat) and redone
         assert storage.get_trial(tid).state == TrialState.FAIL
 
 
-@pytest.mark.parametrize("study, kwargs, match", [
-    ("gym", dict(envs=["CartPole-v1"]), "unknown env 'CartPole-v1'"),
-    ("gym", dict(methods=["CEM"]), "unknown method 'CEM'"),
-    ("gym", dict(overrides=dict(num_samples=[0, 10])), "num_samples must be integers >= 1"),
-    ("gym", dict(overrides=dict(tune_num_samples=0)), "tune_num_samples must be an integer >= 1"),
-    ("gym", dict(overrides=dict(fixed_params={"LP-MPPI": {"cutoff_hz": 10.0}})), "cutoff_hz must lie in"),
-    ("gym", dict(overrides=dict(search_space={"LP-MPPI": {"cutoff_hz": [1.0, 11.0]}})), "exceeds its limit"),
-    ("gym", dict(overrides=dict(horizons=[3, 10])), "H=3 is too short for SCP-MPPI"),
-    ("gym", dict(overrides=dict(tune_trials=0)), "tune_trials"),
-    ("gym", dict(overrides=dict(bogus=1)), "unknown config field"),
-    ("smoothness", dict(envs=["Ant-v4"]), "unknown env"),
-    ("overhead", dict(overrides=dict(cases=[["Pendulum-torch", 10, 0]])), "num_samples must be an integer >= 1"),
-    ("overhead", dict(methods=["LP-MPPI"]), "must include 'MPPI'"),
-    ("overhead", dict(envs=PEND, overrides=dict(fixed_params={"LP-MPPI": {"cutoff_hz": 9.9}})), "cutoff_hz"),
-    ("nope", {}, "unknown study"),
-])
+@pytest.mark.parametrize(
+    "study, kwargs, match",
+    [
+        ("gym", dict(envs=["CartPole-v1"]), "unknown env 'CartPole-v1'"),
+        ("gym", dict(methods=["CEM"]), "unknown method 'CEM'"),
+        ("gym", dict(overrides=dict(num_samples=[0, 10])), "num_samples must be integers >= 1"),
+        (
+            "gym",
+            dict(overrides=dict(tune_num_samples=0)),
+            "tune_num_samples must be an integer >= 1",
+        ),
+        (
+            "gym",
+            dict(overrides=dict(fixed_params={"LP-MPPI": {"cutoff_hz": 10.0}})),
+            "cutoff_hz must lie in",
+        ),
+        (
+            "gym",
+            dict(overrides=dict(search_space={"LP-MPPI": {"cutoff_hz": [1.0, 11.0]}})),
+            "exceeds its limit",
+        ),
+        ("gym", dict(overrides=dict(horizons=[3, 10])), "H=3 is too short for SCP-MPPI"),
+        ("gym", dict(overrides=dict(tune_trials=0)), "tune_trials"),
+        ("gym", dict(overrides=dict(bogus=1)), "unknown config field"),
+        ("smoothness", dict(envs=["Ant-v4"]), "unknown env"),
+        (
+            "overhead",
+            dict(overrides=dict(cases=[["Pendulum-torch", 10, 0]])),
+            "num_samples must be an integer >= 1",
+        ),
+        ("overhead", dict(methods=["LP-MPPI"]), "must include 'MPPI'"),
+        (
+            "overhead",
+            dict(envs=PEND, overrides=dict(fixed_params={"LP-MPPI": {"cutoff_hz": 9.9}})),
+            "cutoff_hz",
+        ),
+        ("nope", {}, "unknown study"),
+    ],
+)
 def test_bad_config_is_a_value_error_before_any_work(tmp_path, study, kwargs, match):
     out = tmp_path / "out"
     with pytest.raises(ValueError, match=match):
@@ -218,10 +324,22 @@ def test_bad_preset_and_cli_errors(tmp_path):
 
 
 def test_changed_config_in_the_same_folder_is_refused(tmp_path):
-    run_study("overhead", "smoke", envs=PEND, out=str(tmp_path), overrides=dict(steps=3, rounds=1, warmup_rounds=0),
-              progress=False)
+    run_study(
+        "overhead",
+        "smoke",
+        envs=PEND,
+        out=str(tmp_path),
+        overrides=dict(steps=3, rounds=1, warmup_rounds=0),
+        progress=False,
+    )
     with pytest.raises(ValueError, match="different config"):
-        run_study("overhead", "smoke", envs=PEND, out=str(tmp_path), overrides=dict(steps=4, rounds=1, warmup_rounds=0))
+        run_study(
+            "overhead",
+            "smoke",
+            envs=PEND,
+            out=str(tmp_path),
+            overrides=dict(steps=4, rounds=1, warmup_rounds=0),
+        )
 
 
 def test_presets_round_trip_and_paper_budget():
@@ -230,7 +348,10 @@ def test_presets_round_trip_and_paper_budget():
             cfg = study.Config.preset(preset)
             assert study.Config.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
     paper = GymConfig.preset("paper")
-    assert paper.envs == ("Ant-v5", "HalfCheetah-v5", "Hopper-v5", "Humanoid-v5") and paper.tune_trials == 100
+    assert (
+        paper.envs == ("Ant-v5", "HalfCheetah-v5", "Hopper-v5", "Humanoid-v5")
+        and paper.tune_trials == 100
+    )
     assert paper.horizons == (5, 10, 15, 30) and paper.num_samples == (10, 30, 100)
     assert paper.budget()["evaluation_episodes"] == 4 * 5 * 12 * 100
     sm = SmoothnessConfig.preset("paper")
@@ -239,8 +360,9 @@ def test_presets_round_trip_and_paper_budget():
     assert tune_study_name(sm, "Ant-v5", "LP-MPPI") == tune_study_name(paper, "Ant-v5", "LP-MPPI")
     oh = OverheadConfig.preset("paper")
     assert oh.cases == (("Ant-v5", 15, 100), ("car", 30, 10))
-    assert STUDIES["overhead"].with_envs(OverheadConfig.PRESETS["paper"], ["car", "Pendulum-torch"])["cases"] == [
-        ("car", 30, 10), ("Pendulum-torch", 15, 100)]
+    assert STUDIES["overhead"].with_envs(
+        OverheadConfig.PRESETS["paper"], ["car", "Pendulum-torch"]
+    )["cases"] == [("car", 30, 10), ("Pendulum-torch", 15, 100)]
 
 
 # -- MuJoCo path: needs mujoco, experiments.episode and models.mujoco (skips without them) --
@@ -273,17 +395,36 @@ def test_smoothness_and_overhead_smoke_on_mujoco(tmp_path):
 def test_a_larger_grid_on_the_same_storage_reuses_finished_work(tmp_path):
     url = "sqlite:///" + str(tmp_path / "shared.db")
     small = dict(tune_trials=2, eval_seeds=1, horizons=[10], num_samples=[5], episode_steps=15)
-    _, df1 = run_study("gym", "smoke", envs=PEND, overrides=small, storage=url, out=str(tmp_path / "a"), progress=False)
-    _, df2 = run_study("gym", "smoke", envs=PEND, overrides={**small, "eval_seeds": 2}, storage=url,
-                       out=str(tmp_path / "b"), progress=False)
+    _, df1 = run_study(
+        "gym",
+        "smoke",
+        envs=PEND,
+        overrides=small,
+        storage=url,
+        out=str(tmp_path / "a"),
+        progress=False,
+    )
+    _, df2 = run_study(
+        "gym",
+        "smoke",
+        envs=PEND,
+        overrides={**small, "eval_seeds": 2},
+        storage=url,
+        out=str(tmp_path / "b"),
+        progress=False,
+    )
     assert len(df2) == 2 * len(df1)
     old = df2[df2.seed == 0].set_index("method")
     new = df1.set_index("method")
-    assert (old.trial == new.trial).all() and (old["return"] == new["return"]).all()  # same trials, not redone
+    assert (old.trial == new.trial).all() and (
+        old["return"] == new["return"]
+    ).all()  # same trials, not redone
     storage = open_storage(url, 5, 15)
     cfg = make_config("gym", "smoke", PEND, overrides=small)
     for m in cfg.methods:  # tuning was not repeated either
-        assert _counts(storage, tune_study_name(cfg, "Pendulum-torch", m))[0][TrialState.COMPLETE] == 2
+        assert (
+            _counts(storage, tune_study_name(cfg, "Pendulum-torch", m))[0][TrialState.COMPLETE] == 2
+        )
 
 
 @pytest.mark.slow
@@ -298,9 +439,18 @@ def test_car_task_drives_the_racing_simulation(tmp_path):
     torch.set_num_threads(1)
     task = make_task("car")
     assert isinstance(task, RacingTask) and task.nu == 2 and task.dt == pytest.approx(0.05)
-    ctrl = build_controller("LP-MPPI", {"sigma": [0.1, 2.0], "cutoff_hz": 3.0, "temperature": 0.5}, nu=2, horizon=30,
-                            num_samples=10, dt=task.dt, u_min=task.u_min, u_max=task.u_max, seed=4,
-                            **task.controller_kwargs())
+    ctrl = build_controller(
+        "LP-MPPI",
+        {"sigma": [0.1, 2.0], "cutoff_hz": 3.0, "temperature": 0.5},
+        nu=2,
+        horizon=30,
+        num_samples=10,
+        dt=task.dt,
+        u_min=task.u_min,
+        u_max=task.u_max,
+        seed=4,
+        **task.controller_kwargs(),
+    )
     res = run_episode(task, ctrl, 25, seed=4)
     assert res.actions.shape == (25, 2) and res.plan_ms.shape == (25,)
     # Replay the applied controls on an independent simulated car: the rewards are the distance
@@ -316,11 +466,23 @@ def test_car_task_drives_the_racing_simulation(tmp_path):
         s_prev = s
     np.testing.assert_allclose(res.rewards, progress, rtol=1e-6, atol=1e-7)
     assert res.total_return == pytest.approx(sum(progress), rel=1e-6)
-    assert res.total_return > 0.1 and not res.info["off_track"].any()  # it drives forward, on the track
+    assert (
+        res.total_return > 0.1 and not res.info["off_track"].any()
+    )  # it drives forward, on the track
     # The overhead study runs on it (one short round per method).
-    _, summary = run_study("overhead", "smoke", envs=["car"], out=str(tmp_path), progress=False,
-                           overrides=dict(steps=4, rounds=1, warmup_rounds=0))
-    assert list(summary.env.unique()) == ["car"] and (summary.horizon == 30).all() and (summary.num_samples == 10).all()
+    _, summary = run_study(
+        "overhead",
+        "smoke",
+        envs=["car"],
+        out=str(tmp_path),
+        progress=False,
+        overrides=dict(steps=4, rounds=1, warmup_rounds=0),
+    )
+    assert (
+        list(summary.env.unique()) == ["car"]
+        and (summary.horizon == 30).all()
+        and (summary.num_samples == 10).all()
+    )
     assert len(summary) == len(METHOD_NAMES) and (summary.median_ms > 0).all()
 
 
@@ -338,15 +500,27 @@ def test_time_budget_stops_between_trials_and_the_same_call_continues(tmp_path):
     while True:
         calls += 1
         try:
-            out, df = run_study("gym", "smoke", envs=PEND, overrides=overrides, out=str(tmp_path), progress=False,
-                                time_budget=1e-3)
+            out, df = run_study(
+                "gym",
+                "smoke",
+                envs=PEND,
+                overrides=overrides,
+                out=str(tmp_path),
+                progress=False,
+                time_budget=1e-3,
+            )
             break
         except TimeBudgetReached:
             assert not (tmp_path / "results.csv").exists()
-        storage = open_storage("sqlite:///" + str(tmp_path / "optuna.db"), cfg.heartbeat_interval, cfg.grace_period)
+        storage = open_storage(
+            "sqlite:///" + str(tmp_path / "optuna.db"), cfg.heartbeat_interval, cfg.grace_period
+        )
         done = 0
         for m in cfg.methods:  # finished trials keep their values from call to call
-            for name in (tune_study_name(cfg, "Pendulum-torch", m), eval_study_name(cfg, "gym", "Pendulum-torch", m)):
+            for name in (
+                tune_study_name(cfg, "Pendulum-torch", m),
+                eval_study_name(cfg, "gym", "Pendulum-torch", m),
+            ):
                 for t in _counts(storage, name)[1]:
                     if t.state == TrialState.COMPLETE:
                         assert seen.setdefault(t._trial_id, t.value) == t.value
@@ -357,15 +531,31 @@ def test_time_budget_stops_between_trials_and_the_same_call_continues(tmp_path):
     storage, _ = _check_gym_study(out, cfg)
     for m in cfg.methods:  # nothing was redone: no failed trial at all
         assert _counts(storage, tune_study_name(cfg, "Pendulum-torch", m))[0][TrialState.FAIL] == 0
-        assert _counts(storage, eval_study_name(cfg, "gym", "Pendulum-torch", m))[0][TrialState.FAIL] == 0
+        assert (
+            _counts(storage, eval_study_name(cfg, "gym", "Pendulum-torch", m))[0][TrialState.FAIL]
+            == 0
+        )
 
 
 @pytest.mark.slow
 def test_time_budget_cli_exit_status_and_bad_value(tmp_path):
     from experiments.cli import main
 
-    args = ["run", "gym", "--preset", "smoke", "--env", "Pendulum-torch", "--out", str(tmp_path), "--no-progress",
-            "--set", "tune_trials=3", "--set", "eval_seeds=1"]
+    args = [
+        "run",
+        "gym",
+        "--preset",
+        "smoke",
+        "--env",
+        "Pendulum-torch",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+        "--set",
+        "tune_trials=3",
+        "--set",
+        "eval_seeds=1",
+    ]
     assert main(args + ["--time-budget", "0.01"]) == 3 and not (tmp_path / "results.csv").exists()
     assert main(args + ["--time-budget", "-1", "--out", str(tmp_path / "b")]) == 2
 
@@ -373,12 +563,33 @@ def test_time_budget_cli_exit_status_and_bad_value(tmp_path):
 @pytest.mark.slow
 def test_humanoid_in_the_gym_and_smoothness_studies(tmp_path):
     _need_mujoco()
-    tiny = dict(horizons=[5], num_samples=[4], eval_seeds=1, episode_steps=3, tune_trials=2, tune_num_samples=4,
-                tune_horizon=5, startup_trials=1)
-    out, df = run_study("gym", "smoke", envs=["Humanoid-v5"], overrides=tiny, out=str(tmp_path / "g"), progress=False)
+    tiny = dict(
+        horizons=[5],
+        num_samples=[4],
+        eval_seeds=1,
+        episode_steps=3,
+        tune_trials=2,
+        tune_num_samples=4,
+        tune_horizon=5,
+        startup_trials=1,
+    )
+    out, df = run_study(
+        "gym",
+        "smoke",
+        envs=["Humanoid-v5"],
+        overrides=tiny,
+        out=str(tmp_path / "g"),
+        progress=False,
+    )
     assert set(df.env) == {"Humanoid-v5"} and set(df.method) == set(METHOD_NAMES)
     assert np.isfinite(df["return"]).all() and (df.steps == 3).all()
-    out, df = run_study("smoothness", "smoke", envs=["Humanoid-v5"], overrides=tiny, out=str(tmp_path / "s"),
-                        progress=False)
+    out, df = run_study(
+        "smoothness",
+        "smoke",
+        envs=["Humanoid-v5"],
+        overrides=tiny,
+        out=str(tmp_path / "s"),
+        progress=False,
+    )
     a = np.load(os.path.join(out, "actions", "Humanoid-v5__LP-MPPI__H5__N4__seed0.npy"))
     assert a.shape == (3, 17) and np.all(np.abs(a) <= 0.4 + 1e-6)  # Humanoid's control box is +-0.4

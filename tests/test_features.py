@@ -21,8 +21,18 @@ def fixed_noise_controller(sampler, monkeypatch, **kw):
     rng = np.random.default_rng(0)
     eps = torch.as_tensor(rng.standard_normal((B, N, H, NU)))
     U0 = torch.as_tensor(rng.uniform(-0.5, 0.5, (B, H, NU)))
-    ctrl = lp.MPPI(model=quad_model, nu=NU, horizon=H, num_samples=N, batch_size=B, sampler=sampler, U_init=U0,
-                   temperature=0.7, dtype=torch.float64, **kw)
+    ctrl = lp.MPPI(
+        model=quad_model,
+        nu=NU,
+        horizon=H,
+        num_samples=N,
+        batch_size=B,
+        sampler=sampler,
+        U_init=U0,
+        temperature=0.7,
+        dtype=torch.float64,
+        **kw,
+    )
     monkeypatch.setattr(ctrl, "sample_perturbations", lambda: eps.clone())
     return ctrl, eps, U0
 
@@ -30,7 +40,9 @@ def fixed_noise_controller(sampler, monkeypatch, **kw):
 @pytest.mark.parametrize("kind", ["quadratic", "abs"])
 def test_white_control_cost_is_lambda_u_sigma_inv_eps_per_step(kind, monkeypatch):
     sigma = np.array([0.5, 2.0])
-    ctrl, eps, U0 = fixed_noise_controller(lp.White(sigma.tolist()), monkeypatch, control_cost=kind, u_min=-1.0, u_max=1.0)
+    ctrl, eps, U0 = fixed_noise_controller(
+        lp.White(sigma.tolist()), monkeypatch, control_cost=kind, u_min=-1.0, u_max=1.0
+    )
     x = torch.zeros(B, 1, dtype=torch.float64)
     res = ctrl.plan(x)
     U, e_raw = U0.numpy(), eps.numpy()
@@ -46,7 +58,9 @@ def test_white_control_cost_is_lambda_u_sigma_inv_eps_per_step(kind, monkeypatch
 def test_time_correlated_control_cost_is_the_full_sequence_mahalanobis_product(monkeypatch):
     cov = np.array([[1.0, 0.3], [0.3, 0.5]])
     sampler = lp.LowPass(cutoff_hz=4.0, order=2, dt=0.05, cov=cov.tolist())
-    ctrl, eps, U0 = fixed_noise_controller(sampler, monkeypatch, control_cost="quadratic", control_cost_rcond=1e-8)
+    ctrl, eps, U0 = fixed_noise_controller(
+        sampler, monkeypatch, control_cost="quadratic", control_cost_rcond=1e-8
+    )
     c = sampler.covariance(H)
     assert np.linalg.cond(c) < 1e8  # nothing truncated: the pseudo-inverse is the inverse
     full = np.kron(c, cov)  # covariance of the flattened (t-major) sequence
@@ -55,7 +69,9 @@ def test_time_correlated_control_cost_is_the_full_sequence_mahalanobis_product(m
         for i in range(N):
             e = eps[b, i].numpy()
             ref = 0.7 * U0[b].numpy().reshape(-1) @ np.linalg.solve(full, e.reshape(-1))
-            assert float(res.costs[b, i]) - float(((U0[b] + eps[b, i]) ** 2).sum()) == pytest.approx(ref, rel=1e-9)
+            assert float(res.costs[b, i]) - float(
+                ((U0[b] + eps[b, i]) ** 2).sum()
+            ) == pytest.approx(ref, rel=1e-9)
 
 
 def test_spline_control_cost_on_its_rank_deficient_covariance_is_the_knot_space_product():
@@ -138,13 +154,26 @@ def test_rollout_samples_give_mean_plus_discounted_variance_penalty():
 
 
 def test_per_sample_start_states_are_each_samples_own():
-    ctrl = lp.MPPI(lambda x, u: x + u, lambda x, u: (x**2).sum(1), nu=1, horizon=3, num_samples=4, batch_size=2,
-                   state_per_sample=True, dtype=torch.float64, seed=0)
+    ctrl = lp.MPPI(
+        lambda x, u: x + u,
+        lambda x, u: (x**2).sum(1),
+        nu=1,
+        horizon=3,
+        num_samples=4,
+        batch_size=2,
+        state_per_sample=True,
+        dtype=torch.float64,
+        seed=0,
+    )
     x = torch.arange(8, dtype=torch.float64).reshape(2, 4, 1)
     res = ctrl.plan(x, return_rollouts=True)
     torch.testing.assert_close(res.states[:, :, 0], x)
     U = res.candidates
-    ref = x[..., 0] ** 2 + (x[..., 0] + U[:, :, 0, 0]) ** 2 + (x[..., 0] + U[:, :, :2, 0].sum(-1)) ** 2
+    ref = (
+        x[..., 0] ** 2
+        + (x[..., 0] + U[:, :, 0, 0]) ** 2
+        + (x[..., 0] + U[:, :, :2, 0].sum(-1)) ** 2
+    )
     torch.testing.assert_close(res.costs, ref)
 
 
@@ -155,8 +184,14 @@ def test_noise_mean_and_full_covariance_after_the_time_mixing():
     eps = s.sample((100000,), h, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
     flat = eps.reshape(100000, -1).numpy()
     np.testing.assert_allclose(flat.mean(0), np.tile([0.3, -0.1], h), atol=0.01)
-    np.testing.assert_allclose(np.cov(flat, rowvar=False), np.kron(s.covariance(h), np.array(cov)), atol=0.02)
-    assert s.nu == 2 and s.config()["cov"] == cov and lp.Sampler.from_config(s.family(), s.config()) == s
+    np.testing.assert_allclose(
+        np.cov(flat, rowvar=False), np.kron(s.covariance(h), np.array(cov)), atol=0.02
+    )
+    assert (
+        s.nu == 2
+        and s.config()["cov"] == cov
+        and lp.Sampler.from_config(s.family(), s.config()) == s
+    )
     with pytest.raises(ValueError, match="not both"):
         lp.White(2.0, cov=cov)
     with pytest.raises(ValueError, match="positive definite"):
@@ -166,8 +201,17 @@ def test_noise_mean_and_full_covariance_after_the_time_mixing():
 def test_initial_plan_u_per_command_and_change_horizon():
     pend = lp.models.Pendulum()
     U0 = torch.linspace(-1, 1, 10).reshape(1, 10, 1)
-    ctrl = lp.MPPI(pend.dynamics, pend.cost, nu=1, horizon=10, num_samples=16, U_init=U0, u_per_command=3,
-                   shift_fill="zero", seed=0)
+    ctrl = lp.MPPI(
+        pend.dynamics,
+        pend.cost,
+        nu=1,
+        horizon=10,
+        num_samples=16,
+        U_init=U0,
+        u_per_command=3,
+        shift_fill="zero",
+        seed=0,
+    )
     assert torch.equal(ctrl.nominal, U0)
     x = torch.tensor([[1.0, 0.0]])
     plan = ctrl.plan(x).controls
@@ -196,14 +240,26 @@ def test_smppi_change_horizon_extends_derivatives_with_zero():
     ctrl.plan(torch.tensor([[1.0, 0.0]]))
     a, v = ctrl.actions.clone(), ctrl.nominal.clone()
     ctrl.change_horizon(10)
-    assert torch.equal(ctrl.actions[:, :8], a) and torch.equal(ctrl.actions[:, 8:], a[:, -1:].expand(1, 2, 1))
+    assert torch.equal(ctrl.actions[:, :8], a) and torch.equal(
+        ctrl.actions[:, 8:], a[:, -1:].expand(1, 2, 1)
+    )
     assert torch.equal(ctrl.nominal[:, :8], v) and torch.all(ctrl.nominal[:, 8:] == 0)
 
 
 def test_return_rollouts_and_rollouts_helper_agree_with_a_loop():
     pend = lp.models.Pendulum()
-    ctrl = lp.MPPI(pend.dynamics, pend.cost, nu=1, horizon=6, num_samples=8, u_min=-2, u_max=2, seed=0,
-                   dtype=torch.float64, sampler=lp.White(3.0))
+    ctrl = lp.MPPI(
+        pend.dynamics,
+        pend.cost,
+        nu=1,
+        horizon=6,
+        num_samples=8,
+        u_min=-2,
+        u_max=2,
+        seed=0,
+        dtype=torch.float64,
+        sampler=lp.White(3.0),
+    )
     x = torch.tensor([[2.0, 0.3]], dtype=torch.float64)
     nominal = ctrl.nominal.clone()
     res = ctrl.plan(x, return_rollouts=True)
@@ -229,11 +285,14 @@ def test_kernel_sampler_is_rbf_interpolation_through_the_support_points():
     m = k.unit_matrix(h)
     tk = np.linspace(0, h - 1, s_count)
     z = np.random.default_rng(0).standard_normal(s_count)
-    ref = scipy.interpolate.RBFInterpolator(tk[:, None], z, kernel="gaussian", epsilon=1 / (math.sqrt(2) * ell), degree=-1)(
-        np.arange(h, dtype=float)[:, None])
+    ref = scipy.interpolate.RBFInterpolator(
+        tk[:, None], z, kernel="gaussian", epsilon=1 / (math.sqrt(2) * ell), degree=-1
+    )(np.arange(h, dtype=float)[:, None])
     np.testing.assert_allclose(m @ z, ref, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(k.variance(h)[[0, -1]], 1.0)  # passes through the support values
-    eps = k.sample((20000,), h, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(2))[..., 0]
+    eps = k.sample(
+        (20000,), h, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(2)
+    )[..., 0]
     f, pxx = scipy.signal.periodogram(eps.numpy(), detrend=False, axis=-1)
     ana = k.psd(f, horizon=h)
     band = ana > 1e-3 * ana.max()
@@ -255,7 +314,10 @@ def test_kernel_sampler_is_rbf_interpolation_through_the_support_points():
         (dict(u_per_command=0), "u_per_command must be an integer >= 1"),
         (dict(u_per_command=11), "u_per_command must be <= horizon=10"),
         (dict(U_init=torch.full((10, 1), float("nan"))), "U_init must be finite"),
-        (dict(U_init=torch.full((10, 1), 3.0), u_min=-1.0, u_max=1.0), r"U_init lies outside \[u_min, u_max\]"),
+        (
+            dict(U_init=torch.full((10, 1), 3.0), u_min=-1.0, u_max=1.0),
+            r"U_init lies outside \[u_min, u_max\]",
+        ),
     ],
 )
 def test_new_options_reject_bad_values_with_named_errors(kwargs, match):
@@ -265,8 +327,17 @@ def test_new_options_reject_bad_values_with_named_errors(kwargs, match):
 
 
 def test_step_form_options_are_refused_for_a_trajectory_model():
-    with pytest.raises(ValueError, match=r"\['cost_timing', 'state_per_sample'\] apply to the step form"):
-        lp.MPPI(model=quad_model, nu=1, horizon=4, num_samples=4, cost_timing="after", state_per_sample=True)
+    with pytest.raises(
+        ValueError, match=r"\['cost_timing', 'state_per_sample'\] apply to the step form"
+    ):
+        lp.MPPI(
+            model=quad_model,
+            nu=1,
+            horizon=4,
+            num_samples=4,
+            cost_timing="after",
+            state_per_sample=True,
+        )
     ctrl = lp.MPPI(model=quad_model, nu=1, horizon=4, num_samples=4)
     with pytest.raises(ValueError, match="rollouts\\(\\) needs the step form"):
         ctrl.rollouts(torch.zeros(1, 1), torch.zeros(1, 4, 1))

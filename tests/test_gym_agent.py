@@ -110,8 +110,13 @@ def test_every_planner_name_builds_and_acts():
 
 # -- the studies' episodes -----------------------------------------------------------------------
 #: study method -> planner name of from_env
-STUDY_PLANNERS = {"MPPI": "mppi", "LP-MPPI": "lpmppi", "ColoredMPPI": "colored", "SCP-MPPI": "scp",
-                  "SMPPI": "smppi"}
+STUDY_PLANNERS = {
+    "MPPI": "mppi",
+    "LP-MPPI": "lpmppi",
+    "ColoredMPPI": "colored",
+    "SCP-MPPI": "scp",
+    "SMPPI": "smppi",
+}
 
 
 def _study_agent(env, method, params, horizon, num_samples, seed, settings=None):
@@ -185,8 +190,7 @@ def _skip_other_platform(row):
 
     if row_platform(row) != platform_key():
         pytest.skip(
-            f"committed on {row_platform(row)!r}, running on {platform_key()!r}: "
-            "last bits differ"
+            f"committed on {row_platform(row)!r}, running on {platform_key()!r}: last bits differ"
         )
 
 
@@ -207,8 +211,15 @@ def test_agent_reproduces_the_committed_gym_study_return(env_id, method):
     row = rows[rows.seed == rows.seed.min()].iloc[0]
     _skip_other_platform(row)
     env = gym.make(env_id)
-    with _study_agent(env, method, json.loads(row["params"]), 5, 10, int(row.seed),
-                      _recorded_settings("gym", method)) as agent:
+    with _study_agent(
+        env,
+        method,
+        json.loads(row["params"]),
+        5,
+        10,
+        int(row.seed),
+        _recorded_settings("gym", method),
+    ) as agent:
         ep = lp.gym.run_episode(agent, env, seed=int(row.seed), max_steps=int(row.steps))
     env.close()
     assert ep.steps == int(row.steps)

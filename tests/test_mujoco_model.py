@@ -45,7 +45,9 @@ def test_step_rewards_equal_env_step(model, phase):
     env = model.make_env()
     rng = np.random.default_rng(123)
     seed = 7
-    warmup = rng.uniform(model.u_low, model.u_high, (WARMUP if phase == "mid-episode" else 0, model.nu))
+    warmup = rng.uniform(
+        model.u_low, model.u_high, (WARMUP if phase == "mid-episode" else 0, model.nu)
+    )
     env.reset(seed=seed)
     for a in warmup:
         env.step(a)
@@ -55,7 +57,9 @@ def test_step_rewards_equal_env_step(model, phase):
     # two sequences inside the box, one partly outside it (MuJoCo clamps, the cost does not)
     U = rng.uniform(model.u_low, model.u_high, (1, 3, H, model.nu))
     U[0, 2] *= 1.3
-    rewards, terminated = model.step_rewards(state[None], torch.from_numpy(U), start_x=[start_x], warmstart=warm[None])
+    rewards, terminated = model.step_rewards(
+        state[None], torch.from_numpy(U), start_x=[start_x], warmstart=warm[None]
+    )
     assert rewards.shape == (1, 3, H) and rewards.dtype == torch.float64
     assert terminated.shape == (1, 3, H) and terminated.dtype == torch.bool
     contact_steps = 0
@@ -64,7 +68,9 @@ def test_step_rewards_equal_env_step(model, phase):
         contact_steps += int(np.count_nonzero(_replay.contact))
         k = len(ref_r)
         got_r = rewards[0, j, :k].numpy()
-        np.testing.assert_allclose(got_r, ref_r, rtol=1e-6, atol=1e-9, err_msg=f"{model.env_id} {phase} seq {j}")
+        np.testing.assert_allclose(
+            got_r, ref_r, rtol=1e-6, atol=1e-9, err_msg=f"{model.env_id} {phase} seq {j}"
+        )
         np.testing.assert_array_equal(terminated[0, j, :k].numpy(), ref_t)
     print(f"{model.env_id} {phase}: {contact_steps} compared steps with a nonzero contact cost")
     if "cfrc_ext" in model.terms.derived:
@@ -86,7 +92,9 @@ def test_rollout_is_minus_the_episode_return(model):
     assert J.shape == (2, 4) and J.dtype == torch.float32  # the costs follow U's dtype
     J64 = model.rollout(np.stack(states), torch.from_numpy(U))
     assert J64.dtype == torch.float64
-    torch.testing.assert_close(J, J64.float(), rtol=0, atol=0)  # float64 work, one rounding at the end
+    torch.testing.assert_close(
+        J, J64.float(), rtol=0, atol=0
+    )  # float64 work, one rounding at the end
     for b, seed in enumerate((0, 1)):
         for i in range(4):
             r, _ = _replay(model, env, seed, [], U[b, i])
@@ -96,7 +104,8 @@ def test_rollout_is_minus_the_episode_return(model):
 
 
 def test_mid_episode_default_start_is_a_constant_shift():
-    """Without start_x the first forward reward differs from env.step by the same amount for every sample."""
+    """Without start_x the first forward reward differs from env.step by the same amount for
+    every sample."""
     m = MujocoModel("Ant-v5", num_threads=1)
     env = m.make_env()
     env.reset(seed=3)
@@ -150,18 +159,34 @@ def test_bad_inputs_raise():
 
 def test_package_imports_without_mujoco():
     code = (
-        "import sys; import torch_lpmppi as lp; assert 'mujoco' not in sys.modules and 'gymnasium' not in sys.modules;"
+        "import sys; import torch_lpmppi as lp; assert 'mujoco' not in sys.modules and "
+        "'gymnasium' not in sys.modules;"
         "from torch_lpmppi.models import MujocoModel; assert 'mujoco' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
-@pytest.mark.parametrize("env_id, kwargs", [
-    ("Ant-v5", dict(forward_reward_weight=2.0, ctrl_cost_weight=0.1, contact_cost_weight=1e-3,
-                    contact_force_range=(-0.5, 0.5), healthy_z_range=(0.3, 0.9), main_body="torso")),
-    ("Humanoid-v5", dict(contact_cost_weight=1e-5, contact_cost_range=(-np.inf, 0.05), healthy_reward=2.0)),
-    ("Hopper-v5", dict(healthy_angle_range=(-0.1, 0.1), terminate_when_unhealthy=False)),
-])
+@pytest.mark.parametrize(
+    "env_id, kwargs",
+    [
+        (
+            "Ant-v5",
+            dict(
+                forward_reward_weight=2.0,
+                ctrl_cost_weight=0.1,
+                contact_cost_weight=1e-3,
+                contact_force_range=(-0.5, 0.5),
+                healthy_z_range=(0.3, 0.9),
+                main_body="torso",
+            ),
+        ),
+        (
+            "Humanoid-v5",
+            dict(contact_cost_weight=1e-5, contact_cost_range=(-np.inf, 0.05), healthy_reward=2.0),
+        ),
+        ("Hopper-v5", dict(healthy_angle_range=(-0.1, 0.1), terminate_when_unhealthy=False)),
+    ],
+)
 def test_env_kwargs_are_honoured(env_id, kwargs):
     m = MujocoModel(env_id, num_threads=2, **kwargs)
     env = m.make_env()
@@ -181,7 +206,9 @@ def test_env_kwargs_are_honoured(env_id, kwargs):
     env.close()
 
 
-def test_making_half_cheetah_prints_no_upstream_deprecation_and_writes_no_log(tmp_path, monkeypatch, capfd):
+def test_making_half_cheetah_prints_no_upstream_deprecation_and_writes_no_log(
+    tmp_path, monkeypatch, capfd
+):
     import mujoco
 
     from torch_lpmppi.models.gym_env import _forward_mujoco_warning, gym_make
@@ -218,7 +245,10 @@ def test_each_reward_family_is_the_class_gymnasium_registers_for_its_id():
     assert SUPPORTED_ENVS == tuple(f.env_id for f in FAMILIES)
     for family in FAMILIES:
         module, name = gymnasium.spec(family.env_id).entry_point.split(":")
-        assert (module, name) == (f"gymnasium.envs.mujoco.{family.env_class[0]}", family.env_class[1])
+        assert (module, name) == (
+            f"gymnasium.envs.mujoco.{family.env_class[0]}",
+            family.env_class[1],
+        )
         env = gym_make(family.env_id)
         terms = terms_for(env)
         assert type(terms) is family

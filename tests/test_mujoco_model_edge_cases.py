@@ -32,7 +32,8 @@ def model(request):
 
 
 def _env_rewards(model, env, state, actions):
-    """env.step's rewards from ``state`` for ``actions (H, nu)``, up to and including termination."""
+    """env.step's rewards from ``state`` for ``actions (H, nu)``, up to and including
+    termination."""
     model.set_state(env, state)
     rewards = []
     for a in actions:
@@ -48,13 +49,23 @@ def _check_exact_or_nan(got, ref, what):
     got = got[: len(ref)]
     nan = np.isnan(got)
     if nan.any():
-        assert nan[int(np.argmax(nan)):].all(), f"{what}: invalid steps must be a suffix, got {got}"
+        assert nan[int(np.argmax(nan)) :].all(), (
+            f"{what}: invalid steps must be a suffix, got {got}"
+        )
     ok = ~nan
-    np.testing.assert_allclose(got[ok], ref[ok], rtol=1e-6, atol=1e-9, err_msg=f"{what}: a finite reward differs from env.step")
+    np.testing.assert_allclose(
+        got[ok],
+        ref[ok],
+        rtol=1e-6,
+        atol=1e-9,
+        err_msg=f"{what}: a finite reward differs from env.step",
+    )
     return nan
 
 
-def test_instability_reset_gives_nan_rewards_never_a_different_finite_number(model, capfd, tmp_path, monkeypatch):
+def test_instability_reset_gives_nan_rewards_never_a_different_finite_number(
+    model, capfd, tmp_path, monkeypatch
+):
     """A NaN control and a start state with huge velocities make MuJoCo warn (and reset); env.step
     carries on, mujoco.rollout stops the sample. Before the fix the model then returned finite
     rewards that differ from env.step's (e.g. 0 instead of 0.178 on HalfCheetah). A huge control
@@ -70,7 +81,11 @@ def test_instability_reset_gives_nan_rewards_never_a_different_finite_number(mod
     U[0, 1, 2, 0] = 1e11  # huge control: clamped by MuJoCo, a huge control cost for env.step
     huge = s.copy()
     huge[model._qvel0 : model._qvel0 + model._nv] = 1e12  # MuJoCo resets at the first substep
-    cases = [("NaN control", s, U[:, :1]), ("huge control", s, U[:, 1:2]), ("huge velocities", huge, U[:, 2:])]
+    cases = [
+        ("NaN control", s, U[:, :1]),
+        ("huge control", s, U[:, 1:2]),
+        ("huge velocities", huge, U[:, 2:]),
+    ]
     for what, state, u in cases:
         model.set_state(env, state)
         warm = model.get_warmstart(env)
@@ -78,7 +93,9 @@ def test_instability_reset_gives_nan_rewards_never_a_different_finite_number(mod
         J = model.rollout(state[None], u, warmstart=warm[None])
         ref = _env_rewards(model, env, state, u[0, 0])
         nan = _check_exact_or_nan(rewards[0, 0].numpy(), ref, f"{model.env_id} {what}")
-        assert not terminated[0, 0, : len(ref)][torch.from_numpy(nan)].any()  # invalid steps are not terminations
+        assert not terminated[0, 0, : len(ref)][
+            torch.from_numpy(nan)
+        ].any()  # invalid steps are not terminations
         if np.isnan(rewards[0, 0, : len(ref)].numpy()).any():
             assert torch.isnan(J).all()
         else:  # the sample terminated before the instability, or MuJoCo's reset was reproduced
@@ -93,7 +110,8 @@ def test_instability_reset_gives_nan_rewards_never_a_different_finite_number(mod
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_non_finite_start_state_or_warmstart_gives_nan_costs(model, bad, tmp_path, monkeypatch):
-    """Before the fix a NaN start state gave finite costs (MuJoCo reset it to the model's default)."""
+    """Before the fix a NaN start state gave finite costs (MuJoCo reset it to the model's
+    default)."""
     monkeypatch.chdir(tmp_path)  # MuJoCo's default handler logs its warnings to ./MUJOCO_LOG.TXT
     env = model.make_env()
     env.reset(seed=2)
@@ -108,7 +126,9 @@ def test_non_finite_start_state_or_warmstart_gives_nan_costs(model, bad, tmp_pat
     J = model.rollout(states, U, warmstart=warms)
     r, t = model.step_rewards(states, U, warmstart=warms)
     assert torch.isnan(J[:2]).all() and torch.isnan(r[:2]).all() and not t[:2].any()
-    assert torch.isfinite(J[2]).all() and torch.isfinite(r[2]).all()  # the other samples are untouched
+    assert (
+        torch.isfinite(J[2]).all() and torch.isfinite(r[2]).all()
+    )  # the other samples are untouched
     torch.testing.assert_close(J[2], model.rollout(s[None], U[2:], warmstart=warm[None])[0])
 
 
@@ -136,10 +156,21 @@ def test_empty_batches_give_empty_results_instead_of_a_segfault(tmp_path):
             assert r.shape == t.shape == (1, 3, 0)
             m.close()
         print("ok")
-    """)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path,
-                         env={**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))})
-    assert out.returncode == 0 and "ok" in out.stdout, f"rc={out.returncode}\n{out.stdout}\n{out.stderr[-3000:]}"
+    """)  # noqa: E501 (a line of the subprocess code above, kept as it runs)
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+        env={
+            **os.environ,
+            "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])),
+        },
+    )
+    assert out.returncode == 0 and "ok" in out.stdout, (
+        f"rc={out.returncode}\n{out.stdout}\n{out.stderr[-3000:]}"
+    )
 
 
 def _threads() -> int:
@@ -190,18 +221,28 @@ class _CheetahWithOwnReward(HalfCheetahEnv):
 def test_subclass_with_its_own_reward_is_refused_not_modelled_with_the_parents_reward():
     """Before the fix the model matched env classes with isinstance, so this subclass was silently
     modelled with HalfCheetah's reward."""
-    gym.register(id="LpmppiTestOwnRewardCheetah-v0", entry_point=_CheetahWithOwnReward, max_episode_steps=100)
-    gym.register(id="LpmppiTestCheetahAlias-v0", entry_point="gymnasium.envs.mujoco.half_cheetah_v5:HalfCheetahEnv",
-                 kwargs=dict(ctrl_cost_weight=0.3), max_episode_steps=100)
+    gym.register(
+        id="LpmppiTestOwnRewardCheetah-v0", entry_point=_CheetahWithOwnReward, max_episode_steps=100
+    )
+    gym.register(
+        id="LpmppiTestCheetahAlias-v0",
+        entry_point="gymnasium.envs.mujoco.half_cheetah_v5:HalfCheetahEnv",
+        kwargs=dict(ctrl_cost_weight=0.3),
+        max_episode_steps=100,
+    )
     try:
         env = gym_make("LpmppiTestOwnRewardCheetah-v0")
         env.reset(seed=0)
         _, r, *_ = env.step(np.ones(6))
         assert r <= 0  # its reward really differs from HalfCheetah's (positive when moving forward)
         env.close()
-        with pytest.raises(ValueError, match="_CheetahWithOwnReward subclasses Gymnasium's HalfCheetahEnv"):
+        with pytest.raises(
+            ValueError, match="_CheetahWithOwnReward subclasses Gymnasium's HalfCheetahEnv"
+        ):
             MujocoModel("LpmppiTestOwnRewardCheetah-v0", num_threads=1)
-        m = MujocoModel("LpmppiTestCheetahAlias-v0", num_threads=1)  # the exact class under another id
+        m = MujocoModel(
+            "LpmppiTestCheetahAlias-v0", num_threads=1
+        )  # the exact class under another id
         assert type(m.terms).__name__ == "HalfCheetahTerms" and m.terms.ctrl_cost_weight == 0.3
         m.close()
     finally:

@@ -109,14 +109,19 @@ def test_derived_fields_are_those_the_last_mj_step_left(engine):
 
 @pytest.mark.parametrize("substeps", [1, 3])
 @pytest.mark.parametrize("derived", [(), ("xpos",)])
-@pytest.mark.parametrize("value, actuator, valid", [
-    (np.nan, 0, False), (np.inf, 1, False),
-    (1e11, 1, False),  # beyond mjMAXVAL on the unlimited motor: MuJoCo zeroes it
-    (1e30, 0, True),  # the limited motor clamps first: a valid (exact) step
-    (1e3, 1, True),
-])
-def test_a_rejected_control_invalidates_its_step_and_the_rest(engine, substeps, derived, value,
-                                                              actuator, valid):
+@pytest.mark.parametrize(
+    "value, actuator, valid",
+    [
+        (np.nan, 0, False),
+        (np.inf, 1, False),
+        (1e11, 1, False),  # beyond mjMAXVAL on the unlimited motor: MuJoCo zeroes it
+        (1e30, 0, True),  # the limited motor clamps first: a valid (exact) step
+        (1e3, 1, True),
+    ],
+)
+def test_a_rejected_control_invalidates_its_step_and_the_rest(
+    engine, substeps, derived, value, actuator, valid
+):
     s0, control = _start(engine, 1), _controls(3, 5, seed=2)
     for i, k in enumerate((0, 2, 4)):  # first, middle and last step
         control[i, k, actuator] = value
@@ -152,10 +157,12 @@ def test_non_finite_start_states_and_their_stand_in(engine):
 def test_outputs_follow_U_device_and_dtype(engine):
     s0 = _start(engine, 1)
     shape = (1, 2, 3, 2)
-    for U, dtype in [(torch.zeros(shape), torch.float32),
-                     (torch.zeros(shape, dtype=torch.float64), torch.float64),
-                     (np.zeros(shape), torch.float64),
-                     (torch.zeros(shape, dtype=torch.int64), torch.float64)]:
+    for U, dtype in [
+        (torch.zeros(shape), torch.float32),
+        (torch.zeros(shape, dtype=torch.float64), torch.float64),
+        (np.zeros(shape), torch.float64),
+        (torch.zeros(shape, dtype=torch.int64), torch.float64),
+    ]:
         x = engine.inputs(s0, U, nu=2)
         out = engine.output(np.ones((1, 2)), x)
         assert out.dtype == dtype and out.device.type == "cpu"

@@ -42,7 +42,9 @@ def test_the_library_depends_on_nothing_research_only():
     for path in (ROOT / "torch_lpmppi").rglob("*.py"):
         text = path.read_text()
         # tqdm is optional: only torch_lpmppi/_progress.py imports it, and copes without it
-        research = "experiments|spectral|benchmarks" + ("" if path.name == "_progress.py" else "|tqdm")
+        research = "experiments|spectral|benchmarks" + (
+            "" if path.name == "_progress.py" else "|tqdm"
+        )
         assert not re.search(rf"^\s*(from|import) ({research})\b", text, re.M), path
 
 

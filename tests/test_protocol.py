@@ -160,8 +160,9 @@ class EnvStepCase(Case):
         Whether the model's cost stops after a terminating step (Gymnasium's convention).
     """
 
-    def __init__(self, id, make_model, make_env, get_state=None, set_state=None,
-                 cut_at_termination=True):
+    def __init__(
+        self, id, make_model, make_env, get_state=None, set_state=None, cut_at_termination=True
+    ):
         self.id, self._make_model, self._make_env = id, make_model, make_env
         self._get = get_state or (lambda model, env: env.get_state())
         self._set = set_state or (lambda model, env, state: env.set_state(state))
@@ -215,9 +216,13 @@ def _gym_env_case(env_id: str) -> EnvStepCase:
 
         return MujocoModel(env_id, num_threads=1)
 
-    return EnvStepCase(f"{env_id}-env.step", make_model, lambda: _make_gym(env_id),
-                       get_state=lambda model, env: model.get_state(env),
-                       set_state=lambda model, env, s: model.set_state(env, s))
+    return EnvStepCase(
+        f"{env_id}-env.step",
+        make_model,
+        lambda: _make_gym(env_id),
+        get_state=lambda model, env: model.get_state(env),
+        set_state=lambda model, env, s: model.set_state(env, s),
+    )
 
 
 def _make_gym(env_id):
@@ -284,8 +289,12 @@ CASES = [
     GymCase("Ant-v5"),  # mujoco.batch substeps + last substep on MjData; contacts, termination
     _gym_env_case("Hopper-v5"),
     PendulumCase(),
-    EnvStepCase("go2", lambda: _quadruped().QuadrupedModel("go2", num_threads=2),
-                lambda: _quadruped().QuadrupedEnv("go2"), cut_at_termination=False),
+    EnvStepCase(
+        "go2",
+        lambda: _quadruped().QuadrupedModel("go2", num_threads=2),
+        lambda: _quadruped().QuadrupedEnv("go2"),
+        cut_at_termination=False,
+    ),
 ]
 
 
@@ -313,8 +322,9 @@ def test_costs_are_the_sum_of_the_step_costs_of_a_step_by_step_loop(case_model):
     case, model = case_model
     state, U = case.states(model, B), _controls(case, model)
     J = model.rollout(state, U)
-    ref = np.array([[case.reference(model, state, b, U[b, i].numpy()) for i in range(N)]
-                    for b in range(B)])
+    ref = np.array(
+        [[case.reference(model, state, b, U[b, i].numpy()) for i in range(N)] for b in range(B)]
+    )
     assert J.shape == (B, N)
     np.testing.assert_allclose(J.numpy(), ref, rtol=case.rtol, atol=case.rtol * H)
     assert np.ptp(ref) > 1e-3  # the samples differ, so matching them means something

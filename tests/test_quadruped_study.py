@@ -319,22 +319,52 @@ def _paper_block(folder, robot, lp, colored, dial=-0.1, seeds=10, feet_target=1.
     per schedule LP cells ``{label: offset}`` and Colored ``offset`` added to it."""
     import pandas as pd
 
-    rows = [dict(robot=robot, method="Dial-MPC", variant="Dial-MPC", schedule="per-step",
-                 seed=s, mean_reward=dial) for s in range(seeds)]
+    rows = [
+        dict(
+            robot=robot,
+            method="Dial-MPC",
+            variant="Dial-MPC",
+            schedule="per-step",
+            seed=s,
+            mean_reward=dial,
+        )
+        for s in range(seeds)
+    ]
     for sched, cells in lp.items():
         tag = "" if sched == "per-step" else f", {sched}"
         for cell, off in cells.items():
-            rows += [dict(robot=robot, method="LP-Dial-MPC", variant=f"LP-Dial-MPC {cell}{tag}",
-                          schedule=sched, seed=s, mean_reward=dial + off) for s in range(seeds)]
+            rows += [
+                dict(
+                    robot=robot,
+                    method="LP-Dial-MPC",
+                    variant=f"LP-Dial-MPC {cell}{tag}",
+                    schedule=sched,
+                    seed=s,
+                    mean_reward=dial + off,
+                )
+                for s in range(seeds)
+            ]
         if sched in colored:
-            rows += [dict(robot=robot, method="Colored Dial-MPC",
-                          variant=f"Colored Dial-MPC{tag}", schedule=sched, seed=s,
-                          mean_reward=dial + colored[sched]) for s in range(seeds)]
+            rows += [
+                dict(
+                    robot=robot,
+                    method="Colored Dial-MPC",
+                    variant=f"Colored Dial-MPC{tag}",
+                    schedule=sched,
+                    seed=s,
+                    mean_reward=dial + colored[sched],
+                )
+                for s in range(seeds)
+            ]
     os.makedirs(folder)
     pd.DataFrame(rows).to_csv(os.path.join(folder, "results.csv"), index=False)
-    np.savez(os.path.join(folder, "traces.npz"), **{
-        f"{robot}|Dial-MPC|{s}|feet_target": np.full((400, 4), feet_target) for s in range(seeds)
-    })
+    np.savez(
+        os.path.join(folder, "traces.npz"),
+        **{
+            f"{robot}|Dial-MPC|{s}|feet_target": np.full((400, 4), feet_target)
+            for s in range(seeds)
+        },
+    )
 
 
 def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
@@ -353,10 +383,13 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
     paper = tmp_path / "quadruped_paper"
     assert claims._quadruped_row().budget.startswith("N = 64")  # no block finished yet
     _paper_block(
-        paper / "go2-dial-a", "go2-dial",
-        lp={"per-step": {"3 Hz / 2": 0.01, "4 Hz / 2": 0.03},
+        paper / "go2-dial-a",
+        "go2-dial",
+        lp={
+            "per-step": {"3 Hz / 2": 0.01, "4 Hz / 2": 0.03},
             "time-matched": {"3 Hz / 2": 0.0, "4 Hz / 2": 0.02},
-            "flat": {"3 Hz / 2": -0.02, "4 Hz / 2": 0.0}},
+            "flat": {"3 Hz / 2": -0.02, "4 Hz / 2": 0.0},
+        },
         colored={"per-step": 0.005, "flat": -0.05},
         feet_target=0.0,  # every foot's target on the ground: the floor is 4 (r / 0.05)**2 w_gait
     )
@@ -381,8 +414,16 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
     assert "Go2 on Dial-MPC's plant, protocol (a): LP +20.0 % [+20.0, +20.0] pooled" in row.ours
     assert "(the largest: tuning)" in row.ours and "Aliengo (earlier budget)" in row.ours
     assert row.budget.startswith("the paper's")
-    _paper_block(paper / "aliengo-a", "aliengo", lp={"per-step": {"3 Hz / 2": -0.01}},
-                 colored={"per-step": 0.0})
+    _paper_block(
+        paper / "aliengo-a",
+        "aliengo",
+        lp={"per-step": {"3 Hz / 2": -0.01}},
+        colored={"per-step": 0.0},
+    )
     assert claims._quadruped_row().verdict == "partly"  # Go2 better, the Aliengo not
-    assert claims._paper_quadruped_verdict({"aliengo-a": claims.quadruped_paper_changes(200)[
-        "aliengo-a"]}) == "not"
+    assert (
+        claims._paper_quadruped_verdict(
+            {"aliengo-a": claims.quadruped_paper_changes(200)["aliengo-a"]}
+        )
+        == "not"
+    )

@@ -25,7 +25,9 @@ def _state(task, s, n, dpsi=0.0, vx=2.0, vy=0.0):
     s_t = torch.tensor([s], dtype=torch.float64)
     x, y = task.track.to_cartesian(s_t, torch.tensor([n], dtype=torch.float64))
     theta = task.track.centerline(s_t)[2]
-    return torch.tensor([[x.item(), y.item(), theta.item() + dpsi, vx, vy, 0.0, 0.0]], dtype=torch.float64)
+    return torch.tensor(
+        [[x.item(), y.item(), theta.item() + dpsi, vx, vy, 0.0, 0.0]], dtype=torch.float64
+    )
 
 
 def test_cost_matches_formula():
@@ -38,7 +40,9 @@ def test_cost_matches_formula():
     # In the corner, 0.2 m inside: v_f = v / (1 - n kappa).
     s_arc = task.track.s1 + 1.0
     c = task.cost(_state(task, s_arc, 0.2), u).item()
-    assert c == pytest.approx(-2.0 / (1 - 0.2 / R) + 100 * math.log1p(math.exp(-100 * 0.3)), rel=1e-9)
+    assert c == pytest.approx(
+        -2.0 / (1 - 0.2 / R) + 100 * math.log1p(math.exp(-100 * 0.3)), rel=1e-9
+    )
     # Outside the track (|n| = 0.6 on the outer side): the soft barrier dominates.
     c = task.cost(_state(task, 2.0, -0.6), u).item()
     assert c == pytest.approx(-2.0 + 100 * math.log1p(math.exp(10.0)), rel=1e-9)
@@ -46,7 +50,9 @@ def test_cost_matches_formula():
     vx, vy = 2.0, 2.0 * math.tan(0.4)
     c = task.cost(_state(task, 1.0, 0.0, dpsi=0.1 + 2 * math.pi, vx=vx, vy=vy), u).item()
     v_f = vx * math.cos(0.1) - vy * math.sin(0.1)
-    assert c == pytest.approx(-v_f + 100 * math.log1p(math.exp(-50.0)) + 100 * 0.1 + 2 * 0.1**2, rel=1e-6)
+    assert c == pytest.approx(
+        -v_f + 100 * math.log1p(math.exp(-50.0)) + 100 * 0.1 + 2 * 0.1**2, rel=1e-6
+    )
 
 
 def test_simulated_car_differs_from_planner_model():
@@ -62,7 +68,9 @@ def test_simulated_car_differs_from_planner_model():
 def test_lpmppi_laps_without_leaving_the_track():
     torch.set_num_threads(1)
     task, eps = _trial("LP-MPPI", DEFAULT_PARAMS["LP-MPPI"], 50, seed=0, duration_s=9.0, runs=2)
-    assert min(e.total_return for e in eps) > 14.2  # at least one full lap of the 14.2 m oval in 9 s
+    assert (
+        min(e.total_return for e in eps) > 14.2
+    )  # at least one full lap of the 14.2 m oval in 9 s
     assert not any(e.info["off_track"].any() for e in eps)
     # The recorded driven line stays inside the 1 m wide track.
     ref = RacingTask(dtype=torch.float64)
@@ -90,18 +98,29 @@ def test_hand_tuned_study_and_report(tmp_path):
     torch.set_num_threads(1)
     over = dict(tune_trials=0, methods=["MPPI", "SMPPI"], num_samples=[5], runs=2, duration_s=0.5)
     out, df = run_study("racing", "smoke", overrides=over, out=str(tmp_path), progress=False)
-    assert len(df) == 2 * 2 and list(df.columns[:4]) == ["method", "num_samples", "run", "distance_m"]
+    assert len(df) == 2 * 2 and list(df.columns[:4]) == [
+        "method",
+        "num_samples",
+        "run",
+        "distance_m",
+    ]
     for m in ("MPPI", "SMPPI"):
         _, eps = _trial(m, DEFAULT_PARAMS[m], 5, 0, 0.5, 2)
         got = df[df.method == m].sort_values("run")
         np.testing.assert_allclose(got.distance_m, [e.total_return for e in eps], rtol=1e-5)
         np.testing.assert_allclose(got.mssd, [e.mssd for e in eps], rtol=1e-5)
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["method_params"]["SMPPI"]["5"] == DEFAULT_PARAMS["SMPPI"] and not summary["tuned"]
+    assert (
+        summary["method_params"]["SMPPI"]["5"] == DEFAULT_PARAMS["SMPPI"] and not summary["tuned"]
+    )
     from experiments.report import render_report
 
     files = render_report(str(tmp_path))
-    assert [f.rsplit("/", 1)[1] for f in files] == ["racing.md", "racing_box.png", "racing_line.png"]
+    assert [f.rsplit("/", 1)[1] for f in files] == [
+        "racing.md",
+        "racing_box.png",
+        "racing_line.png",
+    ]
     assert "| SMPPI | 5 |" in open(files[0]).read()
 
 
@@ -126,8 +145,14 @@ def test_racing_report_paired_median_differences(tmp_path):
     with open("docs/results/racing-t50/distances.csv") as f:
         for r in csv.DictReader(f):
             dist.setdefault((r["method"], int(r["num_samples"])), []).append(float(r["distance_m"]))
-    rows = [line for line in text.splitlines() if line.startswith("| ") and line.rstrip(" |").endswith("]")
-            and line.count("|") == 6 and not line.startswith("| baseline")]
+    rows = [
+        line
+        for line in text.splitlines()
+        if line.startswith("| ")
+        and line.rstrip(" |").endswith("]")
+        and line.count("|") == 6
+        and not line.startswith("| baseline")
+    ]
     assert len(rows) == 8  # 4 baselines x 2 N
     for line in rows:
         m, n, runs, d, ci = [c.strip() for c in line.strip("|").split("|")]
@@ -158,7 +183,9 @@ def test_tuning_runs_resumes_and_writes_params(tmp_path):
     doc = json.loads((tmp_path / "tuned_params.json").read_text())
     rec = doc["tuned"]["LP-MPPI"]["5"]
     cfg = STUDIES["racing"].config("smoke", over)
-    assert rec["trials"] == 2 and rec["study"] == STUDIES["racing"].tune_study_name(cfg, "LP-MPPI", 5)
+    assert rec["trials"] == 2 and rec["study"] == STUDIES["racing"].tune_study_name(
+        cfg, "LP-MPPI", 5
+    )
     storage = f"sqlite:///{tmp_path / 'optuna.db'}"
     trials = optuna.load_study(study_name=rec["study"], storage=storage).get_trials()
     done = [t for t in trials if t.state == TrialState.COMPLETE]
@@ -177,9 +204,13 @@ def test_tuning_runs_resumes_and_writes_params(tmp_path):
     assert score == pytest.approx(best.value, rel=1e-9)
     # The evaluation used those parameters (seed 0, not a tuning seed).
     _, eps = _trial("LP-MPPI", p, 5, 0, cfg.duration_s, cfg.runs)
-    np.testing.assert_allclose(df.sort_values("run").distance_m, [e.total_return for e in eps], rtol=1e-5)
+    np.testing.assert_allclose(
+        df.sort_values("run").distance_m, [e.total_return for e in eps], rtol=1e-5
+    )
     # Resume: the same command finds the study complete and runs no new trial.
     run_study("racing", "smoke", out=str(tmp_path), progress=False)
     trials2 = optuna.load_study(study_name=rec["study"], storage=storage).get_trials()
-    assert [(t.number, t.value, t.params) for t in trials2] == [(t.number, t.value, t.params) for t in trials]
+    assert [(t.number, t.value, t.params) for t in trials2] == [
+        (t.number, t.value, t.params) for t in trials
+    ]
     assert json.loads((tmp_path / "tuned_params.json").read_text())["tuned"] == doc["tuned"]

@@ -33,7 +33,9 @@ def test_readme_links_and_images_point_to_files_in_the_repository():
     """Every relative link and image of the README names a file of the checkout (a renamed report
     or a removed figure leaves a broken image otherwise)."""
     text = README.read_text()
-    targets = re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", text) + re.findall(r"(?<!!)\[[^\]]*\]\(([^)#\s]+)", text)
+    targets = re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", text) + re.findall(
+        r"(?<!!)\[[^\]]*\]\(([^)#\s]+)", text
+    )
     local = [t for t in targets if not re.match(r"[a-z]+://", t)]
     assert local, "no relative links found: the pattern no longer matches the README"
     missing = [t for t in local if not (README.parent / t).exists()]
@@ -43,8 +45,14 @@ def test_readme_links_and_images_point_to_files_in_the_repository():
 def test_readme_is_short_and_points_to_the_documentation():
     text = README.read_text()
     assert len(text.splitlines()) <= 200
-    for target in ("docs/reproduction.md", "docs/guide/coming_from_pytorch_mppi.md",
-                   "CONTRIBUTING.md", "CITATION.cff", "LICENSE", "git clone --depth 1"):
+    for target in (
+        "docs/reproduction.md",
+        "docs/guide/coming_from_pytorch_mppi.md",
+        "CONTRIBUTING.md",
+        "CITATION.cff",
+        "LICENSE",
+        "git clone --depth 1",
+    ):
         assert target in text, target
 
 
@@ -64,11 +72,17 @@ def test_readme_claims_verdicts_are_those_of_the_generated_reproduction_page():
     """Each row of the README's compact claims table carries the verdict the generated claims
     table (docs/reproduction.md, computed from the committed data) gives the same claim."""
     text = README.read_text()
-    rows = [ln for ln in text.split("## Results", 1)[1].split("\n## ", 1)[0].splitlines()
-            if ln.startswith("| ") and not ln.startswith("| claim")]
+    rows = [
+        ln
+        for ln in text.split("## Results", 1)[1].split("\n## ", 1)[0].splitlines()
+        if ln.startswith("| ") and not ln.startswith("| claim")
+    ]
     full = (README.parent / "docs" / "reproduction.md").read_text()
-    full_rows = [ln for ln in full.splitlines()
-                 if ln.startswith("| ") and not ln.startswith("| paper's claim")]
+    full_rows = [
+        ln
+        for ln in full.splitlines()
+        if ln.startswith("| ") and not ln.startswith("| paper's claim")
+    ]
     full_rows = [r for r in full_rows if "not a paper claim" not in r.split("|")[1]]
     assert len(rows) == len(full_rows) >= 8  # one row per paper claim, in the same order
     for row, want in zip(rows, full_rows):

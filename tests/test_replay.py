@@ -24,7 +24,9 @@ PEND = ["Pendulum-torch"]
 @pytest.fixture(scope="module")
 def smoothness_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("smooth")
-    run_study("smoothness", "smoke", envs=PEND, out=str(out), progress=False, overrides={"eval_seeds": 2})
+    run_study(
+        "smoothness", "smoke", envs=PEND, out=str(out), progress=False, overrides={"eval_seeds": 2}
+    )
     return out
 
 
@@ -63,11 +65,26 @@ def test_a_changed_return_is_reported_and_writes_nothing(smoothness_run, tmp_pat
     df = pd.read_csv(folder / "results.csv")
     df.loc[(df.method == "MPPI") & (df.seed == 0), "return"] += 1.0
     df.to_csv(folder / "results.csv", index=False)
-    assert main(["replay", str(folder), "--method", "MPPI", "LP-MPPI", "--store-actions", "--no-progress"]) == 1
+    assert (
+        main(
+            [
+                "replay",
+                str(folder),
+                "--method",
+                "MPPI",
+                "LP-MPPI",
+                "--store-actions",
+                "--no-progress",
+            ]
+        )
+        == 1
+    )
     out = capsys.readouterr()
     assert "DIFF Pendulum-torch MPPI" in out.out and "ok   Pendulum-torch LP-MPPI" in out.out
     assert "1 of 2 episodes reproduce" in out.err
-    assert sorted(os.listdir(folder / "actions")) == ["Pendulum-torch__LP-MPPI__H10__N10__seed0.npy"]
+    assert sorted(os.listdir(folder / "actions")) == [
+        "Pendulum-torch__LP-MPPI__H10__N10__seed0.npy"
+    ]
 
 
 def test_replay_refuses_what_it_cannot_replay(tmp_path, capsys):

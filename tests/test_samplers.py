@@ -1,4 +1,5 @@
-"""Samplers against independent references (closed forms, scipy.signal, the colorednoise package)."""
+"""Samplers against independent references (closed forms, scipy.signal, the colorednoise
+package)."""
 
 import numpy as np
 import pytest
@@ -53,7 +54,9 @@ def test_lowpass_stationary_covariance_equals_lyapunov_solution(order, cutoff):
 def test_lowpass_empirical_periodogram_of_20k_draws_matches_psd():
     h, dt = 64, 0.05
     s = lp.LowPass(sigma=0.8, cutoff_hz=3.0, order=2, dt=dt, init="stationary")
-    eps = s.sample((20000,), h, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(1))[..., 0]
+    eps = s.sample(
+        (20000,), h, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(1)
+    )[..., 0]
     f, pxx = scipy.signal.periodogram(eps.numpy(), fs=1 / dt, detrend=False, axis=-1)
     emp = pxx.mean(axis=0)
     ana = s.psd(f, horizon=h)
@@ -64,7 +67,9 @@ def test_lowpass_empirical_periodogram_of_20k_draws_matches_psd():
 def test_lowpass_welch_of_long_draws_matches_infinite_horizon_psd():
     dt = 0.05
     s = lp.LowPass(sigma=1.0, cutoff_hz=2.0, order=2, dt=dt, init="stationary")
-    eps = s.sample((400,), 1024, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(2))[..., 0]
+    eps = s.sample(
+        (400,), 1024, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(2)
+    )[..., 0]
     f, pxx = scipy.signal.welch(eps.numpy(), fs=1 / dt, nperseg=256, detrend=False, axis=-1)
     emp = pxx.mean(axis=0)
     ana = s.psd(f)
@@ -86,7 +91,9 @@ def test_white_psd_is_flat_two_sigma_squared_dt():
 def test_colored_empirical_psd_slope_matches_minus_beta(beta):
     h = 256
     s = lp.Colored(sigma=1.0, beta=beta)
-    eps = s.sample((4000,), h, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(3))[..., 0]
+    eps = s.sample(
+        (4000,), h, nu=1, dtype=torch.float64, generator=torch.Generator().manual_seed(3)
+    )[..., 0]
     f, pxx = scipy.signal.periodogram(eps.numpy(), axis=-1)
     band = (f > 2.0 / h) & (f < 0.45)
     slope = np.polyfit(np.log(f[band]), np.log(pxx.mean(axis=0)[band]), 1)[0]
@@ -181,7 +188,9 @@ def test_bound_sample_is_sigma_times_the_unit_matrix_applied_to_the_generators_n
     assert eps.shape == (3, 4, h, 2)
     # Reference: the same normals, drawn step by step in the documented (K, *batch, nu) order.
     k = spec.unit_matrix(h).shape[1]
-    z = torch.randn((k, 3, 4, 2), generator=torch.Generator().manual_seed(5), dtype=torch.float64).numpy()
+    z = torch.randn(
+        (k, 3, 4, 2), generator=torch.Generator().manual_seed(5), dtype=torch.float64
+    ).numpy()
     m = spec.unit_matrix(h)
     ref = np.zeros((3, 4, h, 2))
     for i in range(3):
@@ -208,9 +217,13 @@ def test_bound_sampler_keeps_its_own_copy_and_rederives_tensors_after_to():
     spec.sigma.fill_(7.0)  # later changes to the user's object do not reach the bound copy
     assert float(bound.scale) == 1.0 and float(bound.spec.sigma) == 1.0
     fresh = bound.spec.bind(16, 1, dtype=torch.float64)
-    bound.to(torch.float16).to(torch.float64)  # derived from the float64 spec, not from float16 values
+    bound.to(torch.float16).to(
+        torch.float64
+    )  # derived from the float64 spec, not from float16 values
     assert torch.equal(bound.mix, fresh.mix) and bound.mix.dtype == torch.float64
-    assert set(bound.state_dict()) == {"_extra_state"}  # the specification only; tensors are derived
+    assert set(bound.state_dict()) == {
+        "_extra_state"
+    }  # the specification only; tensors are derived
 
 
 def test_bound_sampler_state_dict_rebinds_to_the_loaded_specification():
@@ -228,7 +241,9 @@ def test_bound_sampler_state_dict_rebinds_to_the_loaded_specification():
 
 
 def test_sigma_given_as_a_covariance_matrix_is_explained():
-    with pytest.raises(ValueError, match=r"sigma is the per-dimension standard deviation.*\(2, 2\) matrix"):
+    with pytest.raises(
+        ValueError, match=r"sigma is the per-dimension standard deviation.*\(2, 2\) matrix"
+    ):
         lp.White(torch.eye(2))
     with pytest.raises(ValueError, match="sigma must be a number"):
         lp.White("big")

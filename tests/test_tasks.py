@@ -63,5 +63,9 @@ def test_list_shows_only_registered_tasks(capsys):
     from experiments.cli import main
 
     assert main(["list"]) == 0
-    listed = [line.split()[1].rstrip(":") for line in capsys.readouterr().out.splitlines() if line.startswith("env ")]
+    listed = [
+        line.split()[1].rstrip(":")
+        for line in capsys.readouterr().out.splitlines()
+        if line.startswith("env ")
+    ]
     assert listed == list(TASKS) and "InvertedPendulum-v5" not in listed

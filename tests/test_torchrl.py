@@ -49,7 +49,9 @@ class LinearEnv(EnvBase):
         shape = self.batch_size if tensordict is None else tensordict.batch_size
         obs = 2.0 * torch.rand(*shape, 2, generator=self._gen) - 1.0
         done = torch.zeros(*shape, 1, dtype=torch.bool)
-        return TensorDict({"observation": obs, "done": done, "terminated": done.clone()}, batch_size=shape)
+        return TensorDict(
+            {"observation": obs, "done": done, "terminated": done.clone()}, batch_size=shape
+        )
 
     def _step(self, tensordict):
         x, u = tensordict["observation"], tensordict["action"]
@@ -57,7 +59,7 @@ class LinearEnv(EnvBase):
         flat_x, flat_u = x.reshape(-1, 2), u.reshape(-1, 1)
         reward = -cost(flat_x, flat_u).reshape(*shape, 1)
         nxt = step(flat_x, flat_u).reshape(*shape, 2)
-        done = (nxt[..., :1].abs() > self.done_above)
+        done = nxt[..., :1].abs() > self.done_above
         return TensorDict(
             {"observation": nxt, "reward": reward, "done": done, "terminated": done.clone()},
             batch_size=tensordict.batch_size,
@@ -75,8 +77,12 @@ def test_trajectory_model_matches_torchrl_rollout():
     costs = EnvTrajectoryModel(env)(state, U)
     for b in range(3):
         for n in range(4):
-            td = env.rollout(12, policy=_Replay(U[b, n]), tensordict=state[b].clone(), auto_reset=False)
-            assert costs[b, n] == pytest.approx(-float(td["next", "reward"].sum()), rel=1e-5, abs=1e-4)
+            td = env.rollout(
+                12, policy=_Replay(U[b, n]), tensordict=state[b].clone(), auto_reset=False
+            )
+            assert costs[b, n] == pytest.approx(
+                -float(td["next", "reward"].sum()), rel=1e-5, abs=1e-4
+            )
 
 
 class _Replay(TensorDictModuleBase):
@@ -108,19 +114,42 @@ def test_trajectory_model_ignores_rewards_after_done():
 
 def test_trajectory_model_nan_reward_gives_nan_cost():
     env = LinearEnv()
-    state = TensorDict({"observation": torch.tensor([[float("nan"), 0.0], [0.1, 0.0]])}, batch_size=[2])
+    state = TensorDict(
+        {"observation": torch.tensor([[float("nan"), 0.0], [0.1, 0.0]])}, batch_size=[2]
+    )
     costs = EnvTrajectoryModel(env)(state, torch.zeros(2, 3, 4, 1))
     assert torch.isnan(costs[0]).all() and torch.isfinite(costs[1]).all()
 
 
 @pytest.mark.parametrize("sampler", [lp.White(0.5), lp.LowPass(0.5, cutoff_hz=1.0, order=2, dt=DT)])
 def test_planner_equals_library_controller(sampler):
-    """Closed loop through the torchrl env = the step-form controller on the same dynamics and seed."""
+    """Closed loop through the torchrl env = the step-form controller on the same dynamics and
+    seed."""
     env = LinearEnv(batch_size=[2])
-    planner = LPMPPIPlanner(LinearEnv(), planning_horizon=15, num_candidates=64, sampler=sampler, temperature=0.5,
-                            optim_steps=2, batch_size=2, seed=3)
-    ref = lp.MPPI(step, cost, nu=1, horizon=15, num_samples=64, sampler=sampler, temperature=0.5, iterations=2,
-                  batch_size=2, u_min=-1.0, u_max=1.0, seed=3)
+    planner = LPMPPIPlanner(
+        LinearEnv(),
+        planning_horizon=15,
+        num_candidates=64,
+        sampler=sampler,
+        temperature=0.5,
+        optim_steps=2,
+        batch_size=2,
+        seed=3,
+    )
+    ref = lp.MPPI(
+        step,
+        cost,
+        nu=1,
+        horizon=15,
+        num_samples=64,
+        sampler=sampler,
+        temperature=0.5,
+        iterations=2,
+        batch_size=2,
+        u_min=-1.0,
+        u_max=1.0,
+        seed=3,
+    )
     td = env.reset()
     x = td["observation"].clone()
     for _ in range(5):
@@ -165,13 +194,26 @@ def test_policy_in_collector_resets_rows_at_episode_starts():
     """A collector over two envs whose episodes end at different steps: at every step, the rows
     whose ``is_init`` is set plan from the initial plan, the others from their shifted warm start
     (also after the collector's own build-time call of the policy)."""
+
     def make(max_steps):
         return lambda: TransformedEnv(LinearEnv(), StepCounter(max_steps=max_steps))
 
     env = TransformedEnv(SerialEnv(2, [make(3), make(5)]), InitTracker())
     env.set_seed(0)
-    ctrl = lp.LPMPPI(step, cost, nu=1, horizon=10, num_samples=32, sigma=0.5, cutoff_hz=1.0, dt=DT, batch_size=2,
-                     u_min=-1.0, u_max=1.0, seed=7)
+    ctrl = lp.LPMPPI(
+        step,
+        cost,
+        nu=1,
+        horizon=10,
+        num_samples=32,
+        sigma=0.5,
+        cutoff_hz=1.0,
+        dt=DT,
+        batch_size=2,
+        u_min=-1.0,
+        u_max=1.0,
+        seed=7,
+    )
     entry, after, plan = [], [], ctrl.plan
 
     def recording_plan(state, **kwargs):
@@ -185,11 +227,15 @@ def test_policy_in_collector_resets_rows_at_episode_starts():
     data = next(iter(collector))
     collector.shutdown()
     is_init = data["is_init"].reshape(2, -1)  # (2 envs, 12 steps)
-    assert is_init[0].sum() >= 3 and is_init[1].sum() >= 2 and not torch.equal(is_init[0], is_init[1])
+    assert (
+        is_init[0].sum() >= 3 and is_init[1].sum() >= 2 and not torch.equal(is_init[0], is_init[1])
+    )
     T = is_init.shape[1]
-    entry, after = entry[-T:], after[-(T + 1):]  # the frames are the last T calls
+    entry, after = entry[-T:], after[-(T + 1) :]  # the frames are the last T calls
     for t in range(T):
-        shifted = torch.cat([after[t][:, 1:], torch.zeros_like(after[t][:, :1])], dim=1)  # shift_fill "zero"
+        shifted = torch.cat(
+            [after[t][:, 1:], torch.zeros_like(after[t][:, :1])], dim=1
+        )  # shift_fill "zero"
         for b in range(2):
             expected = ctrl.plan_init[b] if is_init[b, t] else shifted[b]
             torch.testing.assert_close(entry[t][b], expected)
@@ -199,11 +245,30 @@ def test_benchmark_reports_every_planner_and_the_floor(tmp_path):
     from benchmarks import torchrl_planner
 
     out = tmp_path / "torchrl.json"
-    rows = torchrl_planner.main(["--num-candidates", "8", "--horizon", "4", "--reps", "2", "--episodes", "1",
-                                 "--steps", "3", "--no-progress", "--json", str(out)])
+    rows = torchrl_planner.main(
+        [
+            "--num-candidates",
+            "8",
+            "--horizon",
+            "4",
+            "--reps",
+            "2",
+            "--episodes",
+            "1",
+            "--steps",
+            "3",
+            "--no-progress",
+            "--json",
+            str(out),
+        ]
+    )
     names = {r["planner"] for r in rows}
-    assert names == {"torchrl MPPIPlanner", "LPMPPIPlanner, white", "LPMPPIPlanner, low-pass",
-                     "bare env _step loop (floor)"}
+    assert names == {
+        "torchrl MPPIPlanner",
+        "LPMPPIPlanner, white",
+        "LPMPPIPlanner, low-pass",
+        "bare env _step loop (floor)",
+    }
     for r in rows:
         assert r["ms"] > 0 and r["vs_torchrl"] > 0
         if r["planner"] != "bare env _step loop (floor)":

@@ -10,8 +10,13 @@ pytest.importorskip("rl_zoo3")
 
 from spectral.train import main, train  # noqa: E402
 
-KW = dict(seed=3, eval_episodes=0, progress=False, overrides={"learning_starts": 60, "buffer_size": 1000},
-          return_model=True)
+KW = dict(
+    seed=3,
+    eval_episodes=0,
+    progress=False,
+    overrides={"learning_starts": 60, "buffer_size": 1000},
+    return_model=True,
+)
 
 
 @pytest.mark.slow
@@ -23,7 +28,9 @@ def test_resume_continues_steps_updates_and_replay_buffer(tmp_path):
     assert updates_first > 0
     assert (buf / "Pendulum-v1-sac-seed3.pkl").is_file()
 
-    meta, second = train("sac", "Pendulum-v1", steps=200, out=out, resume=True, buffer_dir=buf, **KW)
+    meta, second = train(
+        "sac", "Pendulum-v1", steps=200, out=out, resume=True, buffer_dir=buf, **KW
+    )
     assert second.num_timesteps == 200 and meta["steps"] == 200 and meta["finished"]
     # the first run's 120 transitions came back from disk and 80 new ones were added
     assert second.replay_buffer.size() == 200
@@ -44,21 +51,35 @@ def test_resume_without_buffer_refills_with_the_policy_not_random_actions(tmp_pa
     import numpy as np
 
     out = tmp_path / "pol"
-    _, first = train("sac", "Pendulum-v1", steps=100, out=out, resume=True, buffer_dir=tmp_path / "a", **KW)
+    _, first = train(
+        "sac", "Pendulum-v1", steps=100, out=out, resume=True, buffer_dir=tmp_path / "a", **KW
+    )
 
     def no_uniform(*a, **k):
         raise AssertionError("refill drew a uniform warm-up action")
 
     from gymnasium import spaces
+
     monkeypatch.setattr(spaces.Box, "sample", no_uniform)
-    meta, second = train("sac", "Pendulum-v1", steps=200, out=out, resume=True,
-                         buffer_dir=tmp_path / "empty", refill_steps=70, **KW)
+    meta, second = train(
+        "sac",
+        "Pendulum-v1",
+        steps=200,
+        out=out,
+        resume=True,
+        buffer_dir=tmp_path / "empty",
+        refill_steps=70,
+        **KW,
+    )
     # 70 refill transitions without gradient steps, then all 100 remaining steps trained
     assert second.num_timesteps == 200 and meta["steps"] == 200
     assert second._n_updates == first._n_updates + 100
     assert second.replay_buffer.size() == 70 + 100
     note = meta["resumes"][0]
-    assert note["refill_env_steps"] == 70 and "refilled with 70 transitions of the policy" in note["replay_buffer"]
+    assert (
+        note["refill_env_steps"] == 70
+        and "refilled with 70 transitions of the policy" in note["replay_buffer"]
+    )
     # stored transitions chain: each next observation is the following row's observation
     buf = second.replay_buffer
     obs, nxt, done = buf.observations[:170, 0], buf.next_observations[:170, 0], buf.dones[:170, 0]
@@ -76,8 +97,15 @@ def test_refill_uses_the_policy_distribution_and_validates(tmp_path):
 
     from spectral.train import refill_replay_buffer
 
-    _, model = train("sac", "Pendulum-v1", steps=80, out=tmp_path / "p", resume=True,
-                     buffer_dir=tmp_path / "b", **KW)
+    _, model = train(
+        "sac",
+        "Pendulum-v1",
+        steps=80,
+        out=tmp_path / "p",
+        resume=True,
+        buffer_dir=tmp_path / "b",
+        **KW,
+    )
     model.replay_buffer.reset()
     assert refill_replay_buffer(model, 300) == 300 and model.replay_buffer.size() == 300
     obs = torch.as_tensor(model.replay_buffer.observations[:300, 0])
@@ -97,11 +125,20 @@ def test_refill_uses_the_policy_distribution_and_validates(tmp_path):
 def test_resume_finished_run_trains_no_further_and_checks_identity(tmp_path, capsys):
     out = tmp_path / "pol"
     train("sac", "Pendulum-v1", steps=80, out=out, resume=True, buffer_dir=tmp_path / "b", **KW)
-    meta, again = train("sac", "Pendulum-v1", steps=80, out=out, resume=True, buffer_dir=tmp_path / "b", **KW)
+    meta, again = train(
+        "sac", "Pendulum-v1", steps=80, out=out, resume=True, buffer_dir=tmp_path / "b", **KW
+    )
     assert again.num_timesteps == 80 and "already has 80" in capsys.readouterr().out
     with pytest.raises(ValueError, match="seed"):
-        train("sac", "Pendulum-v1", steps=90, out=out, resume=True, buffer_dir=tmp_path / "b",
-              **{**KW, "seed": 4})
+        train(
+            "sac",
+            "Pendulum-v1",
+            steps=90,
+            out=out,
+            resume=True,
+            buffer_dir=tmp_path / "b",
+            **{**KW, "seed": 4},
+        )
 
 
 @pytest.mark.slow
@@ -117,6 +154,7 @@ def test_periodic_checkpoint_is_resumable(tmp_path, monkeypatch):
         def wrapped(cb):
             checkpoint(cb)
             seen.append(json.loads((out / "Pendulum-v1.json").read_text()))
+
         return real(*a, checkpoint=wrapped, **k)
 
     monkeypatch.setattr(st, "_make_callbacks", spy)
@@ -147,7 +185,9 @@ def test_tqc_trains_resumes_and_loads(tmp_path):
     assert type(model).__name__ == "TQC" and model.num_timesteps == 90 and meta["algo"] == "tqc"
     assert model.replay_buffer.size() == 90
     obs = np.zeros((3, 3), dtype=np.float32)
-    np.testing.assert_allclose(load_policy(out).predict(obs), model.predict(obs, deterministic=True)[0], atol=1e-6)
+    np.testing.assert_allclose(
+        load_policy(out).predict(obs), model.predict(obs, deterministic=True)[0], atol=1e-6
+    )
 
 
 def test_first_signal_asks_for_a_stop_second_interrupts_handlers_restored():
@@ -178,12 +218,39 @@ def test_sigterm_stops_cleanly_saves_and_the_run_resumes(tmp_path):
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     out, buf = tmp_path / "pol", tmp_path / "buf"
-    proc = subprocess.Popen([sys.executable, "-m", "spectral.train", "--algo", "sac", "--env", "Pendulum-v1",
-                             "--steps", "1000000", "--seed", "3", "--out", str(out), "--resume", "--buffer-dir", str(buf),
-                             "--eval-episodes", "0", "--no-progress", "--log-every", "0.5"],
-                            cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "spectral.train",
+            "--algo",
+            "sac",
+            "--env",
+            "Pendulum-v1",
+            "--steps",
+            "1000000",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--resume",
+            "--buffer-dir",
+            str(buf),
+            "--eval-episodes",
+            "0",
+            "--no-progress",
+            "--log-every",
+            "0.5",
+        ],
+        cwd=root,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
-        for line in proc.stdout:  # training has started (the handlers are in place) once it logs a rate
+        for (
+            line
+        ) in proc.stdout:  # training has started (the handlers are in place) once it logs a rate
             if line.startswith("[train] steps="):
                 break
         proc.send_signal(signal.SIGTERM)
@@ -193,14 +260,26 @@ def test_sigterm_stops_cleanly_saves_and_the_run_resumes(tmp_path):
     assert proc.returncode == 0, rest
     assert "SIGTERM received at" in rest and "evaluation skipped" in rest
     saved = json.loads((out / "Pendulum-v1.json").read_text())
-    assert saved["stopped_by_signal"] == "SIGTERM" and not saved["finished"] and "checkpoint" not in saved
+    assert (
+        saved["stopped_by_signal"] == "SIGTERM"
+        and not saved["finished"]
+        and "checkpoint" not in saved
+    )
     done = saved["steps"]
     assert 0 < done < 1_000_000
-    meta, model = train("sac", "Pendulum-v1", steps=done + 20, out=out, resume=True, buffer_dir=buf,
-                        **{**KW, "overrides": {}})
+    meta, model = train(
+        "sac",
+        "Pendulum-v1",
+        steps=done + 20,
+        out=out,
+        resume=True,
+        buffer_dir=buf,
+        **{**KW, "overrides": {}},
+    )
     assert model.num_timesteps == done + 20 and meta["stopped_by_signal"] is None
-    # SB3 counts the step on which a callback stops training but stores its transition only after
-    # the callback, so the buffer holds one transition fewer than the steps (as at the wall-clock cap)
+    # SB3 counts the step on which a callback stops training but stores its transition only
+    # after the callback, so the buffer holds one transition fewer than the steps (as at the
+    # wall-clock cap)
     assert meta["resumes"][0]["replay_buffer"] == f"loaded ({done - 1} transitions)"
     assert model.replay_buffer.size() == done - 1 + 20
 
@@ -214,7 +293,9 @@ def test_evaluations_are_recorded_and_carried_across_resumes(tmp_path):
     out, buf = tmp_path / "pol", tmp_path / "buf"
     kw = {**KW, "eval_episodes": 1}
     meta, _ = train("sac", "Pendulum-v1", steps=70, out=out, resume=True, buffer_dir=buf, **kw)
-    assert [(e["steps"], e["episodes"], e["by"]) for e in meta["evaluations"]] == [(70, 1, "spectral.train")]
+    assert [(e["steps"], e["episodes"], e["by"]) for e in meta["evaluations"]] == [
+        (70, 1, "spectral.train")
+    ]
     assert policies_main(["evaluate", str(out), "--episodes", "2", "--seed", "3", "--record"]) == 0
     evals = json.loads((out / "Pendulum-v1.json").read_text())["evaluations"]
     assert [(e["steps"], e["episodes"]) for e in evals] == [(70, 1), (70, 2)]
@@ -225,7 +306,11 @@ def test_evaluations_are_recorded_and_carried_across_resumes(tmp_path):
     assert policies_main(["evaluate", str(out), "--episodes", "2", "--seed", "3", "--record"]) == 0
     assert len(json.loads((out / "Pendulum-v1.json").read_text())["evaluations"]) == 2
     meta, _ = train("sac", "Pendulum-v1", steps=100, out=out, resume=True, buffer_dir=buf, **kw)
-    assert [(e["steps"], e["episodes"]) for e in meta["evaluations"]] == [(70, 1), (70, 2), (100, 1)]
+    assert [(e["steps"], e["episodes"]) for e in meta["evaluations"]] == [
+        (70, 1),
+        (70, 2),
+        (100, 1),
+    ]
     # a fresh start (no --resume) is another model: its record starts anew
     meta, _ = train("sac", "Pendulum-v1", steps=60, out=out, buffer_dir=buf, **kw)
     assert [(e["steps"], e["episodes"]) for e in meta["evaluations"]] == [(60, 1)]
@@ -247,7 +332,9 @@ def test_td3_trains_with_the_zoos_action_noise_and_resumes(tmp_path):
     assert isinstance(first.action_noise, NormalActionNoise) and hp["noise_type"] == "normal"
     np.testing.assert_allclose(first.action_noise._sigma, float(hp["noise_std"]) * np.ones(1))
     meta, second = train("td3", "Pendulum-v1", steps=90, out=out, resume=True, buffer_dir=buf, **kw)
-    assert second.num_timesteps == 90 and meta["algo"] == "td3" and second.replay_buffer.size() == 90
+    assert (
+        second.num_timesteps == 90 and meta["algo"] == "td3" and second.replay_buffer.size() == 90
+    )
     assert second._n_updates > first._n_updates
 
 
@@ -265,9 +352,13 @@ def test_saves_are_atomic_a_failed_write_leaves_the_previous_file(tmp_path):
 
     with pytest.raises(KeyboardInterrupt):
         _atomic_write(target, dies_halfway)
-    assert target.read_bytes() == b"previous" and sorted(p.name for p in tmp_path.iterdir()) == ["buffer.pkl"]
+    assert target.read_bytes() == b"previous" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "buffer.pkl"
+    ]
     _atomic_write(target, lambda tmp: tmp.write_bytes(b"new"))
-    assert target.read_bytes() == b"new" and sorted(p.name for p in tmp_path.iterdir()) == ["buffer.pkl"]
+    assert target.read_bytes() == b"new" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "buffer.pkl"
+    ]
 
     out, buf = tmp_path / "pol", tmp_path / "buf"
     train("sac", "Pendulum-v1", steps=70, out=out, resume=True, buffer_dir=buf, **KW)
