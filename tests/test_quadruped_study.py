@@ -26,6 +26,9 @@ def test_quadruped_smoke_end_to_end_and_resume(tmp_path):
     cfg = make_config("quadruped", "smoke")
     assert len(df) == len(cfg.grid_keys()) == 6
     assert set(df.robot) == {"go2", "aliengo"}
+    from experiments.platform import platform_key
+
+    assert set(df.platform) == {platform_key()}  # every episode names the platform that ran it
     assert set(df.variant) >= {
         "Dial-MPC",
         "Colored Dial-MPC",

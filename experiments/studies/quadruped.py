@@ -48,6 +48,7 @@ from experiments.methods import (
     search_space,
     settings_identity,
 )
+from experiments.platform import platform_key
 from experiments.studies.base import Study, StudyConfig, UnfinishedRun, controller_for
 from experiments.tasks import make_task
 
@@ -673,6 +674,7 @@ def _evaluate(cfg, tasks, key, storage):
         "feet_z": np.round(ep.info["feet_z"], 5).tolist(),
         "feet_target": np.round(ep.info["feet_target"], 5).tolist(),
         "rewards": ep.rewards.tolist(),
+        "platform": platform_key(),
     }
     return attrs["mean_reward"], attrs
 
@@ -773,6 +775,7 @@ class QuadrupedStudy(Study):
                     distance=a["distance"],
                     params=json.dumps(a["params"], sort_keys=True),
                     trial=t.number,
+                    platform=a.get("platform", "unrecorded"),
                 )
             )
             tag = f"{key['robot']}|{label}|{key['seed']}"
