@@ -430,3 +430,38 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
         )
         == "not"
     )
+
+
+def test_paper_figure_over_the_finished_blocks(tmp_path, monkeypatch):
+    """The bar figure: None while no block has finished; a panel per finished block and robot
+    (a block without results.csv left out), on a log scale beyond +-20 % when an episode's fall
+    puts a bar past 100 %."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.figure
+
+    from experiments.studies.quadruped import paper_figure
+
+    (tmp_path / "running").mkdir()
+    out = str(tmp_path / "bars.png")
+    assert paper_figure({"running": str(tmp_path / "running")}, out) is None
+    _paper_block(tmp_path / "a", "go2-dial", lp={"per-step": {"3 Hz / 2": 0.01}}, colored={})
+    _paper_block(tmp_path / "b", "go2-dial", lp={"per-step": {"2 Hz / 2": -0.5}}, colored={})
+    scales = []
+    save = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(
+        matplotlib.figure.Figure,
+        "savefig",
+        lambda fig, *a, **k: (
+            scales.extend(ax.get_yscale() for ax in fig.axes),
+            save(fig, *a, **k),
+        ),
+    )
+    folders = {
+        "running": str(tmp_path / "running"),
+        "a": str(tmp_path / "a"),
+        "b": str(tmp_path / "b"),
+    }
+    assert paper_figure(folders, out) == out and os.path.getsize(out) > 0
+    assert scales == ["linear", "symlog"]  # +10 % on a linear axis, -500 % on a log one

@@ -1106,6 +1106,16 @@ def paper_figure(folders: dict, path: str) -> str | None:
         colors = ["#d62728" if b[0].startswith("Colored") else "#1f77b4" for b in bars]
         ax.bar(x, mid, yerr=err, color=colors, alpha=0.7, capsize=2)
         ax.axhline(0.0, color="k", lw=0.8)
+        if np.max(np.abs([[b[2], b[3]] for b in bars])) > 100.0:
+            # an episode that falls costs several times Dial-MPC's whole reward: a log scale
+            # beyond +-20 % keeps the small changes of the other variants readable
+            from matplotlib.ticker import FuncFormatter
+
+            ax.set_yscale("symlog", linthresh=20.0)
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.set_ylabel("change vs Dial-MPC [%] (log beyond 20)", fontsize=8)
+        else:
+            ax.set_ylabel("change vs Dial-MPC [%]", fontsize=8)
         ax.set_xticks(x)
         ax.set_xticklabels(
             [
@@ -1116,7 +1126,6 @@ def paper_figure(folders: dict, path: str) -> str | None:
             ha="right",
             fontsize=7,
         )
-        ax.set_ylabel("change vs Dial-MPC [%]", fontsize=8)
         ax.set_title(title, fontsize=9)
         ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
