@@ -444,25 +444,34 @@ def quadruped_shifts(res: dict) -> dict:
 
 
 def _paper_quadruped_verdict(res: dict) -> str:
-    """Per headline robot (protocol (a), per-step schedule, pooled LP): ``yes`` where the interval
-    lies above 0 and the change reaches the paper's, ``partly`` where it lies above 0 only,
-    ``not`` else; the row's verdict is ``yes`` if every robot's is, ``not`` if none is better."""
-    marks = []
+    """The row's verdict over the headline robots (protocol (a), per-step schedule): per robot
+    ``yes`` where pooled LP's interval lies above 0 and its change reaches the paper's,
+    ``partly`` where pooled LP's interval lies above 0, or only its best cell's (chosen on the
+    evaluation seeds, so said), ``not`` else; ``yes`` if every robot's is, ``not`` if every
+    robot's is, else ``partly``, with the reason."""
+    marks, reasons = [], []
     for block in ("go2-dial-a", "aliengo-a"):
         for robot, scheds in res.get(block, {}).items():
-            if "lp" not in scheds.get("per-step", {}):
+            e = scheds.get("per-step", {})
+            if "lp" not in e:
                 continue
-            change, lo, _ = scheds["per-step"]["lp"][0]
-            marks.append(
-                "yes"
-                if lo > 0 and change >= QUADRUPED_CLAIMED.get(robot, 24.0)
-                else "partly"
-                if lo > 0
-                else "not"
-            )
+            change, lo, _ = e["lp"][0]
+            if lo > 0 and change >= QUADRUPED_CLAIMED.get(robot, 24.0):
+                marks.append("yes")
+            elif lo > 0:
+                marks.append("partly")
+                reasons.append(f"{robot}: LP better, by less than the paper's")
+            elif e["best"][1][1] > 0:
+                marks.append("partly")
+                reasons.append(
+                    f"{robot}: only LP's best cell better, chosen on the evaluation seeds"
+                )
+            else:
+                marks.append("not")
     if not marks:
         return "not"
-    return "yes" if set(marks) == {"yes"} else "not" if set(marks) == {"not"} else "partly"
+    verdict = "yes" if set(marks) == {"yes"} else "not" if set(marks) == {"not"} else "partly"
+    return f"{verdict} ({'; '.join(reasons)})" if verdict == "partly" and reasons else verdict
 
 
 def _quadruped_row() -> Claim:

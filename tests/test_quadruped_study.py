@@ -3,6 +3,7 @@ checks, the annealing transfers and the reading."""
 
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -413,7 +414,8 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
     # flat -10 % against per-step +20 % (time-matched +10 %), protocol (b) +60 %
     assert shifts == pytest.approx({"annealing": -30.0, "tuning": 40.0})
     row = claims._quadruped_row()
-    assert row.verdict == "partly"  # above 0 with its interval, below the paper's +24 %
+    # above 0 with its interval, below the paper's +24 %
+    assert row.verdict == "partly (go2-dial: LP better, by less than the paper's)"
     assert "Go2 on Dial-MPC's plant, protocol (a): LP +20.0 % [+20.0, +20.0] pooled" in row.ours
     assert "(the largest: tuning)" in row.ours and "Aliengo (earlier budget)" in row.ours
     assert row.budget.startswith("the paper's")
@@ -423,12 +425,23 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
         lp={"per-step": {"3 Hz / 2": -0.01}},
         colored={"per-step": 0.0},
     )
-    assert claims._quadruped_row().verdict == "partly"  # Go2 better, the Aliengo not
+    # Go2 better, the Aliengo not
+    assert claims._quadruped_row().verdict.startswith("partly (go2-dial: LP better")
+    res = claims.quadruped_paper_changes(200)
+    assert claims._paper_quadruped_verdict({"aliengo-a": res["aliengo-a"]}) == "not"
+    # pooled LP worse (-15 %), its best cell better (+20 %): partly, and said so
+    shutil.rmtree(paper / "go2-dial-a")
+    _paper_block(
+        paper / "go2-dial-a",
+        "go2-dial",
+        lp={"per-step": {"3 Hz / 2": 0.02, "2 Hz / 2": -0.05}},
+        colored={},
+    )
+    res = claims.quadruped_paper_changes(200)
+    assert res["go2-dial-a"]["go2-dial"]["per-step"]["lp"][0][0] == pytest.approx(-15.0)
     assert (
-        claims._paper_quadruped_verdict(
-            {"aliengo-a": claims.quadruped_paper_changes(200)["aliengo-a"]}
-        )
-        == "not"
+        claims._paper_quadruped_verdict({"go2-dial-a": res["go2-dial-a"]})
+        == "partly (go2-dial: only LP's best cell better, chosen on the evaluation seeds)"
     )
 
 

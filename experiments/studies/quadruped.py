@@ -32,7 +32,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
-from functools import partial
+from functools import lru_cache, partial
 from typing import Annotated, Any, ClassVar
 
 import numpy as np
@@ -917,6 +917,7 @@ class QuadrupedStudy(Study):
 
 
 # -- reading ------------------------------------------------------------------------------------
+@lru_cache(maxsize=None)
 def foot_radius(robot: str) -> float:
     """Radius [m] of the robot's foot spheres on its plant (the ``FL`` geom of the built model)."""
     from torch_lpmppi.models.quadruped import build_model, trot_task
