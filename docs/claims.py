@@ -446,9 +446,9 @@ def quadruped_shifts(res: dict) -> dict:
 def _paper_quadruped_verdict(res: dict) -> str:
     """The row's verdict over the headline robots (protocol (a), per-step schedule): per robot
     ``yes`` where pooled LP's interval lies above 0 and its change reaches the paper's,
-    ``partly`` where pooled LP's interval lies above 0, or only its best cell's (chosen on the
-    evaluation seeds, so said), ``not`` else; ``yes`` if every robot's is, ``not`` if every
-    robot's is, else ``partly``, with the reason."""
+    ``partly`` where pooled LP's interval lies above 0, or only some cells' (how many said; a lone
+    best cell was chosen on the evaluation seeds, so said), ``not`` else; ``yes`` if every
+    robot's is, ``not`` if every robot's is, else ``partly``, with the reason."""
     marks, reasons = [], []
     for block in ("go2-dial-a", "aliengo-a"):
         for robot, scheds in res.get(block, {}).items():
@@ -461,6 +461,13 @@ def _paper_quadruped_verdict(res: dict) -> str:
             elif lo > 0:
                 marks.append("partly")
                 reasons.append(f"{robot}: LP better, by less than the paper's")
+            elif e["cells"][0] > 1:
+                better, worse, total = e["cells"]
+                marks.append("partly")
+                reasons.append(
+                    f"{robot}: LP better in {better} of its {total} cells, by up to "
+                    f"{_pct(e['best'][1][0])}, worse in {worse}"
+                )
             elif e["best"][1][1] > 0:
                 marks.append("partly")
                 reasons.append(
@@ -518,8 +525,10 @@ def _quadruped_row() -> Claim:
                         f"{_pct(e['lp'][1][0])})"
                     )
                     if sched == "per-step":
+                        better, worse, total = e["cells"]
                         items.append(
                             f"best cell {e['best'][0].split(' ', 1)[-1]} {_interval(e['best'][1])}"
+                            f", {better} of {total} cells better and {worse} worse (intervals)"
                         )
                 if "colored" in e:
                     items.append(f"Colored{tag} {_interval(e['colored'][0])}")

@@ -183,6 +183,17 @@ def study_page(name: str) -> str:
     finished = when_finished(name)
     folders = finished + list(folders)
     parts = [f"# {title}\n\n{GENERATED}\n\n", _notes(name)]
+    if finished:  # the claims row's reading of the finished blocks
+        sys.path.insert(0, str(DOCS))
+        from claims import _quadruped_row
+
+        row = _quadruped_row()
+        parts.append(
+            "## Verdict\n\nThe claims table's row (the reproduction page), from the finished "
+            f"blocks:\n\n- **The paper**: {row.claim.split(': ', 1)[-1]}.\n"
+            f"- **Budget**: {row.budget}.\n- **Here** ({row.uncertainty}): {row.ours}.\n"
+            f"- **Verdict**: {row.verdict}.\n"
+        )
     bars = RESULTS / "quadruped_paper" / "quadruped_paper_bars.png"
     if finished and bars.is_file():  # the paper's figure over the finished blocks
         parts.append(

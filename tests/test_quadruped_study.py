@@ -406,6 +406,7 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
     assert a["per-step"]["lp"][0] == pytest.approx((20.0, 20.0, 20.0))
     assert a["per-step"]["best"][0] == "LP-Dial-MPC 4 Hz / 2"
     assert a["per-step"]["best"][1] == pytest.approx((30.0, 30.0, 30.0))
+    assert a["per-step"]["cells"] == (2, 0, 2) and a["flat"]["cells"] == (0, 1, 2)
     assert a["per-step"]["colored"][0] == pytest.approx((5.0, 5.0, 5.0))
     assert "colored" not in a["time-matched"] and a["flat"]["colored"][0][0] == pytest.approx(-50)
     floor = -0.1 * 4 * (0.0175 / 0.05) ** 2
@@ -442,6 +443,23 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
     assert (
         claims._paper_quadruped_verdict({"go2-dial-a": res["go2-dial-a"]})
         == "partly (go2-dial: only LP's best cell better, chosen on the evaluation seeds)"
+    )
+    # pooled LP worse (-23.3 %) through one cell's fall, two cells better: partly, counted
+    shutil.rmtree(paper / "go2-dial-a")
+    _paper_block(
+        paper / "go2-dial-a",
+        "go2-dial",
+        lp={"per-step": {"3 Hz / 2": 0.02, "4 Hz / 2": 0.01, "2 Hz / 2": -0.1}},
+        colored={},
+    )
+    res = claims.quadruped_paper_changes(200)
+    assert res["go2-dial-a"]["go2-dial"]["per-step"]["lp"][0][0] == pytest.approx(-70 / 3)
+    assert (
+        claims._paper_quadruped_verdict({"go2-dial-a": res["go2-dial-a"]})
+        == "partly (go2-dial: LP better in 2 of its 3 cells, by up to +20.0 %, worse in 1)"
+    )
+    assert "3 Hz / 2 +20.0 % [+20.0, +20.0], 2 of 3 cells better and 1 worse (intervals)" in (
+        claims._quadruped_row().ours
     )
 
 

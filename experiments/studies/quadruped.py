@@ -1004,11 +1004,13 @@ def block_changes(df, traces: dict, robot: str, resamples: int = 10_000) -> dict
     Returns
     -------
     dict
-        ``{schedule: {"lp": (raw, net), "best": (variant, raw, net), "colored": (raw, net)}}``
-        where ``raw`` and ``net`` are ``(change, low, high)`` of :func:`paired_change` (net: of the
-        reward floor, :func:`dial_floor`). ``lp`` pools LP-Dial-MPC's grid: per seed the mean
-        over its cells; ``best`` is its cell of the highest mean reward. Entries whose method has
-        no rows are left out; seeds are paired.
+        ``{schedule: {"lp": (raw, net), "best": (variant, raw, net), "cells": (better, worse,
+        total), "colored": (raw, net)}}`` where ``raw`` and ``net`` are ``(change, low, high)``
+        of :func:`paired_change` (net: of the reward floor, :func:`dial_floor`). ``lp`` pools
+        LP-Dial-MPC's grid: per seed the mean over its cells; ``best`` is its cell of the highest
+        mean reward; ``cells`` counts the grid's cells whose raw interval lies above 0 (better)
+        and below 0 (worse) of its ``total``. Entries whose method has no rows are left out;
+        seeds are paired.
     """
     d = df[df.robot == robot]
     if "schedule" not in d.columns:  # results written before the schedules: all per-step
@@ -1033,6 +1035,12 @@ def block_changes(df, traces: dict, robot: str, resamples: int = 10_000) -> dict
             entry["lp"] = both(lp.groupby("seed").mean_reward.mean())
             best = lp.groupby("variant").mean_reward.mean().idxmax()
             entry["best"] = (best, *both(lp[lp.variant == best].groupby("seed").mean_reward.mean()))
+            raw = [both(c.groupby("seed").mean_reward.mean())[0] for _, c in lp.groupby("variant")]
+            entry["cells"] = (
+                sum(lo > 0 for _, lo, _ in raw),
+                sum(hi < 0 for _, _, hi in raw),
+                len(raw),
+            )
         col = s[s.method == "Colored Dial-MPC"]
         if len(col):
             entry["colored"] = both(col.groupby("seed").mean_reward.mean())
@@ -1099,7 +1107,7 @@ def paper_figure(folders: dict, path: str) -> str | None:
     if not panels:
         return None
     plt = figure()
-    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 3.2 * len(panels)), squeeze=False)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 3.6 * len(panels)), squeeze=False)
     for ax, (title, bars) in zip(axes[:, 0], panels):
         x = np.arange(len(bars))
         mid = np.array([b[1] for b in bars])
@@ -1114,7 +1122,7 @@ def paper_figure(folders: dict, path: str) -> str | None:
 
             ax.set_yscale("symlog", linthresh=20.0)
             ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-            ax.set_ylabel("change vs Dial-MPC [%] (log beyond 20)", fontsize=8)
+            ax.set_ylabel("change vs Dial-MPC [%]\n(log beyond +-20)", fontsize=8)
         else:
             ax.set_ylabel("change vs Dial-MPC [%]", fontsize=8)
         ax.set_xticks(x)
