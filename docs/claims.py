@@ -525,11 +525,11 @@ def _quadruped_row() -> Claim:
                         f"{_pct(e['lp'][1][0])})"
                     )
                     if sched == "per-step":
-                        better, worse, total = e["cells"]
                         items.append(
                             f"best cell {e['best'][0].split(' ', 1)[-1]} {_interval(e['best'][1])}"
-                            f", {better} of {total} cells better and {worse} worse (intervals)"
                         )
+                    better, worse, total = e["cells"]
+                    items.append(f"{better} of {total} cells better and {worse} worse (intervals)")
                 if "colored" in e:
                     items.append(f"Colored{tag} {_interval(e['colored'][0])}")
             ours.append(f"{QUADRUPED_PAPER_BLOCKS[block]}: " + ", ".join(items))

@@ -419,6 +419,11 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
     assert row.verdict == "partly (go2-dial: LP better, by less than the paper's)"
     assert "Go2 on Dial-MPC's plant, protocol (a): LP +20.0 % [+20.0, +20.0] pooled" in row.ours
     assert "(the largest: tuning)" in row.ours and "Aliengo (earlier budget)" in row.ours
+    assert (
+        "LP (flat) -10.0 % [-10.0, -10.0] pooled (net of the reward floor -19.6 %), "
+        "0 of 2 cells better and 1 worse"
+        in row.ours
+    )
     assert row.budget.startswith("the paper's")
     _paper_block(
         paper / "aliengo-a",
@@ -461,6 +466,7 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
     assert "3 Hz / 2 +20.0 % [+20.0, +20.0], 2 of 3 cells better and 1 worse (intervals)" in (
         claims._quadruped_row().ours
     )
+    assert "LP (flat) " not in claims._quadruped_row().ours  # a schedule not run
 
 
 def test_paper_figure_over_the_finished_blocks(tmp_path, monkeypatch):
