@@ -3,8 +3,9 @@
 A regression guard for changes below the studies (controller defaults, samplers, the MuJoCo
 model, the episode runner): one episode per (env, method) of ``docs/results/gym/results.csv``,
 rebuilt from the row's own parameters and the planner settings of the folder's ``config.json``,
-must give the committed return; likewise a rank-deficient low-pass cell of ``gym-t100`` and two
-Go2 episodes of the quadruped study. (They caught the library's ``shift_fill`` default moving from
+must give the committed return; likewise a rank-deficient low-pass cell of ``gym-t100``, two
+Go2 episodes of the quadruped study and the first steps of three episodes of the quadruped study
+at the paper's settings. (They caught the library's ``shift_fill`` default moving from
 "repeat" to "zero", which the committed studies record as a planner setting, and a "repeat" fill
 reaching Dial-MPC, whose own fill is zeros.)
 
@@ -171,3 +172,46 @@ def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
     finally:
         task.close()
     assert s["mean_reward"] == pytest.approx(float(row["mean_reward"]), rel=1e-9, abs=1e-12)
+
+
+PAPER_BLOCK = QUADRUPED.parents[1] / "quadruped_paper" / "go2-dial-a"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "variant",
+    ["Dial-MPC", "LP-Dial-MPC 3 Hz / 3, flat", "Colored Dial-MPC, time-matched"],
+)
+def test_paper_block_episode_reproduces_committed_rewards(variant):
+    """The first 20 steps of one committed episode (seed 0) of the paper-settings block
+    ``quadruped_paper/go2-dial-a`` (Dial-MPC's Go2 plant, N = 256), rebuilt from its row's
+    parameters and the block's config, give the per-step rewards of its ``traces.npz``: a guard
+    for the plant, the annealing transfers (LP's zero-init filter, the time-matched ramp) and the
+    planners at the paper's settings."""
+    import numpy as np
+
+    from experiments.studies.quadruped import QuadrupedConfig, _episode
+
+    if not (PAPER_BLOCK / "results.csv").is_file():
+        pytest.skip("the block has no committed results")
+    meta = json.loads((PAPER_BLOCK / "config.json").read_text())
+    cfg = QuadrupedConfig.from_record(meta["config"])
+    rows = pd.read_csv(PAPER_BLOCK / "results.csv")
+    row = rows[(rows.variant == variant) & (rows.seed == 0)].iloc[0]
+    if row_platform(row) != platform_key():
+        pytest.skip(f"committed on {row_platform(row)!r}, running on {platform_key()!r}")
+    want = np.load(PAPER_BLOCK / "traces.npz")[f"go2-dial|{variant}|0|rewards"][:20]
+    task = make_task("go2-dial", mujoco_threads=1)
+    try:
+        ep = _episode(
+            cfg,
+            lambda robot: task,
+            "go2-dial",
+            dict(method=row.method, schedule=row.schedule),
+            json.loads(row["params"]),
+            len(want),
+            0,
+        )
+    finally:
+        task.close()
+    np.testing.assert_allclose(ep.rewards, want, rtol=1e-9, atol=1e-12)
