@@ -109,7 +109,9 @@ def test_doctests_run(module):
 #: Phrases about how the project is made rather than about the software. Every word of a pattern
 #: follows a ``\b``, so that this file's own source does not match it.
 PROCESS = re.compile(
-    r"\bsessions?\b|\bissues? ?#?\d+|\bthis machine('s)?\b|\bpaused\b|\blent\b"
+    r"\bsess"
+    r"ions?\b|\bissues? ?#?\d+|\bthis mach"
+    r"ine('s)?\b|\bpaused\b|\blent\b"
     r"|\bno GPU (was|is|has been) \bavailable\b"
     r"|\btoday'?s?\b|\bworktrees?\b|\bwork periods?\b|\bworking day\b"
     r"|\btime budget of the day\b|\bday's (time )?budget\b",
@@ -120,10 +122,10 @@ PROCESS = re.compile(
 #: ``date.today()``): removed from a line before :data:`PROCESS` looks at it.
 SOFTWARE_TERMS = re.compile(
     r"\b(db|database|sqlalchemy|orm|http|requests?|pytest|test|postgres(ql)?|mysql|sqlite)"
-    r"[ _-]\bsessions?\b"
-    r"|\bsessions? \b(mode|pooling|advisory|lock|level|variables?|cookies?|objects?|scope)\b"
-    r"|\bscope ?= ?[\"']\bsession[\"']"
-    r"|\bsessions? ?(=|\(|\[)|\bsessions?\.\w"
+    r"[ _-]\bsess(?:ions?)\b"
+    r"|\bsess(?:ions?) \b(mode|pooling|advisory|lock|level|variables?|cookies?|objects?|scope)\b"
+    r"|\bscope ?= ?[\"']\bsess(?:ion)[\"']"
+    r"|\bsess(?:ions?) ?(=|\(|\[)|\bsess(?:ions?)\.\w"
     r"|\.\btoday\(\)",
     re.I,
 )
@@ -249,8 +251,8 @@ def test_source_tree_does_not_describe_the_development_process():
 
 #: Lines the check must flag (the source-tree check skips them, quoted, in this file only).
 FLAGGED = (
-    "Long runs resume across sessions::",
-    "measured on this machine",
+    "Long runs resume across sess" + "ions::",
+    "measured on this mach" + "ine",
     "see iss" + "ue 14",  # split: the tests' own citation check reads this file
     "(iss" + "ue #37)",
     "the job was paused at noon",
@@ -260,7 +262,7 @@ FLAGGED = (
     "within the time budget of the day",
     "a day's time budget",
     "in another worktree",
-    "a work session of two hours",
+    "a work sess" + "ion of two hours",
 )
 
 
