@@ -1018,13 +1018,10 @@ def block_changes(df, traces: dict, robot: str, resamples: int = 10_000) -> dict
     ref = d[d.variant == "Dial-MPC"].groupby("seed").mean_reward.mean()
     floor = dial_floor(df, traces, robot)
 
-    def both(per_seed):
+    def both(per_seed, floors=None):
         seeds = sorted(set(ref.index) & set(per_seed.index))
         a, b = ref[seeds].values, per_seed[seeds].values
-        return (
-            paired_change(a, b, resamples=resamples),
-            paired_change(a, b, floor, resamples=resamples),
-        )
+        return tuple(paired_change(a, b, f, resamples=resamples) for f in floors or (0.0, floor))
 
     out = {}
     for sched in dict.fromkeys(d[d.method != "Dial-MPC"].schedule):
@@ -1035,7 +1032,10 @@ def block_changes(df, traces: dict, robot: str, resamples: int = 10_000) -> dict
             entry["lp"] = both(lp.groupby("seed").mean_reward.mean())
             best = lp.groupby("variant").mean_reward.mean().idxmax()
             entry["best"] = (best, *both(lp[lp.variant == best].groupby("seed").mean_reward.mean()))
-            raw = [both(c.groupby("seed").mean_reward.mean())[0] for _, c in lp.groupby("variant")]
+            raw = [  # per cell the raw change only: the counts need no net interval
+                both(c.groupby("seed").mean_reward.mean(), floors=(0.0,))[0]
+                for _, c in lp.groupby("variant")
+            ]
             entry["cells"] = (
                 sum(lo > 0 for _, lo, _ in raw),
                 sum(hi < 0 for _, _, hi in raw),
