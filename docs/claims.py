@@ -448,7 +448,8 @@ def _paper_quadruped_verdict(res: dict) -> str:
     ``yes`` where pooled LP's interval lies above 0 and its change reaches the paper's,
     ``partly`` where pooled LP's interval lies above 0, or only some cells' (how many said; a lone
     best cell was chosen on the evaluation seeds, so said), ``not`` else; ``yes`` if every
-    robot's is, ``not`` if every robot's is, else ``partly``, with the reason."""
+    robot's is, ``not`` if every robot's is, else ``partly``, with the reasons, which also give
+    protocol (b)'s cell counts where that block has finished."""
     marks, reasons = [], []
     for block in ("go2-dial-a", "aliengo-a"):
         for robot, scheds in res.get(block, {}).items():
@@ -477,6 +478,13 @@ def _paper_quadruped_verdict(res: dict) -> str:
                 marks.append("not")
     if not marks:
         return "not"
+    for robot, scheds in res.get("go2-dial-b", {}).items():  # said, not counted: protocol (a) rules
+        if "cells" in scheds.get("per-step", {}):
+            better, worse, total = scheds["per-step"]["cells"]
+            reasons.append(
+                f"{robot} with every sigma tuned: LP better in {better} of {total} cells, "
+                f"worse in {worse}"
+            )
     verdict = "yes" if set(marks) == {"yes"} else "not" if set(marks) == {"not"} else "partly"
     return f"{verdict} ({'; '.join(reasons)})" if verdict == "partly" and reasons else verdict
 
@@ -532,6 +540,13 @@ def _quadruped_row() -> Claim:
                     items.append(f"{better} of {total} cells better and {worse} worse (intervals)")
                 if "colored" in e:
                     items.append(f"Colored{tag} {_interval(e['colored'][0])}")
+                tipped = [
+                    f"{name} {e['tipped'][key][0]} of {e['tipped'][key][1]}"
+                    for key, name in (("lp", "LP"), ("colored", "Colored"), ("dial", "Dial-MPC"))
+                    if key in e.get("tipped", {}) and (key != "dial" or sched == "per-step")
+                ]
+                if tipped:
+                    items.append(f"episodes tipped over{tag}: " + ", ".join(tipped))
             ours.append(f"{QUADRUPED_PAPER_BLOCKS[block]}: " + ", ".join(items))
     shifts = quadruped_shifts(paper)
     if shifts:

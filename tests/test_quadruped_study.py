@@ -279,6 +279,57 @@ def test_paired_change_and_reward_floor():
     np.testing.assert_allclose(floor, [-0.1 * 4 * (r / 0.05) ** 2, -0.1 * 2 * (r / 0.05) ** 2])
 
 
+def test_tipped_over_against_the_reward_terms():
+    """The tipped-over count's threshold against the task's own reward: upside down (180 degrees
+    about x) every other term at its target still costs at least it, a 60 degree tilt does not;
+    per seed the count against a step-by-step minimum; block_changes sums it per method."""
+    import pandas as pd
+
+    from experiments.studies.quadruped import block_changes, tipped_over
+    from torch_lpmppi.models.quadruped import reward_terms, trot_targets, trot_task
+
+    task = trot_task("go2-dial")
+    limit = -2.0 * task.w_upright
+    qpos = np.zeros((3, 19))
+    qpos[:, 2] = task.height_target
+    half = np.radians([180.0, 60.0, 0.0]) / 2  # tilt about x
+    qpos[:, 3], qpos[:, 4] = np.cos(half), np.sin(half)
+    qpos[:, 7:] = np.asarray(task.joint_targets).mean(axis=1)
+    feet = np.broadcast_to(trot_targets(task, 0.0), (3, 4))
+    _, reward, _ = reward_terms(
+        task, qpos, np.zeros((3, 18)), feet, np.ones((3, 4)), np.zeros((3, 12)), np.zeros(3)
+    )
+    assert reward[0] <= limit < reward[1] and reward[1] == pytest.approx(
+        -task.w_upright * (2 - 2 * np.cos(np.radians(60.0)))
+    )
+    assert reward[2] == pytest.approx(0.0, abs=1e-12)
+
+    rng = np.random.default_rng(0)
+    lows = {0: -1.2, 1: -0.9, 2: -1.0, 3: -4.0}  # the lowest step reward of each seed
+    traces = {}
+    for seed, low in lows.items():
+        r = -0.05 + 0.01 * rng.standard_normal(400)
+        r[rng.integers(400)] = low
+        traces[f"go2-dial|LP-Dial-MPC 3 Hz / 2|{seed}|rewards"] = r
+        traces[f"go2-dial|Dial-MPC|{seed}|rewards"] = -0.05 + 0.01 * rng.standard_normal(400)
+    expected = sum(min(traces[f"go2-dial|LP-Dial-MPC 3 Hz / 2|{s}|rewards"]) <= limit for s in lows)
+    assert expected == 3
+    assert tipped_over(traces, "go2-dial", "LP-Dial-MPC 3 Hz / 2", range(6)) == (3, 4)
+    assert tipped_over(traces, "go2-dial", "Colored Dial-MPC", range(4)) is None
+    df = pd.DataFrame(
+        [
+            dict(robot="go2-dial", method=m, variant=v, schedule="per-step", seed=s, mean_reward=r)
+            for s in lows
+            for m, v, r in (
+                ("Dial-MPC", "Dial-MPC", -0.05),
+                ("LP-Dial-MPC", "LP-Dial-MPC 3 Hz / 2", -0.06),
+            )
+        ]
+    )
+    entry = block_changes(df, traces, "go2-dial", resamples=50)["per-step"]
+    assert entry["tipped"] == {"dial": (0, 4), "lp": (3, 4)}
+
+
 def test_paper_a_study_names_unchanged():
     """Regression: the names of protocol (a)'s studies on Dial-MPC's plant, those of the long run's
     storage, so that the same command keeps resuming it."""
@@ -416,13 +467,15 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
     assert shifts == pytest.approx({"annealing": -30.0, "tuning": 40.0})
     row = claims._quadruped_row()
     # above 0 with its interval, below the paper's +24 %
-    assert row.verdict == "partly (go2-dial: LP better, by less than the paper's)"
+    assert row.verdict == (
+        "partly (go2-dial: LP better, by less than the paper's; go2-dial with every sigma tuned: "
+        "LP better in 1 of 1 cells, worse in 0)"
+    )
     assert "Go2 on Dial-MPC's plant, protocol (a): LP +20.0 % [+20.0, +20.0] pooled" in row.ours
     assert "(the largest: tuning)" in row.ours and "Aliengo (earlier budget)" in row.ours
     assert (
         "LP (flat) -10.0 % [-10.0, -10.0] pooled (net of the reward floor -19.6 %), "
-        "0 of 2 cells better and 1 worse"
-        in row.ours
+        "0 of 2 cells better and 1 worse" in row.ours
     )
     assert row.budget.startswith("the paper's")
     _paper_block(

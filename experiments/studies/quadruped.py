@@ -890,10 +890,16 @@ class QuadrupedStudy(Study):
                 "Net: the change in % of Dial-MPC's reward above the floor that no planner can "
                 "remove (the gait "
                 "term's cost of feet that cannot go below their radius, per step, from Dial-MPC's "
-                "episodes).\n"
+                "episodes). Tipped over: episodes with a step whose reward reaches -2 w_upright, "
+                "what the upright term alone costs at a 90 degree tilt (every step upside down "
+                "reaches it).\n"
             )
             for robot in dict.fromkeys(df.robot):
                 md.append(f"\n### {ROBOT_TITLES.get(robot, robot)}\n\n")
+                dial = df[(df.robot == robot) & (df.variant == "Dial-MPC")]
+                tipped = tipped_over(traces, robot, "Dial-MPC", dial.seed)
+                if tipped:
+                    md.append(f"Dial-MPC tipped over in {tipped[0]} of {tipped[1]} episodes.\n\n")
                 md.append(
                     markdown_table(
                         [
@@ -901,6 +907,7 @@ class QuadrupedStudy(Study):
                             "change (raw)",
                             "change (net of floor)",
                             "floor per step",
+                            "tipped over",
                             "paired seeds",
                         ],
                         reading_rows(df, traces, robot),
@@ -936,6 +943,27 @@ def reward_floor(robot: str, feet_target) -> np.ndarray:
     r = foot_radius(robot)
     zt = np.asarray(feet_target, dtype=np.float64)
     return -trot_task(robot).w_gait * np.sum((np.maximum(r - zt, 0.0) / 0.05) ** 2, axis=-1)
+
+
+def tipped_over(traces: dict, robot: str, variant: str, seeds) -> tuple[int, int] | None:
+    """Episodes of ``variant`` in which the robot tipped over: some step's reward is at most
+    ``-2 w_upright``, what the upright term ``-w_upright |R e_z - e_z|**2`` alone costs at a 90
+    degree tilt (every other term is <= 0, so every step upside down reaches it).
+
+    Returns
+    -------
+    (tipped, episodes) : tuple of int, or None
+        Over the ``seeds`` whose reward trace is in ``traces``; None where none is.
+    """
+    from torch_lpmppi.models.quadruped import trot_task
+
+    limit = -2.0 * trot_task(robot).w_upright
+    mins = [
+        float(np.min(traces[key]))
+        for key in (f"{robot}|{variant}|{s}|rewards" for s in seeds)
+        if key in traces
+    ]
+    return (sum(m <= limit for m in mins), len(mins)) if mins else None
 
 
 def paired_change(
@@ -1009,13 +1037,16 @@ def block_changes(df, traces: dict, robot: str, resamples: int = 10_000) -> dict
         of :func:`paired_change` (net: of the reward floor, :func:`dial_floor`). ``lp`` pools
         LP-Dial-MPC's grid: per seed the mean over its cells; ``best`` is its cell of the highest
         mean reward; ``cells`` counts the grid's cells whose raw interval lies above 0 (better)
-        and below 0 (worse) of its ``total``. Entries whose method has no rows are left out;
+        and below 0 (worse) of its ``total``; ``tipped`` is ``{"dial" | "lp" | "colored":
+        (tipped, episodes)}`` of :func:`tipped_over` (summed over the method's variants; only
+        where ``traces`` has the reward traces). Entries whose method has no rows are left out;
         seeds are paired.
     """
     d = df[df.robot == robot]
     if "schedule" not in d.columns:  # results written before the schedules: all per-step
         d = d.assign(schedule="per-step")
-    ref = d[d.variant == "Dial-MPC"].groupby("seed").mean_reward.mean()
+    dial = d[d.variant == "Dial-MPC"]
+    ref = dial.groupby("seed").mean_reward.mean()
     floor = dial_floor(df, traces, robot)
 
     def both(per_seed, floors=None):
@@ -1044,13 +1075,25 @@ def block_changes(df, traces: dict, robot: str, resamples: int = 10_000) -> dict
         col = s[s.method == "Colored Dial-MPC"]
         if len(col):
             entry["colored"] = both(col.groupby("seed").mean_reward.mean())
+        tipped = {}
+        for key, rows in (("dial", dial), ("lp", lp), ("colored", col)):
+            counts = [
+                tipped_over(traces, robot, v, r.seed)
+                for v, r in rows.groupby("variant", sort=False)
+            ]
+            counts = [c for c in counts if c is not None]
+            if counts:
+                tipped[key] = tuple(int(sum(c[i] for c in counts)) for i in (0, 1))
+        if tipped:
+            entry["tipped"] = tipped
         out[sched] = entry
     return out
 
 
 def reading_rows(df, traces: dict, robot: str) -> list[list]:
     """Per variant against Dial-MPC: change raw and net of the reward floor with their 95 % paired
-    bootstrap intervals, the floor per step, seeds paired."""
+    bootstrap intervals, the floor per step, the episodes tipped over (:func:`tipped_over`),
+    seeds paired."""
     d = df[df.robot == robot]
     ref = d[d.variant == "Dial-MPC"].set_index("seed").mean_reward
     floor = dial_floor(df, traces, robot)
@@ -1064,12 +1107,14 @@ def reading_rows(df, traces: dict, robot: str) -> list[list]:
             continue
         raw = paired_change(ref[seeds].values, other[seeds].values)
         net = paired_change(ref[seeds].values, other[seeds].values, floor)
+        tipped = tipped_over(traces, robot, v, other.index)
         rows.append(
             [
                 v,
                 f"{raw[0]:+.1f} % [{raw[1]:+.1f}, {raw[2]:+.1f}]",
                 f"{net[0]:+.1f} % [{net[1]:+.1f}, {net[2]:+.1f}]",
                 f"{floor:.4f}",
+                f"{tipped[0]} of {tipped[1]}" if tipped else "-",
                 len(seeds),
             ]
         )
