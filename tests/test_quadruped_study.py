@@ -464,7 +464,7 @@ def test_claims_row_reads_the_finished_paper_blocks(tmp_path, monkeypatch):
     assert a["per-step"]["lp"][1][0] == pytest.approx(100 * 0.02 / abs(-0.1 - floor))
     shifts = claims.quadruped_shifts(res)
     # flat -10 % against per-step +20 % (time-matched +10 %), protocol (b) +60 %
-    assert shifts == pytest.approx({"annealing": -30.0, "tuning": 40.0})
+    assert shifts == pytest.approx({"annealing (flat)": -30.0, "tuning": 40.0})
     row = claims._quadruped_row()
     # above 0 with its interval, below the paper's +24 %
     assert row.verdict == (
