@@ -174,33 +174,39 @@ def test_quadruped_go2_episode_reproduces_committed_reward(method, variant):
     assert s["mean_reward"] == pytest.approx(float(row["mean_reward"]), rel=1e-9, abs=1e-12)
 
 
-PAPER_BLOCK = QUADRUPED.parents[1] / "quadruped_paper" / "go2-dial-a"
+PAPER_BLOCKS = QUADRUPED.parents[1] / "quadruped_paper"
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "variant",
-    ["Dial-MPC", "LP-Dial-MPC 3 Hz / 3, flat", "Colored Dial-MPC, time-matched"],
+    "block, variant",
+    [
+        ("go2-dial-a", "Dial-MPC"),
+        ("go2-dial-a", "LP-Dial-MPC 3 Hz / 3, flat"),
+        ("go2-dial-a", "Colored Dial-MPC, time-matched"),
+        ("go2-dial-b", "LP-Dial-MPC 4 Hz / 4"),
+    ],
 )
-def test_paper_block_episode_reproduces_committed_rewards(variant):
-    """The first 20 steps of one committed episode (seed 0) of the paper-settings block
-    ``quadruped_paper/go2-dial-a`` (Dial-MPC's Go2 plant, N = 256), rebuilt from its row's
-    parameters and the block's config, give the per-step rewards of its ``traces.npz``: a guard
-    for the plant, the annealing transfers (LP's zero-init filter, the time-matched ramp) and the
-    planners at the paper's settings."""
+def test_paper_block_episode_reproduces_committed_rewards(block, variant):
+    """The first 20 steps of one committed episode (seed 0) of a paper-settings block on
+    Dial-MPC's Go2 plant (N = 256), rebuilt from its row's parameters and the block's config,
+    give the per-step rewards of its ``traces.npz``: a guard for the plant, the annealing
+    transfers (LP's zero-init filter, the time-matched ramp), a tuned sigma (protocol (b)) and
+    the planners at the paper's settings."""
     import numpy as np
 
     from experiments.studies.quadruped import QuadrupedConfig, _episode
 
-    if not (PAPER_BLOCK / "results.csv").is_file():
+    folder = PAPER_BLOCKS / block
+    if not (folder / "results.csv").is_file():
         pytest.skip("the block has no committed results")
-    meta = json.loads((PAPER_BLOCK / "config.json").read_text())
+    meta = json.loads((folder / "config.json").read_text())
     cfg = QuadrupedConfig.from_record(meta["config"])
-    rows = pd.read_csv(PAPER_BLOCK / "results.csv")
+    rows = pd.read_csv(folder / "results.csv")
     row = rows[(rows.variant == variant) & (rows.seed == 0)].iloc[0]
     if row_platform(row) != platform_key():
         pytest.skip(f"committed on {row_platform(row)!r}, running on {platform_key()!r}")
-    want = np.load(PAPER_BLOCK / "traces.npz")[f"go2-dial|{variant}|0|rewards"][:20]
+    want = np.load(folder / "traces.npz")[f"go2-dial|{variant}|0|rewards"][:20]
     task = make_task("go2-dial", mujoco_threads=1)
     try:
         ep = _episode(
