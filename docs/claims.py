@@ -436,9 +436,8 @@ def quadruped_shifts(res: dict) -> dict:
     others = {s: lp("go2-dial-a", "go2-dial", s) for s in ("time-matched", "flat")}
     others = {s: o - base for s, o in others.items() if o is not None}
     if others:
-        shifts[f"annealing ({max(others, key=lambda s: abs(others[s]))})"] = max(
-            others.values(), key=abs
-        )
+        sched = max(others, key=lambda s: abs(others[s]))
+        shifts[f"annealing ({sched})"] = others[sched]
     if lp("go2-dial-b", "go2-dial") is not None:
         shifts["tuning"] = lp("go2-dial-b", "go2-dial") - base
     if lp("go2-a", "go2") is not None:

@@ -282,7 +282,7 @@ def test_paired_change_and_reward_floor():
 def test_tipped_over_against_the_reward_terms():
     """The tipped-over count's threshold against the task's own reward: upside down (180 degrees
     about x) every other term at its target still costs at least it, a 60 degree tilt does not;
-    per seed the count against a step-by-step minimum; block_changes sums it per method."""
+    per seed the count against a step-by-step minimum; block_changes counts it per method."""
     import pandas as pd
 
     from experiments.studies.quadruped import block_changes, tipped_over
@@ -314,8 +314,12 @@ def test_tipped_over_against_the_reward_terms():
         traces[f"go2-dial|Dial-MPC|{seed}|rewards"] = -0.05 + 0.01 * rng.standard_normal(400)
     expected = sum(min(traces[f"go2-dial|LP-Dial-MPC 3 Hz / 2|{s}|rewards"]) <= limit for s in lows)
     assert expected == 3
-    assert tipped_over(traces, "go2-dial", "LP-Dial-MPC 3 Hz / 2", range(6)) == (3, 4)
-    assert tipped_over(traces, "go2-dial", "Colored Dial-MPC", range(4)) is None
+
+    def episodes(variant, seeds):
+        return pd.DataFrame({"variant": variant, "seed": list(seeds)})
+
+    assert tipped_over(traces, "go2-dial", episodes("LP-Dial-MPC 3 Hz / 2", range(6))) == (3, 4)
+    assert tipped_over(traces, "go2-dial", episodes("Colored Dial-MPC", range(4))) is None
     df = pd.DataFrame(
         [
             dict(robot="go2-dial", method=m, variant=v, schedule="per-step", seed=s, mean_reward=r)

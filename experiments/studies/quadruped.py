@@ -897,7 +897,7 @@ class QuadrupedStudy(Study):
             for robot in dict.fromkeys(df.robot):
                 md.append(f"\n### {ROBOT_TITLES.get(robot, robot)}\n\n")
                 dial = df[(df.robot == robot) & (df.variant == "Dial-MPC")]
-                tipped = tipped_over(traces, robot, "Dial-MPC", dial.seed)
+                tipped = tipped_over(traces, robot, dial)
                 if tipped:
                     md.append(f"Dial-MPC tipped over in {tipped[0]} of {tipped[1]} episodes.\n\n")
                 md.append(
@@ -945,24 +945,26 @@ def reward_floor(robot: str, feet_target) -> np.ndarray:
     return -trot_task(robot).w_gait * np.sum((np.maximum(r - zt, 0.0) / 0.05) ** 2, axis=-1)
 
 
-def tipped_over(traces: dict, robot: str, variant: str, seeds) -> tuple[int, int] | None:
-    """Episodes of ``variant`` in which the robot tipped over: some step's reward is at most
-    ``-2 w_upright``, what the upright term ``-w_upright |R e_z - e_z|**2`` alone costs at a 90
-    degree tilt (every other term is <= 0, so every step upside down reaches it).
+def tipped_over(traces: dict, robot: str, episodes) -> tuple[int, int] | None:
+    """Episodes in which the robot tipped over: some step's reward is at most ``-2 w_upright``,
+    what the upright term ``-w_upright |R e_z - e_z|**2`` alone costs at a 90 degree tilt (every
+    other term is <= 0, so every step upside down reaches it).
+
+    Parameters
+    ----------
+    episodes : DataFrame
+        Rows of ``results.csv`` (their ``variant`` and ``seed`` name the reward traces).
 
     Returns
     -------
     (tipped, episodes) : tuple of int, or None
-        Over the ``seeds`` whose reward trace is in ``traces``; None where none is.
+        Over the rows whose reward trace is in ``traces``; None where none is.
     """
     from torch_lpmppi.models.quadruped import trot_task
 
     limit = -2.0 * trot_task(robot).w_upright
-    mins = [
-        float(np.min(traces[key]))
-        for key in (f"{robot}|{variant}|{s}|rewards" for s in seeds)
-        if key in traces
-    ]
+    keys = (f"{robot}|{v}|{s}|rewards" for v, s in zip(episodes.variant, episodes.seed))
+    mins = [float(np.min(traces[key])) for key in keys if key in traces]
     return (sum(m <= limit for m in mins), len(mins)) if mins else None
 
 
@@ -1038,8 +1040,8 @@ def block_changes(df, traces: dict, robot: str, resamples: int = 10_000) -> dict
         LP-Dial-MPC's grid: per seed the mean over its cells; ``best`` is its cell of the highest
         mean reward; ``cells`` counts the grid's cells whose raw interval lies above 0 (better)
         and below 0 (worse) of its ``total``; ``tipped`` is ``{"dial" | "lp" | "colored":
-        (tipped, episodes)}`` of :func:`tipped_over` (summed over the method's variants; only
-        where ``traces`` has the reward traces). Entries whose method has no rows are left out;
+        (tipped, episodes)}`` of :func:`tipped_over` over the method's episodes (only where
+        ``traces`` has their reward traces). Entries whose method has no rows are left out;
         seeds are paired.
     """
     d = df[df.robot == robot]
@@ -1075,15 +1077,8 @@ def block_changes(df, traces: dict, robot: str, resamples: int = 10_000) -> dict
         col = s[s.method == "Colored Dial-MPC"]
         if len(col):
             entry["colored"] = both(col.groupby("seed").mean_reward.mean())
-        tipped = {}
-        for key, rows in (("dial", dial), ("lp", lp), ("colored", col)):
-            counts = [
-                tipped_over(traces, robot, v, r.seed)
-                for v, r in rows.groupby("variant", sort=False)
-            ]
-            counts = [c for c in counts if c is not None]
-            if counts:
-                tipped[key] = tuple(int(sum(c[i] for c in counts)) for i in (0, 1))
+        counts = (("dial", dial), ("lp", lp), ("colored", col))
+        tipped = {k: c for k, r in counts if (c := tipped_over(traces, robot, r)) is not None}
         if tipped:
             entry["tipped"] = tipped
         out[sched] = entry
@@ -1107,7 +1102,7 @@ def reading_rows(df, traces: dict, robot: str) -> list[list]:
             continue
         raw = paired_change(ref[seeds].values, other[seeds].values)
         net = paired_change(ref[seeds].values, other[seeds].values, floor)
-        tipped = tipped_over(traces, robot, v, other.index)
+        tipped = tipped_over(traces, robot, d[d.variant == v])
         rows.append(
             [
                 v,
