@@ -74,10 +74,11 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def postgres_server():
     """``(url_prefix, admin_url)`` of a running server; ``url_prefix + dbname`` is a database
-    URL."""
+    URL. One server per test module (each module imports the fixture, so a wider scope would
+    still start one per module)."""
     try:
         import psycopg
     except ImportError:
