@@ -282,7 +282,8 @@ def test_paired_change_and_reward_floor():
 def test_tipped_over_against_the_reward_terms():
     """The tipped-over count's threshold against the task's own reward: upside down (180 degrees
     about x) every other term at its target still costs at least it, a 60 degree tilt does not;
-    per seed the count against a step-by-step minimum; block_changes counts it per method."""
+    per seed the count (episodes that end down, not a lone stumble or a fall it gets up from)
+    against a step-by-step loop; block_changes counts it per method."""
     import pandas as pd
 
     from experiments.studies.quadruped import block_changes, tipped_over
@@ -305,25 +306,48 @@ def test_tipped_over_against_the_reward_terms():
     assert reward[2] == pytest.approx(0.0, abs=1e-12)
 
     rng = np.random.default_rng(0)
-    lows = {0: -1.2, 1: -0.9, 2: -1.0, 3: -4.0}  # the lowest step reward of each seed
+    # per seed: (first step at the limit or below, last such step + 1, its reward); seeds 0 and 3
+    # stay down to the end, 1 is a lone stumble, 2 lies down for 60 steps and gets up, 4 goes
+    # down only 10 steps (0.2 s) before the end, 5 never reaches the limit
+    downs = {
+        0: (200, 400, -1.2),
+        1: (150, 151, -4.0),
+        2: (100, 160, -1.5),
+        3: (300, 400, -1.0),
+        4: (390, 400, -2.0),
+        5: (0, 0, -0.9),
+    }
     traces = {}
-    for seed, low in lows.items():
+    for seed, (start, stop, low) in downs.items():
         r = -0.05 + 0.01 * rng.standard_normal(400)
-        r[rng.integers(400)] = low
+        r[start:stop] = low
         traces[f"go2-dial|LP-Dial-MPC 3 Hz / 2|{seed}|rewards"] = r
         traces[f"go2-dial|Dial-MPC|{seed}|rewards"] = -0.05 + 0.01 * rng.standard_normal(400)
-    expected = sum(min(traces[f"go2-dial|LP-Dial-MPC 3 Hz / 2|{s}|rewards"]) <= limit for s in lows)
-    assert expected == 3
+
+    def ends_down(r, steps=round(0.5 / task.dt)):  # step by step from the last step back
+        for k in range(1, steps + 1):
+            if r[-k] > limit:
+                return False
+        return True
+
+    lp = [traces[f"go2-dial|LP-Dial-MPC 3 Hz / 2|{s}|rewards"] for s in downs]
+    assert [ends_down(r) for r in lp] == [True, False, False, True, False, False]
+    assert [min(r) <= limit for r in lp] == [True, True, True, True, True, False]
 
     def episodes(variant, seeds):
         return pd.DataFrame({"variant": variant, "seed": list(seeds)})
 
-    assert tipped_over(traces, "go2-dial", episodes("LP-Dial-MPC 3 Hz / 2", range(6))) == (3, 4)
+    assert tipped_over(traces, "go2-dial", episodes("LP-Dial-MPC 3 Hz / 2", range(8))) == (2, 6)
+    assert tipped_over(
+        traces, "go2-dial", episodes("LP-Dial-MPC 3 Hz / 2", range(8)), hold=0.2
+    ) == (3, 6)
     assert tipped_over(traces, "go2-dial", episodes("Colored Dial-MPC", range(4))) is None
+    with pytest.raises(ValueError, match="hold"):
+        tipped_over(traces, "go2-dial", episodes("Dial-MPC", range(4)), hold=0.0)
     df = pd.DataFrame(
         [
             dict(robot="go2-dial", method=m, variant=v, schedule="per-step", seed=s, mean_reward=r)
-            for s in lows
+            for s in downs
             for m, v, r in (
                 ("Dial-MPC", "Dial-MPC", -0.05),
                 ("LP-Dial-MPC", "LP-Dial-MPC 3 Hz / 2", -0.06),
@@ -331,7 +355,7 @@ def test_tipped_over_against_the_reward_terms():
         ]
     )
     entry = block_changes(df, traces, "go2-dial", resamples=50)["per-step"]
-    assert entry["tipped"] == {"dial": (0, 4), "lp": (3, 4)}
+    assert entry["tipped"] == {"dial": (0, 6), "lp": (2, 6)}
 
 
 def test_paper_a_study_names_unchanged():

@@ -890,9 +890,9 @@ class QuadrupedStudy(Study):
                 "Net: the change in % of Dial-MPC's reward above the floor that no planner can "
                 "remove (the gait "
                 "term's cost of feet that cannot go below their radius, per step, from Dial-MPC's "
-                "episodes). Tipped over: episodes with a step whose reward reaches -2 w_upright, "
-                "what the upright term alone costs at a 90 degree tilt (every step upside down "
-                "reaches it).\n"
+                "episodes). Tipped over: episodes whose last 0.5 s of steps all have a reward at "
+                "most -2 w_upright, what the upright term alone costs at a 90 degree tilt (every "
+                "step beyond it reaches the limit; a lone step there can also be a stumble).\n"
             )
             for robot in dict.fromkeys(df.robot):
                 md.append(f"\n### {ROBOT_TITLES.get(robot, robot)}\n\n")
@@ -945,15 +945,25 @@ def reward_floor(robot: str, feet_target) -> np.ndarray:
     return -trot_task(robot).w_gait * np.sum((np.maximum(r - zt, 0.0) / 0.05) ** 2, axis=-1)
 
 
-def tipped_over(traces: dict, robot: str, episodes) -> tuple[int, int] | None:
-    """Episodes in which the robot tipped over: some step's reward is at most ``-2 w_upright``,
-    what the upright term ``-w_upright |R e_z - e_z|**2`` alone costs at a 90 degree tilt (every
-    other term is <= 0, so every step upside down reaches it).
+def tipped_over(traces: dict, robot: str, episodes, hold: float = 0.5) -> tuple[int, int] | None:
+    """Episodes that end tipped over: their last ``hold`` seconds of steps all have a reward at
+    most ``-2 w_upright``, what the upright term ``-w_upright |R e_z - e_z|**2`` alone costs at a
+    90 degree tilt (every other term is <= 0, so every step beyond that tilt reaches it).
+
+    A single step at the limit is not enough: the other terms can reach it on a stumble (the
+    Aliengo's energy and calf-height terms do), while a robot lying on its side or back does not
+    right itself.
 
     Parameters
     ----------
+    traces : dict
+        ``"{robot}|{variant}|{seed}|rewards"`` -> (T,) per-step rewards.
+    robot : str
+        The task's name (a key of ``TROT_TASKS``): its ``w_upright`` and ``dt``.
     episodes : DataFrame
         Rows of ``results.csv`` (their ``variant`` and ``seed`` name the reward traces).
+    hold : float
+        Seconds at the end of the episode that must all lie at or below the limit (> 0).
 
     Returns
     -------
@@ -962,10 +972,16 @@ def tipped_over(traces: dict, robot: str, episodes) -> tuple[int, int] | None:
     """
     from torch_lpmppi.models.quadruped import trot_task
 
-    limit = -2.0 * trot_task(robot).w_upright
+    if not (np.isfinite(hold) and hold > 0):
+        raise ValueError(f"hold must be a finite number of seconds > 0, got {hold!r}")
+    task = trot_task(robot)
+    limit = -2.0 * task.w_upright
+    steps = max(1, round(hold / task.dt))
     keys = (f"{robot}|{v}|{s}|rewards" for v, s in zip(episodes.variant, episodes.seed))
-    mins = [float(np.min(traces[key])) for key in keys if key in traces]
-    return (sum(m <= limit for m in mins), len(mins)) if mins else None
+    tails = [np.asarray(traces[key])[-steps:] for key in keys if key in traces]
+    if not tails:
+        return None
+    return sum(len(t) == steps and bool(np.all(t <= limit)) for t in tails), len(tails)
 
 
 def paired_change(
