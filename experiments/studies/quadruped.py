@@ -888,11 +888,11 @@ class QuadrupedStudy(Study):
                 "\n## Reading: change vs Dial-MPC, raw and net of the reward floor\n\n"
                 "Brackets: 95 % paired bootstrap interval over the seeds (10000 resamples). "
                 "Net: the change in % of Dial-MPC's reward above the floor that no planner can "
-                "remove (the gait "
-                "term's cost of feet that cannot go below their radius, per step, from Dial-MPC's "
-                "episodes). Tipped over: episodes whose last 0.5 s of steps all have a reward at "
-                "most -2 w_upright, what the upright term alone costs at a 90 degree tilt (every "
-                "step beyond it reaches the limit; a lone step there can also be a stumble).\n"
+                "remove (the gait term's cost of feet that cannot go below their radius, per "
+                "step, from Dial-MPC's episodes). Tipped over: episodes whose last "
+                f"{TIPPED_HOLD_S:g} s of steps all have a reward at most -2 w_upright, what the "
+                "upright term alone costs at a 90 degree tilt (every step beyond it reaches the "
+                "limit; a lone step there can also be a stumble).\n"
             )
             for robot in dict.fromkeys(df.robot):
                 md.append(f"\n### {ROBOT_TITLES.get(robot, robot)}\n\n")
@@ -945,7 +945,12 @@ def reward_floor(robot: str, feet_target) -> np.ndarray:
     return -trot_task(robot).w_gait * np.sum((np.maximum(r - zt, 0.0) / 0.05) ** 2, axis=-1)
 
 
-def tipped_over(traces: dict, robot: str, episodes, hold: float = 0.5) -> tuple[int, int] | None:
+TIPPED_HOLD_S = 0.5  # seconds an episode must end lying down to count as tipped over
+
+
+def tipped_over(
+    traces: dict, robot: str, episodes, hold: float = TIPPED_HOLD_S
+) -> tuple[int, int] | None:
     """Episodes that end tipped over: their last ``hold`` seconds of steps all have a reward at
     most ``-2 w_upright``, what the upright term ``-w_upright |R e_z - e_z|**2`` alone costs at a
     90 degree tilt (every other term is <= 0, so every step beyond that tilt reaches it).
